@@ -1,0 +1,105 @@
+"""Differential IK from a desired tool pose to MICO joint targets, with mink.
+
+One control step runs one mink QP: a :class:`mink.FrameTask` on the arm's
+``attachment_site``, a :class:`mink.PostureTask` that keeps the arm near its grip pose (and
+resolves the redundancy of the wrist), :class:`mink.ConfigurationLimit` and
+:class:`mink.VelocityLimit` with the MICO's joint speed limits, solved by daqp. The IK
+integrates its own commanded configuration (not the measured one), as a position-controlled
+arm does, so gravity sag of the real or simulated joints does not feed back into the
+command.
+"""
+
+from __future__ import annotations
+
+import mink
+import mujoco
+import numpy as np
+
+from control.errors import IKError
+from robots.mico import JOINT_NAMES, MICO_XML, VELOCITY_LIMIT
+
+TOOL_SITE = "attachment_site"
+
+
+class GripIK:
+    """Turns a desired ``attachment_site`` pose into joint targets, one step at a time.
+
+    Args:
+        q_posture: Joint configuration the posture task pulls toward [rad], shape (6,).
+        dt: Control timestep [s].
+        position_cost: FrameTask position cost [1/m].
+        orientation_cost: FrameTask orientation cost [1/rad].
+        posture_cost: PostureTask cost [1/rad].
+        damping: Levenberg-Marquardt damping of the QP.
+        velocity_limit: Joint speed limits [rad/s], shape (6,).
+    """
+
+    def __init__(
+        self,
+        q_posture: np.ndarray,
+        dt: float = 0.05,
+        position_cost: float = 1.0,
+        orientation_cost: float = 0.5,
+        posture_cost: float = 1e-3,
+        damping: float = 1e-4,
+        velocity_limit: np.ndarray = VELOCITY_LIMIT,
+    ) -> None:
+        if not dt > 0:
+            raise IKError(f"dt must be > 0 [s], got {dt}.")
+        q_posture = np.asarray(q_posture, dtype=float)
+        if q_posture.shape != (6,) or not np.all(np.isfinite(q_posture)):
+            raise IKError(f"q_posture must be 6 finite angles [rad], got {q_posture}.")
+        self.model = mujoco.MjModel.from_xml_path(str(MICO_XML))
+        self.dt = dt
+        self.damping = damping
+        self.configuration = mink.Configuration(self.model, q_posture.copy())
+        self.frame_task = mink.FrameTask(
+            frame_name=TOOL_SITE,
+            frame_type="site",
+            position_cost=position_cost,
+            orientation_cost=orientation_cost,
+            lm_damping=1.0,
+        )
+        self.posture_task = mink.PostureTask(self.model, cost=posture_cost)
+        self.posture_task.set_target(q_posture)
+        self.tasks = [self.frame_task, self.posture_task]
+        self.limits = [
+            mink.ConfigurationLimit(self.model),
+            mink.VelocityLimit(self.model, dict(zip(JOINT_NAMES, velocity_limit))),
+        ]
+
+    @property
+    def q(self) -> np.ndarray:
+        """The commanded joint configuration [rad]."""
+        return self.configuration.q.copy()
+
+    def reset(self, q: np.ndarray) -> None:
+        """Restarts the command from joint configuration ``q`` [rad]."""
+        self.configuration.update(np.asarray(q, dtype=float).copy())
+
+    def tool_pose(self) -> tuple[np.ndarray, np.ndarray]:
+        """``attachment_site`` pose (position [m], rotation) at the commanded configuration."""
+        T = self.configuration.get_transform_frame_to_world(TOOL_SITE, "site")
+        return T.translation(), T.rotation().as_matrix()
+
+    def step(self, p_world_tool: np.ndarray, R_world_tool: np.ndarray) -> np.ndarray:
+        """One IK step toward a tool pose; returns the next joint targets [rad]."""
+        if not (np.all(np.isfinite(p_world_tool)) and np.all(np.isfinite(R_world_tool))):
+            raise IKError(f"The tool target must be finite, got position {p_world_tool}.")
+        target = mink.SE3.from_rotation_and_translation(
+            mink.SO3.from_matrix(R_world_tool), p_world_tool
+        )
+        self.frame_task.set_target(target)
+        try:
+            v = mink.solve_ik(
+                self.configuration,
+                self.tasks,
+                self.dt,
+                solver="daqp",
+                damping=self.damping,
+                limits=self.limits,
+            )
+        except mink.NoSolutionFound as exc:
+            raise IKError(f"mink found no joint velocity for the tool target: {exc}") from exc
+        self.configuration.integrate_inplace(v, self.dt)
+        return self.configuration.q.copy()

@@ -1,0 +1,67 @@
+"""The arm interface that the simulated MICO and the real one share.
+
+The run loop knows only :class:`Arm`: connect, read the joint state, send joint
+targets (getting back what was actually sent after clipping), stop, disconnect.
+"""
+
+from __future__ import annotations
+
+import abc
+import dataclasses
+from types import TracebackType
+
+import numpy as np
+
+
+@dataclasses.dataclass(frozen=True)
+class JointState:
+    """One reading of the arm's joints.
+
+    Attributes:
+        position: Joint angles [rad], shape (6,).
+        velocity: Joint velocities [rad/s], shape (6,).
+        torque: Joint torques [Nm], shape (6,).
+        timestamp: Time of the reading [s] (simulated time for the twin, monotonic
+            clock for hardware).
+    """
+
+    position: np.ndarray
+    velocity: np.ndarray
+    torque: np.ndarray
+    timestamp: float
+
+
+class Arm(abc.ABC):
+    """A MICO arm, simulated or real."""
+
+    @abc.abstractmethod
+    def connect(self) -> None:
+        """Opens the connection; idempotent."""
+
+    @abc.abstractmethod
+    def read_state(self) -> JointState:
+        """Returns the latest joint state."""
+
+    @abc.abstractmethod
+    def send_targets(self, q_target: np.ndarray) -> np.ndarray:
+        """Commands joint positions [rad]; returns the targets sent after clipping."""
+
+    @abc.abstractmethod
+    def stop(self) -> None:
+        """Holds the arm where it is; safe to call from any state."""
+
+    @abc.abstractmethod
+    def disconnect(self) -> None:
+        """Stops the arm and closes the connection; idempotent."""
+
+    def __enter__(self) -> "Arm":
+        self.connect()
+        return self
+
+    def __exit__(
+        self,
+        exc_type: type[BaseException] | None,
+        exc: BaseException | None,
+        tb: TracebackType | None,
+    ) -> None:
+        self.disconnect()

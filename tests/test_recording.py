@@ -1,0 +1,85 @@
+"""Recordings are self-describing, readable by numpy alone and never half-written."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+import twin
+import twin.recording
+from twin.cli import main
+from twin.errors import RecordingError
+from twin.recording import episode_paths, read_episode
+from twin.run import new_recorder, run_episode
+
+
+def test_twin_run_records_each_episode_with_its_series_and_units(tmp_path, capsys):
+    assert main(["run", "--board", "walled", "--episodes", "2", "--steps", "30", "--record", str(tmp_path)]) == 0
+    out = capsys.readouterr().out
+    assert "30 steps" in out and "real-time factor" in out
+    paths = episode_paths(tmp_path)
+    assert [p.name for p in paths] == ["episode_0000.npz", "episode_0001.npz"]
+    with np.load(paths[0]) as data:  # numpy alone, no pickle
+        meta = json.loads(str(data["meta"]))
+        assert data["t"].shape == (31,)
+        assert data["ball_position"].shape == (31, 2)
+        assert data["joint_positions"].shape == (31, 6)
+        assert data["action"].shape == data["human_action"].shape == (31, 2)
+        assert np.all(np.diff(data["t"]) > 0)
+    assert meta["board"] == "walled" and meta["steps"] == 31
+    assert meta["fields"]["ball_position"] == {"unit": "m", "frame": "board", "columns": ["x", "y"]}
+    assert meta["board_extent"] == [[-0.27, 0.27], [-0.17, 0.17]]
+
+
+def test_an_interrupted_episode_keeps_what_was_recorded(tmp_path):
+    env = twin.load("open", seed=0)
+    calls = 0
+
+    def policy(observation):
+        nonlocal calls
+        calls += 1
+        if calls > 12:
+            raise KeyboardInterrupt
+        return np.zeros(2)
+
+    path = tmp_path / "episode_0000.npz"
+    with pytest.raises(KeyboardInterrupt):
+        run_episode(env, policy, recorder=new_recorder(env, {}), record_path=path)
+    episode = read_episode(path)
+    assert len(episode["t"]) == 13 and episode.meta["steps_run"] == 12
+
+
+def test_a_crash_while_writing_leaves_no_half_file(tmp_path, monkeypatch):
+    def crash(*args, **kwargs):
+        raise OSError("disk full")
+
+    monkeypatch.setattr(twin.recording.np, "savez_compressed", crash)
+    with pytest.raises(OSError, match="disk full"):
+        twin.recording.write_episode(tmp_path / "episode_0000.npz", {"t": np.arange(3.0)}, {})
+    assert list(tmp_path.iterdir()) == []
+
+
+@pytest.mark.parametrize(
+    "content, message",
+    [(b"not a zip", "not a readable .npz"), (None, "does not exist")],
+)
+def test_a_corrupt_or_missing_recording_gives_a_clear_error(tmp_path, content, message):
+    path = tmp_path / "episode_0000.npz"
+    if content is not None:
+        path.write_bytes(content)
+    with pytest.raises(RecordingError, match=message):
+        read_episode(path)
+
+
+def test_a_file_of_another_format_is_refused(tmp_path):
+    path = tmp_path / "episode_0000.npz"
+    np.savez(path, meta=np.array(json.dumps({"format": "something-else"})), t=np.zeros(2))
+    with pytest.raises(RecordingError, match="expected 'mico-board-twin/episode'"):
+        read_episode(path)
+
+
+def test_an_empty_recording_folder_is_refused(tmp_path):
+    with pytest.raises(RecordingError, match="holds no episode_"):
+        episode_paths(tmp_path)

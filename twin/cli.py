@@ -1,0 +1,64 @@
+"""The ``twin`` command line: one subcommand per job.
+
+Each command lives in its own module, which provides
+``register(subparsers) -> None``; the parser it adds sets ``func=handler`` where
+``handler(args) -> int`` returns the exit code. Errors of the project's packages end the
+command with one line on stderr and exit code 2.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+from typing import Sequence
+
+# Modules that register subcommands, in the order `twin --help` lists them.
+COMMAND_MODULES: tuple[str, ...] = (
+    "twin.commands.run",
+    "twin.commands.bench",
+)
+
+
+# The base exception of each package area; an error of these ends a command with one line.
+ERROR_BASES: tuple[str, ...] = (
+    "twin.errors:TwinError",
+    "control.errors:ControlError",
+)
+
+
+def _project_errors() -> tuple[type[BaseException], ...]:
+    bases = []
+    for entry in ERROR_BASES:
+        module, name = entry.split(":")
+        bases.append(getattr(importlib.import_module(module), name))
+    return tuple(bases)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="twin",
+        description="MuJoCo twin of a Kinova MICO and a person cooperating on a ball-on-board task.",
+    )
+    subparsers = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
+    for name in COMMAND_MODULES:
+        importlib.import_module(name).register(subparsers)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    expected = _project_errors()
+    try:
+        return int(args.func(args) or 0)
+    except expected as exc:
+        print(f"twin {args.command}: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print(f"twin {args.command}: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

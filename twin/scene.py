@@ -1,0 +1,224 @@
+"""Assembles a board scene: the room, one board, the ball, the human's hand and the MICO.
+
+The board files in ``assets/mjcf/`` (``walled.xml``, ``open.xml``) include the room, the
+ball and the hand. This module attaches the MICO (``robots/mico/mico.xml``, names prefixed
+``mico/``) at the world origin, places the board so that its ``robot_grip`` site sits
+exactly at the arm's tool frame in the grip pose :data:`Q_GRIP`, and adds:
+
+* a 10 g wrist body ``mico/grip`` at ``attachment_site`` carrying the 3-D force sensor
+  ``grip_force`` (the wrench between the grip and the arm, what a wrist F/T sensor reads);
+* two soft welds: ``robot_grip`` (grip site to board) and ``human_grip`` (hand to board).
+  The board is a free body held only by these welds, so its tilt comes out of the physics
+  of both holders;
+* a ``home`` keyframe: arm at :data:`Q_GRIP`, board level, ball at the pivots' midpoint,
+  hand at the human pivot.
+"""
+
+from __future__ import annotations
+
+import copy
+import dataclasses
+import functools
+
+import mujoco
+import numpy as np
+
+from assets import MJCF_DIR
+from robots.mico import MICO_XML
+from twin.errors import AssetError, UnknownNameError
+
+BOARDS: tuple[str, ...] = ("walled", "open")
+ARM_PREFIX = "mico/"
+
+# Grip pose of the arm [rad]: the tool 0.50 m in front of the base (+y) and 0.30 m above
+# it, approach axis (tool z) along +y and the fingers' spread axis (tool x) vertical, as when clamping a level board's edge (found with mink; see
+# scripts/find_grip_pose.py).
+Q_GRIP = np.array([1.84578328, 3.88680809, 1.15303792, 3.04325158, 1.39426518, 1.05749242])
+
+# Weld softness (MuJoCo solref: time constant [s], damping ratio). The robot's grip is a
+# stiff clamp; the human's is softer, standing in for the compliance of a person's arm.
+ROBOT_GRIP_SOLREF = (0.01, 1.0)
+HUMAN_GRIP_SOLREF = (0.12, 1.0)
+
+
+@dataclasses.dataclass(frozen=True)
+class BoardInfo:
+    """Facts of one compiled board scene.
+
+    Attributes:
+        name: Board name, one of :data:`BOARDS`.
+        p_world_board: Board origin at zero angles [m] (world frame).
+        p_board_robot_grip: Robot pivot in the board frame [m].
+        R_board_robot_grip: Orientation of the robot grip frame in the board frame.
+        p_board_human_grip: Human pivot in the board frame [m].
+        p_board_ball_start: Ball start (the pivots' midpoint) in the board frame [m].
+        ball_extent: [[x_min, x_max], [y_min, y_max]] reachable by the ball's centre [m].
+        plate_extent: [[x_min, x_max], [y_min, y_max]] of the plate [m].
+        ball_radius: [m].
+    """
+
+    name: str
+    p_world_board: np.ndarray
+    p_board_robot_grip: np.ndarray
+    R_board_robot_grip: np.ndarray
+    p_board_human_grip: np.ndarray
+    p_board_ball_start: np.ndarray
+    ball_extent: np.ndarray
+    plate_extent: np.ndarray
+    ball_radius: float
+
+    @property
+    def p_board_pivot_mid(self) -> np.ndarray:
+        return 0.5 * (self.p_board_robot_grip + self.p_board_human_grip)
+
+
+def check_board(board: str) -> str:
+    if board not in BOARDS:
+        raise UnknownNameError("board", board, BOARDS)
+    return board
+
+
+def _load_spec(path) -> mujoco.MjSpec:
+    if not path.is_file():
+        raise AssetError(f"MJCF file {str(path)!r} is missing; reinstall the package.")
+    try:
+        return mujoco.MjSpec.from_file(str(path))
+    except (ValueError, mujoco.FatalError) as exc:
+        raise AssetError(f"MJCF file {str(path)!r} does not parse: {exc}") from exc
+
+
+def _tool_pose(q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """FK of the bare arm: attachment_site pose (position [m], rotation) at q [rad]."""
+    model = mujoco.MjModel.from_xml_path(str(MICO_XML))
+    data = mujoco.MjData(model)
+    data.qpos[:] = q
+    mujoco.mj_kinematics(model, data)
+    site = data.site("attachment_site")
+    return site.xpos.copy(), site.xmat.reshape(3, 3).copy()
+
+
+def _quat(R: np.ndarray) -> np.ndarray:
+    q = np.zeros(4)
+    mujoco.mju_mat2Quat(q, R.reshape(-1))
+    return q
+
+
+def build_spec(board: str) -> tuple[mujoco.MjSpec, BoardInfo]:
+    """The scene of ``board`` as an :class:`mujoco.MjSpec`, with its :class:`BoardInfo`."""
+    check_board(board)
+    spec = _load_spec(MJCF_DIR / f"{board}.xml")
+    arm = _load_spec(MICO_XML)
+
+    p_world_tool, R_world_tool = _tool_pose(Q_GRIP)
+    board_body = spec.body("board")
+    site_robot = spec.site("robot_grip")
+    site_human = spec.site("human_grip")
+    p_board_robot_grip = np.array(site_robot.pos, dtype=float)
+    # The board is level at zero angles, so the grip frame in the board frame is the tool
+    # orientation in the world frame.
+    site_robot.quat = _quat(R_world_tool)
+    p_world_board = p_world_tool - p_board_robot_grip
+    board_body.pos = p_world_board
+
+    mount = spec.worldbody.add_frame(pos=[0, 0, 0])
+    spec.attach(arm, frame=mount, prefix=ARM_PREFIX)
+    tool_site = spec.site(ARM_PREFIX + "attachment_site")
+    link6 = tool_site.parent
+    grip = link6.add_body(name=ARM_PREFIX + "grip", pos=tool_site.pos, quat=tool_site.quat)
+    grip.mass = 0.01
+    grip.inertia = [1e-6, 1e-6, 1e-6]
+    grip.explicitinertial = True
+    grip.add_site(name=ARM_PREFIX + "grip_site", size=[0.006, 0, 0], group=4)
+    for link in ("link_4", "link_5", "link_6", "grip"):
+        spec.add_exclude(bodyname1=ARM_PREFIX + link, bodyname2="board")
+
+    spec.add_equality(
+        name="robot_grip",
+        type=mujoco.mjtEq.mjEQ_WELD,
+        objtype=mujoco.mjtObj.mjOBJ_SITE,
+        name1=ARM_PREFIX + "grip_site",
+        name2="robot_grip",
+        solref=list(ROBOT_GRIP_SOLREF),
+    )
+    spec.add_equality(
+        name="human_grip",
+        type=mujoco.mjtEq.mjEQ_WELD,
+        objtype=mujoco.mjtObj.mjOBJ_SITE,
+        name1="hand_grip",
+        name2="human_grip",
+        solref=list(HUMAN_GRIP_SOLREF),
+    )
+    spec.add_sensor(
+        name="grip_force",
+        type=mujoco.mjtSensor.mjSENS_FORCE,
+        objtype=mujoco.mjtObj.mjOBJ_SITE,
+        objname=ARM_PREFIX + "grip_site",
+    )
+    spec.add_sensor(
+        name="grip_torque",
+        type=mujoco.mjtSensor.mjSENS_TORQUE,
+        objtype=mujoco.mjtObj.mjOBJ_SITE,
+        objname=ARM_PREFIX + "grip_site",
+    )
+
+    numeric = {n.name: np.array(n.data, dtype=float) for n in spec.numerics}
+    ball_geom = spec.geom("ball")
+    info = BoardInfo(
+        name=board,
+        p_world_board=np.array(p_world_board),
+        p_board_robot_grip=p_board_robot_grip,
+        R_board_robot_grip=R_world_tool,
+        p_board_human_grip=np.array(site_human.pos, dtype=float),
+        p_board_ball_start=np.array(spec.site("ball_start").pos, dtype=float),
+        ball_extent=numeric["ball_extent"].reshape(2, 2),
+        plate_extent=numeric["plate_extent"].reshape(2, 2),
+        ball_radius=float(ball_geom.size[0]),
+    )
+    _add_home_key(spec, info)
+    return spec, info
+
+
+def _add_home_key(spec: mujoco.MjSpec, info: BoardInfo) -> None:
+    for key in list(spec.keys):
+        spec.delete(key)
+    model = spec.compile()
+    qpos = model.qpos0.copy()
+    ball_qadr = model.jnt_qposadr[model.joint("ball").id]
+    board_qadr = model.jnt_qposadr[model.joint("board").id]
+    qpos[board_qadr : board_qadr + 3] = info.p_world_board
+    qpos[board_qadr + 3 : board_qadr + 7] = [1, 0, 0, 0]
+    ball = info.p_world_board + info.p_board_ball_start + [0, 0, info.ball_radius]
+    qpos[ball_qadr : ball_qadr + 3] = ball
+    qpos[ball_qadr + 3 : ball_qadr + 7] = [1, 0, 0, 0]
+    for i in range(6):
+        jid = model.joint(f"{ARM_PREFIX}joint_{i + 1}").id
+        qpos[model.jnt_qposadr[jid]] = Q_GRIP[i]
+    ctrl = np.zeros(model.nu)
+    for i in range(6):
+        ctrl[model.actuator(f"{ARM_PREFIX}actuator_{i + 1}").id] = Q_GRIP[i]
+    spec.add_key(
+        name="home",
+        qpos=qpos,
+        ctrl=ctrl,
+        mpos=info.p_world_board + info.p_board_human_grip,
+        mquat=[1, 0, 0, 0],
+    )
+
+
+@functools.lru_cache(maxsize=None)
+def _compiled(board: str) -> tuple[mujoco.MjModel, BoardInfo]:
+    spec, info = build_spec(board)
+    try:
+        model = spec.compile()
+    except ValueError as exc:
+        raise AssetError(f"The {board!r} scene does not compile: {exc}") from exc
+    return model, info
+
+
+def load_model(board: str) -> tuple[mujoco.MjModel, BoardInfo]:
+    """A fresh compiled model of the ``board`` scene and its :class:`BoardInfo`.
+
+    The scene is compiled once per process; each call returns an independent copy.
+    """
+    model, info = _compiled(check_board(board))
+    return copy.copy(model), info
