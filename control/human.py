@@ -32,6 +32,14 @@ class Human(abc.ABC):
         """True once the human ends the cooperation (the paper's subjects could)."""
         return False
 
+    @property
+    def intended_goal(self) -> np.ndarray | None:
+        """Where the human currently means the ball to go, (x, y) [m] in the board frame.
+
+        A simulated human knows it; a live person does not say, so None by default.
+        """
+        return None
+
     def close(self) -> None:
         """Releases devices or sockets; does nothing by default."""
 
