@@ -13,6 +13,7 @@ from typing import Callable, Mapping
 # "module:function" entries; each function takes no argument and returns {name: value}.
 FIGURES: tuple[str, ...] = (
     "twin.loop_bench:bench_loop",
+    "robots.mico.bench:bench_can",
 )
 
 

@@ -17,6 +17,7 @@ from typing import Sequence
 COMMAND_MODULES: tuple[str, ...] = (
     "twin.commands.run",
     "twin.commands.bench",
+    "twin.commands.emulate_arm",
 )
 
 
@@ -24,6 +25,7 @@ COMMAND_MODULES: tuple[str, ...] = (
 ERROR_BASES: tuple[str, ...] = (
     "twin.errors:TwinError",
     "control.errors:ControlError",
+    "robots.mico.errors:MicoError",
 )
 
 

@@ -3,6 +3,7 @@
 from pathlib import Path
 
 from robots.mico.arm import Arm, JointState
+from robots.mico.errors import MicoError
 from robots.mico.limits import (
     EFFORT_LIMIT,
     HOME,
@@ -15,8 +16,22 @@ from robots.mico.limits import (
 
 MICO_XML: Path = Path(__file__).parent / "mico.xml"
 
+# The backends load python-can and dm_control; import them only when asked for, so the
+# model's facts stay cheap to import (the IK needs only those).
+_BACKENDS = {"CanMico": "robots.mico.can_arm", "SimMico": "robots.mico.sim"}
+
+
+def __getattr__(name: str):
+    if name in _BACKENDS:
+        import importlib
+
+        return getattr(importlib.import_module(_BACKENDS[name]), name)
+    raise AttributeError(f"module 'robots.mico' has no attribute {name!r}")
+
+
 __all__ = [
     "Arm",
+    "CanMico",
     "EFFORT_LIMIT",
     "HOME",
     "JOINT_LOWER",
@@ -24,6 +39,8 @@ __all__ = [
     "JOINT_UPPER",
     "JointState",
     "MICO_XML",
+    "MicoError",
+    "SimMico",
     "VELOCITY_LIMIT",
     "clip_targets",
 ]

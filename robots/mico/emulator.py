@@ -1,0 +1,378 @@
+"""``ArmEmulator``: the twin answering the CAN protocol of ``PROTOCOL.md`` as the arm would.
+
+The emulator plays the MICO's CAN gateway and its six actuators. In its own thread, at
+100 Hz (the MICO base's loop), it applies the latest position commands through
+:class:`~robots.mico.sim.SimMico` (joint ranges and speed limits), steps the physics in
+real time, and sends six :class:`~robots.mico.protocol.JointStateReply` frames and one
+:class:`~robots.mico.protocol.ArmHeartbeat`. Without a position command for 100 ms it
+holds where it is (watchdog); without a PC heartbeat for 0.5 s it stops the servos.
+
+Faults are injected with :class:`FaultPlan` between the gateway and the actuators: frames
+from the joints are dropped, delayed or corrupted, a joint reports an error; the gateway's
+own heartbeat is untouched. ``bus_gone`` takes the gateway off the bus (its ``can.Bus`` is
+shut down; nothing is sent or answered any more) and the servos stop.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import heapq
+import itertools
+import threading
+import time
+from typing import Any, Mapping, Sequence
+
+import can
+import numpy as np
+from dm_control import mujoco as dm_mujoco
+
+from robots.mico import protocol as p
+from robots.mico.errors import (
+    CanConnectionError,
+    ConfigError,
+    ProtocolError,
+    UnknownNameError,
+    check_positive,
+)
+from robots.mico.limits import JOINT_LOWER, JOINT_UPPER
+from robots.mico.sim import SimMico
+
+FAULT_KEYS: tuple[str, ...] = ("drop", "delay", "corrupt", "actuator", "bus-gone")
+
+
+@dataclasses.dataclass(frozen=True)
+class FaultPlan:
+    """Faults the emulator injects.
+
+    Attributes:
+        drop_rate: Probability in [0, 1] that a frame from a joint is lost.
+        delay: Extra latency of every frame from a joint [s].
+        corrupt_rate: Probability in [0, 1] that a frame from a joint has one bit flipped.
+        actuator_fault: Joint number 1-6 that reports ``fault_code`` and stops the arm,
+            or None. Cleared by a ClearFault frame.
+        fault_code: :class:`~robots.mico.protocol.ErrorCode` bits of that fault.
+        bus_gone: The gateway leaves the bus for good.
+    """
+
+    drop_rate: float = 0.0
+    delay: float = 0.0
+    corrupt_rate: float = 0.0
+    actuator_fault: int | None = None
+    fault_code: int = p.ErrorCode.OVERCURRENT
+    bus_gone: bool = False
+
+    def __post_init__(self) -> None:
+        for name in ("drop_rate", "corrupt_rate"):
+            if not 0.0 <= getattr(self, name) <= 1.0:
+                raise ConfigError(f"{name} must be in [0, 1], got {getattr(self, name)}.")
+        if not self.delay >= 0.0:
+            raise ConfigError(f"delay must be >= 0 [s], got {self.delay}.")
+        if self.actuator_fault is not None and self.actuator_fault not in range(1, 7):
+            raise ConfigError(
+                f"actuator_fault must be a joint 1-6 or None, got {self.actuator_fault}."
+            )
+
+    @classmethod
+    def parse(cls, specs: Sequence[str]) -> "FaultPlan":
+        """Builds a plan from ``KEY=VALUE`` strings, as ``twin emulate-arm --fault`` takes.
+
+        Keys: ``drop=RATE``, ``delay=SECONDS``, ``corrupt=RATE``, ``actuator=JOINT[:CODE]``
+        and ``bus-gone``.
+
+        Raises:
+            UnknownNameError: For a key not in :data:`FAULT_KEYS`.
+            ConfigError: For a value that is not a number in its range.
+        """
+        fields: dict[str, Any] = {}
+        for spec in specs:
+            key, _, value = spec.partition("=")
+            try:
+                if key == "drop":
+                    fields["drop_rate"] = float(value)
+                elif key == "delay":
+                    fields["delay"] = float(value)
+                elif key == "corrupt":
+                    fields["corrupt_rate"] = float(value)
+                elif key == "actuator":
+                    joint, _, code = value.partition(":")
+                    fields["actuator_fault"] = int(joint)
+                    if code:
+                        fields["fault_code"] = int(code, 0)
+                elif key == "bus-gone":
+                    fields["bus_gone"] = value in ("", "1", "true", "yes")
+                else:
+                    raise UnknownNameError("fault", key, FAULT_KEYS)
+            except ValueError as exc:
+                if isinstance(exc, UnknownNameError):
+                    raise
+                raise ConfigError(f"Fault {spec!r}: {exc}.") from exc
+        return cls(**fields)
+
+
+def _open_bus(config: Mapping[str, Any]) -> can.BusABC:
+    """Opens ``can.Bus(**config)``, wrapping any failure as :class:`CanConnectionError`."""
+    try:
+        return can.Bus(**config)
+    except (can.CanError, OSError, ValueError, ImportError) as exc:
+        raise CanConnectionError(
+            f"cannot open the CAN bus ({exc})",
+            str(config.get("interface")),
+            str(config.get("channel")),
+            int(config.get("bitrate", 1_000_000)),
+        ) from exc
+
+
+def load_arm_physics() -> dm_mujoco.Physics:
+    """Returns the physics of ``mico.xml`` alone, at its ``home`` keyframe."""
+    from robots.mico import MICO_XML
+
+    physics = dm_mujoco.Physics.from_xml_path(str(MICO_XML))
+    physics.reset(keyframe_id=0)
+    return physics
+
+
+class ArmEmulator:
+    """Answers the MICO CAN protocol from a simulated arm, in a background thread.
+
+    Args:
+        bus: An open ``can.Bus`` (the caller closes it unless ``bus_gone`` does), or the
+            keyword arguments of ``can.Bus`` (the emulator opens and closes it).
+        physics: Physics holding the arm; None loads ``mico.xml`` at its home pose.
+        prefix: Prefix of the arm's names in ``physics`` (``"mico/"`` in the board scene).
+        rate_hz: Rate of the state frames and the control loop [Hz].
+        watchdog: Time without a position command after which the arm holds [s].
+        pc_timeout: Time without a PC heartbeat after which the servos stop [s].
+        step_physics: Step the physics in real time; False when its owner steps it.
+        faults: Faults to inject from the start.
+        seed: Seed of the fault injection's random numbers.
+    """
+
+    def __init__(
+        self,
+        bus: can.BusABC | Mapping[str, Any],
+        physics: dm_mujoco.Physics | None = None,
+        prefix: str = "",
+        *,
+        rate_hz: float = 100.0,
+        watchdog: float = 0.1,
+        pc_timeout: float = 0.5,
+        step_physics: bool = True,
+        faults: FaultPlan | None = None,
+        seed: int | None = None,
+    ) -> None:
+        check_positive(rate_hz=rate_hz, watchdog=watchdog, pc_timeout=pc_timeout)
+        self.period = 1.0 / rate_hz
+        self.watchdog = watchdog
+        self.pc_timeout = pc_timeout
+        self.step_physics = step_physics
+        self.physics = physics if physics is not None else load_arm_physics()
+        self.arm = SimMico(self.physics, prefix, control_dt=self.period)
+        self.arm.connect()
+        self.arm.stop()  # servo off until StartServo
+        self._substeps = max(1, round(self.period / self.physics.timestep()))
+        self.faults = faults or FaultPlan()
+        self._random = np.random.default_rng(seed)
+        self._owns_bus = not isinstance(bus, can.BusABC)
+        self._bus = _open_bus(bus) if self._owns_bus else bus
+        self._thread: threading.Thread | None = None
+        self._running = False
+        self._delayed: list[tuple[float, int, can.Message]] = []
+        self._order = itertools.count()
+        # Arm state; written by the emulator's thread only.
+        self.servo_on = False
+        self.holding = False
+        self.pc_lost = False
+        self.latched_faults: dict[int, int] = {}
+        self.q_target = self.arm.read_state().position
+        self.cycles = 0
+        self.commands = 0
+        self.rejected_frames = 0
+        self.error: Exception | None = None
+        self._last_command = 0.0
+        self._last_pc_heartbeat = 0.0
+
+    # Control from other threads.
+
+    def start(self) -> "ArmEmulator":
+        """Starts answering in a background thread; returns self."""
+        if self._thread is None:
+            self._running = True
+            self._thread = threading.Thread(target=self._run, name="ArmEmulator", daemon=True)
+            self._thread.start()
+        return self
+
+    def close(self) -> None:
+        """Stops the thread and closes the bus if the emulator opened it; idempotent."""
+        self._running = False
+        if self._thread is not None:
+            self._thread.join(timeout=1.0)
+        if self._owns_bus:
+            self._bus.shutdown()
+
+    def __enter__(self) -> "ArmEmulator":
+        return self.start()
+
+    def __exit__(self, *exc_info: object) -> None:
+        self.close()
+
+    def inject(self, faults: FaultPlan | None = None, **changes: Any) -> FaultPlan:
+        """Replaces the fault plan, or changes some of its fields; returns the new plan.
+
+        Example: ``emulator.inject(drop_rate=1.0)``, ``emulator.inject(FaultPlan())``.
+        """
+        self.faults = dataclasses.replace(faults or self.faults, **changes)
+        return self.faults
+
+    @property
+    def is_running(self) -> bool:
+        return self._thread is not None and self._thread.is_alive()
+
+    # The emulator's thread.
+
+    def _run(self) -> None:
+        next_tick = time.monotonic()
+        try:
+            while self._running and not self.faults.bus_gone:
+                now = time.monotonic()
+                if now >= next_tick:
+                    self._cycle(now)
+                    next_tick += self.period
+                    if now - next_tick > 5 * self.period:  # fell behind: do not catch up
+                        next_tick = now + self.period
+                self._release_delayed(now)
+                wake = min(next_tick, self._delayed[0][0]) if self._delayed else next_tick
+                message = self._bus.recv(timeout=max(0.0, wake - time.monotonic()))
+                if message is not None:
+                    self._handle(message, time.monotonic())
+        except (can.CanError, OSError) as exc:
+            self.error = exc
+        finally:
+            if self.faults.bus_gone:  # off the bus, the gateway stops its servos
+                self._bus.shutdown()
+                self._servo_off()
+
+    def _cycle(self, now: float) -> None:
+        """One 10 ms loop of the base: safety checks, control, physics, state frames."""
+        if self.servo_on and now - self._last_pc_heartbeat > self.pc_timeout:
+            self.pc_lost = True
+            self._servo_off()
+        fault = self.faults.actuator_fault
+        if fault is not None and fault not in self.latched_faults:
+            self.latched_faults[fault] = self.faults.fault_code
+            self._servo_off()
+            self._send_from_joint(p.ReportError(fault, self.faults.fault_code))
+        if self.servo_on and not self.holding and now - self._last_command > self.watchdog:
+            self.holding = True
+            self.arm.stop()
+        if self.servo_on and not self.holding:
+            self.arm.send_targets(self.q_target)
+        if self.step_physics:
+            self.physics.step(self._substeps)
+        for joint in range(1, 7):
+            self._send_from_joint(self._state_frame(joint))
+        mask = sum(1 << (joint - 1) for joint in self.latched_faults)
+        heartbeat = p.ArmHeartbeat(
+            self.cycles & 0xFFFF, self.servo_on, self.holding, self.pc_lost, mask
+        )
+        self._send(p.encode(heartbeat))
+        self.cycles += 1
+
+    def _state_frame(self, joint: int) -> p.JointStateReply:
+        state = self.arm.read_state()
+        i = joint - 1
+        return p.JointStateReply(
+            joint,
+            float(np.rad2deg(state.position[i])),
+            float(np.rad2deg(state.velocity[i])),
+            float(state.torque[i]),
+        )
+
+    def _servo_off(self) -> None:
+        self.servo_on = False
+        self.holding = False
+        self.arm.stop()
+
+    def _handle(self, message: can.Message, now: float) -> None:
+        """Answers one frame from the PC; frames not for the arm are ignored."""
+        try:
+            frame = p.decode(message)
+        except ProtocolError:
+            self.rejected_frames += 1
+            return
+        if not frame.TO_ARM:
+            return
+        joints = [frame.joint] if getattr(frame, "joint", None) else list(range(1, 7))
+        if isinstance(frame, p.PcHeartbeat):
+            self._last_pc_heartbeat = now
+            self.pc_lost = False
+        elif isinstance(frame, p.GetPosition):
+            for joint in joints:
+                self._send_from_joint(self._state_frame(joint))
+        elif isinstance(frame, p.PositionCommand):
+            self._position_command(frame, now)
+        elif isinstance(frame, p.StartServo) and self.latched_faults:
+            for joint in joints:
+                self._send_from_joint(
+                    p.Nack(joint, frame.COMMAND, frame.seq, p.NackReason.FAULTED)
+                )
+        else:  # StartServo, StopServo, ClearFault: done by the arm, acknowledged by each joint
+            if isinstance(frame, p.StartServo):
+                self._servo_on(now)
+            elif isinstance(frame, p.StopServo):
+                self._servo_off()
+            else:
+                self.latched_faults.clear()
+                self.faults = dataclasses.replace(self.faults, actuator_fault=None)
+            for joint in joints:
+                self._send_from_joint(p.Ack(joint, frame.COMMAND, frame.seq))
+
+    def _servo_on(self, now: float) -> None:
+        """Starts following commands from where the arm is, with fresh timers."""
+        if not self.servo_on:
+            self.servo_on, self.holding, self.pc_lost = True, False, False
+            self.q_target = self.arm.read_state().position
+            self._last_command = self._last_pc_heartbeat = now
+            self.arm.connect()
+
+    def _position_command(self, frame: p.PositionCommand, now: float) -> None:
+        if not self.servo_on:
+            reason = p.NackReason.FAULTED if self.latched_faults else p.NackReason.SERVO_OFF
+            self._send_from_joint(p.Nack(frame.joint, frame.COMMAND, frame.seq, reason))
+            return
+        i = frame.joint - 1
+        target = float(np.clip(np.deg2rad(frame.position_deg), JOINT_LOWER[i], JOINT_UPPER[i]))
+        clipped = target != np.deg2rad(frame.position_deg)
+        self.q_target[i] = target
+        self.commands += 1
+        self._last_command = now
+        if self.holding:
+            self.holding = False
+            self.arm.connect()
+        accepted = float(np.rad2deg(target)) if clipped else frame.position_deg
+        self._send_from_joint(p.PositionCommandReply(frame.joint, accepted, frame.seq, clipped))
+
+    # Sending, through the fault plan.
+
+    def _send_from_joint(self, frame: p.Frame) -> None:
+        """Sends a frame of a joint, dropped, corrupted or delayed as the plan says."""
+        faults = self.faults
+        if faults.drop_rate and self._random.random() < faults.drop_rate:
+            return
+        message = p.encode(frame)
+        if faults.corrupt_rate and self._random.random() < faults.corrupt_rate:
+            bit = int(self._random.integers(64))
+            message.data[bit // 8] ^= 1 << (bit % 8)
+        if faults.delay > 0:
+            heapq.heappush(
+                self._delayed, (time.monotonic() + faults.delay, next(self._order), message)
+            )
+        else:
+            self._send(message)
+
+    def _release_delayed(self, now: float) -> None:
+        while self._delayed and self._delayed[0][0] <= now:
+            self._send(heapq.heappop(self._delayed)[2])
+
+    def _send(self, message: can.Message) -> None:
+        if not self.faults.bus_gone:
+            self._bus.send(message)

@@ -1,0 +1,124 @@
+"""Exceptions raised by the MICO backends, the CAN protocol and the emulator.
+
+Every error of ``robots.mico`` derives from :class:`MicoError`. Each also derives from
+the built-in exception a caller would expect (``ValueError`` for a bad argument or frame,
+``TimeoutError`` for missing feedback, ``ConnectionError`` for a bus that is not there), so
+``except ConnectionError`` works without knowing this package.
+"""
+
+from __future__ import annotations
+
+from typing import Iterable
+
+import numpy as np
+
+
+class MicoError(Exception):
+    """Base class for errors raised by the MICO backends."""
+
+
+class UnknownNameError(MicoError, ValueError):
+    """A joint, actuator or fault name that is not one of the known ones."""
+
+    def __init__(self, kind: str, name: object, valid: Iterable[str]) -> None:
+        self.kind = kind
+        self.name = name
+        self.valid = list(valid)
+        super().__init__(f"Unknown {kind} {name!r}. Available {kind}s: {self.valid}.")
+
+
+class ConfigError(MicoError, ValueError):
+    """A constructor or command-line argument outside its valid range."""
+
+
+class InvalidTargetError(MicoError, ValueError):
+    """Joint targets that are NaN, infinite or of the wrong shape; nothing was sent."""
+
+
+class ProtocolError(MicoError, ValueError):
+    """A CAN frame that is not a valid frame of ``robots/mico/PROTOCOL.md``.
+
+    Attributes:
+        reason: Why the frame was rejected.
+    """
+
+    def __init__(self, reason: str) -> None:
+        self.reason = reason
+        super().__init__(reason)
+
+
+class CommandRejected(MicoError):
+    """The arm answered a command with NACK."""
+
+
+class ActuatorFault(MicoError):
+    """A joint reported an error (frame 0x30) or a fault bit in the arm's heartbeat."""
+
+
+class NotConnectedError(MicoError, RuntimeError):
+    """A call that needs a connected arm, made before ``connect()`` or after ``disconnect()``."""
+
+
+class ArmStopped(MicoError, RuntimeError):
+    """``send_targets`` after ``stop()``: the arm holds until it is connected again."""
+
+
+class FeedbackTimeout(MicoError, TimeoutError):
+    """No complete joint state within the feedback timeout; the arm was stopped."""
+
+
+class CanConnectionError(MicoError, ConnectionError):
+    """The CAN bus could not be opened or failed while in use.
+
+    Attributes:
+        interface: python-can interface name.
+        channel: Channel on that interface.
+        bitrate: Bus bitrate [bit/s].
+    """
+
+    def __init__(self, what: str, interface: str, channel: str, bitrate: int) -> None:
+        self.interface = interface
+        self.channel = channel
+        self.bitrate = bitrate
+        super().__init__(
+            f"{what} on interface={interface!r} channel={channel!r} bitrate={bitrate}: "
+            f"check that the interface is up (ip link set {channel} up type can bitrate "
+            f"{bitrate}), the gateway is powered and the CAN wiring/termination "
+            "(120 Ohm at both ends)."
+        )
+
+
+class GatewayLost(FeedbackTimeout, CanConnectionError):
+    """Nothing at all heard from the gateway, not even its heartbeat: the link is down."""
+
+
+def check_positive(**values: float) -> None:
+    """Raises :class:`ConfigError` naming the first of ``values`` that is not > 0."""
+    for name, value in values.items():
+        if not value > 0:
+            raise ConfigError(f"{name} must be > 0, got {value}.")
+
+
+def check_targets(q_target: np.ndarray) -> np.ndarray:
+    """Returns the joint targets as a float array, or raises before anything is sent.
+
+    Args:
+        q_target: Joint targets [rad], shape (6,).
+
+    Returns:
+        A float copy of ``q_target``.
+
+    Raises:
+        InvalidTargetError: If the shape is not (6,) or a target is NaN or infinite.
+    """
+    try:
+        q = np.array(q_target, dtype=float)
+    except (TypeError, ValueError) as exc:
+        raise InvalidTargetError(
+            f"Joint targets must be 6 numbers [rad], got {q_target!r}."
+        ) from exc
+    if q.shape != (6,):
+        raise InvalidTargetError(f"Joint targets must have shape (6,), got {q.shape}.")
+    if not np.all(np.isfinite(q)):
+        raise InvalidTargetError(f"Joint targets must be finite, got {q.tolist()}.")
+    return q

@@ -1,0 +1,304 @@
+"""CanMico against the emulator on python-can's virtual bus, with a spy on every frame."""
+
+from __future__ import annotations
+
+import collections
+import os
+import signal
+import threading
+import time
+import uuid
+from typing import Iterator
+
+import can
+import numpy as np
+import pytest
+
+from robots.mico import JOINT_LOWER, JOINT_UPPER, VELOCITY_LIMIT
+from robots.mico import protocol as p
+from robots.mico.can_arm import CanMico
+from robots.mico.emulator import ArmEmulator
+from robots.mico.errors import (
+    ActuatorFault,
+    ArmStopped,
+    CanConnectionError,
+    FeedbackTimeout,
+    GatewayLost,
+    InvalidTargetError,
+    MicoError,
+    NotConnectedError,
+    ProtocolError,
+)
+
+pytestmark = pytest.mark.timeout(15)
+
+DT = 0.01
+
+
+class Spy:
+    """Records every frame on the channel, in the order the bus delivered them."""
+
+    def __init__(self, channel: str) -> None:
+        self.bus = can.Bus(interface="virtual", channel=channel)
+        self.messages: list[can.Message] = []
+        self.notifier = can.Notifier(self.bus, [self.messages.append], timeout=0.01)
+
+    def frames(self, frame_type: type[p.Frame]) -> list[p.Frame]:
+        frames = [_decode_or_none(m) for m in list(self.messages)]
+        return [f for f in frames if isinstance(f, frame_type)]
+
+    def close(self) -> None:
+        self.notifier.stop()
+        self.bus.shutdown()
+
+
+def _decode_or_none(message: can.Message) -> p.Frame | None:
+    """Decodes a frame; a corrupted one (the corruption fault) gives None."""
+    try:
+        return p.decode(message)
+    except ProtocolError:
+        return None
+
+
+@pytest.fixture
+def channel() -> str:
+    return f"test-{uuid.uuid4()}"
+
+
+@pytest.fixture
+def emulator(channel: str) -> Iterator[ArmEmulator]:
+    with ArmEmulator({"interface": "virtual", "channel": channel}, seed=0) as emulator:
+        yield emulator
+
+
+@pytest.fixture
+def spy(channel: str, emulator: ArmEmulator) -> Iterator[Spy]:
+    spy = Spy(channel)
+    yield spy
+    spy.close()
+
+
+@pytest.fixture
+def arm(channel: str, emulator: ArmEmulator, spy: Spy) -> Iterator[CanMico]:
+    arm = CanMico("virtual", channel, control_dt=DT)
+    arm.connect()
+    yield arm
+    arm.disconnect()
+
+
+def _drive(arm: CanMico, q_goal: np.ndarray, seconds: float) -> list[np.ndarray]:
+    """Sends ``q_goal`` every control step for ``seconds``; returns what was sent."""
+    sent, end = [], time.monotonic() + seconds
+    while time.monotonic() < end:
+        sent.append(arm.send_targets(q_goal))
+        time.sleep(DT)
+    return sent
+
+
+def _drive_until_error(arm: CanMico, seconds: float = 1.0) -> MicoError:
+    q = arm.read_state().position
+    end = time.monotonic() + seconds
+    with pytest.raises(MicoError) as info:
+        while time.monotonic() < end:
+            arm.send_targets(q + 0.3)
+            time.sleep(DT)
+    return info.value
+
+
+def _assert_safe(spy: Spy) -> int:
+    """Every position command on the bus is inside the ranges and one speed step from a
+    position the arm reported just before it. Returns how many were checked."""
+    recent = [collections.deque(maxlen=10) for _ in range(6)]
+    checked = 0
+    for message in list(spy.messages):
+        frame = _decode_or_none(message)
+        if isinstance(frame, p.JointStateReply):
+            recent[frame.joint - 1].append(np.deg2rad(frame.position_deg))
+        elif isinstance(frame, p.PositionCommand):
+            i, q = frame.joint - 1, np.deg2rad(frame.position_deg)
+            assert JOINT_LOWER[i] <= q <= JOINT_UPPER[i]
+            step = VELOCITY_LIMIT[i] * DT + 1e-9
+            assert any(abs(q - reported) <= step for reported in recent[i]), (frame, recent[i])
+            checked += 1
+    return checked
+
+
+def test_connect_starts_the_servos_and_reads_the_first_state(
+    arm: CanMico, emulator: ArmEmulator
+) -> None:
+    state = arm.read_state()
+    assert emulator.servo_on
+    np.testing.assert_allclose(state.position, emulator.arm.read_state().position, atol=0.01)
+    assert time.monotonic() - state.timestamp < 0.05
+
+
+def test_the_arm_follows_the_targets_sent(arm: CanMico, emulator: ArmEmulator) -> None:
+    start = arm.read_state().position
+    goal = start + np.array([0.05, -0.05, 0.05, 0.1, -0.1, 0.1])
+    _drive(arm, goal, 0.5)
+    np.testing.assert_allclose(arm.read_state().position, goal, atol=0.01)
+
+
+def test_what_send_targets_returns_is_what_went_on_the_wire(arm: CanMico, spy: Spy) -> None:
+    sent = arm.send_targets(arm.read_state().position + 1.0)
+    time.sleep(0.01)
+    commands = spy.frames(p.PositionCommand)[-6:]
+    np.testing.assert_array_equal(sent, np.deg2rad([c.position_deg for c in commands]))
+
+
+def test_nothing_unsafe_is_ever_sent(arm: CanMico, spy: Spy) -> None:
+    rng = np.random.default_rng(0)
+    end = time.monotonic() + 0.6
+    while time.monotonic() < end:  # wild targets: far outside the ranges and the speed limits
+        arm.send_targets(rng.uniform(-20.0, 20.0, size=6))
+        time.sleep(DT)
+    time.sleep(0.01)
+    assert _assert_safe(spy) >= 6 * 30
+
+
+@pytest.mark.parametrize(
+    "bad", [np.full(6, np.nan), np.array([0, 0, np.inf, 0, 0, 0]), np.zeros(7), None]
+)
+def test_invalid_targets_raise_before_anything_is_sent(
+    arm: CanMico, spy: Spy, bad: object
+) -> None:
+    before = len(spy.frames(p.PositionCommand))
+    with pytest.raises(InvalidTargetError):
+        arm.send_targets(bad)  # type: ignore[arg-type]
+    time.sleep(0.01)
+    assert len(spy.frames(p.PositionCommand)) == before
+
+
+@pytest.mark.parametrize(
+    "fault, error",
+    [
+        ({"drop_rate": 1.0}, FeedbackTimeout),
+        ({"delay": 0.2}, FeedbackTimeout),
+        ({"corrupt_rate": 1.0}, ProtocolError),
+        ({"actuator_fault": 3}, ActuatorFault),
+        ({"bus_gone": True}, GatewayLost),
+    ],
+    ids=["drop", "delay", "corrupt", "actuator", "bus-gone"],
+)
+def test_every_fault_raises_its_error_and_stops_the_arm(
+    arm: CanMico, emulator: ArmEmulator, spy: Spy, fault: dict, error: type[MicoError]
+) -> None:
+    _drive(arm, arm.read_state().position, 0.05)
+    emulator.inject(**fault)
+    raised = _drive_until_error(arm)
+    assert type(raised) is error, raised
+    with pytest.raises(error):  # it stays raised
+        arm.read_state()
+    time.sleep(0.02)
+    assert spy.frames(p.StopServo), "no stop frame was sent"
+    assert not emulator.servo_on
+    assert _assert_safe(spy) > 0
+
+
+def test_a_lost_gateway_is_a_connection_error_with_a_hint(
+    arm: CanMico, emulator: ArmEmulator
+) -> None:
+    emulator.inject(bus_gone=True)
+    raised = _drive_until_error(arm)
+    assert isinstance(raised, ConnectionError) and isinstance(raised, TimeoutError)
+    assert "interface='virtual'" in str(raised) and "bitrate=1000000" in str(raised)
+    assert "ip link set" in str(raised) and "wiring" in str(raised)
+
+
+def test_a_failing_bus_becomes_a_connection_error(arm: CanMico, emulator: ArmEmulator) -> None:
+    arm._bus.shutdown()  # the USB-CAN adapter is unplugged
+    raised = _drive_until_error(arm)
+    assert isinstance(raised, CanConnectionError) and isinstance(raised, ConnectionError)
+    assert "closed bus" in str(raised)
+
+
+def test_a_bus_that_cannot_open_is_a_connection_error_with_a_hint() -> None:
+    arm = CanMico("no-such-interface", "can7", bitrate=500_000)
+    with pytest.raises(ConnectionError, match=r"channel='can7' bitrate=500000: check .*can7 up"):
+        arm.connect()
+    assert not arm.is_connected
+
+
+def test_connect_without_a_gateway_times_out(channel: str) -> None:
+    arm = CanMico("virtual", channel, connect_timeout=0.1)
+    with pytest.raises(GatewayLost, match="nothing at all heard"):
+        arm.connect()
+    assert not arm.is_connected
+
+
+def test_connect_refuses_a_faulted_arm_unless_asked_to_clear(
+    channel: str, emulator: ArmEmulator
+) -> None:
+    emulator.inject(actuator_fault=2)
+    time.sleep(0.03)
+    with pytest.raises(ActuatorFault, match="joint_2"):
+        CanMico("virtual", channel).connect()
+    with CanMico("virtual", channel, clear_faults=True) as arm:
+        arm.send_targets(arm.read_state().position)
+    assert emulator.latched_faults == {}
+
+
+def test_stop_from_a_signal_handler_ends_a_send_loop(
+    arm: CanMico, emulator: ArmEmulator, spy: Spy
+) -> None:
+    handler_seconds = []
+
+    def on_signal(signum: int, frame: object) -> None:
+        t0 = time.monotonic()
+        arm.stop()
+        handler_seconds.append(time.monotonic() - t0)
+
+    previous = signal.signal(signal.SIGUSR1, on_signal)
+    try:
+        threading.Timer(0.2, os.kill, (os.getpid(), signal.SIGUSR1)).start()
+        with pytest.raises(ArmStopped):
+            _drive(arm, arm.read_state().position + 0.2, 2.0)
+    finally:
+        signal.signal(signal.SIGUSR1, previous)
+    assert handler_seconds and handler_seconds[0] < 0.05
+    sent = len(spy.frames(p.PositionCommand))
+    time.sleep(0.03)
+    assert spy.frames(p.StopServo) and not emulator.servo_on
+    assert len(spy.frames(p.PositionCommand)) == sent
+    assert arm.read_state().position.shape == (6,)  # feedback still flows
+
+
+def test_stop_works_in_any_state(channel: str, emulator: ArmEmulator) -> None:
+    arm = CanMico("virtual", channel)
+    arm.stop()  # never connected
+    arm.connect()
+    arm.stop()
+    arm.stop()
+    with pytest.raises(ArmStopped, match="disconnect"):
+        arm.send_targets(arm.read_state().position)
+    arm.disconnect()
+    arm.stop()  # disconnected
+    arm.disconnect()
+    with pytest.raises(NotConnectedError):
+        arm.read_state()
+    arm.connect()  # reconnecting resumes
+    arm.send_targets(arm.read_state().position)
+    arm.disconnect()
+
+
+def test_pausing_the_commands_lets_the_arm_hold_without_an_error(
+    arm: CanMico, emulator: ArmEmulator
+) -> None:
+    q = arm.read_state().position
+    arm.send_targets(q + 0.1)
+    time.sleep(0.2)
+    assert arm.arm_holding and emulator.servo_on
+    arm.send_targets(q)
+    # The next 100 Hz heartbeat reports it; allow for a loaded machine's scheduling.
+    deadline = time.monotonic() + 0.5
+    while arm.arm_holding and time.monotonic() < deadline:
+        time.sleep(0.005)
+    assert not arm.arm_holding
+
+
+def test_the_pc_heartbeat_keeps_the_servos_on_while_idle(channel: str) -> None:
+    with ArmEmulator({"interface": "virtual", "channel": channel}, pc_timeout=0.25) as emulator:
+        with CanMico("virtual", channel) as arm:
+            time.sleep(0.4)
+            arm.read_state()
+            assert emulator.servo_on and not emulator.pc_lost

@@ -1,0 +1,230 @@
+"""ArmEmulator: the twin answers the MICO CAN protocol on python-can's virtual bus."""
+
+from __future__ import annotations
+
+import argparse
+import time
+import uuid
+from typing import Callable, Iterator
+
+import can
+import numpy as np
+import pytest
+
+from robots.mico import JOINT_UPPER
+from robots.mico import protocol as p
+from robots.mico.emulator import ArmEmulator, FaultPlan
+from robots.mico.errors import ConfigError, ProtocolError, UnknownNameError
+from twin import cli
+from twin.commands import emulate_arm
+
+pytestmark = pytest.mark.timeout(15)
+
+
+class Pc:
+    """The PC's end of the bus, frame by frame."""
+
+    def __init__(self, channel: str) -> None:
+        self.bus = can.Bus(interface="virtual", channel=channel)
+
+    def send(self, frame: p.Frame) -> None:
+        self.bus.send(p.encode(frame))
+
+    def collect(self, seconds: float) -> list[p.Frame]:
+        frames, end = [], time.monotonic() + seconds
+        while (remaining := end - time.monotonic()) > 0:
+            message = self.bus.recv(timeout=remaining)
+            if message is not None:
+                frames.append(p.decode(message))
+        return frames
+
+    def wait_for(self, match: Callable[[p.Frame], bool], timeout: float = 0.5) -> p.Frame:
+        end = time.monotonic() + timeout
+        while (remaining := end - time.monotonic()) > 0:
+            message = self.bus.recv(timeout=remaining)
+            if message is not None and match(frame := p.decode(message)):
+                return frame
+        raise AssertionError("no matching frame")
+
+    def start_servo(self) -> None:
+        self.send(p.PcHeartbeat(0))
+        self.send(p.StartServo(None, 1))
+        self.wait_for(lambda f: isinstance(f, p.Ack) and f.command == p.StartServo.COMMAND)
+
+
+@pytest.fixture
+def channel() -> str:
+    return f"test-{uuid.uuid4()}"
+
+
+@pytest.fixture
+def pc(channel: str) -> Iterator[Pc]:
+    pc = Pc(channel)
+    yield pc
+    pc.bus.shutdown()
+
+
+@pytest.fixture
+def emulator(channel: str, pc: Pc) -> Iterator[ArmEmulator]:
+    with ArmEmulator({"interface": "virtual", "channel": channel}, seed=0) as emulator:
+        yield emulator
+
+
+def test_it_streams_every_joints_state_and_a_heartbeat_at_100_hz(
+    pc: Pc, emulator: ArmEmulator
+) -> None:
+    frames = pc.collect(0.3)
+    states = [f for f in frames if isinstance(f, p.JointStateReply)]
+    heartbeats = [f for f in frames if isinstance(f, p.ArmHeartbeat)]
+    assert 20 <= len(heartbeats) <= 40
+    assert sorted({f.joint for f in states}) == [1, 2, 3, 4, 5, 6]
+    assert abs(len(states) - 6 * len(heartbeats)) <= 6
+    assert not heartbeats[-1].servo_on
+
+
+def test_get_position_is_answered_by_every_joint(pc: Pc, emulator: ArmEmulator) -> None:
+    pc.send(p.GetPosition(None, 1))
+    frames = pc.collect(0.015)
+    assert {f.joint for f in frames if isinstance(f, p.JointStateReply)} == set(range(1, 7))
+
+
+def test_position_commands_are_refused_while_the_servos_are_off(
+    pc: Pc, emulator: ArmEmulator
+) -> None:
+    pc.send(p.PositionCommand(1, 0.0, 5))
+    nack = pc.wait_for(lambda f: isinstance(f, p.Nack))
+    assert nack == p.Nack(1, p.PositionCommand.COMMAND, 5, p.NackReason.SERVO_OFF)
+
+
+def test_it_follows_commands_within_the_speed_limit_and_replies_with_the_seq(
+    pc: Pc, emulator: ArmEmulator
+) -> None:
+    pc.start_servo()
+    start = emulator.arm.read_state().position
+    target_deg = round(float(np.rad2deg(start[0] + 0.5)), 3)
+    t0 = time.monotonic()
+    for seq in range(30):
+        pc.send(p.PcHeartbeat(seq))
+        pc.send(p.PositionCommand(1, target_deg, seq))
+        reply = pc.wait_for(lambda f: isinstance(f, p.PositionCommandReply))
+        assert (reply.seq, reply.position_deg, reply.clipped) == (seq, target_deg, False)
+        time.sleep(0.01)
+    moved = emulator.arm.read_state().position[0] - start[0]
+    assert 0.02 < moved <= 0.628 * (time.monotonic() - t0) + 0.01
+
+
+def test_targets_outside_the_range_are_clipped_and_flagged(pc: Pc, emulator: ArmEmulator) -> None:
+    pc.start_servo()
+    pc.send(p.PositionCommand(2, 400.0, 1))
+    reply = pc.wait_for(lambda f: isinstance(f, p.PositionCommandReply))
+    assert reply.clipped and reply.position_deg == pytest.approx(np.rad2deg(JOINT_UPPER[1]))
+
+
+def test_watchdog_holds_the_arm_100_ms_after_the_last_command(
+    pc: Pc, emulator: ArmEmulator
+) -> None:
+    pc.start_servo()
+    far = float(np.rad2deg(emulator.arm.read_state().position[0] + 1.0))
+    pc.send(p.PositionCommand(1, far, 1))
+    time.sleep(0.05)
+    assert not emulator.holding
+    pc.wait_for(lambda f: isinstance(f, p.ArmHeartbeat) and f.holding, timeout=0.2)
+    held = emulator.arm.read_state().position[0]
+    time.sleep(0.1)
+    assert abs(emulator.arm.read_state().position[0] - held) < 0.002  # it moved 0.6 rad/s before
+    pc.send(p.PositionCommand(1, far, 2))
+    pc.wait_for(lambda f: isinstance(f, p.ArmHeartbeat) and not f.holding)
+
+
+def test_servos_stop_without_the_pc_heartbeat(channel: str, pc: Pc) -> None:
+    with ArmEmulator({"interface": "virtual", "channel": channel}, pc_timeout=0.1):
+        pc.start_servo()
+        beat = pc.wait_for(lambda f: isinstance(f, p.ArmHeartbeat) and not f.servo_on, 0.3)
+        assert beat.pc_lost
+
+
+def test_an_actuator_fault_is_reported_latched_and_cleared(pc: Pc, emulator: ArmEmulator) -> None:
+    pc.start_servo()
+    emulator.inject(actuator_fault=3, fault_code=p.ErrorCode.OVERTEMPERATURE)
+    error = pc.wait_for(lambda f: isinstance(f, p.ReportError))
+    assert error == p.ReportError(3, p.ErrorCode.OVERTEMPERATURE)
+    beat = pc.wait_for(lambda f: isinstance(f, p.ArmHeartbeat))
+    assert beat.fault_mask == 0b100 and not beat.servo_on
+    pc.send(p.StartServo(None, 2))
+    assert pc.wait_for(lambda f: isinstance(f, p.Nack)).reason == p.NackReason.FAULTED
+    pc.send(p.ClearFault(None, 3))
+    pc.wait_for(lambda f: isinstance(f, p.ArmHeartbeat) and f.fault_mask == 0)
+    pc.start_servo()
+
+
+def test_dropped_frames_silence_the_joints_but_not_the_heartbeat(
+    pc: Pc, emulator: ArmEmulator
+) -> None:
+    emulator.inject(drop_rate=1.0)
+    pc.collect(0.02)
+    frames = pc.collect(0.1)
+    assert frames and all(isinstance(f, p.ArmHeartbeat) for f in frames)
+
+
+def test_delayed_frames_arrive_late(pc: Pc, emulator: ArmEmulator) -> None:
+    emulator.inject(delay=0.15)
+    pc.collect(0.02)
+    frames = pc.collect(0.1)
+    assert not any(isinstance(f, p.JointStateReply) for f in frames)
+    pc.wait_for(lambda f: isinstance(f, p.JointStateReply), timeout=0.2)
+
+
+def test_corrupted_joint_frames_fail_their_crc(pc: Pc, emulator: ArmEmulator) -> None:
+    emulator.inject(corrupt_rate=1.0)
+    time.sleep(0.02)
+    while pc.bus.recv(timeout=0) is not None:  # frames from before the fault
+        pass
+    kinds = []
+    for _ in range(35):
+        try:
+            kinds.append(type(p.decode(pc.bus.recv(timeout=0.1))).__name__)
+        except ProtocolError as exc:
+            assert "fails its CRC-8" in str(exc)
+            kinds.append("corrupt")
+    assert set(kinds) == {"corrupt", "ArmHeartbeat"}
+    assert kinds.count("corrupt") >= 6 * kinds.count("ArmHeartbeat") - 6
+
+
+def test_when_the_bus_goes_away_nothing_more_is_sent(pc: Pc, emulator: ArmEmulator) -> None:
+    emulator.inject(bus_gone=True)
+    time.sleep(0.03)
+    pc.collect(0.01)
+    assert pc.collect(0.05) == []
+    assert not emulator.is_running
+
+
+def test_fault_plans_parse_from_the_command_line_form() -> None:
+    plan = FaultPlan.parse(["drop=0.1", "delay=0.08", "corrupt=0.01", "actuator=3:0x2", "bus-gone"])
+    assert plan == FaultPlan(0.1, 0.08, 0.01, 3, 2, True)
+    with pytest.raises(UnknownNameError, match="Available faults: .*'drop'"):
+        FaultPlan.parse(["dorp=0.1"])
+    with pytest.raises(ConfigError, match=r"drop_rate must be in \[0, 1\]"):
+        FaultPlan.parse(["drop=2"])
+
+
+def _twin_emulate_arm(*argv: str) -> int:
+    """Runs ``twin emulate-arm ARGV`` through its own parser (not the other commands')."""
+    assert "twin.commands.emulate_arm" in cli.COMMAND_MODULES
+    parser = argparse.ArgumentParser(prog="twin")
+    emulate_arm.register(parser.add_subparsers())
+    args = parser.parse_args(["emulate-arm", *argv])
+    return args.func(args)
+
+
+def test_twin_emulate_arm_runs_for_its_duration(channel: str, pc: Pc) -> None:
+    start = time.monotonic()
+    code = _twin_emulate_arm(
+        "--can-interface", "virtual", "--can-channel", channel, "--duration", "0.2"
+    )
+    assert code == 0 and 0.2 <= time.monotonic() - start < 2.0
+    assert any(isinstance(f, p.ArmHeartbeat) for f in pc.collect(0.01))
+
+
+def test_twin_emulate_arm_rejects_an_unknown_fault(channel: str) -> None:
+    argv = ("--can-interface", "virtual", "--can-channel", channel, "--fault", "melt=1")
+    assert _twin_emulate_arm(*argv) == 2
