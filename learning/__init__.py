@@ -1,0 +1,50 @@
+"""Evolutionary Value Learning (EVL): the robot's evolving reward over the board.
+
+The pieces, one per module: :class:`StateGrid` (the grid over the ball's state space),
+:class:`KroneckerKernel` (the prior covariance, Eq. 3), :class:`Smbi` (the goal
+posterior, Eq. 1-5), :class:`GuidanceFeatures` (H1-H4, Eq. 6-9), :class:`RewardMap` and
+:func:`evolving_reward` (Eq. 10) and :class:`EvlModel` (the per-episode update of
+Algorithm 1), which is the entry point::
+
+    from learning import EvlModel, StateGrid
+
+    model = EvlModel(StateGrid.from_extent(meta["board_extent"]), method="evl")
+    reward = model.update(trajectory, dt)   # trajectory (N, 2) [m], dt [s]
+    rewards = reward(states)                # (M, 2) [m] -> (M,)
+"""
+
+from learning.errors import (
+    ConvergenceError,
+    InvalidGridError,
+    InvalidParameterError,
+    InvalidTrajectoryError,
+    LearningError,
+    UnknownMethodError,
+)
+from learning.evl import EvlModel
+from learning.features import FEATURE_NAMES, GuidanceFeatures, spectral_entropy
+from learning.grid import StateGrid
+from learning.kernel import KroneckerKernel
+from learning.reward import METHODS, RewardMap, RewardWeights, evolving_reward
+from learning.smbi import GoalPosterior, Smbi
+
+__all__ = [
+    "ConvergenceError",
+    "EvlModel",
+    "FEATURE_NAMES",
+    "GoalPosterior",
+    "GuidanceFeatures",
+    "InvalidGridError",
+    "InvalidParameterError",
+    "InvalidTrajectoryError",
+    "KroneckerKernel",
+    "LearningError",
+    "METHODS",
+    "RewardMap",
+    "RewardWeights",
+    "Smbi",
+    "StateGrid",
+    "UnknownMethodError",
+    "evolving_reward",
+    "spectral_entropy",
+]

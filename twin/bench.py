@@ -14,6 +14,7 @@ from typing import Callable, Mapping
 FIGURES: tuple[str, ...] = (
     "twin.loop_bench:bench_loop",
     "robots.mico.bench:bench_can",
+    "learning.bench:bench_evl",
 )
 
 

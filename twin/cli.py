@@ -18,6 +18,7 @@ COMMAND_MODULES: tuple[str, ...] = (
     "twin.commands.run",
     "twin.commands.bench",
     "twin.commands.emulate_arm",
+    "learning.commands",
 )
 
 
@@ -25,6 +26,7 @@ COMMAND_MODULES: tuple[str, ...] = (
 ERROR_BASES: tuple[str, ...] = (
     "twin.errors:TwinError",
     "control.errors:ControlError",
+    "learning.errors:LearningError",
     "robots.mico.errors:MicoError",
 )
 

@@ -1,0 +1,99 @@
+"""``twin evl-plot``: learn the EVL reward from recorded episodes and draw Fig. 5.
+
+    twin evl-plot RECORDING_DIR --out PNG [--method evl|bayes] [--grid 64]
+
+The board's ball region comes from each recording's ``board_extent`` meta entry and the
+sample time from ``control_timestep``; the episodes are learned from in order.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+
+import numpy as np
+
+from learning.errors import InvalidGridError, InvalidTrajectoryError
+from learning.evl import EvlModel
+from learning.grid import StateGrid
+from learning.plot import plot_reward_map
+from learning.reward import METHODS, RewardMap
+
+
+def _sample_time(episode) -> float:
+    dt = episode.meta.get("control_timestep")
+    if dt is not None:
+        return float(dt)
+    t = np.asarray(episode.arrays.get("t", ()), dtype=float)
+    if t.size < 2:
+        raise InvalidTrajectoryError(
+            f"{episode.path} has neither a 'control_timestep' meta entry nor a 't' series of "
+            f"two or more steps to take the sample time from."
+        )
+    return float(np.median(np.diff(t)))
+
+
+def reward_from_recordings(
+    directory: str | os.PathLike[str], method: str = "evl", shape: tuple[int, int] = (64, 64)
+) -> tuple[RewardMap, list[np.ndarray]]:
+    """Runs the EVL update over a recording folder's episodes, in order.
+
+    Args:
+        directory: A folder of ``episode_*.npz`` recordings.
+        method: "evl" or "bayes".
+        shape: Grid cells (nx, ny).
+
+    Returns:
+        The final reward map and the ball trajectories (N, 2) [m] it learned from.
+    """
+    from twin.recording import episode_paths, read_episode
+
+    model: EvlModel | None = None
+    trajectories: list[np.ndarray] = []
+    for path in episode_paths(directory):
+        episode = read_episode(path)
+        extent = episode.meta.get("board_extent")
+        if extent is None:
+            raise InvalidGridError(
+                f"{path} has no 'board_extent' meta entry; it must give the ball region "
+                f"[[x_min, x_max], [y_min, y_max]] [m]."
+            )
+        grid = StateGrid.from_extent(extent, shape)
+        if model is None:
+            model = EvlModel(grid, method=method)
+        elif grid != model.grid:
+            raise InvalidGridError(
+                f"{path} has board_extent {extent}, unlike the folder's first episode "
+                f"({[list(model.grid.x_range), list(model.grid.y_range)]}); "
+                f"one folder is one board."
+            )
+        trajectory = np.asarray(episode["ball_position"], dtype=float)
+        model.update(trajectory, _sample_time(episode))
+        trajectories.append(trajectory)
+    assert model is not None  # episode_paths raises on an empty folder
+    return model.reward, trajectories
+
+
+def run(args: argparse.Namespace) -> int:
+    shape = (args.grid, args.grid)
+    reward, trajectories = reward_from_recordings(args.recording_dir, args.method, shape)
+    path = plot_reward_map(reward, trajectories, args.out)
+    print(f"wrote {path} ({reward.method}, {reward.episodes} episodes, grid {shape[0]}x{shape[1]})")
+    return 0
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    parser = subparsers.add_parser(
+        "evl-plot",
+        help="Draw prior, posterior, feature masks and EVL reward of recorded episodes (Fig. 5).",
+        description=__doc__.splitlines()[0],
+    )
+    parser.add_argument(
+        "recording_dir", metavar="RECORDING_DIR", help="folder of episode_*.npz files"
+    )
+    parser.add_argument("--out", required=True, metavar="PNG", help="image file to write")
+    parser.add_argument(
+        "--method", choices=METHODS, default="evl", help="reward method (default evl)"
+    )
+    parser.add_argument("--grid", type=int, default=64, help="grid cells per axis (default 64)")
+    parser.set_defaults(func=run)

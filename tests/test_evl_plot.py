@@ -1,0 +1,58 @@
+"""``twin evl-plot``: the Fig. 5 picture from recorded episodes, through the real CLI."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+from matplotlib.image import imread
+
+from twin.cli import main
+from twin.recording import episode_filename, write_episode
+
+EXTENT = [[-0.25, 0.25], [-0.25, 0.25]]
+META = {"board": "open", "board_extent": EXTENT, "control_timestep": 0.05}
+
+
+def record(folder: Path, episodes: int = 3, meta: dict | None = None) -> Path:
+    rng = np.random.default_rng(0)
+    meta = META if meta is None else meta
+    for k in range(episodes):
+        walk = np.cumsum(rng.normal(0.0, 0.005, (200, 2)), axis=0) + (-0.1, 0.05)
+        positions = np.clip(walk, -0.25, 0.25)
+        series = {"t": 0.05 * np.arange(200), "ball_position": positions}
+        write_episode(folder / episode_filename(k), series, meta)
+    return folder
+
+
+@pytest.mark.parametrize("method", ["evl", "bayes"])
+def test_evl_plot_draws_a_non_trivial_png(tmp_path, capsys, method):
+    folder = record(tmp_path / "recording")
+    out = tmp_path / "fig5.png"
+    argv = ["evl-plot", str(folder), "--out", str(out), "--method", method, "--grid", "24"]
+    assert main(argv) == 0
+    image = imread(out)
+    assert image.shape[0] > 200 and image.shape[1] > 200
+    assert image[..., :3].std() > 0.05
+    assert "3 episodes" in capsys.readouterr().out
+
+
+def test_evl_plot_of_a_folder_without_episodes_fails_in_one_line(tmp_path, capsys):
+    (tmp_path / "empty").mkdir()
+    assert main(["evl-plot", str(tmp_path / "empty"), "--out", str(tmp_path / "x.png")]) == 2
+    error = capsys.readouterr().err
+    assert "no episode_*.npz files" in error and len(error.strip().splitlines()) == 1
+
+
+def test_evl_plot_needs_the_board_extent_in_the_meta(tmp_path, capsys):
+    without_extent = {k: v for k, v in META.items() if k != "board_extent"}
+    folder = record(tmp_path / "recording", episodes=1, meta=without_extent)
+    assert main(["evl-plot", str(folder), "--out", str(tmp_path / "x.png")]) == 2
+    assert "board_extent" in capsys.readouterr().err
+
+
+def test_evl_plot_refuses_a_grid_of_size_zero(tmp_path, capsys):
+    folder = record(tmp_path / "recording", episodes=1)
+    assert main(["evl-plot", str(folder), "--out", str(tmp_path / "x.png"), "--grid", "0"]) == 2
+    assert "at least (1, 1) cells" in capsys.readouterr().err
