@@ -193,25 +193,37 @@ class BoardTask(control.Task):
         self._ball = None
 
     def before_step(self, action: np.ndarray, physics: BoardPhysics) -> None:
-        self.action = check_action(action, "robot")
-        observation = self._observation or self.get_observation(physics)
-        self.human_action = check_action(self.human.act(observation), "human")
-        dt = self.control_timestep
-        step = self.rate_limit * dt
-        self.robot_target = np.clip(
-            self.robot_target + step * self.action, -self.max_tilt, self.max_tilt
-        )
-        self.human_target = np.clip(
-            self.human_target + step * self.human_action, -self.max_tilt, self.max_tilt
-        )
+        action = check_action(action, "robot")  # before anything moves
+        self.command_human(physics)
+        physics.data.ptr.ctrl[physics.arm_ctrl] = self.command_robot(action)
 
+    def command_robot(self, action: np.ndarray) -> np.ndarray:
+        """Integrates the robot's rate command and returns the arm's joint targets [rad].
+
+        The targets come from one mink IK step toward the pose the robot's pivot has on a
+        board at the robot's target angles, clipped to the joint ranges and speed limits.
+        """
+        self.action = check_action(action, "robot")
+        dt = self.control_timestep
+        self.robot_target = np.clip(
+            self.robot_target + self.rate_limit * dt * self.action, -self.max_tilt, self.max_tilt
+        )
         p_tool, R_tool = self.geometry.T_world_frame(
             self.robot_target, self.info.p_board_robot_grip, self.info.R_board_robot_grip
         )
         q_ik = self.ik.step(p_tool, R_tool)
         self.joint_targets = clip_targets(q_ik, self.joint_targets, dt)
-        physics.data.ptr.ctrl[physics.arm_ctrl] = self.joint_targets
+        return self.joint_targets
 
+    def command_human(self, physics: BoardPhysics) -> None:
+        """Asks the human for its command and moves the hand to its target pose."""
+        observation = self._observation or self.get_observation(physics)
+        self.human_action = check_action(self.human.act(observation), "human")
+        self.human_target = np.clip(
+            self.human_target + self.rate_limit * self.control_timestep * self.human_action,
+            -self.max_tilt,
+            self.max_tilt,
+        )
         p_hand, R_hand = self.geometry.T_world_frame(
             self.human_target, self.info.p_board_human_grip, np.eye(3)
         )
