@@ -15,6 +15,7 @@ FIGURES: tuple[str, ...] = (
     "twin.loop_bench:bench_loop",
     "robots.mico.bench:bench_can",
     "learning.bench:bench_evl",
+    "twin.teleop_bench:bench_teleop",
 )
 
 

@@ -19,6 +19,7 @@ COMMAND_MODULES: tuple[str, ...] = (
     "twin.commands.bench",
     "twin.commands.emulate_arm",
     "learning.commands",
+    "twin.commands.teleop",
 )
 
 

@@ -1,16 +1,18 @@
 """Robot policies the run loop can drive without learning: level-holding and random.
 
 A policy maps the task's observation to the robot's (roll, pitch) rate command in [-1, 1].
-Learned policies (issue 5) plug in through the same callable form.
+Learned policies plug in through the same callable form: :func:`make_policy` also takes
+the path of a stable-baselines3 PPO ``.zip`` trained on :class:`twin.BoardEnv`.
 """
 
 from __future__ import annotations
 
+import os
 from typing import Callable, Mapping
 
 import numpy as np
 
-from twin.errors import UnknownNameError
+from twin.errors import AssetError, UnknownNameError
 
 Policy = Callable[[Mapping[str, np.ndarray]], np.ndarray]
 
@@ -36,10 +38,47 @@ POLICIES: dict[str, Callable[[int | None], Policy]] = {
 }
 
 
-def make_policy(name: str, seed: int | None = None) -> Policy:
-    """A robot policy by name; see :data:`POLICIES`."""
+def load_sb3_policy(path: str | os.PathLike[str]) -> Policy:
+    """A stable-baselines3 PPO saved as ``.zip``, acting deterministically on the twin.
+
+    The policy sees :func:`twin.gym_env.flatten` of the observation, as in
+    :class:`twin.BoardEnv` where it was trained.
+
+    Raises:
+        AssetError: If the file is not a loadable PPO for the twin's observation.
+    """
+    from stable_baselines3 import PPO
+
+    from twin.gym_env import flatten
+
     try:
-        factory = POLICIES[name]
-    except KeyError:
-        raise UnknownNameError("robot policy", name, POLICIES) from None
-    return factory(seed)
+        model = PPO.load(path, device="cpu")
+    except Exception as exc:  # SB3 reports a bad file as ValueError, AssertionError, KeyError...
+        raise AssetError(f"{str(path)!r} is not a loadable stable-baselines3 PPO file: {exc}") from exc
+    if model.action_space.shape != (2,):
+        raise AssetError(
+            f"{str(path)!r} gives actions of shape {model.action_space.shape}; "
+            "the robot's action is (2,) (roll rate, pitch rate)."
+        )
+    expected = model.observation_space.shape
+
+    def act(observation: Mapping[str, np.ndarray]) -> np.ndarray:
+        obs = flatten(observation)
+        if obs.shape != expected:
+            raise AssetError(
+                f"{str(path)!r} expects observations of shape {expected}; "
+                f"the twin's (twin.gym_env.flatten) have shape {obs.shape}."
+            )
+        action, _ = model.predict(obs, deterministic=True)
+        return np.clip(np.asarray(action, dtype=float), -1.0, 1.0)
+
+    return act
+
+
+def make_policy(name: str, seed: int | None = None) -> Policy:
+    """A robot policy by name (see :data:`POLICIES`) or the path of a saved PPO ``.zip``."""
+    if name in POLICIES:
+        return POLICIES[name](seed)
+    if os.path.isfile(name):
+        return load_sb3_policy(name)
+    raise UnknownNameError("robot policy", name, [*POLICIES, "PATH.zip (a saved stable-baselines3 PPO)"])

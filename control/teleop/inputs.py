@@ -1,0 +1,66 @@
+"""The teleoperation inputs by name: ``keyboard``, ``gamepad[:DEVICE]``, ``udp:[HOST:]PORT``."""
+
+from __future__ import annotations
+
+import dataclasses
+
+from control.errors import InputError
+from control.teleop.live import LiveHuman
+
+INPUT_FORMS: tuple[str, ...] = ("keyboard", "gamepad", "gamepad:DEVICE", "udp:PORT", "udp:HOST:PORT")
+# `udp:PORT` is for senders on other machines, so it listens on every interface.
+ALL_INTERFACES = "0.0.0.0"
+
+
+@dataclasses.dataclass(frozen=True)
+class InputSpec:
+    """A parsed ``--input`` value.
+
+    Attributes:
+        kind: ``"keyboard"``, ``"gamepad"`` or ``"udp"``.
+        device: The gamepad's evdev path, or None for the first gamepad found.
+        host: Address the UDP input listens on.
+        port: UDP port (0: any free port).
+    """
+
+    kind: str
+    device: str | None = None
+    host: str = ALL_INTERFACES
+    port: int = 0
+
+
+def parse_input(text: str) -> InputSpec:
+    """Parses an input name; see :data:`INPUT_FORMS`.
+
+    Raises:
+        InputError: (a ValueError) listing the valid forms.
+    """
+    kind, _, rest = text.partition(":")
+    if kind == "keyboard" and not rest:
+        return InputSpec("keyboard")
+    if kind == "gamepad":
+        return InputSpec("gamepad", device=rest or None)
+    if kind == "udp" and rest:
+        host, _, port = rest.rpartition(":")
+        if port.isdigit() and int(port) <= 65535:
+            return InputSpec("udp", host=host.strip("[]") or ALL_INTERFACES, port=int(port))
+    raise InputError(
+        f"Unknown input {text!r}. Valid inputs: {', '.join(INPUT_FORMS)} "
+        "(PORT in 0..65535, 0 for any free port)."
+    )
+
+
+def open_input(spec: InputSpec | str) -> LiveHuman:
+    """Opens the input; close it with :meth:`LiveHuman.close` (it may own the terminal)."""
+    spec = parse_input(spec) if isinstance(spec, str) else spec
+    if spec.kind == "keyboard":
+        from control.teleop.keyboard import KeyboardHuman
+
+        return KeyboardHuman()
+    if spec.kind == "gamepad":
+        from control.teleop.gamepad import GamepadHuman
+
+        return GamepadHuman(spec.device)
+    from control.teleop.udp import UdpHuman
+
+    return UdpHuman(spec.port, host=spec.host)

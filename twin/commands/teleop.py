@@ -1,0 +1,84 @@
+"""``twin teleop``: take the human's edge yourself, in real time, with the robot on the other."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+from control.errors import InputError
+from control.teleop.inputs import INPUT_FORMS, InputSpec, parse_input
+from twin.commands.common import non_negative_int
+from twin.policies import POLICIES
+from twin.scene import BOARDS
+from twin.task import CONTROL_TIMESTEP, EPISODE_STEPS
+
+
+def input_spec(text: str) -> InputSpec:
+    try:
+        return parse_input(text)
+    except InputError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    p = subparsers.add_parser(
+        "teleop",
+        help="steer the human's edge live (keyboard, gamepad or UDP)",
+        description=(
+            "Steer the human's edge of the board yourself in real time (20 Hz) while the robot "
+            "policy holds the other edge. The episode ends when the ball falls, after --seconds, "
+            "or on q / Ctrl-C; the recording is complete in every case. The UDP datagram "
+            "format is in control/teleop/PROTOCOL.md."
+        ),
+    )
+    p.add_argument("--board", choices=BOARDS, default="open", help="board (default: open)")
+    p.add_argument(
+        "--input", type=input_spec, default=InputSpec("keyboard"), metavar="|".join(INPUT_FORMS),
+        help="keyboard (this terminal), gamepad[:/dev/input/eventN] (evdev), or udp:[HOST:]PORT "
+        "(udp:PORT listens on all interfaces; default: keyboard)",
+    )
+    p.add_argument(
+        "--robot", default="level", metavar="POLICY",
+        help=f"robot policy: {', '.join(sorted(POLICIES))}, or a path to a stable-baselines3 PPO .zip "
+        "(default: level)",
+    )
+    p.add_argument("--record", metavar="DIR", help="write the episode to DIR/episode_0000.npz")
+    p.add_argument(
+        "--seconds", type=float, default=EPISODE_STEPS * CONTROL_TIMESTEP,
+        help=f"length of the session [s] (default: {EPISODE_STEPS * CONTROL_TIMESTEP:g}, the paper's episode)",
+    )
+    p.add_argument("--seed", type=non_negative_int, default=0, help="random seed (default: 0)")
+    p.set_defaults(func=main)
+
+
+def _input_name(spec: InputSpec) -> str:
+    if spec.kind == "udp":
+        return f"udp:{spec.host}:{spec.port}"
+    return f"gamepad:{spec.device}" if spec.device else spec.kind
+
+
+def main(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    import twin
+    from control.teleop.inputs import open_input
+    from control.teleop.keyboard import HELP
+    from twin.policies import make_policy
+    from twin.recording import episode_filename
+    from twin.teleop import episode_steps, run_teleop
+
+    policy = make_policy(args.robot, args.seed)
+    steps = episode_steps(args.seconds, CONTROL_TIMESTEP)
+    human = open_input(args.input)
+    try:
+        env = twin.load(args.board, seed=args.seed, human=human, steps=steps)
+        print(f"teleop on the {args.board} board, robot: {args.robot}, input: {human.source}", flush=True)
+        if args.input.kind == "keyboard":
+            print(HELP, flush=True)
+        record_path = Path(args.record) / episode_filename(0) if args.record else None
+        meta = {"seed": args.seed, "human": _input_name(args.input), "robot": args.robot, "teleop": True}
+        summary = run_teleop(env, policy, record_path=record_path, meta=meta, status=sys.stdout)
+    finally:
+        human.close()
+    print(summary.line(), flush=True)
+    return 0
