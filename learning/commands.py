@@ -16,7 +16,6 @@ import numpy as np
 from learning.errors import InvalidGridError, InvalidTrajectoryError
 from learning.evl import EvlModel
 from learning.grid import StateGrid
-from learning.plot import plot_reward_map
 from learning.reward import METHODS, RewardMap
 
 
@@ -75,6 +74,8 @@ def reward_from_recordings(
 
 
 def run(args: argparse.Namespace) -> int:
+    from learning.plot import plot_reward_map  # matplotlib only when drawing
+
     shape = (args.grid, args.grid)
     reward, trajectories = reward_from_recordings(args.recording_dir, args.method, shape)
     path = plot_reward_map(reward, trajectories, args.out)

@@ -83,3 +83,12 @@ def test_a_file_of_another_format_is_refused(tmp_path):
 def test_an_empty_recording_folder_is_refused(tmp_path):
     with pytest.raises(RecordingError, match="holds no episode_"):
         episode_paths(tmp_path)
+
+
+def test_a_row_cut_short_by_an_interrupt_is_left_out_not_saved_half(tmp_path):
+    recorder = twin.recording.EpisodeRecorder()
+    recorder.append(t=0.0, ball_position=[0.0, 0.0])
+    recorder.append(t=0.05)  # interrupted before ball_position of this row
+    recorder.save(tmp_path / "episode_0000.npz")
+    episode = read_episode(tmp_path / "episode_0000.npz")
+    assert episode["t"].shape == (1,) and episode["ball_position"].shape == (1, 2)

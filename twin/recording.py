@@ -68,16 +68,15 @@ class EpisodeRecorder:
         self.fields[name] = (unit, frame, tuple(columns))
 
     def __len__(self) -> int:
-        return len(self._rows.get("t", []))
+        """Complete rows: a run interrupted while appending leaves some series a row ahead."""
+        return min((len(rows) for rows in self._rows.values()), default=0)
 
     def arrays(self) -> dict[str, np.ndarray]:
-        """The series collected so far, each stacked to ``(N, ...)``."""
+        """The complete rows collected so far, each series stacked to ``(N, ...)``."""
         n = len(self)
-        out: dict[str, np.ndarray] = {}
-        for name, rows in self._rows.items():
-            # A run interrupted mid-step may have one series a row ahead: keep N rows.
-            out[name] = np.stack(rows[:n]) if n else np.zeros((0,))
-        return out
+        return {
+            name: np.stack(rows[:n]) if n else np.zeros((0,)) for name, rows in self._rows.items()
+        }
 
     def save(self, path: str | os.PathLike[str]) -> Path:
         """Writes the episode atomically to ``path``; returns the final path."""
