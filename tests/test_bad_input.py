@@ -67,7 +67,6 @@ def test_a_malformed_mjcf_file_is_named_with_the_parser_message(monkeypatch, tmp
         (["run", "--board", "round"], "invalid choice: 'round' (choose from 'walled', 'open')"),
         (["run", "--steps", "-3"], "expected a positive integer, got -3"),
         (["run", "--episodes", "two"], "expected a positive integer, got 'two'"),
-        (["run", "--robot", "wizard"], "invalid choice: 'wizard'"),
         (["fly"], "invalid choice: 'fly'"),
     ],
 )
@@ -87,3 +86,9 @@ def test_errors_of_the_twin_share_one_base_class():
 def test_the_human_interface_needs_act():
     with pytest.raises(TypeError):
         Human()  # type: ignore[abstract]
+
+
+def test_an_unknown_robot_policy_names_the_valid_ones(capsys):
+    assert main(["run", "--robot", "wizard", "--steps", "2"]) == 2
+    err = capsys.readouterr().err
+    assert "Unknown robot policy 'wizard'" in err and "level" in err and "PATH.zip" in err

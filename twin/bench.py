@@ -16,6 +16,7 @@ FIGURES: tuple[str, ...] = (
     "robots.mico.bench:bench_can",
     "learning.bench:bench_evl",
     "twin.teleop_bench:bench_teleop",
+    "twin.camera.bench:bench_tracker",
 )
 
 

@@ -20,6 +20,7 @@ COMMAND_MODULES: tuple[str, ...] = (
     "twin.commands.emulate_arm",
     "learning.commands",
     "twin.commands.teleop",
+    "twin.commands.calibrate_camera",
 )
 
 

@@ -19,7 +19,7 @@
     <light pos="0 0.6 2.0" dir="0 0 -1" directional="true"/>
     <geom name="floor" type="plane" size="0 0 0.05" pos="0 0 -0.75" material="groundplane"/>
     <geom name="table" type="box" size="0.6 0.7 0.02" pos="0 0.45 -0.02" material="table"/>
-    <camera name="overhead" pos="0 0.65 1.05" xyaxes="1 0 0 0 1 0" fovy="45"/>
+    <camera name="overhead" pos="-0.08 0.735 1.13" xyaxes="1 0 0 0 1 0" fovy="45"/>
     <camera name="perspective" pos="1.1 -0.3 0.9" xyaxes="0.45 0.89 0 -0.45 0.23 0.86" fovy="45"/>
   </worldbody>
 </mujoco>

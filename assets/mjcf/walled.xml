@@ -15,9 +15,23 @@
         <geom rgba="0.55 0.42 0.28 1"/>
       </default>
     </default>
+    <!-- ArUco markers for the ball camera (twin/camera): printed squares, visual only and
+         massless. Geom aruco_<id> carries the texture of marker <id>; twin.camera.markers
+         reads the layout from these geoms. -->
+    <default class="marker">
+      <geom type="box" size="0.03 0.03 0.00025" contype="0" conaffinity="0" group="2" density="0"/>
+    </default>
   </default>
   <asset>
     <material name="board_top" rgba="0.78 0.64 0.45 1"/>
+    <texture name="aruco_0" type="2d" file="../textures/aruco_4x4_50_0.png"/>
+    <material name="aruco_0" texture="aruco_0" specular="0"/>
+    <texture name="aruco_1" type="2d" file="../textures/aruco_4x4_50_1.png"/>
+    <material name="aruco_1" texture="aruco_1" specular="0"/>
+    <texture name="aruco_2" type="2d" file="../textures/aruco_4x4_50_2.png"/>
+    <material name="aruco_2" texture="aruco_2" specular="0"/>
+    <texture name="aruco_3" type="2d" file="../textures/aruco_4x4_50_3.png"/>
+    <material name="aruco_3" texture="aruco_3" specular="0"/>
   </asset>
   <worldbody>
     <body name="board" pos="-0.12 0.60 0.225">
@@ -27,6 +41,10 @@
       <geom name="wall_neg_x" class="wall" size="0.005 0.20 0.02" pos="-0.295 0 0.02"/>
       <geom name="wall_pos_y" class="wall" size="0.29 0.005 0.02" pos="0 0.195 0.02"/>
       <geom name="wall_neg_y" class="wall" size="0.29 0.005 0.02" pos="0 -0.195 0.02"/>
+      <geom name="aruco_0" class="marker" pos="-0.255 -0.155 0.00025" material="aruco_0"/>
+      <geom name="aruco_1" class="marker" pos="0.255 -0.155 0.00025" material="aruco_1"/>
+      <geom name="aruco_2" class="marker" pos="0.255 0.155 0.00025" material="aruco_2"/>
+      <geom name="aruco_3" class="marker" pos="-0.255 0.155 0.00025" material="aruco_3"/>
       <site name="robot_grip" pos="0.12 -0.20 -0.005" size="0.008" group="4"/>
       <site name="human_grip" pos="0.12 0.20 -0.005" size="0.008" group="4"/>
       <site name="ball_start" pos="0.12 0 0" size="0.005" group="4"/>

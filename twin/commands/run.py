@@ -24,13 +24,37 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "--steps", type=positive_int, default=EPISODE_STEPS,
         help=f"control steps of 0.05 s per episode (default: {EPISODE_STEPS})",
     )
-    p.add_argument("--robot", choices=sorted(POLICIES), default="level", help="robot policy (default: level)")
+    p.add_argument(
+        "--robot", default="level", metavar="POLICY",
+        help=f"robot policy: {', '.join(sorted(POLICIES))} or the path of a saved PPO .zip (default: level)",
+    )
     p.add_argument("--human", choices=sorted(HUMANS), default="level", help="human partner (default: level)")
     p.add_argument("--record", metavar="DIR", help="write each episode to DIR/episode_NNNN.npz")
+    hw = p.add_argument_group("hardware (--backend can)")
+    hw.add_argument(
+        "--backend", choices=("sim", "can"), default="sim",
+        help="sim: the twin alone (default); can: a MICO over CAN, mirrored by the twin",
+    )
+    hw.add_argument("--can-interface", metavar="NAME", help="python-can interface: socketcan, pcan, kvaser, slcan, virtual")
+    hw.add_argument("--can-channel", metavar="NAME", help="channel on that interface, e.g. can0")
+    hw.add_argument("--can-bitrate", type=positive_int, default=1_000_000, help="bit rate [bit/s] (default: 1000000)")
+    hw.add_argument(
+        "--emulate-arm", action="store_true",
+        help="stand a full twin (arm, board, ball, human) in for the real setup on the same bus",
+    )
+    hw.add_argument(
+        "--camera", metavar="SOURCE",
+        help="ball camera: 'sim' (renders the stand-in; needs --emulate-arm), a device index, or a video file",
+    )
+    hw.add_argument("--calibration", metavar="FILE", help="camera calibration JSON (twin calibrate-camera); 'sim' knows its own")
     p.set_defaults(func=main)
 
 
 def main(args: argparse.Namespace) -> int:
+    if args.backend == "can":
+        from twin.hardware_cli import run_can
+
+        return run_can(args)
     import twin
     from twin.run import run
 
