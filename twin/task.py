@@ -34,7 +34,7 @@ from dm_env import specs
 from control.board_pose import BoardGeometry, board_angles
 from control.human import Human, LevelHuman
 from control.ik import GripIK
-from robots.mico import clip_targets
+from robots.mico.sim import SimMico
 from twin.errors import InvalidActionError
 from twin.scene import ARM_PREFIX, Q_GRIP, BoardInfo
 
@@ -46,6 +46,7 @@ BALL_START_JITTER = 0.003  # [m] uniform jitter of the ball's start, per axis.
 ACTION_TOLERANCE = 1e-6  # slack on the [-1, 1] bound for float round-off.
 
 RewardFn = Callable[[np.ndarray], float]
+_IDENTITY = np.eye(3)
 
 
 def check_action(action: np.ndarray, who: str) -> np.ndarray:
@@ -170,6 +171,7 @@ class BoardTask(control.Task):
         self.joint_targets = Q_GRIP.copy()
         self.fell = False
         self._observation: collections.OrderedDict[str, np.ndarray] | None = None
+        self._arm: SimMico | None = None
         # Ball state after the last physics step, shared by termination, reward and observation.
         self._ball: tuple[np.ndarray, np.ndarray] | None = None
 
@@ -195,7 +197,15 @@ class BoardTask(control.Task):
     def before_step(self, action: np.ndarray, physics: BoardPhysics) -> None:
         action = check_action(action, "robot")  # before anything moves
         self.command_human(physics)
-        physics.data.ptr.ctrl[physics.arm_ctrl] = self.command_robot(action)
+        # The twin's arm is driven through the same Arm interface as the real one.
+        self.joint_targets = self.arm(physics).send_targets(self.command_robot(action))
+
+    def arm(self, physics: BoardPhysics) -> SimMico:
+        """The simulated MICO of ``physics`` behind the :class:`~robots.mico.arm.Arm` interface."""
+        if self._arm is None or self._arm.physics is not physics:
+            self._arm = SimMico(physics, ARM_PREFIX, control_dt=self.control_timestep)
+            self._arm.connect()
+        return self._arm
 
     def command_robot(self, action: np.ndarray) -> np.ndarray:
         """Integrates the robot's rate command and returns the arm's joint targets [rad].
@@ -211,8 +221,9 @@ class BoardTask(control.Task):
         p_tool, R_tool = self.geometry.T_world_frame(
             self.robot_target, self.info.p_board_robot_grip, self.info.R_board_robot_grip
         )
-        q_ik = self.ik.step(p_tool, R_tool)
-        self.joint_targets = clip_targets(q_ik, self.joint_targets, dt)
+        # mink's limits keep each step inside the joint ranges and speed limits; the arm
+        # (SimMico, CanMico) clips once more against its measured position before sending.
+        self.joint_targets = self.ik.step(p_tool, R_tool)
         return self.joint_targets
 
     def command_human(self, physics: BoardPhysics) -> None:
@@ -225,7 +236,7 @@ class BoardTask(control.Task):
             self.max_tilt,
         )
         p_hand, R_hand = self.geometry.T_world_frame(
-            self.human_target, self.info.p_board_human_grip, np.eye(3)
+            self.human_target, self.info.p_board_human_grip, _IDENTITY
         )
         d = physics.data.ptr
         d.mocap_pos[0] = p_hand
