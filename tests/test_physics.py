@@ -2,35 +2,22 @@
 
 from __future__ import annotations
 
-import mujoco
 import numpy as np
 import pytest
 
 import twin
 from control.board_pose import board_angles, board_rotation
 from control.human import ScriptedHuman
-from twin.policies import level_command
+from twin.physics_checks import G, rolling_acceleration, tilt_after_one_second
+from twin.policies import level_command, ramp_to
 
-G = 9.81
 DT = 0.05
 
 
 def hold(angle_rad: np.ndarray) -> tuple[ScriptedHuman, callable]:
     """A human and a robot command that both ramp to ``angle_rad`` at full rate, then hold."""
-    rate = np.deg2rad(20.0)
-    ramp_steps = np.ceil(np.abs(angle_rad) / (rate * DT) - 1e-9)
-
-    def command(step: int) -> np.ndarray:
-        out = np.zeros(2)
-        for i in range(2):
-            if step < ramp_steps[i] - 1:
-                out[i] = np.sign(angle_rad[i])
-            elif step == ramp_steps[i] - 1:
-                out[i] = (angle_rad[i] - np.sign(angle_rad[i]) * rate * DT * (ramp_steps[i] - 1)) / (rate * DT)
-        return out
-
-    human = ScriptedHuman(lambda t: command(int(round(t / DT))))
-    return human, command
+    command = ramp_to(angle_rad)
+    return ScriptedHuman(lambda t: command(int(round(t / DT)))), command
 
 
 # On the open board only tilts that roll the ball toward a wall (-x, -y), so it stays on.
@@ -40,49 +27,13 @@ def hold(angle_rad: np.ndarray) -> tuple[ScriptedHuman, callable]:
     + [("open", a) for a in [(10.0, 0.0), (0.0, -10.0), (7.0, -6.0)]],
 )
 def test_agreeing_holders_reach_a_commanded_tilt_within_half_a_degree_in_one_second(board, angles_deg):
-    target = np.deg2rad(angles_deg)
-    human, command = hold(target)
-    env = twin.load(board, seed=0, human=human)
-    env.reset()
-    for step in range(20):
-        env.step(command(step))
-    np.testing.assert_allclose(env.task.robot_target, target, atol=1e-9)
-    measured = np.rad2deg(env.physics.board_angles())
+    measured = tilt_after_one_second(board, angles_deg)
     assert np.all(np.abs(measured - angles_deg) < 0.5), measured
 
 
-def settle_tilted(board: str, angles_deg: tuple[float, float]):
-    human, command = hold(np.deg2rad(angles_deg))
-    env = twin.load(board, seed=0, human=human)
-    env.reset()
-    for step in range(30):
-        env.step(command(step))
-    return env, command
-
-
-@pytest.mark.parametrize("tilt_deg", [3.0, 6.0])
+@pytest.mark.parametrize("tilt_deg", [3.0, 6.0, 10.0])
 def test_a_ball_released_on_a_fixed_tilt_accelerates_at_five_sevenths_g_sin_theta(tilt_deg):
-    # Pitch turns the walled board about y, so the ball runs along its long x axis.
-    env, command = settle_tilted("walled", (0.0, -tilt_deg))
-    physics = env.physics
-    m, d = physics.model.ptr, physics.data.ptr
-    p_wb, R_wb = physics.board_pose()
-    # Release the ball at rest on the surface near the +x end.
-    start_board = np.array([0.2, 0.0, env.task.info.ball_radius + 1e-4])
-    qadr = m.jnt_qposadr[m.joint("ball").id]
-    vadr = m.jnt_dofadr[m.joint("ball").id]
-    d.qpos[qadr : qadr + 3] = p_wb + R_wb @ start_board
-    d.qvel[vadr : vadr + 6] = 0.0
-    mujoco.mj_forward(m, d)
-    times, xs, thetas = [], [], []
-    for step in range(30, 44):  # 0.7 s
-        ts = env.step(command(step))
-        times.append(d.time)
-        xs.append(ts.observation["ball_position"][0])
-        thetas.append(abs(ts.observation["board_angles"][1]))
-    t = np.array(times) - times[0]
-    accel = -2.0 * np.polyfit(t[2:], np.array(xs)[2:], 2)[0]
-    expected = 5.0 / 7.0 * G * np.sin(np.mean(thetas))
+    accel, expected = rolling_acceleration(tilt_deg)
     assert accel == pytest.approx(expected, rel=0.10), (accel, expected)
 
 

@@ -82,3 +82,27 @@ def make_policy(name: str, seed: int | None = None) -> Policy:
     if os.path.isfile(name):
         return load_sb3_policy(name)
     raise UnknownNameError("robot policy", name, [*POLICIES, "PATH.zip (a saved stable-baselines3 PPO)"])
+
+
+def ramp_to(
+    target: np.ndarray, rate_limit: float = np.deg2rad(20.0), dt: float = 0.05
+) -> Callable[[int], np.ndarray]:
+    """Rate commands (by step index) that bring a tilt target exactly to ``target`` [rad].
+
+    Full rate until the last step, a partial step to land on ``target``, then zero; used
+    by tests and scripts to hold the board at a chosen tilt.
+    """
+    target = np.asarray(target, dtype=float)
+    per_step = rate_limit * dt
+    steps = np.ceil(np.abs(target) / per_step - 1e-9)
+
+    def command(k: int) -> np.ndarray:
+        out = np.zeros(2)
+        for i in range(2):
+            if k < steps[i] - 1:
+                out[i] = np.sign(target[i])
+            elif k == steps[i] - 1:
+                out[i] = (target[i] - np.sign(target[i]) * per_step * (steps[i] - 1)) / per_step
+        return out
+
+    return command
