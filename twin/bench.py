@@ -17,6 +17,7 @@ FIGURES: tuple[str, ...] = (
     "learning.bench:bench_evl",
     "twin.teleop_bench:bench_teleop",
     "twin.camera.bench:bench_tracker",
+    "twin.meshcat_bench:bench_meshcat",
 )
 
 

@@ -21,6 +21,7 @@ COMMAND_MODULES: tuple[str, ...] = (
     "learning.commands",
     "twin.commands.teleop",
     "twin.commands.calibrate_camera",
+    "twin.commands.replay",
 )
 
 

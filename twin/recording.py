@@ -61,7 +61,8 @@ class EpisodeRecorder:
     def append(self, **series: Any) -> None:
         """Adds one row to each named series (all series must get a row each step)."""
         for name, value in series.items():
-            self._rows.setdefault(name, []).append(np.asarray(value, dtype=float))
+            # A copy: callers pass live buffers such as MjData.qpos.
+            self._rows.setdefault(name, []).append(np.array(value, dtype=float))
 
     def describe(self, name: str, unit: str, frame: str, columns: tuple[str, ...]) -> None:
         """Declares an extra series, so the file stays self-describing."""

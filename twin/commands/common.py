@@ -1,8 +1,15 @@
-"""Argument types shared by the ``twin`` subcommands."""
+"""Argument types and the viewer options shared by the ``twin`` subcommands."""
 
 from __future__ import annotations
 
 import argparse
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from twin.observers import StepObserver
+
+# The scene camera the viewer starts from (assets/mjcf/room.xml), aimed at the board.
+VIEW_CAMERA = "perspective"
 
 
 def positive_int(text: str) -> int:
@@ -23,3 +30,96 @@ def non_negative_int(text: str) -> int:
     if value < 0:
         raise argparse.ArgumentTypeError(f"expected an integer >= 0, got {value}")
     return value
+
+
+def non_negative_float(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number >= 0, got {text!r}") from None
+    if not value >= 0 or value == float("inf"):
+        raise argparse.ArgumentTypeError(f"expected a finite number >= 0, got {value}")
+    return value
+
+
+def zmq_url(text: str) -> str:
+    from twin.viewer.connection import check_zmq_url
+    from twin.viewer.errors import ViewerError
+
+    try:
+        return check_zmq_url(text)
+    except ViewerError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+
+
+def add_viewer_arguments(parser: argparse.ArgumentParser, *, live: bool = True, pace: bool = True) -> None:
+    """Adds the meshcat viewer's options: ``--meshcat``, ``--meshcat-url`` and, for a live
+    run (``live``), the overlay switches and (``pace``, for loops that do not pace
+    themselves) ``--view-speed``."""
+    group = parser.add_argument_group("viewer (meshcat, in a browser)")
+    where = group.add_mutually_exclusive_group()
+    where.add_argument(
+        "--meshcat", action="store_true",
+        help="start a local meshcat server, print its URL and show the twin there",
+    )
+    where.add_argument(
+        "--meshcat-url", metavar="tcp://HOST:PORT", type=zmq_url,
+        help="show the twin on a meshcat-server running elsewhere "
+        "(start it there with: meshcat-server --zmq-url tcp://0.0.0.0:6000)",
+    )
+    if not live:
+        return
+    group.add_argument("--no-reward-overlay", action="store_true", help="do not draw the reward map on the board")
+    group.add_argument("--no-goal-overlay", action="store_true", help="do not draw the human's intended goal")
+    if not pace:
+        return
+    group.add_argument(
+        "--view-speed", type=non_negative_float, default=1.0, metavar="FACTOR",
+        help="with a viewer, pace the run to FACTOR simulated seconds per wall-clock second "
+        "(default: 1, real time; 0: as fast as it goes)",
+    )
+
+
+def viewer_requested(args: argparse.Namespace) -> bool:
+    return bool(getattr(args, "meshcat", False) or getattr(args, "meshcat_url", None))
+
+
+def make_viewer(args: argparse.Namespace, env) -> list[StepObserver]:
+    """The viewer observers the arguments ask for (none without ``--meshcat``/``--meshcat-url``).
+
+    Starts the viewer on ``env`` (a :func:`twin.load` environment) and prints its URL;
+    with ``--view-speed`` > 0 a :class:`twin.viewer.RealtimePacer` follows it. A task
+    reward with ``values`` (nx, ny) and a ``grid`` (``x_range``, ``y_range``), such as
+    :class:`learning.reward.RewardMap`, is drawn on the board; the goal marker follows
+    ``env.task.human.intended_goal``. The caller closes the observers when done.
+    """
+    if not viewer_requested(args):
+        return []
+    from twin.viewer import MeshcatViewer, RealtimePacer
+
+    task, model = env.task, env.physics.model.ptr
+    viewer = MeshcatViewer(
+        model,
+        zmq_url=args.meshcat_url,
+        show_reward=not args.no_reward_overlay,
+        show_goal=not args.no_goal_overlay,
+        goal_source=lambda: task.human.intended_goal,
+        **board_view(model, task.info),
+    )
+    reward = task.reward_fn
+    if hasattr(reward, "values") and hasattr(reward, "grid"):
+        viewer.set_reward_map(reward.values, [reward.grid.x_range, reward.grid.y_range])
+    print(f"meshcat: open {viewer.web_url}", flush=True)
+    observers: list[StepObserver] = [viewer]
+    if getattr(args, "view_speed", 0) > 0:
+        observers.append(RealtimePacer(args.view_speed))
+    return observers
+
+
+def board_view(model, info) -> dict:
+    """The viewer's start view of a board scene: from :data:`VIEW_CAMERA` (where the
+    scene has it) towards the board; keyword arguments of the viewer's scene."""
+    import mujoco
+
+    has_camera = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_CAMERA, VIEW_CAMERA) >= 0
+    return {"camera": VIEW_CAMERA if has_camera else None, "target": info.p_world_board}

@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 
 from control.human import HUMANS, make_human
-from twin.commands.common import non_negative_int, positive_int
+from twin.commands.common import add_viewer_arguments, make_viewer, non_negative_int, positive_int
 from twin.policies import POLICIES, make_policy
 from twin.scene import BOARDS
 from twin.task import EPISODE_STEPS
@@ -30,6 +30,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     p.add_argument("--human", choices=sorted(HUMANS), default="level", help="human partner (default: level)")
     p.add_argument("--record", metavar="DIR", help="write each episode to DIR/episode_NNNN.npz")
+    add_viewer_arguments(p)
     hw = p.add_argument_group("hardware (--backend can)")
     hw.add_argument(
         "--backend", choices=("sim", "can"), default="sim",
@@ -62,7 +63,12 @@ def main(args: argparse.Namespace) -> int:
     env = twin.load(args.board, seed=args.seed, human=human, steps=args.steps)
     policy = make_policy(args.robot, args.seed)
     meta = {"seed": args.seed, "human": args.human, "robot": args.robot}
-    summaries = run(env, policy, episodes=args.episodes, record_dir=args.record, meta=meta)
+    observers = make_viewer(args, env)
+    try:
+        summaries = run(env, policy, episodes=args.episodes, record_dir=args.record, meta=meta, observers=observers)
+    finally:
+        for observer in observers:
+            observer.close()
     for s in summaries:
         print(s.line())
     return 0

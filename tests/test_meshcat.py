@@ -1,0 +1,334 @@
+"""The meshcat viewer draws the model once, streams poses beside the loop, never blocks it."""
+
+from __future__ import annotations
+
+import io
+import logging
+import os
+import signal
+import socket
+import time
+
+import meshcat.geometry as g
+import mujoco
+import numpy as np
+import pytest
+from PIL import Image
+
+import twin
+from control.human import ScriptedHuman
+from twin.cli import main
+from twin.run import run_episode
+from twin.scene import load_model
+from twin.viewer import MeshcatConnection, MeshcatViewer, RealtimePacer, Scene, ViewerError, check_zmq_url
+from twin.viewer.overlays import reward_texture_png
+from twin.viewer.scene import capsule_mesh
+
+SHAPES_XML = """
+<mujoco>
+  <asset>
+    <material name="blue" rgba="0 0 1 0.5"/>
+    <mesh name="tetra" vertex="0 0 0  0.1 0 0  0 0.1 0  0 0 0.1"/>
+  </asset>
+  <worldbody>
+    <geom name="ground" type="plane" size="0 0 0.1" rgba="0.2 0.2 0.2 1"/>
+    <body name="thing" pos="0 0 1">
+      <freejoint/>
+      <geom name="box" type="box" size="0.1 0.2 0.3" rgba="1 0 0 1"/>
+      <geom name="ball" type="sphere" size="0.05" pos="0 0 0.5" material="blue"/>
+      <geom name="pill" type="capsule" size="0.02 0.1"/>
+      <geom name="can" type="cylinder" size="0.03 0.2"/>
+      <geom name="egg" type="ellipsoid" size="0.1 0.2 0.3"/>
+      <geom name="tetra" type="mesh" mesh="tetra"/>
+      <geom name="collision" type="box" size="1 1 1" group="3"/>
+      <geom name="invisible" type="sphere" size="1" rgba="1 1 1 0"/>
+    </body>
+  </worldbody>
+</mujoco>
+"""
+
+
+def shapes_model() -> mujoco.MjModel:
+    return mujoco.MjModel.from_xml_string(SHAPES_XML)
+
+
+def matrix(command: dict) -> np.ndarray:
+    """The 4x4 matrix of a set_transform command (16 column-major numbers either way)."""
+    m = command["matrix"]
+    values = np.frombuffer(m.data, "<f8") if hasattr(m, "data") else np.asarray(m, dtype=float)
+    return values.reshape(4, 4).T
+
+
+def last_transform(commands: list[dict], path: str) -> np.ndarray:
+    found = [c for c in commands if c["type"] == "set_transform" and c["path"] == path]
+    assert found, f"no set_transform for {path}"
+    return matrix(found[-1])
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+# -- the scene ------------------------------------------------------------------------
+
+
+def test_each_visual_geom_becomes_its_shape_with_its_colour():
+    scene = Scene(shapes_model())
+    by_name = {s.path.rsplit("/", 1)[1]: s for s in scene.shapes}
+    assert set(by_name) == {"ground", "box", "ball", "pill", "can", "egg", "tetra"}
+    assert isinstance(by_name["box"].geometry, g.Box) and list(by_name["box"].geometry.lengths) == [0.2, 0.4, 0.6]
+    assert by_name["box"].material.color == 0xFF0000
+    assert isinstance(by_name["ball"].geometry, g.Sphere) and by_name["ball"].geometry.radius == 0.05
+    assert by_name["ball"].material.color == 0x0000FF and by_name["ball"].material.opacity == 0.5
+    assert isinstance(by_name["pill"].geometry, g.TriangularMeshGeometry)
+    assert isinstance(by_name["can"].geometry, g.Cylinder) and by_name["can"].geometry.height == pytest.approx(0.4)
+    assert isinstance(by_name["egg"].geometry, g.Ellipsoid)
+    assert isinstance(by_name["tetra"].geometry, g.TriangularMeshGeometry)
+    assert len(by_name["tetra"].geometry.vertices) == 4
+    assert isinstance(by_name["ground"].geometry, g.Box)  # an infinite plane drawn wide and thin
+    assert by_name["ground"].path == "twin/world/ground"
+
+
+def test_geoms_sit_at_their_body_local_poses_and_cylinders_turn_to_mujoco_z():
+    scene = Scene(shapes_model())
+    by_name = {s.path.rsplit("/", 1)[1]: s for s in scene.shapes}
+    np.testing.assert_allclose(by_name["ball"].T_body_shape[:3, 3], [0, 0, 0.5])
+    # three.js cylinders run along y; the shape's y axis must be the geom's z axis.
+    np.testing.assert_allclose(by_name["can"].T_body_shape[:3, :3] @ [0, 1, 0], [0, 0, 1], atol=1e-12)
+
+
+def test_only_moving_bodies_get_a_node_and_collision_geoms_are_left_out():
+    model, _ = load_model("walled")
+    scene = Scene(model)
+    names = {p.split("/", 1)[1] for p in scene.body_paths}
+    assert {"ball", "board", "human_hand", "mico:link_1", "mico:link_6"} <= names
+    assert "world" not in names and "mico:grip" not in names  # the grip body draws nothing
+    paths = {s.path for s in scene.shapes}
+    assert "twin/ball/ball" in paths and "twin/board/plate" in paths
+    assert not any("collision" in p for p in paths)
+    ball = next(s for s in scene.shapes if s.path == "twin/ball/ball")
+    assert ball.material.color == 0xD91A1A  # rgba 0.85 0.1 0.1
+
+
+def test_capsule_mesh_lies_on_the_capsule_surface_with_outward_faces():
+    radius, half = 0.03, 0.1
+    vertices, faces = capsule_mesh(radius, half)
+    nearest_on_axis = np.clip(vertices[:, 2], -half, half)
+    distance = np.linalg.norm(vertices - np.c_[np.zeros((len(vertices), 2)), nearest_on_axis], axis=1)
+    np.testing.assert_allclose(distance, radius, atol=1e-12)
+    a, b, c = (vertices[faces[:, k]] for k in range(3))
+    normal = np.cross(b - a, c - a)
+    area = np.linalg.norm(normal, axis=1)
+    centroid = (a + b + c) / 3
+    outward = centroid - np.c_[np.zeros((len(faces), 2)), np.clip(centroid[:, 2], -half, half)]
+    real = area > 1e-12  # the poles' degenerate triangles have no direction
+    assert real.sum() > len(faces) / 2
+    assert np.all(np.einsum("ij,ij->i", normal[real], outward[real]) > 0)
+
+
+def test_reward_texture_puts_x_to_the_right_and_y_up():
+    values = np.zeros((4, 3))
+    values[3, 0] = 1.0  # largest x, smallest y: the bottom-right pixel
+    image = np.asarray(Image.open(io.BytesIO(reward_texture_png(values))).convert("RGB"), dtype=float)
+    assert image.shape == (3, 4, 3)
+    brightness = image.sum(axis=2)
+    assert np.unravel_index(np.argmax(brightness), brightness.shape) == (2, 3)
+
+
+# -- addresses ------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("url", ["tcp://127.0.0.1:6000", "tcp://viewer-pc.lab:6001", "tcp://[::1]:6000"])
+def test_zmq_urls_of_the_form_tcp_host_port_are_accepted(url):
+    assert check_zmq_url(url) == url
+
+
+@pytest.mark.parametrize("url", ["http://127.0.0.1:7000", "tcp://127.0.0.1", "127.0.0.1:6000", "tcp://h:70000"])
+def test_other_addresses_are_refused_naming_the_valid_form(url):
+    with pytest.raises(ViewerError, match="tcp://HOST:PORT"):
+        check_zmq_url(url)
+
+
+def test_a_bad_meshcat_url_is_an_argparse_error(capsys):
+    with pytest.raises(SystemExit) as exc:
+        main(["run", "--meshcat-url", "localhost:6000"])
+    assert exc.value.code == 2
+    assert "tcp://HOST:PORT" in capsys.readouterr().err
+
+
+@pytest.mark.timeout(30)
+def test_a_remote_server_s_page_is_given_under_the_host_it_was_reached_at():
+    from meshcat.servers.zmqserver import start_zmq_server_as_subprocess
+
+    port = free_port()
+    server, _, _ = start_zmq_server_as_subprocess(zmq_url=f"tcp://0.0.0.0:{port}")
+    try:
+        host = socket.gethostname()
+        with MeshcatConnection(f"tcp://{host}:{port}") as remote:
+            assert remote.web_url.startswith(f"http://{host}:") and remote.web_url.endswith("/static/")
+        with MeshcatConnection(f"tcp://127.0.0.1:{port}") as local:
+            assert local.web_url.startswith("http://127.0.0.1:")
+    finally:
+        server.kill()
+        server.wait()
+
+
+@pytest.mark.timeout(20)
+def test_a_server_that_does_not_answer_fails_at_start_with_a_clear_error():
+    model, _ = load_model("walled")
+    with pytest.raises(ViewerError, match="did not answer within 0.3 s"):
+        MeshcatViewer(model, zmq_url=f"tcp://127.0.0.1:{free_port()}", timeout=0.3)
+
+
+# -- streaming ------------------------------------------------------------------------
+
+
+@pytest.mark.timeout(60)
+def test_the_server_holds_the_scene_and_the_last_pose_of_each_body():
+    env = twin.load("walled", seed=0, steps=20)
+    viewer = MeshcatViewer(env.physics.model.ptr, show_reward=False, show_goal=False)
+    try:
+        run_episode(env, lambda obs: np.array([0.0, 1.0]), observers=[viewer])
+        assert viewer.flush()
+        with MeshcatConnection(viewer.connection.zmq_url) as probe:
+            commands = probe.scene_commands()
+    finally:
+        viewer.close()
+    objects = {c["path"] for c in commands if c["type"] == "set_object"}
+    assert {f"/meshcat/{s.path}" for s in viewer.scene.shapes} <= objects
+    T_ball = last_transform(commands, "/meshcat/twin/ball")
+    np.testing.assert_allclose(T_ball[:3, 3], env.physics.data.ptr.xpos[env.physics.ball_body], atol=1e-12)
+    T_board = last_transform(commands, "/meshcat/twin/board")
+    np.testing.assert_allclose(T_board[:3, :3].reshape(-1), env.physics.data.ptr.xmat[env.physics.board_body])
+    assert viewer.stats.sent >= 1 and viewer.stats.errors == 0
+
+
+@pytest.mark.timeout(60)
+def test_streaming_drops_frames_instead_of_blocking_when_the_server_freezes():
+    env = twin.load("walled", seed=0, steps=400)
+    viewer = MeshcatViewer(env.physics.model.ptr, timeout=0.5, retry_interval=0.2)
+    server = viewer.connection.server
+    step_seconds = []
+
+    class Timed:
+        def on_reset(self, physics):
+            pass
+
+        def on_step(self, physics):
+            t0 = time.perf_counter()
+            viewer.on_step(physics)
+            step_seconds.append(time.perf_counter() - t0)
+
+        def close(self):
+            pass
+
+    os.kill(server.pid, signal.SIGSTOP)
+    try:
+        frozen = run_episode(env, lambda obs: np.array([0.0, 0.5]), observers=[Timed(), RealtimePacer(10.0)])
+        frozen_stats = viewer.stats
+    finally:
+        os.kill(server.pid, signal.SIGCONT)
+    assert frozen.steps == 400  # 2 s of wall time against a 0.5 s timeout
+    assert max(step_seconds) < 0.25  # never the 0.5 s an answer may take
+    assert frozen_stats.dropped > 300 and frozen_stats.errors >= 1 and not frozen_stats.connected
+
+    sent = viewer.stats.sent
+    run_episode(env, lambda obs: np.array([0.0, -0.5]), observers=[viewer, RealtimePacer(10.0)])
+    assert viewer.stats.sent > sent and viewer.stats.connected  # back, with the scene redrawn
+    viewer.close()
+
+
+@pytest.mark.timeout(60)
+def test_a_server_that_goes_away_is_logged_once_and_the_run_goes_on(caplog):
+    env = twin.load("walled", seed=0, steps=400)
+    viewer = MeshcatViewer(env.physics.model.ptr, timeout=0.2, retry_interval=0.1)
+    viewer.connection.server.kill()
+    viewer.connection.server.wait()
+    with caplog.at_level(logging.WARNING, logger="twin.viewer"):
+        summary = run_episode(env, lambda obs: np.zeros(2), observers=[viewer, RealtimePacer(20.0)])
+        t0 = time.perf_counter()
+        viewer.close()
+    assert summary.steps == 400
+    assert time.perf_counter() - t0 < 2.0
+    warnings = [r for r in caplog.records if "did not answer" in r.getMessage()]
+    assert len(warnings) == 1 and "The run goes on" in warnings[0].getMessage()
+    assert viewer.stats.errors >= 2  # it kept retrying, quietly
+
+
+# -- overlays -------------------------------------------------------------------------
+
+
+@pytest.mark.timeout(60)
+def test_the_goal_marker_follows_the_goal_source_and_hides_without_a_goal():
+    env = twin.load("walled", seed=0, steps=10)
+    goal = {"p": np.array([0.1, -0.05])}
+    viewer = MeshcatViewer(env.physics.model.ptr, goal_source=lambda: goal["p"])
+    probe = MeshcatConnection(viewer.connection.zmq_url)
+    try:
+        viewer.set_reward_map(np.random.default_rng(0).random((8, 6)), env.task.info.ball_extent)
+        run_episode(env, lambda obs: np.zeros(2), observers=[viewer])
+        assert viewer.flush()
+        commands = probe.scene_commands()
+        T_goal = last_transform(commands, "/meshcat/twin/board/goal")
+        np.testing.assert_allclose(T_goal[:2, 3], [0.1, -0.05])
+        visible = [c["value"] for c in commands if c["type"] == "set_property" and c["path"] == "/meshcat/twin/board/goal"]
+        assert visible[-1] is True
+        reward = [c for c in commands if c["type"] == "set_object" and c["path"] == "/meshcat/twin/board/reward_map"]
+        assert reward and reward[-1]["object"]["textures"]
+
+        goal["p"] = None
+        run_episode(env, lambda obs: np.zeros(2), observers=[viewer])
+        assert viewer.flush()
+        commands = probe.scene_commands()
+        visible = [c["value"] for c in commands if c["type"] == "set_property" and c["path"] == "/meshcat/twin/board/goal"]
+        assert visible[-1] is False
+    finally:
+        probe.close()
+        viewer.close()
+
+
+@pytest.mark.timeout(60)
+def test_switched_off_overlays_are_never_drawn():
+    env = twin.load("walled", seed=0, steps=10)
+    viewer = MeshcatViewer(
+        env.physics.model.ptr, show_reward=False, show_goal=False, goal_source=lambda: np.array([0.1, 0.1])
+    )
+    probe = MeshcatConnection(viewer.connection.zmq_url)
+    try:
+        viewer.set_reward_map(np.ones((4, 4)), env.task.info.ball_extent)
+        run_episode(env, lambda obs: np.zeros(2), observers=[viewer])
+        assert viewer.flush()
+        paths = {c["path"] for c in probe.scene_commands()}
+    finally:
+        probe.close()
+        viewer.close()
+    assert "/meshcat/twin/board/plate" in paths
+    assert not any(p.startswith("/meshcat/twin/board/goal") or "reward_map" in p for p in paths)
+
+
+# -- the command line and the pace ----------------------------------------------------
+
+
+@pytest.mark.timeout(60)
+def test_twin_run_with_meshcat_prints_the_url_and_streams(capsys):
+    assert main(["run", "--board", "open", "--steps", "20", "--meshcat", "--view-speed", "0"]) == 0
+    out = capsys.readouterr().out
+    assert "meshcat: open http://127.0.0.1:" in out and "/static/" in out
+    assert "20 steps" in out
+
+
+def test_the_pacer_holds_the_run_to_the_chosen_speed():
+    env = twin.load("open", seed=0, steps=10)  # 0.5 s simulated
+    summary = run_episode(env, lambda obs: np.zeros(2), observers=[RealtimePacer(2.0)])
+    assert summary.wall_seconds >= 0.25 - 0.01
+
+
+@pytest.mark.timeout(120)
+def test_the_bench_reports_the_overhead_and_the_stream_rate():
+    from twin.meshcat_bench import bench_meshcat
+
+    figures = bench_meshcat(steps=40, pairs=1)
+    assert set(figures) == {"meshcat_overhead", "meshcat_stream_hz"}
+    assert 0.3 < figures["meshcat_overhead"] < 3.0 and figures["meshcat_stream_hz"] > 0

@@ -1,0 +1,218 @@
+"""In a real browser: headless chromium draws the streamed twin, and the ball moves in it.
+
+Chromium is Debian's package (``.ci/run`` installs it); it runs headless with WebGL on
+SwiftShader (software) and is driven over the DevTools protocol on a pipe, so one page
+stays open while the run streams and two screenshots are taken from it.
+"""
+
+from __future__ import annotations
+
+import base64
+import io
+import json
+import os
+import shutil
+import subprocess
+import tempfile
+import threading
+import time
+
+import numpy as np
+import pytest
+from PIL import Image
+
+import twin
+from control.human import Human
+from twin.commands.common import board_view
+from twin.run import run_episode
+from twin.viewer import MeshcatViewer, RealtimePacer
+
+CHROMIUM = "chromium"
+CHROMIUM_FLAGS = (
+    "--headless",
+    "--no-sandbox",  # CI runs as root
+    "--disable-gpu",
+    "--use-angle=swiftshader",  # WebGL in software
+    "--enable-unsafe-swiftshader",
+    "--disable-quic",
+    "--no-first-run",
+    "--disable-background-networking",
+    "--disable-component-update",
+    "--disable-sync",
+    "--window-size=800,600",
+    "--remote-debugging-pipe",
+)
+
+
+class HeadlessChromium:
+    """One chromium page at ``url``, driven over the DevTools protocol (fds 3 and 4)."""
+
+    def __init__(self, url: str) -> None:
+        self._profile = tempfile.TemporaryDirectory(ignore_cleanup_errors=True)
+        to_chromium, self._commands = os.pipe()
+        self._replies, from_chromium = os.pipe()
+        # bash puts the pipes on the fds chromium expects (no preexec_fn: threads run).
+        self.process = subprocess.Popen(
+            ["bash", "-c", f'exec "$0" "$@" 3<&{to_chromium} 4>&{from_chromium}', CHROMIUM,
+             *CHROMIUM_FLAGS, f"--user-data-dir={self._profile.name}", url],
+            pass_fds=(to_chromium, from_chromium),
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.DEVNULL,
+            start_new_session=True,
+        )
+        os.close(to_chromium)
+        os.close(from_chromium)
+        self._buffer = b""
+        self._id = 0
+        page = next(t for t in self.call("Target.getTargets")["targetInfos"] if t["type"] == "page")
+        self._session = self.call("Target.attachToTarget", targetId=page["targetId"], flatten=True)["sessionId"]
+
+    def call(self, method: str, session: str | None = None, **params) -> dict:
+        self._id += 1
+        message = {"id": self._id, "method": method, "params": params}
+        if session is not None:
+            message["sessionId"] = session
+        os.write(self._commands, json.dumps(message).encode() + b"\0")
+        while True:
+            while b"\0" not in self._buffer:
+                chunk = os.read(self._replies, 1 << 16)
+                if not chunk:
+                    raise RuntimeError("chromium closed its DevTools pipe")
+                self._buffer += chunk
+            raw, self._buffer = self._buffer.split(b"\0", 1)
+            reply = json.loads(raw)
+            if reply.get("id") == self._id:
+                if "error" in reply:
+                    raise RuntimeError(f"{method}: {reply['error']}")
+                return reply["result"]
+
+    def evaluate(self, expression: str):
+        result = self.call("Runtime.evaluate", self._session, expression=expression, returnByValue=True)
+        return result["result"].get("value")
+
+    def screenshot(self) -> np.ndarray:
+        data = self.call("Page.captureScreenshot", self._session, format="png")["data"]
+        return np.asarray(Image.open(io.BytesIO(base64.b64decode(data))).convert("RGB"))
+
+    def close(self) -> None:
+        try:
+            self.call("Browser.close")
+            self.process.wait(timeout=10)
+        except (RuntimeError, OSError, subprocess.TimeoutExpired):
+            os.killpg(self.process.pid, 9)  # the group of the chromium this test started
+            self.process.wait()
+        os.close(self._commands)
+        os.close(self._replies)
+        self._profile.cleanup()
+
+
+class TiltingHuman(Human):
+    """Tilts the board about its pitch axis in the direction the test sets; stops on request."""
+
+    def __init__(self) -> None:
+        self.pitch_rate = 1.0
+        self.stop = False
+
+    def act(self, observation) -> np.ndarray:
+        return np.array([0.0, self.pitch_rate])
+
+    @property
+    def wants_to_stop(self) -> bool:
+        return self.stop
+
+
+class BallProbe:
+    """Keeps the ball's latest position on the board (x, y) [m]."""
+
+    def __init__(self) -> None:
+        self.p_board_ball = np.zeros(2)
+
+    def on_reset(self, physics) -> None:
+        self.on_step(physics)
+
+    def on_step(self, physics) -> None:
+        self.p_board_ball = physics.ball_in_board()[0][:2]
+
+    def close(self) -> None:
+        pass
+
+
+def red_ball_pixels(image: np.ndarray) -> np.ndarray:
+    """(row, column) of the pixels in the ball's red (rgba 0.85 0.1 0.1, lit or shaded)."""
+    rgb = image.astype(float)
+    r, g, b = rgb[..., 0], rgb[..., 1], rgb[..., 2]
+    return np.argwhere((r > 90) & (r > 2.2 * g) & (r > 2.2 * b))
+
+
+def goal_green_pixels(image: np.ndarray) -> np.ndarray:
+    """Pixels in the goal marker's green (0x1fd655)."""
+    rgb = image.astype(float)
+    r, g, b = rgb[..., 0], rgb[..., 1], rgb[..., 2]
+    return np.argwhere((g > 120) & (g > 1.8 * r) & (g > 1.4 * b))
+
+
+def reward_teal_pixels(image: np.ndarray) -> np.ndarray:
+    """Pixels of the reward map's middle values (viridis' teal over the tan board)."""
+    rgb = image.astype(float)
+    r, g, b = rgb[..., 0], rgb[..., 1], rgb[..., 2]
+    return np.argwhere((g > r + 50) & (b > r + 40) & (np.abs(g - b) < 30))
+
+
+def wait_until(condition, timeout: float, what: str) -> None:
+    deadline = time.monotonic() + timeout
+    while not condition():
+        if time.monotonic() > deadline:
+            raise AssertionError(f"timed out after {timeout} s waiting for {what}")
+        time.sleep(0.05)
+
+
+@pytest.mark.timeout(180)
+def test_the_streamed_twin_is_drawn_in_chromium_and_the_ball_moves_between_screenshots(tmp_path):
+    if shutil.which(CHROMIUM) is None:
+        pytest.fail("chromium is not installed; install Debian's: apt-get install -y chromium (.ci/run does)")
+    human = TiltingHuman()
+    env = twin.load("walled", seed=0, human=human, steps=4000)
+    viewer = MeshcatViewer(
+        env.physics.model.ptr,
+        goal_source=lambda: np.array([0.0, 0.1]),
+        **board_view(env.physics.model.ptr, env.task.info),
+    )
+    extent = env.task.info.ball_extent
+    viewer.set_reward_map(np.tile(np.linspace(0.0, 1.0, 16)[:, None], (1, 8)), extent)  # grows along x
+    probe = BallProbe()
+    # The robot follows the human's command, so the board tilts fully and the ball rolls.
+    loop = threading.Thread(
+        target=run_episode,
+        args=(env, lambda obs: obs["human_action"]),
+        kwargs={"observers": [viewer, probe, RealtimePacer(1.0)]},
+        daemon=True,
+    )
+    browser = HeadlessChromium(viewer.web_url)
+    try:
+        loop.start()
+        wait_until(lambda: (browser.evaluate("viewer.num_messages_received") or 0) > len(viewer.scene.shapes),
+                   60, "the page to receive the scene")
+        wait_until(lambda: probe.p_board_ball[0] > 0.2, 30, "the ball to roll to +x")
+        viewer.flush()
+        time.sleep(0.5)  # a few frames for the page to draw the latest pose
+        first = browser.screenshot()
+        human.pitch_rate = -1.0
+        wait_until(lambda: probe.p_board_ball[0] < -0.2, 30, "the ball to roll to -x")
+        viewer.flush()
+        time.sleep(0.5)
+        second = browser.screenshot()
+    finally:
+        human.stop = True
+        loop.join(timeout=10)
+        browser.close()
+        viewer.close()
+    Image.fromarray(first).save(tmp_path / "first.png")
+    Image.fromarray(second).save(tmp_path / "second.png")
+
+    for image in (first, second):
+        assert image.std() > 20, "the page is blank"
+        assert len(red_ball_pixels(image)) >= 30, "the ball's red is missing"
+        assert len(goal_green_pixels(image)) >= 20, "the goal marker is missing"
+        assert len(reward_teal_pixels(image)) >= 100, "the reward map's texture is missing"
+    moved = np.linalg.norm(red_ball_pixels(first).mean(axis=0) - red_ball_pixels(second).mean(axis=0))
+    assert moved > 40, f"the ball's image moved only {moved:.0f} px"

@@ -1,0 +1,68 @@
+"""Cost of live meshcat streaming to the control loop: ``meshcat_overhead``.
+
+One run: the full loop (physics, mink IK, the level-holding human, a random robot
+policy) for ``steps`` steps, alternately without and with a :class:`MeshcatViewer`
+streaming to a real local meshcat-server (no browser attached), ``repeats`` times each;
+the figure is the ratio of the median loop times. The loop is pinned to one core, as
+in :mod:`twin.loop_bench`; the server is a separate process.
+"""
+
+from __future__ import annotations
+
+import os
+import time
+
+import numpy as np
+
+from twin.loop_bench import one_core
+from twin.policies import random_policy
+
+
+def _loop_seconds(env, steps: int, seed: int, observers) -> float:
+    policy = random_policy(seed)
+    ts = env.reset()
+    for obs in observers:
+        obs.on_reset(env.physics)
+    t0 = time.perf_counter()
+    for _ in range(steps):
+        ts = env.step(policy(ts.observation))
+        for obs in observers:
+            obs.on_step(env.physics)
+        if ts.last():
+            ts = env.reset()
+    return time.perf_counter() - t0
+
+
+def bench_meshcat(board: str = "open", steps: int = 200, pairs: int = 9) -> dict[str, float]:
+    import twin
+    from twin.viewer import MeshcatViewer
+
+    env = twin.load(board, seed=0)
+    viewer = MeshcatViewer(env.physics.model.ptr)
+    ratios, rates = [], []
+    try:
+        with one_core():
+            # The server gets the other cores: the figure is what streaming costs the
+            # loop, not what a second busy process costs a machine with few cores.
+            loop_core = os.sched_getaffinity(0) if hasattr(os, "sched_getaffinity") else set()
+            others = _all_cores() - loop_core
+            if others and viewer.connection.server is not None:
+                os.sched_setaffinity(viewer.connection.server.pid, others)
+            for r in range(pairs):
+                plain = _loop_seconds(env, steps, r, ())
+                sent = viewer.stats.sent
+                streamed = _loop_seconds(env, steps, r, (viewer,))
+                # Each pair runs back to back, so both halves see the same machine load.
+                ratios.append(streamed / plain)
+                # n frames a period apart span n - 1 periods.
+                rates.append((viewer.stats.sent - sent - 1) / streamed)
+    finally:
+        viewer.close()
+    return {
+        "meshcat_overhead": float(np.median(ratios)),
+        "meshcat_stream_hz": float(np.median(rates)),
+    }
+
+
+def _all_cores() -> set[int]:
+    return set(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else set()

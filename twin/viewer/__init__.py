@@ -1,0 +1,25 @@
+"""The twin seen remotely in a browser: meshcat, live (:class:`MeshcatViewer`) and in replay.
+
+``MeshcatViewer`` is a :class:`twin.observers.StepObserver`: give it to the run loop and
+it draws the model once, then streams body poses beside the loop. ``episode_animation``
+turns a recording into a meshcat animation with a time slider.
+"""
+
+from twin.viewer.animation import episode_animation, episode_poses
+from twin.viewer.connection import MeshcatConnection, check_zmq_url
+from twin.viewer.errors import ViewerError
+from twin.viewer.pacing import RealtimePacer
+from twin.viewer.scene import Scene
+from twin.viewer.streamer import MeshcatViewer, StreamStats
+
+__all__ = [
+    "MeshcatConnection",
+    "MeshcatViewer",
+    "RealtimePacer",
+    "Scene",
+    "StreamStats",
+    "ViewerError",
+    "check_zmq_url",
+    "episode_animation",
+    "episode_poses",
+]
