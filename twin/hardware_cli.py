@@ -7,6 +7,7 @@ import signal
 from pathlib import Path
 
 from control.human import make_human
+from twin.commands.common import make_viewer
 from twin.errors import TwinError
 from twin.policies import make_policy
 from twin.recording import episode_filename
@@ -79,6 +80,8 @@ def run_can(args: argparse.Namespace) -> int:
         raise KeyboardInterrupt
 
     signal.signal(signal.SIGINT, on_sigint)
+    args.view_speed = 0.0  # the hardware loop keeps wall-clock time itself
+    observers = make_viewer(args, mirror.env)
     try:
         with arm:
             for episode in range(args.episodes):
@@ -86,10 +89,13 @@ def run_can(args: argparse.Namespace) -> int:
                 summary = run_hardware_episode(
                     arm, camera, tracker, mirror, policy, args.steps, world=world, record_path=path,
                     meta={"seed": args.seed, "robot": args.robot, "human": args.human if world else "person"},
+                    observers=observers,
                 )
                 print(summary.line())
     finally:
         signal.signal(signal.SIGINT, previous)
+        for observer in observers:
+            observer.close()
         camera.close()
         if world is not None:
             world.close()

@@ -7,7 +7,7 @@ import sys
 
 from control.errors import InputError
 from control.teleop.inputs import INPUT_FORMS, InputSpec, parse_input
-from twin.commands.common import non_negative_int
+from twin.commands.common import add_viewer_arguments, make_viewer, non_negative_int
 from twin.policies import POLICIES
 from twin.scene import BOARDS
 from twin.task import CONTROL_TIMESTEP, EPISODE_STEPS
@@ -48,6 +48,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         help=f"length of the session [s] (default: {EPISODE_STEPS * CONTROL_TIMESTEP:g}, the paper's episode)",
     )
     p.add_argument("--seed", type=non_negative_int, default=0, help="random seed (default: 0)")
+    add_viewer_arguments(p, pace=False)  # the teleop loop paces itself in real time
     p.set_defaults(func=main)
 
 
@@ -77,7 +78,14 @@ def main(args: argparse.Namespace) -> int:
             print(HELP, flush=True)
         record_path = Path(args.record) / episode_filename(0) if args.record else None
         meta = {"seed": args.seed, "human": _input_name(args.input), "robot": args.robot, "teleop": True}
-        summary = run_teleop(env, policy, record_path=record_path, meta=meta, status=sys.stdout)
+        observers = make_viewer(args, env)
+        try:
+            summary = run_teleop(
+                env, policy, record_path=record_path, meta=meta, status=sys.stdout, observers=observers
+            )
+        finally:
+            for observer in observers:
+                observer.close()
     finally:
         human.close()
     print(summary.line(), flush=True)
