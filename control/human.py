@@ -85,19 +85,36 @@ class ScriptedHuman(Human):
         return a
 
 
-def _sine_human(seed: int | None) -> Human:
+def _sine_human(seed: int | None, board: str | None) -> Human:
     """A scripted human that rocks the board about both axes (for demos and tests)."""
     return ScriptedHuman(lambda t: np.array([0.6 * np.sin(0.8 * t), 0.6 * np.sin(0.5 * t + 1.0)]))
 
 
-HUMANS: dict[str, Callable[[int | None], Human]] = {
-    "level": lambda seed: LevelHuman(),
+def _subject(seed: int | None, board: str | None) -> Human:
+    """Simulated subject number ``seed`` (control/subject.py); it needs its board."""
+    from control.errors import InputError
+    from control.subject import make_subject
+
+    if board is None:
+        raise InputError("The simulated subject needs the board it holds; pass board='walled' or 'open'.")
+    return make_subject(0 if seed is None else seed, board)
+
+
+# Factories take (seed, board): the seed picks the partner, the board is the one it holds.
+HUMANS: dict[str, Callable[[int | None, str | None], Human]] = {
+    "level": lambda seed, board: LevelHuman(),
     "sine": _sine_human,
+    "subject": _subject,
 }
 
 
-def make_human(name: str, seed: int | None = None) -> Human:
+def make_human(name: str, seed: int | None = None, board: str | None = None) -> Human:
     """A human partner by name; see :data:`HUMANS`.
+
+    Args:
+        name: One of :data:`HUMANS`.
+        seed: Picks the partner (for ``"subject"``: the subject's index).
+        board: The board it holds; the simulated subject needs it.
 
     Raises:
         InputError: (a ValueError) naming the valid partners.
@@ -108,4 +125,4 @@ def make_human(name: str, seed: int | None = None) -> Human:
         factory = HUMANS[name]
     except KeyError:
         raise InputError(f"Unknown human {name!r}. Valid humans: {', '.join(sorted(HUMANS))}.") from None
-    return factory(seed)
+    return factory(seed, board)

@@ -42,15 +42,16 @@ def test_disagreeing_holders_leave_the_board_between_their_commands_and_load_the
     human, _ = hold(human_target)
     _, robot_command = hold(np.deg2rad([5.0, 0.0]))
     env = twin.load("open", seed=0, human=human)
-    ts = env.reset()
-    level_force = np.linalg.norm(ts.observation["grip_force"])
+    level = twin.load("open", seed=0)
+    ts, ts_level = env.reset(), level.reset()
     for step in range(40):
         ts = env.step(robot_command(step))
+        ts_level = level.step(np.zeros(2))
     roll = np.rad2deg(ts.observation["board_angles"][0])
-    assert -5.0 < roll < 5.0
-    assert abs(roll) < 4.0  # clearly between, not at either command
-    internal = np.linalg.norm(ts.observation["grip_force"])
-    assert internal > level_force + 5.0, (internal, level_force)
+    assert abs(roll) < 4.0  # clearly between the commands +-5 deg, at neither
+    # The grips carry the disagreement, mostly as torque about the board's x axis.
+    assert np.linalg.norm(env.physics.grip_torque()) > np.linalg.norm(level.physics.grip_torque()) + 10.0
+    assert np.linalg.norm(ts.observation["grip_force"]) > np.linalg.norm(ts_level.observation["grip_force"])
 
 
 def test_the_robot_grip_carries_part_of_the_board_weight_when_both_hold_it_level():

@@ -49,7 +49,7 @@ def run_can(args: argparse.Namespace) -> int:
     can_config = {"interface": args.can_interface, "channel": args.can_channel, "bitrate": args.can_bitrate}
     world = None
     if args.emulate_arm:
-        human = make_human(args.human, args.seed)
+        human = make_human(args.human, args.seed, args.board)
         world = WorldStandIn(twin.load(args.board, seed=args.seed, human=human), can_config)
     mirror = Mirror(twin.load(args.board, seed=args.seed, steps=args.steps))
     source = parse_source(args.camera)

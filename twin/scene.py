@@ -36,9 +36,14 @@ ARM_PREFIX = "mico/"
 Q_GRIP = np.array([1.84578328, 3.88680809, 1.15303792, 3.04325158, 1.39426518, 1.05749242])
 
 # Weld softness (MuJoCo solref: time constant [s], damping ratio). The robot's grip is a
-# stiff clamp; the human's is softer, standing in for the compliance of a person's arm.
+# stiff clamp behind the arm's own servo compliance; the human's stands in for a person's
+# arm, chosen so that the two holders have comparable authority over the board (the
+# paper's simulation had two robots): against a robot holding still, a human command of
+# 10 deg tilts the board about 3.8 deg in roll and 5.6 deg in pitch.
 ROBOT_GRIP_SOLREF = (0.01, 1.0)
-HUMAN_GRIP_SOLREF = (0.12, 1.0)
+HUMAN_GRIP_SOLREF = (0.025, 1.0)
+HUMAN_GRIP_TORQUESCALE = 1.0
+ARM_GRAVCOMP = True
 
 
 @dataclasses.dataclass(frozen=True)
@@ -120,6 +125,9 @@ def build_spec(board: str) -> tuple[mujoco.MjSpec, BoardInfo]:
     p_world_board = p_world_tool - p_board_robot_grip
     board_body.pos = p_world_board
 
+    if ARM_GRAVCOMP:
+        for body in arm.bodies:
+            body.gravcomp = 1.0
     mount = spec.worldbody.add_frame(pos=[0, 0, 0])
     spec.attach(arm, frame=mount, prefix=ARM_PREFIX)
     tool_site = spec.site(ARM_PREFIX + "attachment_site")
@@ -148,6 +156,7 @@ def build_spec(board: str) -> tuple[mujoco.MjSpec, BoardInfo]:
         name2="human_grip",
         solref=list(HUMAN_GRIP_SOLREF),
     )
+
     spec.add_sensor(
         name="grip_force",
         type=mujoco.mjtSensor.mjSENS_FORCE,

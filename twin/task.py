@@ -87,8 +87,8 @@ class BoardPhysics(dm_mujoco.Physics):
             [m.jnt_dofadr[m.joint(f"{ARM_PREFIX}joint_{i}").id] for i in range(1, 7)]
         )
         self.arm_ctrl = np.array([m.actuator(f"{ARM_PREFIX}actuator_{i}").id for i in range(1, 7)])
-        force = m.sensor("grip_force")
-        self.grip_force_adr = int(force.adr[0])
+        self.grip_force_adr = int(m.sensor("grip_force").adr[0])
+        self.grip_torque_adr = int(m.sensor("grip_torque").adr[0])
         self.grip_site = m.site(f"{ARM_PREFIX}grip_site").id
 
     def board_pose(self) -> tuple[np.ndarray, np.ndarray]:
@@ -123,6 +123,17 @@ class BoardPhysics(dm_mujoco.Physics):
         # The sensor reads the force between the grip body and the wrist, which the grip
         # passes on to the board through the weld (it includes the grip's own 0.1 N).
         return R_wb.T @ (R_ws @ f_site)
+
+    def grip_torque(self) -> np.ndarray:
+        """Torque of the robot's grip on the board [Nm], in the board frame.
+
+        When the holders disagree about the tilt, the grips carry it mostly as torque.
+        """
+        d = self.data.ptr
+        t_site = d.sensordata[self.grip_torque_adr : self.grip_torque_adr + 3]
+        R_ws = d.site_xmat[self.grip_site].reshape(3, 3)
+        _, R_wb = self.board_pose()
+        return R_wb.T @ (R_ws @ t_site)
 
     def joint_positions(self) -> np.ndarray:
         return self.data.ptr.qpos[self.arm_qpos].copy()

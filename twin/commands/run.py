@@ -28,7 +28,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "--robot", default="level", metavar="POLICY",
         help=f"robot policy: {', '.join(sorted(POLICIES))} or the path of a saved PPO .zip (default: level)",
     )
-    p.add_argument("--human", choices=sorted(HUMANS), default="level", help="human partner (default: level)")
+    p.add_argument(
+        "--human", choices=sorted(HUMANS), default="subject",
+        help="human partner (default: subject, the simulated subject number --seed)",
+    )
     p.add_argument("--record", metavar="DIR", help="write each episode to DIR/episode_NNNN.npz")
     add_viewer_arguments(p)
     hw = p.add_argument_group("hardware (--backend can)")
@@ -59,7 +62,7 @@ def main(args: argparse.Namespace) -> int:
     import twin
     from twin.run import run
 
-    human = make_human(args.human, args.seed)
+    human = make_human(args.human, args.seed, args.board)
     env = twin.load(args.board, seed=args.seed, human=human, steps=args.steps)
     policy = make_policy(args.robot, args.seed)
     meta = {"seed": args.seed, "human": args.human, "robot": args.robot}

@@ -1,0 +1,400 @@
+"""A simulated subject: a person with a general goal who specifies it while cooperating.
+
+No human subjects are at hand, so this stands in for the paper's 15 (section IV-A). A
+subject
+
+* knows only a general goal at first (:class:`control.goal.GoalRegion`) and feels a
+  private comfort (:class:`control.goal.Comfort`) where the ball actually is;
+* specifies the goal over time (:class:`control.belief.GoalBelief`): it steers toward
+  targets drawn from its belief, so it roams its region while the goal is general; the
+  belief narrows with experience, keeps its memory across the episodes of a session, and
+  is pulled toward acceptable places where the partner keeps the ball;
+* acts like a person holding a board (:class:`SimulatedHuman`): reaction delay, limited
+  gain, motor noise, saturation, fast strong corrections near walls and open edges, and
+  yielding when the partner persistently disagrees;
+* stops the cooperation when the ball has stayed near an acceptable place for a few
+  seconds and it is sure of its goal.
+
+One object is one session: :meth:`SimulatedHuman.reset` starts a new episode and keeps
+the belief; a new object is a new session. A subject is deterministic given (seed,
+index): its traits (:class:`control.traits.Traits`) and each episode's noise come from
+its own generator, never from the task's.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from control.belief import BeliefParameters, GoalBelief
+from control.goal import BoardSides, Comfort, GoalRegion
+from control.human import Human, Observation
+from control.motor import DelayLine, MotorNoise
+from control.traits import Traits
+
+if TYPE_CHECKING:
+    from twin.scene import BoardInfo
+
+G_BALL = 5.0 / 7.0 * 9.81  # [m/s^2] a rolling ball's acceleration per unit sin(tilt)
+BRAKE_TILT = np.deg2rad(12.0)  # [rad] largest tilt of a fast correction
+BRAKE_SAFETY = 2.0  # a correction brakes this many times harder than just enough
+BRAKE_ROOM = 0.01  # [m] room assumed left when the ball is already at the side
+YIELD_RELAX = 1.0  # [s] time constant with which a yielding subject stops pushing
+RELEASE_SHARE = 0.5  # a yield ends once the strain is below this share of its onset
+EFFORT_WEIGHT = 0.1  # goodness lost per unit of own effort (|a_h| / sqrt 2)
+DISAGREEMENT_WEIGHT = 0.1  # goodness lost at DISAGREEMENT_STRAIN of hand-board mismatch
+DISAGREEMENT_STRAIN = np.deg2rad(15.0)  # [rad]
+ACCEPT_COMFORT = 0.6  # comfort from which a place is acceptable to stop at
+STOP_AFTER = 8.0  # [s] no subject stops before this much of an episode
+STOP_SPREAD = 0.03  # [m] the subject stops only once its belief is this specific
+STOP_CHECK = 5  # [steps] how often the subject asks itself whether to stop
+SETTLED_RADIUS = 0.04  # [m] the ball is at a target when this near it
+ALARM_SPEED = 0.01  # [m/s] slower than this the ball is not heading anywhere
+NOISE_TAU = 0.3  # [s] correlation time of the motor noise
+
+
+@dataclasses.dataclass(frozen=True)
+class _Percept:
+    p: np.ndarray  # ball position (x, y) [m], board frame
+    v: np.ndarray  # ball velocity [m/s]
+    angles: np.ndarray  # measured (roll, pitch) [rad]
+    hand: np.ndarray  # the subject's own hand (roll, pitch) [rad] at that moment
+
+
+class SimulatedHuman(Human):
+    """A simulated subject on one board; one object is one session.
+
+    Each step it perceives the observation of :attr:`delay_steps` steps ago (walls and
+    edges at half that delay), predicts the ball's present state with a forward model,
+    wants a ball acceleration from a PD law toward its current :attr:`target`, turns that
+    into a board tilt and drives its hand toward it (its hand is felt without delay).
+    Where the board lags the hand, as when a partner resists, it learns to push harder;
+    where the mismatch stays above its tolerance it yields and lets its hand go with the
+    board. Its command is the hand's rate, saturated at its effort limit (full effort in a
+    fast correction).
+
+    Calibration. The trait ranges (:data:`control.traits.TRAIT_RANGES`) and the constants
+    of this module were fixed from the subject's own behaviour, never against any
+    learning method, with three partners: the level-holding robot
+    (``twin.policies.level_command``, passive), a helpful one that copies the subject's
+    last command (the board then goes where the hand goes) and one that holds the ball at
+    its start (the paper's fixed partner). Measured over ``population(15, 0)`` with
+    400-step (20 s) episodes by ``python scripts/calibrate_subject.py`` (about 5 min);
+    ``tests/test_subject.py`` asserts them for a few subjects. They were re-measured when
+    the twin's human grip became stiff enough to share the board's authority with the
+    robot (``twin.scene.HUMAN_GRIP_SOLREF`` 0.12 -> 0.025 s, arm gravity-compensated):
+
+    * reaction delay 0.10-0.30 s (2-6 steps), reflexes at half of it (>= 1 step); ball
+      PD with natural frequency 0.9-1.3 rad/s and damping ratio 0.8-1.1, comfortable tilt
+      5-8 deg, hand gain 6-10 [1/rad], push time 0.5-1 s, effort limit 0.6-0.9, motor
+      noise 0.02-0.05 (Ornstein-Uhlenbeck, 0.3 s). These needed no change with the
+      stiffer grip: the board follows the hand more closely (largest tilt in a 20 s
+      episode: median 0.5-0.7 deg with the level-holding partner, 1.2-1.6 deg with the
+      helpful one, at most 3.2 deg over all sessions), nothing rocks and no ball falls.
+      (On the earlier soft grip, without the forward model the subjects with the longest
+      delays rocked the board to 10-11 deg, and an integral push on the tilt error
+      instead of the felt lag made it oscillate.)
+    * Reaching the region, 15/15 subjects on both boards with both partners, no falls:
+      level-holding partner median 2.6 s (at most 5.2 s) on the walled board, 2.1 s (at
+      most 5.2 s) on the open one; helpful partner 1.6 s (at most 4.7 s) walled, 1.2 s
+      (at most 4.8 s) open. (On the soft grip the walled board's passive case took a
+      median 10.2 s and 1/15 never arrived.)
+    * wall alarm 0.4-0.7 s ahead (twice that for an open edge), correction gain x2-3,
+      braking twice as hard as just needed (at most 12 deg).
+    * yield after 5-8 deg of hand-board mismatch held for 0.8-1.6 s, keeping 20-40 % of
+      its drive. The stiffer grip shrank the mismatch a partner causes (was 10-14 deg):
+      the level-holding partner now causes at most 2.5 deg, the helpful one 0.4 deg,
+      the partner holding the ball at the start a median 4.2-4.3 deg (6.1-7.0 deg at the
+      90th percentile, up to 10 deg, with the yields), so the tolerance starts at twice
+      the passive partner's largest. Against that holder 10/15 subjects yield on the
+      walled board and 15/15 on the open one (1-4 times in 20 s); with the helpful and
+      with the level-holding partner none. (At 6-9 deg 8/15 yielded on the walled board.)
+    * goal specification (six-episode sessions; U of Eq. 12, mean of the first two over
+      the last two episodes, ``learning.metrics.goal_specificity``; belief spread after
+      the first and the last episode, medians):
+
+      ======  =============  ==================  ===============  =====
+      board   partner        U first/last        spread [m]       stops
+      ======  =============  ==================  ===============  =====
+      walled  level-holding  1.66 (> 1 for 15)   0.103 -> 0.029   9/15
+      walled  helpful        2.61 (> 1 for 15)   0.102 -> 0.030   10/15
+      open    level-holding  2.40 (> 1 for 15)   0.063 -> 0.028   14/15
+      open    helpful        2.78 (> 1 for 15)   0.061 -> 0.028   14/15
+      ======  =============  ==================  ===============  =====
+
+      (U ratio ranges 1.25-3.05, 1.11-3.33, 1.39-4.09, 1.33-4.44.) The walled board's
+      passive case now specifies its goal too; on the soft grip it hardly reached the
+      comfortable part of its region (1.04, spread 0.108 -> 0.091 m, 1/15 stops).
+    * stop after 2.5-4 s within 2-3.5 cm of a place of comfort >= 0.6, at least 8 s into
+      the episode and with a belief spread below 3 cm.
+
+    Args:
+        info: The board the subject holds (``twin.scene.BoardInfo``).
+        traits: Who the subject is.
+        entropy: Seeds the subject's own generators, one per episode.
+        control_timestep: Time between two calls of :meth:`act` [s].
+        rate_limit: Tilt rate of the hand at |command| = 1 [rad/s] (the task's).
+        hand_limit: Largest tilt of the hand [rad] (the task's).
+    """
+
+    def __init__(
+        self,
+        info: BoardInfo,
+        traits: Traits,
+        entropy: tuple[int, ...] = (0,),
+        control_timestep: float = 0.05,
+        rate_limit: float = np.deg2rad(20.0),
+        hand_limit: float = np.deg2rad(15.0),
+    ) -> None:
+        if not control_timestep > 0:
+            raise ValueError(f"control_timestep must be > 0 [s], got {control_timestep}.")
+        self.info = info
+        self.traits = traits
+        self.entropy = tuple(int(e) for e in entropy)
+        self.dt = float(control_timestep)
+        self.rate_limit = float(rate_limit)
+        self.hand_limit = float(hand_limit)
+        self.sides = BoardSides.from_info(info)
+        self.region = GoalRegion.for_board(info)
+        fraction = np.array([traits.preference_x, traits.preference_y])
+        self.comfort = Comfort(
+            region=self.region,
+            sides=self.sides,
+            preferred=self.region.lower + fraction * (self.region.upper - self.region.lower),
+            preference_width=traits.preference_width,
+            wall_margin=traits.wall_margin,
+            edge_margin=traits.edge_margin,
+        )
+        self.belief = GoalBelief(
+            self.region,
+            info.ball_extent,
+            BeliefParameters(
+                accept_value=ACCEPT_COMFORT,
+                familiarity_weight=traits.familiarity_weight,
+                temperature_half=traits.temperature_half,
+            ),
+        )
+        self.delay_steps = max(1, round(traits.reaction_delay / self.dt))
+        self.reflex_steps = max(1, self.delay_steps // 2)
+        self._kp = traits.natural_frequency**2
+        self._kd = 2.0 * traits.damping_ratio * traits.natural_frequency
+        self._percepts: DelayLine[_Percept] = DelayLine(self.delay_steps)
+        self._noise = MotorNoise(traits.noise_std, NOISE_TAU, self.dt)
+        # The ball's last stop_dwell seconds, a ring buffer.
+        self._recent = np.zeros((max(1, round(traits.stop_dwell / self.dt)), 2))
+        self._resets = 0
+        self.yields = 0
+        self.action = np.zeros(2)
+        self.yielding = False
+        self.correcting = np.zeros(2, dtype=bool)
+        self._start_episode()
+
+    # -- the Human interface ------------------------------------------------------------
+
+    def reset(self, random: np.random.Generator) -> None:
+        """Starts the next episode of the session; the belief (memory) is kept.
+
+        ``random`` (the task's generator) is not used: the subject's noise comes from its
+        own seed, so the subject is the same whatever else draws from the task's.
+        """
+        self._resets += 1
+        self._start_episode()
+
+    @property
+    def wants_to_stop(self) -> bool:
+        return self._stop
+
+    @property
+    def intended_goal(self) -> np.ndarray:
+        """The subject's goal as specific as it has become: the centre of its belief,
+        (x, y) [m] in the board frame; :attr:`goal_spread` says how specific."""
+        return self.belief.mean()
+
+    @property
+    def goal_spread(self) -> float:
+        """How general the subject's goal still is: the belief's RMS spread [m]."""
+        return self.belief.spread()
+
+    @property
+    def hand(self) -> np.ndarray:
+        """The subject's hand (roll, pitch) [rad] as it feels it: the task's human target."""
+        return self._hand.copy()
+
+    @property
+    def target(self) -> np.ndarray:
+        """The place the subject is steering the ball to now, (x, y) [m]: a draw from its
+        belief, so it roams the region while the goal is general."""
+        return self._target.copy()
+
+    def act(self, observation: Observation) -> np.ndarray:
+        self._percepts.push(
+            _Percept(
+                p=np.array(observation["ball_position"], dtype=float),
+                v=np.array(observation["ball_velocity"], dtype=float),
+                angles=np.array(observation["board_angles"], dtype=float),
+                hand=self._hand.copy(),
+            )
+        )
+        seen = self._percepts.read(self.delay_steps)
+        quick = self._percepts.read(self.reflex_steps)
+        self._time += self.dt
+        # What the subject feels of a disagreement: the board is not where its hand is.
+        strain = math.dist(seen.hand, seen.angles)
+
+        self._feel(seen.p, strain)
+        self._update_yield(strain)
+        self._update_stop(seen.p)
+        self._update_target(seen.p)
+
+        tilt, fast = self._wanted_tilt(seen, quick)
+        t = self.traits
+        if self.yielding:
+            # Easing off: stop insisting and let the hand go with the board.
+            self._push *= 1.0 - self.dt / YIELD_RELAX
+            hand_target = t.yield_share * tilt + (1.0 - t.yield_share) * seen.angles
+        else:
+            # Where the board lags the hand (a partner resisting), the hand leads it by as
+            # much: the subject feels the lag and pushes the harder for it.
+            self._push += self.dt / t.push_time * ((seen.hand - seen.angles) - self._push)
+            hand_target = tilt + self._push
+        gain = np.where(fast, t.hand_gain * t.correction_gain, t.hand_gain)
+        limit = np.where(fast, 1.0, t.effort_limit)
+        command = np.clip(
+            gain * (hand_target - self._hand) + self._noise.step(self._random), -limit, limit
+        )
+        self._hand = np.clip(
+            self._hand + self.rate_limit * self.dt * command, -self.hand_limit, self.hand_limit
+        )
+        self.action = command
+        return command.copy()
+
+    # -- the parts ----------------------------------------------------------------------
+
+    def _start_episode(self) -> None:
+        # Each episode's noise is a child of the subject's seed (the traits use the root).
+        self._random = np.random.default_rng(
+            np.random.SeedSequence(self.entropy, spawn_key=(self._resets,))
+        )
+        self._noise.reset(self._random)
+        self._percepts.clear()
+        self._recent_count = 0
+        self._time = 0.0
+        self._hand = np.zeros(2)
+        self._push = np.zeros(2)
+        self._pushed_for = 0.0
+        self.yielding = False
+        self._stop = False
+        self.action = np.zeros(2)
+        self._target = self._draw_target()
+        self._targeted_for = 0.0
+        self._settled_for = 0.0
+
+    def _draw_target(self) -> np.ndarray:
+        return np.clip(self.belief.sample(self._random), self.sides.lower, self.sides.upper)
+
+    def _update_target(self, p: np.ndarray) -> None:
+        """Tries the next target once the ball has settled at this one for a while, or
+        when this one has taken too long: a general goal makes the subject roam its region,
+        a specific one keeps it in place (every draw then lands near the same spot)."""
+        t = self.traits
+        self._targeted_for += self.dt
+        near = math.dist(p, self._target) <= SETTLED_RADIUS
+        self._settled_for = self._settled_for + self.dt if near else 0.0
+        if self._settled_for >= t.try_time or self._targeted_for >= t.reaim_period:
+            self._target = self._draw_target()
+            self._targeted_for = 0.0
+            self._settled_for = 0.0
+
+    def _feel(self, p: np.ndarray, strain: float) -> None:
+        """Folds how good the ball's place feels now into the belief."""
+        effort = math.hypot(*self.action) / math.sqrt(2.0)
+        disagreement = min(1.0, strain / DISAGREEMENT_STRAIN)
+        goodness = float(self.comfort(p)) - EFFORT_WEIGHT * effort - DISAGREEMENT_WEIGHT * disagreement
+        self.belief.observe(p, goodness, self.dt)
+
+    def _update_yield(self, strain: float) -> None:
+        t = self.traits
+        self._pushed_for = self._pushed_for + self.dt if strain > t.yield_strain else 0.0
+        if not self.yielding and self._pushed_for >= t.patience:
+            self.yielding = True
+            self.yields += 1
+        elif self.yielding and strain < RELEASE_SHARE * t.yield_strain:
+            self.yielding = False
+
+    def _update_stop(self, p: np.ndarray) -> None:
+        n = len(self._recent)
+        self._recent[self._recent_count % n] = p
+        self._recent_count += 1
+        # A person judges this now and then, not at every step.
+        if self._stop or self._time < STOP_AFTER or self._recent_count < n:
+            return
+        if self._recent_count % STOP_CHECK:
+            return
+        points = self._recent
+        centre = points.mean(axis=0)
+        self._stop = bool(
+            np.max(np.linalg.norm(points - centre, axis=-1)) <= self.traits.stop_radius
+            and self.comfort(centre) >= ACCEPT_COMFORT
+            and self.belief.spread() <= STOP_SPREAD
+        )
+
+    def _wanted_tilt(self, seen: _Percept, quick: _Percept) -> tuple[np.ndarray, np.ndarray]:
+        """The board tilt (roll, pitch) [rad] the subject wants now, and on which of the two
+        it is making a fast correction."""
+        t = self.traits
+        # A forward model bridges the reaction delay: where the ball is by now.
+        lag = self.delay_steps * self.dt
+        a_seen = G_BALL * np.array([np.sin(seen.angles[1]), -np.sin(seen.angles[0])])
+        p_now = seen.p + seen.v * lag + 0.5 * a_seen * lag**2
+        v_now = seen.v + a_seen * lag
+        a_max = G_BALL * np.sin(t.max_tilt)
+        accel = np.clip(self._kp * (self._target - p_now) - self._kd * v_now, -a_max, a_max)
+        self.correcting, ahead = self._alarms(quick)
+        # A correction stops the ball in half the room left, as hard as that takes.
+        needed = BRAKE_SAFETY * quick.v**2 / (2.0 * np.maximum(ahead, BRAKE_ROOM))
+        brake = -np.sign(quick.v) * np.minimum(needed, G_BALL * np.sin(BRAKE_TILT))
+        accel = np.where(self.correcting, brake, accel)
+        # Ball axis x is steered by pitch, y by roll (+roll sends the ball toward -y).
+        tilt = np.array([-np.arcsin(accel[1] / G_BALL), np.arcsin(accel[0] / G_BALL)])
+        return tilt, self.correcting[::-1]
+
+    def _alarms(self, quick: _Percept) -> tuple[np.ndarray, np.ndarray]:
+        """Per ball axis (x, y): is the ball about to hit a wall or leave over an edge,
+        and how much room [m] is left ahead of it."""
+        v = quick.v
+        ahead = np.maximum(np.where(v > 0, self.sides.upper - quick.p, quick.p - self.sides.lower), 0.0)
+        is_open = np.where(v > 0, self.sides.open_upper, self.sides.open_lower)
+        horizon = self.traits.alarm_horizon * np.where(is_open, 2.0, 1.0)
+        speed = np.abs(v)
+        return (speed > ALARM_SPEED) & (ahead < horizon * speed), ahead
+
+
+def make_subject(index: int, board: str, seed: int = 0) -> SimulatedHuman:
+    """Subject number ``index`` of the population drawn with ``seed``, on ``board``.
+
+    Raises:
+        UnknownNameError: (a ValueError) if ``board`` is not a known board.
+    """
+    # Imported here: the twin imports control, so control must not need the twin to load.
+    from twin.scene import load_model
+    from twin.task import CONTROL_TIMESTEP, MAX_TILT, RATE_LIMIT
+
+    if not (isinstance(index, (int, np.integer)) and index >= 0):
+        raise ValueError(f"A subject's index must be an integer >= 0, got {index!r}.")
+    _, info = load_model(board)
+    entropy = (int(seed), int(index))
+    traits = Traits.draw(np.random.default_rng(np.random.SeedSequence(entropy)))
+    return SimulatedHuman(
+        info, traits, entropy,
+        control_timestep=CONTROL_TIMESTEP, rate_limit=RATE_LIMIT, hand_limit=MAX_TILT,
+    )
+
+
+def population(n: int, seed: int, board: str = "open") -> list[SimulatedHuman]:
+    """``n`` distinct subjects (the paper had 15), each deterministic given ``seed``."""
+    if not (isinstance(n, (int, np.integer)) and n >= 1):
+        raise ValueError(f"n must be a positive integer, got {n!r}.")
+    return [make_subject(i, board, seed) for i in range(n)]

@@ -1,0 +1,173 @@
+"""Measures the simulated subject's behaviour over a population, for its calibration record.
+
+The numbers of :class:`control.subject.SimulatedHuman`'s docstring come from here: each
+of ``--subjects`` subjects of ``population(n, 0)`` (``make_subject(i, board, 0)``) holds
+the board with a partner, never a learning method:
+
+* ``level``: the level-holding robot (``twin.policies.level_command``), passive;
+* ``mirror``: copies the subject's last command (helpful: the board goes where the
+  subject's hand goes);
+* ``hold``: steers the ball to its start and keeps it there (the paper's fixed partner).
+
+Parts (``--only``, default all):
+
+* ``reach``: one episode per subject with ``level`` and ``mirror`` on both boards: how many
+  reach their region, how fast (median / max [s]), falls, yields;
+* ``yield``: one episode with ``hold``, ``level`` and ``mirror``: how often subjects yield,
+  and the hand-board mismatch [deg] each partner causes (what a subject's tolerance is set by);
+* ``session``: ``--episodes``-episode sessions with ``level`` and ``mirror`` on both boards:
+  ``U`` (Eq. 12, ``learning.metrics.goal_specificity``) of the first two over the last
+  two episodes, the belief's spread after the first and the last episode, sessions that
+  reach a stop, falls, the largest board tilt.
+
+    python scripts/calibrate_subject.py                      # everything, ~6 min on 2 cores
+    python scripts/calibrate_subject.py --only yield --subjects 8
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import time
+from typing import Callable
+
+import numpy as np
+
+import twin
+from control.subject import G_BALL, make_subject
+from learning.metrics import goal_specificity
+from twin.policies import level_command
+from twin.scene import BOARDS, load_model
+
+DT = 0.05
+Policy = Callable[[dict], np.ndarray]
+
+
+def hold_at(place: np.ndarray) -> Policy:
+    """A partner that steers the ball to ``place`` [m] (PD on the ball through the tilt);
+    the same as ``tests/test_subject.py``'s."""
+    q = np.asarray(place, dtype=float)
+
+    def act(observation: dict) -> np.ndarray:
+        p, v = observation["ball_position"], observation["ball_velocity"]
+        accel = np.clip(2.25 * (q - p) - 3.0 * v, -1.2, 1.2)
+        tilt = np.array([-np.arcsin(accel[1] / G_BALL), np.arcsin(accel[0] / G_BALL)])
+        return np.clip(5.0 * (tilt - observation["board_angles"]), -1.0, 1.0)
+
+    return act
+
+
+def partner(name: str, board: str) -> Policy:
+    if name == "level":
+        return level_command
+    if name == "mirror":
+        return lambda observation: np.asarray(observation["human_action"])
+    if name == "hold":
+        return hold_at(load_model(board)[1].p_board_ball_start[:2])
+    raise ValueError(f"Unknown partner {name!r}; valid: level, mirror, hold.")
+
+
+@dataclasses.dataclass(frozen=True)
+class Episode:
+    steps: int
+    u: float  # Eq. 12 [m]
+    spread: float  # the belief's spread after the episode [m]
+    fell: bool
+    stopped: bool
+    first_in: int | None  # first step with the ball in the region
+    yields: int  # the session's yields so far
+    max_tilt: float  # largest |board angle| [deg]
+    strain: np.ndarray  # (steps,) the subject's hand-board mismatch [deg]
+
+
+def session(board: str, partner_name: str, index: int, episodes: int, steps: int) -> list[Episode]:
+    """One session of subject ``index`` (seed 0) with the named partner."""
+    subject = make_subject(index, board, 0)
+    policy = partner(partner_name, board)
+    env = twin.load(board, seed=0, human=subject, steps=steps)
+    out = []
+    for _ in range(episodes):
+        ts, ball, tilt, strain = env.reset(), [], 0.0, []
+        while not ts.last():
+            ts = env.step(policy(ts.observation))
+            ball.append(ts.observation["ball_position"].copy())
+            strain.append(np.linalg.norm(subject.hand - ts.observation["board_angles"]))
+            tilt = max(tilt, float(np.abs(ts.observation["board_angles"]).max()))
+        ball = np.array(ball)
+        inside = subject.region.contains(ball)
+        out.append(
+            Episode(
+                len(ball), goal_specificity(ball), subject.goal_spread, bool(env.task.fell),
+                subject.wants_to_stop, int(np.argmax(inside)) if inside.any() else None,
+                subject.yields, np.rad2deg(tilt), np.rad2deg(strain),
+            )
+        )
+    return out
+
+
+def reach(n: int, steps: int) -> None:
+    for board in BOARDS:
+        for name in ("level", "mirror"):
+            runs = [session(board, name, i, 1, steps)[0] for i in range(n)]
+            times = [r.first_in * DT for r in runs if r.first_in is not None]
+            print(
+                f"reach {board:6s} {name:6s}: {len(times)}/{n} reach the region, median "
+                f"{np.median(times):.1f} s, max {max(times):.1f} s; falls "
+                f"{sum(r.fell for r in runs)}; yields {[r.yields for r in runs]}; "
+                f"largest tilt median {np.median([r.max_tilt for r in runs]):.1f} deg",
+                flush=True,
+            )
+
+
+def yields(n: int, steps: int) -> None:
+    for board in BOARDS:
+        runs = {name: [session(board, name, i, 1, steps)[0] for i in range(n)] for name in ("hold", "level", "mirror")}
+        held = [r.yields for r in runs["hold"]]
+        print(
+            f"yield {board:6s}: holder at the start {held}, {sum(y > 0 for y in held)}/{n} "
+            f"subjects yield; with level {sum(r.yields for r in runs['level'])} yields, with "
+            f"mirror {sum(r.yields for r in runs['mirror'])}",
+            flush=True,
+        )
+        for name, episodes in runs.items():
+            p50, p90, top = np.percentile(np.concatenate([r.strain for r in episodes]), [50, 90, 100])
+            print(f"  hand-board mismatch with {name:6s}: median {p50:.1f}, 90 % {p90:.1f}, max {top:.1f} deg")
+
+
+def sessions(n: int, episodes: int, steps: int) -> None:
+    for board in BOARDS:
+        for name in ("level", "mirror"):
+            runs = [session(board, name, i, episodes, steps) for i in range(n)]
+            ratio = [np.mean([e.u for e in r[:2]]) / np.mean([e.u for e in r[-2:]]) for r in runs]
+            print(
+                f"session {board:6s} {name:6s}: U first2/last2 median {np.median(ratio):.2f} "
+                f"(min {min(ratio):.2f}, max {max(ratio):.2f}), > 1 for "
+                f"{sum(x > 1 for x in ratio)}/{n}; spread {np.median([r[0].spread for r in runs]):.3f}"
+                f" -> {np.median([r[-1].spread for r in runs]):.3f} m (medians); sessions with a "
+                f"stop {sum(any(e.stopped for e in r) for r in runs)}/{n}; falls "
+                f"{sum(e.fell for r in runs for e in r)}; largest tilt "
+                f"{max(e.max_tilt for r in runs for e in r):.1f} deg",
+                flush=True,
+            )
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--only", choices=("reach", "yield", "session"), action="append")
+    parser.add_argument("--subjects", type=int, default=15, help="population size (the paper's 15)")
+    parser.add_argument("--episodes", type=int, default=6, help="episodes per session")
+    parser.add_argument("--steps", type=int, default=400, help="steps per episode (0.05 s each)")
+    args = parser.parse_args()
+    parts = args.only or ["reach", "yield", "session"]
+    start = time.perf_counter()
+    if "reach" in parts:
+        reach(args.subjects, args.steps)
+    if "yield" in parts:
+        yields(args.subjects, args.steps)
+    if "session" in parts:
+        sessions(args.subjects, args.episodes, args.steps)
+    print(f"took {time.perf_counter() - start:.0f} s")
+
+
+if __name__ == "__main__":
+    main()
