@@ -20,6 +20,8 @@ COMMAND_MODULES: tuple[str, ...] = (
     "twin.commands.emulate_arm",
     "learning.commands",
     "twin.commands.teleop",
+    "twin.commands.train",
+    "twin.commands.experiment",
     "twin.commands.calibrate_camera",
     "twin.commands.replay",
 )

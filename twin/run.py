@@ -52,7 +52,7 @@ class EpisodeSummary:
         )
 
 
-def _record_row(recorder: EpisodeRecorder, env: control.Environment, observation) -> None:
+def record_row(recorder: EpisodeRecorder, env: control.Environment, observation) -> None:
     task, physics = env.task, env.physics
     d = physics.data.ptr
     recorder.append(
@@ -121,13 +121,13 @@ def run_episode(
     for obs in observers:
         obs.on_reset(env.physics)
     if recorder is not None:
-        _record_row(recorder, env, ts.observation)
+        record_row(recorder, env, ts.observation)
     try:
         while not ts.last():
             ts = env.step(policy(ts.observation))
             steps += 1
             if recorder is not None:
-                _record_row(recorder, env, ts.observation)
+                record_row(recorder, env, ts.observation)
             for obs in observers:
                 obs.on_step(env.physics)
     finally:

@@ -1,0 +1,343 @@
+"""One cooperation session (Algorithm 1): a subject and a learning robot, episode after episode.
+
+A session pairs one subject (one :class:`control.human.Human` object, whose memory
+persists across the session's episodes) with a robot policy on one board:
+
+* ``evl`` and ``bayes`` start from the board's pretrained ``fixed`` policy. PPO learns
+  continuously (one ``learn`` call); after each episode the EVL model learns from the
+  episode's ball trajectory (Algorithm 1, lines 5-9) and the environment's reward map is
+  swapped for the new one (:func:`learning.reward_env.unit_range` of it), so the policy
+  keeps learning from the evolved reward (line 10).
+* ``fixed`` runs the same episodes with the pretrained policy and learns nothing.
+
+Every training episode samples its actions from the policy, as PPO does; the session
+ends when the subject stops (line 11) or after ``iterations`` episodes. Then one
+validation episode (the paper's Fig. 6, Table II) runs with the policy frozen and
+deterministic.
+
+Outputs in the session folder::
+
+    policy.zip                  the final policy (loads with stable_baselines3.PPO.load)
+    recordings/episode_NNNN.npz one recording per training episode (twin.recording)
+    validation/episode_0000.npz the validation episode
+    reward_maps/map_NNNN.npz    the reward map after each episode, and map_0000 the first
+    session.json                configuration, per-episode metrics (Eq. 11-16), validation
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import os
+import time
+from pathlib import Path
+from typing import Any, Callable
+
+import gymnasium as gym
+import numpy as np
+import torch
+from stable_baselines3.common.callbacks import BaseCallback
+
+from control.human import Human
+from learning.errors import InvalidParameterError
+from learning.evl import EvlModel
+from learning.grid import StateGrid
+from learning.metrics import episode_metrics
+from learning.ppo import PPOConfig, load_ppo
+from learning.reward import METHODS as REWARD_METHODS
+from learning.reward import RewardMap
+from learning.reward_env import RewardMapEnv, start_reward, unit_range
+from learning.smbi import Smbi
+from twin.errors import UnknownNameError
+from twin.gym_env import BoardEnv
+from twin.recording import Episode, episode_filename, read_episode
+from twin.run import record_row, new_recorder
+from twin.scene import check_board
+
+METHODS: tuple[str, ...] = (*REWARD_METHODS, "fixed")
+GRID_SHAPE = (64, 64)
+
+
+def check_method(method: str) -> str:
+    """Returns ``method`` if it is one of :data:`METHODS`, else raises UnknownNameError."""
+    if method not in METHODS:
+        raise UnknownNameError("method", method, METHODS)
+    return method
+
+
+def pretrained_policy_path(board: str) -> Path:
+    """The committed ``fixed`` policy of ``board`` (``scripts/pretrain_fixed.py`` makes it)."""
+    from assets import ASSETS_DIR
+
+    return ASSETS_DIR / "policies" / f"fixed_{check_board(board)}.zip"
+
+
+@dataclasses.dataclass(frozen=True)
+class SessionConfig:
+    """What one session runs.
+
+    Attributes:
+        board: "walled" or "open".
+        method: "evl", "bayes" or "fixed".
+        subject: The subject's index in the population.
+        seed: Seeds the population, PPO and the episodes.
+        iterations: Most training episodes; the subject may stop earlier.
+        steps: Control steps per training episode.
+        validation_steps: Control steps of the validation episode.
+        memory: Earlier episodes the EVL model remembers.
+        ppo: PPO hyperparameters (Table I).
+    """
+
+    board: str
+    method: str
+    subject: int
+    seed: int = 0
+    iterations: int = 15
+    steps: int = 800
+    validation_steps: int = 800
+    memory: int = 50
+    ppo: PPOConfig = PPOConfig()
+
+    def __post_init__(self) -> None:
+        check_board(self.board)
+        check_method(self.method)
+        for name in ("iterations", "steps", "validation_steps"):
+            if int(getattr(self, name)) < 1:
+                raise InvalidParameterError(f"{name} must be >= 1; got {getattr(self, name)!r}.")
+
+
+class EpisodeLog(gym.Wrapper):
+    """Records every episode of a :class:`twin.BoardEnv` and reports each one as it ends.
+
+    Args:
+        env: A :class:`twin.BoardEnv`, possibly wrapped.
+        record_dir: Where the recordings go (``episode_NNNN.npz``).
+        meta: Extra meta entries of every recording.
+        on_episode_end: Called with each finished episode, read back from its file.
+    """
+
+    def __init__(
+        self,
+        env: gym.Env,
+        record_dir: Path,
+        meta: dict[str, Any],
+        on_episode_end: Callable[[Episode], None],
+    ) -> None:
+        super().__init__(env)
+        self.record_dir = Path(record_dir)
+        self.meta = meta
+        self.on_episode_end = on_episode_end
+        self.episodes = 0
+        self._recorder = None
+
+    def _row(self) -> None:
+        dm_env = self.env.unwrapped.env
+        record_row(self._recorder, dm_env, dm_env.task.get_observation(dm_env.physics))
+
+    def reset(self, **kwargs):
+        obs, info = self.env.reset(**kwargs)
+        self._recorder = new_recorder(self.env.unwrapped.env, dict(self.meta))
+        self._row()
+        return obs, info
+
+    def step(self, action):
+        obs, reward, terminated, truncated, info = self.env.step(action)
+        self._row()
+        if terminated or truncated:
+            task = self.env.unwrapped.task
+            steps = len(self._recorder) - 1
+            self._recorder.meta.update(
+                fell=bool(task.fell), stopped=bool(task.human.wants_to_stop), steps_run=steps,
+                episode=self.episodes,
+            )
+            path = self._recorder.save(self.record_dir / episode_filename(self.episodes))
+            self.episodes += 1
+            self.on_episode_end(read_episode(path))
+        return obs, reward, terminated, truncated, info
+
+
+class _StopWhen(BaseCallback):
+    """Ends ``learn`` once ``done()`` is true."""
+
+    def __init__(self, done: Callable[[], bool]) -> None:
+        super().__init__()
+        self.done = done
+
+    def _on_step(self) -> bool:
+        return not self.done()
+
+
+def save_reward_map(
+    path: Path, grid: StateGrid, values: np.ndarray, method: str, episodes: int, **distributions: np.ndarray
+) -> Path:
+    """Writes a reward over the grid (and the distributions it was built from) as ``.npz``."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    np.savez_compressed(
+        path,
+        values=values,
+        x_range=np.array(grid.x_range),
+        y_range=np.array(grid.y_range),
+        method=np.array(method),
+        episodes=np.array(episodes),
+        **distributions,
+    )
+    return path
+
+
+def _save_map(reward: RewardMap, path: Path) -> Path:
+    features = {f"feature_{k}": v for k, v in reward.features.items()}
+    return save_reward_map(
+        path, reward.grid, reward.values, reward.method, reward.episodes,
+        prior=reward.prior, posterior=reward.posterior, **features,
+    )
+
+
+class _NoStop(Human):
+    """``human`` with its wish to stop ignored: the validation episode runs its full length."""
+
+    def __init__(self, human: Human) -> None:
+        self.human = human
+
+    def reset(self, random: np.random.Generator) -> None:
+        self.human.reset(random)
+
+    def act(self, observation) -> np.ndarray:
+        return self.human.act(observation)
+
+    @property
+    def intended_goal(self) -> np.ndarray | None:
+        return self.human.intended_goal
+
+
+@dataclasses.dataclass
+class SessionResult:
+    """What a session did; :meth:`to_json` is ``session.json``."""
+
+    config: SessionConfig
+    iterations: list[dict[str, Any]]
+    validation: dict[str, Any]
+    wall_seconds: float
+    out_dir: Path
+
+    def to_json(self) -> dict[str, Any]:
+        config = dataclasses.asdict(self.config)
+        return {
+            "config": config,
+            "iterations": self.iterations,
+            "validation": self.validation,
+            "stopped": bool(self.iterations and self.iterations[-1]["stopped"]),
+            "wall_seconds": self.wall_seconds,
+        }
+
+
+def _summary(episode: Episode, human: Human) -> dict[str, Any]:
+    goal = human.intended_goal
+    return {
+        "iteration": int(episode.meta["episode"]),
+        **episode_metrics(episode),
+        "steps": int(episode.meta["steps_run"]),
+        "fell": bool(episode.meta["fell"]),
+        "stopped": bool(episode.meta["stopped"]),
+        "intended_goal": None if goal is None else np.asarray(goal, dtype=float).tolist(),
+    }
+
+
+def run_session(
+    config: SessionConfig,
+    out_dir: str | os.PathLike[str],
+    human: Human | None = None,
+    policy_path: str | os.PathLike[str] | None = None,
+    on_episode: Callable[[dict[str, Any]], None] | None = None,
+) -> SessionResult:
+    """Runs one session of Algorithm 1 and writes its outputs to ``out_dir``.
+
+    Args:
+        config: The session.
+        out_dir: The session folder (created).
+        human: The subject; default subject ``config.subject`` of the population drawn
+            with ``config.seed`` (:func:`control.subject.make_subject`).
+        policy_path: The starting policy; default the board's pretrained ``fixed`` one.
+        on_episode: Called with each episode's summary (training and validation).
+    """
+    start_time = time.perf_counter()
+    torch.set_num_threads(1)
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    if human is None:
+        from control.subject import make_subject
+
+        human = make_subject(config.subject, config.board, config.seed)
+    base = BoardEnv(config.board, human=human, steps=config.steps)
+    info = base.task.info
+    grid = StateGrid.from_extent(info.ball_extent.tolist(), GRID_SHAPE)
+    # The goal prior of section IV-A: a 2-D Gaussian around the ball's start.
+    smbi = Smbi(grid, prior_center=tuple(float(c) for c in info.p_board_ball_start[:2]))
+    evl = None
+    if config.method in REWARD_METHODS:
+        evl = EvlModel(grid, method=config.method, memory=config.memory, smbi=smbi)
+        _save_map(evl.reward, out / "reward_maps" / "map_0000.npz")
+        reward = unit_range(evl.reward)
+    else:
+        reward = start_reward(base)
+        xx, yy = np.meshgrid(grid.x_centers, grid.y_centers, indexing="ij")
+        save_reward_map(
+            out / "reward_maps" / "map_0000.npz", grid, reward(np.stack([xx, yy], axis=-1)),
+            "fixed", 0, prior=smbi.prior().distribution,
+        )
+    reward_env = RewardMapEnv(base, reward)
+    iterations: list[dict[str, Any]] = []
+
+    def learn_from(episode: Episode) -> None:
+        row = _summary(episode, human)
+        iterations.append(row)
+        if evl is not None:
+            new = evl.update(episode["ball_position"], float(episode.meta["control_timestep"]))
+            reward_env.set_reward(unit_range(new))
+            _save_map(new, out / "reward_maps" / f"map_{len(iterations):04d}.npz")
+        if on_episode is not None:
+            on_episode(row)
+
+    meta = {
+        "seed": config.seed, "method": config.method, "subject": config.subject,
+        "human": type(human).__name__, "robot": f"ppo-{config.method}",
+    }
+    env = EpisodeLog(reward_env, out / "recordings", meta, learn_from)
+    model = load_ppo(policy_path or pretrained_policy_path(config.board), env, config.ppo)
+    model.set_random_seed(config.seed)
+
+    def session_over() -> bool:
+        return len(iterations) >= config.iterations or bool(iterations and iterations[-1]["stopped"])
+
+    if evl is not None:
+        budget = config.iterations * config.steps + config.ppo.n_steps
+        model.learn(total_timesteps=budget, callback=_StopWhen(session_over))
+    else:
+        while not session_over():
+            play_episode(model, env, deterministic=False, seed=None if iterations else config.seed)
+    model.save(out / "policy.zip")
+
+    validation: dict[str, Any] = {}
+
+    def validated(episode: Episode) -> None:
+        validation.update(_summary(episode, human))
+        if on_episode is not None:
+            on_episode(validation)
+
+    check_env = BoardEnv(config.board, human=_NoStop(human), steps=config.validation_steps)
+    play_episode(
+        model, EpisodeLog(check_env, out / "validation", meta, validated), deterministic=True,
+        seed=config.seed,
+    )
+    result = SessionResult(config, iterations, validation, time.perf_counter() - start_time, out)
+    (out / "session.json").write_text(json.dumps(result.to_json(), indent=1))
+    return result
+
+
+def play_episode(model, env: gym.Env, deterministic: bool, seed: int | None = None) -> None:
+    """One episode of ``model``'s policy on ``env``, without learning."""
+    obs, _ = env.reset(seed=seed)
+    while True:
+        action, _ = model.predict(obs, deterministic=deterministic)
+        obs, _, terminated, truncated, _ = env.step(action)
+        if terminated or truncated:
+            return

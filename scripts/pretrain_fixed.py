@@ -1,0 +1,152 @@
+"""Pretrains the ``fixed`` policy of one board: PPO that keeps the ball where it starts.
+
+The paper's baseline (section IV-A) is "a pretrained policy that keeps the ball in the
+initial position, which is the midpoint of the two pivots"; ``evl`` and ``bayes`` start
+from it too. It is trained on the reward :func:`learning.reward_env.start_reward` (a
+Gaussian of the distance to the start, 5 cm wide) with the paper's Table I PPO settings
+and a level-holding human; half of the training episodes start with the ball at rest
+anywhere on the board (:class:`ScatteredStart`). It is saved
+as ``assets/policies/fixed_{board}.zip`` next to a JSON with the command, the seed, the
+budget and the measured result: the ball's distance from the start over one 800-step
+episode, the policy deterministic, with a level-holding human and with one that pushes
+the board at random (:class:`PushingHuman`, a robustness check).
+
+    python scripts/pretrain_fixed.py --board walled --seed 0 --timesteps 120000
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import shlex
+import sys
+import time
+from pathlib import Path
+
+import gymnasium as gym
+import mujoco
+import numpy as np
+import torch
+
+import twin
+from control.human import Human, LevelHuman, Observation
+from learning.ppo import PPOConfig, make_ppo
+from learning.reward_env import RewardMapEnv, start_reward
+from twin.gym_env import flatten
+from twin.policies import load_sb3_policy
+from twin.run import new_recorder, run_episode
+
+ROOT = Path(__file__).resolve().parents[1]
+OUT_DIR = ROOT / "assets" / "policies"
+
+
+class PushingHuman(Human):
+    """Holds the board level and pushes it at random: ``-gain * angles + n(t)``, clipped.
+
+    ``n`` is an Ornstein-Uhlenbeck process per axis (stationary std ``push``,
+    correlation time ``tau`` [s]), restarted at 0 each episode.
+    """
+
+    def __init__(self, push: float = 0.6, tau: float = 1.0, gain: float = 5.0, dt: float = 0.05) -> None:
+        self.push, self.gain = push, gain
+        self.decay = np.exp(-dt / tau)
+        self.random = np.random.default_rng(0)
+        self.noise = np.zeros(2)
+
+    def reset(self, random: np.random.Generator) -> None:
+        self.random = random
+        self.noise = np.zeros(2)
+
+    def act(self, observation: Observation) -> np.ndarray:
+        kick = self.push * np.sqrt(1.0 - self.decay**2) * self.random.standard_normal(2)
+        self.noise = self.decay * self.noise + kick
+        angles = np.asarray(observation["board_angles"], dtype=float)
+        return np.clip(-self.gain * angles + self.noise, -1.0, 1.0)
+
+
+class ScatteredStart(gym.Wrapper):
+    """Starts a share of the episodes with the ball at rest anywhere on the board.
+
+    A policy that only ever saw the ball near its start answers a ball that a human
+    pushed away with arbitrary tilts (and drops it off the open board); from scattered
+    starts it learns to bring the ball back from anywhere.
+
+    Args:
+        env: A :class:`twin.BoardEnv`.
+        share: Share of the episodes that start scattered.
+        margin: Distance from the edges of the ball's reachable extent [m].
+    """
+
+    def __init__(self, env: gym.Env, share: float = 0.5, margin: float = 0.03) -> None:
+        super().__init__(env)
+        self.share, self.margin = share, margin
+
+    def reset(self, **kwargs):
+        obs, info = self.env.reset(**kwargs)
+        if self.np_random.uniform() >= self.share:
+            return obs, info
+        task, physics = self.env.unwrapped.task, self.env.unwrapped.physics
+        extent = task.info.ball_extent
+        target = self.np_random.uniform(extent[:, 0] + self.margin, extent[:, 1] - self.margin)
+        model, data = physics.model.ptr, physics.data.ptr
+        adr = model.jnt_qposadr[model.joint("ball").id]
+        # The board is level at reset, its axes the world's (as for the start's jitter).
+        data.qpos[adr : adr + 2] += target - task.info.p_board_ball_start[:2]
+        mujoco.mj_forward(model, data)
+        return flatten(task.get_observation(physics)), info
+
+
+def hold_distances(path: Path, board: str, seed: int, human: Human, steps: int = 800) -> np.ndarray:
+    """The ball's distance [m] from its start at each step of one episode of the saved policy."""
+    env = twin.load(board, seed=seed, human=human, steps=steps)
+    recorder = new_recorder(env, {})
+    run_episode(env, load_sb3_policy(path), recorder=recorder)
+    start = env.task.info.p_board_ball_start[:2]
+    return np.linalg.norm(recorder.arrays()["ball_position"] - start, axis=1)
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--board", choices=twin.BOARDS, required=True)
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--timesteps", type=int, default=120_000)
+    parser.add_argument("--out", type=Path, default=OUT_DIR, help="folder (default assets/policies)")
+    args = parser.parse_args(argv)
+
+    torch.set_num_threads(1)
+    base = twin.BoardEnv(args.board, human=LevelHuman())
+    env = RewardMapEnv(ScatteredStart(base), start_reward(base))
+    config = PPOConfig()
+    model = make_ppo(env, config, seed=args.seed)
+    start = time.perf_counter()
+    model.learn(total_timesteps=args.timesteps)
+    minutes = (time.perf_counter() - start) / 60.0
+    args.out.mkdir(parents=True, exist_ok=True)
+    path = args.out / f"fixed_{args.board}.zip"
+    model.save(path)
+
+    d = hold_distances(path, args.board, args.seed + 1, LevelHuman())
+    pushed = hold_distances(path, args.board, args.seed + 1, PushingHuman())
+    report = {
+        "command": "python scripts/pretrain_fixed.py " + shlex.join(sys.argv[1:] if argv is None else argv),
+        "board": args.board,
+        "seed": args.seed,
+        "timesteps": args.timesteps,
+        "train_minutes": round(minutes, 2),
+        "ppo": {k: v for k, v in vars(config).items()},
+        "reward": "learning.reward_env.start_reward (Gaussian, 5 cm)",
+        "partner": "LevelHuman()",
+        "starts": "half at the start, half scattered (ScatteredStart, 3 cm margin)",
+        "check": "one 800-step episode, deterministic policy, seed + 1; pushed: PushingHuman(0.6, 1 s)",
+        "mean_distance_m": round(float(d.mean()), 4),
+        "max_distance_m": round(float(d.max()), 4),
+        "pushed_mean_distance_m": round(float(pushed.mean()), 4),
+        "pushed_max_distance_m": round(float(pushed.max()), 4),
+    }
+    path.with_suffix(".json").write_text(json.dumps(report, indent=1) + "\n")
+    print(json.dumps(report, indent=1))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,111 @@
+"""A short real session: PPO updates the evl and bayes policies, never the fixed one."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+import torch
+
+from control.subject import make_subject
+from learning.errors import LearningError
+from learning.ppo import PPOConfig, make_ppo
+from learning.reward_env import RewardMapEnv, StartReward
+from learning.session import SessionConfig, run_session
+from twin.errors import UnknownNameError
+from twin.gym_env import BoardEnv
+from twin.recording import episode_paths, read_episode
+
+# Tiny horizons so that 2 episodes of 200 steps hold several PPO updates.
+TINY = PPOConfig(n_steps=64, batch_size=32)
+
+
+@pytest.fixture(scope="module")
+def start_policy(tmp_path_factory):
+    path = tmp_path_factory.mktemp("policy") / "start.zip"
+    make_ppo(BoardEnv("walled", steps=10), TINY, seed=0).save(path)
+    return path
+
+
+def _parameters(path):
+    from stable_baselines3 import PPO
+
+    return torch.nn.utils.parameters_to_vector(PPO.load(path, device="cpu").policy.parameters())
+
+
+@pytest.fixture(scope="module")
+def sessions(start_policy, tmp_path_factory):
+    out = {}
+    for method in ("evl", "bayes", "fixed"):
+        config = SessionConfig(
+            "walled", method, subject=1, seed=0, iterations=2, steps=200, validation_steps=200, ppo=TINY
+        )
+        folder = tmp_path_factory.mktemp(method)
+        out[method] = (run_session(config, folder, policy_path=start_policy), folder)
+    return out
+
+
+@pytest.mark.timeout(240)
+@pytest.mark.parametrize("method", ["evl", "bayes"])
+def test_learning_methods_change_the_policy_and_the_reward_map(sessions, start_policy, method):
+    result, folder = sessions[method]
+    assert not torch.equal(_parameters(start_policy), _parameters(folder / "policy.zip"))
+    with np.load(folder / "reward_maps" / "map_0000.npz") as before, np.load(
+        folder / "reward_maps" / "map_0001.npz"
+    ) as after:
+        assert str(after["method"]) == method and int(after["episodes"]) == 1
+        assert np.max(np.abs(after["values"] - before["values"])) > 1.0
+
+
+@pytest.mark.timeout(240)
+def test_the_fixed_method_keeps_its_policy(sessions, start_policy):
+    _, folder = sessions["fixed"]
+    assert torch.equal(_parameters(start_policy), _parameters(folder / "policy.zip"))
+    assert sorted(p.name for p in (folder / "reward_maps").iterdir()) == ["map_0000.npz"]
+
+
+@pytest.mark.timeout(240)
+@pytest.mark.parametrize("method", ["evl", "bayes", "fixed"])
+def test_a_session_writes_recordings_metrics_and_a_validation_episode(sessions, method):
+    result, folder = sessions[method]
+    recordings = episode_paths(folder / "recordings")
+    assert len(recordings) == len(result.iterations) <= 2
+    episode = read_episode(recordings[0])
+    assert episode.meta["method"] == method and episode.meta["board"] == "walled"
+    assert len(episode["ball_position"]) == episode.meta["steps_run"] + 1
+    saved = json.loads((folder / "session.json").read_text())
+    assert saved["iterations"] == result.iterations
+    for row in saved["iterations"] + [saved["validation"]]:
+        assert {"mu_x", "mu_y", "U", "L", "delta", "sigma", "phi"} <= set(row)
+        assert all(np.isfinite(row[k]) for k in ("U", "L", "delta", "sigma", "phi"))
+    # The validation episode runs its full length even if the subject would stop.
+    validation = read_episode(folder / "validation" / "episode_0000.npz")
+    assert validation.meta["steps_run"] == 200
+
+
+def test_the_reward_of_a_step_is_the_map_at_the_ball_and_a_fall_is_penalised():
+    base = BoardEnv("open", human=make_subject(0, "open"), steps=300)
+    reward = StartReward((0.0, 0.0), width=0.05)
+    env = RewardMapEnv(base, reward, fall_penalty=-1.0)
+    env.reset(seed=0)
+    rewards, fell = [], False
+    for _ in range(300):
+        *_, r, terminated, truncated, info = env.step(np.array([-1.0, 1.0], dtype=np.float32))
+        p_ball = base.physics.ball_in_board()[0][:2]
+        rewards.append(r)
+        if info["fell"]:
+            fell = True
+            break
+        assert r == pytest.approx(float(reward(p_ball[None])[0]), abs=1e-5)
+    assert fell and rewards[-1] == -1.0 and min(rewards[:-1]) >= 0.0
+
+
+def test_unknown_methods_and_boards_name_the_valid_ones():
+    with pytest.raises(UnknownNameError, match="evl, fixed"):
+        SessionConfig("walled", "greedy", 0)
+    with pytest.raises(UnknownNameError, match="open, walled"):
+        SessionConfig("round", "evl", 0)
+    with pytest.raises(LearningError, match="iterations"):
+        SessionConfig("walled", "evl", 0, iterations=0)
+

@@ -1,0 +1,57 @@
+"""``twin experiment``: the paper's study over boards, methods and simulated subjects.
+
+    twin experiment --boards walled open --methods evl bayes fixed --subjects 15 --out DIR
+        [--workers W] [--quick] [--iterations K] [--seed S]
+
+Writes Table II (``table.md``, ``results.json``), the figures and every session's files
+to DIR (see :mod:`learning.experiment`).
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+
+from twin.commands.common import non_negative_int, positive_int
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    # Defaults stay with learning.experiment.ExperimentConfig; importing it here would
+    # load torch for every twin command.
+    p = subparsers.add_parser(
+        "experiment",
+        help="run the paper's experiment (every board, method and subject) in parallel",
+        description=__doc__.splitlines()[0],
+    )
+    p.add_argument("--boards", nargs="+", metavar="BOARD", help="boards (default: walled open)")
+    p.add_argument("--methods", nargs="+", metavar="METHOD", help="methods (default: evl bayes fixed)")
+    p.add_argument("--subjects", type=positive_int, help="subjects per board and method (default: 15)")
+    p.add_argument("--iterations", type=positive_int, help="most training episodes per session (default: 15)")
+    p.add_argument("--seed", type=non_negative_int, default=0, help="random seed (default: 0)")
+    p.add_argument("--workers", type=positive_int, default=None,
+                   help=f"worker processes (default: all cores, {os.cpu_count()})")
+    p.add_argument("--quick", action="store_true",
+                   help="2 subjects, 3 iterations of 20 s: checks the pipeline in a few minutes")
+    p.add_argument("--out", required=True, metavar="DIR", help="experiment folder to write")
+    p.set_defaults(func=main)
+
+
+def main(args: argparse.Namespace) -> int:
+    import dataclasses
+    from pathlib import Path
+
+    from learning.experiment import ExperimentConfig, run_experiment
+
+    config = ExperimentConfig.quick() if args.quick else ExperimentConfig()
+    given = {
+        "boards": args.boards and tuple(args.boards),
+        "methods": args.methods and tuple(args.methods),
+        "subjects": args.subjects,
+        "iterations": args.iterations,
+        "seed": args.seed,
+    }
+    config = dataclasses.replace(config, **{k: v for k, v in given.items() if v is not None})
+    report = run_experiment(config, args.out, workers=args.workers)
+    print((Path(args.out) / "table.md").read_text(), end="")
+    print(f"experiment_minutes: {report['experiment_minutes']:.1f}; wrote {args.out}")
+    return 0

@@ -1,0 +1,59 @@
+"""``twin train``: one cooperation session (Algorithm 1) of one simulated subject.
+
+    twin train --board open --method evl --subject 3 --seed 0 --out DIR [--iterations K]
+
+Writes the policy, the reward maps, the recordings and ``session.json`` to DIR (see
+:mod:`learning.session`).
+"""
+
+from __future__ import annotations
+
+import argparse
+
+from twin.commands.common import non_negative_int, positive_int
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    p = subparsers.add_parser(
+        "train",
+        help="train the robot with one simulated subject (one session)",
+        description=__doc__.splitlines()[0],
+    )
+    p.add_argument("--board", default="open", help="walled or open (default: open)")
+    p.add_argument("--method", default="evl", help="evl, bayes or fixed (default: evl)")
+    p.add_argument("--subject", type=non_negative_int, default=0, help="subject index (default: 0)")
+    p.add_argument("--seed", type=non_negative_int, default=0, help="random seed (default: 0)")
+    p.add_argument("--out", required=True, metavar="DIR", help="session folder to write")
+    # Defaults stay with learning.session.SessionConfig; importing it here would load
+    # torch for every twin command.
+    p.add_argument("--iterations", type=positive_int, help="most training episodes (default: 15)")
+    p.add_argument("--steps", type=positive_int, help="control steps of 0.05 s per episode (default: 800)")
+    p.set_defaults(func=main)
+
+
+def main(args: argparse.Namespace) -> int:
+    from tqdm import tqdm
+
+    from learning.session import SessionConfig, run_session
+
+    lengths = {"iterations": args.iterations, "steps": args.steps, "validation_steps": args.steps}
+    config = SessionConfig(
+        args.board, args.method, args.subject, seed=args.seed,
+        **{k: v for k, v in lengths.items() if v is not None},
+    )
+    with tqdm(total=config.iterations + 1, unit="episode") as bar:
+        def report(row: dict) -> None:
+            bar.set_postfix(U=f"{row['U']:.1f}", stopped=row["stopped"])
+            bar.update(1)
+
+        result = run_session(config, args.out, on_episode=report)
+        bar.total = bar.n  # a subject who stopped early ends the bar there
+        bar.refresh()
+    v = result.validation
+    print(
+        f"{len(result.iterations)} training episodes"
+        + (" (the subject stopped)" if result.to_json()["stopped"] else "")
+        + f", {result.wall_seconds:.0f} s; validation: U {v['U']:.1f} m, L {v['L']:.2f} m, "
+        f"delta {v['delta']:.2f}, sigma {v['sigma']:.1f}, phi {v['phi']:.2f}; wrote {args.out}"
+    )
+    return 0
