@@ -140,35 +140,22 @@ def build_spec(board: str) -> tuple[mujoco.MjSpec, BoardInfo]:
     for link in ("link_4", "link_5", "link_6", "grip"):
         spec.add_exclude(bodyname1=ARM_PREFIX + link, bodyname2="board")
 
-    spec.add_equality(
-        name="robot_grip",
-        type=mujoco.mjtEq.mjEQ_WELD,
-        objtype=mujoco.mjtObj.mjOBJ_SITE,
-        name1=ARM_PREFIX + "grip_site",
-        name2="robot_grip",
-        solref=list(ROBOT_GRIP_SOLREF),
-    )
-    spec.add_equality(
-        name="human_grip",
-        type=mujoco.mjtEq.mjEQ_WELD,
-        objtype=mujoco.mjtObj.mjOBJ_SITE,
-        name1="hand_grip",
-        name2="human_grip",
-        solref=list(HUMAN_GRIP_SOLREF),
-    )
-
-    spec.add_sensor(
-        name="grip_force",
-        type=mujoco.mjtSensor.mjSENS_FORCE,
-        objtype=mujoco.mjtObj.mjOBJ_SITE,
-        objname=ARM_PREFIX + "grip_site",
-    )
-    spec.add_sensor(
-        name="grip_torque",
-        type=mujoco.mjtSensor.mjSENS_TORQUE,
-        objtype=mujoco.mjtObj.mjOBJ_SITE,
-        objname=ARM_PREFIX + "grip_site",
-    )
+    for name, name1, solref in (
+        ("robot_grip", ARM_PREFIX + "grip_site", ROBOT_GRIP_SOLREF),
+        ("human_grip", "hand_grip", HUMAN_GRIP_SOLREF),
+    ):
+        spec.add_equality(
+            name=name,
+            type=mujoco.mjtEq.mjEQ_WELD,
+            objtype=mujoco.mjtObj.mjOBJ_SITE,
+            name1=name1,
+            name2=name,
+            solref=list(solref),
+        )
+    for name, kind in (("grip_force", mujoco.mjtSensor.mjSENS_FORCE), ("grip_torque", mujoco.mjtSensor.mjSENS_TORQUE)):
+        spec.add_sensor(
+            name=name, type=kind, objtype=mujoco.mjtObj.mjOBJ_SITE, objname=ARM_PREFIX + "grip_site"
+        )
 
     numeric = {n.name: np.array(n.data, dtype=float) for n in spec.numerics}
     ball_geom = spec.geom("ball")

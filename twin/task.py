@@ -114,26 +114,27 @@ class BoardPhysics(dm_mujoco.Physics):
         )
         return R_wb.T @ r, R_wb.T @ (v[self.ball_qvel : self.ball_qvel + 3] - v_point)
 
-    def grip_force(self) -> np.ndarray:
-        """Force of the robot's grip on the board [N], in the board frame."""
+    def _grip_sensor_in_board(self, adr: int) -> np.ndarray:
+        """A 3-D reading of the wrist sensor (site frame) expressed in the board frame."""
         d = self.data.ptr
-        f_site = d.sensordata[self.grip_force_adr : self.grip_force_adr + 3]
         R_ws = d.site_xmat[self.grip_site].reshape(3, 3)
-        _, R_wb = self.board_pose()
-        # The sensor reads the force between the grip body and the wrist, which the grip
-        # passes on to the board through the weld (it includes the grip's own 0.1 N).
-        return R_wb.T @ (R_ws @ f_site)
+        R_wb = d.xmat[self.board_body].reshape(3, 3)
+        return R_wb.T @ (R_ws @ d.sensordata[adr : adr + 3])
+
+    def grip_force(self) -> np.ndarray:
+        """Force of the robot's grip on the board [N], in the board frame.
+
+        The sensor reads the force between the grip body and the wrist, which the grip
+        passes on to the board through the weld (it includes the grip's own 0.1 N).
+        """
+        return self._grip_sensor_in_board(self.grip_force_adr)
 
     def grip_torque(self) -> np.ndarray:
         """Torque of the robot's grip on the board [Nm], in the board frame.
 
         When the holders disagree about the tilt, the grips carry it mostly as torque.
         """
-        d = self.data.ptr
-        t_site = d.sensordata[self.grip_torque_adr : self.grip_torque_adr + 3]
-        R_ws = d.site_xmat[self.grip_site].reshape(3, 3)
-        _, R_wb = self.board_pose()
-        return R_wb.T @ (R_ws @ t_site)
+        return self._grip_sensor_in_board(self.grip_torque_adr)
 
     def joint_positions(self) -> np.ndarray:
         return self.data.ptr.qpos[self.arm_qpos].copy()
