@@ -20,6 +20,7 @@ import gymnasium as gym
 import numpy as np
 import torch
 from stable_baselines3 import PPO
+from stable_baselines3.common.logger import Logger
 from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
 
 from learning.errors import InvalidParameterError
@@ -114,7 +115,7 @@ class PPOConfig:
 
 def make_ppo(env: gym.Env, config: PPOConfig = PPOConfig(), seed: int | None = None) -> PPO:
     """A fresh PPO agent for ``env`` (a :class:`twin.BoardEnv`, possibly wrapped), on the CPU."""
-    return PPO(
+    return _quiet(PPO(
         "MlpPolicy",
         env,
         **learning_kwargs(config),
@@ -126,7 +127,14 @@ def make_ppo(env: gym.Env, config: PPOConfig = PPOConfig(), seed: int | None = N
         seed=seed,
         device="cpu",
         verbose=0,
-    )
+    ))
+
+
+def _quiet(model: PPO) -> PPO:
+    """Gives ``model`` a logger with no output: SB3's default makes an empty folder in the
+    temporary directory at every ``learn`` call, thousands of them over a study."""
+    model.set_logger(Logger(folder=None, output_formats=[]))
+    return model
 
 
 def learning_kwargs(config: PPOConfig) -> dict[str, float | int]:
@@ -149,4 +157,4 @@ def load_ppo(path: str | os.PathLike[str], env: gym.Env | None = None, config: P
     A pretrained policy may have been trained with other settings; the cooperation
     continues with the paper's. The network is the saved one.
     """
-    return PPO.load(path, env=env, device="cpu", **learning_kwargs(config))
+    return _quiet(PPO.load(path, env=env, device="cpu", **learning_kwargs(config)))

@@ -3,7 +3,7 @@
 :class:`RewardMapEnv` wraps a :class:`twin.BoardEnv`; the reward of a step is the
 current map at the ball's position in the board frame. EVL's maps (Eq. 10) span several
 hundred units and change range from one update to the next, so :func:`unit_range`
-rescales each to [0, 1] (0 at its minimum, 1 at its peak) before PPO sees it: the
+rescales each to [0, 1] (0 at its minimum, 1 at its peak, logarithmically in between) before PPO sees it: the
 ordering of states, and so the goal, is the map's, and the step size PPO needs stays
 the same as the map evolves.
 
@@ -29,16 +29,27 @@ StateReward = Callable[[np.ndarray], np.ndarray]  # (N, 2) [m] -> (N,)
 
 FALL_PENALTY = -1.0  # Reward of the step the ball leaves the board; every other is in [0, 1].
 START_REWARD_WIDTH = 0.05  # [m] standard deviation of the pretraining reward's Gaussian.
+UNIT_RANGE_SCALE = 1.0  # [reward units] where unit_range's log compression sets in.
 
 # The ball position (x, y) [m] leads the flat observation (twin.gym_env.OBS_KEYS).
 _BALL = slice(0, 2)
 
 
-def unit_range(reward: RewardMap) -> RewardMap:
-    """``reward`` with its values rescaled to [0, 1]; a flat map becomes all zeros."""
+def unit_range(reward: RewardMap, scale: float = UNIT_RANGE_SCALE) -> RewardMap:
+    """``reward`` rescaled to [0, 1], logarithmically; a flat map becomes all zeros.
+
+    ``log1p((V - V_min) / scale) / log1p((V_max - V_min) / scale)``: the order of the states
+    (so the goal) is the map's, but its slope survives. A linear min-max rescale of an EVL
+    map, which is a few hundred units high over a few cm and near -eta elsewhere, left
+    99 % of the board below 0.1 on the open board: almost no gradient toward the goal.
+    With ``scale`` = 1 (reward units), places without evidence map to 0, places of
+    average evidence (V ~ 0) to about 0.4, the goal to 1.
+    """
     low, high = float(reward.values.min()), float(reward.values.max())
     span = high - low
-    values = (reward.values - low) / span if span > 0 else np.zeros_like(reward.values)
+    if not span > 0:
+        return dataclasses.replace(reward, values=np.zeros_like(reward.values))
+    values = np.log1p((reward.values - low) / scale) / np.log1p(span / scale)
     return dataclasses.replace(reward, values=values)
 
 
