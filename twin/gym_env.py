@@ -77,7 +77,7 @@ class BoardEnv(gym.Env):
 
     def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
         ts = self.env.step(np.asarray(action, dtype=np.float64))
-        terminated = ts.last() and ts.discount == 0.0 or bool(ts.last() and self.env.task.human.wants_to_stop)
+        terminated = ts.last() and (ts.discount == 0.0 or self.env.task.human.wants_to_stop)
         truncated = ts.last() and not terminated
         info = {"fell": self.env.task.fell}
         return flatten(ts.observation), float(ts.reward), terminated, truncated, info

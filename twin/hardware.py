@@ -38,7 +38,7 @@ from control.human import Human
 from twin.observers import StepObserver
 from twin.policies import Policy
 from twin.recording import EpisodeRecorder, episode_filename
-from twin.run import EpisodeSummary, new_recorder
+from twin.run import EpisodeSummary, new_recorder, record_row
 from twin.scene import ARM_PREFIX
 
 if TYPE_CHECKING:
@@ -372,24 +372,10 @@ def run_hardware_episode(
             sent = arm.send_targets(q)
             mirror.predict(sent)
             if recorder is not None:
-                d = mirror.physics.data.ptr
-                recorder.append(
-                    t=done * dt,
-                    ball_position=observation["ball_position"],
-                    ball_velocity=observation["ball_velocity"],
-                    board_angles=observation["board_angles"],
-                    joint_positions=state.position,
-                    action=mirror.task.action,
-                    human_action=observation["human_action"],
-                    grip_force=observation["grip_force"],
-                    robot_target=mirror.task.robot_target,
-                    human_target=mirror.task.human_target,
-                    joint_targets=sent,
-                    qpos=d.qpos,
-                    mocap_pose=np.concatenate([d.mocap_pos[0], d.mocap_quat[0]]),
-                    ball_gap=gap.ball,
-                    joint_gap=gap.joints,
-                    ball_seen=float(ball is not None),
+                record_row(
+                    recorder, mirror.env, observation,
+                    t=done * dt, joint_positions=state.position, joint_targets=sent,
+                    ball_gap=gap.ball, joint_gap=gap.joints, ball_seen=float(ball is not None),
                 )
             for obs in observers:
                 obs.on_step(mirror.physics)

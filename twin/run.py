@@ -52,10 +52,14 @@ class EpisodeSummary:
         )
 
 
-def record_row(recorder: EpisodeRecorder, env: control.Environment, observation) -> None:
+def record_row(
+    recorder: EpisodeRecorder, env: control.Environment, observation, **measured: object
+) -> None:
+    """Appends one step of ``env`` to ``recorder``; ``measured`` series replace the twin's own
+    (the hardware run records the arm's measured joints) or add extra ones."""
     task, physics = env.task, env.physics
     d = physics.data.ptr
-    recorder.append(
+    row = dict(
         t=d.time,
         ball_position=observation["ball_position"],
         ball_velocity=observation["ball_velocity"],
@@ -70,6 +74,8 @@ def record_row(recorder: EpisodeRecorder, env: control.Environment, observation)
         qpos=d.qpos,
         mocap_pose=np.concatenate([d.mocap_pos[0], d.mocap_quat[0]]),
     )
+    row.update(measured)
+    recorder.append(**row)
 
 
 def new_recorder(env: control.Environment, meta: dict) -> EpisodeRecorder:

@@ -207,10 +207,10 @@ class BoardTask(control.Task):
         self._ball = None
 
     def before_step(self, action: np.ndarray, physics: BoardPhysics) -> None:
-        action = check_action(action, "robot")  # before anything moves
+        q_ik = self.command_robot(action)  # checks the action before anything moves
         self.command_human(physics)
         # The twin's arm is driven through the same Arm interface as the real one.
-        self.joint_targets = self.arm(physics).send_targets(self.command_robot(action))
+        self.joint_targets = self.arm(physics).send_targets(q_ik)
 
     def arm(self, physics: BoardPhysics) -> SimMico:
         """The simulated MICO of ``physics`` behind the :class:`~robots.mico.arm.Arm` interface."""
