@@ -3,14 +3,18 @@
 One control step runs one mink QP: a :class:`mink.FrameTask` on the arm's
 ``attachment_site``, a :class:`mink.PostureTask` that keeps the arm near its grip pose (and
 resolves the redundancy of the wrist), :class:`mink.ConfigurationLimit` and
-:class:`mink.VelocityLimit` with the MICO's joint speed limits, solved by daqp. The IK
-integrates its own commanded configuration (not the measured one), as a position-controlled
-arm does, so gravity sag of the real or simulated joints does not feed back into the
-command.
+:class:`mink.VelocityLimit` with the MICO's joint speed limits, solved by daqp. mink builds
+the QP (:func:`mink.build_ik`) and daqp solves it directly: :func:`mink.solve_ik` would go
+through qpsolvers, whose dense re-packing of this 6-variable problem cost as much as the
+solve itself (a third of the IK step at 20 Hz, see ``twin bench``). The IK integrates its own
+commanded configuration (not the measured one), as a position-controlled arm does, so
+gravity sag of the real or simulated joints does not feed back into the command; that
+configuration never leaves the joint ranges, because ConfigurationLimit holds every step.
 """
 
 from __future__ import annotations
 
+import daqp
 import mink
 import mujoco
 import numpy as np
@@ -90,16 +94,14 @@ class GripIK:
             mink.SO3.from_matrix(R_world_tool), p_world_tool
         )
         self.frame_task.set_target(target)
-        try:
-            v = mink.solve_ik(
-                self.configuration,
-                self.tasks,
-                self.dt,
-                solver="daqp",
-                damping=self.damping,
-                limits=self.limits,
+        problem = mink.build_ik(
+            self.configuration, self.tasks, self.dt, damping=self.damping, limits=self.limits
+        )
+        dq, _, exitflag, _ = daqp.solve(problem.P, problem.q, problem.G, problem.h)
+        if exitflag <= 0:
+            raise IKError(
+                f"mink's QP has no solution for the tool target (daqp exit flag {exitflag}): "
+                "the limits cannot all hold from the current configuration."
             )
-        except mink.NoSolutionFound as exc:
-            raise IKError(f"mink found no joint velocity for the tool target: {exc}") from exc
-        self.configuration.integrate_inplace(v, self.dt)
+        self.configuration.integrate_inplace(dq / self.dt, self.dt)
         return self.configuration.q.copy()

@@ -69,3 +69,13 @@ def test_ik_rejects_a_non_finite_target():
 def test_ik_rejects_a_posture_of_the_wrong_size():
     with pytest.raises(IKError, match="6 finite angles"):
         GripIK(np.zeros(5))
+
+
+def test_an_ik_step_that_no_joint_speed_can_bring_inside_the_ranges_raises_ik_error():
+    ik = GripIK(Q_GRIP, dt=DT)
+    q = Q_GRIP.copy()
+    q[1] = np.deg2rad(20.0)  # joint 2 is valid in 50-310 deg: 30 deg out, 1.8 deg per step
+    ik.reset(q)
+    p, R = ik.tool_pose()
+    with pytest.raises(IKError, match="no solution"):
+        ik.step(p, R)

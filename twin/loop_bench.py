@@ -8,6 +8,7 @@ alone from the same start state.
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import os
 import time
 from typing import Iterator
@@ -31,35 +32,76 @@ def one_core() -> Iterator[None]:
         os.sched_setaffinity(0, before)
 
 
-def bench_loop(board: str = "open", steps: int = 800, repeats: int = 3) -> dict[str, float]:
+@dataclasses.dataclass
+class LoopRun:
+    """One timed run of the full loop and the commands it sent to the physics.
+
+    Attributes:
+        seconds: Wall time of the loop [s].
+        start: The physics state the loop started from.
+        ctrl: Actuator commands after each control step, shape (steps, nu).
+        mocap: The hand's pose (position [m], quaternion) after each step, shape (steps, 7).
+    """
+
+    seconds: float
+    start: np.ndarray
+    ctrl: np.ndarray
+    mocap: np.ndarray
+
+
+def time_loop(env, policy, steps: int) -> LoopRun:
+    """Runs ``steps`` control steps of ``env`` under ``policy`` from a reset, timed."""
+    physics = env.physics
+    d = physics.data.ptr
+    ctrl = np.empty((steps, physics.model.nu))
+    mocap = np.empty((steps, 7))
+    ts = env.reset()
+    start = physics.get_state()
+    t0 = time.perf_counter()
+    for k in range(steps):
+        ts = env.step(policy(ts.observation))
+        ctrl[k] = d.ctrl
+        mocap[k, :3] = d.mocap_pos[0]
+        mocap[k, 3:] = d.mocap_quat[0]
+        if ts.last():
+            ts = env.reset()
+    return LoopRun(time.perf_counter() - t0, start, ctrl, mocap)
+
+
+def time_physics(physics, run: LoopRun, n_sub: int) -> float:
+    """Replays ``run``'s commands on the physics alone from its start state; wall time [s]."""
+    d = physics.data.ptr
+    with physics.reset_context():
+        physics.set_state(run.start)
+    t0 = time.perf_counter()
+    for ctrl, mocap in zip(run.ctrl, run.mocap):
+        d.ctrl[:] = ctrl
+        d.mocap_pos[0] = mocap[:3]
+        d.mocap_quat[0] = mocap[3:]
+        physics.step(n_sub)
+    return time.perf_counter() - t0
+
+
+def bench_loop(board: str = "open", steps: int = 800, repeats: int = 5) -> dict[str, float]:
+    """Times ``repeats`` pairs of (full loop, the same physics steps alone).
+
+    The physics-alone run replays the actuator and hand commands the loop sent, from the
+    loop's start state, so both runs step the same motion. Each pair runs back to back, so
+    its ratio sees one machine state (this machine's speed drifts by tens of percent
+    within a minute); the figures are medians over the pairs.
+    """
     import twin
 
     env = twin.load(board, seed=0)
     n_sub = int(round(env.control_timestep() / env.physics.model.opt.timestep))
-    loop_times, physics_times = [], []
+    loop_times, ratios = [], []
     with one_core():
         for r in range(repeats):
-            policy = random_policy(r)
-            ts = env.reset()
-            done = 0
-            t0 = time.perf_counter()
-            while done < steps:
-                ts = env.step(policy(ts.observation))
-                done += 1
-                if ts.last():
-                    ts = env.reset()
-            loop_times.append(time.perf_counter() - t0)
-
-            env.reset()
-            physics = env.physics
-            t0 = time.perf_counter()
-            for _ in range(steps):
-                physics.step(n_sub)
-            physics_times.append(time.perf_counter() - t0)
-    loop = float(np.median(loop_times))
-    phys = float(np.median(physics_times))
+            run = time_loop(env, random_policy(r), steps)
+            ratios.append(run.seconds / time_physics(env.physics, run, n_sub))
+            loop_times.append(run.seconds)
     sim_seconds = steps * env.control_timestep()
     return {
-        "realtime_factor": sim_seconds / loop,
-        "overhead_vs_physics": loop / phys,
+        "realtime_factor": sim_seconds / float(np.median(loop_times)),
+        "overhead_vs_physics": float(np.median(ratios)),
     }

@@ -14,7 +14,7 @@ from robots.mico.errors import (
     check_positive,
     check_targets,
 )
-from robots.mico.limits import JOINT_NAMES, clip_targets
+from robots.mico.limits import JOINT_LOWER, JOINT_NAMES, JOINT_UPPER, clip_targets
 
 
 def _ids(physics: dm_mujoco.Physics, kind: mujoco.mjtObj, names: list[str]) -> np.ndarray:
@@ -57,8 +57,9 @@ class SimMico(Arm):
         self._dof_ids = physics.model.jnt_dofadr[joint_ids]
         ctrlrange = physics.model.actuator_ctrlrange[self._actuator_ids]
         limited = physics.model.actuator_ctrllimited[self._actuator_ids].astype(bool)
-        self._ctrl_lower = np.where(limited, ctrlrange[:, 0], -np.inf)
-        self._ctrl_upper = np.where(limited, ctrlrange[:, 1], np.inf)
+        # The joint ranges and the actuators' ctrlrange, as one pair of bounds to clip to.
+        self._lower = np.maximum(JOINT_LOWER, np.where(limited, ctrlrange[:, 0], -np.inf))
+        self._upper = np.minimum(JOINT_UPPER, np.where(limited, ctrlrange[:, 1], np.inf))
         self._connected = False
         self._stopped = False
 
@@ -102,8 +103,7 @@ class SimMico(Arm):
         if self._stopped:
             raise ArmStopped("SimMico was stopped; call connect() to follow targets again.")
         q_current = self.physics.data.qpos[self._qpos_ids]
-        q_sent = clip_targets(q_target, q_current, self.control_dt)
-        q_sent = np.clip(q_sent, self._ctrl_lower, self._ctrl_upper)
+        q_sent = clip_targets(q_target, q_current, self.control_dt, self._lower, self._upper)
         self.physics.data.ctrl[self._actuator_ids] = q_sent
         return q_sent
 
@@ -111,9 +111,7 @@ class SimMico(Arm):
         """Holds the arm at its measured position; works in any state."""
         self._stopped = True
         q_hold = self.physics.data.qpos[self._qpos_ids]
-        self.physics.data.ctrl[self._actuator_ids] = np.clip(
-            q_hold, self._ctrl_lower, self._ctrl_upper
-        )
+        self.physics.data.ctrl[self._actuator_ids] = np.clip(q_hold, self._lower, self._upper)
 
     def disconnect(self) -> None:
         """Holds the arm and stops following targets; idempotent."""
