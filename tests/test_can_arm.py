@@ -286,14 +286,21 @@ def test_pausing_the_commands_lets_the_arm_hold_without_an_error(
 ) -> None:
     q = arm.read_state().position
     arm.send_targets(q + 0.1)
-    time.sleep(0.2)
-    assert arm.arm_holding and emulator.servo_on
+    # The 100 ms watchdog, then the next 100 Hz heartbeat, report the hold; both waits allow
+    # for a loaded machine's scheduling.
+    assert _within(1.0, lambda: arm.arm_holding) and emulator.servo_on
     arm.send_targets(q)
-    # The next 100 Hz heartbeat reports it; allow for a loaded machine's scheduling.
-    deadline = time.monotonic() + 0.5
-    while arm.arm_holding and time.monotonic() < deadline:
+    assert _within(0.5, lambda: not arm.arm_holding)
+
+
+def _within(seconds: float, condition) -> bool:
+    """Whether ``condition()`` comes true within ``seconds`` (polled every 5 ms)."""
+    deadline = time.monotonic() + seconds
+    while not condition():
+        if time.monotonic() > deadline:
+            return False
         time.sleep(0.005)
-    assert not arm.arm_holding
+    return True
 
 
 def test_the_pc_heartbeat_keeps_the_servos_on_while_idle(channel: str) -> None:
