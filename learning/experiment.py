@@ -71,6 +71,7 @@ class ExperimentConfig:
         steps: Control steps per training episode.
         validation_steps: Control steps of each validation episode.
         seed: Seeds the population and the sessions.
+        goal_frame: See :class:`learning.session.SessionConfig`.
     """
 
     boards: tuple[str, ...] = BOARDS
@@ -80,6 +81,7 @@ class ExperimentConfig:
     steps: int = 800
     validation_steps: int = 800
     seed: int = 0
+    goal_frame: bool = True
 
     def __post_init__(self) -> None:
         for board in self.boards:
@@ -101,6 +103,7 @@ class ExperimentConfig:
             SessionConfig(
                 board, method, subject, seed=self.seed, iterations=self.iterations,
                 steps=self.steps, validation_steps=self.validation_steps,
+                goal_frame=self.goal_frame,
             )
             for board in self.boards
             for method in self.methods
@@ -158,7 +161,41 @@ def summarize(sessions: Sequence[dict[str, Any]]) -> dict[str, Any]:
         if {"evl", "bayes", "fixed"} <= set(methods):
             u = {m: methods[m]["U"][0] for m in ("evl", "bayes", "fixed")}
             ordering[board] = bool(u["evl"] < u["bayes"] < u["fixed"])
-    return {"table": table, "U_ordering_evl_bayes_fixed": ordering}
+    return {
+        "table": table, "U_ordering_evl_bayes_fixed": ordering, "paired_wins": paired_wins(sessions),
+    }
+
+
+# Which way is better for each metric: -1 lower (U, L, sigma), +1 higher (delta, phi).
+BETTER: dict[str, int] = {"U": -1, "L": -1, "delta": 1, "sigma": -1, "phi": 1}
+PAIRS: tuple[tuple[str, str], ...] = (("evl", "bayes"), ("bayes", "fixed"), ("evl", "fixed"))
+
+
+def paired_wins(sessions: Sequence[dict[str, Any]]) -> dict[str, dict[str, dict[str, list[int]]]]:
+    """Per board and method pair ``a>b``: for each metric, [subjects where a's validation
+    is better than b's, subjects both ran]. Subject k is the same person for every method,
+    so this reads the ordering subject by subject, where the means mix people.
+    """
+    validation = {
+        (s["config"]["board"], s["config"]["method"], s["config"]["subject"]): s["validation"]
+        for s in sessions
+    }
+    wins: dict[str, dict[str, dict[str, list[int]]]] = {}
+    for board in dict.fromkeys(key[0] for key in validation):
+        for a, b in PAIRS:
+            subjects = sorted(
+                k for (bd, m, k) in validation if bd == board and m == a and (board, b, k) in validation
+            )
+            if not subjects:
+                continue
+            cell = wins.setdefault(board, {})[f"{a}>{b}"] = {}
+            for name, sign in BETTER.items():
+                better = sum(
+                    sign * (validation[(board, a, k)][name] - validation[(board, b, k)][name]) > 0
+                    for k in subjects
+                )
+                cell[name] = [int(better), len(subjects)]
+    return wins
 
 
 def markdown_table(summary: dict[str, Any], paper: bool = True) -> str:
@@ -176,6 +213,20 @@ def markdown_table(summary: dict[str, Any], paper: bool = True) -> str:
                 f"{fmt('phi')} | {fmt('U', 1)} | {fmt('goal_error', 3)} | {fmt('iterations', 1)} | "
                 f"{cell['stopped']}/{cell['subjects']} |"
             )
+    wins = summary.get("paired_wins", {})
+    if wins:
+        lines += [
+            "",
+            "Subjects for whom the first method's validation is better (lower U, L, sigma; "
+            "higher delta, phi):",
+            "",
+            "| Board | Methods | U | L | delta | sigma | phi |",
+            "|---|---|---|---|---|---|---|",
+        ]
+        for board, pairs in wins.items():
+            for pair, cell in pairs.items():
+                counts = " | ".join(f"{cell[k][0]}/{cell[k][1]}" for k in BETTER)
+                lines.append(f"| {board} | {pair.replace('>', ' better than ')} | {counts} |")
     if paper:
         lines += ["", "The paper's Table II and final U (simulation, 15 subjects):", ""]
         lines += [

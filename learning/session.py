@@ -7,7 +7,9 @@ persists across the session's episodes) with a robot policy on one board:
   continuously (one ``learn`` call); after each episode the EVL model learns from the
   episode's ball trajectory (Algorithm 1, lines 5-9) and the environment's reward map is
   swapped for the new one (:func:`learning.reward_env.unit_range` of it), so the policy
-  keeps learning from the evolved reward (line 10).
+  keeps learning from the evolved reward (line 10). The policy sees the ball relative
+  to the new map's peak (:mod:`learning.goal_frame`), so the pretrained holding moves to
+  the goal the map points to at once, and PPO refines it from there.
 * ``fixed`` runs the same episodes with the pretrained policy and learns nothing.
 
 Every training episode samples its actions from the policy, as PPO does; the session
@@ -46,6 +48,7 @@ from learning.metrics import episode_metrics
 from learning.ppo import PPOConfig, load_ppo
 from learning.reward import METHODS as REWARD_METHODS
 from learning.reward import RewardMap
+from learning.goal_frame import GoalFrame, map_peak
 from learning.reward_env import RewardMapEnv, start_reward, unit_range
 from learning.smbi import Smbi
 from twin.errors import UnknownNameError
@@ -85,6 +88,9 @@ class SessionConfig:
         steps: Control steps per training episode.
         validation_steps: Control steps of the validation episode.
         memory: Earlier episodes the EVL model remembers.
+        goal_frame: ``evl`` and ``bayes`` show the policy the ball relative to the peak of
+            the latest reward map (:mod:`learning.goal_frame`); False shows it the twin's
+            observation as is, so only PPO's updates can move the goal.
         ppo: PPO hyperparameters (Table I).
     """
 
@@ -96,6 +102,7 @@ class SessionConfig:
     steps: int = 800
     validation_steps: int = 800
     memory: int = 50
+    goal_frame: bool = True
     ppo: PPOConfig = PPOConfig()
 
     def __post_init__(self) -> None:
@@ -285,14 +292,19 @@ def run_session(
             "fixed", 0, prior=smbi.prior().distribution,
         )
     reward_env = RewardMapEnv(base, reward)
+    start_xy = info.p_board_ball_start[:2]
+    frame = GoalFrame(reward_env, start_xy)
     iterations: list[dict[str, Any]] = []
 
     def learn_from(episode: Episode) -> None:
         row = _summary(episode, human)
+        row["policy_goal"] = frame.goal.tolist()  # where the policy held the ball this episode
         iterations.append(row)
         if evl is not None:
             new = evl.update(episode["ball_position"], float(episode.meta["control_timestep"]))
             reward_env.set_reward(unit_range(new))
+            if config.goal_frame:
+                frame.set_goal(map_peak(new))
             _save_map(new, out / "reward_maps" / f"map_{len(iterations):04d}.npz")
         if on_episode is not None:
             on_episode(row)
@@ -301,7 +313,7 @@ def run_session(
         "seed": config.seed, "method": config.method, "subject": config.subject,
         "human": type(human).__name__, "robot": f"ppo-{config.method}",
     }
-    env = EpisodeLog(reward_env, out / "recordings", meta, learn_from)
+    env = EpisodeLog(frame, out / "recordings", meta, learn_from)
     model = load_ppo(policy_path or pretrained_policy_path(config.board), env, config.ppo)
     model.set_random_seed(config.seed)
 
@@ -324,6 +336,7 @@ def run_session(
             on_episode(validation)
 
     check_env = BoardEnv(config.board, human=_NoStop(human), steps=config.validation_steps)
+    check_env = GoalFrame(check_env, start_xy, frame.goal)
     play_episode(
         model, EpisodeLog(check_env, out / "validation", meta, validated), deterministic=True,
         seed=config.seed,

@@ -34,8 +34,9 @@ def test_the_quick_experiment_writes_table_ii_for_every_board_and_method(quick):
             assert 0 <= cell["delta"][0] <= 1 and 0 <= cell["phi"][0] <= 1
     assert len(results["sessions"]) == 12
     rows = [line for line in (quick / "table.md").read_text().splitlines() if line.startswith("| walled") or line.startswith("| open")]
-    # Ours (6 rows) and the paper's (6 rows).
-    assert len(rows) == 12 and all(line.count("|") == rows[0].count("|") for line in rows[:6])
+    # Ours (6 rows), the per-subject counts for 3 method pairs per board, and the paper's (6).
+    assert len(rows) == 18 and all(line.count("|") == rows[0].count("|") for line in rows[:6])
+    assert sum("better than" in line for line in rows) == 6
 
 
 @pytest.mark.timeout(300)
@@ -70,3 +71,35 @@ def test_the_goal_error_is_the_distance_from_the_goal_position_to_the_intended_g
 
     assert goal_error({"mu_x": 0.1, "mu_y": 0.0, "intended_goal": [0.4, 0.4]}) == pytest.approx(0.5)
     assert np.isnan(goal_error({"mu_x": 0.1, "mu_y": 0.0, "intended_goal": None}))
+
+
+def test_paired_wins_count_per_subject_which_method_did_better_on_each_metric():
+    from learning.experiment import markdown_table, paired_wins, summarize
+
+    def session(method, subject, U, delta):
+        validation = {"U": U, "L": U / 10, "delta": delta, "sigma": 50.0, "phi": 0.5,
+                      "mu_x": 0.0, "mu_y": 0.0}
+        return {"config": {"board": "walled", "method": method, "subject": subject},
+                "validation": validation, "iterations": [], "stopped": True}
+
+    sessions = [
+        session("evl", 0, U=10.0, delta=0.9), session("bayes", 0, U=20.0, delta=0.5),
+        session("evl", 1, U=30.0, delta=0.4), session("bayes", 1, U=25.0, delta=0.6),
+        session("evl", 2, U=12.0, delta=0.7),  # no bayes session for subject 2
+    ]
+    wins = paired_wins(sessions)["walled"]["evl>bayes"]
+    assert wins["U"] == [1, 2] and wins["L"] == [1, 2]  # lower is better
+    assert wins["delta"] == [1, 2]  # higher is better
+    assert wins["sigma"] == [0, 2] and wins["phi"] == [0, 2]  # ties are no win
+    assert "| walled | evl better than bayes | 1/2 | 1/2 | 1/2 | 0/2 | 0/2 |" in markdown_table(
+        summarize(sessions)
+    )
+
+
+@pytest.mark.parametrize("command", ["train", "experiment"])
+def test_no_goal_frame_switches_the_goal_frame_off_and_it_is_on_by_default(command):
+    from twin.cli import build_parser
+
+    parser = build_parser()
+    assert parser.parse_args([command, "--out", "x"]).goal_frame is True
+    assert parser.parse_args([command, "--out", "x", "--no-goal-frame"]).goal_frame is False

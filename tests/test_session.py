@@ -59,6 +59,27 @@ def test_learning_methods_change_the_policy_and_the_reward_map(sessions, start_p
 
 
 @pytest.mark.timeout(240)
+@pytest.mark.parametrize("method", ["evl", "bayes"])
+def test_learning_methods_hold_the_ball_toward_the_peak_of_the_last_map(sessions, method):
+    result, folder = sessions[method]
+    start = result.iterations[0]["policy_goal"]  # the first episode holds the start
+    for row, n in zip(result.iterations[1:], range(1, len(result.iterations))):
+        with np.load(folder / "reward_maps" / f"map_{n:04d}.npz") as m:
+            i, j = np.unravel_index(np.argmax(m["values"]), m["values"].shape)
+            x = np.linspace(*m["x_range"], m["values"].shape[0] + 1)
+            y = np.linspace(*m["y_range"], m["values"].shape[1] + 1)
+        np.testing.assert_allclose(row["policy_goal"], [(x[i] + x[i + 1]) / 2, (y[j] + y[j + 1]) / 2])
+    assert result.iterations[-1]["policy_goal"] != start
+
+
+@pytest.mark.timeout(240)
+def test_the_fixed_policy_holds_the_start_in_every_episode(sessions):
+    result, _ = sessions["fixed"]
+    goals = {tuple(row["policy_goal"]) for row in result.iterations}
+    assert len(goals) == 1
+
+
+@pytest.mark.timeout(240)
 def test_the_fixed_method_keeps_its_policy(sessions, start_policy):
     _, folder = sessions["fixed"]
     assert torch.equal(_parameters(start_policy), _parameters(folder / "policy.zip"))

@@ -33,6 +33,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--quick", action="store_true",
                    help="2 subjects, 3 iterations of 20 s: checks the pipeline in a few minutes")
     p.add_argument("--out", required=True, metavar="DIR", help="experiment folder to write")
+    p.add_argument("--no-goal-frame", dest="goal_frame", action="store_false",
+                   help="show evl/bayes policies the plain observation, not the ball relative "
+                   "to the reward map's peak (the ablation)")
     p.set_defaults(func=main)
 
 
@@ -49,6 +52,7 @@ def main(args: argparse.Namespace) -> int:
         "subjects": args.subjects,
         "iterations": args.iterations,
         "seed": args.seed,
+        "goal_frame": args.goal_frame,
     }
     config = dataclasses.replace(config, **{k: v for k, v in given.items() if v is not None})
     report = run_experiment(config, args.out, workers=args.workers)

@@ -24,6 +24,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--subject", type=non_negative_int, default=0, help="subject index (default: 0)")
     p.add_argument("--seed", type=non_negative_int, default=0, help="random seed (default: 0)")
     p.add_argument("--out", required=True, metavar="DIR", help="session folder to write")
+    p.add_argument("--no-goal-frame", dest="goal_frame", action="store_false",
+                   help="show evl/bayes policies the plain observation, not the ball relative "
+                   "to the reward map's peak (the ablation)")
     # Defaults stay with learning.session.SessionConfig; importing it here would load
     # torch for every twin command.
     p.add_argument("--iterations", type=positive_int, help="most training episodes (default: 15)")
@@ -38,7 +41,7 @@ def main(args: argparse.Namespace) -> int:
 
     lengths = {"iterations": args.iterations, "steps": args.steps, "validation_steps": args.steps}
     config = SessionConfig(
-        args.board, args.method, args.subject, seed=args.seed,
+        args.board, args.method, args.subject, seed=args.seed, goal_frame=args.goal_frame,
         **{k: v for k, v in lengths.items() if v is not None},
     )
     with tqdm(total=config.iterations + 1, unit="episode") as bar:

@@ -1,0 +1,73 @@
+"""The policy sees the ball relative to the goal the reward map points to.
+
+The pretrained ``fixed`` policy brings a ball from anywhere on the board to its start and
+holds it there. Shown the ball's position shifted by ``goal - start``, the same network
+brings the ball to ``goal`` instead: the board's dynamics do not depend on where on the
+board the ball is (away from walls and edges, which the policy sees no differently).
+:class:`GoalFrame` makes that shift; a session moves ``goal`` to the peak of each new
+reward map (:func:`map_peak`), and PPO keeps learning on the shifted observation. With
+the goal at the start the observation is the twin's own, so ``fixed`` (whose goal never
+moves) is the pretrained policy unchanged, and ``evl`` and ``bayes`` start from it.
+
+Why: the human gives 5-15 episodes. At Table I's horizon (512) and clip (0.05) PPO makes
+about 1.5 small updates per episode, too few to carry a policy trained to hold the start
+over to a goal found only a few episodes ago; the map's peak moves at once.
+"""
+
+from __future__ import annotations
+
+from typing import Sequence
+
+import gymnasium as gym
+import numpy as np
+
+from learning.errors import InvalidParameterError
+from learning.reward import RewardMap
+
+# The ball position (x, y) [m] leads the flat observation (twin.gym_env.OBS_KEYS).
+BALL_COLUMNS = slice(0, 2)
+
+
+def map_peak(reward: RewardMap) -> np.ndarray:
+    """The ball position (x, y) [m] of the map's highest cell, in the board frame."""
+    i, j = np.unravel_index(int(np.argmax(reward.values)), reward.values.shape)
+    return np.array([reward.grid.x_centers[i], reward.grid.y_centers[j]])
+
+
+class GoalFrame(gym.ObservationWrapper):
+    """Shifts the ball position the policy sees so that ``goal`` looks like ``start``.
+
+    Args:
+        env: A :class:`twin.BoardEnv` (possibly wrapped) with the flat observation.
+        start: Where the policy was trained to hold the ball (x, y) [m], board frame.
+        goal: Where it should hold it now (x, y) [m]; default ``start``.
+    """
+
+    def __init__(
+        self, env: gym.Env, start: Sequence[float], goal: Sequence[float] | None = None
+    ) -> None:
+        super().__init__(env)
+        self.start = _point(start, "start")
+        self.goal = self.start.copy()
+        if goal is not None:
+            self.set_goal(goal)
+
+    def set_goal(self, goal: Sequence[float]) -> None:
+        """Holds the ball at ``goal`` (x, y) [m] from the next observation on."""
+        self.goal = _point(goal, "goal")
+
+    def observation(self, observation: np.ndarray) -> np.ndarray:
+        shifted = np.array(observation, dtype=np.float32, copy=True)
+        shifted[BALL_COLUMNS] -= (self.goal - self.start).astype(np.float32)
+        return shifted
+
+
+def _point(value: Sequence[float], name: str) -> np.ndarray:
+    message = f"The {name} must be a finite ball position (x, y) [m]; got {value!r}."
+    try:
+        point = np.asarray(value, dtype=float)
+    except (TypeError, ValueError) as exc:
+        raise InvalidParameterError(message) from exc
+    if point.shape != (2,) or not np.all(np.isfinite(point)):
+        raise InvalidParameterError(message)
+    return point
