@@ -156,6 +156,7 @@ def summarize(sessions: Sequence[dict[str, Any]]) -> dict[str, Any]:
             cell["iterations"] = mean_std([len(r["iterations"]) for r in rows])
             cell["stopped"] = sum(bool(r["stopped"]) for r in rows)
             cell["fell"] = sum(sum(bool(i["fell"]) for i in r["iterations"]) for r in rows)
+            cell["validation_fell"] = sum(bool(r["validation"]["fell"]) for r in rows)
     ordering = {}
     for board, methods in table.items():
         if {"evl", "bayes", "fixed"} <= set(methods):
@@ -202,8 +203,8 @@ def markdown_table(summary: dict[str, Any], paper: bool = True) -> str:
     """Table II and the final U as Markdown, with the paper's values beside ours if asked."""
     table = summary["table"]
     lines = [
-        "| Board | Method | L [m] | delta | sigma [deg] | phi | final U [m] | goal error [m] | iterations | stopped |",
-        "|---|---|---|---|---|---|---|---|---|---|",
+        "| Board | Method | L [m] | delta | sigma [deg] | phi | final U [m] | goal error [m] | iterations | stopped | fell (validation) |",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for board in table:
         for method, cell in table[board].items():
@@ -211,7 +212,7 @@ def markdown_table(summary: dict[str, Any], paper: bool = True) -> str:
             lines.append(
                 f"| {board} | {method} | {fmt('L')} | {fmt('delta')} | {fmt('sigma', 1)} | "
                 f"{fmt('phi')} | {fmt('U', 1)} | {fmt('goal_error', 3)} | {fmt('iterations', 1)} | "
-                f"{cell['stopped']}/{cell['subjects']} |"
+                f"{cell['stopped']}/{cell['subjects']} | {cell['validation_fell']}/{cell['subjects']} |"
             )
     wins = summary.get("paired_wins", {})
     if wins:

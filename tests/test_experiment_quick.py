@@ -78,7 +78,7 @@ def test_paired_wins_count_per_subject_which_method_did_better_on_each_metric():
 
     def session(method, subject, U, delta):
         validation = {"U": U, "L": U / 10, "delta": delta, "sigma": 50.0, "phi": 0.5,
-                      "mu_x": 0.0, "mu_y": 0.0}
+                      "mu_x": 0.0, "mu_y": 0.0, "fell": False}
         return {"config": {"board": "walled", "method": method, "subject": subject},
                 "validation": validation, "iterations": [], "stopped": True}
 
