@@ -43,12 +43,12 @@ from stable_baselines3.common.callbacks import BaseCallback
 from control.human import Human
 from learning.errors import InvalidParameterError
 from learning.evl import EvlModel
+from learning.goal_frame import GoalFrame, map_peak
 from learning.grid import StateGrid
 from learning.metrics import episode_metrics
 from learning.ppo import PPOConfig, load_ppo
 from learning.reward import METHODS as REWARD_METHODS
 from learning.reward import RewardMap
-from learning.goal_frame import GoalFrame, map_peak
 from learning.reward_env import RewardMapEnv, start_reward, unit_range
 from learning.smbi import Smbi
 from twin.errors import UnknownNameError

@@ -13,8 +13,7 @@ def test_the_physics_alone_run_replays_the_loops_motion_to_the_same_state():
     env = twin.load("open", seed=0)
     run = time_loop(env, random_policy(0), steps=40)
     after_loop = env.physics.get_state().copy()
-    n_sub = int(round(env.control_timestep() / env.physics.model.opt.timestep))
-    time_physics(env.physics, run, n_sub)
+    time_physics(env, run)
     np.testing.assert_array_equal(env.physics.get_state(), after_loop)
     # The loop moved the board: the replay is of motion, not of a board at rest.
     assert np.ptp(run.ctrl, axis=0).max() > 1e-3

@@ -49,3 +49,8 @@ def load(
     # One mj_step call per control step (dm_control's legacy stepping splits each step).
     env.physics.legacy_step = False
     return env
+
+
+def physics_steps_per_control_step(env: control.Environment) -> int:
+    """How many ``mj_step`` one control step of ``env`` takes."""
+    return int(round(env.control_timestep() / env.physics.model.opt.timestep))

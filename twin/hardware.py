@@ -35,6 +35,7 @@ from dm_control.rl import control
 
 from control.board_pose import board_angles
 from control.human import Human
+from twin.env import physics_steps_per_control_step
 from twin.observers import StepObserver
 from twin.policies import Policy
 from twin.recording import EpisodeRecorder, episode_filename
@@ -60,7 +61,7 @@ class WorldStandIn:
         self.env.reset()
         self.physics = env.physics
         self.task = env.task
-        self._n_sub = int(round(env.control_timestep() / self.physics.model.opt.timestep))
+        self._n_sub = physics_steps_per_control_step(env)
         self.emulator = ArmEmulator(can_config, physics=self.physics, prefix=ARM_PREFIX, step_physics=False)
         self._running = False
         self._thread: threading.Thread | None = None
@@ -222,7 +223,7 @@ class Mirror:
         self._board_qpos = m.jnt_qposadr[m.joint("board").id]
         self._board_qvel = m.jnt_dofadr[m.joint("board").id]
         self._grip_site = m.site(f"{ARM_PREFIX}grip_site").id
-        self._n_sub = int(round(env.control_timestep() / m.opt.timestep))
+        self._n_sub = physics_steps_per_control_step(env)
         # The weld holds the grip site on the board's robot_grip site: T_grip_board is fixed.
         R_bg = self.info.R_board_robot_grip
         self._R_grip_board = R_bg.T

@@ -11,10 +11,12 @@ import contextlib
 import dataclasses
 import os
 import time
-from typing import Iterator
+from typing import Iterator, Sequence
 
 import numpy as np
 
+from twin.env import physics_steps_per_control_step
+from twin.observers import StepObserver
 from twin.policies import random_policy
 
 
@@ -49,17 +51,25 @@ class LoopRun:
     mocap: np.ndarray
 
 
-def time_loop(env, policy, steps: int) -> LoopRun:
-    """Runs ``steps`` control steps of ``env`` under ``policy`` from a reset, timed."""
+def time_loop(env, policy, steps: int, observers: Sequence[StepObserver] = ()) -> LoopRun:
+    """Runs ``steps`` control steps of ``env`` under ``policy`` from a reset, timed.
+
+    ``observers`` (e.g. a :class:`twin.viewer.MeshcatViewer`) see the reset and every step,
+    inside the timing.
+    """
     physics = env.physics
     d = physics.data.ptr
     ctrl = np.empty((steps, physics.model.nu))
     mocap = np.empty((steps, 7))
     ts = env.reset()
+    for observer in observers:
+        observer.on_reset(physics)
     start = physics.get_state()
     t0 = time.perf_counter()
     for k in range(steps):
         ts = env.step(policy(ts.observation))
+        for observer in observers:
+            observer.on_step(physics)
         ctrl[k] = d.ctrl
         mocap[k, :3] = d.mocap_pos[0]
         mocap[k, 3:] = d.mocap_quat[0]
@@ -68,8 +78,10 @@ def time_loop(env, policy, steps: int) -> LoopRun:
     return LoopRun(time.perf_counter() - t0, start, ctrl, mocap)
 
 
-def time_physics(physics, run: LoopRun, n_sub: int) -> float:
-    """Replays ``run``'s commands on the physics alone from its start state; wall time [s]."""
+def time_physics(env, run: LoopRun) -> float:
+    """Replays ``run``'s commands on ``env``'s physics alone from its start state; wall time [s]."""
+    physics = env.physics
+    n_sub = physics_steps_per_control_step(env)
     d = physics.data.ptr
     with physics.reset_context():
         physics.set_state(run.start)
@@ -93,12 +105,11 @@ def bench_loop(board: str = "open", steps: int = 800, repeats: int = 5) -> dict[
     import twin
 
     env = twin.load(board, seed=0)
-    n_sub = int(round(env.control_timestep() / env.physics.model.opt.timestep))
     loop_times, ratios = [], []
     with one_core():
         for r in range(repeats):
             run = time_loop(env, random_policy(r), steps)
-            ratios.append(run.seconds / time_physics(env.physics, run, n_sub))
+            ratios.append(run.seconds / time_physics(env, run))
             loop_times.append(run.seconds)
     sim_seconds = steps * env.control_timestep()
     return {

@@ -10,27 +10,11 @@ in :mod:`twin.loop_bench`; the server is a separate process.
 from __future__ import annotations
 
 import os
-import time
 
 import numpy as np
 
-from twin.loop_bench import one_core
+from twin.loop_bench import one_core, time_loop
 from twin.policies import random_policy
-
-
-def _loop_seconds(env, steps: int, seed: int, observers) -> float:
-    policy = random_policy(seed)
-    ts = env.reset()
-    for obs in observers:
-        obs.on_reset(env.physics)
-    t0 = time.perf_counter()
-    for _ in range(steps):
-        ts = env.step(policy(ts.observation))
-        for obs in observers:
-            obs.on_step(env.physics)
-        if ts.last():
-            ts = env.reset()
-    return time.perf_counter() - t0
 
 
 def bench_meshcat(board: str = "open", steps: int = 200, pairs: int = 9) -> dict[str, float]:
@@ -49,9 +33,9 @@ def bench_meshcat(board: str = "open", steps: int = 200, pairs: int = 9) -> dict
             if others and viewer.connection.server is not None:
                 os.sched_setaffinity(viewer.connection.server.pid, others)
             for r in range(pairs):
-                plain = _loop_seconds(env, steps, r, ())
+                plain = time_loop(env, random_policy(r), steps).seconds
                 sent = viewer.stats.sent
-                streamed = _loop_seconds(env, steps, r, (viewer,))
+                streamed = time_loop(env, random_policy(r), steps, (viewer,)).seconds
                 # Each pair runs back to back, so both halves see the same machine load.
                 ratios.append(streamed / plain)
                 # n frames a period apart span n - 1 periods.
