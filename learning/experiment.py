@@ -35,7 +35,7 @@ import numpy as np
 from tqdm import tqdm
 
 from learning.errors import InvalidParameterError
-from learning.session import METHODS, SessionConfig, check_method, run_session
+from learning.session import METHODS, SessionConfig, check_method, pretrained_policy_path, run_session
 from twin.scene import BOARDS, check_board
 
 TABLE_METRICS: tuple[str, ...] = ("L", "delta", "sigma", "phi")
@@ -72,6 +72,7 @@ class ExperimentConfig:
         validation_steps: Control steps of each validation episode.
         seed: Seeds the population and the sessions.
         goal_frame: See :class:`learning.session.SessionConfig`.
+        policies: See :class:`learning.session.SessionConfig`.
     """
 
     boards: tuple[str, ...] = BOARDS
@@ -82,10 +83,13 @@ class ExperimentConfig:
     validation_steps: int = 800
     seed: int = 0
     goal_frame: bool = True
+    policies: str | None = None
 
     def __post_init__(self) -> None:
         for board in self.boards:
             check_board(board)
+            if self.policies is not None:
+                pretrained_policy_path(board, self.policies)
         for method in self.methods:
             check_method(method)
         if not self.boards or not self.methods or self.subjects < 1:
@@ -103,7 +107,7 @@ class ExperimentConfig:
             SessionConfig(
                 board, method, subject, seed=self.seed, iterations=self.iterations,
                 steps=self.steps, validation_steps=self.validation_steps,
-                goal_frame=self.goal_frame,
+                goal_frame=self.goal_frame, policies=self.policies,
             )
             for board in self.boards
             for method in self.methods

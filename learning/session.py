@@ -68,11 +68,26 @@ def check_method(method: str) -> str:
     return method
 
 
-def pretrained_policy_path(board: str) -> Path:
-    """The committed ``fixed`` policy of ``board`` (``scripts/pretrain_fixed.py`` makes it)."""
+def pretrained_policy_path(board: str, folder: str | os.PathLike[str] | None = None) -> Path:
+    """The ``fixed`` policy of ``board`` in ``folder`` (default: the committed ones).
+
+    ``scripts/pretrain_fixed.py`` makes them, named ``fixed_{board}.zip``.
+
+    Raises:
+        InvalidParameterError: if ``folder`` is given and holds no policy for ``board``.
+    """
     from assets import ASSETS_DIR
 
-    return ASSETS_DIR / "policies" / f"fixed_{check_board(board)}.zip"
+    if folder is None:
+        return ASSETS_DIR / "policies" / f"fixed_{check_board(board)}.zip"
+    path = Path(folder) / f"fixed_{check_board(board)}.zip"
+    if not path.is_file():
+        found = sorted(f.name for f in Path(folder).glob("fixed_*.zip")) if Path(folder).is_dir() else []
+        raise InvalidParameterError(
+            f"No pretrained policy for the {board} board in {str(folder)!r}: expected {path.name} "
+            f"(as scripts/pretrain_fixed.py --out writes it); found {found or 'none'}."
+        )
+    return path
 
 
 @dataclasses.dataclass(frozen=True)
@@ -91,6 +106,8 @@ class SessionConfig:
         goal_frame: ``evl`` and ``bayes`` show the policy the ball relative to the peak of
             the latest reward map (:mod:`learning.goal_frame`); False shows it the twin's
             observation as is, so only PPO's updates can move the goal.
+        policies: Folder of the pretrained policy every method starts from
+            (``fixed_{board}.zip``); None: the committed ones in ``assets/policies``.
         ppo: PPO hyperparameters (Table I).
     """
 
@@ -103,11 +120,14 @@ class SessionConfig:
     validation_steps: int = 800
     memory: int = 50
     goal_frame: bool = True
+    policies: str | None = None
     ppo: PPOConfig = PPOConfig()
 
     def __post_init__(self) -> None:
         check_board(self.board)
         check_method(self.method)
+        if self.policies is not None:
+            pretrained_policy_path(self.board, self.policies)
         for name in ("iterations", "steps", "validation_steps"):
             if int(getattr(self, name)) < 1:
                 raise InvalidParameterError(f"{name} must be >= 1; got {getattr(self, name)!r}.")
@@ -263,7 +283,8 @@ def run_session(
         out_dir: The session folder (created).
         human: The subject; default subject ``config.subject`` of the population drawn
             with ``config.seed`` (:func:`control.subject.make_subject`).
-        policy_path: The starting policy; default the board's pretrained ``fixed`` one.
+        policy_path: The starting policy; default the board's pretrained ``fixed`` one
+            (from ``config.policies``).
         on_episode: Called with each episode's summary (training and validation).
     """
     start_time = time.perf_counter()
@@ -314,7 +335,9 @@ def run_session(
         "human": type(human).__name__, "robot": f"ppo-{config.method}",
     }
     env = EpisodeLog(frame, out / "recordings", meta, learn_from)
-    model = load_ppo(policy_path or pretrained_policy_path(config.board), env, config.ppo)
+    model = load_ppo(
+        policy_path or pretrained_policy_path(config.board, config.policies), env, config.ppo
+    )
     model.set_random_seed(config.seed)
 
     def session_over() -> bool:

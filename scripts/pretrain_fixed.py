@@ -12,6 +12,12 @@ episode, the policy deterministic, with a level-holding human and with one that 
 the board at random (:class:`PushingHuman`, a robustness check).
 
     python scripts/pretrain_fixed.py --board walled --seed 0 --timesteps 120000
+
+The committed policies use the defaults. The options make the holders the README's
+experiment section reports trying (``--width``, ``--push-share``, ``--agreement``):
+a wider reward, a partner who pushes at random in a share of the episodes, and a
+reward share for going along with the partner's command (:class:`AgreementBonus`).
+Try one in the study with ``twin experiment --policies DIR``.
 """
 
 from __future__ import annotations
@@ -31,7 +37,7 @@ import torch
 import twin
 from control.human import Human, LevelHuman, Observation
 from learning.ppo import PPOConfig, make_ppo
-from learning.reward_env import RewardMapEnv, start_reward
+from learning.reward_env import START_REWARD_WIDTH, RewardMapEnv, start_reward
 from twin.gym_env import flatten
 from twin.policies import load_sb3_policy
 from twin.run import new_recorder, run_episode
@@ -62,6 +68,46 @@ class PushingHuman(Human):
         self.noise = self.decay * self.noise + kick
         angles = np.asarray(observation["board_angles"], dtype=float)
         return np.clip(-self.gain * angles + self.noise, -1.0, 1.0)
+
+
+class SometimesPushing(Human):
+    """Each episode, a :class:`PushingHuman` with probability ``share``, else level-holding."""
+
+    def __init__(self, share: float, push: float) -> None:
+        self.share = share
+        self.level, self.pushing = LevelHuman(), PushingHuman(push=push)
+        self.active: Human = self.level
+
+    def reset(self, random: np.random.Generator) -> None:
+        self.active = self.pushing if random.uniform() < self.share else self.level
+        self.active.reset(random)
+
+    def act(self, observation: Observation) -> np.ndarray:
+        return self.active.act(observation)
+
+
+class AgreementBonus(gym.Wrapper):
+    """Blends each step's reward with the robot's agreement with the partner's command.
+
+    ``(1 - weight) * r + weight * agree``, ``agree`` = (1 + cos of the angle between
+    the two (roll, pitch) commands) / 2, and 1 while the partner is idle (``|a_h| <
+    idle``) or the robot is. A fall keeps the fall penalty. It rewards a holder for
+    yielding to a partner's push rather than fighting it.
+    """
+
+    def __init__(self, env: gym.Env, weight: float, idle: float = 0.1) -> None:
+        super().__init__(env)
+        self.weight, self.idle = weight, idle
+
+    def step(self, action):
+        obs, reward, terminated, truncated, info = self.env.step(action)
+        if info.get("fell", False):
+            return obs, reward, terminated, truncated, info
+        a_h = self.env.unwrapped.task.human_action
+        a_r = np.asarray(action, dtype=float)
+        n_h, n_r = float(np.linalg.norm(a_h)), float(np.linalg.norm(a_r))
+        agree = 1.0 if n_h < self.idle or n_r < 1e-6 else 0.5 * (1.0 + float(a_h @ a_r) / (n_h * n_r))
+        return obs, (1.0 - self.weight) * reward + self.weight * agree, terminated, truncated, info
 
 
 class ScatteredStart(gym.Wrapper):
@@ -105,17 +151,42 @@ def hold_distances(path: Path, board: str, seed: int, human: Human, steps: int =
     return np.linalg.norm(recorder.arrays()["ball_position"] - start, axis=1)
 
 
+def _positive(text: str) -> float:
+    value = float(text)
+    if not (np.isfinite(value) and value > 0):
+        raise argparse.ArgumentTypeError(f"must be a finite number > 0; got {text!r}")
+    return value
+
+
+def _share(text: str) -> float:
+    value = float(text)
+    if not 0.0 <= value <= 1.0:
+        raise argparse.ArgumentTypeError(f"must be a share in [0, 1]; got {text!r}")
+    return value
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--board", choices=twin.BOARDS, required=True)
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--timesteps", type=int, default=120_000)
     parser.add_argument("--out", type=Path, default=OUT_DIR, help="folder (default assets/policies)")
+    parser.add_argument("--width", type=_positive, default=START_REWARD_WIDTH,
+                        help=f"[m] width of the start reward's Gaussian (default {START_REWARD_WIDTH})")
+    parser.add_argument("--push-share", type=_share, default=0.0,
+                        help="share of the episodes with a randomly pushing partner (default 0)")
+    parser.add_argument("--push", type=_positive, default=0.6,
+                        help="the pushing partner's push, std of its command (default 0.6)")
+    parser.add_argument("--agreement", type=_share, default=0.0,
+                        help="reward share for agreeing with the partner's command (default 0)")
     args = parser.parse_args(argv)
 
     torch.set_num_threads(1)
-    base = twin.BoardEnv(args.board, human=LevelHuman())
-    env = RewardMapEnv(ScatteredStart(base), start_reward(base))
+    partner = SometimesPushing(args.push_share, args.push) if args.push_share > 0 else LevelHuman()
+    base = twin.BoardEnv(args.board, human=partner)
+    env = RewardMapEnv(ScatteredStart(base), start_reward(base, args.width))
+    if args.agreement > 0:
+        env = AgreementBonus(env, args.agreement)
     config = PPOConfig()
     model = make_ppo(env, config, seed=args.seed)
     start = time.perf_counter()
@@ -134,8 +205,10 @@ def main(argv: list[str] | None = None) -> int:
         "timesteps": args.timesteps,
         "train_minutes": round(minutes, 2),
         "ppo": {k: v for k, v in vars(config).items()},
-        "reward": "learning.reward_env.start_reward (Gaussian, 5 cm)",
-        "partner": "LevelHuman()",
+        "reward": f"learning.reward_env.start_reward (Gaussian, {100 * args.width:g} cm)"
+        + (f", agreement share {args.agreement:g} (AgreementBonus)" if args.agreement > 0 else ""),
+        "partner": f"SometimesPushing({args.push_share:g}, push {args.push:g})"
+        if args.push_share > 0 else "LevelHuman()",
         "starts": "half at the start, half scattered (ScatteredStart, 3 cm margin)",
         "check": "one 800-step episode, deterministic policy, seed + 1; pushed: PushingHuman(0.6, 1 s)",
         "mean_distance_m": round(float(d.mean()), 4),

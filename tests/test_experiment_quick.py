@@ -56,6 +56,16 @@ def test_unknown_boards_and_methods_end_the_command_with_the_valid_names(tmp_pat
     assert "Valid methods: bayes, evl, fixed" in capsys.readouterr().err
 
 
+@pytest.mark.parametrize("command", ["train", "experiment"])
+def test_a_policies_folder_without_the_policy_ends_the_command_with_what_it_expected(
+    command, tmp_path, capsys
+):
+    assert main([command, "--policies", str(tmp_path), "--out", str(tmp_path / "out")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "expected fixed_" in err and "found none" in err and len(err.splitlines()) == 1
+    assert not (tmp_path / "out").exists()
+
+
 def test_the_help_texts_name_the_configurations_defaults(capsys):
     from learning.experiment import ExperimentConfig
     from learning.session import SessionConfig

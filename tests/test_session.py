@@ -23,7 +23,8 @@ TINY = PPOConfig(n_steps=64, batch_size=32)
 
 @pytest.fixture(scope="module")
 def start_policy(tmp_path_factory):
-    path = tmp_path_factory.mktemp("policy") / "start.zip"
+    # Named as scripts/pretrain_fixed.py --out names it, so a session can take its folder.
+    path = tmp_path_factory.mktemp("policy") / "fixed_walled.zip"
     make_ppo(BoardEnv("walled", steps=10), TINY, seed=0).save(path)
     return path
 
@@ -38,11 +39,14 @@ def _parameters(path):
 def sessions(start_policy, tmp_path_factory):
     out = {}
     for method in ("evl", "bayes", "fixed"):
+        # fixed finds the start policy through its folder, the learners through its path.
         config = SessionConfig(
-            "walled", method, subject=1, seed=0, iterations=2, steps=200, validation_steps=200, ppo=TINY
+            "walled", method, subject=1, seed=0, iterations=2, steps=200, validation_steps=200,
+            ppo=TINY, policies=str(start_policy.parent) if method == "fixed" else None,
         )
         folder = tmp_path_factory.mktemp(method)
-        out[method] = (run_session(config, folder, policy_path=start_policy), folder)
+        path = None if method == "fixed" else start_policy
+        out[method] = (run_session(config, folder, policy_path=path), folder)
     return out
 
 
@@ -80,7 +84,7 @@ def test_the_fixed_policy_holds_the_start_in_every_episode(sessions):
 
 
 @pytest.mark.timeout(240)
-def test_the_fixed_method_keeps_its_policy(sessions, start_policy):
+def test_the_fixed_method_keeps_the_policy_it_found_in_the_policies_folder(sessions, start_policy):
     _, folder = sessions["fixed"]
     assert torch.equal(_parameters(start_policy), _parameters(folder / "policy.zip"))
     assert sorted(p.name for p in (folder / "reward_maps").iterdir()) == ["map_0000.npz"]
@@ -130,3 +134,11 @@ def test_unknown_methods_and_boards_name_the_valid_ones():
     with pytest.raises(LearningError, match="iterations"):
         SessionConfig("walled", "evl", 0, iterations=0)
 
+
+
+def test_a_policies_folder_without_the_boards_policy_names_the_file_it_expected(tmp_path):
+    (tmp_path / "fixed_open.zip").write_bytes(b"")
+    with pytest.raises(LearningError, match=r"expected fixed_walled.zip.*found \['fixed_open.zip'\]"):
+        SessionConfig("walled", "evl", 0, policies=str(tmp_path))
+    with pytest.raises(LearningError, match="found none"):
+        SessionConfig("walled", "evl", 0, policies=str(tmp_path / "missing"))

@@ -1,7 +1,7 @@
 """``twin experiment``: the paper's study over boards, methods and simulated subjects.
 
     twin experiment --boards walled open --methods evl bayes fixed --subjects 15 --out DIR
-        [--workers W] [--quick] [--iterations K] [--seed S]
+        [--workers W] [--quick] [--iterations K] [--seed S] [--no-goal-frame] [--policies DIR]
 
 Writes Table II (``table.md``, ``results.json``), the figures and every session's files
 to DIR (see :mod:`learning.experiment`).
@@ -36,6 +36,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--no-goal-frame", dest="goal_frame", action="store_false",
                    help="show evl/bayes policies the plain observation, not the ball relative "
                    "to the reward map's peak (the ablation)")
+    p.add_argument("--policies", metavar="DIR",
+                   help="folder of the pretrained policies to start from, fixed_BOARD.zip as "
+                   "scripts/pretrain_fixed.py --out writes them (default: assets/policies)")
     p.set_defaults(func=main)
 
 
@@ -53,6 +56,7 @@ def main(args: argparse.Namespace) -> int:
         "iterations": args.iterations,
         "seed": args.seed,
         "goal_frame": args.goal_frame,
+        "policies": args.policies,
     }
     config = dataclasses.replace(config, **{k: v for k, v in given.items() if v is not None})
     report = run_experiment(config, args.out, workers=args.workers)

@@ -27,6 +27,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--no-goal-frame", dest="goal_frame", action="store_false",
                    help="show evl/bayes policies the plain observation, not the ball relative "
                    "to the reward map's peak (the ablation)")
+    p.add_argument("--policies", metavar="DIR",
+                   help="folder of the pretrained policies to start from, fixed_BOARD.zip as "
+                   "scripts/pretrain_fixed.py --out writes them (default: assets/policies)")
     # Defaults stay with learning.session.SessionConfig; importing it here would load
     # torch for every twin command.
     p.add_argument("--iterations", type=positive_int, help="most training episodes (default: 15)")
@@ -42,6 +45,7 @@ def main(args: argparse.Namespace) -> int:
     lengths = {"iterations": args.iterations, "steps": args.steps, "validation_steps": args.steps}
     config = SessionConfig(
         args.board, args.method, args.subject, seed=args.seed, goal_frame=args.goal_frame,
+        policies=args.policies,
         **{k: v for k, v in lengths.items() if v is not None},
     )
     with tqdm(total=config.iterations + 1, unit="episode") as bar:
