@@ -38,6 +38,7 @@ import twin
 from control.human import Human, LevelHuman, Observation
 from learning.ppo import PPOConfig, make_ppo
 from learning.reward_env import START_REWARD_WIDTH, RewardMapEnv, start_reward
+from twin.commands.common import positive_float, share
 from twin.gym_env import flatten
 from twin.policies import load_sb3_policy
 from twin.run import new_recorder, run_episode
@@ -151,33 +152,19 @@ def hold_distances(path: Path, board: str, seed: int, human: Human, steps: int =
     return np.linalg.norm(recorder.arrays()["ball_position"] - start, axis=1)
 
 
-def _positive(text: str) -> float:
-    value = float(text)
-    if not (np.isfinite(value) and value > 0):
-        raise argparse.ArgumentTypeError(f"must be a finite number > 0; got {text!r}")
-    return value
-
-
-def _share(text: str) -> float:
-    value = float(text)
-    if not 0.0 <= value <= 1.0:
-        raise argparse.ArgumentTypeError(f"must be a share in [0, 1]; got {text!r}")
-    return value
-
-
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--board", choices=twin.BOARDS, required=True)
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--timesteps", type=int, default=120_000)
     parser.add_argument("--out", type=Path, default=OUT_DIR, help="folder (default assets/policies)")
-    parser.add_argument("--width", type=_positive, default=START_REWARD_WIDTH,
+    parser.add_argument("--width", type=positive_float, default=START_REWARD_WIDTH,
                         help=f"[m] width of the start reward's Gaussian (default {START_REWARD_WIDTH})")
-    parser.add_argument("--push-share", type=_share, default=0.0,
+    parser.add_argument("--push-share", type=share, default=0.0,
                         help="share of the episodes with a randomly pushing partner (default 0)")
-    parser.add_argument("--push", type=_positive, default=0.6,
+    parser.add_argument("--push", type=positive_float, default=0.6,
                         help="the pushing partner's push, std of its command (default 0.6)")
-    parser.add_argument("--agreement", type=_share, default=0.0,
+    parser.add_argument("--agreement", type=share, default=0.0,
                         help="reward share for agreeing with the partner's command (default 0)")
     args = parser.parse_args(argv)
 

@@ -3,12 +3,11 @@
 from __future__ import annotations
 
 import argparse
-import math
 from typing import Iterator
 
 import numpy as np
 
-from twin.commands.common import positive_int
+from twin.commands.common import positive_float, positive_int
 
 
 def _squares(text: str) -> tuple[int, int]:
@@ -19,16 +18,6 @@ def _squares(text: str) -> tuple[int, int]:
     if min(cols, rows) < 3:
         raise argparse.ArgumentTypeError(f"a ChArUco target needs at least 3x3 squares, got {text!r}")
     return cols, rows
-
-
-def _positive_float(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a positive number, got {text!r}") from None
-    if not (value > 0 and math.isfinite(value)):
-        raise argparse.ArgumentTypeError(f"expected a positive number, got {value}")
-    return value
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -59,8 +48,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "--max-frames", type=positive_int, default=3000, help="frames to read at most (default: 3000)"
     )
     p.add_argument("--squares", type=_squares, default=(9, 6), help="target squares COLSxROWS (default: 9x6)")
-    p.add_argument("--square-m", type=_positive_float, default=0.05, help="square side [m] (default: 0.05)")
-    p.add_argument("--marker-m", type=_positive_float, default=0.037, help="marker side [m] (default: 0.037)")
+    p.add_argument("--square-m", type=positive_float, default=0.05, help="square side [m] (default: 0.05)")
+    p.add_argument("--marker-m", type=positive_float, default=0.037, help="marker side [m] (default: 0.037)")
     for name, default in (("width", 640), ("height", 480)):
         p.add_argument(
             f"--{name}", type=positive_int, default=default,

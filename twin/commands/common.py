@@ -3,7 +3,8 @@
 from __future__ import annotations
 
 import argparse
-from typing import TYPE_CHECKING
+import math
+from typing import TYPE_CHECKING, Callable
 
 if TYPE_CHECKING:
     from twin.observers import StepObserver
@@ -30,14 +31,37 @@ positive_int = _int_at_least(1, "a positive integer")
 non_negative_int = _int_at_least(0, "an integer >= 0")
 
 
-def non_negative_float(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a number >= 0, got {text!r}") from None
-    if not value >= 0 or value == float("inf"):
-        raise argparse.ArgumentTypeError(f"expected a finite number >= 0, got {value}")
-    return value
+def _finite_float(name: str, valid: Callable[[float], bool]):
+    def parse(text: str) -> float:
+        try:
+            value = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected {name}, got {text!r}") from None
+        if not (math.isfinite(value) and valid(value)):
+            raise argparse.ArgumentTypeError(f"expected {name}, got {value}")
+        return value
+
+    parse.__name__ = name.replace(" ", "_")
+    return parse
+
+
+non_negative_float = _finite_float("a finite number >= 0", lambda value: value >= 0)
+positive_float = _finite_float("a finite number > 0", lambda value: value > 0)
+share = _finite_float("a share in [0, 1]", lambda value: 0 <= value <= 1)
+
+
+def add_start_policy_arguments(parser: argparse.ArgumentParser) -> None:
+    """Adds what a learning session starts from: ``--no-goal-frame`` and ``--policies``."""
+    parser.add_argument(
+        "--no-goal-frame", dest="goal_frame", action="store_false",
+        help="show evl/bayes policies the plain observation, not the ball relative "
+        "to the reward map's peak (the ablation)",
+    )
+    parser.add_argument(
+        "--policies", metavar="DIR",
+        help="folder of the pretrained policies to start from, fixed_BOARD.zip as "
+        "scripts/pretrain_fixed.py --out writes them (default: assets/policies)",
+    )
 
 
 def zmq_url(text: str) -> str:

@@ -12,7 +12,7 @@ from __future__ import annotations
 import argparse
 import os
 
-from twin.commands.common import non_negative_int, positive_int
+from twin.commands.common import add_start_policy_arguments, non_negative_int, positive_int
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -33,12 +33,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--quick", action="store_true",
                    help="2 subjects, 3 iterations of 20 s: checks the pipeline in a few minutes")
     p.add_argument("--out", required=True, metavar="DIR", help="experiment folder to write")
-    p.add_argument("--no-goal-frame", dest="goal_frame", action="store_false",
-                   help="show evl/bayes policies the plain observation, not the ball relative "
-                   "to the reward map's peak (the ablation)")
-    p.add_argument("--policies", metavar="DIR",
-                   help="folder of the pretrained policies to start from, fixed_BOARD.zip as "
-                   "scripts/pretrain_fixed.py --out writes them (default: assets/policies)")
+    add_start_policy_arguments(p)
     p.set_defaults(func=main)
 
 

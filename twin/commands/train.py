@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import argparse
 
-from twin.commands.common import non_negative_int, positive_int
+from twin.commands.common import add_start_policy_arguments, non_negative_int, positive_int
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -24,12 +24,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--subject", type=non_negative_int, default=0, help="subject index (default: 0)")
     p.add_argument("--seed", type=non_negative_int, default=0, help="random seed (default: 0)")
     p.add_argument("--out", required=True, metavar="DIR", help="session folder to write")
-    p.add_argument("--no-goal-frame", dest="goal_frame", action="store_false",
-                   help="show evl/bayes policies the plain observation, not the ball relative "
-                   "to the reward map's peak (the ablation)")
-    p.add_argument("--policies", metavar="DIR",
-                   help="folder of the pretrained policies to start from, fixed_BOARD.zip as "
-                   "scripts/pretrain_fixed.py --out writes them (default: assets/policies)")
+    add_start_policy_arguments(p)
     # Defaults stay with learning.session.SessionConfig; importing it here would load
     # torch for every twin command.
     p.add_argument("--iterations", type=positive_int, help="most training episodes (default: 15)")
