@@ -2,7 +2,8 @@
 
 After each episode the model remembers the episode's ball trajectory (with at most
 ``memory`` earlier ones, the oldest forgotten first), updates the SMBI posterior from
-all remembered episodes (line 5, warm-started from the previous posterior), the guidance
+the remembered episodes (line 5, warm-started from the previous posterior; only the
+newest ``posterior_memory`` + 1 if that is given), the guidance
 features H1-H4 (line 8, "evl" only) and the evolving reward (line 9)::
 
     model = EvlModel(StateGrid.from_extent(meta["board_extent"]))
@@ -44,6 +45,10 @@ class EvlModel:
         grid: The state grid over the board's ball region.
         method: "evl" (posterior and guidance features) or "bayes" (posterior only).
         memory: Number of earlier episodes remembered besides the newest one.
+        posterior_memory: Number of those earlier episodes the SMBI posterior learns from
+            (the newest ones); None: all ``memory``. 0 reads the paper's remark that a pure
+            Bayesian method "is highly dependent on the online sample" literally: the
+            posterior of the latest episode alone, while the features keep the history.
         smbi: The goal model; default ``Smbi(grid)``.
         features: The guidance features; default ``GuidanceFeatures(grid)``.
         weights: The weights of Eq. 10; default the paper's Table I.
@@ -54,6 +59,7 @@ class EvlModel:
         grid: StateGrid,
         method: str = "evl",
         memory: int = 50,
+        posterior_memory: int | None = None,
         smbi: Smbi | None = None,
         features: GuidanceFeatures | None = None,
         weights: RewardWeights | None = None,
@@ -61,8 +67,14 @@ class EvlModel:
         self.method = check_method(method)
         if int(memory) < 0:
             raise InvalidParameterError(f"memory must be >= 0 episodes; got {memory!r}.")
+        if posterior_memory is not None and not 0 <= int(posterior_memory) <= int(memory):
+            raise InvalidParameterError(
+                f"posterior_memory must be None or between 0 and memory ({memory}) episodes; "
+                f"got {posterior_memory!r}."
+            )
         self.grid = grid
         self.memory = int(memory)
+        self.posterior_memory = self.memory if posterior_memory is None else int(posterior_memory)
         self.smbi = Smbi(grid) if smbi is None else smbi
         self.features = GuidanceFeatures(grid) if features is None else features
         self.weights = RewardWeights() if weights is None else weights
@@ -96,7 +108,7 @@ class EvlModel:
         self._history.append(_Episode(self.smbi.events(states, dt), evidence))
         self._episodes += 1
         counts = np.zeros(self.grid.shape)
-        for episode in self._history:
+        for episode in list(self._history)[-(self.posterior_memory + 1):]:
             counts += episode.events
         self.posterior = self.smbi.fit(counts, warm_start=self.posterior)
         self.reward = self._reward_map()

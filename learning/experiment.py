@@ -35,8 +35,8 @@ import numpy as np
 from tqdm import tqdm
 
 from learning.errors import InvalidParameterError
-from learning.session import METHODS, SessionConfig, check_method, pretrained_policy_path, run_session
-from twin.scene import BOARDS, check_board
+from learning.session import METHODS, SessionConfig, run_session
+from twin.scene import BOARDS
 
 TABLE_METRICS: tuple[str, ...] = ("L", "delta", "sigma", "phi")
 # The paper's Table II and final U (section V-A), for comparison.
@@ -73,6 +73,7 @@ class ExperimentConfig:
         seed: Seeds the population and the sessions.
         goal_frame: See :class:`learning.session.SessionConfig`.
         policies: See :class:`learning.session.SessionConfig`.
+        posterior_memory: See :class:`learning.session.SessionConfig`.
     """
 
     boards: tuple[str, ...] = BOARDS
@@ -84,18 +85,16 @@ class ExperimentConfig:
     seed: int = 0
     goal_frame: bool = True
     policies: str | None = None
+    posterior_memory: int | None = None
 
     def __post_init__(self) -> None:
-        for board in self.boards:
-            check_board(board)
-            if self.policies is not None:
-                pretrained_policy_path(board, self.policies)
-        for method in self.methods:
-            check_method(method)
         if not self.boards or not self.methods or self.subjects < 1:
             raise InvalidParameterError(
                 f"An experiment needs at least one board, one method and one subject; got {self!r}."
             )
+        # Each session checks its board, method, options and the policies folder, so a bad
+        # experiment stops here, before its output folder is made.
+        self.sessions()
 
     @classmethod
     def quick(cls) -> ExperimentConfig:
@@ -108,6 +107,7 @@ class ExperimentConfig:
                 board, method, subject, seed=self.seed, iterations=self.iterations,
                 steps=self.steps, validation_steps=self.validation_steps,
                 goal_frame=self.goal_frame, policies=self.policies,
+                posterior_memory=self.posterior_memory,
             )
             for board in self.boards
             for method in self.methods

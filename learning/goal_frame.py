@@ -22,6 +22,7 @@ import gymnasium as gym
 import numpy as np
 
 from learning.errors import InvalidParameterError
+from learning.grid import StateGrid
 from learning.reward import RewardMap
 
 # The ball position (x, y) [m] leads the flat observation (twin.gym_env.OBS_KEYS).
@@ -30,8 +31,13 @@ BALL_COLUMNS = slice(0, 2)
 
 def map_peak(reward: RewardMap) -> np.ndarray:
     """The ball position (x, y) [m] of the map's highest cell, in the board frame."""
-    i, j = np.unravel_index(int(np.argmax(reward.values)), reward.values.shape)
-    return np.array([reward.grid.x_centers[i], reward.grid.y_centers[j]])
+    return grid_peak(reward.grid, reward.values)
+
+
+def grid_peak(grid: StateGrid, values: np.ndarray) -> np.ndarray:
+    """The ball position (x, y) [m] of the highest of ``values`` (shape ``grid.shape``)."""
+    i, j = np.unravel_index(int(np.argmax(values)), np.shape(values))
+    return np.array([grid.x_centers[i], grid.y_centers[j]])
 
 
 class GoalFrame(gym.ObservationWrapper):

@@ -103,6 +103,8 @@ class SessionConfig:
         steps: Control steps per training episode.
         validation_steps: Control steps of the validation episode.
         memory: Earlier episodes the EVL model remembers.
+        posterior_memory: Of those, how many the SMBI posterior learns from; None: all
+            (see :class:`learning.evl.EvlModel`).
         goal_frame: ``evl`` and ``bayes`` show the policy the ball relative to the peak of
             the latest reward map (:mod:`learning.goal_frame`); False shows it the twin's
             observation as is, so only PPO's updates can move the goal.
@@ -119,6 +121,7 @@ class SessionConfig:
     steps: int = 800
     validation_steps: int = 800
     memory: int = 50
+    posterior_memory: int | None = None
     goal_frame: bool = True
     policies: str | None = None
     ppo: PPOConfig = PPOConfig()
@@ -131,6 +134,11 @@ class SessionConfig:
         for name in ("iterations", "steps", "validation_steps"):
             if int(getattr(self, name)) < 1:
                 raise InvalidParameterError(f"{name} must be >= 1; got {getattr(self, name)!r}.")
+        if self.posterior_memory is not None and not 0 <= self.posterior_memory <= self.memory:
+            raise InvalidParameterError(
+                f"posterior_memory must be between 0 and memory ({self.memory}) episodes; "
+                f"got {self.posterior_memory!r}."
+            )
 
 
 class EpisodeLog(gym.Wrapper):
@@ -302,7 +310,10 @@ def run_session(
     smbi = Smbi(grid, prior_center=tuple(float(c) for c in info.p_board_ball_start[:2]))
     evl = None
     if config.method in REWARD_METHODS:
-        evl = EvlModel(grid, method=config.method, memory=config.memory, smbi=smbi)
+        evl = EvlModel(
+            grid, method=config.method, memory=config.memory,
+            posterior_memory=config.posterior_memory, smbi=smbi,
+        )
         _save_map(evl.reward, out / "reward_maps" / "map_0000.npz")
         reward = unit_range(evl.reward)
     else:

@@ -3,21 +3,28 @@
 The paper's baseline (section IV-A) is "a pretrained policy that keeps the ball in the
 initial position, which is the midpoint of the two pivots"; ``evl`` and ``bayes`` start
 from it too. It is trained on the reward :func:`learning.reward_env.start_reward` (a
-Gaussian of the distance to the start, 5 cm wide) with the paper's Table I PPO settings
-and a level-holding human; half of the training episodes start with the ball at rest
-anywhere on the board (:class:`ScatteredStart`). It is saved
+Gaussian of the distance to the start, 5 cm wide by default) with the paper's Table I PPO
+settings; half of the training episodes start with the ball anywhere on the board
+(:class:`ScatteredStart`). It is saved
 as ``assets/policies/fixed_{board}.zip`` next to a JSON with the command, the seed, the
 budget and the measured result: the ball's distance from the start over one 800-step
 episode, the policy deterministic, with a level-holding human and with one that pushes
 the board at random (:class:`PushingHuman`, a robustness check).
 
-    python scripts/pretrain_fixed.py --board walled --seed 0 --timesteps 120000
+    python scripts/pretrain_fixed.py --board walled --seed 0
+    python scripts/pretrain_fixed.py --board open --seed 0 --agreement 0.3 --push-share 0.5 --throw 0.5
 
-The committed policies use the defaults. The options make the holders the README's
-experiment section reports trying (``--width``, ``--push-share``, ``--agreement``):
-a wider reward, a partner who pushes at random in a share of the episodes, and a
-reward share for going along with the partner's command (:class:`AgreementBonus`).
-Try one in the study with ``twin experiment --policies DIR``.
+are the committed ones (120 000 steps, the default). The walled board's holder has a
+level-holding partner and balls at rest. The open board's (the "catching holder") is
+trained to yield and to catch: without that the ball's trajectory, which is all SMBI
+reads, never leaves the start there, and a yielding holder that never saw a rolling ball
+drops it off the open edges (README, "The experiment").
+
+The options (``--width``, ``--push-share``, ``--agreement``, ``--throw``) are a wider
+reward, a partner who pushes at random in a share of the episodes, a reward share for
+going along with the partner's command (:class:`AgreementBonus`), and scattered starts
+whose ball is already rolling (:class:`ScatteredStart`); with ``--out DIR``, try the
+holder in the study with ``twin experiment --policies DIR``.
 """
 
 from __future__ import annotations
@@ -38,7 +45,7 @@ import twin
 from control.human import Human, LevelHuman, Observation
 from learning.ppo import PPOConfig, make_ppo
 from learning.reward_env import START_REWARD_WIDTH, RewardMapEnv, start_reward
-from twin.commands.common import positive_float, share
+from twin.commands.common import non_negative_float, positive_float, share
 from twin.gym_env import flatten
 from twin.policies import load_sb3_policy
 from twin.run import new_recorder, run_episode
@@ -118,15 +125,20 @@ class ScatteredStart(gym.Wrapper):
     pushed away with arbitrary tilts (and drops it off the open board); from scattered
     starts it learns to bring the ball back from anywhere.
 
+    With ``speed`` > 0 the scattered ball is thrown: it starts rolling (without slip)
+    in a random direction at a speed drawn uniformly from [0, ``speed``], so the holder
+    also learns to catch a ball that a partner's jerk sent toward an edge.
+
     Args:
         env: A :class:`twin.BoardEnv`.
         share: Share of the episodes that start scattered.
         margin: Distance from the edges of the ball's reachable extent [m].
+        speed: Largest speed of a scattered ball [m/s]; 0: at rest.
     """
 
-    def __init__(self, env: gym.Env, share: float = 0.5, margin: float = 0.03) -> None:
+    def __init__(self, env: gym.Env, share: float = 0.5, margin: float = 0.03, speed: float = 0.0) -> None:
         super().__init__(env)
-        self.share, self.margin = share, margin
+        self.share, self.margin, self.speed = share, margin, speed
 
     def reset(self, **kwargs):
         obs, info = self.env.reset(**kwargs)
@@ -139,6 +151,15 @@ class ScatteredStart(gym.Wrapper):
         adr = model.jnt_qposadr[model.joint("ball").id]
         # The board is level at reset, its axes the world's (as for the start's jitter).
         data.qpos[adr : adr + 2] += target - task.info.p_board_ball_start[:2]
+        if self.speed > 0:
+            heading = self.np_random.uniform(0.0, 2.0 * np.pi)
+            v_xy = self.np_random.uniform(0.0, self.speed) * np.array([np.cos(heading), np.sin(heading)])
+            radius = float(model.geom_size[model.geom("ball").id][0])
+            dof = model.jnt_dofadr[model.joint("ball").id]
+            # Free joint: linear velocity (world), then angular velocity; rolling means
+            # v = omega x (radius z), so omega = (-v_y, v_x, 0) / radius.
+            data.qvel[dof : dof + 3] = [v_xy[0], v_xy[1], 0.0]
+            data.qvel[dof + 3 : dof + 6] = [-v_xy[1] / radius, v_xy[0] / radius, 0.0]
         mujoco.mj_forward(model, data)
         return flatten(task.get_observation(physics)), info
 
@@ -166,12 +187,14 @@ def main(argv: list[str] | None = None) -> int:
                         help="the pushing partner's push, std of its command (default 0.6)")
     parser.add_argument("--agreement", type=share, default=0.0,
                         help="reward share for agreeing with the partner's command (default 0)")
+    parser.add_argument("--throw", type=non_negative_float, default=0.0,
+                        help="[m/s] largest speed of the scattered starts' ball (default 0: at rest)")
     args = parser.parse_args(argv)
 
     torch.set_num_threads(1)
     partner = SometimesPushing(args.push_share, args.push) if args.push_share > 0 else LevelHuman()
     base = twin.BoardEnv(args.board, human=partner)
-    env = RewardMapEnv(ScatteredStart(base), start_reward(base, args.width))
+    env = RewardMapEnv(ScatteredStart(base, speed=args.throw), start_reward(base, args.width))
     if args.agreement > 0:
         env = AgreementBonus(env, args.agreement)
     config = PPOConfig()
@@ -196,7 +219,8 @@ def main(argv: list[str] | None = None) -> int:
         + (f", agreement share {args.agreement:g} (AgreementBonus)" if args.agreement > 0 else ""),
         "partner": f"SometimesPushing({args.push_share:g}, push {args.push:g})"
         if args.push_share > 0 else "LevelHuman()",
-        "starts": "half at the start, half scattered (ScatteredStart, 3 cm margin)",
+        "starts": "half at the start, half scattered (ScatteredStart, 3 cm margin"
+        + (f", thrown at up to {args.throw:g} m/s)" if args.throw > 0 else ", at rest)"),
         "check": "one 800-step episode, deterministic policy, seed + 1; pushed: PushingHuman(0.6, 1 s)",
         "mean_distance_m": round(float(d.mean()), 4),
         "max_distance_m": round(float(d.max()), 4),

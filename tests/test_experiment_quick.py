@@ -66,6 +66,15 @@ def test_a_policies_folder_without_the_policy_ends_the_command_with_what_it_expe
     assert not (tmp_path / "out").exists()
 
 
+@pytest.mark.parametrize("command", ["train", "experiment"])
+def test_a_posterior_memory_beyond_the_memory_ends_the_command_with_the_valid_range(
+    command, tmp_path, capsys
+):
+    assert main([command, "--posterior-memory", "60", "--out", str(tmp_path / "out")]) == 2
+    assert "posterior_memory must be between 0 and memory (50)" in capsys.readouterr().err
+    assert not (tmp_path / "out").exists()
+
+
 def test_the_help_texts_name_the_configurations_defaults(capsys):
     from learning.experiment import ExperimentConfig
     from learning.session import SessionConfig
@@ -113,3 +122,25 @@ def test_no_goal_frame_switches_the_goal_frame_off_and_it_is_on_by_default(comma
     parser = build_parser()
     assert parser.parse_args([command, "--out", "x"]).goal_frame is True
     assert parser.parse_args([command, "--out", "x", "--no-goal-frame"]).goal_frame is False
+
+
+def test_the_map_peaks_script_measures_every_evl_map_of_the_experiment(quick, capsys):
+    import importlib.util
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parents[1] / "scripts" / "map_peaks.py"
+    spec = importlib.util.spec_from_file_location("map_peaks", path)
+    script = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(script)
+    assert script.main([str(quick)]) == 0
+    lines = dict(line.split(" ", 1) for line in capsys.readouterr().out.splitlines())
+    assert set(lines) == {"walled", "open"}
+    results = json.loads((quick / "results.json").read_text())
+    for board, text in lines.items():
+        row = json.loads(text)
+        evl = [s for s in results["sessions"] if s["config"]["board"] == board and s["config"]["method"] == "evl"]
+        assert row["subjects"] == 2 and row["maps"] == sum(len(s["iterations"]) for s in evl)
+        assert 0.0 <= row["peaks_apart_median_cm"] <= row["evl_peak_to_goal_median_cm"] + row["posterior_peak_to_goal_median_cm"]
+    with pytest.raises(SystemExit) as exit_:
+        script.main([str(quick / "figures")])
+    assert exit_.value.code == 2 and "no sessions/BOARD/evl/" in capsys.readouterr().err

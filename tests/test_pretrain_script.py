@@ -1,4 +1,5 @@
-"""The pretraining script's options: a partner who sometimes pushes, a bonus for yielding."""
+"""The pretraining script's options: a partner who sometimes pushes, a bonus for yielding,
+a thrown ball."""
 
 from __future__ import annotations
 
@@ -55,10 +56,31 @@ def test_the_sometimes_pushing_partner_pushes_in_about_its_share_of_episodes():
     assert 70 <= pushing <= 130 and isinstance(partner.level, LevelHuman)
 
 
+def test_a_thrown_start_rolls_away_at_no_more_than_the_speed_asked():
+    env = pretrain.ScatteredStart(BoardEnv("open", human=LevelHuman(), steps=10), share=1.0, speed=0.4)
+    speeds = []
+    for seed in range(6):
+        obs, _ = env.reset(seed=seed)
+        start = obs[:2].copy()
+        for _ in range(4):
+            obs, *_ = env.step(np.zeros(2, dtype=np.float32))
+        speed = float(np.linalg.norm(obs[2:4]))
+        # It rolls (no slip, so it keeps its speed) and really moves across the board.
+        assert np.linalg.norm(obs[:2] - start) == pytest.approx(0.2 * speed, rel=0.25, abs=2e-3)
+        speeds.append(speed)
+    assert max(speeds) <= 0.4 + 0.02 and max(speeds) > 0.1
+
+
+def test_a_scattered_start_without_a_throw_is_at_rest():
+    env = pretrain.ScatteredStart(BoardEnv("open", human=LevelHuman(), steps=10), share=1.0)
+    obs, _ = env.reset(seed=3)
+    assert np.linalg.norm(obs[2:4]) < 1e-3
+
+
 @pytest.mark.parametrize(
     "argv, message",
     [(["--width", "nan"], "finite number > 0"), (["--agreement", "1.5"], "share in [0, 1]"),
-     (["--push-share", "-0.1"], "share in [0, 1]")],
+     (["--push-share", "-0.1"], "share in [0, 1]"), (["--throw", "-1"], "finite number >= 0")],
 )
 def test_bad_pretraining_options_exit_2_with_what_is_valid(argv, message, capsys):
     with pytest.raises(SystemExit) as exit_:

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from learning.errors import InvalidTrajectoryError, UnknownMethodError
+from learning.errors import InvalidParameterError, InvalidTrajectoryError, UnknownMethodError
 from learning.evl import EvlModel
 from learning.features import FEATURE_NAMES
 from learning.grid import StateGrid
@@ -124,6 +124,28 @@ def test_memory_keeps_the_newest_episodes_only():
         model.update(dwelling_episode(rng, (0.0, 0.0)), DT)
     assert model.remembered == 3
     assert model.reward.episodes == 5
+
+
+def test_a_posterior_memory_of_zero_reads_the_latest_episode_only_while_the_features_keep_the_history():
+    rng = np.random.default_rng(5)
+    episodes = [dwelling_episode(rng, place) for place in [(-0.15, 0.05)] * 3 + [(0.15, -0.05)]]
+    latest_only, remembering, fresh = (
+        EvlModel(WALLED, posterior_memory=0), EvlModel(WALLED), EvlModel(WALLED)
+    )
+    for episode in episodes:
+        latest_only.update(episode, DT)
+        remembering.update(episode, DT)
+    fresh.update(episodes[-1], DT)
+    np.testing.assert_allclose(latest_only.posterior.mode, fresh.posterior.mode, atol=1e-3)
+    assert not np.allclose(latest_only.posterior.mode, remembering.posterior.mode, atol=1e-2)
+    for name in FEATURE_NAMES:
+        np.testing.assert_allclose(latest_only.reward.features[name], remembering.reward.features[name])
+
+
+@pytest.mark.parametrize("posterior_memory", [-1, 51])
+def test_a_posterior_memory_outside_the_memory_is_refused(posterior_memory):
+    with pytest.raises(InvalidParameterError, match="between 0 and memory"):
+        EvlModel(WALLED, posterior_memory=posterior_memory)
 
 
 def test_the_reward_follows_the_goal_when_it_moves():

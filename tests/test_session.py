@@ -142,3 +142,28 @@ def test_a_policies_folder_without_the_boards_policy_names_the_file_it_expected(
         SessionConfig("walled", "evl", 0, policies=str(tmp_path))
     with pytest.raises(LearningError, match="found none"):
         SessionConfig("walled", "evl", 0, policies=str(tmp_path / "missing"))
+
+
+@pytest.mark.timeout(240)
+def test_a_posterior_memory_of_zero_learns_the_posterior_from_the_latest_episode_only(
+    start_policy, tmp_path
+):
+    from learning.evl import EvlModel
+    from learning.grid import StateGrid
+    from learning.smbi import Smbi
+
+    config = SessionConfig(
+        "walled", "bayes", subject=1, seed=0, iterations=2, steps=200, validation_steps=50,
+        ppo=TINY, posterior_memory=0,
+    )
+    result = run_session(config, tmp_path, policy_path=start_policy)
+    assert len(result.iterations) == 2
+    assert json.loads((tmp_path / "session.json").read_text())["config"]["posterior_memory"] == 0
+    latest = read_episode(episode_paths(tmp_path / "recordings")[-1])
+    with np.load(tmp_path / "reward_maps" / "map_0002.npz") as saved:
+        grid = StateGrid.from_extent([saved["x_range"], saved["y_range"]], saved["values"].shape)
+        posterior = saved["posterior"]
+    start = BoardEnv("walled").task.info.p_board_ball_start[:2]
+    alone = EvlModel(grid, "bayes", smbi=Smbi(grid, prior_center=tuple(float(c) for c in start)))
+    alone.update(latest["ball_position"], float(latest.meta["control_timestep"]))
+    np.testing.assert_allclose(posterior, alone.posterior.distribution, atol=1e-6)

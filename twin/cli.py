@@ -22,6 +22,7 @@ COMMAND_MODULES: tuple[str, ...] = (
     "twin.commands.teleop",
     "twin.commands.train",
     "twin.commands.experiment",
+    "twin.commands.compare",
     "twin.commands.calibrate_camera",
     "twin.commands.replay",
 )

@@ -50,8 +50,9 @@ positive_float = _finite_float("a finite number > 0", lambda value: value > 0)
 share = _finite_float("a share in [0, 1]", lambda value: 0 <= value <= 1)
 
 
-def add_start_policy_arguments(parser: argparse.ArgumentParser) -> None:
-    """Adds what a learning session starts from: ``--no-goal-frame`` and ``--policies``."""
+def add_learner_arguments(parser: argparse.ArgumentParser) -> None:
+    """Adds the learner's options of a session: ``--no-goal-frame``, ``--policies`` and
+    ``--posterior-memory``."""
     parser.add_argument(
         "--no-goal-frame", dest="goal_frame", action="store_false",
         help="show evl/bayes policies the plain observation, not the ball relative "
@@ -61,6 +62,11 @@ def add_start_policy_arguments(parser: argparse.ArgumentParser) -> None:
         "--policies", metavar="DIR",
         help="folder of the pretrained policies to start from, fixed_BOARD.zip as "
         "scripts/pretrain_fixed.py --out writes them (default: assets/policies)",
+    )
+    parser.add_argument(
+        "--posterior-memory", type=non_negative_int, metavar="K",
+        help="earlier episodes the SMBI posterior learns from, of the 50 remembered "
+        "(default: all; 0: the latest episode's posterior only, the features keep the history)",
     )
 
 

@@ -2,6 +2,7 @@
 
     twin experiment --boards walled open --methods evl bayes fixed --subjects 15 --out DIR
         [--workers W] [--quick] [--iterations K] [--seed S] [--no-goal-frame] [--policies DIR]
+        [--posterior-memory K]
 
 Writes Table II (``table.md``, ``results.json``), the figures and every session's files
 to DIR (see :mod:`learning.experiment`).
@@ -12,7 +13,7 @@ from __future__ import annotations
 import argparse
 import os
 
-from twin.commands.common import add_start_policy_arguments, non_negative_int, positive_int
+from twin.commands.common import add_learner_arguments, non_negative_int, positive_int
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -33,7 +34,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--quick", action="store_true",
                    help="2 subjects, 3 iterations of 20 s: checks the pipeline in a few minutes")
     p.add_argument("--out", required=True, metavar="DIR", help="experiment folder to write")
-    add_start_policy_arguments(p)
+    add_learner_arguments(p)
     p.set_defaults(func=main)
 
 
@@ -52,6 +53,7 @@ def main(args: argparse.Namespace) -> int:
         "seed": args.seed,
         "goal_frame": args.goal_frame,
         "policies": args.policies,
+        "posterior_memory": args.posterior_memory,
     }
     config = dataclasses.replace(config, **{k: v for k, v in given.items() if v is not None})
     report = run_experiment(config, args.out, workers=args.workers)

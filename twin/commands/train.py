@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import argparse
 
-from twin.commands.common import add_start_policy_arguments, non_negative_int, positive_int
+from twin.commands.common import add_learner_arguments, non_negative_int, positive_int
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -24,7 +24,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--subject", type=non_negative_int, default=0, help="subject index (default: 0)")
     p.add_argument("--seed", type=non_negative_int, default=0, help="random seed (default: 0)")
     p.add_argument("--out", required=True, metavar="DIR", help="session folder to write")
-    add_start_policy_arguments(p)
+    add_learner_arguments(p)
     # Defaults stay with learning.session.SessionConfig; importing it here would load
     # torch for every twin command.
     p.add_argument("--iterations", type=positive_int, help="most training episodes (default: 15)")
@@ -40,7 +40,7 @@ def main(args: argparse.Namespace) -> int:
     lengths = {"iterations": args.iterations, "steps": args.steps, "validation_steps": args.steps}
     config = SessionConfig(
         args.board, args.method, args.subject, seed=args.seed, goal_frame=args.goal_frame,
-        policies=args.policies,
+        policies=args.policies, posterior_memory=args.posterior_memory,
         **{k: v for k, v in lengths.items() if v is not None},
     )
     with tqdm(total=config.iterations + 1, unit="episode") as bar:

@@ -1,0 +1,81 @@
+"""``twin compare`` pools experiment runs and compares two methods subject by subject."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from learning.errors import InvalidParameterError
+from learning.pooling import load_sessions, paired_differences
+from twin.cli import main
+
+
+def _session(method, seed, subject, U, iterations=3, goal=(0.0, 0.0), **options):
+    validation = {"U": U, "L": U / 10, "delta": 0.5, "sigma": 50.0, "phi": 0.5,
+                  "mu_x": 0.0, "mu_y": 0.0, "intended_goal": list(goal), "fell": False}
+    return {"config": {"board": "walled", "method": method, "seed": seed, "subject": subject, **options},
+            "validation": validation, "iterations": [{}] * iterations, "stopped": True}
+
+
+def _write(path, sessions):
+    path.write_text(json.dumps({"sessions": sessions}))
+    return path
+
+
+@pytest.fixture
+def two_runs(tmp_path):
+    # Seed 0: evl 10 vs bayes 14, 20 vs 22; seed 1 (the same subject index, another person): 30 vs 27.
+    first = _write(tmp_path / "s0.json", [
+        _session("evl", 0, 0, 10.0, iterations=2, goal=(0.3, 0.4)), _session("bayes", 0, 0, 14.0),
+        _session("evl", 0, 1, 20.0), _session("bayes", 0, 1, 22.0),
+        _session("fixed", 0, 0, 40.0),
+    ])
+    second = _write(tmp_path / "s1.json", [_session("evl", 1, 0, 30.0), _session("bayes", 1, 0, 27.0)])
+    return [first, second]
+
+
+def test_runs_of_different_seeds_pool_into_more_subjects_with_paired_differences(two_runs):
+    rows = {r.metric: r for r in paired_differences(load_sessions(two_runs), "evl", "bayes")}
+    u = rows["U"]
+    # Differences -4, -2, +3: mean -1, sample variance (9 + 1 + 16) / 2 = 13, so SE sqrt(13 / 3).
+    assert (u.subjects, u.a_better) == (3, 2)
+    assert (u.mean_a, u.mean_b, u.difference) == pytest.approx((20.0, 21.0, -1.0))
+    assert u.standard_error == pytest.approx(13**0.5 / 3**0.5)
+    assert rows["iterations"].difference == pytest.approx(-1 / 3) and rows["iterations"].a_better == 1
+    assert rows["goal_error"].mean_a == pytest.approx(0.5 / 3)
+    assert rows["delta"].a_better == 0  # a tie is no win
+
+
+def test_compare_prints_the_table_and_the_same_run_twice_is_refused(two_runs, capsys):
+    assert main(["compare", *map(str, two_runs)]) == 0
+    assert "| walled | U | 20 | 21 | -1 ± 2.1 | 2/3 |" in capsys.readouterr().out
+    assert main(["compare", str(two_runs[0]), str(two_runs[0])]) == 2
+    assert "pool runs of different seeds" in capsys.readouterr().err
+
+
+def test_a_file_that_is_not_an_experiments_results_says_what_was_expected(tmp_path, capsys):
+    bad = tmp_path / "bad.json"
+    bad.write_text("{not json")
+    assert main(["compare", str(bad)]) == 2
+    assert "is not the results.json of `twin experiment`" in capsys.readouterr().err
+    with pytest.raises(InvalidParameterError, match="'sessions'"):
+        load_sessions([_write(tmp_path / "empty.json", [{"validation": {}}])])
+
+
+def test_methods_no_subject_ran_both_of_name_the_methods_there_are(two_runs):
+    with pytest.raises(InvalidParameterError, match=r"\['bayes', 'evl', 'fixed'\]"):
+        paired_differences(load_sessions(two_runs), "evl", "ppo")
+
+
+def test_a_learner_variant_from_a_run_of_its_own_pools_against_the_main_runs(two_runs, tmp_path):
+    from learning.pooling import session_label
+
+    assert session_label({"method": "bayes", "posterior_memory": None, "goal_frame": True}) == "bayes"
+    assert session_label({"method": "bayes", "posterior_memory": 0}) == "bayes[posterior_memory=0]"
+    variant = _write(tmp_path / "variant.json", [
+        _session("bayes", 0, 0, 30.0, posterior_memory=0), _session("bayes", 0, 1, 20.0, posterior_memory=0),
+    ])
+    rows = paired_differences(load_sessions([*two_runs, variant]), "evl", "bayes[posterior_memory=0]")
+    u = next(r for r in rows if r.metric == "U")
+    assert (u.subjects, u.difference, u.a_better) == (2, pytest.approx(-10.0), 1)
