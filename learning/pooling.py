@@ -22,6 +22,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import os
+from pathlib import Path
 from typing import Any, Sequence
 
 import numpy as np
@@ -86,7 +87,7 @@ def load_sessions(paths: Sequence[str | os.PathLike[str]]) -> list[dict[str, Any
     seen: dict[tuple, str] = {}
     for path in paths:
         try:
-            data = json.loads(open(path, encoding="utf-8").read())
+            data = json.loads(Path(path).read_text(encoding="utf-8"))
             runs = data["sessions"]
             keys = [_key(s) + (session_label(s["config"]),) for s in runs]
         except (OSError, ValueError, KeyError, TypeError) as exc:
