@@ -32,6 +32,15 @@ from learning.reward import RewardMap, RewardWeights, check_method, evolving_rew
 from learning.smbi import GoalPosterior, Smbi
 
 
+def check_posterior_memory(posterior_memory: int | None, memory: int) -> None:
+    """Raises InvalidParameterError unless ``posterior_memory`` is None or in [0, ``memory``]."""
+    if posterior_memory is not None and not 0 <= int(posterior_memory) <= int(memory):
+        raise InvalidParameterError(
+            f"posterior_memory must be between 0 and memory ({memory}) episodes, or None for "
+            f"all of them; got {posterior_memory!r}."
+        )
+
+
 @dataclasses.dataclass(frozen=True)
 class _Episode:
     events: np.ndarray
@@ -67,11 +76,7 @@ class EvlModel:
         self.method = check_method(method)
         if int(memory) < 0:
             raise InvalidParameterError(f"memory must be >= 0 episodes; got {memory!r}.")
-        if posterior_memory is not None and not 0 <= int(posterior_memory) <= int(memory):
-            raise InvalidParameterError(
-                f"posterior_memory must be None or between 0 and memory ({memory}) episodes; "
-                f"got {posterior_memory!r}."
-            )
+        check_posterior_memory(posterior_memory, memory)
         self.grid = grid
         self.memory = int(memory)
         self.posterior_memory = self.memory if posterior_memory is None else int(posterior_memory)

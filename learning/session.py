@@ -42,7 +42,7 @@ from stable_baselines3.common.callbacks import BaseCallback
 
 from control.human import Human
 from learning.errors import InvalidParameterError
-from learning.evl import EvlModel
+from learning.evl import EvlModel, check_posterior_memory
 from learning.goal_frame import GoalFrame, map_peak
 from learning.grid import StateGrid
 from learning.metrics import episode_metrics
@@ -78,9 +78,10 @@ def pretrained_policy_path(board: str, folder: str | os.PathLike[str] | None = N
     """
     from assets import ASSETS_DIR
 
+    name = f"fixed_{check_board(board)}.zip"
     if folder is None:
-        return ASSETS_DIR / "policies" / f"fixed_{check_board(board)}.zip"
-    path = Path(folder) / f"fixed_{check_board(board)}.zip"
+        return ASSETS_DIR / "policies" / name
+    path = Path(folder) / name
     if not path.is_file():
         found = sorted(f.name for f in Path(folder).glob("fixed_*.zip")) if Path(folder).is_dir() else []
         raise InvalidParameterError(
@@ -134,11 +135,7 @@ class SessionConfig:
         for name in ("iterations", "steps", "validation_steps"):
             if int(getattr(self, name)) < 1:
                 raise InvalidParameterError(f"{name} must be >= 1; got {getattr(self, name)!r}.")
-        if self.posterior_memory is not None and not 0 <= self.posterior_memory <= self.memory:
-            raise InvalidParameterError(
-                f"posterior_memory must be between 0 and memory ({self.memory}) episodes; "
-                f"got {self.posterior_memory!r}."
-            )
+        check_posterior_memory(self.posterior_memory, self.memory)
 
 
 class EpisodeLog(gym.Wrapper):
