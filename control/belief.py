@@ -31,6 +31,7 @@ import dataclasses
 
 import numpy as np
 
+from control.errors import ParameterError
 from control.goal import GoalRegion
 
 _ACCEPT_SOFTNESS = 0.05  # [value units] width of the acceptability gate of the bonus
@@ -86,7 +87,7 @@ class GoalBelief:
         self.membership = region.membership(self.cells)
         keep = self.membership >= 0.5
         if not np.any(keep):
-            raise ValueError(f"The region {region} holds no cell of the grid over {extent.tolist()}.")
+            raise ParameterError(f"The region {region} holds no cell of the grid over {extent.tolist()}.")
         self.membership = np.where(keep, self.membership, 0.0)
         self.value = np.full(len(self.cells), parameters.prior_value)
         self.experience = np.zeros(len(self.cells))

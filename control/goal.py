@@ -17,12 +17,11 @@ All positions are of the ball's centre, (x, y) [m] in the board frame.
 from __future__ import annotations
 
 import dataclasses
-from typing import TYPE_CHECKING
 
 import numpy as np
 
-if TYPE_CHECKING:
-    from twin.scene import BoardInfo
+from control.board import BoardInfo
+from control.errors import ParameterError
 
 # A side is open (no wall, the ball falls off) when the ball's centre can reach the
 # plate's edge; a wall keeps the centre at least about a ball radius inside it.
@@ -98,7 +97,7 @@ class GoalRegion:
 
     def __post_init__(self) -> None:
         if not np.all(np.asarray(self.upper) > np.asarray(self.lower)):
-            raise ValueError(f"A region needs upper > lower, got {self.lower} and {self.upper}.")
+            raise ParameterError(f"A region needs upper > lower, got {self.lower} and {self.upper}.")
 
     @classmethod
     def for_board(cls, info: BoardInfo) -> GoalRegion:

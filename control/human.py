@@ -14,6 +14,9 @@ from typing import Callable, Mapping
 
 import numpy as np
 
+from control.board import CONTROL_TIMESTEP
+from control.errors import ParameterError
+
 Observation = Mapping[str, np.ndarray]
 
 
@@ -53,7 +56,7 @@ class LevelHuman(Human):
 
     def __init__(self, gain: float = 5.0) -> None:
         if not gain >= 0:
-            raise ValueError(f"gain must be >= 0, got {gain}.")
+            raise ParameterError(f"gain must be >= 0, got {gain}.")
         self.gain = gain
 
     def act(self, observation: Observation) -> np.ndarray:
@@ -70,7 +73,7 @@ class ScriptedHuman(Human):
     """
 
     def __init__(
-        self, command: Callable[[float], np.ndarray], control_timestep: float = 0.05
+        self, command: Callable[[float], np.ndarray], control_timestep: float = CONTROL_TIMESTEP
     ) -> None:
         self.command = command
         self.control_timestep = control_timestep
@@ -83,46 +86,3 @@ class ScriptedHuman(Human):
         a = np.clip(np.asarray(self.command(self._t), dtype=float), -1.0, 1.0)
         self._t += self.control_timestep
         return a
-
-
-def _sine_human(seed: int | None, board: str | None) -> Human:
-    """A scripted human that rocks the board about both axes (for demos and tests)."""
-    return ScriptedHuman(lambda t: np.array([0.6 * np.sin(0.8 * t), 0.6 * np.sin(0.5 * t + 1.0)]))
-
-
-def _subject(seed: int | None, board: str | None) -> Human:
-    """Simulated subject number ``seed`` (control/subject.py); it needs its board."""
-    from control.errors import InputError
-    from control.subject import make_subject
-
-    if board is None:
-        raise InputError("The simulated subject needs the board it holds; pass board='walled' or 'open'.")
-    return make_subject(0 if seed is None else seed, board)
-
-
-# Factories take (seed, board): the seed picks the partner, the board is the one it holds.
-HUMANS: dict[str, Callable[[int | None, str | None], Human]] = {
-    "level": lambda seed, board: LevelHuman(),
-    "sine": _sine_human,
-    "subject": _subject,
-}
-
-
-def make_human(name: str, seed: int | None = None, board: str | None = None) -> Human:
-    """A human partner by name; see :data:`HUMANS`.
-
-    Args:
-        name: One of :data:`HUMANS`.
-        seed: Picks the partner (for ``"subject"``: the subject's index).
-        board: The board it holds; the simulated subject needs it.
-
-    Raises:
-        InputError: (a ValueError) naming the valid partners.
-    """
-    from control.errors import InputError
-
-    try:
-        factory = HUMANS[name]
-    except KeyError:
-        raise InputError(f"Unknown human {name!r}. Valid humans: {', '.join(sorted(HUMANS))}.") from None
-    return factory(seed, board)

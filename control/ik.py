@@ -19,6 +19,7 @@ import mink
 import mujoco
 import numpy as np
 
+from control.board import CONTROL_TIMESTEP
 from control.errors import IKError
 from robots.mico import JOINT_NAMES, MICO_XML, VELOCITY_LIMIT
 
@@ -41,7 +42,7 @@ class GripIK:
     def __init__(
         self,
         q_posture: np.ndarray,
-        dt: float = 0.05,
+        dt: float = CONTROL_TIMESTEP,
         position_cost: float = 1.0,
         orientation_cost: float = 0.5,
         posture_cost: float = 1e-3,

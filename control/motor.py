@@ -7,6 +7,8 @@ from typing import Generic, TypeVar
 
 import numpy as np
 
+from control.errors import ParameterError
+
 T = TypeVar("T")
 
 
@@ -19,7 +21,7 @@ class DelayLine(Generic[T]):
 
     def __init__(self, longest: int) -> None:
         if not (isinstance(longest, (int, np.integer)) and longest >= 0):
-            raise ValueError(f"longest must be an integer >= 0 [steps], got {longest!r}.")
+            raise ParameterError(f"longest must be an integer >= 0 [steps], got {longest!r}.")
         self._items: collections.deque[T] = collections.deque(maxlen=int(longest) + 1)
 
     def clear(self) -> None:
@@ -32,9 +34,9 @@ class DelayLine(Generic[T]):
         """The item pushed ``lag`` steps before the latest one; the oldest one while the
         line is still filling (a person at rest sees the start until the first reaction)."""
         if not self._items:
-            raise ValueError("The delay line is empty; push an item first.")
+            raise ParameterError("The delay line is empty; push an item first.")
         if not 0 <= lag < self._items.maxlen:
-            raise ValueError(f"lag must be in [0, {self._items.maxlen - 1}] [steps], got {lag}.")
+            raise ParameterError(f"lag must be in [0, {self._items.maxlen - 1}] [steps], got {lag}.")
         return self._items[max(len(self._items) - 1 - lag, 0)]
 
 
@@ -53,7 +55,7 @@ class MotorNoise:
 
     def __init__(self, std: float, tau: float, dt: float, size: int = 2) -> None:
         if not (std >= 0 and tau > 0 and dt > 0):
-            raise ValueError(f"Need std >= 0, tau > 0 [s], dt > 0 [s]; got {std}, {tau}, {dt}.")
+            raise ParameterError(f"Need std >= 0, tau > 0 [s], dt > 0 [s]; got {std}, {tau}, {dt}.")
         self.std = float(std)
         self._decay = dt / tau
         self._kick = std * np.sqrt(2.0 * dt / tau)

@@ -25,18 +25,16 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from typing import TYPE_CHECKING
 
 import numpy as np
 
 from control.belief import BeliefParameters, GoalBelief
+from control.board import CONTROL_TIMESTEP, MAX_TILT, RATE_LIMIT, BoardInfo
+from control.errors import ParameterError
 from control.goal import BoardSides, Comfort, GoalRegion
 from control.human import Human, Observation
 from control.motor import DelayLine, MotorNoise
 from control.traits import Traits
-
-if TYPE_CHECKING:
-    from twin.scene import BoardInfo
 
 G_BALL = 5.0 / 7.0 * 9.81  # [m/s^2] a rolling ball's acceleration per unit sin(tilt)
 BRAKE_TILT = np.deg2rad(12.0)  # [rad] largest tilt of a fast correction
@@ -145,12 +143,12 @@ class SimulatedHuman(Human):
         info: BoardInfo,
         traits: Traits,
         entropy: tuple[int, ...] = (0,),
-        control_timestep: float = 0.05,
-        rate_limit: float = np.deg2rad(20.0),
-        hand_limit: float = np.deg2rad(15.0),
+        control_timestep: float = CONTROL_TIMESTEP,
+        rate_limit: float = RATE_LIMIT,
+        hand_limit: float = MAX_TILT,
     ) -> None:
         if not control_timestep > 0:
-            raise ValueError(f"control_timestep must be > 0 [s], got {control_timestep}.")
+            raise ParameterError(f"control_timestep must be > 0 [s], got {control_timestep}.")
         self.info = info
         self.traits = traits
         self.entropy = tuple(int(e) for e in entropy)
@@ -370,31 +368,3 @@ class SimulatedHuman(Human):
         horizon = self.traits.alarm_horizon * np.where(is_open, 2.0, 1.0)
         speed = np.abs(v)
         return (speed > ALARM_SPEED) & (ahead < horizon * speed), ahead
-
-
-def make_subject(index: int, board: str, seed: int = 0) -> SimulatedHuman:
-    """Subject number ``index`` of the population drawn with ``seed``, on ``board``.
-
-    Raises:
-        UnknownNameError: (a ValueError) if ``board`` is not a known board.
-    """
-    # Imported here: the twin imports control, so control must not need the twin to load.
-    from twin.scene import load_model
-    from twin.task import CONTROL_TIMESTEP, MAX_TILT, RATE_LIMIT
-
-    if not (isinstance(index, (int, np.integer)) and index >= 0):
-        raise ValueError(f"A subject's index must be an integer >= 0, got {index!r}.")
-    _, info = load_model(board)
-    entropy = (int(seed), int(index))
-    traits = Traits.draw(np.random.default_rng(np.random.SeedSequence(entropy)))
-    return SimulatedHuman(
-        info, traits, entropy,
-        control_timestep=CONTROL_TIMESTEP, rate_limit=RATE_LIMIT, hand_limit=MAX_TILT,
-    )
-
-
-def population(n: int, seed: int, board: str = "open") -> list[SimulatedHuman]:
-    """``n`` distinct subjects (the paper had 15), each deterministic given ``seed``."""
-    if not (isinstance(n, (int, np.integer)) and n >= 1):
-        raise ValueError(f"n must be a positive integer, got {n!r}.")
-    return [make_subject(i, board, seed) for i in range(n)]

@@ -19,7 +19,7 @@ from learning.errors import (
     InvalidParameterError,
     InvalidTrajectoryError,
     LearningError,
-    UnknownMethodError,
+    UnknownNameError,
 )
 from learning.evl import EvlModel
 from learning.features import FEATURE_NAMES, GuidanceFeatures, spectral_entropy
@@ -44,7 +44,7 @@ __all__ = [
     "RewardWeights",
     "Smbi",
     "StateGrid",
-    "UnknownMethodError",
+    "UnknownNameError",
     "evolving_reward",
     "spectral_entropy",
 ]

@@ -15,15 +15,17 @@ import time
 
 import numpy as np
 
+from control.board import CONTROL_TIMESTEP
 from learning.evl import EvlModel
 from learning.grid import StateGrid
+from twin.task import EPISODE_STEPS
 
 
 def synthetic_episode(
     random: np.random.Generator,
     goal: tuple[float, float],
-    steps: int = 800,
-    dt: float = 0.05,
+    steps: int = EPISODE_STEPS,
+    dt: float = CONTROL_TIMESTEP,
     spread: float = 0.05,
     half_size: float = 0.25,
 ) -> np.ndarray:
@@ -53,10 +55,10 @@ def synthetic_episode(
 
 def bench_evl(
     shape: tuple[int, int] = (64, 64),
-    steps: int = 800,
+    steps: int = EPISODE_STEPS,
     memory: int = 50,
     repetitions: int = 20,
-    dt: float = 0.05,
+    dt: float = CONTROL_TIMESTEP,
 ) -> dict[str, float]:
     """Median time of one steady-state EVL update [ms], as ``{"evl_update_ms": ...}``."""
     random = np.random.default_rng(0)

@@ -7,7 +7,7 @@ line and exit with code 2.
 
 from __future__ import annotations
 
-from typing import Iterable
+from robots.errors import UnknownNameError  # noqa: F401 (re-exported: the one shared class)
 
 
 class LearningError(Exception):
@@ -24,17 +24,6 @@ class InvalidTrajectoryError(LearningError, ValueError):
 
 class InvalidParameterError(LearningError, ValueError):
     """A model parameter outside its valid range; the message names the range."""
-
-
-class UnknownMethodError(LearningError, ValueError):
-    """A reward method that is not one of the known ones."""
-
-    def __init__(self, method: object, valid: Iterable[str]) -> None:
-        self.method = method
-        self.valid = tuple(valid)
-        super().__init__(
-            f"Unknown reward method {method!r}. Valid methods: {', '.join(self.valid)}."
-        )
 
 
 class ConvergenceError(LearningError, RuntimeError):

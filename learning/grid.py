@@ -17,7 +17,11 @@ from typing import Sequence
 
 import numpy as np
 
-from learning.errors import InvalidGridError, InvalidParameterError, InvalidTrajectoryError
+from learning.errors import (
+    InvalidGridError,
+    InvalidParameterError,
+    InvalidTrajectoryError,
+)
 
 
 def as_states(

@@ -23,6 +23,7 @@ from stable_baselines3 import PPO
 from stable_baselines3.common.logger import Logger
 from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
 
+from control.board import CONTROL_TIMESTEP
 from learning.errors import InvalidParameterError
 from twin.gym_env import OBS_KEYS
 
@@ -95,7 +96,7 @@ class PPOConfig:
     batch_size: int = 64
     learning_rate: float = 1e-3
     n_epochs: int = 3
-    control_timestep: float = 0.05
+    control_timestep: float = CONTROL_TIMESTEP
     episode_steps: int = 800
     net_arch: tuple[int, ...] = (64, 64)
     log_std_init: float = -1.6

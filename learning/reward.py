@@ -24,7 +24,7 @@ from typing import Mapping
 
 import numpy as np
 
-from learning.errors import InvalidParameterError, UnknownMethodError
+from learning.errors import InvalidParameterError, UnknownNameError
 from learning.features import FEATURE_NAMES
 from learning.grid import StateGrid, as_states
 
@@ -32,9 +32,9 @@ METHODS: tuple[str, ...] = ("evl", "bayes")
 
 
 def check_method(method: str) -> str:
-    """Returns ``method`` if it is one of :data:`METHODS`, else raises UnknownMethodError."""
+    """Returns ``method`` if it is one of :data:`METHODS`, else raises UnknownNameError."""
     if method not in METHODS:
-        raise UnknownMethodError(method, METHODS)
+        raise UnknownNameError("method", method, METHODS)
     return method
 
 

@@ -54,7 +54,7 @@ from learning.smbi import Smbi
 from twin.errors import UnknownNameError
 from twin.gym_env import BoardEnv
 from twin.recording import Episode, episode_filename, read_episode
-from twin.run import record_row, new_recorder
+from twin.run import new_recorder, record_row
 from twin.scene import check_board
 
 METHODS: tuple[str, ...] = (*REWARD_METHODS, "fixed")
@@ -287,7 +287,7 @@ def run_session(
         config: The session.
         out_dir: The session folder (created).
         human: The subject; default subject ``config.subject`` of the population drawn
-            with ``config.seed`` (:func:`control.subject.make_subject`).
+            with ``config.seed`` (:func:`twin.humans.make_subject`).
         policy_path: The starting policy; default the board's pretrained ``fixed`` one
             (from ``config.policies``).
         on_episode: Called with each episode's summary (training and validation).
@@ -297,7 +297,7 @@ def run_session(
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     if human is None:
-        from control.subject import make_subject
+        from twin.humans import make_subject
 
         human = make_subject(config.subject, config.board, config.seed)
     base = BoardEnv(config.board, human=human, steps=config.steps)

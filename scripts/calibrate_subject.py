@@ -34,8 +34,9 @@ from typing import Callable
 import numpy as np
 
 import twin
-from control.subject import G_BALL, make_subject
+from control.subject import G_BALL
 from learning.metrics import goal_specificity
+from twin.humans import make_subject
 from twin.policies import level_command
 from twin.scene import BOARDS, load_model
 

@@ -7,8 +7,8 @@ import pytest
 
 import twin
 import twin.scene
+from cli.main import main
 from control.human import Human, ScriptedHuman
-from twin.cli import main
 from twin.errors import AssetError, InvalidActionError, TwinError
 
 

@@ -11,7 +11,8 @@ import numpy as np
 import pytest
 
 import twin
-from twin.camera.bench import bench_tracker, random_views, stage
+from cli.main import main
+from twin.bench.camera import bench_tracker, random_views, stage
 from twin.camera.calibration import CameraCalibration
 from twin.camera.charuco import CharucoTarget, calibrate
 from twin.camera.errors import CalibrationError, CameraError
@@ -26,7 +27,6 @@ from twin.camera.markers import (
 )
 from twin.camera.sources import SimCamera, VideoSource, open_source, parse_source
 from twin.camera.tracker import BallTracker
-from twin.cli import main
 from twin.errors import UnknownNameError
 from twin.scene import BOARDS, build_spec, load_model
 

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import argparse
 import time
 import uuid
 from typing import Callable, Iterator
@@ -15,8 +14,7 @@ from robots.mico import JOINT_UPPER
 from robots.mico import protocol as p
 from robots.mico.emulator import ArmEmulator, FaultPlan
 from robots.mico.errors import ConfigError, ProtocolError, UnknownNameError
-from twin import cli
-from twin.commands import emulate_arm
+from cli import main as cli
 
 pytestmark = pytest.mark.timeout(15)
 
@@ -201,19 +199,15 @@ def test_when_the_bus_goes_away_nothing_more_is_sent(pc: Pc, emulator: ArmEmulat
 def test_fault_plans_parse_from_the_command_line_form() -> None:
     plan = FaultPlan.parse(["drop=0.1", "delay=0.08", "corrupt=0.01", "actuator=3:0x2", "bus-gone"])
     assert plan == FaultPlan(0.1, 0.08, 0.01, 3, 2, True)
-    with pytest.raises(UnknownNameError, match="Available faults: .*'drop'"):
+    with pytest.raises(UnknownNameError, match="Valid faults: .*drop"):
         FaultPlan.parse(["dorp=0.1"])
     with pytest.raises(ConfigError, match=r"drop_rate must be in \[0, 1\]"):
         FaultPlan.parse(["drop=2"])
 
 
 def _twin_emulate_arm(*argv: str) -> int:
-    """Runs ``twin emulate-arm ARGV`` through its own parser (not the other commands')."""
-    assert "twin.commands.emulate_arm" in cli.COMMAND_MODULES
-    parser = argparse.ArgumentParser(prog="twin")
-    emulate_arm.register(parser.add_subparsers())
-    args = parser.parse_args(["emulate-arm", *argv])
-    return args.func(args)
+    """Runs ``twin emulate-arm ARGV`` as the console script does."""
+    return cli.main(["emulate-arm", *argv])
 
 
 def test_twin_emulate_arm_runs_for_its_duration(channel: str, pc: Pc) -> None:

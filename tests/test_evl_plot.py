@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 from matplotlib.image import imread
 
-from twin.cli import main
+from cli.main import main
 from twin.recording import episode_filename, write_episode
 
 EXTENT = [[-0.25, 0.25], [-0.25, 0.25]]

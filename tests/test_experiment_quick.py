@@ -8,7 +8,7 @@ import matplotlib.image
 import numpy as np
 import pytest
 
-from twin.cli import main
+from cli.main import main
 
 
 @pytest.fixture(scope="module")
@@ -117,7 +117,7 @@ def test_paired_wins_count_per_subject_which_method_did_better_on_each_metric():
 
 @pytest.mark.parametrize("command", ["train", "experiment"])
 def test_no_goal_frame_switches_the_goal_frame_off_and_it_is_on_by_default(command):
-    from twin.cli import build_parser
+    from cli.main import build_parser
 
     parser = build_parser()
     assert parser.parse_args([command, "--out", "x"]).goal_frame is True

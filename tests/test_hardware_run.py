@@ -10,9 +10,9 @@ import numpy as np
 import pytest
 
 import twin
+from cli.main import main
 from control.human import ScriptedHuman
-from twin.cli import main
-from twin.hardware import Mirror
+from twin.hardware.episode import Mirror
 from twin.recording import read_episode
 
 
@@ -51,7 +51,7 @@ def test_the_mirror_predicts_an_identical_twin_to_within_millimetres():
 def test_twin_run_on_can_with_the_emulated_arm_and_the_rendered_camera_completes_an_episode(tmp_path):
     channel = f"twin-e2e-{uuid.uuid4().hex[:8]}"
     argv = [
-        sys.executable, "-m", "twin.cli", "run", "--backend", "can", "--can-interface", "virtual",
+        sys.executable, "-m", "cli.main", "run", "--backend", "can", "--can-interface", "virtual",
         "--can-channel", channel, "--emulate-arm", "--camera", "sim", "--board", "walled",
         "--human", "sine", "--steps", "80", "--record", str(tmp_path),
     ]

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 import twin
-from twin.loop_bench import bench_loop, time_loop, time_physics
+from twin.bench.loop import bench_loop, time_loop, time_physics
 from twin.policies import random_policy
 
 

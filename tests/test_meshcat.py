@@ -16,11 +16,17 @@ import pytest
 from PIL import Image
 
 import twin
-from control.human import ScriptedHuman
-from twin.cli import main
+from cli.main import main
 from twin.run import run_episode
 from twin.scene import load_model
-from twin.viewer import MeshcatConnection, MeshcatViewer, RealtimePacer, Scene, ViewerError, check_zmq_url
+from twin.viewer import (
+    MeshcatConnection,
+    MeshcatViewer,
+    RealtimePacer,
+    Scene,
+    ViewerError,
+    check_zmq_url,
+)
 from twin.viewer.overlays import reward_texture_png
 from twin.viewer.scene import capsule_mesh
 
@@ -327,7 +333,7 @@ def test_the_pacer_holds_the_run_to_the_chosen_speed():
 
 @pytest.mark.timeout(120)
 def test_the_bench_reports_the_overhead_and_the_stream_rate():
-    from twin.meshcat_bench import bench_meshcat
+    from twin.bench.meshcat import bench_meshcat
 
     figures = bench_meshcat(steps=40, pairs=1)
     assert set(figures) == {"meshcat_overhead", "meshcat_stream_hz"}

@@ -22,8 +22,8 @@ import pytest
 from PIL import Image
 
 import twin
+from cli.commands.common import board_view
 from control.human import Human
-from twin.commands.common import board_view
 from twin.run import run_episode
 from twin.viewer import MeshcatViewer, RealtimePacer
 

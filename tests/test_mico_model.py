@@ -6,8 +6,7 @@ import mujoco
 import numpy as np
 import pytest
 
-from robots.mico import MICO_XML
-from robots.mico import limits
+from robots.mico import MICO_XML, limits
 
 JOINTS = [f"joint_{i}" for i in range(1, 7)]
 ACTUATORS = [f"actuator_{i}" for i in range(1, 7)]

@@ -6,9 +6,9 @@ import json
 
 import pytest
 
+from cli.main import main
 from learning.errors import InvalidParameterError
 from learning.pooling import load_sessions, paired_differences
-from twin.cli import main
 
 
 def _session(method, seed, subject, U, iterations=3, goal=(0.0, 0.0), **options):

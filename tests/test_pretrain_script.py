@@ -10,13 +10,15 @@ import numpy as np
 import pytest
 
 from control.human import Human, LevelHuman
+from learning import pretraining as pretrain
 from learning.reward_env import RewardMapEnv
 from twin.gym_env import BoardEnv
 
 _SCRIPT = Path(__file__).resolve().parents[1] / "scripts" / "pretrain_fixed.py"
 _spec = importlib.util.spec_from_file_location("pretrain_fixed", _SCRIPT)
-pretrain = importlib.util.module_from_spec(_spec)
-_spec.loader.exec_module(pretrain)
+script = importlib.util.module_from_spec(_spec)
+_spec.loader.exec_module(script)
+
 
 
 class Pushing(Human):
@@ -84,5 +86,5 @@ def test_a_scattered_start_without_a_throw_is_at_rest():
 )
 def test_bad_pretraining_options_exit_2_with_what_is_valid(argv, message, capsys):
     with pytest.raises(SystemExit) as exit_:
-        pretrain.main(["--board", "open", *argv])
+        script.main(["--board", "open", *argv])
     assert exit_.value.code == 2 and message in capsys.readouterr().err

@@ -9,7 +9,7 @@ import pytest
 
 import twin
 import twin.recording
-from twin.cli import main
+from cli.main import main
 from twin.errors import RecordingError
 from twin.recording import episode_paths, read_episode
 from twin.run import new_recorder, run_episode

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from twin.cli import main
+from cli.main import main
 from twin.recording import read_episode, write_episode
 from twin.viewer import MeshcatConnection
 

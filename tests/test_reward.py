@@ -5,7 +5,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from learning.errors import InvalidParameterError, InvalidTrajectoryError, UnknownMethodError
+from learning.errors import (
+    InvalidParameterError,
+    InvalidTrajectoryError,
+    UnknownNameError,
+)
 from learning.evl import EvlModel
 from learning.features import FEATURE_NAMES
 from learning.grid import StateGrid
@@ -53,9 +57,9 @@ def test_bayes_reward_leaves_the_features_out():
 
 
 def test_an_unknown_method_is_refused_with_the_valid_ones():
-    with pytest.raises(UnknownMethodError, match="Valid methods: evl, bayes"):
+    with pytest.raises(UnknownNameError, match="Valid methods: bayes, evl"):
         evolving_reward(uniform(WALLED), {}, method="fixed")
-    with pytest.raises(UnknownMethodError, match="Valid methods: evl, bayes"):
+    with pytest.raises(UnknownNameError, match="Valid methods: bayes, evl"):
         EvlModel(WALLED, method="Bayes")
 
 

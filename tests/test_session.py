@@ -8,13 +8,13 @@ import numpy as np
 import pytest
 import torch
 
-from control.subject import make_subject
 from learning.errors import LearningError
 from learning.ppo import PPOConfig, make_ppo
 from learning.reward_env import RewardMapEnv, StartReward
 from learning.session import SessionConfig, run_session
 from twin.errors import UnknownNameError
 from twin.gym_env import BoardEnv
+from twin.humans import make_subject
 from twin.recording import episode_paths, read_episode
 
 # Tiny horizons so that 2 episodes of 200 steps hold several PPO updates.

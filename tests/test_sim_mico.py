@@ -7,7 +7,12 @@ import pytest
 from dm_control import mujoco as dm_mujoco
 
 from robots.mico import HOME, JOINT_LOWER, JOINT_UPPER, MICO_XML, VELOCITY_LIMIT
-from robots.mico.errors import ArmStopped, InvalidTargetError, NotConnectedError, UnknownNameError
+from robots.mico.errors import (
+    ArmStopped,
+    InvalidTargetError,
+    NotConnectedError,
+    UnknownNameError,
+)
 from robots.mico.sim import SimMico
 
 pytestmark = pytest.mark.timeout(20)
@@ -107,7 +112,7 @@ def test_invalid_targets_raise_and_write_nothing(
 
 
 def test_an_unknown_prefix_lists_the_joints_the_model_has(physics: dm_mujoco.Physics) -> None:
-    with pytest.raises(UnknownNameError, match=r"'mico/joint_1'.*'arm/joint_1'"):
+    with pytest.raises(UnknownNameError, match=r"'mico/joint_1'.*arm/joint_1"):
         SimMico(physics, prefix="mico/")
 
 

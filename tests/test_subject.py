@@ -14,20 +14,13 @@ import numpy as np
 import pytest
 
 import twin
+from cli.main import main
 from control.belief import BeliefParameters, GoalBelief
 from control.errors import InputError
 from control.goal import BoardSides, GoalRegion
-from control.human import make_human
-from control.subject import (
-    ACCEPT_COMFORT,
-    G_BALL,
-    STOP_AFTER,
-    SimulatedHuman,
-    make_subject,
-    population,
-)
+from control.subject import ACCEPT_COMFORT, G_BALL, STOP_AFTER, SimulatedHuman
 from learning.metrics import goal_specificity
-from twin.cli import main
+from twin.humans import make_human, make_subject, population
 from twin.policies import level_command
 from twin.scene import load_model
 

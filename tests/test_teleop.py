@@ -22,16 +22,16 @@ import numpy as np
 import pytest
 
 import twin
+from cli.main import main
 from control.errors import InputError
 from control.teleop import encode_command, parse_input
 from control.teleop.keyboard import KeyboardHuman
 from control.teleop.protocol import MAGIC, is_newer
 from control.teleop.udp import UdpHuman
-from twin.cli import main
 from twin.errors import AssetError, UnknownNameError
 from twin.policies import level_command, make_policy
 from twin.recording import read_episode
-from twin.teleop import StatusLine, run_teleop
+from twin.teleop.realtime import StatusLine, run_teleop
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -265,7 +265,7 @@ def test_keyboard_input_refuses_a_file_that_is_not_a_terminal():
 @pytest.mark.timeout(60)
 def test_ctrl_c_ends_the_session_cleanly_with_a_complete_recording(tmp_path):
     proc = subprocess.Popen(
-        [sys.executable, "-m", "twin.cli", "teleop", "--input", "udp:127.0.0.1:0",
+        [sys.executable, "-m", "cli.main", "teleop", "--input", "udp:127.0.0.1:0",
          "--record", str(tmp_path), "--seconds", "30"],
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=ROOT,
     )  # fmt: skip
@@ -320,7 +320,7 @@ def test_bad_input_names_are_rejected(text):
 
 @pytest.mark.timeout(10)
 def test_the_pacer_keeps_the_schedule_without_drift_and_skips_after_an_overrun():
-    from twin.teleop import RealTimePacer
+    from twin.teleop.realtime import RealTimePacer
 
     pacer = RealTimePacer(0.02)
     pacer.on_reset(None)
@@ -342,7 +342,7 @@ def test_the_status_line_shows_ball_angles_rate_input_and_latency():
     try:
         env = twin.load("open", seed=0, human=human)
         env.reset()
-        from twin.teleop import RealTimePacer
+        from twin.teleop.realtime import RealTimePacer
 
         line = StatusLine(human, RealTimePacer(0.05), io.StringIO()).line(env.physics)
     finally:
@@ -434,13 +434,13 @@ def test_a_file_that_is_not_a_ppo_zip_is_refused(tmp_path):
 
 
 def test_an_unknown_robot_policy_lists_the_names_and_the_path_form():
-    with pytest.raises(UnknownNameError, match=r"Valid robot policys: PATH\.zip .*, level, random"):
+    with pytest.raises(UnknownNameError, match=r"Valid robot policies: PATH\.zip .*, level, random"):
         make_policy("clever")
 
 
 @pytest.mark.timeout(20)
 def test_the_teleop_bench_measures_latency_on_loopback():
-    from twin.teleop_bench import bench_teleop
+    from twin.bench.teleop import bench_teleop
 
     figures = bench_teleop(seconds=1.0)
     p50, p99 = figures["teleop_latency_p50_ms"], figures["teleop_latency_p99_ms"]

@@ -7,6 +7,7 @@ from dm_control.mujoco import wrapper
 from dm_control.rl import control
 
 from control.human import Human
+from twin.errors import ParameterError
 from twin.scene import load_model
 from twin.task import CONTROL_TIMESTEP, EPISODE_STEPS, BoardPhysics, BoardTask, RewardFn
 
@@ -36,7 +37,7 @@ def load(
         UnknownNameError: (a ValueError) if ``board`` is not a known board.
     """
     if not (isinstance(steps, (int, np.integer)) and steps > 0):
-        raise ValueError(f"steps must be a positive integer, got {steps!r}.")
+        raise ParameterError(f"steps must be a positive integer, got {steps!r}.")
     model, info = load_model(board)
     physics = BoardPhysics.from_model(wrapper.MjModel(model))
     physics.bind_board(info)

@@ -6,23 +6,11 @@ wrong and lists what is valid.
 
 from __future__ import annotations
 
-from typing import Iterable
+from robots.errors import UnknownNameError  # noqa: F401 (re-exported: the one shared class)
 
 
 class TwinError(Exception):
     """Base class for errors raised by the twin."""
-
-
-class UnknownNameError(TwinError, ValueError):
-    """A name (board, method, input, ...) that is not one of the known ones."""
-
-    def __init__(self, kind: str, name: object, valid: Iterable[str]) -> None:
-        self.kind = kind
-        self.name = name
-        self.valid = sorted(valid)
-        super().__init__(
-            f"Unknown {kind} {name!r}. Valid {kind}s: {', '.join(self.valid)}."
-        )
 
 
 class InvalidActionError(TwinError, ValueError):
@@ -35,3 +23,7 @@ class AssetError(TwinError):
 
 class RecordingError(TwinError):
     """A recording file that is missing, corrupt, or not of this format."""
+
+
+class ParameterError(TwinError, ValueError):
+    """An argument outside its valid range; the message names the range."""

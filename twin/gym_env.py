@@ -14,6 +14,7 @@ import numpy as np
 
 from control.human import Human
 from twin.env import load
+from twin.registration import ENV_IDS, register  # noqa: F401 (the ids, registered by import twin)
 from twin.task import EPISODE_STEPS, RewardFn
 
 OBS_KEYS: tuple[str, ...] = (
@@ -23,7 +24,6 @@ OBS_KEYS: tuple[str, ...] = (
     "human_action",
     "grip_force",
 )
-ENV_IDS: dict[str, str] = {"walled": "twin/WalledBoard-v0", "open": "twin/OpenBoard-v0"}
 
 
 def flatten(observation: dict[str, np.ndarray]) -> np.ndarray:
@@ -84,10 +84,3 @@ class BoardEnv(gym.Env):
 
     def render(self) -> np.ndarray:
         return self.env.physics.render(height=480, width=640, camera_id="perspective")
-
-
-def register() -> None:
-    """Registers the two boards with gymnasium (idempotent)."""
-    for board, env_id in ENV_IDS.items():
-        if env_id not in gym.registry:
-            gym.register(id=env_id, entry_point=BoardEnv, kwargs={"board": board})

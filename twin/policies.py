@@ -12,6 +12,7 @@ from typing import Callable, Mapping
 
 import numpy as np
 
+from control.board import CONTROL_TIMESTEP, RATE_LIMIT
 from twin.errors import AssetError, UnknownNameError
 
 Policy = Callable[[Mapping[str, np.ndarray]], np.ndarray]
@@ -85,7 +86,7 @@ def make_policy(name: str, seed: int | None = None) -> Policy:
 
 
 def ramp_to(
-    target: np.ndarray, rate_limit: float = np.deg2rad(20.0), dt: float = 0.05
+    target: np.ndarray, rate_limit: float = RATE_LIMIT, dt: float = CONTROL_TIMESTEP
 ) -> Callable[[int], np.ndarray]:
     """Rate commands (by step index) that bring a tilt target exactly to ``target`` [rad].
 

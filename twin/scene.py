@@ -17,13 +17,13 @@ exactly at the arm's tool frame in the grip pose :data:`Q_GRIP`, and adds:
 from __future__ import annotations
 
 import copy
-import dataclasses
 import functools
 
 import mujoco
 import numpy as np
 
 from assets import MJCF_DIR
+from control.board import BoardInfo
 from robots.mico import MICO_XML
 from twin.errors import AssetError, UnknownNameError
 
@@ -44,37 +44,6 @@ ROBOT_GRIP_SOLREF = (0.01, 1.0)
 HUMAN_GRIP_SOLREF = (0.025, 1.0)
 HUMAN_GRIP_TORQUESCALE = 1.0
 ARM_GRAVCOMP = True
-
-
-@dataclasses.dataclass(frozen=True)
-class BoardInfo:
-    """Facts of one compiled board scene.
-
-    Attributes:
-        name: Board name, one of :data:`BOARDS`.
-        p_world_board: Board origin at zero angles [m] (world frame).
-        p_board_robot_grip: Robot pivot in the board frame [m].
-        R_board_robot_grip: Orientation of the robot grip frame in the board frame.
-        p_board_human_grip: Human pivot in the board frame [m].
-        p_board_ball_start: Ball start (the pivots' midpoint) in the board frame [m].
-        ball_extent: [[x_min, x_max], [y_min, y_max]] reachable by the ball's centre [m].
-        plate_extent: [[x_min, x_max], [y_min, y_max]] of the plate [m].
-        ball_radius: [m].
-    """
-
-    name: str
-    p_world_board: np.ndarray
-    p_board_robot_grip: np.ndarray
-    R_board_robot_grip: np.ndarray
-    p_board_human_grip: np.ndarray
-    p_board_ball_start: np.ndarray
-    ball_extent: np.ndarray
-    plate_extent: np.ndarray
-    ball_radius: float
-
-    @property
-    def p_board_pivot_mid(self) -> np.ndarray:
-        return 0.5 * (self.p_board_robot_grip + self.p_board_human_grip)
 
 
 def check_board(board: str) -> str:

@@ -31,17 +31,15 @@ from dm_control import mujoco as dm_mujoco
 from dm_control.rl import control
 from dm_env import specs
 
+from control.board import CONTROL_TIMESTEP, MAX_TILT, RATE_LIMIT, BoardInfo
 from control.board_pose import BoardGeometry, board_angles
 from control.human import Human, LevelHuman
 from control.ik import GripIK
 from robots.mico.sim import SimMico
 from twin.errors import InvalidActionError
-from twin.scene import ARM_PREFIX, Q_GRIP, BoardInfo
+from twin.scene import ARM_PREFIX, Q_GRIP
 
-CONTROL_TIMESTEP = 0.05  # [s], the paper's sample time (Table I).
 EPISODE_STEPS = 800  # 40 s episodes (Table I).
-RATE_LIMIT = np.deg2rad(20.0)  # [rad/s] tilt rate at |action| = 1.
-MAX_TILT = np.deg2rad(15.0)  # [rad] largest commanded tilt on either axis.
 BALL_START_JITTER = 0.003  # [m] uniform jitter of the ball's start, per axis.
 ACTION_TOLERANCE = 1e-6  # slack on the [-1, 1] bound for float round-off.
 

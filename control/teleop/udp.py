@@ -10,7 +10,12 @@ import numpy as np
 
 from control.errors import InputError
 from control.teleop.live import HOLD_AFTER, LiveHuman
-from control.teleop.protocol import DROP_REASONS, MalformedPacket, decode_command, is_newer
+from control.teleop.protocol import (
+    DROP_REASONS,
+    MalformedPacket,
+    decode_command,
+    is_newer,
+)
 
 _MAX_DATAGRAM = 65536  # larger than any UDP payload, so an oversized datagram is seen whole
 

@@ -40,7 +40,13 @@ from robots.mico.errors import (
     check_positive,
     check_targets,
 )
-from robots.mico.limits import JOINT_LOWER, JOINT_NAMES, JOINT_UPPER, VELOCITY_LIMIT, clip_targets
+from robots.mico.limits import (
+    JOINT_LOWER,
+    JOINT_NAMES,
+    JOINT_UPPER,
+    VELOCITY_LIMIT,
+    clip_targets,
+)
 
 # How long stop() waits for the reader thread to put the stop frame on the bus [s].
 STOP_WAIT = 0.02

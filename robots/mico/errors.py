@@ -8,23 +8,13 @@ the built-in exception a caller would expect (``ValueError`` for a bad argument 
 
 from __future__ import annotations
 
-from typing import Iterable
-
 import numpy as np
+
+from robots.errors import UnknownNameError  # noqa: F401 (re-exported: the one shared class)
 
 
 class MicoError(Exception):
     """Base class for errors raised by the MICO backends."""
-
-
-class UnknownNameError(MicoError, ValueError):
-    """A joint, actuator or fault name that is not one of the known ones."""
-
-    def __init__(self, kind: str, name: object, valid: Iterable[str]) -> None:
-        self.kind = kind
-        self.name = name
-        self.valid = list(valid)
-        super().__init__(f"Unknown {kind} {name!r}. Available {kind}s: {self.valid}.")
 
 
 class ConfigError(MicoError, ValueError):

@@ -8,6 +8,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from robots.mico.errors import ConfigError, InvalidTargetError
+
 JOINT_NAMES: tuple[str, ...] = tuple(f"joint_{i}" for i in range(1, 7))
 
 # Joints 2 and 3 are revolute (50-310 deg, 35-325 deg); 1, 4, 5, 6 are continuous.
@@ -54,15 +56,15 @@ def clip_targets(
     q_target = np.asarray(q_target, dtype=float)
     q_current = np.asarray(q_current, dtype=float)
     if q_target.shape != (6,) or q_current.shape != (6,):
-        raise ValueError(
+        raise InvalidTargetError(
             f"Joint vectors must have shape (6,), got {q_target.shape} and {q_current.shape}."
         )
     if not np.all(np.isfinite(q_target)):
-        raise ValueError(f"Joint targets must be finite, got {q_target.tolist()}.")
+        raise InvalidTargetError(f"Joint targets must be finite, got {q_target.tolist()}.")
     if not np.all(np.isfinite(q_current)):
-        raise ValueError(f"Current joint positions must be finite, got {q_current.tolist()}.")
+        raise InvalidTargetError(f"Current joint positions must be finite, got {q_current.tolist()}.")
     if not dt > 0:
-        raise ValueError(f"dt must be > 0 [s], got {dt}.")
+        raise ConfigError(f"dt must be > 0 [s], got {dt}.")
     step = velocity_limit * dt
     q = np.clip(q_target, q_current - step, q_current + step)
     return np.clip(q, lower, upper)

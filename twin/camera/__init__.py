@@ -9,7 +9,13 @@ board frame [m] or "not seen"; ``SimCamera`` renders the twin's overhead camera,
 from twin.camera.calibration import CameraCalibration
 from twin.camera.errors import CalibrationError, CameraError
 from twin.camera.markers import MarkerLayout, board_layout
-from twin.camera.sources import FrameSource, SimCamera, VideoSource, open_source, parse_source
+from twin.camera.sources import (
+    FrameSource,
+    SimCamera,
+    VideoSource,
+    open_source,
+    parse_source,
+)
 from twin.camera.tracker import BallColour, BallTracker, TrackResult
 
 __all__ = [

@@ -5,7 +5,7 @@ from __future__ import annotations
 from twin.errors import TwinError
 
 
-class CameraError(TwinError):
+class CameraError(TwinError, ValueError):
     """Base class for errors of the camera: a source that does not open, a bad frame."""
 
 

@@ -22,6 +22,7 @@ import mujoco
 import numpy as np
 
 from assets import ASSETS_DIR
+from twin.camera.errors import CameraError
 from twin.errors import AssetError
 
 DICTIONARY_ID = cv2.aruco.DICT_4X4_50
@@ -71,12 +72,12 @@ class MarkerLayout:
     def __post_init__(self) -> None:
         corners = np.asarray(self.corners_board, dtype=float)
         if corners.shape != (len(self.ids), 4, 3):
-            raise ValueError(
+            raise CameraError(
                 f"corners_board must have shape ({len(self.ids)}, 4, 3) for {len(self.ids)} ids, "
                 f"got {corners.shape}."
             )
         if len(set(self.ids)) != len(self.ids):
-            raise ValueError(f"Marker ids must be unique, got {list(self.ids)}.")
+            raise CameraError(f"Marker ids must be unique, got {list(self.ids)}.")
         object.__setattr__(self, "corners_board", corners)
 
     @property

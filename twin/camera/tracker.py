@@ -27,6 +27,7 @@ import cv2
 import numpy as np
 
 from twin.camera.calibration import CameraCalibration
+from twin.camera.errors import CameraError
 from twin.camera.markers import MarkerLayout, board_layout, dictionary
 
 _COARSE_SCALE = 4  # downscaling of the first, coarse search for the ball
@@ -106,9 +107,9 @@ class BallTracker:
         max_reprojection_px: float = 2.0,
     ) -> None:
         if not ball_radius > 0:
-            raise ValueError(f"ball_radius must be > 0 [m], got {ball_radius!r}.")
+            raise CameraError(f"ball_radius must be > 0 [m], got {ball_radius!r}.")
         if not 1 <= min_markers <= len(markers.ids):
-            raise ValueError(
+            raise CameraError(
                 f"min_markers must be in [1, {len(markers.ids)}] (the board's markers), got {min_markers!r}."
             )
         self.calibration = calibration

@@ -73,7 +73,7 @@ class MeshcatConnection:
 
     def __init__(self, zmq_url: str | None = None, timeout: float = 2.0) -> None:
         if not timeout > 0:
-            raise ValueError(f"timeout must be > 0 [s], got {timeout!r}.")
+            raise ViewerError(f"timeout must be > 0 [s], got {timeout!r}.")
         self.timeout = float(timeout)
         self._context = zmq.Context.instance()
         self._socket: zmq.Socket | None = None

@@ -5,5 +5,5 @@ from __future__ import annotations
 from twin.errors import TwinError
 
 
-class ViewerError(TwinError):
+class ViewerError(TwinError, ValueError):
     """A meshcat server that cannot be started, reached, or addressed as given."""

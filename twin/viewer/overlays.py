@@ -11,6 +11,7 @@ import meshcat.geometry as g
 import meshcat.transformations as tf
 import numpy as np
 
+from twin.viewer.errors import ViewerError
 from twin.viewer.scene import R_Y_TO_Z, png_bytes
 
 OVERLAY_HEIGHT = 0.002  # [m] above the board's top, clear of the 0.5 mm ArUco markers
@@ -25,7 +26,7 @@ def check_extent(extent: object) -> np.ndarray:
     """``[[x_min, x_max], [y_min, y_max]]`` [m] as a (2, 2) array; raises ValueError otherwise."""
     e = np.asarray(extent, dtype=float)
     if e.shape != (2, 2) or not np.all(np.isfinite(e)) or not np.all(e[:, 0] < e[:, 1]):
-        raise ValueError(
+        raise ViewerError(
             f"extent must be [[x_min, x_max], [y_min, y_max]] [m] with min < max; got {extent!r}."
         )
     return e
@@ -35,7 +36,7 @@ def check_reward_values(values: object) -> np.ndarray:
     """A reward map's cell values as a float (nx, ny) array; raises ValueError otherwise."""
     v = np.array(values, dtype=float)
     if v.ndim != 2 or v.size == 0:
-        raise ValueError(f"values must be a non-empty (nx, ny) array; got shape {v.shape}.")
+        raise ViewerError(f"values must be a non-empty (nx, ny) array; got shape {v.shape}.")
     return v
 
 

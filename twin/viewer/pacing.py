@@ -6,6 +6,8 @@ import time
 
 from dm_control import mujoco as dm_mujoco
 
+from twin.viewer.errors import ViewerError
+
 
 class RealtimePacer:
     """Sleeps after each step until wall-clock time catches up; a StepObserver.
@@ -20,7 +22,7 @@ class RealtimePacer:
 
     def __init__(self, speed: float = 1.0) -> None:
         if not speed > 0:
-            raise ValueError(f"speed must be > 0 (simulated s per wall s), got {speed!r}.")
+            raise ViewerError(f"speed must be > 0 (simulated s per wall s), got {speed!r}.")
         self.speed = float(speed)
         self._wall0 = self._sim0 = 0.0
 

@@ -86,7 +86,9 @@ def hex_color(rgba: np.ndarray) -> int:
 
 def png_bytes(image: np.ndarray) -> bytes:
     """PNG encoding of an 8-bit image (H, W[, 3 or 4]), row 0 at the top."""
-    from PIL import Image  # meshcat's own dependency; far lighter to import than matplotlib
+    from PIL import (
+        Image,  # meshcat's own dependency; far lighter to import than matplotlib
+    )
 
     buffer = io.BytesIO()
     Image.fromarray(np.ascontiguousarray(image, dtype=np.uint8)).save(buffer, format="PNG")

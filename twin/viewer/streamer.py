@@ -25,7 +25,13 @@ from dm_control import mujoco as dm_mujoco
 from twin.errors import UnknownNameError
 from twin.viewer.connection import MeshcatConnection
 from twin.viewer.errors import ViewerError
-from twin.viewer.overlays import check_extent, check_reward_values, draw_goal_marker, draw_reward_map, move_goal
+from twin.viewer.overlays import (
+    check_extent,
+    check_reward_values,
+    draw_goal_marker,
+    draw_reward_map,
+    move_goal,
+)
 from twin.viewer.scene import Scene
 
 log = logging.getLogger(__name__)
@@ -90,9 +96,9 @@ class MeshcatViewer:
         retry_interval: float = 1.0,
     ) -> None:
         if not rate_hz > 0:
-            raise ValueError(f"rate_hz must be > 0 [Hz], got {rate_hz!r}.")
+            raise ViewerError(f"rate_hz must be > 0 [Hz], got {rate_hz!r}.")
         if not retry_interval > 0:
-            raise ValueError(f"retry_interval must be > 0 [s], got {retry_interval!r}.")
+            raise ViewerError(f"retry_interval must be > 0 [s], got {retry_interval!r}.")
         self.scene = Scene(model, camera=camera, target=target)
         self.show_reward = bool(show_reward)
         self.show_goal = bool(show_goal)

@@ -34,11 +34,11 @@ import numpy as np
 from dm_control.rl import control
 
 from control.board_pose import board_angles
-from control.human import Human
 from twin.env import physics_steps_per_control_step
+from twin.hardware.errors import HardwareError
 from twin.observers import StepObserver
 from twin.policies import Policy
-from twin.recording import EpisodeRecorder, episode_filename
+from twin.recording import EpisodeRecorder
 from twin.run import EpisodeSummary, new_recorder, record_row
 from twin.scene import ARM_PREFIX
 
@@ -159,9 +159,9 @@ class LatestFrame:
         """Waits for the first frame. Opening a camera (an OpenGL context, a device) can
         hold the interpreter for a while, so do it before the arm's timing starts."""
         if not self._ready.wait(timeout) and self.error is None:
-            raise RuntimeError(f"the camera gave no frame within {timeout} s")
+            raise HardwareError(f"the camera gave no frame within {timeout} s")
         if self.error is not None:
-            raise RuntimeError(f"the camera stopped: {self.error!r}") from self.error
+            raise HardwareError(f"the camera stopped: {self.error!r}") from self.error
 
     def _run(self) -> None:
         try:
@@ -185,7 +185,7 @@ class LatestFrame:
 
     def take(self) -> np.ndarray | None:
         if self.error is not None:
-            raise RuntimeError(f"the camera stopped: {self.error!r}") from self.error
+            raise HardwareError(f"the camera stopped: {self.error!r}") from self.error
         with self._lock:
             if not self._fresh:
                 return None
@@ -356,7 +356,7 @@ def run_hardware_episode(
     try:
         for done in range(1, steps + 1):
             if world is not None and world.error is not None:
-                raise RuntimeError(f"the stand-in world stopped: {world.error!r}") from world.error
+                raise HardwareError(f"the stand-in world stopped: {world.error!r}") from world.error
             state = arm.read_state()
             frame = camera.take()
             result = tracker.track(frame) if frame is not None else None

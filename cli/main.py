@@ -15,16 +15,16 @@ from typing import Sequence
 
 # Modules that register subcommands, in the order `twin --help` lists them.
 COMMAND_MODULES: tuple[str, ...] = (
-    "twin.commands.run",
-    "twin.commands.bench",
-    "twin.commands.emulate_arm",
-    "learning.commands",
-    "twin.commands.teleop",
-    "twin.commands.train",
-    "twin.commands.experiment",
-    "twin.commands.compare",
-    "twin.commands.calibrate_camera",
-    "twin.commands.replay",
+    "cli.commands.run",
+    "cli.commands.bench",
+    "cli.commands.emulate_arm",
+    "cli.commands.evl_plot",
+    "cli.commands.teleop",
+    "cli.commands.train",
+    "cli.commands.experiment",
+    "cli.commands.compare",
+    "cli.commands.calibrate_camera",
+    "cli.commands.replay",
 )
 
 
@@ -34,6 +34,7 @@ ERROR_BASES: tuple[str, ...] = (
     "control.errors:ControlError",
     "learning.errors:LearningError",
     "robots.mico.errors:MicoError",
+    "robots.errors:UnknownNameError",
 )
 
 

@@ -12,12 +12,12 @@ from typing import Callable, Mapping
 
 # "module:function" entries; each function takes no argument and returns {name: value}.
 FIGURES: tuple[str, ...] = (
-    "twin.loop_bench:bench_loop",
+    "twin.bench.loop:bench_loop",
     "robots.mico.bench:bench_can",
     "learning.bench:bench_evl",
-    "twin.teleop_bench:bench_teleop",
-    "twin.camera.bench:bench_tracker",
-    "twin.meshcat_bench:bench_meshcat",
+    "twin.bench.teleop:bench_teleop",
+    "twin.bench.camera:bench_tracker",
+    "twin.bench.meshcat:bench_meshcat",
 )
 
 

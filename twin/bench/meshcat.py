@@ -4,7 +4,7 @@ One run: the full loop (physics, mink IK, the level-holding human, a random robo
 policy) for ``steps`` steps, alternately without and with a :class:`MeshcatViewer`
 streaming to a real local meshcat-server (no browser attached), ``repeats`` times each;
 the figure is the ratio of the median loop times. The loop is pinned to one core, as
-in :mod:`twin.loop_bench`; the server is a separate process.
+in :mod:`twin.bench.loop`; the server is a separate process.
 """
 
 from __future__ import annotations
@@ -13,7 +13,7 @@ import os
 
 import numpy as np
 
-from twin.loop_bench import one_core, time_loop
+from twin.bench.loop import one_core, time_loop
 from twin.policies import random_policy
 
 

@@ -40,17 +40,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 def main(args: argparse.Namespace) -> int:
     from robots.mico.emulator import ArmEmulator, FaultPlan
-    from robots.mico.errors import MicoError
 
-    try:
-        faults = FaultPlan.parse(args.fault)
-        emulator = ArmEmulator(
-            {"interface": args.can_interface, "channel": args.can_channel, "bitrate": args.bitrate},
-            seed=args.seed,
-        )
-    except MicoError as exc:
-        print(f"twin emulate-arm: error: {exc}", file=sys.stderr)
-        return 2
+    faults = FaultPlan.parse(args.fault)
+    emulator = ArmEmulator(
+        {"interface": args.can_interface, "channel": args.can_channel, "bitrate": args.bitrate},
+        seed=args.seed,
+    )
     start = time.monotonic()
     injected = False
     with emulator:

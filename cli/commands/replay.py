@@ -7,7 +7,7 @@ import time
 
 import numpy as np
 
-from twin.commands.common import add_viewer_arguments, board_view, viewer_requested
+from cli.commands.common import add_viewer_arguments, board_view, viewer_requested
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:

@@ -20,7 +20,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def main(args: argparse.Namespace) -> int:
-    from twin.bench import FIGURES, run_all
+    from cli.bench import FIGURES, run_all
 
     only = set(args.only) if args.only else None
     if only and not any(o in e for e in FIGURES for o in only):

@@ -79,7 +79,7 @@ def one_thread() -> Iterator[None]:
 
 
 def bench_tracker(frames_per_board: int = 20, shadows: bool = True) -> dict[str, float]:
-    from twin.loop_bench import one_core
+    from twin.bench.loop import one_core
 
     times, errors = [], []
     for board in BOARDS:

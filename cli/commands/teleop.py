@@ -5,9 +5,9 @@ from __future__ import annotations
 import argparse
 import sys
 
+from cli.commands.common import add_viewer_arguments, make_viewer, non_negative_int
 from control.errors import InputError
 from control.teleop.inputs import INPUT_FORMS, InputSpec, parse_input
-from twin.commands.common import add_viewer_arguments, make_viewer, non_negative_int
 from twin.policies import POLICIES
 from twin.scene import BOARDS
 from twin.task import CONTROL_TIMESTEP, EPISODE_STEPS
@@ -66,7 +66,7 @@ def main(args: argparse.Namespace) -> int:
     from control.teleop.keyboard import HELP
     from twin.policies import make_policy
     from twin.recording import episode_filename
-    from twin.teleop import episode_steps, run_teleop
+    from twin.teleop.realtime import episode_steps, run_teleop
 
     policy = make_policy(args.robot, args.seed)
     steps = episode_steps(args.seconds, CONTROL_TIMESTEP)

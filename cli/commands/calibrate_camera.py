@@ -7,7 +7,7 @@ from typing import Iterator
 
 import numpy as np
 
-from twin.commands.common import positive_float, positive_int
+from cli.commands.common import positive_float, positive_int
 
 
 def _squares(text: str) -> tuple[int, int]:

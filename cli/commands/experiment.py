@@ -13,7 +13,7 @@ from __future__ import annotations
 import argparse
 import os
 
-from twin.commands.common import add_learner_arguments, non_negative_int, positive_int
+from cli.commands.common import add_learner_arguments, non_negative_int, positive_int
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:

@@ -4,8 +4,13 @@ from __future__ import annotations
 
 import argparse
 
-from control.human import HUMANS, make_human
-from twin.commands.common import add_viewer_arguments, make_viewer, non_negative_int, positive_int
+from cli.commands.common import (
+    add_viewer_arguments,
+    make_viewer,
+    non_negative_int,
+    positive_int,
+)
+from twin.humans import HUMANS, make_human
 from twin.policies import POLICIES, make_policy
 from twin.scene import BOARDS
 from twin.task import EPISODE_STEPS
@@ -56,7 +61,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 def main(args: argparse.Namespace) -> int:
     if args.backend == "can":
-        from twin.hardware_cli import run_can
+        from cli.commands.run_can import run_can
 
         return run_can(args)
     import twin

@@ -1,4 +1,4 @@
-"""``twin run --backend can``: checks the hardware arguments and runs :mod:`twin.hardware`."""
+"""``twin run --backend can``: checks the hardware arguments and runs :mod:`twin.hardware.episode`."""
 
 from __future__ import annotations
 
@@ -6,9 +6,9 @@ import argparse
 import signal
 from pathlib import Path
 
-from control.human import make_human
-from twin.commands.common import make_viewer
+from cli.commands.common import make_viewer
 from twin.errors import TwinError
+from twin.humans import make_human
 from twin.policies import make_policy
 from twin.recording import episode_filename
 
@@ -42,7 +42,12 @@ def run_can(args: argparse.Namespace) -> int:
     from twin.camera.calibration import CameraCalibration
     from twin.camera.sources import open_source, parse_source
     from twin.camera.tracker import BallTracker
-    from twin.hardware import LatestFrame, Mirror, WorldStandIn, run_hardware_episode
+    from twin.hardware.episode import (
+        LatestFrame,
+        Mirror,
+        WorldStandIn,
+        run_hardware_episode,
+    )
 
     check_args(args)
     policy = make_policy(args.robot, args.seed)

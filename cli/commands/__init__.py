@@ -1,0 +1,1 @@
+"""One module per ``twin`` subcommand; each provides ``register(subparsers) -> None``."""

@@ -1,0 +1,90 @@
+"""The packages import one way: robots < control < twin < learning < cli."""
+
+from __future__ import annotations
+
+import ast
+import re
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+LAYERS: tuple[str, ...] = ("robots", "control", "twin", "learning", "cli")
+RANK = {name: i for i, name in enumerate(LAYERS)}
+# "package.module:function" strings that importlib resolves are imports too.
+_ENTRY = re.compile(r"^(" + "|".join(LAYERS) + r")(\.\w+)+(:\w+)?$")
+
+
+def _modules() -> dict[str, Path]:
+    found = {}
+    for layer in LAYERS:
+        for path in (ROOT / layer).rglob("*.py"):
+            parts = path.relative_to(ROOT).with_suffix("").parts
+            found[".".join(parts[:-1] if parts[-1] == "__init__" else parts)] = path
+    return found
+
+
+def _imports(path: Path, *, top_level_only: bool = False) -> list[tuple[int, str]]:
+    """(line, module) of every import in ``path``, with importlib's string entries."""
+    tree = ast.parse(path.read_text(), str(path))
+    nodes = tree.body if top_level_only else ast.walk(tree)
+    out = []
+    for node in nodes:
+        if isinstance(node, ast.Import):
+            out += [(node.lineno, a.name) for a in node.names]
+        elif isinstance(node, ast.ImportFrom) and node.level == 0 and node.module:
+            out += [(node.lineno, node.module)] + [(node.lineno, f"{node.module}.{a.name}") for a in node.names]
+        elif not top_level_only and isinstance(node, ast.Constant) and isinstance(node.value, str):
+            if _ENTRY.match(node.value):
+                out.append((node.lineno, node.value.split(":")[0]))
+    return out
+
+
+def _layer(module: str) -> str:
+    return module.split(".")[0]
+
+
+@pytest.mark.parametrize("module", sorted(_modules()))
+def test_no_module_imports_a_higher_layer(module):
+    path = _modules()[module]
+    own = RANK[_layer(module)]
+    upward = [
+        f"{path.relative_to(ROOT)}:{line} imports {name}"
+        for line, name in _imports(path)
+        if _layer(name) in RANK and RANK[_layer(name)] > own
+    ]
+    assert not upward, "imports against " + " < ".join(LAYERS) + ":\n" + "\n".join(upward)
+
+
+def test_no_two_modules_import_each_other_at_load_time():
+    modules = _modules()
+    graph: dict[str, set[str]] = {}
+    for module, path in modules.items():
+        targets = set()
+        for _, name in _imports(path, top_level_only=True):
+            while name and name not in modules:
+                name = name.rpartition(".")[0]
+            if name and name != module:
+                targets.add(name)
+        graph[module] = targets
+
+    def cycle_from(start: str) -> list[str] | None:
+        stack, seen = [(start, [start])], set()
+        while stack:
+            node, trail = stack.pop()
+            for nxt in graph.get(node, ()):
+                if nxt == start:
+                    return trail + [start]
+                if nxt not in seen:
+                    seen.add(nxt)
+                    stack.append((nxt, trail + [nxt]))
+        return None
+
+    cycles = [c for m in sorted(graph) if (c := cycle_from(m))]
+    assert not cycles, "file-level import circles:\n" + "\n".join(" -> ".join(c) for c in cycles)
+
+
+def test_the_layering_test_sees_an_upward_import(tmp_path):
+    bad = tmp_path / "bad.py"
+    bad.write_text("def f():\n    from learning.smbi import Smbi\n")
+    assert [name for _, name in _imports(bad)] == ["learning.smbi", "learning.smbi.Smbi"]

@@ -1,0 +1,1 @@
+"""Realtime teleoperation: a person's live input drives the human's edge of the twin's board."""
