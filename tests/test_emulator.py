@@ -10,11 +10,11 @@ import can
 import numpy as np
 import pytest
 
+from cli import main as cli
 from robots.mico import JOINT_UPPER
 from robots.mico import protocol as p
 from robots.mico.emulator import ArmEmulator, FaultPlan
 from robots.mico.errors import ConfigError, ProtocolError, UnknownNameError
-from cli import main as cli
 
 pytestmark = pytest.mark.timeout(15)
 

@@ -17,12 +17,12 @@ from PIL import Image
 
 import twin
 from cli.main import main
+from robots.pacing import FakeClock, Pacer
 from twin.run import run_episode
 from twin.scene import load_model
 from twin.viewer import (
     MeshcatConnection,
     MeshcatViewer,
-    RealtimePacer,
     Scene,
     ViewerError,
     check_zmq_url,
@@ -232,7 +232,7 @@ def test_streaming_drops_frames_instead_of_blocking_when_the_server_freezes():
 
     os.kill(server.pid, signal.SIGSTOP)
     try:
-        frozen = run_episode(env, lambda obs: np.array([0.0, 0.5]), observers=[Timed(), RealtimePacer(10.0)])
+        frozen = run_episode(env, lambda obs: np.array([0.0, 0.5]), observers=[Timed(), Pacer(env.control_timestep() / 10.0)])
         frozen_stats = viewer.stats
     finally:
         os.kill(server.pid, signal.SIGCONT)
@@ -241,7 +241,7 @@ def test_streaming_drops_frames_instead_of_blocking_when_the_server_freezes():
     assert frozen_stats.dropped > 300 and frozen_stats.errors >= 1 and not frozen_stats.connected
 
     sent = viewer.stats.sent
-    run_episode(env, lambda obs: np.array([0.0, -0.5]), observers=[viewer, RealtimePacer(10.0)])
+    run_episode(env, lambda obs: np.array([0.0, -0.5]), observers=[viewer, Pacer(env.control_timestep() / 10.0)])
     assert viewer.stats.sent > sent and viewer.stats.connected  # back, with the scene redrawn
     viewer.close()
 
@@ -253,7 +253,7 @@ def test_a_server_that_goes_away_is_logged_once_and_the_run_goes_on(caplog):
     viewer.connection.server.kill()
     viewer.connection.server.wait()
     with caplog.at_level(logging.WARNING, logger="twin.viewer"):
-        summary = run_episode(env, lambda obs: np.zeros(2), observers=[viewer, RealtimePacer(20.0)])
+        summary = run_episode(env, lambda obs: np.zeros(2), observers=[viewer, Pacer(env.control_timestep() / 20.0)])
         t0 = time.perf_counter()
         viewer.close()
     assert summary.steps == 400
@@ -327,8 +327,9 @@ def test_twin_run_with_meshcat_prints_the_url_and_streams(capsys):
 
 def test_the_pacer_holds_the_run_to_the_chosen_speed():
     env = twin.load("open", seed=0, steps=10)  # 0.5 s simulated
-    summary = run_episode(env, lambda obs: np.zeros(2), observers=[RealtimePacer(2.0)])
-    assert summary.wall_seconds >= 0.25 - 0.01
+    clock = FakeClock()
+    run_episode(env, lambda obs: np.zeros(2), observers=[Pacer(env.control_timestep() / 2.0, clock)])
+    assert clock.now() == pytest.approx(0.25) and len(clock.slept) == 10
 
 
 @pytest.mark.timeout(120)

@@ -24,8 +24,9 @@ from PIL import Image
 import twin
 from cli.commands.common import board_view
 from control.human import Human
+from robots.pacing import Pacer
 from twin.run import run_episode
-from twin.viewer import MeshcatViewer, RealtimePacer
+from twin.viewer import MeshcatViewer
 
 CHROMIUM = "chromium"
 CHROMIUM_FLAGS = (
@@ -184,7 +185,7 @@ def test_the_streamed_twin_is_drawn_in_chromium_and_the_ball_moves_between_scree
     loop = threading.Thread(
         target=run_episode,
         args=(env, lambda obs: obs["human_action"]),
-        kwargs={"observers": [viewer, probe, RealtimePacer(1.0)]},
+        kwargs={"observers": [viewer, probe, Pacer(env.control_timestep() / 1.0)]},
         daemon=True,
     )
     browser = HeadlessChromium(viewer.web_url)

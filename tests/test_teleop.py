@@ -318,33 +318,14 @@ def test_bad_input_names_are_rejected(text):
         parse_input(text)
 
 
-@pytest.mark.timeout(10)
-def test_the_pacer_keeps_the_schedule_without_drift_and_skips_after_an_overrun():
-    from twin.teleop.realtime import RealTimePacer
-
-    pacer = RealTimePacer(0.02)
-    pacer.on_reset(None)
-    start = time.monotonic()
-    for _ in range(25):
-        time.sleep(0.005)  # the step's own work is absorbed by the schedule
-        pacer.on_step(None)
-    assert time.monotonic() - start == pytest.approx(0.5, abs=0.03)
-    assert pacer.mean_rate_hz() == pytest.approx(50.0, rel=0.05) and pacer.overruns == 0
-    time.sleep(0.1)  # a step five periods long
-    pacer.on_step(None)
-    before = time.monotonic()
-    pacer.on_step(None)
-    assert pacer.overruns == 1 and time.monotonic() - before > 0.015  # no burst to catch up
-
-
 def test_the_status_line_shows_ball_angles_rate_input_and_latency():
     human = UdpHuman(0)
     try:
         env = twin.load("open", seed=0, human=human)
         env.reset()
-        from twin.teleop.realtime import RealTimePacer
+        from robots.pacing import Pacer
 
-        line = StatusLine(human, RealTimePacer(0.05), io.StringIO()).line(env.physics)
+        line = StatusLine(human, Pacer(0.05), io.StringIO()).line(env.physics)
     finally:
         human.close()
     assert line.startswith("input silent: holding, 0 dropped | ")

@@ -116,14 +116,15 @@ def make_viewer(args: argparse.Namespace, env) -> list[StepObserver]:
     """The viewer observers the arguments ask for (none without ``--meshcat``/``--meshcat-url``).
 
     Starts the viewer on ``env`` (a :func:`twin.load` environment) and prints its URL;
-    with ``--view-speed`` > 0 a :class:`twin.viewer.RealtimePacer` follows it. A task
+    with ``--view-speed`` > 0 a :class:`robots.pacing.Pacer` holds the run to that speed. A task
     reward with ``values`` (nx, ny) and a ``grid`` (``x_range``, ``y_range``), such as
     :class:`learning.reward.RewardMap`, is drawn on the board; the goal marker follows
     ``env.task.human.intended_goal``. The caller closes the observers when done.
     """
     if not viewer_requested(args):
         return []
-    from twin.viewer import MeshcatViewer, RealtimePacer
+    from robots.pacing import Pacer
+    from twin.viewer import MeshcatViewer
 
     task, model = env.task, env.physics.model.ptr
     viewer = MeshcatViewer(
@@ -140,7 +141,7 @@ def make_viewer(args: argparse.Namespace, env) -> list[StepObserver]:
     print(f"meshcat: open {viewer.web_url}", flush=True)
     observers: list[StepObserver] = [viewer]
     if getattr(args, "view_speed", 0) > 0:
-        observers.append(RealtimePacer(args.view_speed))
+        observers.append(Pacer(env.control_timestep() / args.view_speed))
     return observers
 
 

@@ -19,7 +19,6 @@ import dataclasses
 import heapq
 import itertools
 import threading
-import time
 from typing import Any, Mapping, Sequence
 
 import can
@@ -36,6 +35,7 @@ from robots.mico.errors import (
 )
 from robots.mico.limits import JOINT_LOWER, JOINT_UPPER
 from robots.mico.sim import SimMico
+from robots.pacing import Clock, Pacer
 
 FAULT_KEYS: tuple[str, ...] = ("drop", "delay", "corrupt", "actuator", "bus-gone")
 
@@ -145,6 +145,7 @@ class ArmEmulator:
         step_physics: Step the physics in real time; False when its owner steps it.
         faults: Faults to inject from the start.
         seed: Seed of the fault injection's random numbers.
+        clock: The loop's clock; the wall clock by default.
     """
 
     def __init__(
@@ -159,9 +160,12 @@ class ArmEmulator:
         step_physics: bool = True,
         faults: FaultPlan | None = None,
         seed: int | None = None,
+        clock: Clock | None = None,
     ) -> None:
         check_positive(rate_hz=rate_hz, watchdog=watchdog, pc_timeout=pc_timeout)
         self.period = 1.0 / rate_hz
+        self.pacer = Pacer(self.period, clock)
+        self.clock = self.pacer.clock
         self.watchdog = watchdog
         self.pc_timeout = pc_timeout
         self.step_physics = step_physics
@@ -230,20 +234,20 @@ class ArmEmulator:
     # The emulator's thread.
 
     def _run(self) -> None:
-        next_tick = time.monotonic()
+        clock, pacer = self.clock, self.pacer
+        pacer.reset()
+        self._cycle(clock.now())
         try:
             while self._running and not self.faults.bus_gone:
-                now = time.monotonic()
-                if now >= next_tick:
+                now = clock.now()
+                if now >= pacer.next_due:
                     self._cycle(now)
-                    next_tick += self.period
-                    if now - next_tick > 5 * self.period:  # fell behind: do not catch up
-                        next_tick = now + self.period
+                    pacer.tick()
                 self._release_delayed(now)
-                wake = min(next_tick, self._delayed[0][0]) if self._delayed else next_tick
-                message = self._bus.recv(timeout=max(0.0, wake - time.monotonic()))
+                wake = min(pacer.next_due, self._delayed[0][0]) if self._delayed else pacer.next_due
+                message = self._bus.recv(timeout=max(0.0, wake - clock.now()))
                 if message is not None:
-                    self._handle(message, time.monotonic())
+                    self._handle(message, clock.now())
         except (can.CanError, OSError) as exc:
             self.error = exc
         finally:
@@ -364,7 +368,7 @@ class ArmEmulator:
             message.data[bit // 8] ^= 1 << (bit % 8)
         if faults.delay > 0:
             heapq.heappush(
-                self._delayed, (time.monotonic() + faults.delay, next(self._order), message)
+                self._delayed, (self.clock.now() + faults.delay, next(self._order), message)
             )
         else:
             self._send(message)

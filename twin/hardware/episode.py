@@ -34,6 +34,7 @@ import numpy as np
 from dm_control.rl import control
 
 from control.board_pose import board_angles
+from robots.pacing import Clock, Pacer
 from twin.env import physics_steps_per_control_step
 from twin.hardware.errors import HardwareError
 from twin.observers import StepObserver
@@ -52,9 +53,10 @@ class WorldStandIn:
     Args:
         env: The world's environment (``twin.load``) with its human partner.
         can_config: ``can.Bus`` keyword arguments of the bus the emulated arm answers on.
+        clock: The world's clock; the wall clock by default.
     """
 
-    def __init__(self, env: control.Environment, can_config: dict) -> None:
+    def __init__(self, env: control.Environment, can_config: dict, clock: Clock | None = None) -> None:
         from robots.mico.emulator import ArmEmulator
 
         self.env = env
@@ -66,6 +68,7 @@ class WorldStandIn:
         self._running = False
         self._thread: threading.Thread | None = None
         self.error: BaseException | None = None
+        self.pacer = Pacer(env.control_timestep(), clock)
         # Held while the world steps, so a camera snapshot sees one consistent state.
         self.lock = threading.Lock()
 
@@ -77,20 +80,14 @@ class WorldStandIn:
         return self
 
     def _run(self) -> None:
-        period = self.env.control_timestep()
-        next_tick = time.monotonic()
+        self.pacer.reset()
         try:
             while self._running:
                 with self.lock:
                     self.task.command_human(self.physics)
                     self.physics.step(self._n_sub)
                     self.task.after_step(self.physics)
-                next_tick += period
-                delay = next_tick - time.monotonic()
-                if delay > 0:
-                    time.sleep(delay)
-                else:
-                    next_tick = time.monotonic()
+                self.pacer.wait()
         except BaseException as exc:  # reported by the run loop, never lost
             self.error = exc
 
@@ -335,9 +332,12 @@ def run_hardware_episode(
     record_path: str | Path | None = None,
     meta: dict | None = None,
     observers: Sequence[StepObserver] = (),
+    clock: Clock | None = None,
 ) -> HardwareSummary:
-    """One episode on the arm behind ``arm`` (an :class:`~robots.mico.arm.Arm`)."""
+    """One episode on the arm behind ``arm`` (an :class:`~robots.mico.arm.Arm`), paced
+    by ``clock`` (the wall clock by default)."""
     dt = mirror.env.control_timestep()
+    pacer = Pacer(dt, clock)
     recorder: EpisodeRecorder | None = None
     if record_path is not None:
         recorder = new_recorder(mirror.env, {"backend": "can", **(meta or {})})
@@ -350,7 +350,7 @@ def run_hardware_episode(
     ball_gaps, joint_gaps, seen, tracking_errors = [], [], [], []
     frames = 0
     start = time.perf_counter()
-    next_tick = time.monotonic()
+    pacer.reset()
     done = 0
     fell = False
     try:
@@ -383,10 +383,7 @@ def run_hardware_episode(
             if world is not None and world.task.fell:
                 fell = True
                 break
-            next_tick += dt
-            delay = next_tick - time.monotonic()
-            if delay > 0:
-                time.sleep(delay)
+            pacer.wait()
     finally:
         wall = time.perf_counter() - start
         saved = None

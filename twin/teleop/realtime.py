@@ -1,8 +1,8 @@
 """Teleoperation in wall-clock real time: a person on the human's edge, the robot on its own.
 
 :func:`run_teleop` runs one episode of :func:`twin.run.run_episode` with three observers:
-the :class:`RealTimePacer` holds the loop to one control step per period of wall-clock
-time, the :class:`StatusLine` redraws one line (ball, board angles, loop rate, input
+the :class:`robots.pacing.Pacer` holds the loop to one control step per period of
+wall-clock time, the :class:`StatusLine` redraws one line (ball, board angles, loop rate, input
 state, latency) a few times a second, and the :class:`InputLog` adds the input's series
 to the recording. Ctrl-C (or SIGTERM) asks the human to stop, so the episode ends after
 the step in progress and its recording is saved whole; a second Ctrl-C interrupts.
@@ -10,7 +10,6 @@ the step in progress and its recording is saved whole; a second Ctrl-C interrupt
 
 from __future__ import annotations
 
-import collections
 import contextlib
 import dataclasses
 import math
@@ -19,7 +18,6 @@ import shutil
 import signal
 import sys
 import threading
-import time
 from typing import Iterator, Sequence, TextIO
 
 import numpy as np
@@ -27,6 +25,7 @@ from dm_control import mujoco as dm_mujoco
 from dm_control.rl import control
 
 from control.teleop.live import LiveHuman
+from robots.pacing import Clock, Pacer
 from twin.errors import TwinError
 from twin.observers import StepObserver
 from twin.policies import Policy
@@ -34,59 +33,6 @@ from twin.recording import EpisodeRecorder
 from twin.run import EpisodeSummary, new_recorder, run_episode
 
 _CLEAR_LINE = "\r\x1b[2K"
-
-
-class RealTimePacer:
-    """Holds the loop to wall-clock time: after step k it waits until k periods past the reset.
-
-    Deadlines are counted from the reset, so sleeping never accumulates drift. A step
-    that ends more than a period late is an overrun: the schedule moves on from there
-    instead of running the missed steps in a burst.
-
-    Args:
-        period: Wall-clock time per control step [s].
-    """
-
-    def __init__(self, period: float) -> None:
-        self.period = float(period)
-        self.overruns = 0
-        self.steps = 0
-        self._t0 = self._start = time.monotonic()
-        self._last = self._t0
-        self._ticks: collections.deque[float] = collections.deque(maxlen=int(round(1.0 / period)) + 1)
-
-    def on_reset(self, physics: dm_mujoco.Physics) -> None:
-        self._t0 = self._start = self._last = time.monotonic()
-        self.steps = 0
-        self._ticks.clear()
-        self._ticks.append(self._t0)
-
-    def on_step(self, physics: dm_mujoco.Physics) -> None:
-        self.steps += 1
-        deadline = self._t0 + self.steps * self.period
-        now = time.monotonic()
-        if now < deadline:
-            time.sleep(deadline - now)
-            now = time.monotonic()
-        elif now - deadline > self.period:
-            self.overruns += 1
-            self._t0 = now - self.steps * self.period
-        self._last = now
-        self._ticks.append(now)
-
-    def rate_hz(self) -> float:
-        """Loop rate over the last second [Hz]."""
-        if len(self._ticks) < 2:
-            return float("nan")
-        return (len(self._ticks) - 1) / (self._ticks[-1] - self._ticks[0])
-
-    def mean_rate_hz(self) -> float:
-        """Loop rate since the reset [Hz]."""
-        elapsed = self._last - self._start
-        return self.steps / elapsed if elapsed > 0 else float("nan")
-
-    def close(self) -> None:
-        pass
 
 
 def _number(value: float, width: int = 0) -> str:
@@ -105,7 +51,7 @@ class StatusLine:
             least 1 s so that logs stay readable.
     """
 
-    def __init__(self, human: LiveHuman, pacer: RealTimePacer, stream: TextIO, interval: float = 0.25) -> None:
+    def __init__(self, human: LiveHuman, pacer: Pacer, stream: TextIO, interval: float = 0.25) -> None:
         self.human, self.pacer, self.stream = human, pacer, stream
         self.tty = bool(getattr(stream, "isatty", lambda: False)())
         self.interval = interval if self.tty else max(interval, 1.0)
@@ -133,7 +79,7 @@ class StatusLine:
         self._next = 0.0
 
     def on_step(self, physics: dm_mujoco.Physics) -> None:
-        now = time.monotonic()
+        now = self.pacer.clock.now()
         if now < self._next:
             return
         self._next = now + self.interval
@@ -270,6 +216,7 @@ def run_teleop(
     status: TextIO | None = sys.stdout,
     status_interval: float = 0.25,
     observers: Sequence[StepObserver] = (),
+    clock: Clock | None = None,
 ) -> TeleopSummary:
     """Runs one episode in real time with the live human of ``env``.
 
@@ -284,6 +231,7 @@ def run_teleop(
         status: Stream for the live status line; None for no display.
         status_interval: Time between two status draws [s].
         observers: More observers (viewers), called before the pacer's wait.
+        clock: The pacer's clock; the wall clock by default (tests pass a fake one).
 
     Raises:
         TwinError: If the environment's human is not a live input.
@@ -294,7 +242,7 @@ def run_teleop(
             f"Teleoperation needs a live human (control.teleop), got {type(human).__name__}; "
             "pass one to twin.load(human=...)."
         )
-    pacer = RealTimePacer(env.control_timestep())
+    pacer = Pacer(env.control_timestep(), clock)
     chain: list[StepObserver] = list(observers)
     recorder = None
     if record_path is not None:

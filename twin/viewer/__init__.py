@@ -8,14 +8,12 @@ turns a recording into a meshcat animation with a time slider.
 from twin.viewer.animation import episode_animation, episode_poses
 from twin.viewer.connection import MeshcatConnection, check_zmq_url
 from twin.viewer.errors import ViewerError
-from twin.viewer.pacing import RealtimePacer
 from twin.viewer.scene import Scene
 from twin.viewer.streamer import MeshcatViewer, StreamStats
 
 __all__ = [
     "MeshcatConnection",
     "MeshcatViewer",
-    "RealtimePacer",
     "Scene",
     "StreamStats",
     "ViewerError",
