@@ -74,63 +74,14 @@ class SimulatedHuman(Human):
     board. Its command is the hand's rate, saturated at its effort limit (full effort in a
     fast correction).
 
-    Calibration. The trait ranges (:data:`control.traits.TRAIT_RANGES`) and the constants
-    of this module were fixed from the subject's own behaviour, never against any
-    learning method, with three partners: the level-holding robot
-    (``twin.policies.level_command``, passive), a helpful one that copies the subject's
-    last command (the board then goes where the hand goes) and one that holds the ball at
-    its start (the paper's fixed partner). Measured over ``population(15, 0)`` with
-    400-step (20 s) episodes by ``python scripts/calibrate_subject.py`` (about 5 min);
-    ``tests/test_subject.py`` asserts them for a few subjects. They were re-measured when
-    the twin's human grip became stiff enough to share the board's authority with the
-    robot (``twin.scene.HUMAN_GRIP_SOLREF`` 0.12 -> 0.025 s, arm gravity-compensated):
-
-    * reaction delay 0.10-0.30 s (2-6 steps), reflexes at half of it (>= 1 step); ball
-      PD with natural frequency 0.9-1.3 rad/s and damping ratio 0.8-1.1, comfortable tilt
-      5-8 deg, hand gain 6-10 [1/rad], push time 0.5-1 s, effort limit 0.6-0.9, motor
-      noise 0.02-0.05 (Ornstein-Uhlenbeck, 0.3 s). These needed no change with the
-      stiffer grip: the board follows the hand more closely (largest tilt in a 20 s
-      episode: median 0.5-0.7 deg with the level-holding partner, 1.2-1.6 deg with the
-      helpful one, at most 3.2 deg over all sessions), nothing rocks and no ball falls.
-      (On the earlier soft grip, without the forward model the subjects with the longest
-      delays rocked the board to 10-11 deg, and an integral push on the tilt error
-      instead of the felt lag made it oscillate.)
-    * Reaching the region, 15/15 subjects on both boards with both partners, no falls:
-      level-holding partner median 2.6 s (at most 5.2 s) on the walled board, 2.1 s (at
-      most 5.2 s) on the open one; helpful partner 1.6 s (at most 4.7 s) walled, 1.2 s
-      (at most 4.8 s) open. (On the soft grip the walled board's passive case took a
-      median 10.2 s and 1/15 never arrived.)
-    * wall alarm 0.4-0.7 s ahead (twice that for an open edge), correction gain x2-3,
-      braking twice as hard as just needed (at most 12 deg).
-    * yield after 5-8 deg of hand-board mismatch held for 0.8-1.6 s, keeping 20-40 % of
-      its drive. The stiffer grip shrank the mismatch a partner causes (was 10-14 deg):
-      the level-holding partner now causes at most 2.5 deg, the helpful one 0.4 deg,
-      the partner holding the ball at the start a median 4.2-4.3 deg (6.1-7.0 deg at the
-      90th percentile, up to 10 deg, with the yields), so the tolerance starts at twice
-      the passive partner's largest. Against that holder 10/15 subjects yield on the
-      walled board and 15/15 on the open one (1-4 times in 20 s); with the helpful and
-      with the level-holding partner none. (At 6-9 deg 8/15 yielded on the walled board.)
-    * goal specification (six-episode sessions; U of Eq. 12, mean of the first two over
-      the last two episodes, ``learning.metrics.goal_specificity``; belief spread after
-      the first and the last episode, medians):
-
-      ======  =============  ==================  ===============  =====
-      board   partner        U first/last        spread [m]       stops
-      ======  =============  ==================  ===============  =====
-      walled  level-holding  1.66 (> 1 for 15)   0.103 -> 0.029   9/15
-      walled  helpful        2.61 (> 1 for 15)   0.102 -> 0.030   10/15
-      open    level-holding  2.40 (> 1 for 15)   0.063 -> 0.028   14/15
-      open    helpful        2.78 (> 1 for 15)   0.061 -> 0.028   14/15
-      ======  =============  ==================  ===============  =====
-
-      (U ratio ranges 1.25-3.05, 1.11-3.33, 1.39-4.09, 1.33-4.44.) The walled board's
-      passive case now specifies its goal too; on the soft grip it hardly reached the
-      comfortable part of its region (1.04, spread 0.108 -> 0.091 m, 1/15 stops).
-    * stop after 2.5-4 s within 2-3.5 cm of a place of comfort >= 0.6, at least 8 s into
-      the episode and with a belief spread below 3 cm.
+    The trait ranges (:data:`control.traits.TRAIT_RANGES`, each trait's meaning in
+    :class:`control.traits.Traits`) and this module's constants were fixed from the
+    subject's own behaviour with a level-holding, a helpful and a start-holding partner,
+    never against a learning method (``python scripts/calibrate_subject.py``); the record
+    is docs/subject.md.
 
     Args:
-        info: The board the subject holds (``twin.scene.BoardInfo``).
+        info: The board the subject holds (``control.board.BoardInfo``).
         traits: Who the subject is.
         entropy: Seeds the subject's own generators, one per episode.
         control_timestep: Time between two calls of :meth:`act` [s].

@@ -1,8 +1,8 @@
 """What makes one simulated subject differ from another.
 
 Each trait is drawn uniformly from its range in :data:`TRAIT_RANGES`, the ranges the
-behaviour tests of ``tests/test_subject.py`` calibrated (see
-:class:`control.subject.SimulatedHuman` for what they produce).
+behaviour tests of ``tests/test_subject.py`` calibrated (docs/subject.md records what
+they produce).
 """
 
 from __future__ import annotations

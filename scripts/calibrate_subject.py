@@ -1,6 +1,6 @@
 """Measures the simulated subject's behaviour over a population, for its calibration record.
 
-The numbers of :class:`control.subject.SimulatedHuman`'s docstring come from here: each
+The numbers of the calibration record (docs/subject.md) come from here: each
 of ``--subjects`` subjects of ``population(n, 0)`` (``make_subject(i, board, 0)``) holds
 the board with a partner, never a learning method:
 

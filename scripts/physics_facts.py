@@ -1,4 +1,4 @@
-"""Prints the twin's physical sanity figures that the README quotes.
+"""Prints the twin's physical sanity figures that docs/model.md quotes.
 
 Run: ``python scripts/physics_facts.py``.
 """

@@ -18,7 +18,7 @@ are the committed ones (120 000 steps, the default). The walled board's holder h
 level-holding partner and balls at rest. The open board's (the "catching holder") is
 trained to yield and to catch: without that the ball's trajectory, which is all SMBI
 reads, never leaves the start there, and a yielding holder that never saw a rolling ball
-drops it off the open edges (README, "The experiment").
+drops it off the open edges (docs/experiment.md, "The open board before the catching holder").
 
 The options (``--width``, ``--push-share``, ``--agreement``, ``--throw``) are a wider
 reward, a partner who pushes at random in a share of the episodes, a reward share for

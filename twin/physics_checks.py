@@ -1,4 +1,4 @@
-"""Measurements of the twin's physics that tests assert and the README quotes.
+"""Measurements of the twin's physics that tests assert and docs/model.md quotes.
 
 ``python scripts/physics_facts.py`` prints them.
 """
