@@ -3,9 +3,11 @@ PYTHON ?= python3
 VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
+# tests/test_meshcat_browser.py opens the meshcat page in Debian's chromium, headless.
+CHROMIUM ?= chromium
 export MUJOCO_GL ?= egl
 
-.PHONY: run test bench install clean
+.PHONY: run test test-fast bench install chromium clean
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -21,8 +23,23 @@ install: $(STAMP)
 run: $(STAMP)
 	$(BIN)/twin run --board open --episodes 1 --seed 0
 
-test: $(STAMP)
+# chromium first: a machine without it (and not root) stops here, before the install.
+test: chromium $(STAMP)
 	$(BIN)/python -m pytest -q
+
+# Everything but the tests marked slow (the quick experiment, pip install, chromium).
+test-fast: $(STAMP)
+	$(BIN)/python -m pytest -q -m 'not slow'
+
+# Installs Debian's chromium when missing, as root; otherwise names the command that does.
+chromium:
+	@command -v $(CHROMIUM) >/dev/null || { \
+	  if [ "$$(id -u)" = 0 ]; then \
+	    apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq chromium; \
+	  else \
+	    echo "make test: $(CHROMIUM) is missing (tests/test_meshcat_browser.py); fix: sudo apt-get install -y chromium" >&2; \
+	    exit 1; \
+	  fi; }
 
 bench: $(STAMP)
 	$(BIN)/twin bench --json

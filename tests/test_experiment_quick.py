@@ -18,6 +18,7 @@ def quick(tmp_path_factory):
     return out
 
 
+@pytest.mark.slow
 @pytest.mark.timeout(300)
 def test_the_quick_experiment_writes_table_ii_for_every_board_and_method(quick):
     results = json.loads((quick / "results.json").read_text())
@@ -39,6 +40,7 @@ def test_the_quick_experiment_writes_table_ii_for_every_board_and_method(quick):
     assert sum("better than" in line for line in rows) == 6
 
 
+@pytest.mark.slow
 @pytest.mark.timeout(300)
 @pytest.mark.parametrize("name", ["goal_traces", "specificity", "validation"])
 def test_the_quick_experiment_draws_the_papers_figures(quick, name):
@@ -124,6 +126,7 @@ def test_no_goal_frame_switches_the_goal_frame_off_and_it_is_on_by_default(comma
     assert parser.parse_args([command, "--out", "x", "--no-goal-frame"]).goal_frame is False
 
 
+@pytest.mark.slow
 def test_the_map_peaks_script_measures_every_evl_map_of_the_experiment(quick, capsys):
     import importlib.util
     from pathlib import Path

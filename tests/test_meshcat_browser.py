@@ -1,6 +1,6 @@
 """In a real browser: headless chromium draws the streamed twin, and the ball moves in it.
 
-Chromium is Debian's package (``.ci/run`` installs it); it runs headless with WebGL on
+Chromium is Debian's package (``make test`` installs it when missing); it runs headless with WebGL on
 SwiftShader (software) and is driven over the DevTools protocol on a pipe, so one page
 stays open while the run streams and two screenshots are taken from it.
 """
@@ -166,10 +166,11 @@ def wait_until(condition, timeout: float, what: str) -> None:
         time.sleep(0.05)
 
 
+@pytest.mark.slow
 @pytest.mark.timeout(180)
 def test_the_streamed_twin_is_drawn_in_chromium_and_the_ball_moves_between_screenshots(tmp_path):
     if shutil.which(CHROMIUM) is None:
-        pytest.fail("chromium is not installed; install Debian's: apt-get install -y chromium (.ci/run does)")
+        pytest.fail("chromium is not installed; install Debian's: apt-get install -y chromium (make test does, as root)")
     human = TiltingHuman()
     env = twin.load("walled", seed=0, human=human, steps=4000)
     viewer = MeshcatViewer(

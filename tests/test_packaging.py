@@ -12,6 +12,7 @@ import pytest
 REPO = Path(__file__).resolve().parents[1]
 
 
+@pytest.mark.slow
 @pytest.mark.timeout(300)
 def test_a_non_editable_install_loads_both_boards_from_package_data(tmp_path):
     target = tmp_path / "site"
