@@ -26,11 +26,34 @@ def resolve(entry: str) -> Callable[[], Mapping[str, float]]:
     return getattr(importlib.import_module(module), func)
 
 
+def part_name(entry: str) -> str:
+    """The part a figure entry measures, as ``twin bench --only`` names it: its module's
+    last name (``twin.bench.loop`` -> loop), or for an area's ``bench`` module the
+    function's name after ``bench_`` (``robots.mico.bench:bench_can`` -> can)."""
+    module, func = entry.split(":")
+    last = module.rsplit(".", 1)[-1]
+    return func.removeprefix("bench_") if last == "bench" else last
+
+
+def parts() -> list[str]:
+    """The part names, in the order the figures run."""
+    return [part_name(entry) for entry in FIGURES]
+
+
 def run_all(only: set[str] | None = None) -> dict[str, float]:
-    """Runs every figure function (or those whose entry names match ``only``)."""
+    """Runs every figure function (or those of the parts named in ``only``).
+
+    Raises:
+        UnknownNameError: If a name in ``only`` is not one of :func:`parts`.
+    """
+    from twin.errors import UnknownNameError
+
+    unknown = sorted(set(only or ()) - set(parts()))
+    if unknown:
+        raise UnknownNameError("bench part", " ".join(unknown), parts())
     results: dict[str, float] = {}
     for entry in FIGURES:
-        if only and not any(o in entry for o in only):
+        if only and part_name(entry) not in only:
             continue
         results.update(resolve(entry)())
     return results

@@ -46,6 +46,11 @@ def _project_errors() -> tuple[type[BaseException], ...]:
     return tuple(bases)
 
 
+def one_line(exc: BaseException) -> str:
+    """The error's message on one line (a message from a library may span several)."""
+    return "; ".join(part.strip() for part in str(exc).splitlines() if part.strip())
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="twin",
@@ -64,7 +69,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         return int(args.func(args) or 0)
     except expected as exc:
-        print(f"twin {args.command}: error: {exc}", file=sys.stderr)
+        print(f"twin {args.command}: error: {one_line(exc)}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print(f"twin {args.command}: interrupted", file=sys.stderr)

@@ -92,6 +92,14 @@ class ExperimentConfig:
             raise InvalidParameterError(
                 f"An experiment needs at least one board, one method and one subject; got {self!r}."
             )
+        for name in ("boards", "methods"):
+            given = list(getattr(self, name))
+            repeated = sorted({v for v in given if given.count(v) > 1})
+            if repeated:
+                raise InvalidParameterError(
+                    f"{name} must each be named once; {', '.join(map(repr, repeated))} given more than once "
+                    f"(one session would be counted as several subjects)."
+                )
         # Each session checks its board, method, options and the policies folder, so a bad
         # experiment stops here, before its output folder is made.
         self.sessions()

@@ -13,6 +13,7 @@ from typing import Any
 import numpy as np
 from matplotlib.figure import Figure
 
+from learning.plot import save_figure
 from twin.recording import read_episode
 
 METHOD_COLORS = {"evl": "tab:blue", "bayes": "tab:orange", "fixed": "tab:gray"}
@@ -34,7 +35,7 @@ def _board_box(ax, session_root: Path) -> None:
     with np.load(session_root / "reward_maps" / "map_0000.npz") as m:
         (x0, x1), (y0, y1) = m["x_range"], m["y_range"]
     ax.plot([x0, x1, x1, x0, x0], [y0, y0, y1, y1, y0], color="0.6", linewidth=0.8)
-    start = read_episode(session_root / "recordings" / "episode_0000.npz").meta["ball_start"]
+    start = read_episode(next((session_root / "recordings").glob("episode_*.npz"))).meta["ball_start"]
     ax.plot(*start, "*", color="black", markersize=9, label="start")
     ax.set_xlim(x0 - 0.01, x1 + 0.01)
     ax.set_ylim(y0 - 0.01, y1 + 0.01)
@@ -133,7 +134,9 @@ def validation_maps(report: dict[str, Any], out: Path, path: Path) -> Path:
             image = ax.imshow(scaled.T, origin="lower", extent=(x0, x1, y0, y1), cmap="RdBu_r",
                               vmin=0, vmax=1, interpolation="nearest", alpha=0.7)
             for k, s in enumerate(sessions):
-                xy = read_episode(_session_root(out, s) / "validation" / "episode_0000.npz")["ball_position"]
+                # The session names its validation recording (older results: the first one).
+                name = s["validation"].get("recording", "validation/episode_0000.npz")
+                xy = read_episode(_session_root(out, s) / name)["ball_position"]
                 ax.plot(xy[:, 0], xy[:, 1], color="black" if k == 0 else "0.3",
                         linewidth=0.9 if k == 0 else 0.4, alpha=1.0 if k == 0 else 0.5)
             ax.set_title(f"{board} / {method}", fontsize=10)
@@ -145,9 +148,7 @@ def validation_maps(report: dict[str, Any], out: Path, path: Path) -> Path:
 
 
 def _save(fig: Figure, path: Path) -> Path:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110)
-    return path
+    return save_figure(fig, path)
 
 
 def draw_figures(report: dict[str, Any], out: Path, figures_dir: Path) -> list[Path]:

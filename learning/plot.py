@@ -10,11 +10,34 @@ from pathlib import Path
 from typing import Sequence
 
 import numpy as np
+from matplotlib.backend_bases import FigureCanvasBase
 from matplotlib.colors import TwoSlopeNorm
 from matplotlib.figure import Figure
 
 from learning.features import FEATURE_LABELS, FEATURE_NAMES
 from learning.reward import RewardMap
+from twin.outputs import atomic_path, check_output_file
+
+# The image formats matplotlib writes, as file suffixes (.png, .pdf, .svg, ...).
+FIGURE_SUFFIXES: tuple[str, ...] = tuple(f".{s}" for s in sorted(FigureCanvasBase.get_supported_filetypes()))
+
+
+def check_figure_path(path: str | os.PathLike[str]) -> Path:
+    """Checks before drawing that ``path`` can take a figure: a suffix of
+    :data:`FIGURE_SUFFIXES`, not a folder, in a folder that can be written.
+
+    Raises:
+        OutputPathError: Naming what is wrong and the valid suffixes.
+    """
+    return check_output_file(path, "Figure", FIGURE_SUFFIXES)
+
+
+def save_figure(fig: Figure, path: str | os.PathLike[str], dpi: int = 110) -> Path:
+    """Writes ``fig`` to ``path`` whole or not at all (a temporary file, then a rename)."""
+    path = check_figure_path(path)
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, dpi=dpi, format=path.suffix[1:].lower())
+    return path
 
 
 def _draw_map(fig: Figure, ax, reward: RewardMap, values: np.ndarray, title: str, **style) -> None:
@@ -83,7 +106,4 @@ def plot_reward_map(
     fig.suptitle(
         title or f"EVL update ({reward.method}) after {reward.episodes} episode(s)", fontsize=11
     )
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110)
-    return path
+    return save_figure(fig, path)

@@ -37,6 +37,8 @@ POOLED_METRICS: tuple[str, ...] = ("U", "L", "delta", "sigma", "phi", "goal_erro
 _LOWER_IS_BETTER = {name for name, sign in BETTER.items() if sign < 0} | {"goal_error", "iterations"}
 # The options of a session that change the learner (not who or where it cooperates).
 LEARNER_OPTIONS: tuple[str, ...] = ("goal_frame", "policies", "memory", "posterior_memory")
+# What a session's validation must hold to be compared (the Table II metrics, U, the goal).
+_VALIDATION_KEYS: tuple[str, ...] = (*BETTER, "mu_x", "mu_y")
 _DEFAULTS = {f.name: f.default for f in dataclasses.fields(SessionConfig) if f.name in LEARNER_OPTIONS}
 
 
@@ -61,7 +63,8 @@ class PairedDifference:
         difference: Mean of ``a - b``.
         standard_error: Standard error of ``difference`` (NaN for one subject).
         a_better: Subjects for whom ``a`` is strictly better.
-        subjects: Subjects both methods ran.
+        subjects: Subjects both methods ran with a finite value of the metric.
+        skipped: Subjects both ran whose value (of ``a`` or ``b``) is NaN or infinite, left out.
     """
 
     board: str
@@ -72,6 +75,7 @@ class PairedDifference:
     standard_error: float
     a_better: int
     subjects: int
+    skipped: int = 0
 
 
 def load_sessions(paths: Sequence[str | os.PathLike[str]]) -> list[dict[str, Any]]:
@@ -86,6 +90,10 @@ def load_sessions(paths: Sequence[str | os.PathLike[str]]) -> list[dict[str, Any
     sessions: list[dict[str, Any]] = []
     seen: dict[tuple, str] = {}
     for path in paths:
+        if Path(path).is_dir():
+            raise InvalidParameterError(f"{path} is a folder; give the results.json `twin experiment` wrote in it.")
+        if not Path(path).is_file():
+            raise InvalidParameterError(f"{path} does not exist; give a results.json of `twin experiment`.")
         try:
             data = json.loads(Path(path).read_text(encoding="utf-8"))
             runs = data["sessions"]
@@ -95,7 +103,19 @@ def load_sessions(paths: Sequence[str | os.PathLike[str]]) -> list[dict[str, Any
                 f"{path} is not the results.json of `twin experiment` (a JSON object whose "
                 f"'sessions' each have a 'config' with board, method, seed and subject): {exc!r}"
             ) from exc
-        for key in keys:
+        for session, key in zip(runs, keys):
+            validation = session.get("validation")
+            if isinstance(validation, dict):
+                missing = [f"validation {m}" for m in _VALIDATION_KEYS if m not in validation]
+            else:
+                missing = ["validation"]
+            missing += [] if isinstance(session.get("iterations"), list) else ["iterations"]
+            if missing:
+                raise InvalidParameterError(
+                    f"{path}: the session of board {key[0]!r}, seed {key[1]}, subject {key[2]}, method "
+                    f"{key[3]!r} has no {', '.join(missing)}; was it interrupted? Every session needs "
+                    f"its validation ({', '.join(_VALIDATION_KEYS)}) and iterations."
+                )
             if key in seen:
                 raise InvalidParameterError(
                     f"{path} and {seen[key]} both ran board {key[0]!r}, seed {key[1]}, subject "
@@ -130,18 +150,24 @@ def paired_differences(
         for metric in POOLED_METRICS:
             x = np.array([first[k][metric] for k in common])
             y = np.array([second[k][metric] for k in common])
+            finite = np.isfinite(x) & np.isfinite(y)
+            skipped = int(np.sum(~finite))
+            if not finite.any():
+                continue
+            x, y = x[finite], y[finite]
             d = x - y
             sign = -1.0 if metric in _LOWER_IS_BETTER else 1.0
             rows.append(PairedDifference(
                 board=board, metric=metric, mean_a=float(x.mean()), mean_b=float(y.mean()),
                 difference=float(d.mean()),
                 standard_error=float(d.std(ddof=1) / np.sqrt(d.size)) if d.size > 1 else float("nan"),
-                a_better=int(np.sum(sign * d > 0)), subjects=int(d.size),
+                a_better=int(np.sum(sign * d > 0)), subjects=int(d.size), skipped=skipped,
             ))
     if not rows:
         methods = sorted({m for _, m in values})
         raise InvalidParameterError(
-            f"No subject ran both {a!r} and {b!r} on one board; the sessions have methods {methods}."
+            f"No subject ran both {a!r} and {b!r} on one board with finite metrics; the sessions "
+            f"have methods {methods}."
         )
     return rows
 
@@ -157,6 +183,10 @@ def markdown(rows: Sequence[PairedDifference], a: str, b: str) -> str:
             f"| {r.board} | {r.metric} | {r.mean_a:.3g} | {r.mean_b:.3g} | "
             f"{r.difference:+.3g} ± {r.standard_error:.2g} | {r.a_better}/{r.subjects} |"
         )
+    skipped = [f"{r.board} {r.metric} {r.skipped}" for r in rows if r.skipped]
+    if skipped:
+        lines.append("")
+        lines.append(f"Left out, subjects with a NaN or infinite value: {', '.join(skipped)}.")
     return "\n".join(lines) + "\n"
 
 
@@ -167,7 +197,8 @@ def _key(session: dict[str, Any]) -> tuple:
 
 def _metrics(session: dict[str, Any]) -> dict[str, float]:
     validation = session["validation"]
-    row = {name: float(validation[name]) for name in BETTER}
+    # JSON null (a metric that could not be computed) counts as NaN, left out with a count.
+    row = {name: float("nan") if validation[name] is None else float(validation[name]) for name in BETTER}
     row["goal_error"] = goal_error(validation)
     row["iterations"] = float(len(session["iterations"]))
     return row

@@ -15,6 +15,8 @@ from __future__ import annotations
 
 import dataclasses
 import os
+import zipfile
+from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
@@ -157,5 +159,42 @@ def load_ppo(path: str | os.PathLike[str], env: gym.Env | None = None, config: P
 
     A pretrained policy may have been trained with other settings; the cooperation
     continues with the paper's. The network is the saved one.
+
+    Raises:
+        InvalidParameterError: If ``path`` is not a loadable PPO for ``env``.
     """
-    return _quiet(PPO.load(path, env=env, device="cpu", **learning_kwargs(config)))
+    check_ppo_file(path)
+    try:
+        model = PPO.load(path, env=env, device="cpu", **learning_kwargs(config))
+    except Exception as exc:  # SB3 reports a bad file as ValueError, KeyError, RuntimeError...
+        raise InvalidParameterError(
+            f"Policy {str(path)!r} is not a loadable stable-baselines3 PPO for this board: {exc!r}"
+        ) from exc
+    return _quiet(model)
+
+
+def check_ppo_file(path: str | os.PathLike[str]) -> Path:
+    """Checks, without loading it, that ``path`` looks like a stable-baselines3 save: an
+    existing file that is a zip archive with its ``data`` and ``policy.pth`` entries.
+
+    Raises:
+        InvalidParameterError: Saying what the file is instead.
+    """
+    path = Path(path)
+    if path.is_dir():
+        raise InvalidParameterError(f"Policy {str(path)!r} is a folder; give the .zip file of a saved PPO.")
+    if not path.is_file():
+        raise InvalidParameterError(f"Policy {str(path)!r} does not exist.")
+    try:
+        with zipfile.ZipFile(path) as archive:
+            names = set(archive.namelist())
+    except (zipfile.BadZipFile, OSError) as exc:
+        raise InvalidParameterError(
+            f"Policy {str(path)!r} is not a stable-baselines3 save (not a zip archive: {exc})."
+        ) from None
+    missing = {"data", "policy.pth"} - names
+    if missing:
+        raise InvalidParameterError(
+            f"Policy {str(path)!r} is not a stable-baselines3 save: it lacks {', '.join(sorted(missing))}."
+        )
+    return path

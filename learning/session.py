@@ -21,7 +21,10 @@ Outputs in the session folder::
 
     policy.zip                  the final policy (loads with stable_baselines3.PPO.load)
     recordings/episode_NNNN.npz one recording per training episode (twin.recording)
-    validation/episode_0000.npz the validation episode
+    validation/episode_NNNN.npz the validation episode
+
+Recordings are never replaced: a second session into the same folder numbers its
+episodes on (docs/recordings.md), and each row of ``session.json`` names its recording.
     reward_maps/map_NNNN.npz    the reward map after each episode, and map_0000 the first
     session.json                configuration, per-episode metrics (Eq. 11-16), validation
 """
@@ -46,14 +49,14 @@ from learning.evl import EvlModel, check_posterior_memory
 from learning.goal_frame import GoalFrame, map_peak
 from learning.grid import StateGrid
 from learning.metrics import episode_metrics
-from learning.ppo import PPOConfig, load_ppo
+from learning.ppo import PPOConfig, check_ppo_file, load_ppo
 from learning.reward import METHODS as REWARD_METHODS
 from learning.reward import RewardMap
 from learning.reward_env import RewardMapEnv, start_reward, unit_range
 from learning.smbi import Smbi
 from twin.errors import UnknownNameError
 from twin.gym_env import BoardEnv
-from twin.recording import Episode, episode_filename, read_episode
+from twin.recording import Episode, open_recording_folder, read_episode
 from twin.run import new_recorder, record_row
 from twin.scene import check_board
 
@@ -74,7 +77,8 @@ def pretrained_policy_path(board: str, folder: str | os.PathLike[str] | None = N
     ``scripts/pretrain_fixed.py`` makes them, named ``fixed_{board}.zip``.
 
     Raises:
-        InvalidParameterError: if ``folder`` is given and holds no policy for ``board``.
+        InvalidParameterError: if ``folder`` is given and holds no policy for ``board``, or
+            one that is not a stable-baselines3 save.
     """
     from assets import ASSETS_DIR
 
@@ -88,7 +92,7 @@ def pretrained_policy_path(board: str, folder: str | os.PathLike[str] | None = N
             f"No pretrained policy for the {board} board in {str(folder)!r}: expected {path.name} "
             f"(as scripts/pretrain_fixed.py --out writes it); found {found or 'none'}."
         )
-    return path
+    return check_ppo_file(path)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -143,7 +147,8 @@ class EpisodeLog(gym.Wrapper):
 
     Args:
         env: A :class:`twin.BoardEnv`, possibly wrapped.
-        record_dir: Where the recordings go (``episode_NNNN.npz``).
+        record_dir: The recording folder (``episode_NNNN.npz``, numbered on after those
+            already there); opened (created, checked writable) here.
         meta: Extra meta entries of every recording.
         on_episode_end: Called with each finished episode, read back from its file.
     """
@@ -156,7 +161,7 @@ class EpisodeLog(gym.Wrapper):
         on_episode_end: Callable[[Episode], None],
     ) -> None:
         super().__init__(env)
-        self.record_dir = Path(record_dir)
+        self.folder = open_recording_folder(record_dir)
         self.meta = meta
         self.on_episode_end = on_episode_end
         self.episodes = 0
@@ -182,7 +187,7 @@ class EpisodeLog(gym.Wrapper):
                 fell=bool(task.fell), stopped=bool(task.human.wants_to_stop), steps_run=steps,
                 episode=self.episodes,
             )
-            path = self._recorder.save(self.record_dir / episode_filename(self.episodes))
+            path = self.folder.save(self._recorder)
             self.episodes += 1
             self.on_episode_end(read_episode(path))
         return obs, reward, terminated, truncated, info
@@ -271,6 +276,7 @@ def _summary(episode: Episode, human: Human) -> dict[str, Any]:
         "fell": bool(episode.meta["fell"]),
         "stopped": bool(episode.meta["stopped"]),
         "intended_goal": None if goal is None else np.asarray(goal, dtype=float).tolist(),
+        "recording": f"{episode.path.parent.name}/{episode.path.name}",
     }
 
 

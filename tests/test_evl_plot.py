@@ -54,5 +54,7 @@ def test_evl_plot_needs_the_board_extent_in_the_meta(tmp_path, capsys):
 
 def test_evl_plot_refuses_a_grid_of_size_zero(tmp_path, capsys):
     folder = record(tmp_path / "recording", episodes=1)
-    assert main(["evl-plot", str(folder), "--out", str(tmp_path / "x.png"), "--grid", "0"]) == 2
-    assert "at least (1, 1) cells" in capsys.readouterr().err
+    with pytest.raises(SystemExit) as exit_info:
+        main(["evl-plot", str(folder), "--out", str(tmp_path / "x.png"), "--grid", "0"])
+    assert exit_info.value.code == 2
+    assert "expected an integer in 2..512, got 0" in capsys.readouterr().err

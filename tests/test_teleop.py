@@ -299,10 +299,11 @@ def test_a_bad_input_argument_lists_the_valid_forms(capsys):
 @pytest.mark.parametrize(
     "text, kind, host, port, device",
     [
-        ("keyboard", "keyboard", "0.0.0.0", 0, None),
-        ("gamepad", "gamepad", "0.0.0.0", 0, None),
-        ("gamepad:/dev/input/event3", "gamepad", "0.0.0.0", 0, "/dev/input/event3"),
-        ("udp:9000", "udp", "0.0.0.0", 9000, None),
+        ("keyboard", "keyboard", "127.0.0.1", 0, None),
+        ("gamepad", "gamepad", "127.0.0.1", 0, None),
+        ("gamepad:/dev/input/event3", "gamepad", "127.0.0.1", 0, "/dev/input/event3"),
+        ("udp:9000", "udp", "127.0.0.1", 9000, None),
+        ("udp:0.0.0.0:9870", "udp", "0.0.0.0", 9870, None),
         ("udp:127.0.0.1:9000", "udp", "127.0.0.1", 9000, None),
         ("udp:[::1]:9000", "udp", "::1", 9000, None),
     ],

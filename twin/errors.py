@@ -27,3 +27,7 @@ class RecordingError(TwinError):
 
 class ParameterError(TwinError, ValueError):
     """An argument outside its valid range; the message names the range."""
+
+
+class OutputPathError(TwinError, ValueError):
+    """An output file or folder that cannot be written; found before the work starts."""

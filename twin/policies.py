@@ -82,6 +82,13 @@ def make_policy(name: str, seed: int | None = None) -> Policy:
         return POLICIES[name](seed)
     if os.path.isfile(name):
         return load_sb3_policy(name)
+    if os.path.isdir(name):
+        raise AssetError(f"Robot policy {name!r} is a folder; give the .zip file of a saved PPO in it.")
+    if name.endswith(".zip") or os.sep in name:
+        raise AssetError(
+            f"Robot policy file {name!r} does not exist; give the path of a saved PPO .zip "
+            f"or one of {', '.join(sorted(POLICIES))}."
+        )
     raise UnknownNameError("robot policy", name, [*POLICIES, "PATH.zip (a saved stable-baselines3 PPO)"])
 
 

@@ -4,7 +4,10 @@ A recording holds equal-length time series (one row per control step) plus a ``m
 entry: a JSON string (a 0-d unicode array, so ``numpy.load(path)`` reads it without
 pickle) that names every series with its unit, frame and columns. Files are written to a
 temporary name in the same folder and renamed into place, so a crash never leaves a
-half-written file under the final name.
+half-written file under the final name. A recording folder (:func:`open_recording_folder`)
+numbers its episodes on after the highest one there and never replaces one; every
+recording names the run (one command) that wrote it in ``meta["run"]``
+(docs/recordings.md).
 
 Reading a recording needs numpy alone::
 
@@ -15,20 +18,28 @@ Reading a recording needs numpy alone::
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import json
 import os
-import tempfile
+import re
+import secrets
+import time
 import zipfile
 from pathlib import Path
-from typing import Any, Mapping
+from typing import Any, Mapping, Sequence
 
 import numpy as np
 
 from twin.errors import RecordingError
+from twin.outputs import check_writable_folder
 
 FORMAT = "mico-board-twin/episode"
 VERSION = 1
+TEMP_SUFFIX = ".npz.tmp"
+_EPISODE_NAME = re.compile(r"episode_(\d{4,})\.npz")
+# .episode_NNNN.PID.HEX.npz.tmp; older versions wrote .episode_NNNN.RANDOM.npz.tmp (no pid).
+_TEMP_NAME = re.compile(r"\.episode_\d{4,}\.(?:(?P<pid>\d+)\.[0-9a-f]+|[^.]+)\.npz\.tmp")
 
 # name -> (unit, frame, column names). Extra series may be added by callers.
 STANDARD_FIELDS: dict[str, tuple[str, str, tuple[str, ...]]] = {
@@ -84,19 +95,15 @@ class EpisodeRecorder:
         return write_episode(path, self.arrays(), self.meta, self.fields)
 
 
-def write_episode(
-    path: str | os.PathLike[str],
+def _header(
     arrays: Mapping[str, np.ndarray],
     meta: Mapping[str, Any],
-    fields: Mapping[str, tuple[str, str, tuple[str, ...]]] = STANDARD_FIELDS,
-) -> Path:
-    """Writes one episode atomically (temporary file, then rename)."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
+    fields: Mapping[str, tuple[str, str, tuple[str, ...]]],
+) -> dict[str, Any]:
     lengths = {name: len(a) for name, a in arrays.items()}
     if len(set(lengths.values())) > 1:
         raise RecordingError(f"Series of unequal length cannot be recorded: {lengths}.")
-    header = {
+    return {
         "format": FORMAT,
         "version": VERSION,
         "steps": next(iter(lengths.values()), 0),
@@ -107,18 +114,148 @@ def write_episode(
             if name in arrays
         },
     }
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=".npz.tmp", dir=path.parent)
+
+
+def _write_temp(directory: Path, stem: str, arrays: Mapping[str, np.ndarray], header: dict) -> Path:
+    """Writes the file under a hidden temporary name (``.STEM.PID.HEX.npz.tmp``) in
+    ``directory``, created with the umask's permissions; returns that name."""
+    tmp = directory / f".{stem}.{os.getpid()}.{secrets.token_hex(4)}{TEMP_SUFFIX}"
+    fd = os.open(tmp, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o666)
     try:
         with os.fdopen(fd, "wb") as fh:
             np.savez_compressed(fh, meta=np.array(json.dumps(header)), **dict(arrays))
             fh.flush()
             os.fsync(fh.fileno())
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
+    return tmp
+
+
+def write_episode(
+    path: str | os.PathLike[str],
+    arrays: Mapping[str, np.ndarray],
+    meta: Mapping[str, Any],
+    fields: Mapping[str, tuple[str, str, tuple[str, ...]]] = STANDARD_FIELDS,
+) -> Path:
+    """Writes one episode atomically to ``path`` (temporary file, then rename); a file
+    already there is replaced. Folders of episodes use :class:`RecordingFolder`, which
+    never replaces one."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = _write_temp(path.parent, path.stem, arrays, _header(arrays, meta, fields))
+    try:
         os.replace(tmp, path)
     except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
+        tmp.unlink(missing_ok=True)
         raise
     return path
+
+
+def _writer_alive(pid: int) -> bool:
+    if pid == os.getpid():
+        return True
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:  # someone else's live process
+        return True
+    return True
+
+
+def remove_stale_temps(directory: str | os.PathLike[str]) -> list[Path]:
+    """Removes this project's temporary episode files (``.episode_NNNN.*.npz.tmp``) that no
+    live process is writing, e.g. left by a SIGKILL mid-write; returns those removed."""
+    removed = []
+    for tmp in Path(directory).glob(f".episode_*{TEMP_SUFFIX}"):
+        match = _TEMP_NAME.fullmatch(tmp.name)
+        if match is None:
+            continue
+        pid = match.group("pid")
+        if pid is not None and _writer_alive(int(pid)):
+            continue
+        with contextlib.suppress(FileNotFoundError):
+            tmp.unlink()
+            removed.append(tmp)
+    return removed
+
+
+def new_run_id() -> str:
+    """A name for one command's recordings: its start time and a random tag."""
+    return f"{time.strftime('%Y%m%d-%H%M%S')}-{secrets.token_hex(3)}"
+
+
+class RecordingFolder:
+    """A folder of episode recordings that never loses one.
+
+    Opening it (:func:`open_recording_folder`) creates the folder, proves it writable and
+    removes stale temporary files. Each :meth:`save` writes the next
+    ``episode_NNNN.npz`` after the highest one there, never replacing a file (a second
+    writer in the same folder takes the next free number), and stamps the recording's
+    meta with :attr:`run`, the id shared by every episode this folder object saves.
+
+    Attributes:
+        path: The folder.
+        run: The run id written to each recording's ``meta["run"]``.
+        removed: Stale temporary files removed on opening.
+    """
+
+    def __init__(self, path: str | os.PathLike[str], run: str | None = None) -> None:
+        self.path = check_writable_folder(path, what="Recording folder")
+        self.run = run or new_run_id()
+        self.removed = remove_stale_temps(self.path)
+
+    def next_index(self) -> int:
+        """The number after the highest ``episode_NNNN.npz`` in the folder (0 if none)."""
+        indices = [
+            int(m.group(1)) for p in self.path.glob("episode_*.npz")
+            if (m := _EPISODE_NAME.fullmatch(p.name))
+        ]
+        return max(indices, default=-1) + 1
+
+    def save(self, recorder: EpisodeRecorder) -> Path:
+        """Writes ``recorder``'s episode as the folder's next episode; returns its path."""
+        recorder.meta["run"] = self.run
+        arrays = recorder.arrays()
+        index = self.next_index()
+        tmp = _write_temp(
+            self.path, Path(episode_filename(index)).stem, arrays, _header(arrays, recorder.meta, recorder.fields)
+        )
+        try:
+            while True:
+                path = self.path / episode_filename(index)
+                try:
+                    os.link(tmp, path)  # fails if the name is taken: never replaces
+                    break
+                except FileExistsError:
+                    index += 1
+                except OSError:  # a file system without hard links
+                    if path.exists():
+                        index += 1
+                        continue
+                    os.replace(tmp, path)
+                    break
+        finally:
+            tmp.unlink(missing_ok=True)
+        return path
+
+
+def open_recording_folder(directory: str | os.PathLike[str] | None) -> RecordingFolder | None:
+    """The recording folder every recording command opens before its first step (None
+    for None): created, proved writable, stale temporary files removed.
+
+    Raises:
+        OutputPathError: If ``directory`` is a file, under a file, or not writable.
+    """
+    return None if directory is None else RecordingFolder(directory)
+
+
+def save_recording(recorder: EpisodeRecorder, target: RecordingFolder | str | os.PathLike[str]) -> Path:
+    """Saves ``recorder`` as the next episode of a :class:`RecordingFolder`, or to a file path."""
+    if isinstance(target, RecordingFolder):
+        return target.save(recorder)
+    return recorder.save(target)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -139,8 +276,11 @@ class Episode:
 
 
 def read_episode(path: str | os.PathLike[str]) -> Episode:
-    """Reads a recording written by :func:`write_episode`, checking its format."""
+    """Reads a recording written by :func:`write_episode`, checking its format and that
+    every series has one row per step."""
     path = Path(path)
+    if path.is_dir():
+        raise RecordingError(f"Recording {str(path)!r} is a folder; give an episode_NNNN.npz file in it.")
     if not path.is_file():
         raise RecordingError(f"Recording {str(path)!r} does not exist.")
     try:
@@ -154,19 +294,57 @@ def read_episode(path: str | os.PathLike[str]) -> Episode:
         meta = json.loads(str(arrays.pop("meta")))
     except json.JSONDecodeError as exc:
         raise RecordingError(f"Recording {str(path)!r} has a corrupt 'meta' header ({exc}).") from exc
-    if meta.get("format") != FORMAT:
+    if not isinstance(meta, dict) or meta.get("format") != FORMAT:
+        found = meta.get("format") if isinstance(meta, dict) else type(meta).__name__
+        raise RecordingError(f"Recording {str(path)!r} has format {found!r}; expected {FORMAT!r}.")
+    lengths = {name: len(a) if a.ndim else 0 for name, a in arrays.items()}
+    if len(set(lengths.values())) > 1:
+        common = max(set(lengths.values()), key=list(lengths.values()).count)
+        odd = ", ".join(f"{name} {n}" for name, n in lengths.items() if n != common)
         raise RecordingError(
-            f"Recording {str(path)!r} has format {meta.get('format')!r}; expected {FORMAT!r}."
+            f"Recording {str(path)!r} has series of unequal length: {odd} rows, the others {common}; "
+            "every series must have one row per step."
         )
     return Episode(path=path, meta=meta, arrays=arrays)
+
+
+def one_run(episodes: Sequence[Episode], run: str | None = None) -> list[Episode]:
+    """The episodes of one run (``meta["run"]``): all of them if they are one run, else those
+    of ``run``.
+
+    Raises:
+        RecordingError: If they are several runs and ``run`` is None, or ``run`` is not one
+            of them; the message lists the runs with their episode files.
+    """
+    runs: dict[str, list[Episode]] = {}
+    for episode in episodes:
+        runs.setdefault(str(episode.meta.get("run", "none")), []).append(episode)
+    if run is None and len(runs) <= 1:
+        return list(episodes)
+    if run in runs:
+        return runs[run]
+    listed = "; ".join(
+        f"{name} ({len(eps)} episodes, {eps[0].path.name}..{eps[-1].path.name})" for name, eps in runs.items()
+    )
+    folder = str(episodes[0].path.parent)
+    if run is None:
+        raise RecordingError(
+            f"Recording folder {folder!r} holds {len(runs)} runs: {listed}. Choose one (twin evl-plot --run RUN)."
+        )
+    raise RecordingError(f"Recording folder {folder!r} has no run {run!r}. Its runs: {listed}.")
 
 
 def episode_paths(directory: str | os.PathLike[str]) -> list[Path]:
     """The episode files in a recording folder, in episode order."""
     directory = Path(directory)
+    if directory.is_file():
+        raise RecordingError(f"Recording folder {str(directory)!r} is a file; give the folder of episode_*.npz files.")
     if not directory.is_dir():
         raise RecordingError(f"Recording folder {str(directory)!r} does not exist.")
-    paths = sorted(directory.glob("episode_*.npz"))
+    paths = sorted(
+        (p for p in directory.glob("episode_*.npz") if _EPISODE_NAME.fullmatch(p.name)),
+        key=lambda p: int(_EPISODE_NAME.fullmatch(p.name).group(1)),
+    )
     if not paths:
         raise RecordingError(f"Recording folder {str(directory)!r} holds no episode_*.npz files.")
     return paths

@@ -6,14 +6,14 @@ import dataclasses
 import os
 import time
 from pathlib import Path
-from typing import Sequence
+from typing import Callable, Sequence
 
 import numpy as np
 from dm_control.rl import control
 
 from twin.observers import StepObserver
 from twin.policies import Policy
-from twin.recording import EpisodeRecorder, episode_filename
+from twin.recording import EpisodeRecorder, RecordingFolder, open_recording_folder, save_recording
 
 
 @dataclasses.dataclass(frozen=True)
@@ -108,7 +108,7 @@ def run_episode(
     *,
     episode: int = 0,
     recorder: EpisodeRecorder | None = None,
-    record_path: str | os.PathLike[str] | None = None,
+    record_path: RecordingFolder | str | os.PathLike[str] | None = None,
     observers: Sequence[StepObserver] = (),
 ) -> EpisodeSummary:
     """Runs one episode; the recording (if any) is saved even when interrupted.
@@ -118,7 +118,8 @@ def run_episode(
         policy: The robot's policy (observation -> action).
         episode: Episode index, for the summary.
         recorder: Collects the episode's series; saved to ``record_path``.
-        record_path: Where the recording goes.
+        record_path: Where the recording goes: a file, or the next episode of a
+            :class:`twin.recording.RecordingFolder`.
         observers: Viewers and probes called after reset and each step.
     """
     start = time.perf_counter()
@@ -142,7 +143,7 @@ def run_episode(
         saved = None
         if recorder is not None and record_path is not None:
             recorder.meta.update(fell=fell, stopped=stopped, steps_run=steps, episode=episode)
-            saved = recorder.save(record_path)
+            saved = save_recording(recorder, record_path)
     return EpisodeSummary(
         episode=episode,
         steps=steps,
@@ -158,18 +159,25 @@ def run(
     env: control.Environment,
     policy: Policy,
     episodes: int = 1,
-    record_dir: str | os.PathLike[str] | None = None,
+    record_dir: RecordingFolder | str | os.PathLike[str] | None = None,
     meta: dict | None = None,
     observers: Sequence[StepObserver] = (),
+    on_episode: Callable[[EpisodeSummary], None] | None = None,
 ) -> list[EpisodeSummary]:
-    """Runs ``episodes`` episodes, recording each to ``record_dir`` if given."""
+    """Runs ``episodes`` episodes, recording each to ``record_dir`` if given.
+
+    Args:
+        record_dir: A recording folder (numbering goes on after the episodes already
+            there; see :class:`twin.recording.RecordingFolder`), or one already open.
+        on_episode: Called with each episode's summary as it ends, so that a run
+            interrupted later has reported the episodes it finished.
+    """
+    folder = record_dir if isinstance(record_dir, RecordingFolder) else open_recording_folder(record_dir)
     summaries = []
     for i in range(episodes):
-        recorder = path = None
-        if record_dir is not None:
-            recorder = new_recorder(env, dict(meta or {}))
-            path = Path(record_dir) / episode_filename(i)
-        summaries.append(
-            run_episode(env, policy, episode=i, recorder=recorder, record_path=path, observers=observers)
-        )
+        recorder = new_recorder(env, dict(meta or {})) if folder is not None else None
+        summary = run_episode(env, policy, episode=i, recorder=recorder, record_path=folder, observers=observers)
+        summaries.append(summary)
+        if on_episode is not None:
+            on_episode(summary)
     return summaries

@@ -80,8 +80,10 @@ def _quat(R: np.ndarray) -> np.ndarray:
 def build_spec(board: str) -> tuple[mujoco.MjSpec, BoardInfo]:
     """The scene of ``board`` as an :class:`mujoco.MjSpec`, with its :class:`BoardInfo`."""
     check_board(board)
-    spec = _load_spec(MJCF_DIR / f"{board}.xml")
+    path = MJCF_DIR / f"{board}.xml"
+    spec = _load_spec(path)
     arm = _load_spec(MICO_XML)
+    _check_board_spec(spec, path)
 
     p_world_tool, R_world_tool = _tool_pose(Q_GRIP)
     board_body = spec.body("board")
@@ -139,14 +141,66 @@ def build_spec(board: str) -> tuple[mujoco.MjSpec, BoardInfo]:
         plate_extent=numeric["plate_extent"].reshape(2, 2),
         ball_radius=float(ball_geom.size[0]),
     )
-    _add_home_key(spec, info)
+    _add_home_key(spec, info, path)
     return spec, info
 
 
-def _add_home_key(spec: mujoco.MjSpec, info: BoardInfo) -> None:
+# What a board file must name (the board frame, its holders' pivots, the ball's start).
+BOARD_SITES: tuple[str, ...] = ("robot_grip", "human_grip", "ball_start")
+# Custom numerics: [x_min, x_max, y_min, y_max] [m] in the board frame.
+BOARD_NUMERICS: tuple[str, ...] = ("ball_extent", "plate_extent")
+
+
+def _check_board_spec(spec: mujoco.MjSpec, path) -> None:
+    """Raises AssetError naming ``path``, the element and what is valid, for a board file
+    that parses but lacks what the scene is built from."""
+    where = f"MJCF file {str(path)!r}"
+    board = spec.body("board")
+    if board is None:
+        raise AssetError(f"{where} has no body 'board'; a board file holds the board as <body name=\"board\">.")
+    if not any(j.name == "board" and j.type == mujoco.mjtJoint.mjJNT_FREE for j in board.joints):
+        raise AssetError(
+            f"{where}: body 'board' has no free joint 'board'; the board must be free "
+            "(<freejoint name=\"board\"/>), held only by the two grips' welds."
+        )
+    for name in BOARD_SITES:
+        if spec.site(name) is None:
+            raise AssetError(
+                f"{where} has no site {name!r}; a board file needs the sites {', '.join(BOARD_SITES)}."
+            )
+    numerics = {n.name: n for n in spec.numerics}
+    for name in BOARD_NUMERICS:
+        if name not in numerics:
+            raise AssetError(
+                f"{where} has no <numeric name={name!r}>; a board file needs {', '.join(BOARD_NUMERICS)}, "
+                "each x_min x_max y_min y_max [m] in the board frame."
+            )
+        data = np.array(numerics[name].data, dtype=float)
+        if data.shape != (4,) or not np.all(np.isfinite(data)) or not (data[0] < data[1] and data[2] < data[3]):
+            raise AssetError(
+                f"{where}: <numeric name={name!r}> holds {data.tolist()}; valid: four finite numbers "
+                "x_min x_max y_min y_max [m] with min < max."
+            )
+    if spec.geom("ball") is None or spec.joint("ball") is None:
+        raise AssetError(f"{where} has no geom 'ball' with its free joint 'ball'; include ball.xml.")
+
+
+def _compile(spec: mujoco.MjSpec, path) -> mujoco.MjModel:
+    try:
+        return spec.compile()
+    except (ValueError, mujoco.FatalError) as exc:
+        # MuJoCo's message spans lines ("Error: ...", "Element name ..., line N").
+        reason = "; ".join(line.strip().removeprefix("Error: ") for line in str(exc).splitlines() if line.strip())
+        raise AssetError(
+            f"The scene of MJCF file {str(path)!r} does not compile: {reason}. Valid: positive sizes, "
+            "texture and mesh files that exist, names that resolve."
+        ) from exc
+
+
+def _add_home_key(spec: mujoco.MjSpec, info: BoardInfo, path) -> None:
     for key in list(spec.keys):
         spec.delete(key)
-    model = spec.compile()
+    model = _compile(spec, path)
     qpos = model.qpos0.copy()
     ball_qadr = model.jnt_qposadr[model.joint("ball").id]
     board_qadr = model.jnt_qposadr[model.joint("board").id]
@@ -173,11 +227,7 @@ def _add_home_key(spec: mujoco.MjSpec, info: BoardInfo) -> None:
 @functools.lru_cache(maxsize=None)
 def _compiled(board: str) -> tuple[mujoco.MjModel, BoardInfo]:
     spec, info = build_spec(board)
-    try:
-        model = spec.compile()
-    except ValueError as exc:
-        raise AssetError(f"The {board!r} scene does not compile: {exc}") from exc
-    return model, info
+    return _compile(spec, MJCF_DIR / f"{board}.xml"), info
 
 
 def load_model(board: str) -> tuple[mujoco.MjModel, BoardInfo]:

@@ -6,6 +6,8 @@ import argparse
 import json
 import platform
 
+from cli.bench import parts
+
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     p = subparsers.add_parser(
@@ -14,20 +16,15 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--json", action="store_true", help="print one JSON object (one key per figure)")
     p.add_argument(
         "--only", nargs="+", metavar="PART",
-        help="only the figure functions whose entry contains PART (e.g. loop, evl)",
+        help=f"only these parts: {', '.join(parts())}",
     )
     p.set_defaults(func=main)
 
 
 def main(args: argparse.Namespace) -> int:
-    from cli.bench import FIGURES, run_all
+    from cli.bench import run_all
 
-    only = set(args.only) if args.only else None
-    if only and not any(o in e for e in FIGURES for o in only):
-        from twin.errors import UnknownNameError
-
-        raise UnknownNameError("bench part", " ".join(sorted(only)), FIGURES)
-    results = run_all(only)
+    results = run_all(set(args.only) if args.only else None)
     if args.json:
         print(json.dumps(results, sort_keys=True))
     else:

@@ -61,7 +61,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 def main(args: argparse.Namespace) -> int:
     from twin.camera.charuco import CharucoTarget, calibrate
     from twin.camera.sources import SIM, VideoSource, parse_source
+    from twin.outputs import check_output_file
 
+    check_output_file(args.out, "Camera calibration")  # before the views are taken
     target = CharucoTarget(args.squares, args.square_m, args.marker_m)
     source = parse_source(args.source)
     if source == SIM:

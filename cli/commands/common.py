@@ -27,11 +27,28 @@ def _int_at_least(minimum: int, name: str):
     return parse
 
 
+def int_in_range(low: int, high: int):
+    """An argument type: an integer in [``low``, ``high``]."""
+    name = f"an integer in {low}..{high}"
+
+    def parse(text: str) -> int:
+        value = _int_at_least(low, name)(text)
+        if value > high:
+            raise argparse.ArgumentTypeError(f"expected {name}, got {value}")
+        return value
+
+    parse.__name__ = "integer"
+    return parse
+
+
 positive_int = _int_at_least(1, "a positive integer")
 non_negative_int = _int_at_least(0, "an integer >= 0")
 
 
-def _finite_float(name: str, valid: Callable[[float], bool]):
+def finite_float(name: str, valid: Callable[[float], bool]):
+    """An argument type: a finite float for which ``valid`` holds; ``name`` describes the
+    valid values in the error (e.g. "a finite number > 0")."""
+
     def parse(text: str) -> float:
         try:
             value = float(text)
@@ -45,9 +62,9 @@ def _finite_float(name: str, valid: Callable[[float], bool]):
     return parse
 
 
-non_negative_float = _finite_float("a finite number >= 0", lambda value: value >= 0)
-positive_float = _finite_float("a finite number > 0", lambda value: value > 0)
-share = _finite_float("a share in [0, 1]", lambda value: 0 <= value <= 1)
+non_negative_float = finite_float("a finite number >= 0", lambda value: value >= 0)
+positive_float = finite_float("a finite number > 0", lambda value: value > 0)
+share = finite_float("a share in [0, 1]", lambda value: 0 <= value <= 1)
 
 
 def add_learner_arguments(parser: argparse.ArgumentParser) -> None:
@@ -88,7 +105,9 @@ def add_viewer_arguments(parser: argparse.ArgumentParser, *, live: bool = True, 
     where = group.add_mutually_exclusive_group()
     where.add_argument(
         "--meshcat", action="store_true",
-        help="start a local meshcat server, print its URL and show the twin there",
+        help="start a local meshcat server, print its URL and show the twin there; its web page "
+        "(port 7000 or the next free one) is served on every network interface, so any machine "
+        "that reaches this one can watch (not steer); its command port stays on 127.0.0.1",
     )
     where.add_argument(
         "--meshcat-url", metavar="tcp://HOST:PORT", type=zmq_url,

@@ -6,6 +6,8 @@ import argparse
 import sys
 import time
 
+from cli.commands.common import non_negative_float, non_negative_int, positive_float, positive_int
+
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     p = subparsers.add_parser(
@@ -22,19 +24,22 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "--can-interface", required=True, help="python-can interface, e.g. virtual, socketcan"
     )
     p.add_argument("--can-channel", required=True, help="channel on that interface, e.g. vcan0")
-    p.add_argument("--bitrate", type=int, default=1_000_000, help="bus bitrate [bit/s]")
     p.add_argument(
-        "--duration", type=float, default=None, help="stop after this long [s]; default: Ctrl-C"
+        "--bitrate", type=positive_int, default=1_000_000, help="bus bitrate [bit/s] (default: 1000000)"
+    )
+    p.add_argument(
+        "--duration", type=positive_float, default=None, help="stop after this long [s] (> 0); default: Ctrl-C"
     )
     p.add_argument(
         "--fault", action="append", default=[], metavar="KEY=VALUE",
-        help="inject a fault (repeatable): drop=RATE, delay=SECONDS, corrupt=RATE, "
-        "actuator=JOINT[:CODE], bus-gone",
+        help="inject a fault (repeatable): drop=RATE (0..1), delay=SECONDS (finite, >= 0), "
+        "corrupt=RATE (0..1), actuator=JOINT[:CODE] (joint 1-6, code 0-65535), bus-gone[=yes|no]",
     )
     p.add_argument(
-        "--fault-after", type=float, default=0.0, help="inject the faults after this long [s]"
+        "--fault-after", type=non_negative_float, default=0.0,
+        help="inject the faults after this long [s] (default: 0)",
     )
-    p.add_argument("--seed", type=int, default=None, help="seed of the fault injection")
+    p.add_argument("--seed", type=non_negative_int, default=None, help="seed of the fault injection (>= 0)")
     p.set_defaults(func=main)
 
 

@@ -1,9 +1,11 @@
 """``twin evl-plot``: learn the EVL reward from recorded episodes and draw Fig. 5.
 
-    twin evl-plot RECORDING_DIR --out PNG [--method evl|bayes] [--grid 64]
+    twin evl-plot RECORDING_DIR --out PNG [--method evl|bayes] [--grid 64] [--run RUN]
 
 The board's ball region comes from each recording's ``board_extent`` meta entry and the
-sample time from ``control_timestep``; the episodes are learned from in order.
+sample time from ``control_timestep``; the episodes are learned from in order. A folder
+that holds the recordings of several runs (``meta["run"]``, docs/recordings.md) is
+refused unless ``--run`` names the one to learn from.
 """
 
 from __future__ import annotations
@@ -13,10 +15,15 @@ import os
 
 import numpy as np
 
+from cli.commands.common import int_in_range
 from learning.errors import InvalidGridError, InvalidTrajectoryError
 from learning.evl import EvlModel
 from learning.grid import StateGrid
 from learning.reward import METHODS, RewardMap
+
+# Grid cells per axis at most: the EVL update's memory and time grow with the cells
+# (512 x 512: about 5 s an episode; 100000 would need hundreds of GB).
+MAX_GRID = 512
 
 
 def _sample_time(episode) -> float:
@@ -33,24 +40,28 @@ def _sample_time(episode) -> float:
 
 
 def reward_from_recordings(
-    directory: str | os.PathLike[str], method: str = "evl", shape: tuple[int, int] = (64, 64)
+    directory: str | os.PathLike[str],
+    method: str = "evl",
+    shape: tuple[int, int] = (64, 64),
+    run: str | None = None,
 ) -> tuple[RewardMap, list[np.ndarray]]:
-    """Runs the EVL update over a recording folder's episodes, in order.
+    """Runs the EVL update over a recording folder's episodes of one run, in order.
 
     Args:
         directory: A folder of ``episode_*.npz`` recordings.
         method: "evl" or "bayes".
         shape: Grid cells (nx, ny).
+        run: The run to learn from (``meta["run"]``); needed if the folder holds several.
 
     Returns:
         The final reward map and the ball trajectories (N, 2) [m] it learned from.
     """
-    from twin.recording import episode_paths, read_episode
+    from twin.recording import episode_paths, one_run, read_episode
 
     model: EvlModel | None = None
     trajectories: list[np.ndarray] = []
-    for path in episode_paths(directory):
-        episode = read_episode(path)
+    for episode in one_run([read_episode(p) for p in episode_paths(directory)], run):
+        path = episode.path
         extent = episode.meta.get("board_extent")
         if extent is None:
             raise InvalidGridError(
@@ -74,10 +85,11 @@ def reward_from_recordings(
 
 
 def run(args: argparse.Namespace) -> int:
-    from learning.plot import plot_reward_map  # matplotlib only when drawing
+    from learning.plot import check_figure_path, plot_reward_map  # matplotlib only when drawing
 
+    check_figure_path(args.out)  # before the work
     shape = (args.grid, args.grid)
-    reward, trajectories = reward_from_recordings(args.recording_dir, args.method, shape)
+    reward, trajectories = reward_from_recordings(args.recording_dir, args.method, shape, args.run)
     path = plot_reward_map(reward, trajectories, args.out)
     print(f"wrote {path} ({reward.method}, {reward.episodes} episodes, grid {shape[0]}x{shape[1]})")
     return 0
@@ -92,9 +104,18 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument(
         "recording_dir", metavar="RECORDING_DIR", help="folder of episode_*.npz files"
     )
-    parser.add_argument("--out", required=True, metavar="PNG", help="image file to write")
+    parser.add_argument(
+        "--out", required=True, metavar="PNG", help="image file to write (.png, .pdf, .svg, ...)"
+    )
     parser.add_argument(
         "--method", choices=METHODS, default="evl", help="reward method (default evl)"
     )
-    parser.add_argument("--grid", type=int, default=64, help="grid cells per axis (default 64)")
+    parser.add_argument(
+        "--grid", type=int_in_range(2, MAX_GRID), default=64,
+        help=f"grid cells per axis, 2..{MAX_GRID} (default 64)",
+    )
+    parser.add_argument(
+        "--run", metavar="RUN",
+        help="learn from the recordings of this run only (meta 'run'); needed when the folder holds several",
+    )
     parser.set_defaults(func=run)

@@ -37,7 +37,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "--human", choices=sorted(HUMANS), default="subject",
         help="human partner (default: subject, the simulated subject number --seed)",
     )
-    p.add_argument("--record", metavar="DIR", help="write each episode to DIR/episode_NNNN.npz")
+    p.add_argument(
+        "--record", metavar="DIR",
+        help="write each episode to DIR/episode_NNNN.npz, numbered on after those already there "
+        "(never replaced; see docs/recordings.md)",
+    )
     add_viewer_arguments(p)
     hw = p.add_argument_group("hardware (--backend can)")
     hw.add_argument(
@@ -65,18 +69,22 @@ def main(args: argparse.Namespace) -> int:
 
         return run_can(args)
     import twin
+    from twin.recording import open_recording_folder
     from twin.run import run
 
     human = make_human(args.human, args.seed, args.board)
     env = twin.load(args.board, seed=args.seed, human=human, steps=args.steps)
     policy = make_policy(args.robot, args.seed)
+    folder = open_recording_folder(args.record)
     meta = {"seed": args.seed, "human": args.human, "robot": args.robot}
     observers = make_viewer(args, env)
     try:
-        summaries = run(env, policy, episodes=args.episodes, record_dir=args.record, meta=meta, observers=observers)
+        # Each summary as its episode ends: after Ctrl-C the finished ones stand above "interrupted".
+        run(
+            env, policy, episodes=args.episodes, record_dir=folder, meta=meta, observers=observers,
+            on_episode=lambda summary: print(summary.line(), flush=True),
+        )
     finally:
         for observer in observers:
             observer.close()
-    for s in summaries:
-        print(s.line())
     return 0

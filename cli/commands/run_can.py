@@ -4,13 +4,12 @@ from __future__ import annotations
 
 import argparse
 import signal
-from pathlib import Path
 
 from cli.commands.common import make_viewer
 from twin.errors import TwinError
 from twin.humans import make_human
 from twin.policies import make_policy
-from twin.recording import episode_filename
+from twin.recording import open_recording_folder
 
 
 class HardwareArgumentError(TwinError, ValueError):
@@ -51,6 +50,7 @@ def run_can(args: argparse.Namespace) -> int:
 
     check_args(args)
     policy = make_policy(args.robot, args.seed)
+    folder = open_recording_folder(args.record)  # a bad --record DIR stops here, before the arm moves
     can_config = {"interface": args.can_interface, "channel": args.can_channel, "bitrate": args.can_bitrate}
     world = None
     if args.emulate_arm:
@@ -69,7 +69,13 @@ def run_can(args: argparse.Namespace) -> int:
     else:
         calibration = CameraCalibration.load(args.calibration)
         camera = LatestFrame(lambda: open_source(source))
-    camera.wait_ready()
+    try:
+        camera.wait_ready()  # no camera: one line, before the arm is enabled
+    except BaseException:
+        camera.close()
+        if world is not None:
+            world.close()
+        raise
     if world is not None:
         world.start()
     arm = CanMico(
@@ -90,11 +96,10 @@ def run_can(args: argparse.Namespace) -> int:
     try:
         with arm:
             for episode in range(args.episodes):
-                path = Path(args.record) / episode_filename(episode) if args.record else None
                 summary = run_hardware_episode(
-                    arm, camera, tracker, mirror, policy, args.steps, world=world, record_path=path,
+                    arm, camera, tracker, mirror, policy, args.steps, world=world, record_path=folder,
                     meta={"seed": args.seed, "robot": args.robot, "human": args.human if world else "person"},
-                    observers=observers,
+                    observers=observers, episode=episode,
                 )
                 print(summary.line())
     finally:

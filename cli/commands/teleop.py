@@ -5,12 +5,17 @@ from __future__ import annotations
 import argparse
 import sys
 
-from cli.commands.common import add_viewer_arguments, make_viewer, non_negative_int
+from cli.commands.common import add_viewer_arguments, finite_float, make_viewer, non_negative_int
 from control.errors import InputError
 from control.teleop.inputs import INPUT_FORMS, InputSpec, parse_input
 from twin.policies import POLICIES
 from twin.scene import BOARDS
 from twin.task import CONTROL_TIMESTEP, EPISODE_STEPS
+
+
+# A day: longer sessions are a typo (1e308 would overflow the step count).
+MAX_SECONDS = 86_400.0
+session_seconds = finite_float(f"seconds in (0, {MAX_SECONDS:g}]", lambda value: 0 < value <= MAX_SECONDS)
 
 
 def input_spec(text: str) -> InputSpec:
@@ -35,16 +40,21 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--input", type=input_spec, default=InputSpec("keyboard"), metavar="|".join(INPUT_FORMS),
         help="keyboard (this terminal), gamepad[:/dev/input/eventN] (evdev), or udp:[HOST:]PORT "
-        "(udp:PORT listens on all interfaces; default: keyboard)",
+        "(udp:PORT listens on 127.0.0.1 only; udp:0.0.0.0:PORT lets any machine that reaches "
+        "the port steer; default: keyboard)",
     )
     p.add_argument(
         "--robot", default="level", metavar="POLICY",
         help=f"robot policy: {', '.join(sorted(POLICIES))}, or a path to a stable-baselines3 PPO .zip "
         "(default: level)",
     )
-    p.add_argument("--record", metavar="DIR", help="write the episode to DIR/episode_0000.npz")
     p.add_argument(
-        "--seconds", type=float, default=EPISODE_STEPS * CONTROL_TIMESTEP,
+        "--record", metavar="DIR",
+        help="write the episode to DIR/episode_NNNN.npz, numbered on after those already there "
+        "(never replaced; see docs/recordings.md)",
+    )
+    p.add_argument(
+        "--seconds", type=session_seconds, default=EPISODE_STEPS * CONTROL_TIMESTEP,
         help=f"length of the session [s] (default: {EPISODE_STEPS * CONTROL_TIMESTEP:g}, the paper's episode)",
     )
     p.add_argument("--seed", type=non_negative_int, default=0, help="random seed (default: 0)")
@@ -59,29 +69,27 @@ def _input_name(spec: InputSpec) -> str:
 
 
 def main(args: argparse.Namespace) -> int:
-    from pathlib import Path
-
     import twin
     from control.teleop.inputs import open_input
     from control.teleop.keyboard import HELP
     from twin.policies import make_policy
-    from twin.recording import episode_filename
+    from twin.recording import open_recording_folder
     from twin.teleop.realtime import episode_steps, run_teleop
 
     policy = make_policy(args.robot, args.seed)
     steps = episode_steps(args.seconds, CONTROL_TIMESTEP)
+    folder = open_recording_folder(args.record)  # a bad --record DIR stops here, before the session
     human = open_input(args.input)
     try:
         env = twin.load(args.board, seed=args.seed, human=human, steps=steps)
         print(f"teleop on the {args.board} board, robot: {args.robot}, input: {human.source}", flush=True)
         if args.input.kind == "keyboard":
             print(HELP, flush=True)
-        record_path = Path(args.record) / episode_filename(0) if args.record else None
         meta = {"seed": args.seed, "human": _input_name(args.input), "robot": args.robot, "teleop": True}
         observers = make_viewer(args, env)
         try:
             summary = run_teleop(
-                env, policy, record_path=record_path, meta=meta, status=sys.stdout, observers=observers
+                env, policy, record_path=folder, meta=meta, status=sys.stdout, observers=observers
             )
         finally:
             for observer in observers:

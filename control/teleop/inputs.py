@@ -8,8 +8,9 @@ from control.errors import InputError
 from control.teleop.live import LiveHuman
 
 INPUT_FORMS: tuple[str, ...] = ("keyboard", "gamepad", "gamepad:DEVICE", "udp:PORT", "udp:HOST:PORT")
-# `udp:PORT` is for senders on other machines, so it listens on every interface.
-ALL_INTERFACES = "0.0.0.0"
+# `udp:PORT` listens on this machine only: anyone who can reach the port steers the
+# human's edge, so opening it to the network takes an explicit `udp:0.0.0.0:PORT`.
+LOOPBACK = "127.0.0.1"
 
 
 @dataclasses.dataclass(frozen=True)
@@ -19,13 +20,13 @@ class InputSpec:
     Attributes:
         kind: ``"keyboard"``, ``"gamepad"`` or ``"udp"``.
         device: The gamepad's evdev path, or None for the first gamepad found.
-        host: Address the UDP input listens on.
+        host: Address the UDP input listens on (default: this machine only).
         port: UDP port (0: any free port).
     """
 
     kind: str
     device: str | None = None
-    host: str = ALL_INTERFACES
+    host: str = LOOPBACK
     port: int = 0
 
 
@@ -43,7 +44,7 @@ def parse_input(text: str) -> InputSpec:
     if kind == "udp" and rest:
         host, _, port = rest.rpartition(":")
         if port.isdigit() and int(port) <= 65535:
-            return InputSpec("udp", host=host.strip("[]") or ALL_INTERFACES, port=int(port))
+            return InputSpec("udp", host=host.strip("[]") or LOOPBACK, port=int(port))
     raise InputError(
         f"Unknown input {text!r}. Valid inputs: {', '.join(INPUT_FORMS)} "
         "(PORT in 0..65535, 0 for any free port)."

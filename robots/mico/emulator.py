@@ -18,6 +18,7 @@ from __future__ import annotations
 import dataclasses
 import heapq
 import itertools
+import math
 import threading
 import time
 from typing import Any, Mapping, Sequence
@@ -38,6 +39,8 @@ from robots.mico.limits import JOINT_LOWER, JOINT_UPPER
 from robots.mico.sim import SimMico
 
 FAULT_KEYS: tuple[str, ...] = ("drop", "delay", "corrupt", "actuator", "bus-gone")
+MAX_FAULT_CODE = 0xFFFF  # an actuator's error code is a uint16 on the wire
+_YES, _NO = ("", "1", "true", "yes"), ("0", "false", "no")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -65,11 +68,15 @@ class FaultPlan:
         for name in ("drop_rate", "corrupt_rate"):
             if not 0.0 <= getattr(self, name) <= 1.0:
                 raise ConfigError(f"{name} must be in [0, 1], got {getattr(self, name)}.")
-        if not self.delay >= 0.0:
-            raise ConfigError(f"delay must be >= 0 [s], got {self.delay}.")
+        if not 0.0 <= self.delay < math.inf:
+            raise ConfigError(f"delay must be a finite number >= 0 [s], got {self.delay}.")
         if self.actuator_fault is not None and self.actuator_fault not in range(1, 7):
             raise ConfigError(
                 f"actuator_fault must be a joint 1-6 or None, got {self.actuator_fault}."
+            )
+        if not 0 <= self.fault_code <= MAX_FAULT_CODE:
+            raise ConfigError(
+                f"fault_code must be an error code in 0..{MAX_FAULT_CODE} (16 bits), got {self.fault_code}."
             )
 
     @classmethod
@@ -99,11 +106,15 @@ class FaultPlan:
                     if code:
                         fields["fault_code"] = int(code, 0)
                 elif key == "bus-gone":
-                    fields["bus_gone"] = value in ("", "1", "true", "yes")
+                    if value.lower() not in _YES + _NO:
+                        raise ConfigError(
+                            f"Fault {spec!r}: bus-gone takes no value or one of {', '.join(_YES[1:] + _NO)}."
+                        )
+                    fields["bus_gone"] = value.lower() in _YES
                 else:
                     raise UnknownNameError("fault", key, FAULT_KEYS)
             except ValueError as exc:
-                if isinstance(exc, UnknownNameError):
+                if isinstance(exc, (UnknownNameError, ConfigError)):
                     raise
                 raise ConfigError(f"Fault {spec!r}: {exc}.") from exc
         return cls(**fields)

@@ -19,6 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from twin.camera.errors import CalibrationError
+from twin.outputs import atomic_path, check_output_file
 
 FORMAT = "twin-camera-calibration"
 VERSION = 1
@@ -110,11 +111,15 @@ class CameraCalibration:
             raise CalibrationError(f"{source} holds a value of the wrong type: {exc}.") from None
 
     def save(self, path: str | os.PathLike) -> Path:
-        """Writes the JSON file atomically (a reader never sees half a file)."""
-        path = Path(path)
-        tmp = path.with_name(path.name + ".tmp")
-        tmp.write_text(json.dumps(self.to_json(), indent=2) + "\n")
-        os.replace(tmp, path)
+        """Writes the JSON file atomically (a reader never sees half a file, and a failed
+        write leaves no temporary file).
+
+        Raises:
+            OutputPathError: If ``path`` is a folder or its folder cannot be written.
+        """
+        path = check_output_file(path, "Camera calibration")
+        with atomic_path(path) as tmp:
+            tmp.write_text(json.dumps(self.to_json(), indent=2) + "\n")
         return path
 
     @classmethod
@@ -130,6 +135,10 @@ class CameraCalibration:
         except FileNotFoundError:
             raise CalibrationError(
                 f"Camera calibration {str(path)!r} does not exist; write one with `twin calibrate-camera`."
+            ) from None
+        except IsADirectoryError:
+            raise CalibrationError(
+                f"Camera calibration {str(path)!r} is a folder; give the JSON file `twin calibrate-camera` wrote."
             ) from None
         except OSError as exc:
             raise CalibrationError(f"Camera calibration {str(path)!r} cannot be read: {exc}.") from None

@@ -12,8 +12,12 @@ import mujoco
 import numpy as np
 
 from twin.camera.charuco import CharucoTarget
+from twin.camera.errors import CameraError
 
 TARGET_THICKNESS = 0.002  # [m]
+# Largest rendered frame side [px]: OpenGL's renderbuffers stop at a few thousand pixels
+# on most drivers, and calibrating needs no more than a real camera gives.
+MAX_FRAME_PX = 4096
 
 
 def _scene(fovy_deg: float, width: int, height: int, target: CharucoTarget) -> mujoco.MjModel:
@@ -40,8 +44,23 @@ def _scene(fovy_deg: float, width: int, height: int, target: CharucoTarget) -> m
 def render_target_views(
     fovy_deg: float, width: int, height: int, target: CharucoTarget, n_views: int = 12, seed: int = 0
 ) -> list[np.ndarray]:
-    """``n_views`` BGR frames (height, width, 3) of ``target`` seen by a pinhole camera of ``fovy_deg``."""
-    model = _scene(fovy_deg, width, height, target)
+    """``n_views`` BGR frames (height, width, 3) of ``target`` seen by a pinhole camera of ``fovy_deg``.
+
+    Raises:
+        CameraError: If a side is not in 1..:data:`MAX_FRAME_PX` px or OpenGL cannot render it.
+    """
+    if not (1 <= width <= MAX_FRAME_PX and 1 <= height <= MAX_FRAME_PX):
+        raise CameraError(
+            f"A simulated frame of {width}x{height} px cannot be rendered; width and height "
+            f"must be in 1..{MAX_FRAME_PX} px."
+        )
+    try:
+        return _render(_scene(fovy_deg, width, height, target), fovy_deg, width, height, n_views, seed)
+    except mujoco.FatalError as exc:
+        raise CameraError(f"Rendering a {width}x{height} px frame failed: {exc}") from exc
+
+
+def _render(model: mujoco.MjModel, fovy_deg: float, width: int, height: int, n_views: int, seed: int) -> list[np.ndarray]:
     data = mujoco.MjData(model)
     rng = np.random.default_rng(seed)
     tan_y = np.tan(np.radians(fovy_deg) / 2)

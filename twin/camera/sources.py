@@ -8,8 +8,10 @@ camera that dropped out). Sources are context managers.
 from __future__ import annotations
 
 import abc
+import contextlib
 import os
 from pathlib import Path
+from typing import Iterator
 
 import cv2
 import numpy as np
@@ -18,6 +20,17 @@ from dm_control import mujoco as dm_mujoco
 from twin.camera.calibration import CameraCalibration
 from twin.camera.errors import CameraError
 from twin.errors import UnknownNameError
+
+
+@contextlib.contextmanager
+def _quiet_opencv() -> Iterator[None]:
+    """OpenCV's own log at errors only while the block runs."""
+    level = cv2.utils.logging.getLogLevel()
+    cv2.utils.logging.setLogLevel(cv2.utils.logging.LOG_LEVEL_ERROR)
+    try:
+        yield
+    finally:
+        cv2.utils.logging.setLogLevel(level)
 
 
 class FrameSource(abc.ABC):
@@ -47,7 +60,8 @@ class VideoSource(FrameSource):
     def __init__(self, device_or_path: int | str | os.PathLike) -> None:
         if isinstance(device_or_path, (int, np.integer)):
             what = f"camera device {int(device_or_path)}"
-            self.capture = cv2.VideoCapture(int(device_or_path))
+            with _quiet_opencv():  # a missing device is reported once, below, not by OpenCV's warnings
+                self.capture = cv2.VideoCapture(int(device_or_path))
             hint = "is it connected, and is it /dev/video* readable by this user?"
         else:
             path = Path(device_or_path)

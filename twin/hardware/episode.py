@@ -35,10 +35,11 @@ from dm_control.rl import control
 
 from control.board_pose import board_angles
 from twin.env import physics_steps_per_control_step
+from twin.errors import TwinError
 from twin.hardware.errors import HardwareError
 from twin.observers import StepObserver
 from twin.policies import Policy
-from twin.recording import EpisodeRecorder
+from twin.recording import EpisodeRecorder, RecordingFolder, save_recording
 from twin.run import EpisodeSummary, new_recorder, record_row
 from twin.scene import ARM_PREFIX
 
@@ -161,7 +162,9 @@ class LatestFrame:
         if not self._ready.wait(timeout) and self.error is None:
             raise HardwareError(f"the camera gave no frame within {timeout} s")
         if self.error is not None:
-            raise HardwareError(f"the camera stopped: {self.error!r}") from self.error
+            # A camera error says what is wrong itself; anything else is named by its type.
+            reason = str(self.error) if isinstance(self.error, TwinError) else repr(self.error)
+            raise HardwareError(f"the camera stopped: {reason}") from self.error
 
     def _run(self) -> None:
         try:
@@ -185,7 +188,9 @@ class LatestFrame:
 
     def take(self) -> np.ndarray | None:
         if self.error is not None:
-            raise HardwareError(f"the camera stopped: {self.error!r}") from self.error
+            # A camera error says what is wrong itself; anything else is named by its type.
+            reason = str(self.error) if isinstance(self.error, TwinError) else repr(self.error)
+            raise HardwareError(f"the camera stopped: {reason}") from self.error
         with self._lock:
             if not self._fresh:
                 return None
@@ -332,11 +337,13 @@ def run_hardware_episode(
     steps: int,
     *,
     world: WorldStandIn | None = None,
-    record_path: str | Path | None = None,
+    record_path: RecordingFolder | str | Path | None = None,
     meta: dict | None = None,
     observers: Sequence[StepObserver] = (),
+    episode: int = 0,
 ) -> HardwareSummary:
-    """One episode on the arm behind ``arm`` (an :class:`~robots.mico.arm.Arm`)."""
+    """One episode on the arm behind ``arm`` (an :class:`~robots.mico.arm.Arm`); the
+    recording goes to a file or the next episode of a :class:`twin.recording.RecordingFolder`."""
     dt = mirror.env.control_timestep()
     recorder: EpisodeRecorder | None = None
     if record_path is not None:
@@ -391,12 +398,12 @@ def run_hardware_episode(
         wall = time.perf_counter() - start
         saved = None
         if recorder is not None and record_path is not None:
-            recorder.meta.update(fell=fell, stopped=False, steps_run=done, episode=0)
-            saved = recorder.save(record_path)
-    episode = EpisodeSummary(0, done, done * dt, wall, fell, False, saved)
+            recorder.meta.update(fell=fell, stopped=False, steps_run=done, episode=episode)
+            saved = save_recording(recorder, record_path)
+    summary = EpisodeSummary(episode, done, done * dt, wall, fell, False, saved)
     errors = tracking_errors if world is not None else None
     return HardwareSummary(
-        episode=episode,
+        episode=summary,
         ball_gap_median_mm=_nanmedian(ball_gaps, 1e3),
         ball_gap_p95_mm=float(np.nanpercentile(ball_gaps, 95) * 1e3) if np.any(np.isfinite(ball_gaps)) else float("nan"),
         joint_gap_median_deg=_nanmedian(joint_gaps, 180.0 / np.pi),

@@ -30,7 +30,7 @@ from control.teleop.live import LiveHuman
 from twin.errors import TwinError
 from twin.observers import StepObserver
 from twin.policies import Policy
-from twin.recording import EpisodeRecorder
+from twin.recording import EpisodeRecorder, RecordingFolder
 from twin.run import EpisodeSummary, new_recorder, run_episode
 
 _CLEAR_LINE = "\r\x1b[2K"
@@ -265,7 +265,7 @@ def run_teleop(
     env: control.Environment,
     policy: Policy,
     *,
-    record_path: str | os.PathLike[str] | None = None,
+    record_path: RecordingFolder | str | os.PathLike[str] | None = None,
     meta: dict | None = None,
     status: TextIO | None = sys.stdout,
     status_interval: float = 0.25,
@@ -279,7 +279,8 @@ def run_teleop(
     Args:
         env: An environment from :func:`twin.load` whose human is a :class:`LiveHuman`.
         policy: The robot's policy.
-        record_path: Where the episode's recording goes (``.npz``), if anywhere.
+        record_path: Where the episode's recording goes (a ``.npz`` file, or the next
+            episode of a :class:`twin.recording.RecordingFolder`), if anywhere.
         meta: Extra header entries of the recording.
         status: Stream for the live status line; None for no display.
         status_interval: Time between two status draws [s].
@@ -324,6 +325,7 @@ def run_teleop(
 
 def episode_steps(seconds: float, control_timestep: float) -> int:
     """Control steps that fill ``seconds`` [s] of wall-clock time (at least one)."""
-    if not (math.isfinite(seconds) and seconds > 0):
-        raise TwinError(f"Session length must be a positive number of seconds, got {seconds!r}.")
-    return max(1, int(round(seconds / control_timestep)))
+    steps = seconds / control_timestep if math.isfinite(seconds) and seconds > 0 else math.nan
+    if not math.isfinite(steps):
+        raise TwinError(f"Session length must be a finite positive number of seconds, got {seconds!r}.")
+    return max(1, int(round(steps)))
