@@ -199,7 +199,7 @@ class StateGrid:
             raise InvalidParameterError(
                 f"Box half-width must be at least half a cell "
                 f"({0.5 * cell[0]:.4g}, {0.5 * cell[1]:.4g}) [m] so every state reaches a "
-                f"cell centre; got {tuple(h)}."
+                f"cell centre; got ({h[0]:.4g}, {h[1]:.4g})."
             )
         k = np.floor(h / cell + 1e-9).astype(int)
         return (int(k[0]), int(k[1]))

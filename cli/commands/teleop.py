@@ -55,7 +55,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     p.add_argument(
         "--seconds", type=session_seconds, default=EPISODE_STEPS * CONTROL_TIMESTEP,
-        help=f"length of the session [s] (default: {EPISODE_STEPS * CONTROL_TIMESTEP:g}, the paper's episode)",
+        help=f"length of the session [s], at most {MAX_SECONDS:g} (default: {EPISODE_STEPS * CONTROL_TIMESTEP:g}, the paper's episode)",
     )
     p.add_argument("--seed", type=non_negative_int, default=0, help="random seed (default: 0)")
     add_viewer_arguments(p, pace=False)  # the teleop loop paces itself in real time
