@@ -56,6 +56,7 @@ from learning.reward_env import RewardMapEnv, start_reward, unit_range
 from learning.smbi import Smbi
 from twin.errors import UnknownNameError
 from twin.gym_env import BoardEnv
+from twin.outputs import check_writable_folder
 from twin.recording import Episode, open_recording_folder, read_episode
 from twin.run import new_recorder, record_row
 from twin.scene import check_board
@@ -291,7 +292,7 @@ def run_session(
 
     Args:
         config: The session.
-        out_dir: The session folder (created).
+        out_dir: The session folder (created; OutputPathError if it cannot be written).
         human: The subject; default subject ``config.subject`` of the population drawn
             with ``config.seed`` (:func:`twin.humans.make_subject`).
         policy_path: The starting policy; default the board's pretrained ``fixed`` one
@@ -300,8 +301,7 @@ def run_session(
     """
     start_time = time.perf_counter()
     torch.set_num_threads(1)
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
+    out = check_writable_folder(out_dir, "Session folder")
     if human is None:
         from twin.humans import make_subject
 

@@ -238,6 +238,14 @@ ONE_LINE_CASES = {
         ["experiment", "--boards", "open", "--out", "{tmp}/experiment", "--policies", "{garbage}"],
         "fixed_open.zip' is not a stable-baselines3 save (not a zip archive",
     ),
+    "train --out unwritable": (
+        ["train", "--out", "/proc/nope", "--iterations", "1", "--steps", "5"],
+        "Session folder '/proc/nope' cannot be created",
+    ),
+    "experiment --out an existing file": (
+        ["experiment", "--out", "{no_validation}", "--quick"],
+        "Experiment folder '{no_validation}' is a file, not a folder",
+    ),
     "compare on a session without validation": (
         ["compare", "{no_validation}"],
         "has no validation; was it interrupted?",
@@ -255,7 +263,7 @@ def test_what_was_a_traceback_is_one_line(case, tmp_path, capsys):
     }
     before = sorted(p.name for p in tmp_path.iterdir())
     code, _, err = twin_cli([a.format(**names) for a in argv], capsys)
-    assert_one_error_line(code, err, argv[0], phrase)
+    assert_one_error_line(code, err, argv[0], phrase.format(**names))
     assert sorted(p.name for p in tmp_path.iterdir()) == before  # no half file, no folder made
     assert leftovers(tmp_path) == []
 

@@ -43,6 +43,7 @@ def main(args: argparse.Namespace) -> int:
     from pathlib import Path
 
     from learning.experiment import ExperimentConfig, run_experiment
+    from twin.outputs import check_writable_folder
 
     config = ExperimentConfig.quick() if args.quick else ExperimentConfig()
     given = {
@@ -56,6 +57,7 @@ def main(args: argparse.Namespace) -> int:
         "posterior_memory": args.posterior_memory,
     }
     config = dataclasses.replace(config, **{k: v for k, v in given.items() if v is not None})
+    check_writable_folder(args.out, "Experiment folder")  # before the sessions start
     report = run_experiment(config, args.out, workers=args.workers)
     print((Path(args.out) / "table.md").read_text(), end="")
     print(f"experiment_minutes: {report['experiment_minutes']:.1f}; wrote {args.out}")

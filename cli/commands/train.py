@@ -36,6 +36,7 @@ def main(args: argparse.Namespace) -> int:
     from tqdm import tqdm
 
     from learning.session import SessionConfig, run_session
+    from twin.outputs import check_writable_folder
 
     lengths = {"iterations": args.iterations, "steps": args.steps, "validation_steps": args.steps}
     config = SessionConfig(
@@ -43,6 +44,7 @@ def main(args: argparse.Namespace) -> int:
         policies=args.policies, posterior_memory=args.posterior_memory,
         **{k: v for k, v in lengths.items() if v is not None},
     )
+    check_writable_folder(args.out, "Session folder")  # before the progress bar starts
     with tqdm(total=config.iterations + 1, unit="episode") as bar:
         def report(row: dict) -> None:
             bar.set_postfix(U=f"{row['U']:.1f}", stopped=row["stopped"])
