@@ -1,14 +1,21 @@
 <!--
-  Kinova MICO 6-DOF arm with the 2-finger hand (m1n6s200), built from primitives.
+  Kinova MICO 6-DOF arm with the 2-finger hand (m1n6s200): primitive collision shapes and
+  Kinova's own visual meshes.
 
   Numbers come from shared/reference/mico-facts.md (see README.md next to this file):
   kinematic chain = kinova-ros m1n6s200 URDF (body quaternions computed from its rpy),
   inertials = kinova-ros inertial description, limits and efforts = Kinova.
   Gains, armature, damping, colours and the collision shapes' lengths along the joint axes
   are tuned, not from the facts.
+
+  Visual meshes (meshes/, BSD-3-Clause, Copyright Kinova Robotics: meshes/LICENSE) are
+  kinova-ros kinova_description meshes decimated by scripts/decimate_meshes.py; each sits
+  at its link frame as in kinova_common.xacro. As in MuJoCo Menagerie, visual geoms are
+  group 2 with contype/conaffinity 0 and density 0, and every body has an explicit
+  inertial: the meshes change neither contacts nor masses.
 -->
 <mujoco model="mico">
-  <compiler angle="radian" autolimits="true"/>
+  <compiler angle="radian" autolimits="true" meshdir="meshes"/>
 
   <default>
     <default class="mico">
@@ -23,9 +30,12 @@
         <position kp="500" kv="8"/>
       </default>
       <default class="visual">
-        <geom contype="0" conaffinity="0" group="2" material="mico_carbon"/>
+        <geom type="mesh" contype="0" conaffinity="0" group="2" density="0" material="mico_carbon"/>
         <default class="ring">
-          <geom type="cylinder" material="mico_ring"/>
+          <geom material="mico_ring"/>
+        </default>
+        <default class="finger">
+          <geom material="mico_finger"/>
         </default>
       </default>
       <default class="collision">
@@ -39,15 +49,23 @@
     <material name="mico_housing" rgba="0.22 0.22 0.24 1" specular="0.3" shininess="0.3"/>
     <material name="mico_ring" rgba="0.62 0.64 0.68 1" specular="0.6" shininess="0.6"/>
     <material name="mico_finger" rgba="0.05 0.05 0.05 1" specular="0.2" shininess="0.2"/>
+    <mesh name="base" file="base.stl"/>
+    <mesh name="shoulder" file="shoulder.stl"/>
+    <mesh name="arm" file="arm_mico.stl"/>
+    <mesh name="forearm" file="forearm_mico.stl"/>
+    <mesh name="wrist" file="wrist.stl"/>
+    <mesh name="hand" file="hand_2finger.stl"/>
+    <mesh name="finger_proximal" file="finger_proximal.stl"/>
+    <mesh name="finger_distal" file="finger_distal.stl"/>
+    <mesh name="ring_big" file="ring_big.stl"/>
+    <mesh name="ring_small" file="ring_small.stl"/>
   </asset>
 
   <worldbody>
     <!-- The mounting face is the base frame's z = 0 plane. -->
     <body name="base" childclass="mico">
       <inertial pos="0 0 0.1255" mass="0.46784" diaginertia="9.51e-4 9.51e-4 3.74e-4"/>
-      <geom name="base_visual" class="visual" type="cylinder" size="0.0413 0.078375"
-        pos="0 0 0.078375" material="mico_housing"/>
-      <geom name="base_ring" class="ring" size="0.0423 0.005" pos="0 0 0.15175"/>
+      <geom name="base_visual" class="visual" mesh="base"/>
       <geom name="base_collision" class="collision" type="cylinder" size="0.0413 0.078375"
         pos="0 0 0.078375"/>
 
@@ -55,8 +73,8 @@
       <body name="link_1" pos="0 0 0.15675" quat="0 0 1 0">
         <inertial pos="0 -0.002 -0.0605" mass="0.7477" diaginertia="1.52e-3 1.52e-3 5.98e-4"/>
         <joint name="joint_1" class="large" limited="false"/>
-        <geom name="link_1_visual" class="visual" type="cylinder" size="0.0413 0.059375"
-          pos="0 0 -0.059375"/>
+        <geom name="link_1_visual" class="visual" mesh="shoulder"/>
+        <geom name="link_1_ring" class="ring" mesh="ring_big"/>
         <geom name="link_1_collision" class="collision" type="cylinder" size="0.0413 0.059375"
           pos="0 0 -0.059375"/>
 
@@ -65,11 +83,8 @@
           quat="0 0 -0.7071067811865476 0.7071067811865476">
           <inertial pos="0 -0.145 -0.0076" mass="0.85968" diaginertia="4.67e-3 3.87e-4 4.67e-3"/>
           <joint name="joint_2" class="large" range="0.8726646259971648 5.410520681182422"/>
-          <geom name="actuator_2_visual" class="visual" type="cylinder" size="0.0413 0.035"
-            material="mico_housing"/>
-          <geom name="actuator_2_ring" class="ring" size="0.0423 0.005" pos="0 0 -0.035"/>
-          <geom name="link_2_visual" class="visual" type="box" size="0.035 0.185 0.017"
-            pos="0 -0.145 -0.0076"/>
+          <geom name="link_2_visual" class="visual" mesh="arm"/>
+          <geom name="link_2_ring" class="ring" mesh="ring_big"/>
           <geom name="actuator_2_collision" class="collision" type="cylinder" size="0.0413 0.035"/>
           <geom name="link_2_collision" class="collision" type="box" size="0.035 0.185 0.017"
             pos="0 -0.145 -0.0076"/>
@@ -78,11 +93,8 @@
           <body name="link_3" pos="0 -0.29 0" quat="0 0 1 0">
             <inertial pos="0 0.0463 -0.0065" mass="0.606" diaginertia="3.84e-4 1.21e-4 3.84e-4"/>
             <joint name="joint_3" class="large" range="0.6108652381980153 5.672320068981571"/>
-            <geom name="actuator_3_visual" class="visual" type="cylinder" size="0.0413 0.035"
-              material="mico_housing"/>
-            <geom name="actuator_3_ring" class="ring" size="0.0423 0.005" pos="0 0 0.035"/>
-            <geom name="link_3_visual" class="visual" type="cylinder" size="0.0315"
-              fromto="0 0 -0.0086 0 0.1231 -0.0086"/>
+            <geom name="link_3_visual" class="visual" mesh="forearm"/>
+            <geom name="link_3_ring" class="ring" mesh="ring_big"/>
             <geom name="actuator_3_collision" class="collision" type="cylinder"
               size="0.0413 0.035"/>
             <geom name="link_3_collision" class="collision" type="cylinder" size="0.0315"
@@ -93,9 +105,8 @@
               quat="0 0 -0.7071067811865476 0.7071067811865476">
               <inertial pos="0 -0.037 -0.0642" mass="0.426367" diaginertia="7.7e-5 7.7e-5 1.43e-4"/>
               <joint name="joint_4" class="small" limited="false"/>
-              <geom name="link_4_ring" class="ring" size="0.0325 0.005" pos="0 0 -0.005"/>
-              <geom name="link_4_visual" class="visual" type="capsule" size="0.0315"
-                fromto="0 0 0 0 -0.03703 -0.06414"/>
+              <geom name="link_4_visual" class="visual" mesh="wrist"/>
+              <geom name="link_4_ring" class="ring" mesh="ring_small"/>
               <geom name="link_4_collision" class="collision" type="capsule" size="0.0315"
                 fromto="0 0 0 0 -0.03703 -0.06414"/>
 
@@ -105,9 +116,8 @@
                 <inertial pos="0 -0.037 -0.0642" mass="0.426367"
                   diaginertia="7.7e-5 7.7e-5 1.43e-4"/>
                 <joint name="joint_5" class="small" limited="false"/>
-                <geom name="link_5_ring" class="ring" size="0.0325 0.005" pos="0 0 -0.005"/>
-                <geom name="link_5_visual" class="visual" type="capsule" size="0.0315"
-                  fromto="0 0 0 0 -0.03703 -0.06414"/>
+                <geom name="link_5_visual" class="visual" mesh="wrist"/>
+                <geom name="link_5_ring" class="ring" mesh="ring_small"/>
                 <geom name="link_5_collision" class="collision" type="capsule" size="0.0315"
                   fromto="0 0 0 0 -0.03703 -0.06414"/>
 
@@ -117,13 +127,20 @@
                 <body name="link_6" pos="0 -0.03703 -0.06414" quat="0 0 0.5 0.8660254037844386">
                   <inertial pos="0 0 -0.06" mass="0.78" diaginertia="3.71e-4 3.71e-4 6.24e-4"/>
                   <joint name="joint_6" class="small" limited="false"/>
-                  <geom name="link_6_ring" class="ring" size="0.0325 0.005" pos="0 0 -0.005"/>
-                  <geom name="hand_visual" class="visual" type="box" size="0.0315 0.054 0.06"
-                    pos="0 0 -0.06"/>
-                  <geom name="finger_1_visual" class="visual" type="box" size="0.01 0.004 0.0225"
-                    pos="0 0.02 -0.1425" material="mico_finger"/>
-                  <geom name="finger_2_visual" class="visual" type="box" size="0.01 0.004 0.0225"
-                    pos="0 -0.02 -0.1425" material="mico_finger"/>
+                  <geom name="hand_visual" class="visual" mesh="hand"/>
+                  <geom name="link_6_ring" class="ring" mesh="ring_small"/>
+                  <!-- Fingers (kinova_finger_set.xacro): proximal at xyz -0.0025 +-0.03095
+                       -0.11482, rpy -pi/2 0.6493 +-pi/2, turned 1 rad about its z (finger
+                       joint 1 of 0..1.51, closed on the board's edge); distal at xyz 0.044
+                       -0.003 0 in the proximal frame. Drawn, not simulated. -->
+                  <geom name="finger_1_visual" class="finger" mesh="finger_proximal"
+                    pos="-0.0025 0.03095 -0.11482" quat="-0.027735 -0.706563 0.027735 0.706563"/>
+                  <geom name="finger_1_tip_visual" class="finger" mesh="finger_distal"
+                    pos="-0.0025 0.03049 -0.15892" quat="-0.027735 -0.706563 0.027735 0.706563"/>
+                  <geom name="finger_2_visual" class="finger" mesh="finger_proximal"
+                    pos="-0.0025 -0.03095 -0.11482" quat="0.706563 0.027735 0.706563 0.027735"/>
+                  <geom name="finger_2_tip_visual" class="finger" mesh="finger_distal"
+                    pos="-0.0025 -0.03049 -0.15892" quat="0.706563 0.027735 0.706563 0.027735"/>
                   <geom name="hand_collision" class="collision" type="box"
                     size="0.0315 0.054 0.06" pos="0 0 -0.06"/>
                   <!-- Kinova end-effector frame: link_6 -> EE xyz 0 0 -0.1600, rpy pi 0 pi/2.
