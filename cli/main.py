@@ -3,15 +3,21 @@
 Each command lives in its own module, which provides
 ``register(subparsers) -> None``; the parser it adds sets ``func=handler`` where
 ``handler(args) -> int`` returns the exit code. Errors of the project's packages end the
-command with one line on stderr and exit code 2.
+command with one line on stderr and exit code 2. SIGTERM ends a command as Ctrl-C does
+(exit 143), so its ``finally`` blocks run: a local meshcat server it started is closed.
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import importlib
+import signal
 import sys
+import threading
 from typing import Sequence
+
+from cli.commands.common import Terminated
 
 # Modules that register subcommands, in the order `twin --help` lists them.
 COMMAND_MODULES: tuple[str, ...] = (
@@ -57,15 +63,35 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _terminate(signum, frame) -> None:
+    raise Terminated
+
+
+@contextlib.contextmanager
+def _sigterm_unwinds():
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    previous = signal.signal(signal.SIGTERM, _terminate)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     expected = _project_errors()
     try:
-        return int(args.func(args) or 0)
+        with _sigterm_unwinds():
+            return int(args.func(args) or 0)
     except expected as exc:
         print(f"twin {args.command}: error: {exc}", file=sys.stderr)
         return 2
+    except Terminated:
+        print(f"twin {args.command}: terminated", file=sys.stderr)
+        return 143
     except KeyboardInterrupt:
         print(f"twin {args.command}: interrupted", file=sys.stderr)
         return 130

@@ -29,7 +29,7 @@ import os
 import queue
 import time
 from pathlib import Path
-from typing import Any, Sequence
+from typing import Any, Callable, Sequence
 
 import numpy as np
 from tqdm import tqdm
@@ -119,10 +119,15 @@ def session_dir(out: Path, config: SessionConfig) -> Path:
     return out / "sessions" / config.board / config.method / f"subject_{config.subject:02d}"
 
 
-def _run(config: SessionConfig, out_dir: str, progress) -> dict[str, Any]:
+def _run(config: SessionConfig, out_dir: str, progress, viewer_factory=None) -> dict[str, Any]:
     """One session in a worker process; reports each episode on ``progress``."""
-    result = run_session(config, out_dir, on_episode=lambda row: progress.put(1))
+    result = run_session(config, out_dir, on_episode=lambda row: progress.put(1), viewer_factory=viewer_factory)
     return result.to_json()
+
+
+def session_key(config: SessionConfig) -> str:
+    """``BOARD/METHOD/SUBJECT``, as ``twin experiment --view-session`` names a session."""
+    return f"{config.board}/{config.method}/{config.subject}"
 
 
 def mean_std(values: Sequence[float]) -> tuple[float, float]:
@@ -250,6 +255,7 @@ def run_experiment(
     out_dir: str | os.PathLike[str],
     workers: int | None = None,
     progress: bool = True,
+    view: tuple[str, Callable[[Any], Any]] | None = None,
 ) -> dict[str, Any]:
     """Runs every session in a process pool, then writes the table, the JSON and the figures.
 
@@ -258,19 +264,29 @@ def run_experiment(
         out_dir: The experiment folder (created).
         workers: Worker processes; default ``os.cpu_count()``.
         progress: Whether to show the progress bar.
+        view: (:func:`session_key` of one session, a picklable viewer factory as
+            :func:`learning.session.run_session` takes): that session is watched.
+
+    Raises:
+        InvalidParameterError: If ``view`` names a session the experiment does not run.
 
     Returns:
         The contents of ``results.json``.
     """
     from learning.figures import draw_figures
 
+    sessions = config.sessions()
+    keys = [session_key(s) for s in sessions]
+    if view is not None and view[0] not in keys:
+        raise InvalidParameterError(
+            f"The experiment runs no session {view[0]!r}; it runs {', '.join(keys)} (BOARD/METHOD/SUBJECT)."
+        )
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     workers = workers or os.cpu_count() or 1
     if workers < 1:
         raise InvalidParameterError(f"workers must be >= 1; got {workers!r}.")
     start = time.perf_counter()
-    sessions = config.sessions()
     expected = config.iterations + 1  # episodes of a session that does not stop early
     context = multiprocessing.get_context("spawn")
     results: list[dict[str, Any]] = []
@@ -279,7 +295,11 @@ def run_experiment(
     ) as bar, concurrent.futures.ProcessPoolExecutor(workers, mp_context=context) as pool:
         ticks = manager.Queue()
         futures = {
-            pool.submit(_run, s, str(session_dir(out, s)), ticks): s for s in sessions
+            pool.submit(
+                _run, s, str(session_dir(out, s)), ticks,
+                view[1] if view is not None and session_key(s) == view[0] else None,
+            ): s
+            for s in sessions
         }
         pending = set(futures)
         while pending:

@@ -1,5 +1,14 @@
 """The picture of an EVL update (the paper's Fig. 5): prior, posterior, feature masks, reward.
 
+Every colour bar is labelled in its map's units: the distributions (prior, posterior,
+H1-H4) in probability per cell (each sums to 1 over the grid), the reward V of Eq. 10
+in its own dimensionless units on a diverging scale centred on 0 (red above, blue
+below). Why H1-H4 look alike: each is the same box-filtered histogram of the visited
+states, weighted per state by one statistic (H1 the spectral entropy of the window
+around it, H2 nothing, H3 how usual its pace is, H4 how usual its reaction is); where
+the ball spent its time dominates all four, and they differ only where it moved
+unusually. Each feature's title gives its correlation with H2, the plain histogram.
+
 Uses matplotlib's object API (no pyplot), so it changes no global backend state.
 """
 
@@ -10,14 +19,18 @@ from pathlib import Path
 from typing import Sequence
 
 import numpy as np
-from matplotlib.colors import TwoSlopeNorm
+from matplotlib.colors import Normalize
 from matplotlib.figure import Figure
 
 from learning.features import FEATURE_LABELS, FEATURE_NAMES
 from learning.reward import RewardMap
 
 
-def _draw_map(fig: Figure, ax, reward: RewardMap, values: np.ndarray, title: str, **style) -> None:
+PROBABILITY_LABEL = "probability per cell [-]"
+REWARD_LABEL = "reward V [-] (Eq. 10)"
+
+
+def _draw_map(fig: Figure, ax, reward: RewardMap, values: np.ndarray, title: str, label: str, **style) -> None:
     grid = reward.grid
     extent = (*grid.x_range, *grid.y_range)
     # values[i, j] is x_i, y_j; imshow wants rows along y.
@@ -26,7 +39,15 @@ def _draw_map(fig: Figure, ax, reward: RewardMap, values: np.ndarray, title: str
     ax.set_xlabel("x [m]", fontsize=8)
     ax.set_ylabel("y [m]", fontsize=8)
     ax.tick_params(labelsize=7)
-    fig.colorbar(image, ax=ax, shrink=0.8).ax.tick_params(labelsize=7)
+    bar = fig.colorbar(image, ax=ax, shrink=0.8)
+    bar.set_label(label, fontsize=7)
+    bar.ax.tick_params(labelsize=7)
+
+
+def _correlation(a: np.ndarray, b: np.ndarray) -> float:
+    a, b = a.ravel() - a.mean(), b.ravel() - b.mean()
+    denominator = float(np.sqrt((a @ a) * (b @ b)))
+    return float(a @ b) / denominator if denominator > 0 else float("nan")
 
 
 def plot_reward_map(
@@ -34,6 +55,7 @@ def plot_reward_map(
     trajectories: Sequence[np.ndarray],
     path: str | os.PathLike[str],
     title: str | None = None,
+    ball_start: Sequence[float] | None = None,
 ) -> Path:
     """Draws prior, posterior, each feature mask and the reward into a PNG.
 
@@ -43,33 +65,39 @@ def plot_reward_map(
             drawn over the reward, the last one highlighted.
         path: Where to write the image.
         title: Figure title; default names the method and the episode count.
+        ball_start: The ball's start (x, y) [m], where the prior is centred; marked on
+            the trajectories' panel.
 
     Returns:
         The path written.
     """
-    panels: list[tuple[str, np.ndarray, dict]] = [
-        ("P(F): prior", reward.prior, {"cmap": "viridis"}),
-        ("P(F|s): SMBI posterior", reward.posterior, {"cmap": "viridis"}),
+    panels: list[tuple[str, np.ndarray, str, dict]] = [
+        ("P(F): prior", reward.prior, PROBABILITY_LABEL, {"cmap": "viridis"}),
+        ("P(F|s): SMBI posterior", reward.posterior, PROBABILITY_LABEL, {"cmap": "viridis"}),
     ]
-    panels += [
-        (FEATURE_LABELS[name], reward.features[name], {"cmap": "magma"})
-        for name in FEATURE_NAMES
-        if name in reward.features
-    ]
-    low, high = float(reward.values.min()), float(reward.values.max())
-    norm = TwoSlopeNorm(vcenter=0.0, vmin=min(low, -1e-9), vmax=max(high, 1e-9))
-    panels.append((f"V: {reward.method} reward", reward.values, {"cmap": "RdBu_r", "norm": norm}))
+    histogram = reward.features.get("H2")
+    for name in FEATURE_NAMES:
+        if name not in reward.features:
+            continue
+        heading = FEATURE_LABELS[name]
+        if histogram is not None and name != "H2":
+            heading += f" (r={_correlation(reward.features[name], histogram):.2f} vs H2)"
+        panels.append((heading, reward.features[name], PROBABILITY_LABEL, {"cmap": "magma"}))
+    # Zero-centred and symmetric: equal colours mean equal |V| on both sides of 0.
+    bound = max(float(np.abs(reward.values).max()), 1e-9)
+    norm = Normalize(vmin=-bound, vmax=bound)
+    panels.append((f"V: {reward.method} reward", reward.values, REWARD_LABEL, {"cmap": "RdBu_r", "norm": norm}))
     columns = 4 if len(panels) > 4 else 2
     rows = -(-(len(panels) + 1) // columns)
     grid = reward.grid
     aspect = (grid.y_range[1] - grid.y_range[0]) / (grid.x_range[1] - grid.x_range[0])
     fig = Figure(figsize=(3.4 * columns, (2.9 * aspect + 0.9) * rows), layout="constrained")
     axes = fig.subplots(rows, columns, squeeze=False).ravel()
-    for ax, (name, values, style) in zip(axes, panels):
-        _draw_map(fig, ax, reward, values, name, **style)
+    for ax, (name, values, label, style) in zip(axes, panels):
+        _draw_map(fig, ax, reward, values, name, label, **style)
     ax = axes[len(panels)]
     _draw_map(
-        fig, ax, reward, reward.values, "V with trajectories", cmap="RdBu_r", norm=norm, alpha=0.6
+        fig, ax, reward, reward.values, "V with trajectories", REWARD_LABEL, cmap="RdBu_r", norm=norm, alpha=0.6
     )
     for k, trajectory in enumerate(trajectories):
         last = k == len(trajectories) - 1
@@ -77,11 +105,23 @@ def plot_reward_map(
             trajectory[:, 0], trajectory[:, 1],
             color="black" if last else "0.35", linewidth=0.9 if last else 0.4,
             alpha=1.0 if last else 0.4,
+            label="last episode" if last else ("earlier episodes" if k == 0 else None),
         )
+    if ball_start is not None:
+        ax.plot(*ball_start[:2], "*", color="gold", markeredgecolor="black", markersize=10,
+                label="ball start (prior centre)")
+    if trajectories or ball_start is not None:
+        ax.legend(fontsize=7, loc="upper right")
     for ax in axes[len(panels) + 1:]:
         ax.set_visible(False)
     fig.suptitle(
         title or f"EVL update ({reward.method}) after {reward.episodes} episode(s)", fontsize=11
+    )
+    fig.text(
+        0.5, 0.002,
+        "H1-H4: one histogram of the visited states, weighted per state by spectral entropy, 1, "
+        "usual pace, usual reaction; they differ only where the ball moved unusually.",
+        ha="center", va="bottom", fontsize=7, color="0.3",
     )
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)

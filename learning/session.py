@@ -24,6 +24,10 @@ Outputs in the session folder::
     validation/episode_0000.npz the validation episode
     reward_maps/map_NNNN.npz    the reward map after each episode, and map_0000 the first
     session.json                configuration, per-episode metrics (Eq. 11-16), validation
+
+With a ``viewer_factory`` (``twin train --meshcat``), a meshcat viewer watches every
+episode, shows the map the policy learns from after each update, the subject's intended
+goal and the policy's goal.
 """
 
 from __future__ import annotations
@@ -33,7 +37,7 @@ import json
 import os
 import time
 from pathlib import Path
-from typing import Any, Callable
+from typing import TYPE_CHECKING, Any, Callable, Sequence
 
 import gymnasium as gym
 import numpy as np
@@ -55,7 +59,11 @@ from twin.errors import UnknownNameError
 from twin.gym_env import BoardEnv
 from twin.recording import Episode, episode_filename, read_episode
 from twin.run import new_recorder, record_row
+from twin.observers import StepObserver
 from twin.scene import check_board
+
+if TYPE_CHECKING:
+    from twin.viewer import MeshcatViewer
 
 METHODS: tuple[str, ...] = (*REWARD_METHODS, "fixed")
 GRID_SHAPE = (64, 64)
@@ -154,11 +162,13 @@ class EpisodeLog(gym.Wrapper):
         record_dir: Path,
         meta: dict[str, Any],
         on_episode_end: Callable[[Episode], None],
+        observers: Sequence[StepObserver] = (),
     ) -> None:
         super().__init__(env)
         self.record_dir = Path(record_dir)
         self.meta = meta
         self.on_episode_end = on_episode_end
+        self.observers = tuple(observers)
         self.episodes = 0
         self._recorder = None
 
@@ -170,11 +180,15 @@ class EpisodeLog(gym.Wrapper):
         obs, info = self.env.reset(**kwargs)
         self._recorder = new_recorder(self.env.unwrapped.env, dict(self.meta))
         self._row()
+        for observer in self.observers:
+            observer.on_reset(self.env.unwrapped.physics)
         return obs, info
 
     def step(self, action):
         obs, reward, terminated, truncated, info = self.env.step(action)
         self._row()
+        for observer in self.observers:
+            observer.on_step(self.env.unwrapped.physics)
         if terminated or truncated:
             task = self.env.unwrapped.task
             steps = len(self._recorder) - 1
@@ -280,6 +294,7 @@ def run_session(
     human: Human | None = None,
     policy_path: str | os.PathLike[str] | None = None,
     on_episode: Callable[[dict[str, Any]], None] | None = None,
+    viewer_factory: Callable[[Any], MeshcatViewer] | None = None,
 ) -> SessionResult:
     """Runs one session of Algorithm 1 and writes its outputs to ``out_dir``.
 
@@ -291,6 +306,9 @@ def run_session(
         policy_path: The starting policy; default the board's pretrained ``fixed`` one
             (from ``config.policies``).
         on_episode: Called with each episode's summary (training and validation).
+        viewer_factory: Makes a viewer of a :func:`twin.load` environment
+            (:func:`twin.viewer.board_viewer`); it watches every episode and is closed
+            at the end.
     """
     start_time = time.perf_counter()
     torch.set_num_threads(1)
@@ -324,6 +342,16 @@ def run_session(
     start_xy = info.p_board_ball_start[:2]
     frame = GoalFrame(reward_env, start_xy)
     iterations: list[dict[str, Any]] = []
+    viewer = viewer_factory(base.env) if viewer_factory is not None else None
+    observers = (viewer,) if viewer is not None else ()
+
+    def show_map(path: Path) -> None:
+        if viewer is not None:
+            with np.load(path) as saved:
+                viewer.set_reward_map(saved["values"], [saved["x_range"], saved["y_range"]])
+            viewer.set_policy_goal(frame.goal)
+
+    show_map(out / "reward_maps" / "map_0000.npz")
 
     def learn_from(episode: Episode) -> None:
         row = _summary(episode, human)
@@ -334,7 +362,7 @@ def run_session(
             reward_env.set_reward(unit_range(new))
             if config.goal_frame:
                 frame.set_goal(map_peak(new))
-            _save_map(new, out / "reward_maps" / f"map_{len(iterations):04d}.npz")
+            show_map(_save_map(new, out / "reward_maps" / f"map_{len(iterations):04d}.npz"))
         if on_episode is not None:
             on_episode(row)
 
@@ -342,7 +370,7 @@ def run_session(
         "seed": config.seed, "method": config.method, "subject": config.subject,
         "human": type(human).__name__, "robot": f"ppo-{config.method}",
     }
-    env = EpisodeLog(frame, out / "recordings", meta, learn_from)
+    env = EpisodeLog(frame, out / "recordings", meta, learn_from, observers)
     model = load_ppo(
         policy_path or pretrained_policy_path(config.board, config.policies), env, config.ppo
     )
@@ -367,11 +395,17 @@ def run_session(
             on_episode(validation)
 
     check_env = BoardEnv(config.board, human=_NoStop(human), steps=config.validation_steps)
+    if viewer is not None:
+        viewer.watch(check_env.env)
     check_env = GoalFrame(check_env, start_xy, frame.goal)
-    play_episode(
-        model, EpisodeLog(check_env, out / "validation", meta, validated), deterministic=True,
-        seed=config.seed,
-    )
+    try:
+        play_episode(
+            model, EpisodeLog(check_env, out / "validation", meta, validated, observers),
+            deterministic=True, seed=config.seed,
+        )
+    finally:
+        if viewer is not None:
+            viewer.close()
     result = SessionResult(config, iterations, validation, time.perf_counter() - start_time, out)
     (out / "session.json").write_text(json.dumps(result.to_json(), indent=1))
     return result

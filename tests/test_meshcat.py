@@ -16,6 +16,8 @@ import pytest
 from PIL import Image
 
 import twin
+import twin.viewer.hud
+import twin.viewer.streamer
 from cli.main import main
 from robots.pacing import FakeClock, Pacer
 from twin.run import run_episode
@@ -339,3 +341,144 @@ def test_the_bench_reports_the_overhead_and_the_stream_rate():
     figures = bench_meshcat(steps=40, pairs=1)
     assert set(figures) == {"meshcat_overhead", "meshcat_stream_hz"}
     assert 0.3 < figures["meshcat_overhead"] < 3.0 and figures["meshcat_stream_hz"] > 0
+
+
+# -- one subtree, the heads-up line, the trail, the grip arrow ------------------------
+
+
+def paths_of(commands: list[dict], kind: str) -> set[str]:
+    return {c["path"] for c in commands if c["type"] == kind}
+
+
+@pytest.mark.timeout(90)
+def test_a_second_scene_on_the_same_server_replaces_the_first_entirely():
+    with MeshcatConnection() as server:
+        first_env = twin.load("open", seed=0, steps=5)
+        first = twin.viewer.board_viewer(first_env, server.zmq_url)
+        run_episode(first_env, lambda obs: np.zeros(2), observers=[first])
+        assert first.flush()
+        first.close()
+        assert "/meshcat/twin/board/aruco_4" in paths_of(server.scene_commands(), "set_object")
+
+        second_env = twin.load("walled", seed=0, steps=5)
+        second = twin.viewer.board_viewer(second_env, server.zmq_url)
+        run_episode(second_env, lambda obs: np.zeros(2), observers=[second])
+        assert second.flush()
+        second.close()
+        objects = paths_of(server.scene_commands(), "set_object")
+    walled = {f"/meshcat/{s.path}" for s in second.scene.shapes}
+    assert walled <= objects
+    leftovers = {p for p in objects if p.startswith("/meshcat/twin/") and p not in walled}
+    # What is left besides the walled board's shapes is the second run's own overlays.
+    assert all(p.rsplit("/", 1)[-1] in {"goal", "policy_goal", "trail", "shaft", "head"} for p in leftovers), leftovers
+    assert not any("aruco_4" in p for p in objects)
+
+
+@pytest.mark.timeout(60)
+def test_the_heads_up_line_trail_and_grip_arrow_show_the_running_episode():
+    env = twin.load("open", seed=0, steps=30)
+    viewer = twin.viewer.board_viewer(env, overlay_hz=1000.0)
+    viewer.set_reward_map(np.tile(np.linspace(0.0, 1.0, 8)[:, None], (1, 4)), env.task.info.ball_extent)
+    probe = MeshcatConnection(viewer.connection.zmq_url)
+    texts = []
+    hud_text = twin.viewer.hud.hud_text
+
+    def recorded(status, episode, reward):
+        texts.append(hud_text(status, episode, reward))
+        return texts[-1]
+
+    try:
+        twin.viewer.streamer.hud_text = recorded
+        run_episode(env, lambda obs: np.array([0.3, -0.2]), observers=[viewer, Pacer(env.control_timestep() / 10.0)])
+        assert viewer.flush()
+        commands = probe.scene_commands()
+    finally:
+        twin.viewer.streamer.hud_text = hud_text
+        probe.close()
+        viewer.close()
+    assert texts and texts[-1].startswith("t ") and "episode 0" in texts[-1]
+    assert "robot +0.30 -0.20" in texts[-1] and "reward +" in texts[-1] and " N" in texts[-1]
+    hud = [c for c in commands if c["type"] == "set_object" and c["path"] == twin.viewer.hud.HUD_PATH]
+    assert hud and hud[-1]["object"]["textures"]
+    trail = [c for c in commands if c["type"] == "set_object" and c["path"] == "/meshcat/twin/board/trail"]
+    assert trail and trail[-1]["object"]["object"]["type"] == "Points"
+    T_arrow = last_transform(commands, "/meshcat/twin/grip_force")
+    pivot = env.physics.board_pose()[0] + env.physics.board_pose()[1] @ env.task.info.p_board_robot_grip
+    np.testing.assert_allclose(T_arrow[:3, 3], pivot, atol=0.02)  # the pivot of a late frame
+    f_world = twin.viewer.streamer.env_status(env)().f_world_grip
+    assert T_arrow[:3, 2] @ f_world / np.linalg.norm(f_world) > 0.9  # along the grip force
+
+
+def test_the_reward_at_the_ball_is_bilinear_between_cell_centres():
+    from twin.viewer.overlays import reward_at
+
+    values = np.array([[0.0, 1.0], [2.0, 3.0]])  # cell centres at x -0.5, 0.5 and y -0.5, 0.5
+    extent = np.array([[-1.0, 1.0], [-1.0, 1.0]])
+    assert reward_at(values, extent, np.array([-0.5, -0.5])) == pytest.approx(0.0)
+    assert reward_at(values, extent, np.array([0.0, 0.0])) == pytest.approx(1.5)
+    assert reward_at(values, extent, np.array([0.5, 0.0])) == pytest.approx(2.5)
+    assert reward_at(values, extent, np.array([5.0, 5.0])) == pytest.approx(3.0)  # clamped
+
+
+def test_twin_run_with_a_bad_reward_map_ends_with_one_line(tmp_path, capsys):
+    bad = tmp_path / "map.npz"
+    np.savez(bad, values=np.ones((4, 4)))
+    assert main(["run", "--steps", "2", "--reward-map", str(bad)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "lacks x_range, y_range" in err
+    (tmp_path / "junk.npz").write_text("not a map")
+    assert main(["run", "--steps", "2", "--reward-map", str(tmp_path / "junk.npz")]) == 2
+    assert "cannot be read as an .npz" in capsys.readouterr().err
+
+
+@pytest.mark.timeout(60)
+def test_twin_run_puts_a_saved_reward_map_under_the_run(tmp_path, capsys, monkeypatch):
+    from learning.grid import StateGrid
+    from learning.session import save_reward_map
+
+    grid = StateGrid.from_extent(twin.load("open").task.info.ball_extent.tolist(), (8, 4))
+    path = save_reward_map(tmp_path / "map_0003.npz", grid, np.arange(32.0).reshape(8, 4), "evl", 3)
+    drawn = []
+    real = twin.viewer.streamer.draw_reward_map
+    monkeypatch.setattr(twin.viewer.streamer, "draw_reward_map", lambda vis, v, e: (drawn.append(v), real(vis, v, e)))
+    assert main(["run", "--steps", "5", "--meshcat", "--view-speed", "0", "--reward-map", str(path)]) == 0
+    assert drawn and np.array_equal(drawn[-1], np.arange(32.0).reshape(8, 4))
+
+
+def listening(port: int) -> bool:
+    with socket.socket() as s:
+        s.settimeout(0.5)
+        return s.connect_ex(("127.0.0.1", port)) == 0
+
+
+@pytest.mark.timeout(120)
+@pytest.mark.parametrize("signum", [signal.SIGTERM, signal.SIGINT])
+def test_a_kept_open_page_closes_its_server_on_sigterm_and_sigint(signum):
+    import re
+    import subprocess
+    import sys
+
+    process = subprocess.Popen(
+        [sys.executable, "-m", "cli.main", "run", "--steps", "5", "--meshcat", "--view-speed", "0", "--keep-open"],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+        env={**os.environ, "PYTHONPATH": os.getcwd()},
+    )
+    try:
+        lines = []
+        while not any("press Ctrl-C to leave" in line for line in lines):
+            line = process.stdout.readline()
+            assert line, f"twin run ended early: {''.join(lines)} {process.stderr.read()}"
+            lines.append(line)
+        opened = next(line for line in lines if line.startswith("meshcat: open"))
+        web, zmq_port = re.search(r"http://127\.0\.0\.1:(\d+)/.*zmq tcp://127\.0\.0\.1:(\d+)", opened).groups()
+        ports = (int(web), int(zmq_port))
+        assert all(listening(p) for p in ports)
+        assert process.poll() is None  # the run is over, the page stays up
+        process.send_signal(signum)
+        code = process.wait(timeout=30)
+    finally:
+        if process.poll() is None:
+            process.kill()
+            process.wait()
+    assert code == (143 if signum == signal.SIGTERM else 0)
+    assert not any(listening(p) for p in ports), "a meshcat server still listens"

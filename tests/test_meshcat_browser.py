@@ -22,11 +22,10 @@ import pytest
 from PIL import Image
 
 import twin
-from cli.commands.common import board_view
 from control.human import Human
 from robots.pacing import Pacer
 from twin.run import run_episode
-from twin.viewer import MeshcatViewer
+from twin.viewer import MeshcatViewer, board_view
 
 CHROMIUM = "chromium"
 CHROMIUM_FLAGS = (

@@ -3,14 +3,16 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
 import math
-from typing import TYPE_CHECKING, Callable
+from typing import TYPE_CHECKING, Callable, Iterator
 
 if TYPE_CHECKING:
     from twin.observers import StepObserver
 
-# The scene camera the viewer starts from (assets/mjcf/room.xml), aimed at the board.
-VIEW_CAMERA = "perspective"
+
+class Terminated(KeyboardInterrupt):
+    """SIGTERM, raised in the main thread (cli.main) so that a command unwinds as after Ctrl-C."""
 
 
 def _int_at_least(minimum: int, name: str):
@@ -81,10 +83,10 @@ def zmq_url(text: str) -> str:
 
 
 def add_viewer_arguments(parser: argparse.ArgumentParser, *, live: bool = True, pace: bool = True) -> None:
-    """Adds the meshcat viewer's options: ``--meshcat``, ``--meshcat-url`` and, for a live
-    run (``live``), the overlay switches and (``pace``, for loops that do not pace
-    themselves) ``--view-speed``."""
-    group = parser.add_argument_group("viewer (meshcat, in a browser)")
+    """Adds the meshcat viewer's options: ``--meshcat``, ``--meshcat-url``, ``--keep-open``
+    and, for a live run (``live``), the overlay switches and (``pace``, for loops that do not
+    pace themselves) ``--view-speed``."""
+    group = parser.add_argument_group("viewer (meshcat, in a browser; docs/viewer.md)")
     where = group.add_mutually_exclusive_group()
     where.add_argument(
         "--meshcat", action="store_true",
@@ -97,8 +99,15 @@ def add_viewer_arguments(parser: argparse.ArgumentParser, *, live: bool = True, 
     )
     if not live:
         return
+    group.add_argument(
+        "--keep-open", action="store_true",
+        help="with --meshcat, keep the local server and page up after the run ends (Ctrl-C to leave)",
+    )
     group.add_argument("--no-reward-overlay", action="store_true", help="do not draw the reward map on the board")
-    group.add_argument("--no-goal-overlay", action="store_true", help="do not draw the human's intended goal")
+    group.add_argument("--no-goal-overlay", action="store_true", help="do not draw the intended and the policy's goal")
+    group.add_argument("--no-hud", action="store_true", help="do not draw the heads-up line")
+    group.add_argument("--no-trail", action="store_true", help="do not draw the ball's trail")
+    group.add_argument("--no-force-arrow", action="store_true", help="do not draw the grip force arrow")
     if not pace:
         return
     group.add_argument(
@@ -112,43 +121,99 @@ def viewer_requested(args: argparse.Namespace) -> bool:
     return bool(getattr(args, "meshcat", False) or getattr(args, "meshcat_url", None))
 
 
+@contextlib.contextmanager
+def session_viewer(args: argparse.Namespace) -> Iterator[Callable | None]:
+    """For ``twin train``/``experiment``: a picklable factory of the viewer a session hands
+    its environments to (:func:`twin.viewer.board_viewer` on the server the arguments name),
+    or None without a viewer. With ``--meshcat`` the local server is started here, outlives
+    the sessions' viewers, and with ``--keep-open`` the page stays up after the block."""
+    if not viewer_requested(args):
+        yield None
+        return
+    import functools
+
+    from twin.viewer import MeshcatConnection, board_viewer
+
+    connection = MeshcatConnection(args.meshcat_url)
+    try:
+        print(f"meshcat: open {connection.web_url} (zmq {connection.zmq_url})", flush=True)
+        yield functools.partial(board_viewer, zmq_url=connection.zmq_url, **viewer_options(args))
+        if args.keep_open:
+            keep_serving(connection)
+    finally:
+        connection.close()
+
+
+def viewer_options(args: argparse.Namespace) -> dict:
+    """The overlay switches of ``args`` as :class:`twin.viewer.MeshcatViewer` keywords."""
+    return {
+        "show_reward": not args.no_reward_overlay,
+        "show_goal": not args.no_goal_overlay,
+        "show_hud": not args.no_hud,
+        "show_trail": not args.no_trail,
+        "show_force": not args.no_force_arrow,
+    }
+
+
 def make_viewer(args: argparse.Namespace, env) -> list[StepObserver]:
     """The viewer observers the arguments ask for (none without ``--meshcat``/``--meshcat-url``).
 
-    Starts the viewer on ``env`` (a :func:`twin.load` environment) and prints its URL;
-    with ``--view-speed`` > 0 a :class:`robots.pacing.Pacer` holds the run to that speed. A task
-    reward with ``values`` (nx, ny) and a ``grid`` (``x_range``, ``y_range``), such as
-    :class:`learning.reward.RewardMap`, is drawn on the board; the goal marker follows
-    ``env.task.human.intended_goal``. The caller closes the observers when done.
+    Starts a :func:`twin.viewer.board_viewer` on ``env`` (a :func:`twin.load` environment)
+    and prints its URL; with ``--view-speed`` > 0 a :class:`robots.pacing.Pacer` holds the
+    run to that speed. A reward map on the task is drawn on the board, and with
+    ``--reward-map`` the saved map of that file. The caller closes the observers when
+    done (:func:`viewing`).
     """
     if not viewer_requested(args):
         return []
     from robots.pacing import Pacer
-    from twin.viewer import MeshcatViewer
+    from twin.viewer import board_viewer, load_reward_map
 
-    task, model = env.task, env.physics.model.ptr
-    viewer = MeshcatViewer(
-        model,
-        zmq_url=args.meshcat_url,
-        show_reward=not args.no_reward_overlay,
-        show_goal=not args.no_goal_overlay,
-        goal_source=lambda: task.human.intended_goal,
-        **board_view(model, task.info),
-    )
-    reward = task.reward_fn
-    if hasattr(reward, "values") and hasattr(reward, "grid"):
-        viewer.set_reward_map(reward.values, [reward.grid.x_range, reward.grid.y_range])
-    print(f"meshcat: open {viewer.web_url}", flush=True)
+    shown = load_reward_map(args.reward_map) if getattr(args, "reward_map", None) else None
+    viewer = board_viewer(env, args.meshcat_url, **viewer_options(args))
+    if shown is not None:
+        viewer.set_reward_map(*shown)
+    print(f"meshcat: open {viewer.web_url} (zmq {viewer.connection.zmq_url})", flush=True)
     observers: list[StepObserver] = [viewer]
     if getattr(args, "view_speed", 0) > 0:
         observers.append(Pacer(env.control_timestep() / args.view_speed))
     return observers
 
 
-def board_view(model, info) -> dict:
-    """The viewer's start view of a board scene: from :data:`VIEW_CAMERA` (where the
-    scene has it) towards the board; keyword arguments of the viewer's scene."""
-    import mujoco
+@contextlib.contextmanager
+def viewing(args: argparse.Namespace, observers: list) -> Iterator[list]:
+    """Closes ``observers`` at the end of the block; after a block that ended normally,
+    with ``--keep-open``, first keeps the local server and page up until Ctrl-C."""
+    try:
+        yield observers
+        connection = next((o.connection for o in observers if hasattr(o, "connection")), None)
+        if connection is not None and getattr(args, "keep_open", False):
+            for observer in observers:
+                if hasattr(observer, "flush"):
+                    observer.flush()
+            keep_serving(connection)
+    finally:
+        for observer in observers:
+            observer.close()
 
-    has_camera = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_CAMERA, VIEW_CAMERA) >= 0
-    return {"camera": VIEW_CAMERA if has_camera else None, "target": info.p_world_board}
+
+def keep_serving(connection) -> None:
+    """Waits until Ctrl-C (or the local server's end) while the page stays up; returns at
+    once for a remote server, which keeps the scene by itself.
+
+    Raises:
+        ViewerError: If the local server stops by itself.
+    """
+    from twin.viewer import ViewerError
+
+    if connection.server is None:
+        print(f"meshcat: the scene stays on the server at {connection.zmq_url}", flush=True)
+        return
+    try:
+        print(f"meshcat: keeping {connection.web_url} open; press Ctrl-C to leave", flush=True)
+        code = connection.server.wait()
+    except Terminated:
+        raise
+    except KeyboardInterrupt:
+        return
+    raise ViewerError(f"The local meshcat server stopped (exit code {code}).")

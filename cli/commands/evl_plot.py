@@ -2,8 +2,10 @@
 
     twin evl-plot RECORDING_DIR --out PNG [--method evl|bayes] [--grid 64]
 
-The board's ball region comes from each recording's ``board_extent`` meta entry and the
-sample time from ``control_timestep``; the episodes are learned from in order.
+The model is built as a session builds it (:func:`learning.session.run_session`): the
+board's ball region from each recording's ``board_extent`` meta entry, the SMBI prior
+centred on its ``ball_start``, the sample time from ``control_timestep``; the episodes
+are learned from in order.
 """
 
 from __future__ import annotations
@@ -17,6 +19,7 @@ from learning.errors import InvalidGridError, InvalidTrajectoryError
 from learning.evl import EvlModel
 from learning.grid import StateGrid
 from learning.reward import METHODS, RewardMap
+from learning.smbi import Smbi
 
 
 def _sample_time(episode) -> float:
@@ -30,6 +33,15 @@ def _sample_time(episode) -> float:
             f"two or more steps to take the sample time from."
         )
     return float(np.median(np.diff(t)))
+
+
+def _ball_start(episode, grid: StateGrid) -> tuple[float, float]:
+    """The prior's centre: the recording's ``ball_start`` (x, y) [m], as a session's; the
+    grid's middle for recordings made before the header had it."""
+    start = episode.meta.get("ball_start")
+    if start is None:
+        return tuple(float(np.mean(r)) for r in (grid.x_range, grid.y_range))
+    return float(start[0]), float(start[1])
 
 
 def reward_from_recordings(
@@ -59,7 +71,7 @@ def reward_from_recordings(
             )
         grid = StateGrid.from_extent(extent, shape)
         if model is None:
-            model = EvlModel(grid, method=method)
+            model = EvlModel(grid, method=method, smbi=Smbi(grid, prior_center=_ball_start(episode, grid)))
         elif grid != model.grid:
             raise InvalidGridError(
                 f"{path} has board_extent {extent}, unlike the folder's first episode "
@@ -77,8 +89,11 @@ def run(args: argparse.Namespace) -> int:
     from learning.plot import plot_reward_map  # matplotlib only when drawing
 
     shape = (args.grid, args.grid)
+    from twin.recording import episode_paths, read_episode
+
     reward, trajectories = reward_from_recordings(args.recording_dir, args.method, shape)
-    path = plot_reward_map(reward, trajectories, args.out)
+    start = _ball_start(read_episode(episode_paths(args.recording_dir)[0]), reward.grid)
+    path = plot_reward_map(reward, trajectories, args.out, ball_start=start)
     print(f"wrote {path} ({reward.method}, {reward.episodes} episodes, grid {shape[0]}x{shape[1]})")
     return 0
 

@@ -13,7 +13,13 @@ from __future__ import annotations
 import argparse
 import os
 
-from cli.commands.common import add_learner_arguments, non_negative_int, positive_int
+from cli.commands.common import (
+    add_learner_arguments,
+    add_viewer_arguments,
+    non_negative_int,
+    positive_int,
+    session_viewer,
+)
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -35,6 +41,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                    help="2 subjects, 3 iterations of 20 s: checks the pipeline in a few minutes")
     p.add_argument("--out", required=True, metavar="DIR", help="experiment folder to write")
     add_learner_arguments(p)
+    add_viewer_arguments(p, pace=False)
+    p.add_argument(
+        "--view-session", metavar="BOARD/METHOD/SUBJECT",
+        help="with a viewer, the session shown live, e.g. open/evl/3 (default: the first)",
+    )
     p.set_defaults(func=main)
 
 
@@ -56,7 +67,14 @@ def main(args: argparse.Namespace) -> int:
         "posterior_memory": args.posterior_memory,
     }
     config = dataclasses.replace(config, **{k: v for k, v in given.items() if v is not None})
-    report = run_experiment(config, args.out, workers=args.workers)
+    from learning.experiment import session_key
+
+    key = args.view_session or session_key(config.sessions()[0])
+    with session_viewer(args) as viewer_factory:
+        if viewer_factory is None and args.view_session:
+            print("--view-session is shown by the viewer; add --meshcat or --meshcat-url to see it")
+        view = None if viewer_factory is None and not args.view_session else (key, viewer_factory)
+        report = run_experiment(config, args.out, workers=args.workers, view=view)
     print((Path(args.out) / "table.md").read_text(), end="")
     print(f"experiment_minutes: {report['experiment_minutes']:.1f}; wrote {args.out}")
     return 0

@@ -3,11 +3,10 @@
 from __future__ import annotations
 
 import argparse
-import time
 
 import numpy as np
 
-from cli.commands.common import add_viewer_arguments, board_view, viewer_requested
+from cli.commands.common import add_viewer_arguments, keep_serving, viewer_requested
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -17,7 +16,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         description=(
             "Play a recording of `twin run --record` (an episode_NNNN.npz file) as a meshcat "
             "animation: the page's Animations panel plays it and its time slider scrubs it. "
-            "Without --meshcat or --meshcat-url, print what the recording holds."
+            "A recording inside a session folder (twin train, twin experiment) is shown over "
+            "the reward map it was run under, with the subject's intended goal (green) and "
+            "the policy's goal (blue). Without --meshcat or --meshcat-url, print what the "
+            "recording holds."
         ),
     )
     p.add_argument("recording", metavar="RECORDING", help="episode file, e.g. runs/episode_0000.npz")
@@ -40,6 +42,61 @@ def describe(episode) -> str:
     )
 
 
+def session_overlays(episode) -> dict:
+    """What a session folder knows of a recording in it: ``reward_map`` (the map file the
+    episode ran under), ``goal`` and ``policy_goal`` ((x, y) [m], board frame); {} outside one.
+
+    Training episode N of ``recordings/`` ran under ``reward_maps/map_N`` (map 0 is the
+    prior's, map N the one learned from episodes 0..N-1); the validation episode under
+    the last map.
+    """
+    import json
+    from pathlib import Path
+
+    path = Path(episode.path)
+    root = path.parent.parent
+    maps = sorted((root / "reward_maps").glob("map_*.npz"))
+    if path.parent.name not in ("recordings", "validation") or not maps:
+        return {}
+    rows: list = []
+    validation: dict = {}
+    if (root / "session.json").is_file():
+        report = json.loads((root / "session.json").read_text())
+        rows, validation = report.get("iterations", []), report.get("validation", {})
+    if path.parent.name == "validation":
+        return {"reward_map": maps[-1], "goal": validation.get("intended_goal")}
+    index = int(episode.meta.get("episode", path.stem.rsplit("_", 1)[-1]))
+    row = rows[index] if index < len(rows) else {}
+    chosen = root / "reward_maps" / f"map_{index:04d}.npz"
+    return {
+        "reward_map": chosen if chosen.is_file() else None,
+        "goal": row.get("intended_goal"),
+        "policy_goal": row.get("policy_goal"),
+    }
+
+
+def draw_session_overlays(vis, scene, overlays: dict) -> None:
+    """Draws a session's reward map and goals (:func:`session_overlays`) on the scene's board."""
+    import mujoco
+
+    from twin.viewer import load_reward_map
+    from twin.viewer.overlays import (
+        GOAL_HEIGHT,
+        draw_goal_marker,
+        draw_policy_goal_marker,
+        draw_reward_map,
+        move_goal,
+    )
+
+    board = scene.body_path(mujoco.mj_name2id(scene.model, mujoco.mjtObj.mjOBJ_BODY, "board"))
+    if overlays.get("reward_map") is not None:
+        draw_reward_map(vis[f"{board}/reward_map"], *load_reward_map(str(overlays["reward_map"])))
+    for name, draw, lift in (("goal", draw_goal_marker, 0.0), ("policy_goal", draw_policy_goal_marker, GOAL_HEIGHT)):
+        if overlays.get(name) is not None:
+            draw(vis[f"{board}/{name}"])
+            move_goal(vis[f"{board}/{name}"], overlays[name], lift=lift)
+
+
 def show(episode, connection) -> None:
     """Draws the recording's scene on ``connection`` and sends the episode as an animation.
 
@@ -50,7 +107,8 @@ def show(episode, connection) -> None:
 
     from twin.errors import RecordingError
     from twin.scene import load_model
-    from twin.viewer import Scene, episode_animation, episode_poses
+    from twin.viewer import Scene, board_view, episode_animation, episode_poses
+    from twin.viewer.scene import ROOT
 
     meta = episode.meta
     if "board" not in meta:
@@ -77,11 +135,16 @@ def show(episode, connection) -> None:
     scene = Scene(model, **board_view(model, info))
     vis = meshcat.Visualizer(window=connection)
     poses = episode_poses(scene, qpos, mocap)
+    overlays = session_overlays(episode)
     with connection.batch():
         scene.draw(vis)
         for path, T in zip(scene.body_paths, poses[0]):
             vis[path].set_transform(T)
-    vis.set_animation(episode_animation(vis, scene, poses, fps=1.0 / dt), play=True, repetitions=1)
+        draw_session_overlays(vis, scene, overlays)
+    # Stored under the twin's subtree, so the next scene drawn there deletes it too.
+    vis[ROOT].set_animation(episode_animation(vis, scene, poses, fps=1.0 / dt), play=True, repetitions=1)
+    if overlays.get("reward_map") is not None:
+        print(f"reward map: {overlays['reward_map']}")
 
 
 def main(args: argparse.Namespace) -> int:
@@ -92,20 +155,13 @@ def main(args: argparse.Namespace) -> int:
     if not viewer_requested(args):
         print("add --meshcat (or --meshcat-url tcp://HOST:PORT) to play it in a browser")
         return 0
-    from twin.viewer import MeshcatConnection, ViewerError
+    from twin.viewer import MeshcatConnection
 
     connection = MeshcatConnection(args.meshcat_url, timeout=10.0)
     try:
         show(episode, connection)
         print(f"meshcat: open {connection.web_url} (Animations: play, pause, time slider)", flush=True)
-        if connection.server is None:
-            return 0  # the remote server keeps the scene for any browser that connects
-        print("serving the replay; press Ctrl-C to stop", flush=True)
-        try:
-            while connection.server.poll() is None:
-                time.sleep(0.5)
-        except KeyboardInterrupt:
-            return 0
-        raise ViewerError(f"The local meshcat server stopped (exit code {connection.server.returncode}).")
+        keep_serving(connection)  # a remote server keeps the scene for any browser that connects
+        return 0
     finally:
         connection.close()

@@ -9,6 +9,8 @@ from cli.commands.common import (
     make_viewer,
     non_negative_int,
     positive_int,
+    viewer_requested,
+    viewing,
 )
 from twin.humans import HUMANS, make_human
 from twin.policies import POLICIES, make_policy
@@ -39,6 +41,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     p.add_argument("--record", metavar="DIR", help="write each episode to DIR/episode_NNNN.npz")
     add_viewer_arguments(p)
+    p.add_argument(
+        "--reward-map", metavar="MAP.npz",
+        help="with a viewer, draw this saved reward map on the board (e.g. a session's "
+        "reward_maps/map_NNNN.npz); the heads-up line reads the reward at the ball from it",
+    )
     hw = p.add_argument_group("hardware (--backend can)")
     hw.add_argument(
         "--backend", choices=("sim", "can"), default="sim",
@@ -67,16 +74,18 @@ def main(args: argparse.Namespace) -> int:
     import twin
     from twin.run import run
 
+    if args.reward_map:
+        from twin.viewer import load_reward_map
+
+        load_reward_map(args.reward_map)  # a bad file ends the command before the run
+        if not viewer_requested(args):
+            print("--reward-map is drawn by the viewer; add --meshcat or --meshcat-url to see it")
     human = make_human(args.human, args.seed, args.board)
     env = twin.load(args.board, seed=args.seed, human=human, steps=args.steps)
     policy = make_policy(args.robot, args.seed)
     meta = {"seed": args.seed, "human": args.human, "robot": args.robot}
-    observers = make_viewer(args, env)
-    try:
+    with viewing(args, make_viewer(args, env)) as observers:
         summaries = run(env, policy, episodes=args.episodes, record_dir=args.record, meta=meta, observers=observers)
-    finally:
-        for observer in observers:
-            observer.close()
     for s in summaries:
         print(s.line())
     return 0

@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 import sys
 
-from cli.commands.common import add_viewer_arguments, make_viewer, non_negative_int
+from cli.commands.common import add_viewer_arguments, make_viewer, non_negative_int, viewing
 from control.errors import InputError
 from control.teleop.inputs import INPUT_FORMS, InputSpec, parse_input
 from twin.policies import POLICIES
@@ -78,14 +78,10 @@ def main(args: argparse.Namespace) -> int:
             print(HELP, flush=True)
         record_path = Path(args.record) / episode_filename(0) if args.record else None
         meta = {"seed": args.seed, "human": _input_name(args.input), "robot": args.robot, "teleop": True}
-        observers = make_viewer(args, env)
-        try:
+        with viewing(args, make_viewer(args, env)) as observers:
             summary = run_teleop(
                 env, policy, record_path=record_path, meta=meta, status=sys.stdout, observers=observers
             )
-        finally:
-            for observer in observers:
-                observer.close()
     finally:
         human.close()
     print(summary.line(), flush=True)

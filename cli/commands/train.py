@@ -3,14 +3,21 @@
     twin train --board open --method evl --subject 3 --seed 0 --out DIR [--iterations K]
 
 Writes the policy, the reward maps, the recordings and ``session.json`` to DIR (see
-:mod:`learning.session`).
+:mod:`learning.session`). With ``--meshcat`` the session is shown live, with the reward map
+after every episode (docs/viewer.md).
 """
 
 from __future__ import annotations
 
 import argparse
 
-from cli.commands.common import add_learner_arguments, non_negative_int, positive_int
+from cli.commands.common import (
+    add_learner_arguments,
+    add_viewer_arguments,
+    non_negative_int,
+    positive_int,
+    session_viewer,
+)
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -29,6 +36,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     # torch for every twin command.
     p.add_argument("--iterations", type=positive_int, help="most training episodes (default: 15)")
     p.add_argument("--steps", type=positive_int, help="control steps of 0.05 s per episode (default: 800)")
+    # Training runs as fast as it goes; the view fast-forwards (frames drop, never the run).
+    add_viewer_arguments(p, pace=False)
     p.set_defaults(func=main)
 
 
@@ -48,7 +57,8 @@ def main(args: argparse.Namespace) -> int:
             bar.set_postfix(U=f"{row['U']:.1f}", stopped=row["stopped"])
             bar.update(1)
 
-        result = run_session(config, args.out, on_episode=report)
+        with session_viewer(args) as viewer_factory:
+            result = run_session(config, args.out, on_episode=report, viewer_factory=viewer_factory)
         bar.total = bar.n  # a subject who stopped early ends the bar there
         bar.refresh()
     v = result.validation

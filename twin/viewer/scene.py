@@ -2,7 +2,9 @@
 
 Each drawn body becomes one meshcat node ``twin/<body>``; its visual geoms are children
 ``twin/<body>/<geom>`` placed at their body-local poses, so streaming a frame only sets
-one transform per body. Geoms of groups above ``max_group`` (MuJoCo Menagerie puts
+one transform per body. The twin owns the ``twin`` subtree (and the heads-up line's node
+under the camera, :data:`OWNED_PATHS`): drawing a scene deletes them first, so a
+long-lived server shows exactly the latest scene, never parts of an earlier one. Geoms of groups above ``max_group`` (MuJoCo Menagerie puts
 collision shapes in group 3) and fully transparent geoms are left out.
 
 Shapes: boxes, spheres, ellipsoids, cylinders (three.js puts their axis along y: turned
@@ -30,6 +32,10 @@ log = logging.getLogger(__name__)
 
 ROOT = "twin"
 WORLD = "world"
+# Everything the twin draws, deleted before each new scene: the scene, its overlays and
+# a replay's animation under ROOT; the heads-up line under the camera (it turns with it).
+HUD_PATH = "/Cameras/default/rotated/<object>/twin_hud"
+OWNED_PATHS: tuple[str, ...] = (ROOT, HUD_PATH)
 MAX_GROUP = 2
 INFINITE_PLANE_HALF_SIZE = 5.0  # [m]
 PLANE_THICKNESS = 0.001  # [m]
@@ -245,7 +251,10 @@ class Scene:
         return f"{ROOT}/{name}"
 
     def draw(self, vis: meshcat.Visualizer) -> None:
-        """Sends the whole static scene: shapes, camera, and no grid or axes."""
+        """Deletes what the twin drew before (:data:`OWNED_PATHS`), then sends the whole
+        static scene: shapes, camera, and no grid or axes."""
+        for path in OWNED_PATHS:
+            vis[path].delete()
         vis["/Grid"].set_property("visible", False)
         vis["/Axes"].set_property("visible", False)
         self._draw_camera(vis)

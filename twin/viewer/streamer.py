@@ -6,10 +6,15 @@ into a one-frame slot (a few microseconds) that a daemon thread sends at up to
 slow server makes the stream drop frames, never the loop wait. A server that stops
 answering is logged once; the thread then retries every ``retry_interval`` and redraws
 the whole scene (overlays included) when the server answers again.
+
+The heads-up line, the ball's trail and the grip force arrow change at most
+``overlay_hz``: the thread asks for a :class:`twin.viewer.hud.Status` when one is due,
+and the control loop's next step reads it from the watched environment (:meth:`watch`).
 """
 
 from __future__ import annotations
 
+import collections
 import dataclasses
 import logging
 import threading
@@ -25,18 +30,48 @@ from dm_control import mujoco as dm_mujoco
 from twin.errors import UnknownNameError
 from twin.viewer.connection import MeshcatConnection
 from twin.viewer.errors import ViewerError
+from twin.viewer.hud import HUD_PATH, Status, draw_hud, hud_text
 from twin.viewer.overlays import (
+    GOAL_HEIGHT,
     check_extent,
     check_reward_values,
+    draw_force_arrow,
     draw_goal_marker,
+    draw_policy_goal_marker,
     draw_reward_map,
+    draw_trail,
+    force_arrow_transforms,
     move_goal,
+    reward_at,
 )
-from twin.viewer.scene import Scene
+from twin.viewer.scene import ROOT, Scene
 
 log = logging.getLogger(__name__)
 
 GoalSource = Callable[[], "np.ndarray | None"]
+StatusSource = Callable[[], Status]
+TRAIL_POINTS = 60  # frames the ball's trail keeps (2 s at 30 Hz)
+GOALS = ("goal", "policy_goal")
+
+
+def env_status(env) -> StatusSource:
+    """A :class:`Status` source reading a :func:`twin.load` environment's task and physics."""
+    task, physics = env.task, env.physics
+    p_board_pivot = np.asarray(task.info.p_board_robot_grip, dtype=float)
+
+    def status() -> Status:
+        p_board_ball, _ = physics.ball_in_board()
+        p_world_board, R_world_board = physics.board_pose()
+        return Status(
+            t=float(physics.data.time),
+            p_board_ball=p_board_ball[:2],
+            human_command=np.array(task.human_action, dtype=float),
+            robot_command=np.array(task.action, dtype=float),
+            p_world_pivot=p_world_board + R_world_board @ p_board_pivot,
+            f_world_grip=R_world_board @ physics.grip_force(),
+        )
+
+    return status
 
 
 @dataclasses.dataclass(frozen=True)
@@ -66,10 +101,17 @@ class MeshcatViewer:
         zmq_url: ``tcp://HOST:PORT`` of a running meshcat-server; None starts one here.
         rate_hz: Most frames sent per second [Hz].
         show_reward: Whether :meth:`set_reward_map` draws the reward map on the board.
-        show_goal: Whether the human's intended goal is drawn as a marker.
+        show_goal: Whether the human's intended goal (green) and the policy's goal (blue,
+            :meth:`set_policy_goal`) are drawn as markers.
+        show_hud: Whether the heads-up line is drawn (needs :meth:`watch`).
+        show_trail: Whether the ball's fading trail is drawn on the board.
+        show_force: Whether the robot's grip force is drawn as an arrow at its pivot
+            (needs :meth:`watch`).
         goal_source: Returns the intended goal (x, y) [m] in the board frame, or None;
             polled each step when ``show_goal``.
         overlay_body: Body whose frame carries the overlays (its z = 0 plane is the top).
+        ball_body: The body whose trail is drawn.
+        overlay_hz: Most updates of the heads-up line, the trail and the arrow a second [Hz].
         camera: Name of a model camera to view from; None: MuJoCo's default free camera.
         target: World point [m] the view looks at; see :class:`twin.viewer.scene.Scene`.
         timeout: Longest wait for the server's answer to one command [s].
@@ -88,8 +130,13 @@ class MeshcatViewer:
         rate_hz: float = 30.0,
         show_reward: bool = True,
         show_goal: bool = True,
+        show_hud: bool = True,
+        show_trail: bool = True,
+        show_force: bool = True,
         goal_source: GoalSource | None = None,
         overlay_body: str = "board",
+        ball_body: str = "ball",
+        overlay_hz: float = 10.0,
         camera: str | None = None,
         target: np.ndarray | None = None,
         timeout: float = 1.0,
@@ -99,29 +146,52 @@ class MeshcatViewer:
             raise ViewerError(f"rate_hz must be > 0 [Hz], got {rate_hz!r}.")
         if not retry_interval > 0:
             raise ViewerError(f"retry_interval must be > 0 [s], got {retry_interval!r}.")
+        if not overlay_hz > 0:
+            raise ViewerError(f"overlay_hz must be > 0 [Hz], got {overlay_hz!r}.")
         self.scene = Scene(model, camera=camera, target=target)
         self.show_reward = bool(show_reward)
         self.show_goal = bool(show_goal)
+        self.show_hud = bool(show_hud)
+        self.show_trail = bool(show_trail)
+        self.show_force = bool(show_force)
         self.goal_source = goal_source
+        self.status_source: StatusSource | None = None
         self.period = 1.0 / rate_hz
+        self.overlay_period = 1.0 / overlay_hz
         self.retry_interval = float(retry_interval)
-        overlay_path = None
-        if self.show_reward or self.show_goal:
-            body = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, overlay_body)
-            if body not in self.scene.body_ids:
-                raise UnknownNameError("overlay body", overlay_body, [model.body(b).name for b in self.scene.body_ids])
-            overlay_path = self.scene.body_path(body)
+        drawn = [model.body(b).name for b in self.scene.body_ids]
+        self._board = self._ball = -1
+        if self.show_reward or self.show_goal or self.show_trail:
+            self._board = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, overlay_body)
+            if self._board not in self.scene.body_ids:
+                raise UnknownNameError("overlay body", overlay_body, drawn)
+        if self.show_trail:
+            self._ball = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, ball_body)
+            if self._ball not in self.scene.body_ids:
+                raise UnknownNameError("ball body", ball_body, drawn)
 
         self.connection = MeshcatConnection(zmq_url, timeout=timeout)
         self.vis = meshcat.Visualizer(window=self.connection)
         self._pose_messages = [_pose_message_prefix(self.vis[path].path.lower()) for path in self.scene.body_paths]
-        self._reward_vis = self.vis[f"{overlay_path}/reward_map"] if overlay_path else None
-        self._goal_vis = self.vis[f"{overlay_path}/goal"] if overlay_path else None
+        board = self.scene.body_path(self._board) if self._board >= 0 else None
+        self._reward_vis = self.vis[f"{board}/reward_map"] if board else None
+        self._goal_vis = {name: self.vis[f"{board}/{name}"] for name in GOALS} if board else {}
+        self._trail_vis = self.vis[f"{board}/trail"] if board and self.show_trail else None
+        self._hud_vis = self.vis[HUD_PATH] if self.show_hud else None
+        self._arrow_vis = self.vis[f"{ROOT}/grip_force"] if self.show_force else None
+        self._arrow_shown = False
 
         self._cond = threading.Condition()
         self._frame: tuple[np.ndarray, np.ndarray] | None = None
         self._reward: tuple[np.ndarray, np.ndarray] | None = None
-        self._goal: np.ndarray | None = None
+        self._goals: dict[str, np.ndarray | None] = dict.fromkeys(GOALS)
+        self._goals_shown: dict[str, bool | None] = dict.fromkeys(GOALS)
+        self._status: Status | None = None
+        self._status_wanted = False
+        self._next_overlay = 0.0
+        self._episode = 0
+        self._trail: collections.deque[np.ndarray] = collections.deque(maxlen=TRAIL_POINTS)  # the thread's
+        self._trail_episode = 0
         self._dirty: set[str] = set()
         self._closing = False
         self._closed = threading.Event()
@@ -129,7 +199,6 @@ class MeshcatViewer:
         self._connected = True
         self._warned = False
         self._T_sent: np.ndarray | None = None
-        self._goal_shown: bool | None = None
         self._busy = False
         try:
             self._draw_all()
@@ -151,21 +220,35 @@ class MeshcatViewer:
 
     # -- the control loop's side: quick, never blocks on the server ---------------------
 
+    def watch(self, env) -> None:
+        """Reads the heads-up line's and the grip arrow's numbers from ``env`` (a
+        :func:`twin.load` environment) from now on."""
+        self.status_source = env_status(env)
+
     def on_reset(self, physics: dm_mujoco.Physics) -> None:
+        with self._cond:
+            if self._published:
+                self._episode += 1  # the thread starts a new trail
+            self._status_wanted = True
         self.on_step(physics)
 
     def on_step(self, physics: dm_mujoco.Physics) -> None:
         d = physics.data.ptr
         frame = (d.xpos.copy(), d.xmat.copy())
+        # Read only when the thread asked for one (at most overlay_hz): a few microseconds.
+        status = self.status_source() if self._status_wanted and self.status_source is not None else None
         with self._cond:
             if self._frame is not None:
                 self._dropped += 1
             self._frame = frame
             self._published += 1
+            if status is not None:
+                self._status, self._status_wanted = status, False
+                self._dirty.add("status")
             self._cond.notify_all()
         if self.show_goal and self.goal_source is not None:
             goal = self.goal_source()
-            if not _same_goal(goal, self._goal):
+            if not _same_goal(goal, self._goals["goal"]):
                 self.set_goal(goal)
 
     def set_reward_map(self, values: np.ndarray, extent: np.ndarray) -> None:
@@ -183,15 +266,25 @@ class MeshcatViewer:
             self._dirty.add("reward")
             self._cond.notify_all()
 
-    def set_goal(self, p_board_goal: np.ndarray | None) -> None:
-        """Shows the goal marker at (x, y) [m] in the board frame, or hides it for None."""
+    def set_goal(self, p_board_goal: np.ndarray | None, which: str = "goal") -> None:
+        """Shows a goal marker at (x, y) [m] in the board frame, or hides it for None.
+
+        Args:
+            which: "goal", the human's intended goal (green), or "policy_goal" (blue).
+        """
+        if which not in GOALS:
+            raise UnknownNameError("goal marker", which, GOALS)
         if not self.show_goal:
             return
         goal = None if p_board_goal is None else np.array(p_board_goal, dtype=float)[:2]
         with self._cond:
-            self._goal = goal
-            self._dirty.add("goal")
+            self._goals[which] = goal
+            self._dirty.add(which)
             self._cond.notify_all()
+
+    def set_policy_goal(self, p_board_goal: np.ndarray | None) -> None:
+        """Shows the policy's goal (x, y) [m] in the board frame (blue), or hides it for None."""
+        self.set_goal(p_board_goal, "policy_goal")
 
     def flush(self, timeout: float = 5.0) -> bool:
         """Waits until everything handed over so far was sent (or dropped); True if so."""
@@ -216,24 +309,45 @@ class MeshcatViewer:
     def _draw_all(self) -> None:
         with self.connection.batch():
             self.scene.draw(self.vis)
-            self._goal_shown = None
-            if self._goal_vis is not None and self.show_goal:
-                draw_goal_marker(self._goal_vis)
-            self._draw_overlays({"reward", "goal"})
+            self._goals_shown = dict.fromkeys(GOALS)
+            if self.show_goal and self._goal_vis:
+                draw_goal_marker(self._goal_vis["goal"])
+                draw_policy_goal_marker(self._goal_vis["policy_goal"])
+            if self._arrow_vis is not None:
+                draw_force_arrow(self._arrow_vis)
+                self._arrow_vis.set_property("visible", False)  # until the first status
+                self._arrow_shown = False
+            self._draw_overlays({"reward", *GOALS, "status"})
         self._T_sent = None
 
     def _draw_overlays(self, names: set[str]) -> None:
         with self._cond:
-            reward, goal = self._reward, self._goal
+            reward, goals, status, episode = self._reward, dict(self._goals), self._status, self._episode
         if "reward" in names and reward is not None and self._reward_vis is not None:
             draw_reward_map(self._reward_vis, *reward)
-        if "goal" in names and self._goal_vis is not None and self.show_goal:
-            if goal is not None:
-                move_goal(self._goal_vis, goal)
-            # The server keeps every property command it gets: send only the changes.
-            if self._goal_shown is not (goal is not None):
-                self._goal_shown = goal is not None
-                self._goal_vis.set_property("visible", self._goal_shown)
+        for which in GOALS:
+            if which in names and self.show_goal and self._goal_vis:
+                self._move_goal(which, goals[which])
+        if "status" in names and status is not None:
+            if self._hud_vis is not None:
+                value = None if reward is None else reward_at(*reward, status.p_board_ball)
+                draw_hud(self._hud_vis, hud_text(status, episode, value))
+            if self._arrow_vis is not None:
+                for child, T in force_arrow_transforms(status.p_world_pivot, status.f_world_grip).items():
+                    (self._arrow_vis[child] if child else self._arrow_vis).set_transform(T)
+                if not self._arrow_shown:
+                    self._arrow_shown = True
+                    self._arrow_vis.set_property("visible", True)
+
+    def _move_goal(self, which: str, goal: np.ndarray | None) -> None:
+        vis = self._goal_vis[which]
+        if goal is not None:
+            # The policy's disc sits on the intended goal's, so both show where they agree.
+            move_goal(vis, goal, lift=GOAL_HEIGHT if which == "policy_goal" else 0.0)
+        # The server keeps every property command it gets: send only the changes.
+        if self._goals_shown[which] is not (goal is not None):
+            self._goals_shown[which] = goal is not None
+            vis.set_property("visible", goal is not None)
 
     def _send_frame(self, frame: tuple[np.ndarray, np.ndarray]) -> None:
         T = self.scene.T_world_bodies(*frame)
@@ -242,6 +356,13 @@ class MeshcatViewer:
             if self._T_sent is None or not np.array_equal(T[i], self._T_sent[i]):
                 self.connection.send_packed("set_transform", path, prefix + T[i].T.astype("<f8").tobytes())
         self._T_sent = T  # if the answers do not arrive, the redraw that follows forgets it
+        if self._trail_vis is not None:
+            if self._trail_episode != self._episode:
+                self._trail_episode = self._episode
+                self._trail.clear()
+            xpos, xmat = frame
+            R_world_board = xmat[self._board].reshape(3, 3)
+            self._trail.append((R_world_board.T @ (xpos[self._ball] - xpos[self._board]))[:2])
 
     def _stream(self) -> None:
         next_send = time.monotonic()
@@ -286,6 +407,13 @@ class MeshcatViewer:
                 self._draw_overlays(dirty)
             if frame is not None:
                 self._send_frame(frame)
+            now = time.monotonic()
+            if now >= self._next_overlay:
+                self._next_overlay = now + self.overlay_period
+                if self._trail_vis is not None and len(self._trail) > 1:
+                    draw_trail(self._trail_vis, np.array(self._trail))
+                if self.status_source is not None and (self._hud_vis is not None or self._arrow_vis is not None):
+                    self._status_wanted = True
 
     def _settle(self, ok: bool, frame, dirty: set[str], error: bool = False) -> None:
         """Books the outcome of one round; a failed round's overlays wait for the redraw."""

@@ -1,0 +1,93 @@
+"""The heads-up line: one line of text pinned to the top of the page's view.
+
+The line is a PNG (drawn here with Pillow) on a thin plane that is a child of meshcat's
+camera, so it stays at the top of the view however the user turns it. It reads::
+
+    t 12.35 s | episode 3 | ball +0.123 -0.045 m | human +0.50 -1.00 | robot +0.10 +0.00 | reward +12.3 | grip 4.1 N
+
+(commands are the (roll, pitch) rates in [-1, 1]; the reward is the map's at the ball).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+
+import meshcat
+import meshcat.geometry as g
+import meshcat.transformations as tf
+import numpy as np
+
+from twin.viewer.scene import HUD_PATH, png_bytes
+
+__all__ = ["HUD_PATH", "Status", "draw_hud", "hud_png", "hud_text"]
+HUD_DISTANCE = 0.5  # [m] in front of the camera
+HUD_WIDTH = 0.5  # [m] at that distance: inside a 45 deg view of any aspect from 4:3 to 16:9
+HUD_PIXELS = (1400, 44)  # (width, height) of the text image
+HUD_TOP = 0.17  # [m] above the view's centre at HUD_DISTANCE (the top edge is ~0.21)
+HUD_FONT_SIZE = 26  # [px]
+
+
+@dataclasses.dataclass(frozen=True)
+class Status:
+    """What the heads-up line and the grip arrow show of one control step.
+
+    Attributes:
+        t: Simulated time [s].
+        p_board_ball: Ball position (x, y) [m], board frame.
+        human_command: The human's (roll, pitch) rate command, in [-1, 1].
+        robot_command: The robot's (roll, pitch) rate command, in [-1, 1].
+        p_world_pivot: The robot's pivot (its grip on the board) [m], world frame.
+        f_world_grip: The robot's grip force on the board [N], world frame.
+    """
+
+    t: float
+    p_board_ball: np.ndarray
+    human_command: np.ndarray
+    robot_command: np.ndarray
+    p_world_pivot: np.ndarray
+    f_world_grip: np.ndarray
+
+
+def hud_text(status: Status, episode: int, reward: float | None) -> str:
+    """The heads-up line of ``status`` in episode ``episode``; ``reward`` None leaves it out."""
+    x, y = status.p_board_ball[:2]
+    h, r = status.human_command, status.robot_command
+    parts = [
+        f"t {status.t:6.2f} s",
+        f"episode {episode}",
+        f"ball {x:+.3f} {y:+.3f} m",
+        f"human {h[0]:+.2f} {h[1]:+.2f}",
+        f"robot {r[0]:+.2f} {r[1]:+.2f}",
+    ]
+    if reward is not None:
+        parts.append(f"reward {reward:+.1f}")
+    parts.append(f"grip {float(np.linalg.norm(status.f_world_grip)):.1f} N")
+    return " | ".join(parts)
+
+
+@functools.lru_cache(maxsize=1)
+def _font():
+    from PIL import ImageFont
+
+    return ImageFont.load_default(size=HUD_FONT_SIZE)
+
+
+def hud_png(text: str) -> bytes:
+    """``text`` in white on a translucent dark strip, as a PNG of :data:`HUD_PIXELS`."""
+    from PIL import Image, ImageDraw
+
+    image = Image.new("RGBA", HUD_PIXELS, (20, 20, 24, 190))
+    ImageDraw.Draw(image).text((12, HUD_PIXELS[1] // 2), text, fill=(255, 255, 255, 255), font=_font(), anchor="lm")
+    return png_bytes(np.asarray(image))
+
+
+def draw_hud(vis: meshcat.Visualizer, text: str) -> None:
+    """Shows ``text`` as the heads-up line (replacing the last one)."""
+    width, height = HUD_WIDTH, HUD_WIDTH * HUD_PIXELS[1] / HUD_PIXELS[0]
+    texture = g.ImageTexture(g.PngImage(hud_png(text)))
+    # Front faces only: the box's back face would show the text mirrored through it.
+    material = g.MeshBasicMaterial(map=texture, transparent=True, opacity=1.0, depthTest=False, side=0)
+    vis.set_object(g.Box([width, height, 1e-5]), material)
+    # The camera looks along its -z; the box's +z face (the one the texture reads right on) faces it.
+    vis.set_transform(tf.translation_matrix([0.0, HUD_TOP, -HUD_DISTANCE]))
