@@ -375,7 +375,8 @@ def test_a_second_scene_on_the_same_server_replaces_the_first_entirely():
 
 
 @pytest.mark.timeout(60)
-def test_the_heads_up_line_trail_and_grip_arrow_show_the_running_episode():
+def test_the_heads_up_line_trail_and_grip_arrow_show_the_running_episode(monkeypatch):
+    monkeypatch.setattr(twin.viewer.streamer, "HUD_HZ", 1000.0)
     env = twin.load("open", seed=0, steps=30)
     viewer = twin.viewer.board_viewer(env, overlay_hz=1000.0)
     viewer.set_reward_map(np.tile(np.linspace(0.0, 1.0, 8)[:, None], (1, 4)), env.task.info.ball_extent)

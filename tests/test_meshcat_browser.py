@@ -216,3 +216,94 @@ def test_the_streamed_twin_is_drawn_in_chromium_and_the_ball_moves_between_scree
         assert len(reward_teal_pixels(image)) >= 100, "the reward map's texture is missing"
     moved = np.linalg.norm(red_ball_pixels(first).mean(axis=0) - red_ball_pixels(second).mean(axis=0))
     assert moved > 40, f"the ball's image moved only {moved:.0f} px"
+
+
+def arm_pixels(image: np.ndarray) -> np.ndarray:
+    """Pixels of the MICO's dark carbon and black fingers (neutral, dark)."""
+    rgb = image.astype(float)
+    r, g, b = rgb[..., 0], rgb[..., 1], rgb[..., 2]
+    return np.argwhere((rgb.max(axis=-1) < 70) & (np.abs(r - g) < 12) & (np.abs(g - b) < 14))
+
+
+def board_tan_pixels(image: np.ndarray) -> np.ndarray:
+    """Pixels of the board's wooden tan (walls, rim, uncovered plate)."""
+    rgb = image.astype(float)
+    r, g, b = rgb[..., 0], rgb[..., 1], rgb[..., 2]
+    return np.argwhere((r > 120) & (r > g + 15) & (g > b + 25))
+
+
+def hud_rows(image: np.ndarray) -> tuple[int, int]:
+    """(dark strip pixels, white text pixels) in the top fifth of the page, where the
+    heads-up line hangs."""
+    top = image[: image.shape[0] // 5].astype(float)
+    dark = (top.max(axis=-1) < 45).sum()
+    white = (top.min(axis=-1) > 170).sum()  # the text, antialiased, 85 % opaque
+    return int(dark), int(white)
+
+
+class MeshcatServer:
+    """A real ``meshcat-server`` process on free ports (the page on zmq port + 1000)."""
+
+    def __init__(self) -> None:
+        import re
+        import sys
+
+        # meshcat-server picks its ports itself (zmq from 6000, web from 7000, the first free).
+        self.process = subprocess.Popen(
+            [os.path.join(os.path.dirname(sys.executable), "meshcat-server")],
+            stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True, start_new_session=True,
+        )
+        lines = [self.process.stdout.readline(), self.process.stdout.readline()]
+        self.zmq_url = re.search(r"tcp://[\d.]+:\d+", lines[0]).group(0)
+        self.web_url = re.search(r"http://[\d.]+:\d+/static/", lines[1]).group(0)
+
+    def close(self) -> None:
+        self.process.terminate()
+        self.process.wait(timeout=10)
+
+
+@pytest.mark.timeout(240)
+def test_a_second_run_on_one_meshcat_server_shows_its_meshed_arm_board_ball_map_and_line_alone(tmp_path):
+    from twin.viewer import MeshcatConnection, board_viewer
+
+    if shutil.which(CHROMIUM) is None:
+        pytest.fail("chromium is not installed; install Debian's: apt-get install -y chromium (.ci/run does)")
+    server = MeshcatServer()
+    try:
+        first_env = twin.load("open", seed=0, steps=10)
+        first = board_viewer(first_env, server.zmq_url)
+        first.set_reward_map(np.ones((4, 4)), first_env.task.info.ball_extent)
+        run_episode(first_env, lambda obs: np.zeros(2), observers=[first])
+        first.flush()
+        first.close()
+
+        env = twin.load("walled", seed=0, steps=60)
+        viewer = board_viewer(env, server.zmq_url)
+        viewer.set_reward_map(np.tile(np.linspace(0.0, 1.0, 16)[:, None], (1, 8)), env.task.info.ball_extent)
+        viewer.set_policy_goal(np.array([0.0, 0.1]))
+        run_episode(env, lambda obs: np.array([0.0, 0.3]), observers=[viewer, Pacer(env.control_timestep() / 4.0)])
+        assert viewer.flush()
+        viewer.close()
+        with MeshcatConnection(server.zmq_url) as probe:
+            objects = {c["path"] for c in probe.scene_commands() if c["type"] == "set_object"}
+        browser = HeadlessChromium(server.web_url)
+        try:
+            wait_until(lambda: (browser.evaluate("viewer.num_messages_received") or 0) > len(viewer.scene.shapes),
+                       60, "the page to receive the scene")
+            time.sleep(2.0)  # the page draws the textures it decoded
+            image = browser.screenshot()
+        finally:
+            browser.close()
+    finally:
+        server.close()
+    Image.fromarray(image).save(tmp_path / "second_run.png")
+
+    assert not any("aruco_4" in p or "aruco_7" in p for p in objects), "the first run's markers are left over"
+    assert "/meshcat/twin/board/wall_pos_x" in objects and "/meshcat/twin/mico:link_2/mico:link_2_visual" in objects
+    assert image.std() > 20, "the page is blank"
+    assert len(arm_pixels(image)) >= 3000, "the meshed arm is missing"
+    assert len(board_tan_pixels(image)) >= 300, "the board is missing"
+    assert len(red_ball_pixels(image)) >= 30, "the ball's red is missing"
+    assert len(reward_teal_pixels(image)) >= 100, "the reward map's texture is missing"
+    dark, white = hud_rows(image)
+    assert dark >= 3000 and white >= 150, f"the heads-up line is missing ({dark} dark, {white} white pixels)"

@@ -1,8 +1,10 @@
 """Cost of live meshcat streaming to the control loop: ``meshcat_overhead``.
 
 One run: the full loop (physics, mink IK, the level-holding human, a random robot
-policy) for ``steps`` steps, alternately without and with a :class:`MeshcatViewer`
-streaming to a real local meshcat-server (no browser attached), ``repeats`` times each;
+policy) for ``steps`` steps, alternately without and with a viewer
+(:func:`twin.viewer.board_viewer`: the meshed arm, a reward map, both goals, the ball's
+trail, the grip arrow and the heads-up line, all on) streaming to a real local
+meshcat-server (no browser attached), ``repeats`` times each;
 the figure is the ratio of the median loop times. The loop is pinned to one core, as
 in :mod:`twin.bench.loop`; the server is a separate process.
 """
@@ -19,10 +21,13 @@ from twin.policies import random_policy
 
 def bench_meshcat(board: str = "open", steps: int = 200, pairs: int = 9) -> dict[str, float]:
     import twin
-    from twin.viewer import MeshcatViewer
+    from twin.viewer import board_viewer
 
     env = twin.load(board, seed=0)
-    viewer = MeshcatViewer(env.physics.model.ptr)
+    viewer = board_viewer(env)
+    viewer.set_reward_map(np.random.default_rng(0).random((64, 64)), env.task.info.ball_extent)
+    viewer.set_goal(np.array([0.05, 0.0]))
+    viewer.set_policy_goal(np.array([0.0, 0.05]))
     ratios, rates = [], []
     try:
         with one_core():

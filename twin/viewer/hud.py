@@ -18,7 +18,7 @@ import meshcat.geometry as g
 import meshcat.transformations as tf
 import numpy as np
 
-from twin.viewer.scene import HUD_PATH, png_bytes
+from twin.viewer.scene import HUD_PATH
 
 __all__ = ["HUD_PATH", "Status", "draw_hud", "hud_png", "hud_text"]
 HUD_DISTANCE = 0.5  # [m] in front of the camera
@@ -26,6 +26,7 @@ HUD_WIDTH = 0.5  # [m] at that distance: inside a 45 deg view of any aspect from
 HUD_PIXELS = (1400, 44)  # (width, height) of the text image
 HUD_TOP = 0.17  # [m] above the view's centre at HUD_DISTANCE (the top edge is ~0.21)
 HUD_FONT_SIZE = 26  # [px]
+HUD_HZ = 1.0  # most redraws a second [Hz]: each costs the streaming thread a few ms
 
 
 @dataclasses.dataclass(frozen=True)
@@ -74,12 +75,17 @@ def _font():
 
 
 def hud_png(text: str) -> bytes:
-    """``text`` in white on a translucent dark strip, as a PNG of :data:`HUD_PIXELS`."""
+    """``text`` in white on a dark grey strip, as a grayscale PNG of :data:`HUD_PIXELS`
+    (grayscale and light compression: a few milliseconds, on the streaming thread)."""
+    import io
+
     from PIL import Image, ImageDraw
 
-    image = Image.new("RGBA", HUD_PIXELS, (20, 20, 24, 190))
-    ImageDraw.Draw(image).text((12, HUD_PIXELS[1] // 2), text, fill=(255, 255, 255, 255), font=_font(), anchor="lm")
-    return png_bytes(np.asarray(image))
+    image = Image.new("L", HUD_PIXELS, 28)
+    ImageDraw.Draw(image).text((12, HUD_PIXELS[1] // 2), text, fill=255, font=_font(), anchor="lm")
+    buffer = io.BytesIO()
+    image.save(buffer, format="PNG", compress_level=1)
+    return buffer.getvalue()
 
 
 def draw_hud(vis: meshcat.Visualizer, text: str) -> None:
@@ -87,7 +93,7 @@ def draw_hud(vis: meshcat.Visualizer, text: str) -> None:
     width, height = HUD_WIDTH, HUD_WIDTH * HUD_PIXELS[1] / HUD_PIXELS[0]
     texture = g.ImageTexture(g.PngImage(hud_png(text)))
     # Front faces only: the box's back face would show the text mirrored through it.
-    material = g.MeshBasicMaterial(map=texture, transparent=True, opacity=1.0, depthTest=False, side=0)
+    material = g.MeshBasicMaterial(map=texture, transparent=True, opacity=0.85, depthTest=False, side=0)
     vis.set_object(g.Box([width, height, 1e-5]), material)
     # The camera looks along its -z; the box's +z face (the one the texture reads right on) faces it.
     vis.set_transform(tf.translation_matrix([0.0, HUD_TOP, -HUD_DISTANCE]))

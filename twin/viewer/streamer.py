@@ -30,7 +30,7 @@ from dm_control import mujoco as dm_mujoco
 from twin.errors import UnknownNameError
 from twin.viewer.connection import MeshcatConnection
 from twin.viewer.errors import ViewerError
-from twin.viewer.hud import HUD_PATH, Status, draw_hud, hud_text
+from twin.viewer.hud import HUD_HZ, HUD_PATH, Status, draw_hud, hud_text
 from twin.viewer.overlays import (
     GOAL_HEIGHT,
     check_extent,
@@ -136,7 +136,7 @@ class MeshcatViewer:
         goal_source: GoalSource | None = None,
         overlay_body: str = "board",
         ball_body: str = "ball",
-        overlay_hz: float = 10.0,
+        overlay_hz: float = 5.0,
         camera: str | None = None,
         target: np.ndarray | None = None,
         timeout: float = 1.0,
@@ -188,7 +188,7 @@ class MeshcatViewer:
         self._goals_shown: dict[str, bool | None] = dict.fromkeys(GOALS)
         self._status: Status | None = None
         self._status_wanted = False
-        self._next_overlay = 0.0
+        self._next_overlay = self._next_hud = 0.0
         self._episode = 0
         self._trail: collections.deque[np.ndarray] = collections.deque(maxlen=TRAIL_POINTS)  # the thread's
         self._trail_episode = 0
@@ -310,6 +310,7 @@ class MeshcatViewer:
         with self.connection.batch():
             self.scene.draw(self.vis)
             self._goals_shown = dict.fromkeys(GOALS)
+            self._next_hud = 0.0
             if self.show_goal and self._goal_vis:
                 draw_goal_marker(self._goal_vis["goal"])
                 draw_policy_goal_marker(self._goal_vis["policy_goal"])
@@ -329,7 +330,9 @@ class MeshcatViewer:
             if which in names and self.show_goal and self._goal_vis:
                 self._move_goal(which, goals[which])
         if "status" in names and status is not None:
-            if self._hud_vis is not None:
+            now = time.monotonic()
+            if self._hud_vis is not None and now >= self._next_hud:
+                self._next_hud = now + 1.0 / HUD_HZ
                 value = None if reward is None else reward_at(*reward, status.p_board_ball)
                 draw_hud(self._hud_vis, hud_text(status, episode, value))
             if self._arrow_vis is not None:
