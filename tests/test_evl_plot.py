@@ -56,3 +56,32 @@ def test_evl_plot_refuses_a_grid_of_size_zero(tmp_path, capsys):
     folder = record(tmp_path / "recording", episodes=1)
     assert main(["evl-plot", str(folder), "--out", str(tmp_path / "x.png"), "--grid", "0"]) == 2
     assert "at least (1, 1) cells" in capsys.readouterr().err
+
+
+def test_evl_plot_centres_the_prior_on_the_recording_s_ball_start_as_a_session_does(tmp_path):
+    from cli.commands.evl_plot import reward_from_recordings
+
+    folder = record(tmp_path / "recording", episodes=1, meta={**META, "ball_start": [0.15, -0.1]})
+    reward, _ = reward_from_recordings(folder, "evl", (50, 50))
+    i, j = np.unravel_index(np.argmax(reward.prior), reward.prior.shape)
+    assert abs(reward.grid.x_centers[i] - 0.15) <= 0.01 and abs(reward.grid.y_centers[j] + 0.1) <= 0.01
+
+
+def test_evl_plot_s_reward_scale_is_centred_on_zero_and_its_bars_are_labelled(tmp_path, monkeypatch):
+    from matplotlib.figure import Figure
+
+    import learning.plot
+
+    saved = {}
+    monkeypatch.setattr(Figure, "savefig", lambda self, path, dpi=None: saved.setdefault("fig", self))
+    folder = record(tmp_path / "recording", episodes=2, meta={**META, "ball_start": [0.0, 0.0]})
+    assert main(["evl-plot", str(folder), "--out", str(tmp_path / "f.png"), "--grid", "24"]) == 0
+    fig = saved["fig"]
+    reward_images = [ax.images[0] for ax in fig.axes if ax.images and ax.get_title().startswith("V")]
+    assert len(reward_images) == 2
+    for image in reward_images:
+        assert image.norm.vmin == pytest.approx(-image.norm.vmax)
+    bars = [ax.get_ylabel() for ax in fig.axes if not ax.get_title() and ax.get_ylabel()]
+    assert learning.plot.REWARD_LABEL in bars and learning.plot.PROBABILITY_LABEL in bars
+    legends = [ax.get_legend() for ax in fig.axes if ax.get_legend() is not None]
+    assert legends and {t.get_text() for t in legends[0].get_texts()} >= {"last episode", "ball start (prior centre)"}

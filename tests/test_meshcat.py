@@ -17,6 +17,7 @@ from PIL import Image
 
 import twin
 import twin.viewer.hud
+import twin.viewer.overlays
 import twin.viewer.streamer
 from cli.main import main
 from robots.pacing import FakeClock, Pacer
@@ -339,7 +340,8 @@ def test_the_bench_reports_the_overhead_and_the_stream_rate():
     from twin.bench.meshcat import bench_meshcat
 
     figures = bench_meshcat(steps=40, pairs=1)
-    assert set(figures) == {"meshcat_overhead", "meshcat_stream_hz"}
+    assert set(figures) == {"meshcat_overhead", "meshcat_stream_hz", "meshcat_thread_cpu"}
+    assert 0.0 <= figures["meshcat_thread_cpu"] < 0.5
     assert 0.3 < figures["meshcat_overhead"] < 3.0 and figures["meshcat_stream_hz"] > 0
 
 
@@ -377,37 +379,31 @@ def test_a_second_scene_on_the_same_server_replaces_the_first_entirely():
 @pytest.mark.timeout(60)
 def test_the_heads_up_line_trail_and_grip_arrow_show_the_running_episode(monkeypatch):
     monkeypatch.setattr(twin.viewer.streamer, "HUD_HZ", 1000.0)
-    env = twin.load("open", seed=0, steps=30)
-    viewer = twin.viewer.board_viewer(env, overlay_hz=1000.0)
-    viewer.set_reward_map(np.tile(np.linspace(0.0, 1.0, 8)[:, None], (1, 4)), env.task.info.ball_extent)
-    probe = MeshcatConnection(viewer.connection.zmq_url)
     texts = []
     hud_text = twin.viewer.hud.hud_text
-
-    def recorded(status, episode, reward):
-        texts.append(hud_text(status, episode, reward))
-        return texts[-1]
-
-    try:
-        twin.viewer.streamer.hud_text = recorded
-        run_episode(env, lambda obs: np.array([0.3, -0.2]), observers=[viewer, Pacer(env.control_timestep() / 10.0)])
-        assert viewer.flush()
-        commands = probe.scene_commands()
-    finally:
-        twin.viewer.streamer.hud_text = hud_text
-        probe.close()
-        viewer.close()
-    assert texts and texts[-1].startswith("t ") and "episode 0" in texts[-1]
+    monkeypatch.setattr(twin.viewer.streamer, "hud_text", lambda *a: texts.append(hud_text(*a)) or texts[-1])
+    env = twin.load("open", seed=0, steps=30)
+    with MeshcatConnection() as server:
+        viewer = twin.viewer.board_viewer(env, server.zmq_url, overlay_hz=1000.0)
+        viewer.set_reward_map(np.tile(np.linspace(0.0, 1.0, 8)[:, None], (1, 4)), env.task.info.ball_extent)
+        try:
+            run_episode(env, lambda obs: np.array([0.3, -0.2]), observers=[viewer, Pacer(env.control_timestep() / 10.0)])
+        finally:
+            viewer.close()  # sends the last frame, line and arrow
+        commands = server.scene_commands()
+    assert texts[-1].startswith("t   1.50 s") and "episode 0" in texts[-1]
     assert "robot +0.30 -0.20" in texts[-1] and "reward +" in texts[-1] and " N" in texts[-1]
     hud = [c for c in commands if c["type"] == "set_object" and c["path"] == twin.viewer.hud.HUD_PATH]
     assert hud and hud[-1]["object"]["textures"]
     trail = [c for c in commands if c["type"] == "set_object" and c["path"] == "/meshcat/twin/board/trail"]
     assert trail and trail[-1]["object"]["object"]["type"] == "Points"
+    final = twin.viewer.streamer.env_status(env)()
     T_arrow = last_transform(commands, "/meshcat/twin/grip_force")
-    pivot = env.physics.board_pose()[0] + env.physics.board_pose()[1] @ env.task.info.p_board_robot_grip
-    np.testing.assert_allclose(T_arrow[:3, 3], pivot, atol=0.02)  # the pivot of a late frame
-    f_world = twin.viewer.streamer.env_status(env)().f_world_grip
-    assert T_arrow[:3, 2] @ f_world / np.linalg.norm(f_world) > 0.9  # along the grip force
+    np.testing.assert_allclose(T_arrow[:3, 3], final.p_world_pivot, atol=1e-9)
+    np.testing.assert_allclose(T_arrow[:3, 2], final.f_world_grip / np.linalg.norm(final.f_world_grip), atol=1e-9)
+    T_head = last_transform(commands, "/meshcat/twin/grip_force/head")
+    length = T_head[2, 3] + twin.viewer.overlays.FORCE_HEAD_LENGTH / 2
+    assert length == pytest.approx(twin.viewer.overlays.FORCE_SCALE * np.linalg.norm(final.f_world_grip))
 
 
 def test_the_reward_at_the_ball_is_bilinear_between_cell_centres():

@@ -108,7 +108,7 @@ def show(episode, connection) -> None:
     from twin.errors import RecordingError
     from twin.scene import load_model
     from twin.viewer import Scene, board_view, episode_animation, episode_poses
-    from twin.viewer.scene import ROOT
+    from twin.viewer.animation import set_animation
 
     meta = episode.meta
     if "board" not in meta:
@@ -141,8 +141,7 @@ def show(episode, connection) -> None:
         for path, T in zip(scene.body_paths, poses[0]):
             vis[path].set_transform(T)
         draw_session_overlays(vis, scene, overlays)
-    # Stored under the twin's subtree, so the next scene drawn there deletes it too.
-    vis[ROOT].set_animation(episode_animation(vis, scene, poses, fps=1.0 / dt), play=True, repetitions=1)
+    set_animation(vis, episode_animation(vis, scene, poses, fps=1.0 / dt), play=True, repetitions=1)
     if overlays.get("reward_map") is not None:
         print(f"reward map: {overlays['reward_map']}")
 

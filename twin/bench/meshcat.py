@@ -7,6 +7,11 @@ trail, the grip arrow and the heads-up line, all on) streaming to a real local
 meshcat-server (no browser attached), ``repeats`` times each;
 the figure is the ratio of the median loop times. The loop is pinned to one core, as
 in :mod:`twin.bench.loop`; the server is a separate process.
+
+``meshcat_thread_cpu`` is the streaming thread's own CPU time over the streamed loops'
+wall time (Linux: read from ``/proc``): what the viewer takes from the loop's core,
+free of the machine's load, which moves ``meshcat_overhead`` by several per cent
+between runs on a busy machine.
 """
 
 from __future__ import annotations
@@ -37,20 +42,37 @@ def bench_meshcat(board: str = "open", steps: int = 200, pairs: int = 9) -> dict
             others = _all_cores() - loop_core
             if others and viewer.connection.server is not None:
                 os.sched_setaffinity(viewer.connection.server.pid, others)
+            cpu, streamed_total = 0.0, 0.0
             for r in range(pairs):
                 plain = time_loop(env, random_policy(r), steps).seconds
                 sent = viewer.stats.sent
+                cpu0 = thread_cpu_seconds(viewer._thread.native_id)
                 streamed = time_loop(env, random_policy(r), steps, (viewer,)).seconds
+                cpu += thread_cpu_seconds(viewer._thread.native_id) - cpu0
+                streamed_total += streamed
                 # Each pair runs back to back, so both halves see the same machine load.
                 ratios.append(streamed / plain)
                 # n frames a period apart span n - 1 periods.
                 rates.append((viewer.stats.sent - sent - 1) / streamed)
     finally:
         viewer.close()
-    return {
+    figures = {
         "meshcat_overhead": float(np.median(ratios)),
         "meshcat_stream_hz": float(np.median(rates)),
     }
+    if cpu == cpu:  # not NaN: /proc was there
+        figures["meshcat_thread_cpu"] = cpu / streamed_total
+    return figures
+
+
+def thread_cpu_seconds(native_id: int | None) -> float:
+    """CPU time [s] (user + system) of one thread of this process; NaN off Linux."""
+    try:
+        fields = open(f"/proc/self/task/{native_id}/stat").read().rsplit(")", 1)[1].split()
+    except OSError:
+        return float("nan")
+    # utime and stime are fields 14 and 15 of stat(5); after the ")" they are the 12th and 13th.
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
 
 
 def _all_cores() -> set[int]:

@@ -5,9 +5,11 @@ from __future__ import annotations
 import meshcat
 import mujoco
 import numpy as np
+import umsgpack
 from meshcat.animation import Animation
+from meshcat.commands import SetAnimation
 
-from twin.viewer.scene import Scene
+from twin.viewer.scene import ROOT, Scene
 
 
 def episode_poses(scene: Scene, qpos: np.ndarray, mocap_pose: np.ndarray | None = None) -> np.ndarray:
@@ -51,3 +53,16 @@ def episode_animation(vis: meshcat.Visualizer, scene: Scene, poses: np.ndarray, 
             for i in moving:
                 frame[scene.body_paths[i]].set_transform(poses[k, i])
     return animation
+
+
+def set_animation(vis: meshcat.Visualizer, animation: Animation, play: bool = True, repetitions: int = 1) -> None:
+    """Sends ``animation`` to play in the page, stored on the server under the twin's subtree.
+
+    meshcat's own ``set_animation`` stores it at the server's root, where the next scene
+    would find it; the page ignores the path, so the twin's ``ROOT`` holds it and the next
+    scene's :meth:`Scene.draw` deletes it with the rest. ``vis.window`` is a
+    :class:`twin.viewer.MeshcatConnection`.
+    """
+    data = SetAnimation(animation, play=play, repetitions=repetitions).lower()
+    data["path"] = vis[ROOT].path.lower()
+    vis.window.send_packed("set_animation", data["path"], umsgpack.packb(data))

@@ -180,6 +180,10 @@ class MeshcatViewer:
         self._hud_vis = self.vis[HUD_PATH] if self.show_hud else None
         self._arrow_vis = self.vis[f"{ROOT}/grip_force"] if self.show_force else None
         self._arrow_shown = False
+        self._arrow_messages = {
+            child: _pose_message_prefix((self._arrow_vis[child] if child else self._arrow_vis).path.lower())
+            for child in ("", "shaft", "head")
+        } if self._arrow_vis is not None else {}
 
         self._cond = threading.Condition()
         self._frame: tuple[np.ndarray, np.ndarray] | None = None
@@ -294,10 +298,15 @@ class MeshcatViewer:
             )
 
     def close(self) -> None:
-        """Sends the last frame (if the server answers), stops the thread and the server."""
+        """Sends the last frame and heads-up line (if the server answers), stops the thread
+        and the server. Call it after the loop: it reads the watched environment once more."""
+        status = self.status_source() if self.status_source is not None and self._published else None
         with self._cond:
             if self._closing:
                 return
+            if status is not None:
+                self._status, self._next_hud = status, 0.0
+                self._dirty.add("status")
             self._closing = True
             self._cond.notify_all()
         self._closed.set()
@@ -337,7 +346,8 @@ class MeshcatViewer:
                 draw_hud(self._hud_vis, hud_text(status, episode, value))
             if self._arrow_vis is not None:
                 for child, T in force_arrow_transforms(status.p_world_pivot, status.f_world_grip).items():
-                    (self._arrow_vis[child] if child else self._arrow_vis).set_transform(T)
+                    path, prefix = self._arrow_messages[child]
+                    self.connection.send_packed("set_transform", path, prefix + T.T.astype("<f8").tobytes())
                 if not self._arrow_shown:
                     self._arrow_shown = True
                     self._arrow_vis.set_property("visible", True)
