@@ -52,13 +52,12 @@ def main(args: argparse.Namespace) -> int:
         policies=args.policies, posterior_memory=args.posterior_memory,
         **{k: v for k, v in lengths.items() if v is not None},
     )
-    with tqdm(total=config.iterations + 1, unit="episode") as bar:
+    with session_viewer(args) as viewer_factory, tqdm(total=config.iterations + 1, unit="episode") as bar:
         def report(row: dict) -> None:
             bar.set_postfix(U=f"{row['U']:.1f}", stopped=row["stopped"])
             bar.update(1)
 
-        with session_viewer(args) as viewer_factory:
-            result = run_session(config, args.out, on_episode=report, viewer_factory=viewer_factory)
+        result = run_session(config, args.out, on_episode=report, viewer_factory=viewer_factory)
         bar.total = bar.n  # a subject who stopped early ends the bar there
         bar.refresh()
     v = result.validation

@@ -3,7 +3,7 @@
 The board's overlays live in the board body's frame, a little above its top surface (the
 board frame's z = 0 plane), so they tilt with the board: the reward map, the human's
 intended goal (green disc), the policy's goal (blue ring) and the ball's fading trail.
-The robot's grip force is an arrow in the world frame from the robot's pivot, 3 cm per
+The robot's grip force is an arrow in the world frame from the robot's pivot, 1 cm per
 newton.
 """
 
@@ -25,10 +25,10 @@ GOAL_HEIGHT = 0.004  # [m]
 GOAL_COLOR = 0x1fd655
 POLICY_GOAL_COLOR = 0x2a6fdb
 POLICY_GOAL_RADIUS = 0.018  # [m], inside the intended goal's disc when the two agree
-TRAIL_POINT_SIZE = 0.008  # [m]
+TRAIL_POINT_SIZE = 0.012  # [m]
 TRAIL_NEW_RGB = np.array([1.0, 0.35, 0.1])  # the newest point; older ones fade to white
 TRAIL_OLD_RGB = np.array([1.0, 1.0, 1.0])
-FORCE_SCALE = 0.03  # [m/N]: arrow length per newton
+FORCE_SCALE = 0.01  # [m/N]: arrow length per newton
 FORCE_COLOR = 0xE8C21B
 FORCE_SHAFT_RADIUS = 0.004  # [m]
 FORCE_HEAD_LENGTH = 0.02  # [m]
