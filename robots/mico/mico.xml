@@ -65,7 +65,7 @@
     <!-- The mounting face is the base frame's z = 0 plane. -->
     <body name="base" childclass="mico">
       <inertial pos="0 0 0.1255" mass="0.46784" diaginertia="9.51e-4 9.51e-4 3.74e-4"/>
-      <geom name="base_visual" class="visual" mesh="base"/>
+      <geom name="base_visual" class="visual" mesh="base" material="mico_housing"/>
       <geom name="base_collision" class="collision" type="cylinder" size="0.0413 0.078375"
         pos="0 0 0.078375"/>
 
