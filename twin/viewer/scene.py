@@ -251,28 +251,35 @@ class Scene:
         return f"{ROOT}/{name}"
 
     def draw(self, vis: meshcat.Visualizer) -> None:
-        """Deletes what the twin drew before (:data:`OWNED_PATHS`), then sends the whole
-        static scene: shapes, camera, and no grid or axes."""
-        for path in OWNED_PATHS:
-            vis[path].delete()
+        """Sends the view (camera, no grid or axes), deletes what the twin drew before
+        (:data:`OWNED_PATHS`), then sends the whole static scene.
+
+        The server replays its tree to a new page in the order the top-level nodes were
+        first touched: the view goes first, so a page shows the scene from the start
+        camera rather than build it under meshcat's default view.
+        """
         vis["/Grid"].set_property("visible", False)
         vis["/Axes"].set_property("visible", False)
-        self._draw_camera(vis)
+        p_target = self._draw_camera(vis)
+        for path in OWNED_PATHS:
+            vis[path].delete()
+        # meshcat's orbit controls always look at and turn about meshcat's origin (0.3.2
+        # cannot move that target), so the scene is shifted to put the target there.
+        vis[ROOT].set_transform(tf.translation_matrix(-p_target))
         for shape in self.shapes:
             vis[shape.path].set_object(shape.geometry, shape.material)
             vis[shape.path].set_transform(shape.T_body_shape)
 
-    def _draw_camera(self, vis: meshcat.Visualizer) -> None:
+    def _draw_camera(self, vis: meshcat.Visualizer) -> np.ndarray:
+        """Places meshcat's camera; returns the target [m] the scene must be shifted by."""
         p_target, p_camera, fovy = self._view()
-        # meshcat's orbit controls always look at and turn about meshcat's origin (0.3.2
-        # cannot move that target), so the scene is shifted to put the target there.
-        vis[ROOT].set_transform(tf.translation_matrix(-p_target))
         # The camera's parent frame "rotated" is y-up: a world offset (x, y, z) is
         # (x, z, -y) in it.
         offset = p_camera - p_target
         camera = vis["/Cameras/default/rotated/<object>"]
         camera.set_property("position", [float(offset[0]), float(offset[2]), float(-offset[1])])
         camera.set_property("fov", float(fovy))
+        return p_target
 
     def _view(self) -> tuple[np.ndarray, np.ndarray, float]:
         """(target [m], camera position [m], vertical field of view [deg]) in the world."""
