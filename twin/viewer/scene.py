@@ -2,7 +2,9 @@
 
 Each drawn body becomes one meshcat node ``twin/<body>``; its visual geoms are children
 ``twin/<body>/<geom>`` placed at their body-local poses, so streaming a frame only sets
-one transform per body. Geoms of groups above ``max_group`` (MuJoCo Menagerie puts
+one transform per body. The twin owns the ``twin`` subtree (and the heads-up line's node
+under the camera, :data:`OWNED_PATHS`): drawing a scene deletes them first, so a
+long-lived server shows exactly the latest scene, never parts of an earlier one. Geoms of groups above ``max_group`` (MuJoCo Menagerie puts
 collision shapes in group 3) and fully transparent geoms are left out.
 
 Shapes: boxes, spheres, ellipsoids, cylinders (three.js puts their axis along y: turned
@@ -30,6 +32,10 @@ log = logging.getLogger(__name__)
 
 ROOT = "twin"
 WORLD = "world"
+# Everything the twin draws, deleted before each new scene: the scene, its overlays and
+# a replay's animation under ROOT; the heads-up line under the camera (it turns with it).
+HUD_PATH = "/Cameras/default/rotated/<object>/twin_hud"
+OWNED_PATHS: tuple[str, ...] = (ROOT, HUD_PATH)
 MAX_GROUP = 2
 INFINITE_PLANE_HALF_SIZE = 5.0  # [m]
 PLANE_THICKNESS = 0.001  # [m]
@@ -245,25 +251,35 @@ class Scene:
         return f"{ROOT}/{name}"
 
     def draw(self, vis: meshcat.Visualizer) -> None:
-        """Sends the whole static scene: shapes, camera, and no grid or axes."""
+        """Sends the view (camera, no grid or axes), deletes what the twin drew before
+        (:data:`OWNED_PATHS`), then sends the whole static scene.
+
+        The server replays its tree to a new page in the order the top-level nodes were
+        first touched: the view goes first, so a page shows the scene from the start
+        camera rather than build it under meshcat's default view.
+        """
         vis["/Grid"].set_property("visible", False)
         vis["/Axes"].set_property("visible", False)
-        self._draw_camera(vis)
+        p_target = self._draw_camera(vis)
+        for path in OWNED_PATHS:
+            vis[path].delete()
+        # meshcat's orbit controls always look at and turn about meshcat's origin (0.3.2
+        # cannot move that target), so the scene is shifted to put the target there.
+        vis[ROOT].set_transform(tf.translation_matrix(-p_target))
         for shape in self.shapes:
             vis[shape.path].set_object(shape.geometry, shape.material)
             vis[shape.path].set_transform(shape.T_body_shape)
 
-    def _draw_camera(self, vis: meshcat.Visualizer) -> None:
+    def _draw_camera(self, vis: meshcat.Visualizer) -> np.ndarray:
+        """Places meshcat's camera; returns the target [m] the scene must be shifted by."""
         p_target, p_camera, fovy = self._view()
-        # meshcat's orbit controls always look at and turn about meshcat's origin (0.3.2
-        # cannot move that target), so the scene is shifted to put the target there.
-        vis[ROOT].set_transform(tf.translation_matrix(-p_target))
         # The camera's parent frame "rotated" is y-up: a world offset (x, y, z) is
         # (x, z, -y) in it.
         offset = p_camera - p_target
         camera = vis["/Cameras/default/rotated/<object>"]
         camera.set_property("position", [float(offset[0]), float(offset[2]), float(-offset[1])])
         camera.set_property("fov", float(fovy))
+        return p_target
 
     def _view(self) -> tuple[np.ndarray, np.ndarray, float]:
         """(target [m], camera position [m], vertical field of view [deg]) in the world."""
