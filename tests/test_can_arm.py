@@ -22,6 +22,7 @@ from robots.mico.errors import (
     ActuatorFault,
     ArmStopped,
     CanConnectionError,
+    EmulatorStopped,
     FeedbackTimeout,
     GatewayLost,
     InvalidTargetError,
@@ -195,14 +196,30 @@ def test_every_fault_raises_its_error_and_stops_the_arm(
     assert _assert_safe(spy) > 0
 
 
-def test_a_lost_gateway_is_a_connection_error_with_a_hint(
+def test_a_lost_gateway_is_a_connection_error_with_a_hint_for_its_interface(
     arm: CanMico, emulator: ArmEmulator
 ) -> None:
     emulator.inject(bus_gone=True)
     raised = _drive_until_error(arm)
     assert isinstance(raised, ConnectionError) and isinstance(raised, TimeoutError)
     assert "interface='virtual'" in str(raised) and "bitrate=1000000" in str(raised)
-    assert "ip link set" in str(raised) and "wiring" in str(raised)
+    assert "reaches only this process" in str(raised)
+    assert "wiring" not in str(raised), "a virtual bus has no wiring"
+
+
+def test_a_client_of_a_stopped_emulator_in_its_process_names_what_stopped_it(
+    arm: CanMico, emulator: ArmEmulator
+) -> None:
+    def broken_physics(n: int) -> None:
+        raise RuntimeError("the physics diverged")
+
+    emulator.physics.step = broken_physics  # type: ignore[method-assign]
+    emulator.step_physics = True
+    raised = _drive_until_error(arm)
+    assert isinstance(raised, EmulatorStopped)
+    assert str(raised).startswith("the arm emulator stopped: RuntimeError: the physics diverged")
+    assert "wiring" not in str(raised) and not emulator.is_running
+    assert isinstance(emulator.error, RuntimeError)
 
 
 def test_a_failing_bus_becomes_a_connection_error(arm: CanMico, emulator: ArmEmulator) -> None:
@@ -213,8 +230,8 @@ def test_a_failing_bus_becomes_a_connection_error(arm: CanMico, emulator: ArmEmu
 
 
 def test_a_bus_that_cannot_open_is_a_connection_error_with_a_hint() -> None:
-    arm = CanMico("no-such-interface", "can7", bitrate=500_000)
-    with pytest.raises(ConnectionError, match=r"channel='can7' bitrate=500000: check .*can7 up"):
+    arm = CanMico("socketcan", "can7", bitrate=500_000)
+    with pytest.raises(ConnectionError, match=r"channel='can7' bitrate=500000: check .*can7 up.*wiring"):
         arm.connect()
     assert not arm.is_connected
 

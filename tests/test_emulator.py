@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import time
 import uuid
 from typing import Callable, Iterator
@@ -222,3 +223,73 @@ def test_twin_emulate_arm_runs_for_its_duration(channel: str, pc: Pc) -> None:
 def test_twin_emulate_arm_rejects_an_unknown_fault(channel: str) -> None:
     argv = ("--can-interface", "virtual", "--can-channel", channel, "--fault", "melt=1")
     assert _twin_emulate_arm(*argv) == 2
+
+
+def test_fault_codes_are_checked_when_the_fault_is_configured() -> None:
+    for code in (0, 0x10000, 0x20, -1):
+        with pytest.raises(ConfigError, match=r"fault_code must be a nonzero combination .*0x0010 rs485_timeout"):
+            FaultPlan(actuator_fault=3, fault_code=code)
+    assert FaultPlan(actuator_fault=3, fault_code=0x11).fault_code == 0x11
+
+
+def test_twin_emulate_arm_refuses_a_fault_code_outside_the_error_bits(channel: str, capsys) -> None:
+    argv = ("--can-interface", "virtual", "--can-channel", channel, "--fault", "actuator=3:0x10000")
+    assert _twin_emulate_arm(*argv) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "fault_code must be a nonzero combination" in err[0]
+
+
+def _with_readings(emulator: ArmEmulator, change: Callable) -> None:
+    """Makes every reading of the emulated arm pass through ``change(state)``."""
+    read = emulator.arm.read_state
+    emulator.arm.read_state = lambda: change(read())  # type: ignore[method-assign]
+
+
+@pytest.mark.parametrize(
+    "field, value_si, edge",
+    [
+        ("position", np.deg2rad(5000.0), 4194.303),
+        ("position", -np.inf, -4194.304),
+        ("velocity", np.deg2rad(400.0), 327.67),
+        ("velocity", -np.inf, -327.68),
+        ("torque", 3691.27, 327.67),
+        ("torque", -1e9, -327.68),
+    ],
+)
+def test_readings_beyond_the_wire_saturate_and_the_emulator_keeps_running(
+    pc: Pc, emulator: ArmEmulator, field: str, value_si: float, edge: float
+) -> None:
+    def change(state):
+        values = getattr(state, field).copy()
+        values[4] = value_si
+        return dataclasses.replace(state, **{field: values})
+
+    _with_readings(emulator, change)
+    frames = [f for f in pc.collect(0.05) if isinstance(f, p.JointStateReply)]
+    flagged = [f for f in frames if f.saturated]
+    assert flagged and all(f.joint == 5 for f in flagged)
+    assert all(getattr(f, {"position": "position_deg", "velocity": "velocity_deg_s", "torque": "torque_nm"}[field]) == edge for f in flagged)
+    assert emulator.is_running and emulator.error is None
+    assert emulator.saturated_frames >= len(flagged)
+
+
+def test_a_nan_reading_stops_the_emulator_with_its_error_kept(pc: Pc, emulator: ArmEmulator) -> None:
+    pc.start_servo()
+    _with_readings(emulator, lambda s: dataclasses.replace(s, torque=np.full(6, np.nan)))
+    time.sleep(0.05)
+    assert not emulator.is_running and not emulator.servo_on
+    assert isinstance(emulator.error, ProtocolError) and "torque_nm is NaN" in str(emulator.error)
+
+
+def test_twin_emulate_arm_exits_non_zero_with_one_line_naming_what_stopped_it(
+    channel: str, capsys, monkeypatch
+) -> None:
+    def broken(self, joint, state=None):
+        raise RuntimeError("the simulation diverged")
+
+    monkeypatch.setattr(ArmEmulator, "_state_frame", broken)
+    start = time.monotonic()
+    code = _twin_emulate_arm("--can-interface", "virtual", "--can-channel", channel, "--duration", "5")
+    assert code == 2 and time.monotonic() - start < 2.0
+    last = capsys.readouterr().err.strip().splitlines()[-1]
+    assert last == "twin emulate-arm: error: the arm emulator stopped: RuntimeError: the simulation diverged"

@@ -15,7 +15,8 @@ EXAMPLES: list[p.Frame] = [
     p.GetPosition(None, 7),
     p.GetPosition(3, 255),
     p.JointStateReply(2, 167.58, -12.34, 3.21),
-    p.JointStateReply(6, -8388.608, 327.67, -327.68),
+    p.JointStateReply(6, -4194.304, 327.67, -327.68),
+    p.JointStateReply(1, 4194.303, -327.68, 327.67, saturated=True),
     p.StartServo(None, 1),
     p.StopServo(4, 2),
     p.PositionCommand(1, 275.29, 9),
@@ -132,10 +133,40 @@ def test_frames_without_the_pc_at_one_end_are_rejected() -> None:
         p.decode(message)
 
 
-@pytest.mark.parametrize("position_deg", [float("nan"), float("inf"), 8388.608, -8388.609])
-def test_state_positions_that_do_not_fit_the_wire_are_refused(position_deg: float) -> None:
+@pytest.mark.parametrize(
+    "field, value, edge",
+    [
+        ("position_deg", 4194.3036, 4194.303),
+        ("position_deg", -1e9, -4194.304),
+        ("position_deg", float("inf"), 4194.303),
+        ("velocity_deg_s", 327.676, 327.67),
+        ("velocity_deg_s", -float("inf"), -327.68),
+        ("torque_nm", 3691.27, 327.67),
+        ("torque_nm", -400.0, -327.68),
+    ],
+)
+def test_readings_beyond_the_wire_saturate_and_say_so(field: str, value: float, edge: float) -> None:
+    values = {"position_deg": 10.0, "velocity_deg_s": 1.0, "torque_nm": 2.0, field: value}
+    decoded = p.decode(p.encode(p.JointStateReply(3, **values)))
+    assert getattr(decoded, field) == edge
+    assert decoded.saturated
+    assert decoded == p.JointStateReply(3, **values).clamped()
+
+
+def test_readings_at_the_edge_of_the_wire_are_not_saturated() -> None:
+    decoded = p.decode(p.encode(p.JointStateReply(2, -4194.304, 327.67, -327.68)))
+    assert not decoded.saturated
+
+
+def test_a_nan_reading_is_refused() -> None:
+    with pytest.raises(ProtocolError, match="torque_nm is NaN"):
+        p.JointStateReply(1, 0.0, 0.0, float("nan"))
+
+
+@pytest.mark.parametrize("position_deg", [float("nan"), float("inf"), 2147483.648])
+def test_commands_that_do_not_fit_the_wire_are_refused_at_the_sender(position_deg: float) -> None:
     with pytest.raises(ProtocolError, match="position_deg"):
-        p.JointStateReply(1, position_deg, 0.0, 0.0)
+        p.PositionCommand(1, position_deg, 0)
 
 
 def test_position_commands_cannot_carry_nan() -> None:

@@ -6,23 +6,44 @@ import argparse
 import sys
 import time
 
+from robots.mico.errors import EmulatorStopped
+from twin.humans import HUMANS
+from twin.scene import BOARDS
+
+# How often the command looks at the emulator and the clock [s].
+POLL = 0.01
+
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     p = subparsers.add_parser(
         "emulate-arm",
-        help="answer the MICO CAN protocol from the simulated arm",
+        help="answer the MICO CAN protocol from the simulated arm (or the whole world)",
         description=(
             "Answer robots/mico/PROTOCOL.md on a CAN bus from the simulated MICO: apply position "
             "commands within the limits, send the joint state at 100 Hz, hold after 100 ms "
-            "without commands. The 'virtual' interface reaches only the same process; to "
-            "drive it from another process use e.g. socketcan on a vcan device."
+            "without commands. With --world it simulates the whole setup (arm, board, ball, "
+            "person) and publishes the world for `twin run --backend can --camera sim` in "
+            "another process. Across processes use --can-interface udp_multicast (this "
+            "machine only) or socketcan on a vcan device; 'virtual' reaches only this process."
         ),
     )
     p.add_argument(
-        "--can-interface", required=True, help="python-can interface, e.g. virtual, socketcan"
+        "--can-interface", required=True,
+        help="python-can interface, e.g. udp_multicast, socketcan, virtual",
     )
-    p.add_argument("--can-channel", required=True, help="channel on that interface, e.g. vcan0")
+    p.add_argument(
+        "--can-channel", required=True,
+        help="channel on that interface: udp_multicast GROUP[:PORT] (e.g. 239.74.163.2:43113), socketcan vcan0",
+    )
     p.add_argument("--bitrate", type=int, default=1_000_000, help="bus bitrate [bit/s]")
+    p.add_argument(
+        "--world", choices=BOARDS, default=None, metavar="BOARD",
+        help=f"simulate the whole world on this board ({', '.join(BOARDS)}); default: the arm alone",
+    )
+    p.add_argument(
+        "--human", choices=sorted(HUMANS), default="subject",
+        help="the person in the --world (default: subject, the simulated subject number --seed)",
+    )
     p.add_argument(
         "--duration", type=float, default=None, help="stop after this long [s]; default: Ctrl-C"
     )
@@ -34,39 +55,58 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--fault-after", type=float, default=0.0, help="inject the faults after this long [s]"
     )
-    p.add_argument("--seed", type=int, default=None, help="seed of the fault injection")
+    p.add_argument("--seed", type=int, default=0, help="seed of the fault injection and the --world's person")
     p.set_defaults(func=main)
 
 
 def main(args: argparse.Namespace) -> int:
+    from robots.mico.bus import bus_config, channel_name, favour_io_threads
     from robots.mico.emulator import ArmEmulator, FaultPlan
 
     faults = FaultPlan.parse(args.fault)
-    emulator = ArmEmulator(
-        {"interface": args.can_interface, "channel": args.can_channel, "bitrate": args.bitrate},
-        seed=args.seed,
-    )
+    favour_io_threads()  # the CAN I/O thread gets the interpreter within 1 ms
+    config = bus_config(args.can_interface, args.can_channel, args.bitrate)
+    if args.world is not None:
+        import twin
+        from twin.hardware.world import WorldStandIn, WorldStream, world_address
+        from twin.humans import make_human
+
+        human = make_human(args.human, args.seed, args.world)
+        env = twin.load(args.world, seed=args.seed, human=human)
+        world = WorldStandIn(env, config, stream=WorldStream(world_address(config), args.world))
+        emulator = world.emulator
+        what = f"the {args.world} world ({args.human} {args.seed}), its state on {world.stream.address[0]}:{world.stream.address[1]}"
+    else:
+        world = None
+        emulator = ArmEmulator(config, seed=args.seed)
+        what = "the arm alone"
     start = time.monotonic()
     injected = False
-    with emulator:
+    running = world if world is not None else emulator
+    try:
+        running.start()
         print(
-            f"emulating the MICO on {args.can_interface}:{args.can_channel} "
-            f"at {1 / emulator.period:.0f} Hz; Ctrl-C to stop",
+            f"emulating the MICO on {args.can_interface}:{channel_name(config)} at "
+            f"{1 / emulator.period:.0f} Hz, {what}; Ctrl-C to stop",
             file=sys.stderr,
         )
         while args.duration is None or time.monotonic() - start < args.duration:
             if not injected and time.monotonic() - start >= args.fault_after:
                 emulator.inject(faults)
                 injected = True
-            if not emulator.is_running:
+            if not running.is_running:
                 break
-            time.sleep(0.01)
+            time.sleep(POLL)
+    except KeyboardInterrupt:
+        pass
+    finally:
+        running.close()
     print(
         f"{emulator.cycles} cycles, {emulator.commands} position commands, "
-        f"{emulator.rejected_frames} rejected frames",
+        f"{emulator.rejected_frames} rejected frames, {emulator.saturated_frames} saturated readings",
         file=sys.stderr,
     )
-    if emulator.error is not None:
-        print(f"twin emulate-arm: error: bus failed: {emulator.error}", file=sys.stderr)
-        return 2
+    error = emulator.error or (world.error if world is not None else None)
+    if error is not None:
+        raise EmulatorStopped(f"the arm emulator stopped: {type(error).__name__}: {error}")
     return 0

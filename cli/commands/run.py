@@ -44,16 +44,16 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "--backend", choices=("sim", "can"), default="sim",
         help="sim: the twin alone (default); can: a MICO over CAN, mirrored by the twin",
     )
-    hw.add_argument("--can-interface", metavar="NAME", help="python-can interface: socketcan, pcan, kvaser, slcan, virtual")
-    hw.add_argument("--can-channel", metavar="NAME", help="channel on that interface, e.g. can0")
+    hw.add_argument("--can-interface", metavar="NAME", help="python-can interface: socketcan, pcan, kvaser, slcan, udp_multicast (other processes on this machine), virtual (this process)")
+    hw.add_argument("--can-channel", metavar="NAME", help="channel on that interface, e.g. can0; udp_multicast: GROUP[:PORT], e.g. 239.74.163.2:43113")
     hw.add_argument("--can-bitrate", type=positive_int, default=1_000_000, help="bit rate [bit/s] (default: 1000000)")
     hw.add_argument(
         "--emulate-arm", action="store_true",
-        help="stand a full twin (arm, board, ball, human) in for the real setup on the same bus",
+        help="stand a full twin (arm, board, ball, human) in for the real setup, in this process (one process: the virtual bus works)",
     )
     hw.add_argument(
         "--camera", metavar="SOURCE",
-        help="ball camera: 'sim' (renders the stand-in; needs --emulate-arm), a device index, or a video file",
+        help="ball camera: 'sim' (renders the stand-in world: --emulate-arm, or twin emulate-arm --world in another process), a device index, or a video file",
     )
     hw.add_argument("--calibration", metavar="FILE", help="camera calibration JSON (twin calibrate-camera); 'sim' knows its own")
     p.set_defaults(func=main)

@@ -22,13 +22,14 @@ def check_args(args: argparse.Namespace) -> None:
     if missing:
         raise HardwareArgumentError(
             f"--backend can needs {', '.join(missing)} (e.g. --can-interface socketcan "
-            "--can-channel can0 --camera 0, or --can-interface virtual --can-channel twin "
-            "--emulate-arm --camera sim)."
+            "--can-channel can0 --camera 0, or --can-interface udp_multicast --can-channel "
+            "239.74.163.2 --camera sim next to twin emulate-arm --world BOARD)."
         )
-    if args.camera == "sim" and not args.emulate_arm:
+    if args.camera == "sim" and not args.emulate_arm and args.can_interface == "virtual":
         raise HardwareArgumentError(
-            "--camera sim renders the stand-in twin and needs --emulate-arm; with a real arm "
-            "give a camera device index or a video file."
+            "--camera sim renders the stand-in world, and the virtual bus reaches only this "
+            "process: add --emulate-arm, or run twin emulate-arm --world BOARD in another "
+            "terminal with --can-interface udp_multicast."
         )
     if args.camera != "sim" and not args.calibration:
         raise HardwareArgumentError(
@@ -36,28 +37,37 @@ def check_args(args: argparse.Namespace) -> None:
         )
 
 
+# How long the run waits for the emulator's world before saying it heard none [s].
+WORLD_WAIT = 15.0
+
+
 def run_can(args: argparse.Namespace) -> int:
     import twin
+    from robots.mico.bus import bus_config, favour_io_threads
     from robots.mico.can_arm import CanMico
     from twin.camera.calibration import CameraCalibration
     from twin.camera.sources import open_source, parse_source
     from twin.camera.tracker import BallTracker
-    from twin.hardware.episode import (
-        LatestFrame,
-        Mirror,
-        WorldStandIn,
-        run_hardware_episode,
-    )
+    from twin.hardware.episode import LatestFrame, Mirror, run_hardware_episode
+    from twin.hardware.world import RemoteWorld, WorldStandIn, world_address
 
     check_args(args)
+    favour_io_threads()  # the CAN I/O thread gets the interpreter within 1 ms
     policy = make_policy(args.robot, args.seed)
-    can_config = {"interface": args.can_interface, "channel": args.can_channel, "bitrate": args.can_bitrate}
+    can_config = bus_config(args.can_interface, args.can_channel, args.can_bitrate)
+    source = parse_source(args.camera)
     world = None
     if args.emulate_arm:
         human = make_human(args.human, args.seed, args.board)
         world = WorldStandIn(twin.load(args.board, seed=args.seed, human=human), can_config)
+    elif source == "sim":
+        world = RemoteWorld(twin.load(args.board), world_address(can_config), args.board)
     mirror = Mirror(twin.load(args.board, seed=args.seed, steps=args.steps))
-    source = parse_source(args.camera)
+    arm = CanMico(
+        args.can_interface, args.can_channel, bitrate=args.can_bitrate,
+        control_dt=mirror.env.control_timestep(),
+    )
+    # Everything that can fail without the arm fails here, one line each, before it is enabled.
     if source == "sim":
         model = world.physics.model.ptr
         fovy = float(model.cam_fovy[model.camera("overhead").id])
@@ -65,18 +75,22 @@ def run_can(args: argparse.Namespace) -> int:
             CameraCalibration.load(args.calibration) if args.calibration
             else CameraCalibration.from_fovy(fovy, 640, 480)
         )
+        if isinstance(world, RemoteWorld):
+            world.wait_first(WORLD_WAIT)
         camera = LatestFrame(world.snapshot_camera)
     else:
         calibration = CameraCalibration.load(args.calibration)
         camera = LatestFrame(lambda: open_source(source))
-    camera.wait_ready()
-    if world is not None:
-        world.start()
-    arm = CanMico(
-        args.can_interface, args.can_channel, bitrate=args.can_bitrate,
-        control_dt=mirror.env.control_timestep(),
-    )
     tracker = BallTracker.for_board(args.board, calibration)
+    try:
+        if isinstance(world, WorldStandIn):
+            world.start()  # the stand-in renders once it steps
+        camera.wait_ready()
+    except BaseException:
+        camera.close()
+        if world is not None:
+            world.close()
+        raise
     # Ctrl-C must stop the arm at once, whatever the loop is doing; the loop then unwinds.
     previous = signal.getsignal(signal.SIGINT)
 
@@ -93,7 +107,7 @@ def run_can(args: argparse.Namespace) -> int:
                 path = Path(args.record) / episode_filename(episode) if args.record else None
                 summary = run_hardware_episode(
                     arm, camera, tracker, mirror, policy, args.steps, world=world, record_path=path,
-                    meta={"seed": args.seed, "robot": args.robot, "human": args.human if world else "person"},
+                    meta={"seed": args.seed, "robot": args.robot, "human": args.human if args.emulate_arm else "person"},
                     observers=observers,
                 )
                 print(summary.line())

@@ -2,9 +2,12 @@
 
 It speaks ``PROTOCOL.md`` to the MICO's CAN gateway (or to
 :class:`~robots.mico.emulator.ArmEmulator`) on any python-can interface: socketcan, pcan,
-kvaser, slcan, virtual. A background thread reads the arm's frames, keeps the latest state
-of each joint, sends the PC heartbeat and watches the feedback: without a complete state
-for ``feedback_timeout`` the arm is stopped and the next call raises.
+kvaser, slcan, udp_multicast (across processes), virtual (one process). A background
+thread does the I/O and nothing else: it reads the arm's frames, keeps the latest state of
+each joint, sends the PC heartbeat and watches the feedback: without a complete state for
+``feedback_timeout`` the arm is stopped and the next call raises. It takes in every frame
+waiting on the bus before it judges the feedback, so a PC busy elsewhere for a moment is
+not mistaken for a silent arm; the gaps it sees are kept (:meth:`CanMico.feedback_gaps`).
 
 Safety rules, all before a frame leaves:
 
@@ -12,6 +15,10 @@ Safety rules, all before a frame leaves:
 * every target is clipped with :func:`~robots.mico.limits.clip_targets` against the last
   measured position, and rounded to the wire's 0.001 deg grid towards the allowed interval,
   so what is sent is inside the joint ranges and one ``control_dt`` step of the speed limits;
+* a measured position that saturated the wire's range (the joint's angle is unknown), or
+  one so far out of a joint's range that no target is both in the range and one step
+  away, stops the arm and raises; saturated velocity or torque readings are counted
+  (:attr:`CanMico.saturated_readings`);
 * any error (feedback timeout, NACK, actuator fault, corrupt frame, bus failure) stops the
   arm and is raised by the next call; it is raised again until ``disconnect()``.
 """
@@ -25,18 +32,23 @@ from typing import Any, Callable
 import can
 import numpy as np
 
+from robots.mico import local_emulators
 from robots.mico import protocol as p
 from robots.mico.arm import Arm, JointState
+from robots.mico.bus import bus_config, open_bus
 from robots.mico.errors import (
     ActuatorFault,
     ArmStopped,
     CanConnectionError,
     CommandRejected,
+    EmulatorStopped,
     FeedbackTimeout,
     GatewayLost,
     MicoError,
+    NoSafeTarget,
     NotConnectedError,
     ProtocolError,
+    ReadingSaturated,
     check_positive,
     check_targets,
 )
@@ -52,6 +64,10 @@ from robots.mico.limits import (
 STOP_WAIT = 0.02
 # Reader thread's longest sleep in bus.recv [s]: the latency of stop() and of the watch.
 READER_POLL = 0.005
+# Longest wait of a call for the reader thread to take in the bus [s].
+READER_WAIT = 1.0
+# Feedback gaps kept for the statistics (the last 10 minutes of one joint at 100 Hz).
+GAPS_KEPT = 60_000
 
 
 def _names(joints: np.ndarray) -> str:
@@ -76,6 +92,7 @@ class CanMico(Arm):
     Attributes:
         arm_holding: The arm's command watchdog holds it (no command for 100 ms).
         replies: Number of position command replies (0x11) received.
+        saturated_readings: State frames with the saturation flag, per joint.
     """
 
     def __init__(
@@ -105,6 +122,7 @@ class CanMico(Arm):
         self.heartbeat_period = heartbeat_period
         self.clear_faults = clear_faults
         self.bus_kwargs = bus_kwargs
+        self.bus_config = bus_config(interface, channel, bitrate, **bus_kwargs)
         self._bus: can.BusABC | None = None
         self._reader: threading.Thread | None = None
         self._running = False
@@ -129,6 +147,10 @@ class CanMico(Arm):
         self._seq = 0
         self.arm_holding = False
         self.replies = 0
+        self.saturated_readings = np.zeros(6, dtype=int)
+        self._gaps = np.zeros(GAPS_KEPT)
+        self._gap_count = 0
+        self._reader_beat = -np.inf  # when the reader last took in the bus and watched [s]
 
     # Connection.
 
@@ -138,6 +160,20 @@ class CanMico(Arm):
 
     def _connection_error(self, what: str) -> CanConnectionError:
         return CanConnectionError(what, self.interface, self.channel, self.bitrate)
+
+    def _link_lost(self, what: str) -> MicoError:
+        """GatewayLost, or, when this process's emulator on the bus stopped, what stopped it."""
+        error = local_emulators.stopped_error(self.bus_config)
+        if error is not None:
+            return EmulatorStopped(
+                f"the arm emulator stopped: {type(error).__name__}: {error} ({what})"
+            )
+        return GatewayLost(what, self.interface, self.channel, self.bitrate)
+
+    def feedback_gaps(self) -> np.ndarray:
+        """Time between two state frames of a joint, as the reader took them in [s]
+        (the last ``GAPS_KEPT``, all joints)."""
+        return self._gaps[: min(self._gap_count, GAPS_KEPT)].copy()
 
     def connect(self) -> None:
         """Opens the bus, starts the servos and waits for the first complete state.
@@ -152,13 +188,7 @@ class CanMico(Arm):
         """
         if self._bus is not None:
             return
-        try:
-            self._bus = can.Bus(
-                interface=self.interface, channel=self.channel, bitrate=self.bitrate,
-                **self.bus_kwargs,
-            )
-        except (can.CanError, OSError, ValueError, ImportError) as exc:
-            raise self._connection_error(f"cannot open the CAN bus ({exc})") from exc
+        self._bus = open_bus(self.bus_config)
         self._reset()
         self._running = True
         self._reader = threading.Thread(target=self._read, name="CanMico-reader", daemon=True)
@@ -201,10 +231,7 @@ class CanMico(Arm):
             if time.monotonic() - start > self.connect_timeout:
                 waited = f"waited {self.connect_timeout:g} s for {what}"
                 if self._last_heard < start:
-                    raise GatewayLost(
-                        f"{waited}; nothing at all heard from the gateway",
-                        self.interface, self.channel, self.bitrate,
-                    )
+                    raise self._link_lost(f"{waited}; nothing at all heard from the gateway")
                 raise FeedbackTimeout(f"{waited}; joints answering: {self._answering(start)}.")
             time.sleep(0.001)
 
@@ -279,13 +306,25 @@ class CanMico(Arm):
         return np.deg2rad(counts / p.POSITION_PER_DEG)
 
     def _wire_counts(self, q_clipped: np.ndarray, q_measured: np.ndarray) -> np.ndarray:
-        """Rounds clipped targets to the wire's counts, never outside the allowed interval."""
+        """Rounds clipped targets to the wire's counts, never outside the allowed interval.
+
+        Raises:
+            NoSafeTarget: No count of a joint is in its range and one step from the
+                measured position (the arm is stopped first).
+        """
         step = VELOCITY_LIMIT * self.control_dt
-        lower = np.maximum(JOINT_LOWER, q_measured - step)
-        upper = np.minimum(JOINT_UPPER, q_measured + step)
         per_rad = np.rad2deg(1.0) * p.POSITION_PER_DEG
-        counts = np.round(q_clipped * per_rad)
-        counts = np.clip(counts, np.ceil(lower * per_rad), np.floor(upper * per_rad))
+        lower = np.ceil(np.maximum(JOINT_LOWER, q_measured - step) * per_rad)
+        upper = np.floor(np.minimum(JOINT_UPPER, q_measured + step) * per_rad)
+        if np.any(lower > upper):
+            error = NoSafeTarget(
+                f"{_names(lower > upper)} measured at "
+                f"{np.rad2deg(q_measured[lower > upper]).round(3).tolist()} deg, more than one "
+                "speed step outside the joint range: no target is safe; the arm was stopped."
+            )
+            self._fail(error)
+            raise error
+        counts = np.clip(np.round(q_clipped * per_rad), lower, upper)
         return counts.astype(np.int64)
 
     def stop(self) -> None:
@@ -331,9 +370,30 @@ class CanMico(Arm):
     def _check(self) -> None:
         if self._bus is None:
             raise NotConnectedError("CanMico is not connected; call connect() first.")
-        self._watch(time.monotonic())
+        now = time.monotonic()
+        if self._streaming and self._error is None and np.any(now - self._rx_time > self.feedback_timeout):
+            self._await_reader(now)
         if self._error is not None:
             raise self._error
+
+    def _await_reader(self, now: float) -> None:
+        """Lets the reader judge stale feedback: it takes in what waits on the bus first.
+
+        A reader that has not run since ``now`` (this process was busy elsewhere) is waited
+        for; nothing is sent meanwhile, and the arm's own 100 ms watchdog holds it. One
+        that does not come within ``READER_WAIT`` fails the connection.
+        """
+        deadline = now + READER_WAIT
+        while self._reader_beat < now and self._reader_alive() and time.monotonic() < deadline:
+            time.sleep(0.001)
+        if self._reader_beat < now and self._error is None:
+            self._fail(FeedbackTimeout(
+                f"the CAN reader thread did not run for {time.monotonic() - now:.2f} s (this PC "
+                "is overloaded, or the thread died); the arm was stopped."
+            ))
+
+    def _reader_alive(self) -> bool:
+        return self._reader is not None and self._reader.is_alive()
 
     def _fail(self, error: MicoError) -> None:
         """Records the first error of the connection and stops the arm."""
@@ -354,10 +414,9 @@ class CanMico(Arm):
         silence = now - self._last_heartbeat
         # The gateway's 100 Hz heartbeat tells a silent joint from a dead link.
         if silence > self.feedback_timeout / 2:
-            self._fail(GatewayLost(
+            self._fail(self._link_lost(
                 f"nothing heard from the gateway for {silence * 1e3:.0f} ms (no state, no "
-                f"heartbeat; feedback timeout {timeout_ms}); the arm was stopped",
-                self.interface, self.channel, self.bitrate,
+                f"heartbeat; feedback timeout {timeout_ms}); the arm was stopped"
             ))
         else:
             age = (now - self._rx_time.min()) * 1e3
@@ -385,15 +444,18 @@ class CanMico(Arm):
                     self._fail(self._connection_error(f"sending the PC heartbeat failed ({exc})"))
                     return
                 counter += 1
-            self._watch(now)
             try:
                 message = bus.recv(timeout=READER_POLL)
+                while message is not None:  # everything waiting, before the watch
+                    self._handle(message)
+                    message = bus.recv(timeout=0.0)
             except (can.CanError, OSError) as exc:
                 if self._running:
                     self._fail(self._connection_error(f"receiving failed ({exc})"))
                 return
-            if message is not None:
-                self._handle(message)
+            now = time.monotonic()
+            self._watch(now)
+            self._reader_beat = now
 
     def _handle(self, message: can.Message) -> None:
         """Takes in one frame; frames not addressed to the PC are someone else's."""
@@ -408,6 +470,11 @@ class CanMico(Arm):
         self._last_heard = now
         if isinstance(frame, p.JointStateReply):
             i = frame.joint - 1
+            if self._streaming:
+                self._gaps[self._gap_count % GAPS_KEPT] = now - self._rx_time[i]
+                self._gap_count += 1
+            if frame.saturated:
+                self._saturated(frame)
             with self._lock:
                 self._position_deg[i] = frame.position_deg
                 self._velocity_deg_s[i] = frame.velocity_deg_s
@@ -434,6 +501,17 @@ class CanMico(Arm):
             self._nack(frame)
         elif isinstance(frame, p.PositionCommandReply):
             self.replies += 1
+
+    def _saturated(self, frame: p.JointStateReply) -> None:
+        """Counts a saturated reading; a saturated position (the angle is unknown) fails."""
+        self.saturated_readings[frame.joint - 1] += 1
+        edge = (p.POSITION_MASK >> 1) / p.POSITION_PER_DEG
+        if abs(frame.position_deg) >= edge:
+            self._fail(ReadingSaturated(
+                f"{JOINT_NAMES[frame.joint - 1]}'s position reading saturated at "
+                f"{frame.position_deg:g} deg (the wire's range is +-{edge:g} deg): where the "
+                "joint is, is unknown; the arm was stopped."
+            ))
 
     @staticmethod
     def _fault_error(fault_mask: int) -> ActuatorFault:

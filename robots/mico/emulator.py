@@ -15,19 +15,21 @@ shut down; nothing is sent or answered any more) and the servos stop.
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import heapq
 import itertools
 import threading
-from typing import Any, Mapping, Sequence
+from typing import Any, ContextManager, Mapping, Sequence
 
 import can
 import numpy as np
 from dm_control import mujoco as dm_mujoco
 
+from robots.mico import local_emulators
 from robots.mico import protocol as p
+from robots.mico.bus import open_bus
 from robots.mico.errors import (
-    CanConnectionError,
     ConfigError,
     ProtocolError,
     UnknownNameError,
@@ -71,6 +73,13 @@ class FaultPlan:
             raise ConfigError(
                 f"actuator_fault must be a joint 1-6 or None, got {self.actuator_fault}."
             )
+        known = sum(p.ErrorCode)
+        if not (isinstance(self.fault_code, int) and 0 < self.fault_code and not self.fault_code & ~known):
+            valid = ", ".join(f"{code.value:#06x} {code.name.lower()}" for code in p.ErrorCode)
+            raise ConfigError(
+                f"fault_code must be a nonzero combination of the error bits {valid} "
+                f"(at most {known:#06x}), got {self.fault_code!r}."
+            )
 
     @classmethod
     def parse(cls, specs: Sequence[str]) -> "FaultPlan":
@@ -109,19 +118,6 @@ class FaultPlan:
         return cls(**fields)
 
 
-def _open_bus(config: Mapping[str, Any]) -> can.BusABC:
-    """Opens ``can.Bus(**config)``, wrapping any failure as :class:`CanConnectionError`."""
-    try:
-        return can.Bus(**config)
-    except (can.CanError, OSError, ValueError, ImportError) as exc:
-        raise CanConnectionError(
-            f"cannot open the CAN bus ({exc})",
-            str(config.get("interface")),
-            str(config.get("channel")),
-            int(config.get("bitrate", 1_000_000)),
-        ) from exc
-
-
 def load_arm_physics() -> dm_mujoco.Physics:
     """Returns the physics of ``mico.xml`` alone, at its ``home`` keyframe."""
     from robots.mico import MICO_XML
@@ -143,9 +139,17 @@ class ArmEmulator:
         watchdog: Time without a position command after which the arm holds [s].
         pc_timeout: Time without a PC heartbeat after which the servos stop [s].
         step_physics: Step the physics in real time; False when its owner steps it.
+        physics_lock: Held for every read and write of ``physics``; give the lock of
+            the physics' owner when another thread steps it (MuJoCo releases the GIL
+            while it steps, so an unguarded read can see a state halfway through a step).
         faults: Faults to inject from the start.
         seed: Seed of the fault injection's random numbers.
         clock: The loop's clock; the wall clock by default.
+
+    Attributes:
+        error: The exception that stopped the loop, or None. Any exception stops it (the
+            servos go off); it is kept here, never lost.
+        saturated_frames: State frames sent with a reading clamped to the wire's range.
     """
 
     def __init__(
@@ -158,6 +162,7 @@ class ArmEmulator:
         watchdog: float = 0.1,
         pc_timeout: float = 0.5,
         step_physics: bool = True,
+        physics_lock: ContextManager | None = None,
         faults: FaultPlan | None = None,
         seed: int | None = None,
         clock: Clock | None = None,
@@ -169,6 +174,7 @@ class ArmEmulator:
         self.watchdog = watchdog
         self.pc_timeout = pc_timeout
         self.step_physics = step_physics
+        self.physics_lock = physics_lock if physics_lock is not None else contextlib.nullcontext()
         self.physics = physics if physics is not None else load_arm_physics()
         self.arm = SimMico(self.physics, prefix, control_dt=self.period)
         self.arm.connect()
@@ -176,8 +182,6 @@ class ArmEmulator:
         self._substeps = max(1, round(self.period / self.physics.timestep()))
         self.faults = faults or FaultPlan()
         self._random = np.random.default_rng(seed)
-        self._owns_bus = not isinstance(bus, can.BusABC)
-        self._bus = _open_bus(bus) if self._owns_bus else bus
         self._thread: threading.Thread | None = None
         self._running = False
         self._delayed: list[tuple[float, int, can.Message]] = []
@@ -191,9 +195,14 @@ class ArmEmulator:
         self.cycles = 0
         self.commands = 0
         self.rejected_frames = 0
-        self.error: Exception | None = None
+        self.saturated_frames = 0
+        self.error: BaseException | None = None
         self._last_command = 0.0
         self._last_pc_heartbeat = 0.0
+        self._owns_bus = not isinstance(bus, can.BusABC)
+        self._bus = open_bus(dict(bus)) if self._owns_bus else bus
+        if self._owns_bus:
+            local_emulators.register(bus, self)
 
     # Control from other threads.
 
@@ -236,8 +245,8 @@ class ArmEmulator:
     def _run(self) -> None:
         clock, pacer = self.clock, self.pacer
         pacer.reset()
-        self._cycle(clock.now())
         try:
+            self._cycle(clock.now())
             while self._running and not self.faults.bus_gone:
                 now = clock.now()
                 if now >= pacer.next_due:
@@ -248,11 +257,13 @@ class ArmEmulator:
                 message = self._bus.recv(timeout=max(0.0, wake - clock.now()))
                 if message is not None:
                     self._handle(message, clock.now())
-        except (can.CanError, OSError) as exc:
+        except Exception as exc:  # any: kept, reported by the owner, never a silent death
             self.error = exc
         finally:
+            self._running = False
             if self.faults.bus_gone:  # off the bus, the gateway stops its servos
                 self._bus.shutdown()
+            with contextlib.suppress(Exception):  # the physics may be what failed
                 self._servo_off()
 
     def _cycle(self, now: float) -> None:
@@ -265,15 +276,17 @@ class ArmEmulator:
             self.latched_faults[fault] = self.faults.fault_code
             self._servo_off()
             self._send_from_joint(p.ReportError(fault, self.faults.fault_code))
-        if self.servo_on and not self.holding and now - self._last_command > self.watchdog:
-            self.holding = True
-            self.arm.stop()
-        if self.servo_on and not self.holding:
-            self.arm.send_targets(self.q_target)
-        if self.step_physics:
-            self.physics.step(self._substeps)
+        with self.physics_lock:
+            if self.servo_on and not self.holding and now - self._last_command > self.watchdog:
+                self.holding = True
+                self.arm.stop()
+            if self.servo_on and not self.holding:
+                self.arm.send_targets(self.q_target)
+            if self.step_physics:
+                self.physics.step(self._substeps)
+            state = self.arm.read_state()
         for joint in range(1, 7):
-            self._send_from_joint(self._state_frame(joint))
+            self._send_from_joint(self._state_frame(joint, state))
         mask = sum(1 << (joint - 1) for joint in self.latched_faults)
         heartbeat = p.ArmHeartbeat(
             self.cycles & 0xFFFF, self.servo_on, self.holding, self.pc_lost, mask
@@ -281,23 +294,33 @@ class ArmEmulator:
         self._send(p.encode(heartbeat))
         self.cycles += 1
 
-    def _state_frame(self, joint: int) -> p.JointStateReply:
-        state = self.arm.read_state()
+    def _read_state(self):
+        with self.physics_lock:
+            return self.arm.read_state()
+
+    def _state_frame(self, joint: int, state=None) -> p.JointStateReply:
+        """Joint ``joint``'s state frame, its readings saturated to the wire's ranges."""
+        state = state if state is not None else self._read_state()
         i = joint - 1
-        return p.JointStateReply(
+        frame = p.JointStateReply(
             joint,
             float(np.rad2deg(state.position[i])),
             float(np.rad2deg(state.velocity[i])),
             float(state.torque[i]),
-        )
+        ).clamped()
+        self.saturated_frames += frame.saturated
+        return frame
 
     def _servo_off(self) -> None:
         self.servo_on = False
         self.holding = False
-        self.arm.stop()
+        with self.physics_lock:
+            self.arm.stop()
 
     def _handle(self, message: can.Message, now: float) -> None:
         """Answers one frame from the PC; frames not for the arm are ignored."""
+        if message.arbitration_id >> 8 & 0xFF != p.PC:
+            return  # not from the PC: the arm's own frames (UDP multicast loops them back)
         try:
             frame = p.decode(message)
         except ProtocolError:
@@ -334,9 +357,10 @@ class ArmEmulator:
         """Starts following commands from where the arm is, with fresh timers."""
         if not self.servo_on:
             self.servo_on, self.holding, self.pc_lost = True, False, False
-            self.q_target = self.arm.read_state().position
+            with self.physics_lock:
+                self.q_target = self.arm.read_state().position
+                self.arm.connect()
             self._last_command = self._last_pc_heartbeat = now
-            self.arm.connect()
 
     def _position_command(self, frame: p.PositionCommand, now: float) -> None:
         if not self.servo_on:
@@ -351,7 +375,8 @@ class ArmEmulator:
         self._last_command = now
         if self.holding:
             self.holding = False
-            self.arm.connect()
+            with self.physics_lock:
+                self.arm.connect()
         accepted = float(np.rad2deg(target)) if clipped else frame.position_deg
         self._send_from_joint(p.PositionCommandReply(frame.joint, accepted, frame.seq, clipped))
 

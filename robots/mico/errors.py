@@ -57,6 +57,25 @@ class FeedbackTimeout(MicoError, TimeoutError):
     """No complete joint state within the feedback timeout; the arm was stopped."""
 
 
+def connection_hint(interface: str, channel: str, bitrate: int) -> str:
+    """What to check when the bus on ``interface`` fails; the wiring only for real buses."""
+    if interface == "virtual":
+        return (
+            "python-can's virtual bus reaches only this process: is the arm emulator running "
+            "in it (twin run --emulate-arm)? For two processes use --can-interface udp_multicast."
+        )
+    if interface == "udp_multicast":
+        return (
+            f"is the emulator running on the same group and port (twin emulate-arm "
+            f"--can-interface udp_multicast --can-channel {channel})?"
+        )
+    setup = f"ip link set {channel} up type can bitrate {bitrate}), " if interface == "socketcan" else ""
+    return (
+        f"check that the interface is up ({setup or 'its driver is loaded), '}the gateway is "
+        "powered and the CAN wiring/termination (120 Ohm at both ends)."
+    )
+
+
 class CanConnectionError(MicoError, ConnectionError):
     """The CAN bus could not be opened or failed while in use.
 
@@ -72,10 +91,22 @@ class CanConnectionError(MicoError, ConnectionError):
         self.bitrate = bitrate
         super().__init__(
             f"{what} on interface={interface!r} channel={channel!r} bitrate={bitrate}: "
-            f"check that the interface is up (ip link set {channel} up type can bitrate "
-            f"{bitrate}), the gateway is powered and the CAN wiring/termination "
-            "(120 Ohm at both ends)."
+            + connection_hint(interface, channel, bitrate)
         )
+
+
+class EmulatorStopped(MicoError, RuntimeError):
+    """The arm emulator in this process stopped with an error; the message names it."""
+
+
+class ReadingSaturated(MicoError, RuntimeError):
+    """A joint's position reading was clamped to the wire's range: where the joint is, is
+    unknown, so no target can be checked against it; the arm was stopped."""
+
+
+class NoSafeTarget(MicoError, RuntimeError):
+    """The measured position is so far outside a joint's range that no target is both in
+    the range and one speed step from it; nothing was sent and the arm was stopped."""
 
 
 class GatewayLost(FeedbackTimeout, CanConnectionError):

@@ -36,6 +36,9 @@ PAYLOAD_LENGTH = 7
 POSITION_PER_DEG = 1000
 VELOCITY_PER_DEG_S = 100
 TORQUE_PER_NM = 100
+# The state frame's position is int23; bit 23 of its 3 bytes is the saturation flag.
+POSITION_BITS = 23
+POSITION_MASK = (1 << POSITION_BITS) - 1
 
 
 class NackReason(enum.IntEnum):
@@ -85,6 +88,24 @@ def _scaled(name: str, value: float, per_unit: int, bits: int) -> int:
             f"(+-{(limit - 1) / per_unit:g} at {per_unit} counts per unit)."
         )
     return count
+
+
+def _saturated(name: str, value: float, per_unit: int, bits: int) -> tuple[int, bool]:
+    """Rounds a reading to a signed integer of ``bits`` bits, clamped to the wire's range.
+
+    A real sensor reports a saturated value, not an error: beyond the range (infinities
+    included) the reading is the range's end and the second value is True.
+
+    Raises:
+        ProtocolError: If ``value`` is NaN (there is no value to saturate to).
+    """
+    if math.isnan(value):
+        raise ProtocolError(f"{name} is NaN; a reading must be a number.")
+    limit = 2 ** (bits - 1)
+    scaled = value * per_unit
+    if -limit <= scaled < limit - 0.5:
+        return int(round(scaled)), False
+    return (limit - 1 if scaled > 0 else -limit), True
 
 
 def _check_uint(name: str, value: int, bits: int = 8) -> None:
@@ -186,35 +207,58 @@ class ClearFault(_Request):
 class JointStateReply(Frame):
     """0x02: a joint's measured state, streamed at 100 Hz and sent on :class:`GetPosition`.
 
+    Readings saturate: a value beyond its field's range is sent as the range's end, with
+    ``saturated`` set (bit 23 of bytes 0-2). Decoding gives the clamped values.
+
     Attributes:
         joint: Joint number 1-6.
-        position_deg: Joint angle [deg], int24 in 0.001 deg (+-8388.607 deg, unwrapped).
+        position_deg: Joint angle [deg], int23 in 0.001 deg (+-4194.303 deg, unwrapped).
         velocity_deg_s: Joint velocity [deg/s], int16 in 0.01 deg/s.
         torque_nm: Joint torque [Nm], int16 in 0.01 Nm.
+        saturated: A reading was beyond its field's range and was clamped to it. Set by
+            the encoder whatever was given; given True it stays True.
     """
 
     joint: int
     position_deg: float
     velocity_deg_s: float
     torque_nm: float
+    saturated: bool = False
     COMMAND: ClassVar[int] = 0x02
     TO_ARM: ClassVar[bool] = False
 
+    def _counts(self) -> tuple[int, int, int, bool]:
+        position, p_sat = _saturated("position_deg", self.position_deg, POSITION_PER_DEG, POSITION_BITS)
+        velocity, v_sat = _saturated("velocity_deg_s", self.velocity_deg_s, VELOCITY_PER_DEG_S, 16)
+        torque, t_sat = _saturated("torque_nm", self.torque_nm, TORQUE_PER_NM, 16)
+        return position, velocity, torque, self.saturated or p_sat or v_sat or t_sat
+
+    def clamped(self) -> "JointStateReply":
+        """The frame as the receiver decodes it: readings clamped, ``saturated`` set."""
+        position, velocity, torque, saturated = self._counts()
+        return JointStateReply(
+            self.joint, position / POSITION_PER_DEG, velocity / VELOCITY_PER_DEG_S,
+            torque / TORQUE_PER_NM, saturated,
+        )
+
     def pack(self) -> bytes:
-        position = _scaled("position_deg", self.position_deg, POSITION_PER_DEG, 24)
-        velocity = _scaled("velocity_deg_s", self.velocity_deg_s, VELOCITY_PER_DEG_S, 16)
-        torque = _scaled("torque_nm", self.torque_nm, TORQUE_PER_NM, 16)
-        return position.to_bytes(3, "little", signed=True) + struct.pack("<hh", velocity, torque)
+        position, velocity, torque, saturated = self._counts()
+        word = (position & POSITION_MASK) | int(saturated) << POSITION_BITS
+        return word.to_bytes(3, "little") + struct.pack("<hh", velocity, torque)
 
     @classmethod
     def unpack(cls, joint: int | None, payload: bytes) -> "Frame":
-        position = int.from_bytes(payload[:3], "little", signed=True)
+        word = int.from_bytes(payload[:3], "little")
+        position = word & POSITION_MASK
+        if position >> (POSITION_BITS - 1):
+            position -= 1 << POSITION_BITS
         velocity, torque = struct.unpack("<hh", payload[3:7])
         return cls(
             joint,
             position / POSITION_PER_DEG,
             velocity / VELOCITY_PER_DEG_S,
             torque / TORQUE_PER_NM,
+            bool(word >> POSITION_BITS & 1),
         )
 
 

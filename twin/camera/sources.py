@@ -60,9 +60,20 @@ class VideoSource(FrameSource):
             self.capture.release()
             raise CameraError(f"Cannot open {what}; {hint}")
         self.name = what
+        self._hint = hint
+        self._is_file = not isinstance(device_or_path, (int, np.integer))
+        self._frames = 0
 
     def read(self) -> np.ndarray | None:
+        """The next frame, or None while a device has none yet.
+
+        Raises:
+            CameraError: A video file that gives not even a first frame (broken).
+        """
         ok, frame = self.capture.read()
+        if not ok and self._is_file and self._frames == 0:
+            raise CameraError(f"Cannot read a first frame from {self.name}; {self._hint}")
+        self._frames += bool(ok)
         return frame if ok else None
 
     def close(self) -> None:

@@ -14,11 +14,11 @@ Each control step (20 Hz, wall-clock):
 On the hardware the human's own command is not measured: the observation's
 ``human_action`` reads zeros and ``grip_force`` is the twin's predicted force.
 
-With ``emulate_arm`` the real setup is stood in for by :class:`WorldStandIn`: a second,
-full twin (arm, board, ball and the human partner) stepped in real time in its own thread,
-whose arm answers the CAN protocol through :class:`~robots.mico.emulator.ArmEmulator` and
-which the ``sim`` camera renders. That is the end-to-end test of the whole chain without
-hardware.
+Without hardware the real setup is stood in for by a world (:mod:`twin.hardware.world`): a
+second, full twin (arm, board, ball and the human partner) stepped in real time, whose arm
+answers the CAN protocol through :class:`~robots.mico.emulator.ArmEmulator` and which the
+``sim`` camera renders; in this process (``--emulate-arm``) or in the emulator's
+(``twin emulate-arm --world``). That is the end-to-end test of the whole chain.
 """
 
 from __future__ import annotations
@@ -45,89 +45,7 @@ from twin.scene import ARM_PREFIX
 
 if TYPE_CHECKING:
     from twin.camera.sources import FrameSource
-
-
-class WorldStandIn:
-    """A full twin in place of the real arm, board, ball and person, in real time.
-
-    Args:
-        env: The world's environment (``twin.load``) with its human partner.
-        can_config: ``can.Bus`` keyword arguments of the bus the emulated arm answers on.
-        clock: The world's clock; the wall clock by default.
-    """
-
-    def __init__(self, env: control.Environment, can_config: dict, clock: Clock | None = None) -> None:
-        from robots.mico.emulator import ArmEmulator
-
-        self.env = env
-        self.env.reset()
-        self.physics = env.physics
-        self.task = env.task
-        self._n_sub = physics_steps_per_control_step(env)
-        self.emulator = ArmEmulator(can_config, physics=self.physics, prefix=ARM_PREFIX, step_physics=False)
-        self._running = False
-        self._thread: threading.Thread | None = None
-        self.error: BaseException | None = None
-        self.pacer = Pacer(env.control_timestep(), clock)
-        # Held while the world steps, so a camera snapshot sees one consistent state.
-        self.lock = threading.Lock()
-
-    def start(self) -> "WorldStandIn":
-        self.emulator.start()
-        self._running = True
-        self._thread = threading.Thread(target=self._run, name="WorldStandIn", daemon=True)
-        self._thread.start()
-        return self
-
-    def _run(self) -> None:
-        self.pacer.reset()
-        try:
-            while self._running:
-                with self.lock:
-                    self.task.command_human(self.physics)
-                    self.physics.step(self._n_sub)
-                    self.task.after_step(self.physics)
-                self.pacer.wait()
-        except BaseException as exc:  # reported by the run loop, never lost
-            self.error = exc
-
-    def ball_position(self) -> np.ndarray:
-        """Ground truth: the ball in the board frame [m]."""
-        with self.lock:
-            return self.physics.ball_in_board()[0][:2].copy()
-
-    def snapshot_camera(self, **camera_kwargs) -> "FrameSource":
-        """A camera over the world: each frame renders a copy of the world's current state.
-
-        Rendering takes far longer than a physics step, so it works on a private copy of
-        the state (taken under the lock in microseconds) while the world runs on.
-        """
-        from twin.camera.sources import SimCamera
-
-        world = self
-        snapshot = self.physics.copy(share_model=True)
-
-        class SnapshotCamera(SimCamera):
-            def read(self) -> np.ndarray | None:
-                d, s_ = world.physics.data.ptr, snapshot.data.ptr
-                with world.lock:
-                    s_.qpos[:] = d.qpos
-                    s_.mocap_pos[:] = d.mocap_pos
-                    s_.mocap_quat[:] = d.mocap_quat
-                mujoco.mj_kinematics(snapshot.model.ptr, s_)
-                return super().read()
-
-            def close(self) -> None:
-                super().close()
-                snapshot.free()  # its OpenGL context too, on the thread that made it
-
-        return SnapshotCamera(snapshot, **camera_kwargs)
-
-    def close(self) -> None:
-        self._running = False
-        if self._thread is not None:
-            self._thread.join(timeout=1.0)
-        self.emulator.close()
+    from twin.hardware.world import World
 
 
 class LatestFrame:
@@ -154,11 +72,17 @@ class LatestFrame:
 
     def wait_ready(self, timeout: float = 30.0) -> None:
         """Waits for the first frame. Opening a camera (an OpenGL context, a device) can
-        hold the interpreter for a while, so do it before the arm's timing starts."""
+        hold the interpreter for a while, so do it before the arm's timing starts.
+
+        Raises:
+            HardwareError: The camera did not open or gave no frame; one line says why.
+        """
         if not self._ready.wait(timeout) and self.error is None:
-            raise HardwareError(f"the camera gave no frame within {timeout} s")
+            raise HardwareError(f"the camera gave no frame within {timeout:g} s; the arm was not enabled")
         if self.error is not None:
-            raise HardwareError(f"the camera stopped: {self.error!r}") from self.error
+            raise HardwareError(
+                f"the camera did not open: {self.error}; the arm was not enabled"
+            ) from self.error
 
     def _run(self) -> None:
         try:
@@ -302,6 +226,9 @@ class HardwareSummary:
     ball_seen_fraction: float
     camera_hz: float
     tracking_error_median_mm: float | None  # only with a stand-in world (ground truth)
+    feedback_gap_p99_ms: float | None = None  # CanMico: time between a joint's states, p99
+    feedback_gap_max_ms: float | None = None
+    saturated_readings: int | None = None  # CanMico: state frames flagged saturated
 
     def line(self) -> str:
         out = (
@@ -312,6 +239,11 @@ class HardwareSummary:
         )
         if self.tracking_error_median_mm is not None:
             out += f"; tracking error median {self.tracking_error_median_mm:.1f} mm"
+        if self.feedback_gap_p99_ms is not None:
+            out += (
+                f"; CAN feedback gap p99 {self.feedback_gap_p99_ms:.1f} ms "
+                f"(max {self.feedback_gap_max_ms:.1f} ms), {self.saturated_readings} saturated readings"
+            )
         return out
 
 
@@ -328,7 +260,7 @@ def run_hardware_episode(
     policy: Policy,
     steps: int,
     *,
-    world: WorldStandIn | None = None,
+    world: "World | None" = None,
     record_path: str | Path | None = None,
     meta: dict | None = None,
     observers: Sequence[StepObserver] = (),
@@ -380,7 +312,7 @@ def run_hardware_episode(
                 )
             for obs in observers:
                 obs.on_step(mirror.physics)
-            if world is not None and world.task.fell:
+            if world is not None and world.fell:
                 fell = True
                 break
             pacer.wait()
@@ -392,6 +324,7 @@ def run_hardware_episode(
             saved = recorder.save(record_path)
     episode = EpisodeSummary(0, done, done * dt, wall, fell, False, saved)
     errors = tracking_errors if world is not None else None
+    gaps = arm.feedback_gaps() * 1e3 if hasattr(arm, "feedback_gaps") else np.zeros(0)
     return HardwareSummary(
         episode=episode,
         ball_gap_median_mm=_nanmedian(ball_gaps, 1e3),
@@ -400,4 +333,7 @@ def run_hardware_episode(
         ball_seen_fraction=float(np.mean(seen)) if seen else 0.0,
         camera_hz=frames / wall if wall > 0 else 0.0,
         tracking_error_median_mm=(float(np.median(errors) * 1e3) if errors else None) if errors is not None else None,
+        feedback_gap_p99_ms=float(np.percentile(gaps, 99)) if gaps.size else None,
+        feedback_gap_max_ms=float(gaps.max()) if gaps.size else None,
+        saturated_readings=int(np.sum(arm.saturated_readings)) if hasattr(arm, "saturated_readings") else None,
     )

@@ -1,0 +1,99 @@
+"""Opening the python-can bus of the MICO's protocol, for the PC and the emulator alike.
+
+One function turns an interface, a channel and a bitrate into ``can.Bus`` arguments, so the
+client (:class:`~robots.mico.can_arm.CanMico`) and the emulator open the same bus from the
+same words. Two interfaces get help:
+
+* ``udp_multicast`` (python-can's CAN over UDP multicast; crosses processes without a
+  kernel module): the channel is ``GROUP`` or ``GROUP:PORT`` (IPv6: ``[GROUP]:PORT``).
+  The port, not the group, keeps buses apart: on Linux a socket on a port hears every
+  group joined on that port. The TTL is 0 unless given, so frames never leave this machine.
+* ``virtual``: reaches only the same process.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import can
+
+from robots.mico.errors import CanConnectionError, ConfigError
+
+UDP_MULTICAST = "udp_multicast"
+# python-can's default port of the udp_multicast interface.
+UDP_DEFAULT_PORT = 43113
+
+
+def split_udp_channel(channel: str) -> tuple[str, int]:
+    """Splits a ``udp_multicast`` channel ``GROUP[:PORT]`` (IPv6 ``[GROUP]:PORT``).
+
+    Raises:
+        ConfigError: If the port is not a number in 1-65535.
+    """
+    if channel.startswith("["):
+        group, _, rest = channel[1:].partition("]")
+        port_text = rest[1:] if rest.startswith(":") else ""
+    elif channel.count(":") == 1:
+        group, port_text = channel.split(":")
+    else:
+        group, port_text = channel, ""
+    if not port_text:
+        return group, UDP_DEFAULT_PORT
+    if not port_text.isdigit() or not 0 < int(port_text) < 65536:
+        raise ConfigError(
+            f"udp_multicast channel {channel!r}: the port must be a number in 1-65535 "
+            "(GROUP, GROUP:PORT or [IPv6 GROUP]:PORT, e.g. 239.74.163.2:43113)."
+        )
+    return group, int(port_text)
+
+
+def bus_config(interface: str, channel: str, bitrate: int = 1_000_000, **kwargs: Any) -> dict[str, Any]:
+    """The ``can.Bus`` keyword arguments for ``interface`` and ``channel``.
+
+    Args:
+        interface: python-can interface name, e.g. ``"socketcan"``, ``"udp_multicast"``.
+        channel: Channel on that interface.
+        bitrate: Bus bitrate [bit/s] (ignored by the virtual and UDP interfaces).
+        **kwargs: Further ``can.Bus`` arguments; they win over the defaults here.
+    """
+    config: dict[str, Any] = {"interface": interface, "channel": channel, "bitrate": bitrate}
+    if interface == UDP_MULTICAST:
+        group, port = split_udp_channel(channel)
+        config.update(channel=group, port=port, hop_limit=0, fd=False)
+    config.update(kwargs)
+    return config
+
+
+def channel_name(config: dict[str, Any]) -> str:
+    """The channel as a user writes it (``GROUP:PORT`` for udp_multicast)."""
+    channel = str(config.get("channel"))
+    if config.get("interface") != UDP_MULTICAST or "port" not in config:
+        return channel
+    return f"[{channel}]:{config['port']}" if ":" in channel else f"{channel}:{config['port']}"
+
+
+def open_bus(config: dict[str, Any]) -> can.BusABC:
+    """Opens ``can.Bus(**config)``, any failure a :class:`CanConnectionError` with a hint."""
+    try:
+        return can.Bus(**config)
+    except (can.CanError, OSError, ValueError, ImportError) as exc:
+        raise CanConnectionError(
+            f"cannot open the CAN bus ({exc})",
+            str(config.get("interface")),
+            channel_name(config),
+            int(config.get("bitrate", 1_000_000)),
+        ) from exc
+
+
+# The interpreter's thread switch interval for a process that talks CAN [s]: a thread that
+# waits for the interpreter gets it after at most this much of another thread's Python
+# code (Python's default is 5 ms). Measured on the hardware run (2 shared cores, load ~8):
+# the reader thread's longest pause fell from 32 ms to 28 ms, its p99 from 12.8 to 8.8 ms.
+IO_SWITCH_INTERVAL = 0.001
+
+
+def favour_io_threads() -> None:
+    """Sets this process's thread switch interval to :data:`IO_SWITCH_INTERVAL`."""
+    import sys
+
+    sys.setswitchinterval(IO_SWITCH_INTERVAL)
