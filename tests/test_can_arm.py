@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import collections
+import dataclasses
 import os
 import signal
 import threading
@@ -27,8 +28,10 @@ from robots.mico.errors import (
     GatewayLost,
     InvalidTargetError,
     MicoError,
+    NoSafeTarget,
     NotConnectedError,
     ProtocolError,
+    ReadingSaturated,
 )
 
 pytestmark = pytest.mark.timeout(15)
@@ -194,6 +197,68 @@ def test_every_fault_raises_its_error_and_stops_the_arm(
     assert spy.frames(p.StopServo), "no stop frame was sent"
     assert not emulator.servo_on
     assert _assert_safe(spy) > 0
+
+
+def _reading(field: str, joint: int, value: float):
+    """A change of the emulated arm's readings: ``field`` of ``joint`` reads ``value``."""
+
+    def change(state):
+        values = getattr(state, field).copy()
+        values[joint - 1] = value
+        return dataclasses.replace(state, **{field: values})
+
+    return change
+
+
+@pytest.mark.parametrize(
+    "change, error",
+    [
+        (_reading("velocity", 4, np.deg2rad(1000.0)), None),
+        (_reading("velocity", 1, -np.inf), None),
+        (_reading("torque", 2, 3691.27), None),
+        (_reading("position", 6, np.deg2rad(9000.0)), ReadingSaturated),
+        (_reading("position", 1, -np.inf), ReadingSaturated),
+        (_reading("position", 2, np.deg2rad(400.0)), NoSafeTarget),  # in the wire, out of the range
+    ],
+    ids=["velocity", "velocity-inf", "torque", "position", "position-inf", "position-out-of-range"],
+)
+def test_readings_beyond_every_range_are_counted_or_stop_the_arm_and_nothing_unsafe_is_sent(
+    arm: CanMico, emulator: ArmEmulator, spy: Spy, change, error: type[MicoError] | None
+) -> None:
+    _drive(arm, arm.read_state().position, 0.05)
+    read = emulator.arm.read_state
+    emulator.arm.read_state = lambda: change(read())  # type: ignore[method-assign]
+    if error is None:
+        _drive(arm, arm.read_state().position + 0.2, 0.3)
+        assert arm.saturated_readings.sum() >= 20
+    else:
+        assert type(_drive_until_error(arm)) is error
+        time.sleep(0.02)
+        assert spy.frames(p.StopServo), "no stop frame was sent"
+        assert not emulator.servo_on
+    assert emulator.is_running and emulator.error is None
+    assert _assert_safe(spy) > 0
+
+
+def test_a_pc_busy_elsewhere_for_a_moment_is_not_taken_for_a_silent_arm(arm: CanMico) -> None:
+    recv, paused = arm._bus.recv, []
+
+    def slow_recv(timeout=None):
+        if not paused:  # the reader thread does not run for 80 ms; the frames wait on the bus
+            paused.append(True)
+            time.sleep(0.08)
+        return recv(timeout=timeout)
+
+    arm._bus.recv = slow_recv  # type: ignore[method-assign]
+    _drive(arm, arm.read_state().position, 0.3)
+    assert paused and arm.read_state().timestamp > time.monotonic() - 0.05
+    assert arm.feedback_gaps().max() > 0.07, "the gap is seen and kept"
+
+
+def test_feedback_gaps_are_the_state_period(arm: CanMico) -> None:
+    _drive(arm, arm.read_state().position, 0.3)
+    gaps = arm.feedback_gaps()
+    assert gaps.size >= 6 * 20 and 0.007 < np.median(gaps) < 0.013
 
 
 def test_a_lost_gateway_is_a_connection_error_with_a_hint_for_its_interface(

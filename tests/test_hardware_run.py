@@ -2,8 +2,11 @@
 
 from __future__ import annotations
 
+import random
+import signal
 import subprocess
 import sys
+import time
 import uuid
 
 import numpy as np
@@ -12,6 +15,7 @@ import pytest
 import twin
 from cli.main import main
 from control.human import ScriptedHuman
+from twin.camera.calibration import CameraCalibration
 from twin.hardware.episode import Mirror
 from twin.recording import read_episode
 
@@ -73,7 +77,7 @@ def test_twin_run_on_can_with_the_emulated_arm_and_the_rendered_camera_completes
     "extra, message",
     [
         ([], "--backend can needs --can-interface, --can-channel, --camera"),
-        (["--can-interface", "virtual", "--can-channel", "x", "--camera", "sim"], "--camera sim renders the stand-in"),
+        (["--can-interface", "virtual", "--can-channel", "x", "--camera", "sim"], "the virtual bus reaches only this process"),
         (["--can-interface", "virtual", "--can-channel", "x", "--camera", "0"], "needs --calibration FILE"),
     ],
 )
@@ -81,3 +85,63 @@ def test_incomplete_hardware_arguments_end_with_one_clear_line(extra, message, c
     assert main(["run", "--backend", "can", *extra]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and message in err[0]
+
+
+def _free_udp_channel() -> str:
+    """A udp_multicast channel of its own: the port keeps buses apart (helpers share the machine)."""
+    return f"239.74.163.2:{random.Random(uuid.uuid4().int).randrange(40000, 60000, 2)}"
+
+
+@pytest.mark.slow
+@pytest.mark.timeout(240)
+def test_twin_run_against_twin_emulate_arm_in_another_process_completes_an_episode(tmp_path):
+    channel = _free_udp_channel()
+    can = ["--can-interface", "udp_multicast", "--can-channel", channel]
+    emulator = subprocess.Popen(
+        [sys.executable, "-m", "cli.main", "emulate-arm", *can, "--world", "walled", "--human", "sine", "--duration", "200"],
+        stderr=subprocess.PIPE, text=True,
+    )
+    try:
+        run = subprocess.run(
+            [sys.executable, "-m", "cli.main", "run", "--backend", "can", *can, "--camera", "sim",
+             "--board", "walled", "--steps", "60", "--record", str(tmp_path)],
+            capture_output=True, text=True, timeout=200,
+        )
+        assert emulator.poll() is None, "the emulator process ended early"
+    finally:
+        emulator.send_signal(signal.SIGINT)
+        emulator_err = emulator.communicate(timeout=20)[1]
+    assert run.returncode == 0, run.stderr[-2000:]
+    line = run.stdout.strip().splitlines()[-1]
+    assert "60 steps" in line and "twin-vs-measured gap" in line and "CAN feedback gap p99" in line
+    assert "tracking error median" in line, "the run knows the emulator's ball (ground truth)"
+    assert emulator.returncode == 0, emulator_err
+    commands = int(emulator_err.strip().splitlines()[-1].split(" cycles, ")[1].split()[0])
+    assert commands >= 6 * 55, emulator_err  # every step's six position commands crossed over
+    episode = read_episode(tmp_path / "episode_0000.npz")
+    assert episode.meta["steps_run"] == 60 and (episode["ball_seen"] > 0).mean() > 0.2
+    assert np.max(np.abs(episode["joint_positions"][-1] - episode["joint_targets"][-1])) < np.deg2rad(5)
+
+
+def test_a_sim_camera_without_an_emulated_world_is_one_clear_line(monkeypatch, capsys):
+    monkeypatch.setattr("cli.commands.run_can.WORLD_WAIT", 0.3)
+    argv = ["run", "--backend", "can", "--can-interface", "udp_multicast", "--can-channel",
+            _free_udp_channel(), "--camera", "sim", "--board", "walled"]
+    assert main(argv) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "no world heard from an emulator" in err[0] and "twin emulate-arm --world walled" in err[0]
+
+
+@pytest.mark.parametrize("camera", ["7", "broken.mp4"], ids=["no-device", "broken-video"])
+def test_a_camera_that_will_not_open_is_one_clear_line_before_the_arm_is_enabled(tmp_path, camera, capsys, monkeypatch):
+    calibration = CameraCalibration.from_fovy(45.0, 640, 480).save(tmp_path / "calibration.json")
+    (tmp_path / "broken.mp4").write_bytes(b"\x00not a video" * 100)
+    monkeypatch.chdir(tmp_path)
+    connects = []
+    monkeypatch.setattr("robots.mico.can_arm.CanMico.connect", lambda self: connects.append(self))
+    argv = ["run", "--backend", "can", "--can-interface", "virtual", "--can-channel", f"cam-{uuid.uuid4()}",
+            "--emulate-arm", "--camera", camera, "--calibration", str(calibration), "--board", "walled"]
+    assert main(argv) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "the camera did not open" in err[0] and "the arm was not enabled" in err[0], err
+    assert connects == []

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import signal
 import sys
 import time
 
@@ -59,6 +60,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.set_defaults(func=main)
 
 
+def _interrupt(signum: int, frame: object) -> None:
+    raise KeyboardInterrupt
+
+
 def main(args: argparse.Namespace) -> int:
     from robots.mico.bus import bus_config, channel_name, favour_io_threads
     from robots.mico.emulator import ArmEmulator, FaultPlan
@@ -73,7 +78,7 @@ def main(args: argparse.Namespace) -> int:
 
         human = make_human(args.human, args.seed, args.world)
         env = twin.load(args.world, seed=args.seed, human=human)
-        world = WorldStandIn(env, config, stream=WorldStream(world_address(config), args.world))
+        world = WorldStandIn(env, config, args.world, stream=WorldStream(world_address(config), args.world))
         emulator = world.emulator
         what = f"the {args.world} world ({args.human} {args.seed}), its state on {world.stream.address[0]}:{world.stream.address[1]}"
     else:
@@ -83,6 +88,7 @@ def main(args: argparse.Namespace) -> int:
     start = time.monotonic()
     injected = False
     running = world if world is not None else emulator
+    signal.signal(signal.SIGTERM, _interrupt)  # `kill` stops it as Ctrl-C does
     try:
         running.start()
         print(
@@ -103,7 +109,8 @@ def main(args: argparse.Namespace) -> int:
         running.close()
     print(
         f"{emulator.cycles} cycles, {emulator.commands} position commands, "
-        f"{emulator.rejected_frames} rejected frames, {emulator.saturated_frames} saturated readings",
+        f"{emulator.rejected_frames} rejected frames, {emulator.saturated_frames} saturated readings, "
+        f"longest gap between state cycles {emulator.longest_cycle_gap * 1e3:.1f} ms",
         file=sys.stderr,
     )
     error = emulator.error or (world.error if world is not None else None)

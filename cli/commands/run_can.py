@@ -59,7 +59,7 @@ def run_can(args: argparse.Namespace) -> int:
     world = None
     if args.emulate_arm:
         human = make_human(args.human, args.seed, args.board)
-        world = WorldStandIn(twin.load(args.board, seed=args.seed, human=human), can_config)
+        world = WorldStandIn(twin.load(args.board, seed=args.seed, human=human), can_config, args.board)
     elif source == "sim":
         world = RemoteWorld(twin.load(args.board), world_address(can_config), args.board)
     mirror = Mirror(twin.load(args.board, seed=args.seed, steps=args.steps))
@@ -77,7 +77,7 @@ def run_can(args: argparse.Namespace) -> int:
         )
         if isinstance(world, RemoteWorld):
             world.wait_first(WORLD_WAIT)
-        camera = LatestFrame(world.snapshot_camera)
+        camera = LatestFrame(world.camera)
     else:
         calibration = CameraCalibration.load(args.calibration)
         camera = LatestFrame(lambda: open_source(source))

@@ -20,7 +20,7 @@ import dataclasses
 import heapq
 import itertools
 import threading
-from typing import Any, ContextManager, Mapping, Sequence
+from typing import Any, Callable, Mapping, Sequence
 
 import can
 import numpy as np
@@ -36,6 +36,7 @@ from robots.mico.errors import (
     check_positive,
 )
 from robots.mico.limits import JOINT_LOWER, JOINT_UPPER
+from robots.mico.arm import JointState
 from robots.mico.sim import SimMico
 from robots.pacing import Clock, Pacer
 
@@ -138,10 +139,11 @@ class ArmEmulator:
         rate_hz: Rate of the state frames and the control loop [Hz].
         watchdog: Time without a position command after which the arm holds [s].
         pc_timeout: Time without a PC heartbeat after which the servos stop [s].
-        step_physics: Step the physics in real time; False when its owner steps it.
-        physics_lock: Held for every read and write of ``physics``; give the lock of
-            the physics' owner when another thread steps it (MuJoCo releases the GIL
-            while it steps, so an unguarded read can see a state halfway through a step).
+        step_physics: Step the physics in real time; False when something else does.
+        world_step: Steps ``physics`` one cycle (:attr:`substeps` physics steps) in place
+            of ``physics.step``: a larger world (board, ball, person) that this thread
+            owns. No other thread may touch ``physics`` then (MuJoCo releases the GIL
+            while it steps: a read from another thread can see half a step).
         faults: Faults to inject from the start.
         seed: Seed of the fault injection's random numbers.
         clock: The loop's clock; the wall clock by default.
@@ -150,6 +152,7 @@ class ArmEmulator:
         error: The exception that stopped the loop, or None. Any exception stops it (the
             servos go off); it is kept here, never lost.
         saturated_frames: State frames sent with a reading clamped to the wire's range.
+        longest_cycle_gap: Longest time between two cycles' state frames [s] (10 ms due).
     """
 
     def __init__(
@@ -162,7 +165,7 @@ class ArmEmulator:
         watchdog: float = 0.1,
         pc_timeout: float = 0.5,
         step_physics: bool = True,
-        physics_lock: ContextManager | None = None,
+        world_step: Callable[[], None] | None = None,
         faults: FaultPlan | None = None,
         seed: int | None = None,
         clock: Clock | None = None,
@@ -174,12 +177,12 @@ class ArmEmulator:
         self.watchdog = watchdog
         self.pc_timeout = pc_timeout
         self.step_physics = step_physics
-        self.physics_lock = physics_lock if physics_lock is not None else contextlib.nullcontext()
+        self.world_step = world_step
         self.physics = physics if physics is not None else load_arm_physics()
         self.arm = SimMico(self.physics, prefix, control_dt=self.period)
         self.arm.connect()
         self.arm.stop()  # servo off until StartServo
-        self._substeps = max(1, round(self.period / self.physics.timestep()))
+        self.substeps = max(1, round(self.period / self.physics.timestep()))
         self.faults = faults or FaultPlan()
         self._random = np.random.default_rng(seed)
         self._thread: threading.Thread | None = None
@@ -196,6 +199,8 @@ class ArmEmulator:
         self.commands = 0
         self.rejected_frames = 0
         self.saturated_frames = 0
+        self.longest_cycle_gap = 0.0
+        self._last_cycle = 0.0
         self.error: BaseException | None = None
         self._last_command = 0.0
         self._last_pc_heartbeat = 0.0
@@ -246,10 +251,13 @@ class ArmEmulator:
         clock, pacer = self.clock, self.pacer
         pacer.reset()
         try:
-            self._cycle(clock.now())
+            self._last_cycle = clock.now()
+            self._cycle(self._last_cycle)
             while self._running and not self.faults.bus_gone:
                 now = clock.now()
                 if now >= pacer.next_due:
+                    self.longest_cycle_gap = max(self.longest_cycle_gap, now - self._last_cycle)
+                    self._last_cycle = now
                     self._cycle(now)
                     pacer.tick()
                 self._release_delayed(now)
@@ -276,15 +284,16 @@ class ArmEmulator:
             self.latched_faults[fault] = self.faults.fault_code
             self._servo_off()
             self._send_from_joint(p.ReportError(fault, self.faults.fault_code))
-        with self.physics_lock:
-            if self.servo_on and not self.holding and now - self._last_command > self.watchdog:
-                self.holding = True
-                self.arm.stop()
-            if self.servo_on and not self.holding:
-                self.arm.send_targets(self.q_target)
-            if self.step_physics:
-                self.physics.step(self._substeps)
-            state = self.arm.read_state()
+        if self.servo_on and not self.holding and now - self._last_command > self.watchdog:
+            self.holding = True
+            self.arm.stop()
+        if self.servo_on and not self.holding:
+            self.arm.send_targets(self.q_target)
+        if self.world_step is not None:
+            self.world_step()
+        elif self.step_physics:
+            self.physics.step(self.substeps)
+        state = self.arm.read_state()
         for joint in range(1, 7):
             self._send_from_joint(self._state_frame(joint, state))
         mask = sum(1 << (joint - 1) for joint in self.latched_faults)
@@ -294,13 +303,9 @@ class ArmEmulator:
         self._send(p.encode(heartbeat))
         self.cycles += 1
 
-    def _read_state(self):
-        with self.physics_lock:
-            return self.arm.read_state()
-
-    def _state_frame(self, joint: int, state=None) -> p.JointStateReply:
+    def _state_frame(self, joint: int, state: JointState | None = None) -> p.JointStateReply:
         """Joint ``joint``'s state frame, its readings saturated to the wire's ranges."""
-        state = state if state is not None else self._read_state()
+        state = state if state is not None else self.arm.read_state()
         i = joint - 1
         frame = p.JointStateReply(
             joint,
@@ -314,8 +319,7 @@ class ArmEmulator:
     def _servo_off(self) -> None:
         self.servo_on = False
         self.holding = False
-        with self.physics_lock:
-            self.arm.stop()
+        self.arm.stop()
 
     def _handle(self, message: can.Message, now: float) -> None:
         """Answers one frame from the PC; frames not for the arm are ignored."""
@@ -357,9 +361,8 @@ class ArmEmulator:
         """Starts following commands from where the arm is, with fresh timers."""
         if not self.servo_on:
             self.servo_on, self.holding, self.pc_lost = True, False, False
-            with self.physics_lock:
-                self.q_target = self.arm.read_state().position
-                self.arm.connect()
+            self.q_target = self.arm.read_state().position
+            self.arm.connect()
             self._last_command = self._last_pc_heartbeat = now
 
     def _position_command(self, frame: p.PositionCommand, now: float) -> None:
@@ -375,8 +378,7 @@ class ArmEmulator:
         self._last_command = now
         if self.holding:
             self.holding = False
-            with self.physics_lock:
-                self.arm.connect()
+            self.arm.connect()
         accepted = float(np.rad2deg(target)) if clipped else frame.position_deg
         self._send_from_joint(p.PositionCommandReply(frame.joint, accepted, frame.seq, clipped))
 

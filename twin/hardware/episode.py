@@ -70,7 +70,7 @@ class LatestFrame:
         self._thread = threading.Thread(target=self._run, name="LatestFrame", daemon=True)
         self._thread.start()
 
-    def wait_ready(self, timeout: float = 30.0) -> None:
+    def wait_ready(self, timeout: float = 60.0) -> None:
         """Waits for the first frame. Opening a camera (an OpenGL context, a device) can
         hold the interpreter for a while, so do it before the arm's timing starts.
 

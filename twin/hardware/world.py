@@ -3,29 +3,29 @@
 :class:`WorldStandIn` is a full twin stepped in real time whose arm answers the CAN protocol
 through :class:`~robots.mico.emulator.ArmEmulator`. It runs in the run's own process
 (``twin run --emulate-arm``) or in the emulator's (``twin emulate-arm --world BOARD``), as
-the real arm, board and ball are not part of the PC. One lock guards its physics for
-every reader and writer: the world's stepping, the emulator's reads and targets, the camera.
+the real arm, board and ball are not part of the PC. Its physics has one owner, the
+emulator's thread, which steps the whole world each 10 ms cycle.
 
-In the emulator's process it publishes its state after each step (:class:`WorldStream`, UDP
-multicast on this machine only); :class:`RemoteWorld` in the run's process receives it, so
-the run's ``sim`` camera renders the emulator's world and the run knows when the ball fell,
-as a camera cable and a person's eyes would tell it on the real setup.
+It streams its state after each step (:class:`WorldStream`, UDP on this machine only:
+multicast next to the CAN bus for another process, or a private port). The ``sim`` camera
+renders that stream in a process of its own (:mod:`twin.hardware.camera_process`), and
+:class:`RemoteWorld` gives a run in another process the ball's ground truth and whether it
+fell, as a camera cable and a person's eyes would on the real setup.
 """
 
 from __future__ import annotations
 
+import ipaddress
 import socket
 import struct
 import threading
-import time
 from typing import TYPE_CHECKING, Any
 
-import mujoco
 import numpy as np
 from dm_control.rl import control
 
 from robots.mico.bus import UDP_DEFAULT_PORT, UDP_MULTICAST
-from robots.pacing import Clock, Pacer
+from robots.pacing import Clock
 from twin.env import physics_steps_per_control_step
 from twin.hardware.errors import HardwareError
 from twin.scene import ARM_PREFIX
@@ -47,9 +47,18 @@ def world_address(can_config: dict[str, Any]) -> tuple[str, int]:
 
 
 class World:
-    """What a hardware run asks of its world; subclasses fill :meth:`_copy_state`."""
+    """What a hardware run asks of its world.
 
+    Attributes:
+        board: The board's name.
+        physics: The world's physics (in another process: this process's copy of its model).
+        stream_address: Where the world's state is streamed, for the camera process.
+        error: What stopped the world, or None.
+    """
+
+    board: str
     physics: Any
+    stream_address: tuple[str, int]
     error: BaseException | None = None
 
     @property
@@ -60,35 +69,19 @@ class World:
         """Ground truth: the ball in the board frame [m]."""
         raise NotImplementedError
 
-    def _copy_state(self, data: Any, since: int) -> int | None:
-        """Copies the world's state (qpos, mocap) into ``data`` if it stepped after step
-        ``since``; returns the step copied, or None."""
-        raise NotImplementedError
+    def camera(self, width: int = 640, height: int = 480) -> "FrameSource":
+        """The ``sim`` camera over this world: rendered in a process of its own
+        (:mod:`twin.hardware.camera_process`) from the world's stream."""
+        from twin.hardware.camera_process import ProcessCamera
 
-    def snapshot_camera(self, **camera_kwargs) -> "FrameSource":
-        """A camera over the world: each new world state is rendered once, on a private
-        copy of the physics (rendering takes far longer than a step), None in between."""
-        from twin.camera.sources import SimCamera
+        return ProcessCamera(self.board, self.stream_address, width, height)
 
-        world = self
-        snapshot = self.physics.copy(share_model=True)
 
-        class SnapshotCamera(SimCamera):
-            step = -1
-
-            def read(self) -> np.ndarray | None:
-                copied = world._copy_state(snapshot.data.ptr, self.step)
-                if copied is None:
-                    return None
-                self.step = copied
-                mujoco.mj_kinematics(snapshot.model.ptr, snapshot.data.ptr)
-                return super().read()
-
-            def close(self) -> None:
-                super().close()
-                snapshot.free()  # its OpenGL context too, on the thread that made it
-
-        return SnapshotCamera(snapshot, **camera_kwargs)
+def free_local_address() -> tuple[str, int]:
+    """A UDP port of this machine nobody uses now, for a private world stream."""
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as probe:
+        probe.bind(("127.0.0.1", 0))
+        return "127.0.0.1", probe.getsockname()[1]
 
 
 class WorldStream:
@@ -126,17 +119,25 @@ def _set_state(d: Any, state: np.ndarray) -> None:
 class WorldStandIn(World):
     """A full twin in place of the real arm, board, ball and person, in real time.
 
+    The physics has one owner: the emulator's thread. Each 10 ms cycle it applies the arm's
+    targets, steps the world (:meth:`_step`) and reads the arm's state; every control step
+    (50 ms) the person acts and the step's state is streamed. No other thread touches the
+    physics: the run reads the ball and the fall from what the last control step left.
+
     Args:
         env: The world's environment (``twin.load``) with its human partner.
         can_config: ``can.Bus`` keyword arguments of the bus the emulated arm answers on.
-        clock: The world's clock; the wall clock by default.
-        stream: Publish each step's state there, for a run in another process.
+        board: The board's name.
+        clock: The emulator's clock; the wall clock by default.
+        stream: Where each control step's state goes (a run in another process, the
+            camera process); by default a private stream on this machine.
     """
 
     def __init__(
         self,
         env: control.Environment,
         can_config: dict,
+        board: str,
         clock: Clock | None = None,
         stream: WorldStream | None = None,
     ) -> None:
@@ -146,75 +147,59 @@ class WorldStandIn(World):
         self.env.reset()
         self.physics = env.physics
         self.task = env.task
-        self._n_sub = physics_steps_per_control_step(env)
-        # Held for every read and write of the physics: the world's steps, the emulator,
-        # the camera's copy. MuJoCo releases the GIL while it steps.
-        self.lock = threading.Lock()
         self.emulator = ArmEmulator(
-            can_config, physics=self.physics, prefix=ARM_PREFIX, step_physics=False,
-            physics_lock=self.lock,
+            can_config, physics=self.physics, prefix=ARM_PREFIX, world_step=self._step, clock=clock,
         )
-        self.stream = stream
+        n_sub = physics_steps_per_control_step(env)
+        self._cycles_per_step, rest = divmod(n_sub, self.emulator.substeps)
+        if rest or not self._cycles_per_step:
+            raise HardwareError(
+                f"the world's control step ({n_sub} physics steps) is not a whole number of the "
+                f"emulator's {self.emulator.substeps}-step cycles"
+            )
+        self.board = board
+        self.stream = stream if stream is not None else WorldStream(free_local_address(), board)
+        self.stream_address = self.stream.address
         self.steps = 0
-        self._running = False
-        self._thread: threading.Thread | None = None
-        self.error: BaseException | None = None
-        self.pacer = Pacer(env.control_timestep(), clock)
+        self._cycle = 0
+        self._fell = False
+        self._ball = self.physics.ball_in_board()[0][:2].copy()
+
+    def _step(self) -> None:
+        """One emulator cycle of the world, in the emulator's thread."""
+        if self._cycle % self._cycles_per_step == 0:
+            self.task.command_human(self.physics)
+        self.physics.step(self.emulator.substeps)
+        self._cycle += 1
+        if self._cycle % self._cycles_per_step == 0:
+            self.task.after_step(self.physics)
+            self.steps += 1
+            self._ball = self.physics.ball_in_board()[0][:2].copy()
+            self._fell = bool(self.task.fell)
+            self.stream.send(self.steps, self._fell, self._ball, _state_of(self.physics.data.ptr))
 
     @property
     def fell(self) -> bool:
-        return bool(self.task.fell)
+        return self._fell
 
-    def start(self) -> "WorldStandIn":
-        self.emulator.start()
-        self._running = True
-        self._thread = threading.Thread(target=self._run, name="WorldStandIn", daemon=True)
-        self._thread.start()
-        return self
+    @property
+    def error(self) -> BaseException | None:  # type: ignore[override]
+        return self.emulator.error
 
     @property
     def is_running(self) -> bool:
-        return self._thread is not None and self._thread.is_alive() and self.emulator.is_running
+        return self.emulator.is_running
 
-    def _run(self) -> None:
-        self.pacer.reset()
-        try:
-            while self._running:
-                with self.lock:
-                    self.task.command_human(self.physics)
-                    self.physics.step(self._n_sub)
-                    self.task.after_step(self.physics)
-                    self.steps += 1
-                    if self.stream is not None:
-                        state = _state_of(self.physics.data.ptr)
-                        ball = self.physics.ball_in_board()[0][:2].copy()
-                if self.stream is not None:
-                    self.stream.send(self.steps, self.fell, ball, state)
-                self.pacer.wait()
-        except BaseException as exc:  # reported by the run loop, never lost
-            self.error = exc
+    def start(self) -> "WorldStandIn":
+        self.emulator.start()
+        return self
 
     def ball_position(self) -> np.ndarray:
-        with self.lock:
-            return self.physics.ball_in_board()[0][:2].copy()
-
-    def _copy_state(self, data: Any, since: int) -> int | None:
-        with self.lock:
-            if self.steps == since:
-                return None
-            d = self.physics.data.ptr
-            data.qpos[:] = d.qpos
-            data.mocap_pos[:] = d.mocap_pos
-            data.mocap_quat[:] = d.mocap_quat
-            return self.steps
+        return self._ball.copy()
 
     def close(self) -> None:
-        self._running = False
-        if self._thread is not None:
-            self._thread.join(timeout=1.0)
         self.emulator.close()
-        if self.stream is not None:
-            self.stream.close()
+        self.stream.close()
 
 
 class RemoteWorld(World):
@@ -228,7 +213,7 @@ class RemoteWorld(World):
 
     def __init__(self, env: control.Environment, address: tuple[str, int], board: str) -> None:
         self.physics = env.physics
-        self.address = address
+        self.stream_address = address
         self.board = board
         d = self.physics.data.ptr
         self._size = _HEADER.size + _state_of(d).nbytes
@@ -242,9 +227,13 @@ class RemoteWorld(World):
         self._socket = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self._socket.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
         self._socket.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEPORT, 1)
-        self._socket.bind(("", address[1]))
-        request = socket.inet_aton(address[0]) + socket.inet_aton("0.0.0.0")
-        self._socket.setsockopt(socket.IPPROTO_IP, socket.IP_ADD_MEMBERSHIP, request)
+        group = address[0]
+        if ipaddress.ip_address(group).is_multicast:
+            self._socket.bind(("", address[1]))
+            request = socket.inet_aton(group) + socket.inet_aton("0.0.0.0")
+            self._socket.setsockopt(socket.IPPROTO_IP, socket.IP_ADD_MEMBERSHIP, request)
+        else:
+            self._socket.bind(address)
         self._socket.settimeout(0.1)
         self._running = True
         self._first = threading.Event()
@@ -259,7 +248,7 @@ class RemoteWorld(World):
                 run's board; the message says what to start.
         """
         if not self._first.wait(timeout):
-            group, port = self.address
+            group, port = self.stream_address
             raise HardwareError(
                 f"--camera sim: no world heard from an emulator on {group}:{port} within "
                 f"{timeout:g} s; start `twin emulate-arm --world {self.board} ...` on the same "
@@ -302,7 +291,9 @@ class RemoteWorld(World):
         with self._lock:
             return self._ball.copy()
 
-    def _copy_state(self, data: Any, since: int) -> int | None:
+    def copy_state(self, data: Any, since: int) -> int | None:
+        """Copies the world's state (qpos, mocap) into ``data`` if a step newer than
+        ``since`` came; returns the step copied, or None."""
         with self._lock:
             if self._state is None or self._step == since:
                 return None
