@@ -14,6 +14,7 @@ from typing import Callable, Mapping
 FIGURES: tuple[str, ...] = (
     "twin.bench.loop:bench_loop",
     "robots.mico.bench:bench_can",
+    "robots.mico.bench:bench_can_feedback",
     "learning.bench:bench_evl",
     "twin.bench.teleop:bench_teleop",
     "twin.bench.camera:bench_tracker",

@@ -56,6 +56,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--fault-after", type=float, default=0.0, help="inject the faults after this long [s]"
     )
+    p.add_argument(
+        "--realtime", action=argparse.BooleanOptionalAction, default=True,
+        help="run the emulator's loop at real-time priority (SCHED_FIFO 10) where allowed "
+        "(root or CAP_SYS_NICE): it stands in for the gateway's own microcontroller (default: on)",
+    )
     p.add_argument("--seed", type=int, default=0, help="seed of the fault injection and the --world's person")
     p.set_defaults(func=main)
 
@@ -78,12 +83,15 @@ def main(args: argparse.Namespace) -> int:
 
         human = make_human(args.human, args.seed, args.world)
         env = twin.load(args.world, seed=args.seed, human=human)
-        world = WorldStandIn(env, config, args.world, stream=WorldStream(world_address(config), args.world))
+        world = WorldStandIn(
+            env, config, args.world, stream=WorldStream(world_address(config), args.world),
+            realtime=args.realtime,
+        )
         emulator = world.emulator
         what = f"the {args.world} world ({args.human} {args.seed}), its state on {world.stream.address[0]}:{world.stream.address[1]}"
     else:
         world = None
-        emulator = ArmEmulator(config, seed=args.seed)
+        emulator = ArmEmulator(config, seed=args.seed, realtime=args.realtime)
         what = "the arm alone"
     start = time.monotonic()
     injected = False
@@ -110,7 +118,8 @@ def main(args: argparse.Namespace) -> int:
     print(
         f"{emulator.cycles} cycles, {emulator.commands} position commands, "
         f"{emulator.rejected_frames} rejected frames, {emulator.saturated_frames} saturated readings, "
-        f"longest gap between state cycles {emulator.longest_cycle_gap * 1e3:.1f} ms",
+        f"longest gap between state cycles {emulator.longest_cycle_gap * 1e3:.1f} ms"
+        + (", real-time" if emulator.is_realtime else ""),
         file=sys.stderr,
     )
     error = emulator.error or (world.error if world is not None else None)

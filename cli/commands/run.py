@@ -55,6 +55,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "--camera", metavar="SOURCE",
         help="ball camera: 'sim' (renders the stand-in world: --emulate-arm, or twin emulate-arm --world in another process), a device index, or a video file",
     )
+    hw.add_argument(
+        "--realtime", action=argparse.BooleanOptionalAction, default=True,
+        help="run the CAN I/O thread (only it) at real-time priority (SCHED_FIFO 10) where allowed (root or CAP_SYS_NICE; default: on)",
+    )
     hw.add_argument("--calibration", metavar="FILE", help="camera calibration JSON (twin calibrate-camera); 'sim' knows its own")
     p.set_defaults(func=main)
 

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import signal
+import sys
 from pathlib import Path
 
 from cli.commands.common import make_viewer
@@ -59,13 +60,16 @@ def run_can(args: argparse.Namespace) -> int:
     world = None
     if args.emulate_arm:
         human = make_human(args.human, args.seed, args.board)
-        world = WorldStandIn(twin.load(args.board, seed=args.seed, human=human), can_config, args.board)
+        world = WorldStandIn(
+            twin.load(args.board, seed=args.seed, human=human), can_config, args.board,
+            realtime=args.realtime,
+        )
     elif source == "sim":
         world = RemoteWorld(twin.load(args.board), world_address(can_config), args.board)
     mirror = Mirror(twin.load(args.board, seed=args.seed, steps=args.steps))
     arm = CanMico(
         args.can_interface, args.can_channel, bitrate=args.can_bitrate,
-        control_dt=mirror.env.control_timestep(),
+        control_dt=mirror.env.control_timestep(), realtime=args.realtime,
     )
     # Everything that can fail without the arm fails here, one line each, before it is enabled.
     if source == "sim":
@@ -103,6 +107,9 @@ def run_can(args: argparse.Namespace) -> int:
     observers = make_viewer(args, mirror.env)
     try:
         with arm:
+            if args.realtime and not arm.is_realtime:
+                print("twin run: note: the CAN I/O thread runs at normal priority (real-time "
+                      "needs root or CAP_SYS_NICE)", file=sys.stderr)
             for episode in range(args.episodes):
                 path = Path(args.record) / episode_filename(episode) if args.record else None
                 summary = run_hardware_episode(

@@ -97,3 +97,27 @@ def favour_io_threads() -> None:
     import sys
 
     sys.setswitchinterval(IO_SWITCH_INTERVAL)
+
+
+# SCHED_FIFO priority of a CAN I/O thread that asks for it (1-99; low: above every normal
+# thread, below the kernel's own real-time work).
+REALTIME_PRIORITY = 10
+
+
+def make_this_thread_realtime() -> bool:
+    """Puts the calling thread (only it) in SCHED_FIFO at :data:`REALTIME_PRIORITY`.
+
+    For a thread that sleeps almost always and must wake on time: the CAN I/O of the PC,
+    the emulated gateway's loop. It needs root or CAP_SYS_NICE; without them nothing
+    changes.
+
+    Returns:
+        True if the thread now runs real-time.
+    """
+    import os
+
+    try:
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(REALTIME_PRIORITY))
+    except (AttributeError, OSError):
+        return False
+    return True

@@ -35,7 +35,7 @@ import numpy as np
 from robots.mico import local_emulators
 from robots.mico import protocol as p
 from robots.mico.arm import Arm, JointState
-from robots.mico.bus import bus_config, open_bus
+from robots.mico.bus import bus_config, make_this_thread_realtime, open_bus
 from robots.mico.errors import (
     ActuatorFault,
     ArmStopped,
@@ -87,12 +87,15 @@ class CanMico(Arm):
         connect_timeout: Longest wait for the servos to start and the first state [s].
         heartbeat_period: Period of the PC heartbeat [s] (the gateway stops after 0.5 s).
         clear_faults: Clear latched actuator faults when connecting.
+        realtime: Run the I/O thread (only it) at real-time priority, where allowed
+            (root or CAP_SYS_NICE; :func:`~robots.mico.bus.make_this_thread_realtime`).
         **bus_kwargs: Further arguments of ``can.Bus``.
 
     Attributes:
         arm_holding: The arm's command watchdog holds it (no command for 100 ms).
         replies: Number of position command replies (0x11) received.
         saturated_readings: State frames with the saturation flag, per joint.
+        is_realtime: The I/O thread got real-time priority.
     """
 
     def __init__(
@@ -105,6 +108,7 @@ class CanMico(Arm):
         connect_timeout: float = 1.0,
         heartbeat_period: float = 0.1,
         clear_faults: bool = False,
+        realtime: bool = False,
         **bus_kwargs: Any,
     ) -> None:
         check_positive(
@@ -121,6 +125,8 @@ class CanMico(Arm):
         self.connect_timeout = connect_timeout
         self.heartbeat_period = heartbeat_period
         self.clear_faults = clear_faults
+        self.realtime = realtime
+        self.is_realtime = False
         self.bus_kwargs = bus_kwargs
         self.bus_config = bus_config(interface, channel, bitrate, **bus_kwargs)
         self._bus: can.BusABC | None = None
@@ -430,6 +436,8 @@ class CanMico(Arm):
     def _read(self) -> None:
         bus = self._bus
         assert bus is not None
+        if self.realtime:
+            self.is_realtime = make_this_thread_realtime()
         next_heartbeat = time.monotonic() + self.heartbeat_period
         counter = 1
         while self._running:

@@ -28,7 +28,7 @@ from dm_control import mujoco as dm_mujoco
 
 from robots.mico import local_emulators
 from robots.mico import protocol as p
-from robots.mico.bus import open_bus
+from robots.mico.bus import make_this_thread_realtime, open_bus
 from robots.mico.errors import (
     ConfigError,
     ProtocolError,
@@ -147,6 +147,8 @@ class ArmEmulator:
         faults: Faults to inject from the start.
         seed: Seed of the fault injection's random numbers.
         clock: The loop's clock; the wall clock by default.
+        realtime: Run the loop's thread at real-time priority where allowed: it stands in
+            for the gateway's own microcontroller, which a busy PC does not slow down.
 
     Attributes:
         error: The exception that stopped the loop, or None. Any exception stops it (the
@@ -169,6 +171,7 @@ class ArmEmulator:
         faults: FaultPlan | None = None,
         seed: int | None = None,
         clock: Clock | None = None,
+        realtime: bool = False,
     ) -> None:
         check_positive(rate_hz=rate_hz, watchdog=watchdog, pc_timeout=pc_timeout)
         self.period = 1.0 / rate_hz
@@ -178,6 +181,8 @@ class ArmEmulator:
         self.pc_timeout = pc_timeout
         self.step_physics = step_physics
         self.world_step = world_step
+        self.realtime = realtime
+        self.is_realtime = False
         self.physics = physics if physics is not None else load_arm_physics()
         self.arm = SimMico(self.physics, prefix, control_dt=self.period)
         self.arm.connect()
@@ -248,6 +253,8 @@ class ArmEmulator:
     # The emulator's thread.
 
     def _run(self) -> None:
+        if self.realtime:
+            self.is_realtime = make_this_thread_realtime()
         clock, pacer = self.clock, self.pacer
         pacer.reset()
         try:

@@ -129,6 +129,7 @@ class WorldStandIn(World):
         can_config: ``can.Bus`` keyword arguments of the bus the emulated arm answers on.
         board: The board's name.
         clock: The emulator's clock; the wall clock by default.
+        realtime: Run the emulator's loop at real-time priority where allowed.
         stream: Where each control step's state goes (a run in another process, the
             camera process); by default a private stream on this machine.
     """
@@ -140,6 +141,7 @@ class WorldStandIn(World):
         board: str,
         clock: Clock | None = None,
         stream: WorldStream | None = None,
+        realtime: bool = False,
     ) -> None:
         from robots.mico.emulator import ArmEmulator
 
@@ -149,6 +151,7 @@ class WorldStandIn(World):
         self.task = env.task
         self.emulator = ArmEmulator(
             can_config, physics=self.physics, prefix=ARM_PREFIX, world_step=self._step, clock=clock,
+            realtime=realtime,
         )
         n_sub = physics_steps_per_control_step(env)
         self._cycles_per_step, rest = divmod(n_sub, self.emulator.substeps)
