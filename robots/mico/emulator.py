@@ -3,9 +3,12 @@
 The emulator plays the MICO's CAN gateway and its six actuators. In its own thread, at
 100 Hz (the MICO base's loop), it applies the latest position commands through
 :class:`~robots.mico.sim.SimMico` (joint ranges and speed limits), steps the physics in
-real time, and sends six :class:`~robots.mico.protocol.JointStateReply` frames and one
+real time (or has a larger world, board, ball and person, step: ``world_step``; the thread
+is then the physics' one owner), and sends six :class:`~robots.mico.protocol.JointStateReply`
+frames, their readings saturated to the wire's ranges, and one
 :class:`~robots.mico.protocol.ArmHeartbeat`. Without a position command for 100 ms it
-holds where it is (watchdog); without a PC heartbeat for 0.5 s it stops the servos.
+holds where it is (watchdog); without a PC heartbeat for 0.5 s it stops the servos. Any
+exception stops the loop with the servos off; it is kept in :attr:`ArmEmulator.error`.
 
 Faults are injected with :class:`FaultPlan` between the gateway and the actuators: frames
 from the joints are dropped, delayed or corrupted, a joint reports an error; the gateway's
