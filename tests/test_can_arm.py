@@ -255,6 +255,23 @@ def test_a_pc_busy_elsewhere_for_a_moment_is_not_taken_for_a_silent_arm(arm: Can
     assert arm.feedback_gaps().max() > 0.07, "the gap is seen and kept"
 
 
+def test_a_reader_that_loses_the_interpreter_after_finding_the_bus_empty_judges_no_missing_frames(
+    arm: CanMico,
+) -> None:
+    recv, paused = arm._bus.recv, []
+
+    def recv_then_pause(timeout=None):
+        message = recv(timeout=timeout)
+        if message is None and timeout == 0.0 and not paused:  # found empty, then off the cores
+            paused.append(True)
+            time.sleep(0.08)
+        return message
+
+    arm._bus.recv = recv_then_pause  # type: ignore[method-assign]
+    _drive(arm, arm.read_state().position, 0.3)
+    assert paused
+
+
 def test_feedback_gaps_are_the_state_period(arm: CanMico) -> None:
     _drive(arm, arm.read_state().position, 0.3)
     gaps = arm.feedback_gaps()

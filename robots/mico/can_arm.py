@@ -453,17 +453,31 @@ class CanMico(Arm):
                     return
                 counter += 1
             try:
-                message = bus.recv(timeout=READER_POLL)
-                while message is not None:  # everything waiting, before the watch
-                    self._handle(message)
-                    message = bus.recv(timeout=0.0)
+                now = self._take_in(bus)
             except (can.CanError, OSError) as exc:
                 if self._running:
                     self._fail(self._connection_error(f"receiving failed ({exc})"))
                 return
-            now = time.monotonic()
             self._watch(now)
             self._reader_beat = now
+
+    def _take_in(self, bus: can.BusABC) -> float:
+        """Handles every frame waiting on the bus; returns a time [s] by which every frame
+        that had come is handled: the time to judge the feedback at.
+
+        The time is read before a last look finds the bus empty: this thread can lose the
+        interpreter after any look (another thread holds it, and may itself be off the
+        cores), and a time read after that would judge frames still waiting as missing.
+        """
+        message = bus.recv(timeout=READER_POLL)
+        while True:
+            while message is not None:
+                self._handle(message)
+                message = bus.recv(timeout=0.0)
+            now = time.monotonic()
+            message = bus.recv(timeout=0.0)
+            if message is None:
+                return now
 
     def _handle(self, message: can.Message) -> None:
         """Takes in one frame; frames not addressed to the PC are someone else's."""
