@@ -119,18 +119,18 @@ def bench_can_feedback(seconds: float = 10.0) -> dict[str, float]:
 
     The emulator (the arm alone) runs in its own process on ``udp_multicast``; the client's
     main thread is busy in Python 60 % of each 50 ms control step, as the hardware run's
-    is. ``_loaded``: the same with two busy processes (``nice -n 10``) on the cores, each
-    in a session of its own (as from another terminal). ``_realtime``: loaded, with the
-    I/O threads at real-time priority (``--realtime``). The feedback timeout is 50 ms;
-    the state period 10 ms.
+    is. The I/O threads run real-time where allowed, as the commands run them by default
+    (``--realtime``). ``_loaded``: with two busy processes (``nice -n 10``) on the cores,
+    each in a session of its own (as from another terminal). ``_loaded_normal_priority``:
+    loaded, ``--no-realtime``. The feedback timeout is 50 ms; the state period 10 ms.
     """
-    idle = _feedback_gaps_ms(seconds, busy=0)
-    loaded = _feedback_gaps_ms(seconds, busy=2)
-    realtime = _feedback_gaps_ms(seconds, busy=2, realtime=True)
+    idle = _feedback_gaps_ms(seconds, busy=0, realtime=True)
+    loaded = _feedback_gaps_ms(seconds, busy=2, realtime=True)
+    normal = _feedback_gaps_ms(seconds, busy=2, realtime=False)
     return {
         "can_feedback_gap_p99_ms": float(np.percentile(idle, 99)),
         "can_feedback_gap_p99_ms_loaded": float(np.percentile(loaded, 99)),
         "can_feedback_gap_max_ms_loaded": float(loaded.max()),
-        "can_feedback_gap_p99_ms_loaded_realtime": float(np.percentile(realtime, 99)),
-        "can_feedback_gap_max_ms_loaded_realtime": float(realtime.max()),
+        "can_feedback_gap_p99_ms_loaded_normal_priority": float(np.percentile(normal, 99)),
+        "can_feedback_gap_max_ms_loaded_normal_priority": float(normal.max()),
     }
