@@ -145,3 +145,18 @@ def test_a_camera_that_will_not_open_is_one_clear_line_before_the_arm_is_enabled
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "the camera did not open" in err[0] and "the arm was not enabled" in err[0], err
     assert connects == []
+
+
+def test_a_camera_process_that_stops_says_why(tmp_path):
+    from twin.hardware.camera_process import ProcessCamera
+    from twin.hardware.errors import HardwareError
+
+    camera = ProcessCamera("no-such-board", ("127.0.0.1", 9), 64, 48)
+    try:
+        deadline = time.monotonic() + 60
+        with pytest.raises(HardwareError, match="the sim camera's process stopped: .*no-such-board"):
+            while time.monotonic() < deadline:
+                assert camera.read() is None
+                time.sleep(0.05)
+    finally:
+        camera.close()

@@ -91,10 +91,12 @@ class ProcessCamera(FrameSource):
         os.close(handle)
         self._path = Path(name)
         self._counter, self._frame = _frame_file(self._path, width, height, "r+")
+        # Its words go to a file, not a pipe: a pipe nobody reads fills and stops the process.
+        self._log = tempfile.TemporaryFile(mode="w+")
         self._process = subprocess.Popen(
             [sys.executable, "-m", "twin.hardware.camera_process", board, address[0],
              str(address[1]), name, str(width), str(height)],
-            stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
+            stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=self._log, text=True,
         )
         self._seen = 0
 
@@ -107,7 +109,8 @@ class ProcessCamera(FrameSource):
         count = int(self._counter[0])
         if count == self._seen or count % 2:
             if self._process.poll() is not None:
-                lines = (self._process.stderr.read() if self._process.stderr else "").strip().splitlines()
+                self._log.seek(0)
+                lines = self._log.read().strip().splitlines()
                 why = lines[-1] if lines else f"exit code {self._process.returncode}"
                 raise HardwareError(f"the sim camera's process stopped: {why}")
             return None
@@ -124,8 +127,7 @@ class ProcessCamera(FrameSource):
                 self._process.wait(timeout=5.0)
             except subprocess.TimeoutExpired:
                 self._process.kill()
-        if self._process.stderr is not None:
-            self._process.stderr.close()
+        self._log.close()
         self._path.unlink(missing_ok=True)
 
 
