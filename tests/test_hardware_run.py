@@ -53,10 +53,9 @@ def test_the_mirror_predicts_an_identical_twin_to_within_millimetres():
 
 @pytest.mark.timeout(180)
 def test_twin_run_on_can_with_the_emulated_arm_and_the_rendered_camera_completes_an_episode(tmp_path):
-    channel = f"twin-e2e-{uuid.uuid4().hex[:8]}"
     argv = [
-        sys.executable, "-m", "cli.main", "run", "--backend", "can", "--can-interface", "virtual",
-        "--can-channel", channel, "--emulate-arm", "--camera", "sim", "--board", "walled",
+        sys.executable, "-m", "cli.main", "run", "--backend", "can", "--can-interface", "udp_multicast",
+        "--can-channel", _free_udp_channel(), "--emulate-arm", "--camera", "sim", "--board", "walled",
         "--human", "sine", "--steps", "80", "--record", str(tmp_path),
     ]
     out = subprocess.run(argv, capture_output=True, text=True, timeout=170)
@@ -71,6 +70,18 @@ def test_twin_run_on_can_with_the_emulated_arm_and_the_rendered_camera_completes
     assert gaps.size > 5 and np.median(gaps) < 0.02
     # The arm really moved as commanded: measured joints follow the targets.
     assert np.max(np.abs(episode["joint_positions"][-1] - episode["joint_targets"][-1])) < np.deg2rad(5)
+
+
+@pytest.mark.timeout(120)
+def test_the_one_process_way_on_the_virtual_bus_completes_a_short_episode():
+    argv = [
+        sys.executable, "-m", "cli.main", "run", "--backend", "can", "--can-interface", "virtual",
+        "--can-channel", f"twin-e2e-{uuid.uuid4().hex[:8]}", "--emulate-arm", "--camera", "sim",
+        "--board", "walled", "--human", "sine", "--steps", "20",
+    ]
+    out = subprocess.run(argv, capture_output=True, text=True, timeout=110)
+    assert out.returncode == 0, out.stderr[-2000:]
+    assert "20 steps" in out.stdout and "tracking error median" in out.stdout
 
 
 @pytest.mark.parametrize(

@@ -4,7 +4,9 @@ from __future__ import annotations
 
 import argparse
 import signal
+import subprocess
 import sys
+import tempfile
 from pathlib import Path
 
 from cli.commands.common import make_viewer
@@ -58,7 +60,13 @@ def run_can(args: argparse.Namespace) -> int:
     can_config = bus_config(args.can_interface, args.can_channel, args.can_bitrate)
     source = parse_source(args.camera)
     world = None
-    if args.emulate_arm:
+    emulator = None
+    if args.emulate_arm and args.can_interface != "virtual":
+        # The bus crosses processes: the stand-in runs as `twin emulate-arm --world` in a
+        # process (and session) of its own, as in the two-terminal way.
+        emulator = _start_emulator_process(args)
+        world = RemoteWorld(twin.load(args.board), world_address(can_config), args.board)
+    elif args.emulate_arm:
         human = make_human(args.human, args.seed, args.board)
         world = WorldStandIn(
             twin.load(args.board, seed=args.seed, human=human), can_config, args.board,
@@ -80,7 +88,11 @@ def run_can(args: argparse.Namespace) -> int:
             else CameraCalibration.from_fovy(fovy, 640, 480)
         )
         if isinstance(world, RemoteWorld):
-            world.wait_first(WORLD_WAIT)
+            try:
+                world.wait_first(WORLD_WAIT)
+            except BaseException:
+                _stop_emulator_process(emulator)
+                raise
         camera = LatestFrame(world.camera)
     else:
         calibration = CameraCalibration.load(args.calibration)
@@ -94,6 +106,7 @@ def run_can(args: argparse.Namespace) -> int:
         camera.close()
         if world is not None:
             world.close()
+        _stop_emulator_process(emulator)
         raise
     # Ctrl-C must stop the arm at once, whatever the loop is doing; the loop then unwinds.
     previous = signal.getsignal(signal.SIGINT)
@@ -125,4 +138,37 @@ def run_can(args: argparse.Namespace) -> int:
         camera.close()
         if world is not None:
             world.close()
+        _stop_emulator_process(emulator)
     return 0
+
+
+def _start_emulator_process(args: argparse.Namespace) -> subprocess.Popen:
+    """``twin emulate-arm --world BOARD`` for this run, in a session of its own."""
+    log = tempfile.TemporaryFile(mode="w+")
+    argv = [
+        sys.executable, "-m", "cli.main", "emulate-arm", "--can-interface", args.can_interface,
+        "--can-channel", args.can_channel, "--bitrate", str(args.can_bitrate), "--world", args.board,
+        "--human", args.human, "--seed", str(args.seed), "--realtime" if args.realtime else "--no-realtime",
+    ]
+    process = subprocess.Popen(argv, stdin=subprocess.DEVNULL, stdout=log, stderr=log, start_new_session=True)
+    process.log = log  # type: ignore[attr-defined]
+    return process
+
+
+def _stop_emulator_process(process: subprocess.Popen | None) -> None:
+    """Stops the emulator's process; says on stderr what stopped it if it failed."""
+    if process is None:
+        return
+    if process.poll() is None:
+        process.terminate()
+        try:
+            process.wait(timeout=10)
+        except subprocess.TimeoutExpired:
+            process.kill()
+            process.wait()
+    log = process.log  # type: ignore[attr-defined]
+    log.seek(0)
+    lines = log.read().strip().splitlines()
+    log.close()
+    if process.returncode not in (0, -signal.SIGTERM) and lines:
+        print(f"twin run: the emulator's process: {lines[-1]}", file=sys.stderr)

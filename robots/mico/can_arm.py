@@ -305,8 +305,8 @@ class CanMico(Arm):
         counts = self._wire_counts(q_clipped, q_measured)
         seq = self._next_seq()
         for i, count in enumerate(counts):
-            if self._stop_requests:  # stop() from a signal handler during this loop
-                raise ArmStopped("CanMico was stopped while sending targets.")
+            if self._stop_requests:  # an error of the reader, or stop() from a signal handler
+                raise self._error or ArmStopped("CanMico was stopped while sending targets.")
             frame = p.PositionCommand(i + 1, count / p.POSITION_PER_DEG, seq)
             self._send(frame, "sending a position command")
         return np.deg2rad(counts / p.POSITION_PER_DEG)
