@@ -127,6 +127,20 @@ def session_dir(out: Path, config: SessionConfig) -> Path:
     return out / "sessions" / config.board / config.method / f"subject_{config.subject:02d}"
 
 
+def check_view_session(config: "ExperimentConfig", key: str) -> str:
+    """Returns ``key`` if the experiment runs that session (:func:`session_key`).
+
+    Raises:
+        InvalidParameterError: Naming the sessions it does run.
+    """
+    keys = [session_key(s) for s in config.sessions()]
+    if key not in keys:
+        raise InvalidParameterError(
+            f"The experiment runs no session {key!r}; it runs {', '.join(keys)} (BOARD/METHOD/SUBJECT)."
+        )
+    return key
+
+
 def _run(config: SessionConfig, out_dir: str, progress, viewer_factory=None) -> dict[str, Any]:
     """One session in a worker process; reports each episode on ``progress``."""
     result = run_session(config, out_dir, on_episode=lambda row: progress.put(1), viewer_factory=viewer_factory)
@@ -284,11 +298,8 @@ def run_experiment(
     from learning.figures import draw_figures
 
     sessions = config.sessions()
-    keys = [session_key(s) for s in sessions]
-    if view is not None and view[0] not in keys:
-        raise InvalidParameterError(
-            f"The experiment runs no session {view[0]!r}; it runs {', '.join(keys)} (BOARD/METHOD/SUBJECT)."
-        )
+    if view is not None:
+        check_view_session(config, view[0])
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     workers = workers or os.cpu_count() or 1

@@ -322,7 +322,7 @@ EMULATOR_CASES = {
     "--fault delay=inf": (["--fault", "delay=inf"], "delay must be a finite number >= 0 [s], got inf"),
     "--bitrate 0": (["--bitrate", "0"], "argument --bitrate: expected a positive integer, got 0"),
     "--fault bus-gone=maybe": (["--fault", "bus-gone=maybe"], "bus-gone takes no value or one of 1, true, yes, 0, false, no"),
-    "--fault actuator=2:70000": (["--fault", "actuator=2:70000"], "fault_code must be an error code in 0..65535"),
+    "--fault actuator=2:70000": (["--fault", "actuator=2:70000"], "fault_code must be a nonzero combination of the error bits"),
 }
 
 
@@ -372,7 +372,7 @@ MISLEADING_CASES = {
     ),
     "a folder as compare's results file": (["compare", "{tmp}"], "is a folder; give the results.json"),
     "a file as evl-plot's recording folder": (["evl-plot", "{tmp}/file", "--out", "{tmp}/f.png"], "is a file; give the folder"),
-    "twin bench --only nosuch": (["bench", "--only", "nosuch"], "Valid bench parts: camera, can, evl, loop, meshcat, teleop."),
+    "twin bench --only nosuch": (["bench", "--only", "nosuch"], "Valid bench parts: camera, can, can_feedback, evl, loop, meshcat, teleop."),
 }
 
 

@@ -68,10 +68,10 @@ def main(args: argparse.Namespace) -> int:
         "posterior_memory": args.posterior_memory,
     }
     config = dataclasses.replace(config, **{k: v for k, v in given.items() if v is not None})
-    check_writable_folder(args.out, "Experiment folder")  # before the sessions start
-    from learning.experiment import session_key
+    from learning.experiment import check_view_session, session_key
 
-    key = args.view_session or session_key(config.sessions()[0])
+    key = check_view_session(config, args.view_session) if args.view_session else session_key(config.sessions()[0])
+    check_writable_folder(args.out, "Experiment folder")  # before the sessions start
     with session_viewer(args) as viewer_factory:
         if viewer_factory is None and args.view_session:
             print("--view-session is shown by the viewer; add --meshcat or --meshcat-url to see it")

@@ -4,6 +4,9 @@ from __future__ import annotations
 
 import argparse
 import signal
+import subprocess
+import sys
+import tempfile
 
 from cli.commands.common import make_viewer
 from twin.errors import TwinError
@@ -21,13 +24,14 @@ def check_args(args: argparse.Namespace) -> None:
     if missing:
         raise HardwareArgumentError(
             f"--backend can needs {', '.join(missing)} (e.g. --can-interface socketcan "
-            "--can-channel can0 --camera 0, or --can-interface virtual --can-channel twin "
-            "--emulate-arm --camera sim)."
+            "--can-channel can0 --camera 0, or --can-interface udp_multicast --can-channel "
+            "239.74.163.2 --camera sim next to twin emulate-arm --world BOARD)."
         )
-    if args.camera == "sim" and not args.emulate_arm:
+    if args.camera == "sim" and not args.emulate_arm and args.can_interface == "virtual":
         raise HardwareArgumentError(
-            "--camera sim renders the stand-in twin and needs --emulate-arm; with a real arm "
-            "give a camera device index or a video file."
+            "--camera sim renders the stand-in world, and the virtual bus reaches only this "
+            "process: add --emulate-arm, or run twin emulate-arm --world BOARD in another "
+            "terminal with --can-interface udp_multicast."
         )
     if args.camera != "sim" and not args.calibration:
         raise HardwareArgumentError(
@@ -35,29 +39,47 @@ def check_args(args: argparse.Namespace) -> None:
         )
 
 
+# How long the run waits for the emulator's world before saying it heard none [s].
+WORLD_WAIT = 15.0
+
+
 def run_can(args: argparse.Namespace) -> int:
     import twin
+    from robots.mico.bus import bus_config, favour_io_threads
     from robots.mico.can_arm import CanMico
     from twin.camera.calibration import CameraCalibration
     from twin.camera.sources import open_source, parse_source
     from twin.camera.tracker import BallTracker
-    from twin.hardware.episode import (
-        LatestFrame,
-        Mirror,
-        WorldStandIn,
-        run_hardware_episode,
-    )
+    from twin.hardware.episode import LatestFrame, Mirror, run_hardware_episode
+    from twin.hardware.world import RemoteWorld, WorldStandIn, world_address
 
     check_args(args)
+    favour_io_threads()  # the CAN I/O thread gets the interpreter within 1 ms
     policy = make_policy(args.robot, args.seed)
     folder = open_recording_folder(args.record)  # a bad --record DIR stops here, before the arm moves
-    can_config = {"interface": args.can_interface, "channel": args.can_channel, "bitrate": args.can_bitrate}
-    world = None
-    if args.emulate_arm:
-        human = make_human(args.human, args.seed, args.board)
-        world = WorldStandIn(twin.load(args.board, seed=args.seed, human=human), can_config)
-    mirror = Mirror(twin.load(args.board, seed=args.seed, steps=args.steps))
+    can_config = bus_config(args.can_interface, args.can_channel, args.can_bitrate)
     source = parse_source(args.camera)
+    world = None
+    emulator = None
+    if args.emulate_arm and args.can_interface != "virtual":
+        # The bus crosses processes: the stand-in runs as `twin emulate-arm --world` in a
+        # process (and session) of its own, as in the two-terminal way.
+        emulator = _start_emulator_process(args)
+        world = RemoteWorld(twin.load(args.board), world_address(can_config), args.board)
+    elif args.emulate_arm:
+        human = make_human(args.human, args.seed, args.board)
+        world = WorldStandIn(
+            twin.load(args.board, seed=args.seed, human=human), can_config, args.board,
+            realtime=args.realtime,
+        )
+    elif source == "sim":
+        world = RemoteWorld(twin.load(args.board), world_address(can_config), args.board)
+    mirror = Mirror(twin.load(args.board, seed=args.seed, steps=args.steps))
+    arm = CanMico(
+        args.can_interface, args.can_channel, bitrate=args.can_bitrate,
+        control_dt=mirror.env.control_timestep(), realtime=args.realtime,
+    )
+    # Everything that can fail without the arm fails here, one line each, before it is enabled.
     if source == "sim":
         model = world.physics.model.ptr
         fovy = float(model.cam_fovy[model.camera("overhead").id])
@@ -65,24 +87,27 @@ def run_can(args: argparse.Namespace) -> int:
             CameraCalibration.load(args.calibration) if args.calibration
             else CameraCalibration.from_fovy(fovy, 640, 480)
         )
-        camera = LatestFrame(world.snapshot_camera)
+        if isinstance(world, RemoteWorld):
+            try:
+                world.wait_first(WORLD_WAIT)
+            except BaseException:
+                _stop_emulator_process(emulator)
+                raise
+        camera = LatestFrame(world.camera)
     else:
         calibration = CameraCalibration.load(args.calibration)
         camera = LatestFrame(lambda: open_source(source))
+    tracker = BallTracker.for_board(args.board, calibration)
     try:
-        camera.wait_ready()  # no camera: one line, before the arm is enabled
+        if isinstance(world, WorldStandIn):
+            world.start()  # the stand-in renders once it steps
+        camera.wait_ready()
     except BaseException:
         camera.close()
         if world is not None:
             world.close()
+        _stop_emulator_process(emulator)
         raise
-    if world is not None:
-        world.start()
-    arm = CanMico(
-        args.can_interface, args.can_channel, bitrate=args.can_bitrate,
-        control_dt=mirror.env.control_timestep(),
-    )
-    tracker = BallTracker.for_board(args.board, calibration)
     # Ctrl-C must stop the arm at once, whatever the loop is doing; the loop then unwinds.
     previous = signal.getsignal(signal.SIGINT)
 
@@ -95,10 +120,13 @@ def run_can(args: argparse.Namespace) -> int:
     observers = make_viewer(args, mirror.env)
     try:
         with arm:
+            if args.realtime and not arm.is_realtime:
+                print("twin run: note: the CAN I/O thread runs at normal priority (real-time "
+                      "needs root or CAP_SYS_NICE)", file=sys.stderr)
             for episode in range(args.episodes):
                 summary = run_hardware_episode(
                     arm, camera, tracker, mirror, policy, args.steps, world=world, record_path=folder,
-                    meta={"seed": args.seed, "robot": args.robot, "human": args.human if world else "person"},
+                    meta={"seed": args.seed, "robot": args.robot, "human": args.human if args.emulate_arm else "person"},
                     observers=observers, episode=episode,
                 )
                 print(summary.line())
@@ -109,4 +137,37 @@ def run_can(args: argparse.Namespace) -> int:
         camera.close()
         if world is not None:
             world.close()
+        _stop_emulator_process(emulator)
     return 0
+
+
+def _start_emulator_process(args: argparse.Namespace) -> subprocess.Popen:
+    """``twin emulate-arm --world BOARD`` for this run, in a session of its own."""
+    log = tempfile.TemporaryFile(mode="w+")
+    argv = [
+        sys.executable, "-m", "cli.main", "emulate-arm", "--can-interface", args.can_interface,
+        "--can-channel", args.can_channel, "--bitrate", str(args.can_bitrate), "--world", args.board,
+        "--human", args.human, "--seed", str(args.seed), "--realtime" if args.realtime else "--no-realtime",
+    ]
+    process = subprocess.Popen(argv, stdin=subprocess.DEVNULL, stdout=log, stderr=log, start_new_session=True)
+    process.log = log  # type: ignore[attr-defined]
+    return process
+
+
+def _stop_emulator_process(process: subprocess.Popen | None) -> None:
+    """Stops the emulator's process; says on stderr what stopped it if it failed."""
+    if process is None:
+        return
+    if process.poll() is None:
+        process.terminate()
+        try:
+            process.wait(timeout=10)
+        except subprocess.TimeoutExpired:
+            process.kill()
+            process.wait()
+    log = process.log  # type: ignore[attr-defined]
+    log.seek(0)
+    lines = log.read().strip().splitlines()
+    log.close()
+    if process.returncode not in (0, -signal.SIGTERM) and lines:
+        print(f"twin run: the emulator's process: {lines[-1]}", file=sys.stderr)

@@ -3,9 +3,12 @@
 The emulator plays the MICO's CAN gateway and its six actuators. In its own thread, at
 100 Hz (the MICO base's loop), it applies the latest position commands through
 :class:`~robots.mico.sim.SimMico` (joint ranges and speed limits), steps the physics in
-real time, and sends six :class:`~robots.mico.protocol.JointStateReply` frames and one
+real time (or has a larger world, board, ball and person, step: ``world_step``; the thread
+is then the physics' one owner), and sends six :class:`~robots.mico.protocol.JointStateReply`
+frames, their readings saturated to the wire's ranges, and one
 :class:`~robots.mico.protocol.ArmHeartbeat`. Without a position command for 100 ms it
-holds where it is (watchdog); without a PC heartbeat for 0.5 s it stops the servos.
+holds where it is (watchdog); without a PC heartbeat for 0.5 s it stops the servos. Any
+exception stops the loop with the servos off; it is kept in :attr:`ArmEmulator.error`.
 
 Faults are injected with :class:`FaultPlan` between the gateway and the actuators: frames
 from the joints are dropped, delayed or corrupted, a joint reports an error; the gateway's
@@ -15,31 +18,33 @@ shut down; nothing is sent or answered any more) and the servos stop.
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import heapq
 import itertools
 import math
 import threading
-from typing import Any, Mapping, Sequence
+from typing import Any, Callable, Mapping, Sequence
 
 import can
 import numpy as np
 from dm_control import mujoco as dm_mujoco
 
+from robots.mico import local_emulators
 from robots.mico import protocol as p
+from robots.mico.bus import make_this_thread_realtime, open_bus
 from robots.mico.errors import (
-    CanConnectionError,
     ConfigError,
     ProtocolError,
     UnknownNameError,
     check_positive,
 )
 from robots.mico.limits import JOINT_LOWER, JOINT_UPPER
+from robots.mico.arm import JointState
 from robots.mico.sim import SimMico
 from robots.pacing import Clock, Pacer
 
 FAULT_KEYS: tuple[str, ...] = ("drop", "delay", "corrupt", "actuator", "bus-gone")
-MAX_FAULT_CODE = 0xFFFF  # an actuator's error code is a uint16 on the wire
 _YES, _NO = ("", "1", "true", "yes"), ("0", "false", "no")
 
 
@@ -74,9 +79,12 @@ class FaultPlan:
             raise ConfigError(
                 f"actuator_fault must be a joint 1-6 or None, got {self.actuator_fault}."
             )
-        if not 0 <= self.fault_code <= MAX_FAULT_CODE:
+        known = sum(p.ErrorCode)
+        if not (isinstance(self.fault_code, int) and 0 < self.fault_code and not self.fault_code & ~known):
+            valid = ", ".join(f"{code.value:#06x} {code.name.lower()}" for code in p.ErrorCode)
             raise ConfigError(
-                f"fault_code must be an error code in 0..{MAX_FAULT_CODE} (16 bits), got {self.fault_code}."
+                f"fault_code must be a nonzero combination of the error bits {valid} "
+                f"(at most {known:#06x}), got {self.fault_code!r}."
             )
 
     @classmethod
@@ -120,19 +128,6 @@ class FaultPlan:
         return cls(**fields)
 
 
-def _open_bus(config: Mapping[str, Any]) -> can.BusABC:
-    """Opens ``can.Bus(**config)``, wrapping any failure as :class:`CanConnectionError`."""
-    try:
-        return can.Bus(**config)
-    except (can.CanError, OSError, ValueError, ImportError) as exc:
-        raise CanConnectionError(
-            f"cannot open the CAN bus ({exc})",
-            str(config.get("interface")),
-            str(config.get("channel")),
-            int(config.get("bitrate", 1_000_000)),
-        ) from exc
-
-
 def load_arm_physics() -> dm_mujoco.Physics:
     """Returns the physics of ``mico.xml`` alone, at its ``home`` keyframe."""
     from robots.mico import MICO_XML
@@ -153,10 +148,22 @@ class ArmEmulator:
         rate_hz: Rate of the state frames and the control loop [Hz].
         watchdog: Time without a position command after which the arm holds [s].
         pc_timeout: Time without a PC heartbeat after which the servos stop [s].
-        step_physics: Step the physics in real time; False when its owner steps it.
+        step_physics: Step the physics in real time; False when something else does.
+        world_step: Steps ``physics`` one cycle (:attr:`substeps` physics steps) in place
+            of ``physics.step``: a larger world (board, ball, person) that this thread
+            owns. No other thread may touch ``physics`` then (MuJoCo releases the GIL
+            while it steps: a read from another thread can see half a step).
         faults: Faults to inject from the start.
         seed: Seed of the fault injection's random numbers.
         clock: The loop's clock; the wall clock by default.
+        realtime: Run the loop's thread at real-time priority where allowed: it stands in
+            for the gateway's own microcontroller, which a busy PC does not slow down.
+
+    Attributes:
+        error: The exception that stopped the loop, or None. Any exception stops it (the
+            servos go off); it is kept here, never lost.
+        saturated_frames: State frames sent with a reading clamped to the wire's range.
+        longest_cycle_gap: Longest time between two cycles' state frames [s] (10 ms due).
     """
 
     def __init__(
@@ -169,9 +176,11 @@ class ArmEmulator:
         watchdog: float = 0.1,
         pc_timeout: float = 0.5,
         step_physics: bool = True,
+        world_step: Callable[[], None] | None = None,
         faults: FaultPlan | None = None,
         seed: int | None = None,
         clock: Clock | None = None,
+        realtime: bool = False,
     ) -> None:
         check_positive(rate_hz=rate_hz, watchdog=watchdog, pc_timeout=pc_timeout)
         self.period = 1.0 / rate_hz
@@ -180,15 +189,16 @@ class ArmEmulator:
         self.watchdog = watchdog
         self.pc_timeout = pc_timeout
         self.step_physics = step_physics
+        self.world_step = world_step
+        self.realtime = realtime
+        self.is_realtime = False
         self.physics = physics if physics is not None else load_arm_physics()
         self.arm = SimMico(self.physics, prefix, control_dt=self.period)
         self.arm.connect()
         self.arm.stop()  # servo off until StartServo
-        self._substeps = max(1, round(self.period / self.physics.timestep()))
+        self.substeps = max(1, round(self.period / self.physics.timestep()))
         self.faults = faults or FaultPlan()
         self._random = np.random.default_rng(seed)
-        self._owns_bus = not isinstance(bus, can.BusABC)
-        self._bus = _open_bus(bus) if self._owns_bus else bus
         self._thread: threading.Thread | None = None
         self._running = False
         self._delayed: list[tuple[float, int, can.Message]] = []
@@ -202,9 +212,16 @@ class ArmEmulator:
         self.cycles = 0
         self.commands = 0
         self.rejected_frames = 0
-        self.error: Exception | None = None
+        self.saturated_frames = 0
+        self.longest_cycle_gap = 0.0
+        self._last_cycle = 0.0
+        self.error: BaseException | None = None
         self._last_command = 0.0
         self._last_pc_heartbeat = 0.0
+        self._owns_bus = not isinstance(bus, can.BusABC)
+        self._bus = open_bus(dict(bus)) if self._owns_bus else bus
+        if self._owns_bus:
+            local_emulators.register(bus, self)
 
     # Control from other threads.
 
@@ -245,13 +262,18 @@ class ArmEmulator:
     # The emulator's thread.
 
     def _run(self) -> None:
+        if self.realtime:
+            self.is_realtime = make_this_thread_realtime()
         clock, pacer = self.clock, self.pacer
         pacer.reset()
-        self._cycle(clock.now())
         try:
+            self._last_cycle = clock.now()
+            self._cycle(self._last_cycle)
             while self._running and not self.faults.bus_gone:
                 now = clock.now()
                 if now >= pacer.next_due:
+                    self.longest_cycle_gap = max(self.longest_cycle_gap, now - self._last_cycle)
+                    self._last_cycle = now
                     self._cycle(now)
                     pacer.tick()
                 self._release_delayed(now)
@@ -259,11 +281,13 @@ class ArmEmulator:
                 message = self._bus.recv(timeout=max(0.0, wake - clock.now()))
                 if message is not None:
                     self._handle(message, clock.now())
-        except (can.CanError, OSError) as exc:
+        except Exception as exc:  # any: kept, reported by the owner, never a silent death
             self.error = exc
         finally:
+            self._running = False
             if self.faults.bus_gone:  # off the bus, the gateway stops its servos
                 self._bus.shutdown()
+            with contextlib.suppress(Exception):  # the physics may be what failed
                 self._servo_off()
 
     def _cycle(self, now: float) -> None:
@@ -281,10 +305,13 @@ class ArmEmulator:
             self.arm.stop()
         if self.servo_on and not self.holding:
             self.arm.send_targets(self.q_target)
-        if self.step_physics:
-            self.physics.step(self._substeps)
+        if self.world_step is not None:
+            self.world_step()
+        elif self.step_physics:
+            self.physics.step(self.substeps)
+        state = self.arm.read_state()
         for joint in range(1, 7):
-            self._send_from_joint(self._state_frame(joint))
+            self._send_from_joint(self._state_frame(joint, state))
         mask = sum(1 << (joint - 1) for joint in self.latched_faults)
         heartbeat = p.ArmHeartbeat(
             self.cycles & 0xFFFF, self.servo_on, self.holding, self.pc_lost, mask
@@ -292,15 +319,18 @@ class ArmEmulator:
         self._send(p.encode(heartbeat))
         self.cycles += 1
 
-    def _state_frame(self, joint: int) -> p.JointStateReply:
-        state = self.arm.read_state()
+    def _state_frame(self, joint: int, state: JointState | None = None) -> p.JointStateReply:
+        """Joint ``joint``'s state frame, its readings saturated to the wire's ranges."""
+        state = state if state is not None else self.arm.read_state()
         i = joint - 1
-        return p.JointStateReply(
+        frame = p.JointStateReply(
             joint,
             float(np.rad2deg(state.position[i])),
             float(np.rad2deg(state.velocity[i])),
             float(state.torque[i]),
-        )
+        ).clamped()
+        self.saturated_frames += frame.saturated
+        return frame
 
     def _servo_off(self) -> None:
         self.servo_on = False
@@ -309,6 +339,8 @@ class ArmEmulator:
 
     def _handle(self, message: can.Message, now: float) -> None:
         """Answers one frame from the PC; frames not for the arm are ignored."""
+        if message.arbitration_id >> 8 & 0xFF != p.PC:
+            return  # not from the PC: the arm's own frames (UDP multicast loops them back)
         try:
             frame = p.decode(message)
         except ProtocolError:
@@ -346,8 +378,8 @@ class ArmEmulator:
         if not self.servo_on:
             self.servo_on, self.holding, self.pc_lost = True, False, False
             self.q_target = self.arm.read_state().position
-            self._last_command = self._last_pc_heartbeat = now
             self.arm.connect()
+            self._last_command = self._last_pc_heartbeat = now
 
     def _position_command(self, frame: p.PositionCommand, now: float) -> None:
         if not self.servo_on:
