@@ -74,6 +74,8 @@ class ExperimentConfig:
         goal_frame: See :class:`learning.session.SessionConfig`.
         policies: See :class:`learning.session.SessionConfig`.
         posterior_memory: See :class:`learning.session.SessionConfig`.
+        rehearsal_steps: See :class:`learning.session.SessionConfig`.
+        reward_shape: See :class:`learning.session.SessionConfig`.
     """
 
     boards: tuple[str, ...] = BOARDS
@@ -86,6 +88,8 @@ class ExperimentConfig:
     goal_frame: bool = True
     policies: str | None = None
     posterior_memory: int | None = None
+    rehearsal_steps: int = 0
+    reward_shape: str = "log"
 
     def __post_init__(self) -> None:
         if not self.boards or not self.methods or self.subjects < 1:
@@ -108,6 +112,7 @@ class ExperimentConfig:
                 steps=self.steps, validation_steps=self.validation_steps,
                 goal_frame=self.goal_frame, policies=self.policies,
                 posterior_memory=self.posterior_memory,
+                rehearsal_steps=self.rehearsal_steps, reward_shape=self.reward_shape,
             )
             for board in self.boards
             for method in self.methods

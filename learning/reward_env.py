@@ -5,7 +5,8 @@ current map at the ball's position in the board frame. EVL's maps (Eq. 10) span 
 hundred units and change range from one update to the next, so :func:`unit_range`
 rescales each to [0, 1] (0 at its minimum, 1 at its peak, logarithmically in between) before PPO sees it: the
 ordering of states, and so the goal, is the map's, and the step size PPO needs stays
-the same as the map evolves.
+the same as the map evolves. :func:`eq10_range` is the alternative that keeps Eq. 10's
+shape (a linear rescale); :data:`REWARD_SHAPES` names both.
 
 Falling off the board (open board) gives :data:`FALL_PENALTY` for that step and ends
 the episode, forfeiting all later rewards, each >= 0: falling is never worth it.
@@ -22,7 +23,7 @@ from typing import Any, Callable
 import gymnasium as gym
 import numpy as np
 
-from learning.errors import InvalidParameterError
+from learning.errors import InvalidParameterError, UnknownNameError
 from learning.reward import RewardMap
 
 StateReward = Callable[[np.ndarray], np.ndarray]  # (N, 2) [m] -> (N,)
@@ -33,6 +34,21 @@ UNIT_RANGE_SCALE = 1.0  # [reward units] where unit_range's log compression sets
 
 # The ball position (x, y) [m] leads the flat observation (twin.gym_env.OBS_KEYS).
 _BALL = slice(0, 2)
+
+
+def eq10_range(reward: RewardMap) -> RewardMap:
+    """``reward`` as Eq. 10 shapes it, moved and scaled to [0, 1]: ``(V - V_min) / (V_max - V_min)``.
+
+    One constant offset and scale per map, so the shape is Eq. 10's: flat at the floor
+    (``-eta``, 0 here) where there is no evidence and rising only where there is, so the
+    size of the positive region (EVL's larger than the posterior's) is what a climbing
+    learner meets. The floor is moved to 0 so that every on-board step stays >= 0 and
+    falling is never worth it. A flat map becomes all zeros.
+    """
+    low, high = float(reward.values.min()), float(reward.values.max())
+    if not high - low > 0:
+        return dataclasses.replace(reward, values=np.zeros_like(reward.values))
+    return dataclasses.replace(reward, values=(reward.values - low) / (high - low))
 
 
 def unit_range(reward: RewardMap, scale: float = UNIT_RANGE_SCALE) -> RewardMap:
@@ -51,6 +67,22 @@ def unit_range(reward: RewardMap, scale: float = UNIT_RANGE_SCALE) -> RewardMap:
         return dataclasses.replace(reward, values=np.zeros_like(reward.values))
     values = np.log1p((reward.values - low) / scale) / np.log1p(span / scale)
     return dataclasses.replace(reward, values=values)
+
+
+# How the learner sees a reward map: today's log rescale, or Eq. 10's own shape.
+REWARD_SHAPES: dict[str, Callable[[RewardMap], RewardMap]] = {"log": unit_range, "eq10": eq10_range}
+
+
+def shape_reward(reward: RewardMap, shape: str) -> RewardMap:
+    """``reward`` rescaled to [0, 1] the way ``shape`` (one of :data:`REWARD_SHAPES`) says."""
+    return REWARD_SHAPES[check_reward_shape(shape)](reward)
+
+
+def check_reward_shape(shape: str) -> str:
+    """Returns ``shape`` if it is one of :data:`REWARD_SHAPES`, else raises UnknownNameError."""
+    if shape not in REWARD_SHAPES:
+        raise UnknownNameError("reward shape", shape, REWARD_SHAPES)
+    return shape
 
 
 @dataclasses.dataclass(frozen=True)

@@ -6,7 +6,7 @@ persists across the session's episodes) with a robot policy on one board:
 * ``evl`` and ``bayes`` start from the board's pretrained ``fixed`` policy. PPO learns
   continuously (one ``learn`` call); after each episode the EVL model learns from the
   episode's ball trajectory (Algorithm 1, lines 5-9) and the environment's reward map is
-  swapped for the new one (:func:`learning.reward_env.unit_range` of it), so the policy
+  swapped for the new one (rescaled to [0, 1] by ``reward_shape``, :data:`learning.reward_env.REWARD_SHAPES`), so the policy
   keeps learning from the evolved reward (line 10). The policy sees the ball relative
   to the new map's peak (:mod:`learning.goal_frame`), so the pretrained holding moves to
   the goal the map points to at once, and PPO refines it from there.
@@ -49,7 +49,8 @@ from learning.metrics import episode_metrics
 from learning.ppo import PPOConfig, load_ppo
 from learning.reward import METHODS as REWARD_METHODS
 from learning.reward import RewardMap
-from learning.reward_env import RewardMapEnv, start_reward, unit_range
+from learning.rehearsal import Rehearsal, check_rehearsal_steps
+from learning.reward_env import RewardMapEnv, check_reward_shape, shape_reward, start_reward
 from learning.smbi import Smbi
 from twin.errors import UnknownNameError
 from twin.gym_env import BoardEnv
@@ -112,6 +113,11 @@ class SessionConfig:
         policies: Folder of the pretrained policy every method starts from
             (``fixed_{board}.zip``); None: the committed ones in ``assets/policies``.
         ppo: PPO hyperparameters (Table I).
+        rehearsal_steps: Twin steps of PPO with a fitted partner model after each
+            training episode of ``evl`` and ``bayes`` (:mod:`learning.rehearsal`); 0: none.
+        reward_shape: How the learner sees each reward map, one of
+            :data:`learning.reward_env.REWARD_SHAPES` ("log": :func:`unit_range`; "eq10":
+            Eq. 10's own shape, :func:`learning.reward_env.eq10_range`).
     """
 
     board: str
@@ -126,10 +132,14 @@ class SessionConfig:
     goal_frame: bool = True
     policies: str | None = None
     ppo: PPOConfig = PPOConfig()
+    rehearsal_steps: int = 0
+    reward_shape: str = "log"
 
     def __post_init__(self) -> None:
         check_board(self.board)
         check_method(self.method)
+        check_rehearsal_steps(self.rehearsal_steps)
+        check_reward_shape(self.reward_shape)
         if self.policies is not None:
             pretrained_policy_path(self.board, self.policies)
         for name in ("iterations", "steps", "validation_steps"):
@@ -312,7 +322,7 @@ def run_session(
             posterior_memory=config.posterior_memory, smbi=smbi,
         )
         _save_map(evl.reward, out / "reward_maps" / "map_0000.npz")
-        reward = unit_range(evl.reward)
+        reward = shape_reward(evl.reward, config.reward_shape)
     else:
         reward = start_reward(base)
         xx, yy = np.meshgrid(grid.x_centers, grid.y_centers, indexing="ij")
@@ -324,6 +334,8 @@ def run_session(
     start_xy = info.p_board_ball_start[:2]
     frame = GoalFrame(reward_env, start_xy)
     iterations: list[dict[str, Any]] = []
+    episodes: list[Episode] = []  # what a rehearsal's partner model is fitted on
+    rehearse: Rehearsal | None = None
 
     def learn_from(episode: Episode) -> None:
         row = _summary(episode, human)
@@ -331,10 +343,13 @@ def run_session(
         iterations.append(row)
         if evl is not None:
             new = evl.update(episode["ball_position"], float(episode.meta["control_timestep"]))
-            reward_env.set_reward(unit_range(new))
+            reward_env.set_reward(shape_reward(new, config.reward_shape))
             if config.goal_frame:
                 frame.set_goal(map_peak(new))
             _save_map(new, out / "reward_maps" / f"map_{len(iterations):04d}.npz")
+            if rehearse is not None:
+                episodes.append(episode)
+                row.update(rehearse(episodes, reward_env.reward, frame.goal))
         if on_episode is not None:
             on_episode(row)
 
@@ -346,7 +361,12 @@ def run_session(
     model = load_ppo(
         policy_path or pretrained_policy_path(config.board, config.policies), env, config.ppo
     )
-    model.set_random_seed(config.seed)
+    if evl is not None and config.rehearsal_steps > 0:
+        rehearse = Rehearsal(
+            model, config.board, config.rehearsal_steps, config.steps, start_xy, config.seed,
+            config.ppo,
+        )
+    model.set_random_seed(config.seed)  # after the rehearsal's set-up draws its own
 
     def session_over() -> bool:
         return len(iterations) >= config.iterations or bool(iterations and iterations[-1]["stopped"])

@@ -51,8 +51,8 @@ share = _finite_float("a share in [0, 1]", lambda value: 0 <= value <= 1)
 
 
 def add_learner_arguments(parser: argparse.ArgumentParser) -> None:
-    """Adds the learner's options of a session: ``--no-goal-frame``, ``--policies`` and
-    ``--posterior-memory``."""
+    """Adds the learner's options of a session: ``--no-goal-frame``, ``--policies``,
+    ``--posterior-memory``, ``--rehearsal-steps`` and ``--reward-shape``."""
     parser.add_argument(
         "--no-goal-frame", dest="goal_frame", action="store_false",
         help="show evl/bayes policies the plain observation, not the ball relative "
@@ -68,6 +68,34 @@ def add_learner_arguments(parser: argparse.ArgumentParser) -> None:
         help="earlier episodes the SMBI posterior learns from, of the 50 remembered "
         "(default: all; 0: the latest episode's posterior only, the features keep the history)",
     )
+    parser.add_argument(
+        "--rehearsal-steps", type=non_negative_int, metavar="N",
+        help="after each evl/bayes episode, N twin steps of PPO with a partner model fitted "
+        "on the episodes so far (default: 0, off; at most 200000)",
+    )
+    parser.add_argument(
+        "--reward-shape", metavar="SHAPE",
+        help="how the learner sees each reward map: log (rescaled logarithmically) or eq10 "
+        "(Eq. 10's shape, rescaled linearly) (default: log)",
+    )
+
+
+def learner_options(args: argparse.Namespace) -> dict:
+    """The learner's options given on the command line, by their config field names."""
+    given = {
+        "goal_frame": args.goal_frame, "policies": args.policies,
+        "posterior_memory": args.posterior_memory, "rehearsal_steps": args.rehearsal_steps,
+        "reward_shape": args.reward_shape,
+    }
+    return {k: v for k, v in given.items() if v is not None}
+
+
+def rehearsal_summary(sessions: list[dict]) -> str:
+    """How many twin steps the sessions rehearsed and how long that took, as one phrase."""
+    rows = [row for s in sessions for row in s["iterations"]]
+    steps = sum(row.get("rehearsal_steps", 0) for row in rows)
+    seconds = sum(row.get("rehearsal_seconds", 0.0) for row in rows)
+    return f"rehearsal: {steps} twin steps in {seconds:.0f} s"
 
 
 def zmq_url(text: str) -> str:

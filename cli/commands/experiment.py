@@ -2,7 +2,7 @@
 
     twin experiment --boards walled open --methods evl bayes fixed --subjects 15 --out DIR
         [--workers W] [--quick] [--iterations K] [--seed S] [--no-goal-frame] [--policies DIR]
-        [--posterior-memory K]
+        [--posterior-memory K] [--rehearsal-steps N] [--reward-shape log|eq10]
 
 Writes Table II (``table.md``, ``results.json``), the figures and every session's files
 to DIR (see :mod:`learning.experiment`).
@@ -13,7 +13,9 @@ from __future__ import annotations
 import argparse
 import os
 
-from cli.commands.common import add_learner_arguments, non_negative_int, positive_int
+from cli.commands.common import (
+    add_learner_arguments, learner_options, non_negative_int, positive_int, rehearsal_summary,
+)
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -51,12 +53,11 @@ def main(args: argparse.Namespace) -> int:
         "subjects": args.subjects,
         "iterations": args.iterations,
         "seed": args.seed,
-        "goal_frame": args.goal_frame,
-        "policies": args.policies,
-        "posterior_memory": args.posterior_memory,
+        **learner_options(args),
     }
     config = dataclasses.replace(config, **{k: v for k, v in given.items() if v is not None})
     report = run_experiment(config, args.out, workers=args.workers)
     print((Path(args.out) / "table.md").read_text(), end="")
-    print(f"experiment_minutes: {report['experiment_minutes']:.1f}; wrote {args.out}")
+    rehearsal = f"{rehearsal_summary(report['sessions'])}; " if config.rehearsal_steps else ""
+    print(f"experiment_minutes: {report['experiment_minutes']:.1f}; {rehearsal}wrote {args.out}")
     return 0

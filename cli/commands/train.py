@@ -1,6 +1,7 @@
 """``twin train``: one cooperation session (Algorithm 1) of one simulated subject.
 
     twin train --board open --method evl --subject 3 --seed 0 --out DIR [--iterations K]
+        [--rehearsal-steps N] [--reward-shape log|eq10]
 
 Writes the policy, the reward maps, the recordings and ``session.json`` to DIR (see
 :mod:`learning.session`).
@@ -10,7 +11,9 @@ from __future__ import annotations
 
 import argparse
 
-from cli.commands.common import add_learner_arguments, non_negative_int, positive_int
+from cli.commands.common import (
+    add_learner_arguments, learner_options, non_negative_int, positive_int, rehearsal_summary,
+)
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -39,8 +42,7 @@ def main(args: argparse.Namespace) -> int:
 
     lengths = {"iterations": args.iterations, "steps": args.steps, "validation_steps": args.steps}
     config = SessionConfig(
-        args.board, args.method, args.subject, seed=args.seed, goal_frame=args.goal_frame,
-        policies=args.policies, posterior_memory=args.posterior_memory,
+        args.board, args.method, args.subject, seed=args.seed, **learner_options(args),
         **{k: v for k, v in lengths.items() if v is not None},
     )
     with tqdm(total=config.iterations + 1, unit="episode") as bar:
@@ -56,6 +58,8 @@ def main(args: argparse.Namespace) -> int:
         f"{len(result.iterations)} training episodes"
         + (" (the subject stopped)" if result.to_json()["stopped"] else "")
         + f", {result.wall_seconds:.0f} s; validation: U {v['U']:.1f} m, L {v['L']:.2f} m, "
-        f"delta {v['delta']:.2f}, sigma {v['sigma']:.1f}, phi {v['phi']:.2f}; wrote {args.out}"
+        f"delta {v['delta']:.2f}, sigma {v['sigma']:.1f}, phi {v['phi']:.2f}; "
+        + (f"{rehearsal_summary([result.to_json()])}; " if config.rehearsal_steps else "")
+        + f"wrote {args.out}"
     )
     return 0

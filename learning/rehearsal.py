@@ -1,0 +1,105 @@
+"""Rehearsal: between two episodes with the partner, the robot practises on the twin.
+
+After Algorithm 1's reward update, :class:`Rehearsal` fits a :class:`learning.partner_model.PartnerModel`
+on the session's recorded episodes so far and runs PPO (Table I) for a budget of twin
+steps with that model as the partner and the session's current reward map. The rehearsing
+PPO agent shares the session agent's policy object (network and Adam state), so the next
+episode with the partner starts from the rehearsed policy; its own rollout buffer keeps
+the two experience streams apart.
+"""
+
+from __future__ import annotations
+
+import time
+from typing import Any, Mapping, Sequence
+
+import numpy as np
+from stable_baselines3 import PPO
+
+from learning.errors import InvalidParameterError
+from learning.goal_frame import GoalFrame
+from learning.partner_model import PartnerFitError, fit_partner, held_out_r2
+from learning.ppo import PPOConfig, make_ppo
+from learning.reward_env import RewardMapEnv, StateReward
+from twin.gym_env import BoardEnv
+
+MAX_REHEARSAL_STEPS = 200_000  # twin steps per rehearsal; more is hours per session
+
+
+def check_rehearsal_steps(steps: object) -> int:
+    """Returns ``steps`` if it is an integer in [0, :data:`MAX_REHEARSAL_STEPS`], else raises."""
+    if isinstance(steps, bool) or not isinstance(steps, (int, np.integer)) or not (
+        0 <= steps <= MAX_REHEARSAL_STEPS
+    ):
+        raise InvalidParameterError(
+            f"rehearsal_steps must be an integer from 0 (off) to {MAX_REHEARSAL_STEPS}; got {steps!r}."
+        )
+    return int(steps)
+
+
+class Rehearsal:
+    """PPO on the twin with a partner model, sharing ``model``'s policy.
+
+    Args:
+        model: The session's agent; its policy is the one rehearsed.
+        board: The twin's board.
+        steps: Twin steps per rehearsal (PPO collects whole horizons, so it runs up to
+            ``config.n_steps - 1`` more).
+        episode_steps: Control steps of a rehearsal episode (the session's).
+        start: Where the pretrained policy holds the ball (x, y) [m] (the goal frame's start).
+        seed: Seeds the rehearsals; rehearsal k uses ``seed + k``.
+        config: PPO hyperparameters.
+    """
+
+    def __init__(
+        self,
+        model: PPO,
+        board: str,
+        steps: int,
+        episode_steps: int,
+        start: Sequence[float],
+        seed: int,
+        config: PPOConfig = PPOConfig(),
+    ) -> None:
+        self.steps = check_rehearsal_steps(steps)
+        self.seed = int(seed)
+        self.count = 0
+        self.base = BoardEnv(board, steps=episode_steps)
+        self.reward_env = RewardMapEnv(self.base, lambda states: np.zeros(len(states)))
+        self.frame = GoalFrame(self.reward_env, start)
+        self.agent = make_ppo(self.frame, config, seed=self.seed)
+        self.agent.policy = model.policy
+        self.model = model
+
+    def __call__(
+        self, episodes: Sequence[Mapping[str, np.ndarray]], reward: StateReward, goal: Sequence[float]
+    ) -> dict[str, Any]:
+        """Rehearses once on the session's ``episodes`` so far, with ``reward`` and the
+        policy's current ``goal`` (x, y) [m].
+
+        Returns:
+            ``rehearsal_steps`` (twin steps run; 0 if the episodes are too short to fit a
+            partner), ``rehearsal_seconds`` [s] and ``partner_r2`` (held-out R^2 per axis
+            on the latest episode, or None if it is too short to hold out a tail).
+        """
+        start = time.perf_counter()
+        try:
+            r2: list[float] | None = held_out_r2(episodes)
+        except PartnerFitError:
+            r2 = None
+        try:
+            partner = fit_partner(episodes)
+        except PartnerFitError:
+            return {"rehearsal_steps": 0, "rehearsal_seconds": 0.0, "partner_r2": r2}
+        self.base.task.human = partner
+        self.reward_env.set_reward(reward)
+        self.frame.set_goal(goal)
+        self.agent.set_random_seed(self.seed + self.count)
+        self.count += 1
+        self.agent.learn(total_timesteps=self.steps, reset_num_timesteps=True)
+        self.model.policy.set_training_mode(False)
+        return {
+            "rehearsal_steps": int(self.agent.num_timesteps),
+            "rehearsal_seconds": time.perf_counter() - start,
+            "partner_r2": r2,
+        }
