@@ -15,6 +15,7 @@ FIGURES: tuple[str, ...] = (
     "twin.bench.loop:bench_loop",
     "robots.mico.bench:bench_can",
     "learning.bench:bench_evl",
+    "learning.bench:bench_rehearsal",
     "twin.bench.teleop:bench_teleop",
     "twin.bench.camera:bench_tracker",
     "twin.bench.meshcat:bench_meshcat",

@@ -1,6 +1,6 @@
-"""``evl_update_ms``: the time of one EVL reward update, for ``twin bench``.
+"""Speed figures of the learning package, for ``twin bench``.
 
-The workload is the paper's simulation setting (Table I): an 800-step episode at a
+``evl_update_ms``, the time of one EVL reward update: the workload is the paper's simulation setting (Table I): an 800-step episode at a
 0.05 s sample time, learned together with a memory of 50 earlier episodes, on a 64 x 64
 grid. The trajectories are synthetic: a ball pulled toward targets scattered around a
 goal, with noise. The timing does not depend on the board's size, so the bench uses a
@@ -14,6 +14,7 @@ import statistics
 import time
 
 import numpy as np
+import torch
 
 from control.board import CONTROL_TIMESTEP
 from learning.evl import EvlModel
@@ -74,3 +75,43 @@ def bench_evl(
         model.update(trajectory, dt)
         times.append(time.perf_counter() - start)
     return {"evl_update_ms": 1e3 * statistics.median(times)}
+
+
+def bench_rehearsal(steps: int = 4096, copies: int | None = None, board: str = "open") -> dict[str, float]:
+    """``rehearsal_steps_per_s``: twin + PPO steps per wall second of a rehearsal, one core.
+
+    The workload is a session's (:class:`learning.rehearsal.Rehearsal`): Table I's PPO from
+    the board's pretrained policy, on the twin with a partner model fitted on 400 steps of
+    a simulated subject (:func:`partner_episode`) and the reward of the ball's start;
+    ``copies`` twins side by side (default :data:`learning.rehearsal.REHEARSAL_COPIES`).
+    """
+    from learning.ppo import load_ppo
+    from learning.rehearsal import REHEARSAL_COPIES, Rehearsal
+    from learning.reward_env import start_reward
+    from learning.session import pretrained_policy_path
+    from twin.gym_env import BoardEnv
+
+    torch.set_num_threads(1)
+    env = BoardEnv(board, steps=EPISODE_STEPS)
+    start = env.task.info.p_board_ball_start[:2]
+    model = load_ppo(pretrained_policy_path(board), env)
+    rehearse = Rehearsal(model, board, steps, EPISODE_STEPS, start, 0, copies=copies or REHEARSAL_COPIES)
+    row = rehearse([partner_episode(board)], start_reward(env), start)
+    return {"rehearsal_steps_per_s": row["rehearsal_steps"] / row["rehearsal_seconds"]}
+
+
+def partner_episode(board: str = "open", steps: int = 400) -> dict[str, np.ndarray]:
+    """Series of one episode of simulated subject 0 with a still robot, as a recording has them."""
+    from twin.gym_env import BoardEnv
+    from twin.humans import make_subject
+
+    env = BoardEnv(board, human=make_subject(0, board), steps=steps)
+    env.reset(seed=0)
+    task, physics = env.task, env.physics
+    rows = [task.get_observation(physics)]
+    for _ in range(steps):
+        _, _, terminated, truncated, _ = env.step(np.zeros(2))
+        rows.append(task.get_observation(physics))
+        if terminated or truncated:
+            break
+    return {k: np.array([row[k] for row in rows], dtype=float) for k in rows[0]}

@@ -36,7 +36,9 @@ from learning.session import SessionConfig
 POOLED_METRICS: tuple[str, ...] = ("U", "L", "delta", "sigma", "phi", "goal_error", "iterations")
 _LOWER_IS_BETTER = {name for name, sign in BETTER.items() if sign < 0} | {"goal_error", "iterations"}
 # The options of a session that change the learner (not who or where it cooperates).
-LEARNER_OPTIONS: tuple[str, ...] = ("goal_frame", "policies", "memory", "posterior_memory")
+LEARNER_OPTIONS: tuple[str, ...] = (
+    "goal_frame", "policies", "memory", "posterior_memory", "rehearsal_steps", "reward_shape",
+)
 _DEFAULTS = {f.name: f.default for f in dataclasses.fields(SessionConfig) if f.name in LEARNER_OPTIONS}
 
 

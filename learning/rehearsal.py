@@ -10,11 +10,14 @@ the two experience streams apart.
 
 from __future__ import annotations
 
+import copy
+import dataclasses
 import time
 from typing import Any, Mapping, Sequence
 
 import numpy as np
 from stable_baselines3 import PPO
+from stable_baselines3.common.vec_env import DummyVecEnv
 
 from learning.errors import InvalidParameterError
 from learning.goal_frame import GoalFrame
@@ -24,6 +27,9 @@ from learning.reward_env import RewardMapEnv, StateReward
 from twin.gym_env import BoardEnv
 
 MAX_REHEARSAL_STEPS = 200_000  # twin steps per rehearsal; more is hours per session
+# Twin copies a rehearsal steps side by side (one SB3 DummyVecEnv, one process): batching
+# the policy's forward passes makes a rehearsal faster on one core (docs/rehearsal.md).
+REHEARSAL_COPIES = 4
 
 
 def check_rehearsal_steps(steps: object) -> int:
@@ -48,7 +54,9 @@ class Rehearsal:
         episode_steps: Control steps of a rehearsal episode (the session's).
         start: Where the pretrained policy holds the ball (x, y) [m] (the goal frame's start).
         seed: Seeds the rehearsals; rehearsal k uses ``seed + k``.
-        config: PPO hyperparameters.
+        config: PPO hyperparameters; the horizon ``n_steps`` is split among the copies,
+            so each update still learns from ``n_steps`` twin steps.
+        copies: Twins stepped side by side, each with its own partner model's noise.
     """
 
     def __init__(
@@ -60,14 +68,20 @@ class Rehearsal:
         start: Sequence[float],
         seed: int,
         config: PPOConfig = PPOConfig(),
+        copies: int = REHEARSAL_COPIES,
     ) -> None:
         self.steps = check_rehearsal_steps(steps)
+        if not (isinstance(copies, int) and 1 <= copies <= config.n_steps):
+            raise InvalidParameterError(f"copies must be an integer in [1, n_steps = {config.n_steps}]; got {copies!r}.")
         self.seed = int(seed)
         self.count = 0
-        self.base = BoardEnv(board, steps=episode_steps)
-        self.reward_env = RewardMapEnv(self.base, lambda states: np.zeros(len(states)))
-        self.frame = GoalFrame(self.reward_env, start)
-        self.agent = make_ppo(self.frame, config, seed=self.seed)
+        self.frames = [
+            GoalFrame(RewardMapEnv(BoardEnv(board, steps=episode_steps), _no_reward), start)
+            for _ in range(copies)
+        ]
+        vec_env = DummyVecEnv([lambda frame=frame: frame for frame in self.frames])
+        split = dataclasses.replace(config, n_steps=config.n_steps // copies)
+        self.agent = make_ppo(vec_env, split, seed=self.seed)
         self.agent.policy = model.policy
         self.model = model
 
@@ -91,9 +105,10 @@ class Rehearsal:
             partner = fit_partner(episodes)
         except PartnerFitError:
             return {"rehearsal_steps": 0, "rehearsal_seconds": 0.0, "partner_r2": r2}
-        self.base.task.human = partner
-        self.reward_env.set_reward(reward)
-        self.frame.set_goal(goal)
+        for frame in self.frames:
+            frame.unwrapped.task.human = copy.copy(partner)  # each copy its own noise
+            frame.env.set_reward(reward)
+            frame.set_goal(goal)
         self.agent.set_random_seed(self.seed + self.count)
         self.count += 1
         self.agent.learn(total_timesteps=self.steps, reset_num_timesteps=True)
@@ -103,3 +118,8 @@ class Rehearsal:
             "rehearsal_seconds": time.perf_counter() - start,
             "partner_r2": r2,
         }
+
+
+def _no_reward(states: np.ndarray) -> np.ndarray:
+    """The reward before the first :meth:`Rehearsal.__call__` sets the session's."""
+    return np.zeros(len(states))
