@@ -89,6 +89,7 @@ def bench_rehearsal(steps: int = 4096, copies: int | None = None, board: str = "
     from learning.rehearsal import REHEARSAL_COPIES, Rehearsal
     from learning.reward_env import start_reward
     from learning.session import pretrained_policy_path
+    from twin.bench.loop import one_core
     from twin.gym_env import BoardEnv
 
     torch.set_num_threads(1)
@@ -96,7 +97,8 @@ def bench_rehearsal(steps: int = 4096, copies: int | None = None, board: str = "
     start = env.task.info.p_board_ball_start[:2]
     model = load_ppo(pretrained_policy_path(board), env)
     rehearse = Rehearsal(model, board, steps, EPISODE_STEPS, start, 0, copies=copies or REHEARSAL_COPIES)
-    row = rehearse([partner_episode(board)], start_reward(env), start)
+    with one_core():
+        row = rehearse([partner_episode(board)], start_reward(env), start)
     return {"rehearsal_steps_per_s": row["rehearsal_steps"] / row["rehearsal_seconds"]}
 
 
