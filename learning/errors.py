@@ -26,5 +26,9 @@ class InvalidParameterError(LearningError, ValueError):
     """A model parameter outside its valid range; the message names the range."""
 
 
+class PartnerFitError(LearningError, ValueError):
+    """Series too short or malformed to fit a partner model; the message says the minimum."""
+
+
 class ConvergenceError(LearningError, RuntimeError):
     """An iterative solve (Newton or conjugate gradients) that did not converge."""

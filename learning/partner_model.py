@@ -21,7 +21,7 @@ from typing import Mapping, Sequence
 import numpy as np
 
 from control.human import Human, Observation
-from learning.errors import LearningError
+from learning.errors import PartnerFitError
 
 # Observation entries the model reads, in order, with their sizes.
 FEATURE_KEYS: tuple[tuple[str, int], ...] = (
@@ -36,10 +36,6 @@ RIDGE = 1e-2  # [-] ridge penalty per sample on the standardised features
 MIN_FIT_STEPS = 40  # fewer (state, command) pairs than this do not fit a model
 HELD_OUT_SHARE = 0.25  # the latest episode's last quarter is held out to score the fit
 MAX_AR = 0.99  # [-] largest residual autocorrelation per step (keeps the noise stationary)
-
-
-class PartnerFitError(LearningError, ValueError):
-    """Series too short or malformed to fit a partner model; the message says the minimum."""
 
 
 def features(observation: Mapping[str, np.ndarray]) -> np.ndarray:

@@ -10,10 +10,8 @@ import pytest
 import torch
 
 from cli.main import main
-from learning.errors import InvalidParameterError, LearningError
-from learning.partner_model import (
-    PartnerFitError, episode_pairs, fit_partner, fit_series, held_out_r2, held_out_split, r_squared,
-)
+from learning.errors import InvalidParameterError, LearningError, PartnerFitError
+from learning.partner_model import fit_partner, fit_series, held_out_r2, held_out_split, r_squared
 from learning.ppo import PPOConfig, load_ppo
 from learning.rehearsal import Rehearsal
 from learning.reward_env import StartReward, eq10_range, unit_range
