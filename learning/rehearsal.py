@@ -19,8 +19,8 @@ import numpy as np
 from stable_baselines3 import PPO
 from stable_baselines3.common.vec_env import DummyVecEnv
 
-from learning.goal_frame import GoalFrame
 from learning.errors import InvalidParameterError, PartnerFitError
+from learning.goal_frame import GoalFrame
 from learning.partner_model import fit_partner, held_out_r2
 from learning.ppo import PPOConfig, make_ppo
 from learning.reward_env import RewardMapEnv, StateReward
