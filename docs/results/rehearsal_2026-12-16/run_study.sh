@@ -1,7 +1,8 @@
 #!/bin/bash
 # The rehearsal design study of docs/rehearsal.md: 5 variants x seeds 0-5, 2 subjects per
 # board, 5 training episodes of 800 steps, one experiment at a time with 2 workers.
-# Usage: run_study.sh OUT_DIR   (then copy OUT_DIR/*/results.json here)
+# Usage: run_study.sh OUT_DIR   (then copy OUT_DIR/*/results.json here). The record here ran
+# seeds 0-4 of A-C and 0-1 of D (the rest skipped for time; see docs/rehearsal.md).
 set -e
 OUT=${1:-/tmp/h14study}
 COMMON="--boards walled open --subjects 2 --iterations 5 --workers 2"
