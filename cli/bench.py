@@ -16,6 +16,7 @@ FIGURES: tuple[str, ...] = (
     "robots.mico.bench:bench_can",
     "robots.mico.bench:bench_can_feedback",
     "learning.bench:bench_evl",
+    "learning.bench:bench_rehearsal",
     "twin.bench.teleop:bench_teleop",
     "twin.bench.camera:bench_tracker",
     "twin.bench.meshcat:bench_meshcat",

@@ -20,6 +20,7 @@ import pytest
 
 import twin.scene
 from assets import ASSETS_DIR
+from cli import bench
 from cli.main import main
 from control.teleop.inputs import open_input
 from twin.errors import OutputPathError, RecordingError
@@ -372,7 +373,7 @@ MISLEADING_CASES = {
     ),
     "a folder as compare's results file": (["compare", "{tmp}"], "is a folder; give the results.json"),
     "a file as evl-plot's recording folder": (["evl-plot", "{tmp}/file", "--out", "{tmp}/f.png"], "is a file; give the folder"),
-    "twin bench --only nosuch": (["bench", "--only", "nosuch"], "Valid bench parts: camera, can, can_feedback, evl, loop, meshcat, teleop."),
+    "twin bench --only nosuch": (["bench", "--only", "nosuch"], f"Valid bench parts: {', '.join(sorted(bench.parts()))}."),
 }
 
 

@@ -2,7 +2,7 @@
 
     twin experiment --boards walled open --methods evl bayes fixed --subjects 15 --out DIR
         [--workers W] [--quick] [--iterations K] [--seed S] [--no-goal-frame] [--policies DIR]
-        [--posterior-memory K]
+        [--posterior-memory K] [--rehearsal-steps N] [--reward-shape log|eq10]
 
 Writes Table II (``table.md``, ``results.json``), the figures and every session's files
 to DIR (see :mod:`learning.experiment`).
@@ -16,8 +16,10 @@ import os
 from cli.commands.common import (
     add_learner_arguments,
     add_viewer_arguments,
+    learner_options,
     non_negative_int,
     positive_int,
+    rehearsal_summary,
     session_viewer,
 )
 
@@ -63,9 +65,7 @@ def main(args: argparse.Namespace) -> int:
         "subjects": args.subjects,
         "iterations": args.iterations,
         "seed": args.seed,
-        "goal_frame": args.goal_frame,
-        "policies": args.policies,
-        "posterior_memory": args.posterior_memory,
+        **learner_options(args),
     }
     config = dataclasses.replace(config, **{k: v for k, v in given.items() if v is not None})
     from learning.experiment import check_view_session, session_key
@@ -78,5 +78,6 @@ def main(args: argparse.Namespace) -> int:
         view = None if viewer_factory is None and not args.view_session else (key, viewer_factory)
         report = run_experiment(config, args.out, workers=args.workers, view=view)
     print((Path(args.out) / "table.md").read_text(), end="")
-    print(f"experiment_minutes: {report['experiment_minutes']:.1f}; wrote {args.out}")
+    rehearsal = f"{rehearsal_summary(report['sessions'])}; " if config.rehearsal_steps else ""
+    print(f"experiment_minutes: {report['experiment_minutes']:.1f}; {rehearsal}wrote {args.out}")
     return 0
