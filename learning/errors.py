@@ -28,3 +28,11 @@ class InvalidParameterError(LearningError, ValueError):
 
 class ConvergenceError(LearningError, RuntimeError):
     """An iterative solve (Newton or conjugate gradients) that did not converge."""
+
+
+class StudyFolderError(LearningError, ValueError):
+    """An experiment folder that holds something else than an earlier run of the same study."""
+
+
+class StudyEngineError(LearningError, RuntimeError):
+    """The engine that runs a study's sessions (process pool or Ray) could not run them."""

@@ -2,11 +2,17 @@
 
 Each session (:func:`learning.session.run_session`) trains one simulated subject with one
 method, then runs the validation episode with the policy frozen. Sessions run in
-parallel in a process pool (spawned workers: torch and MuJoCo do not survive a fork
-well), each worker on one torch thread; one progress bar counts the episodes of all.
+parallel, each on one CPU and one torch thread, in a process pool on this machine
+(:mod:`learning.pool`) or as Ray tasks on a cluster (:mod:`learning.cluster`); one
+progress bar counts the episodes of all.
+
+The folder resumes (:mod:`learning.study_folder`): the configuration is written first,
+each session's ``session.json`` last, so a run into the folder of an interrupted run of
+the same configuration keeps its finished sessions and runs the rest.
 
 Outputs in the experiment folder::
 
+    experiment.json                         the configuration (written first)
     sessions/{board}/{method}/subject_NN/   one session folder each (see learning.session)
     results.json                            per-session metrics, Table II, final U, timing
     table.md                                Table II and the final U as Markdown
@@ -21,21 +27,23 @@ validation's goal position is from where the subject meant the ball to go).
 
 from __future__ import annotations
 
-import concurrent.futures
+import contextlib
 import dataclasses
 import json
-import multiprocessing
 import os
-import queue
+import shutil
+import sys
 import time
 from pathlib import Path
-from typing import Any, Sequence
+from typing import Any, Callable, Sequence
 
 import numpy as np
 from tqdm import tqdm
 
-from learning.errors import InvalidParameterError
-from learning.session import METHODS, SessionConfig, run_session
+from learning.errors import InvalidParameterError, StudyEngineError
+from learning.files import write_atomic, write_json_atomic
+from learning.session import METHODS, SessionConfig
+from learning.study_folder import check_folder, claim_folder, finished_session
 from twin.scene import BOARDS
 
 TABLE_METRICS: tuple[str, ...] = ("L", "delta", "sigma", "phi")
@@ -117,12 +125,6 @@ class ExperimentConfig:
 
 def session_dir(out: Path, config: SessionConfig) -> Path:
     return out / "sessions" / config.board / config.method / f"subject_{config.subject:02d}"
-
-
-def _run(config: SessionConfig, out_dir: str, progress) -> dict[str, Any]:
-    """One session in a worker process; reports each episode on ``progress``."""
-    result = run_session(config, out_dir, on_episode=lambda row: progress.put(1))
-    return result.to_json()
 
 
 def mean_std(values: Sequence[float]) -> tuple[float, float]:
@@ -245,72 +247,179 @@ def markdown_table(summary: dict[str, Any], paper: bool = True) -> str:
     return "\n".join(lines) + "\n"
 
 
+EXPERIMENT_FILE = "experiment.json"
+
+
 def run_experiment(
     config: ExperimentConfig,
     out_dir: str | os.PathLike[str],
     workers: int | None = None,
     progress: bool = True,
+    ray: str | None = None,
+    note: Callable[[str], None] | None = None,
 ) -> dict[str, Any]:
-    """Runs every session in a process pool, then writes the table, the JSON and the figures.
+    """Runs every session, then writes the table, the JSON and the figures.
+
+    ``out_dir`` holding an earlier run of the same configuration (``experiment.json``)
+    continues it: its finished sessions are kept, the others run (again).
 
     Args:
         config: The experiment.
-        out_dir: The experiment folder (created).
-        workers: Worker processes; default ``os.cpu_count()``.
+        out_dir: The experiment folder: new, empty, or an earlier run of ``config``.
+        workers: Sessions at a time; default and at most the cores (the cluster's CPUs
+            on Ray) and the sessions to run.
         progress: Whether to show the progress bar.
+        ray: None runs the sessions in a process pool here; else the Ray address
+            (:mod:`learning.cluster`: ``local``, ``auto``, ``ray://HOST:10001``).
+        note: Told each remark worth a line (workers capped, a study resumed); default
+            printed on stderr.
 
     Returns:
         The contents of ``results.json``.
+
+    Raises:
+        StudyFolderError: If ``out_dir`` holds something else (the message names it).
+        StudyEngineError: If the engine cannot run (Ray missing or unreachable, a
+            worker died).
     """
+    return run_studies([(config, Path(out_dir))], workers, progress, ray, note)[0]
+
+
+def run_studies(
+    studies: Sequence[tuple[ExperimentConfig, Path]],
+    workers: int | None = None,
+    progress: bool = True,
+    ray: str | None = None,
+    note: Callable[[str], None] | None = None,
+    ready: Callable[[], None] = lambda: None,
+) -> list[dict[str, Any]]:
+    """:func:`run_experiment` of several experiments at once: their sessions share one
+    engine and one progress bar. Returns each experiment's ``results.json``.
+
+    ``ready`` is called once the engine is up, before the folders are claimed.
+    """
+    note = note or _say
+    start = time.perf_counter()
+    resumed = [check_folder(out, EXPERIMENT_FILE, config) for config, out in studies]
+    planned = [(s, session_dir(out, s)) for config, out in studies for s in config.sessions()]
+    jobs = [(s, folder) for s, folder in planned if finished_session(folder, s) is None]
+    if any(resumed):
+        note(
+            f"resuming: {len(planned) - len(jobs)} of {len(planned)} sessions finished in "
+            f"an earlier run, {len(jobs)} to run"
+        )
+
+    def claim() -> None:  # once the engine is up: a Ray that cannot be reached claims no folder
+        ready()
+        for config, out in studies:
+            claim_folder(out, EXPERIMENT_FILE, config)
+
+    engine = run_sessions(jobs, workers, progress, ray, note, ready=claim)
+    minutes = (time.perf_counter() - start) / 60.0
+    return [
+        _write_results(config, out, {**engine, "sessions_run": sum(f.is_relative_to(out) for _, f in jobs)}, minutes)
+        for config, out in studies
+    ]
+
+
+def run_sessions(
+    jobs: Sequence[tuple[SessionConfig, Path]],
+    workers: int | None,
+    progress: bool,
+    ray: str | None,
+    note: Callable[[str], None],
+    ready: Callable[[], None] = lambda: None,
+) -> dict[str, Any]:
+    """Runs each ``(config, folder)`` of ``jobs`` (any folder there first removed) on the
+    process pool or on Ray, with one progress bar; returns the engine and its workers.
+    ``ready`` is called once the engine is up, before any session starts.
+    """
+    engine = {"engine": "pool" if ray is None else f"ray:{ray}", "workers": 0}
+    if not jobs:
+        ready()
+        return engine
+    if workers is not None and workers < 1:
+        raise InvalidParameterError(f"workers must be >= 1; got {workers!r}.")
+    expected = sum(config.iterations + 1 for config, _ in jobs)  # if no subject stops early
+    with _engine(ray, workers, len(jobs), note) as (run, used):
+        engine["workers"] = used
+        ready()
+        for _, folder in jobs:
+            if folder.exists():
+                shutil.rmtree(folder)  # an unfinished session, run again from the start
+        with tqdm(total=expected, unit="episode", disable=not progress, smoothing=0.05) as bar:
+
+            def finished(i: int) -> None:
+                config, folder = jobs[i]
+                session = json.loads((folder / "session.json").read_text(encoding="utf-8"))
+                # A subject who stopped early leaves episodes the bar counted on.
+                bar.update(config.iterations - len(session["iterations"]))
+
+            run(jobs, used, bar.update, finished)
+    return engine
+
+
+@contextlib.contextmanager
+def _engine(ray: str | None, workers: int | None, sessions: int, note: Callable[[str], None]):
+    """The engine, up: yields its ``run`` function and the workers; disconnects Ray at the end."""
+    cores = os.cpu_count() or 1
+    if ray is None:
+        from learning.pool import run_in_pool
+
+        yield run_in_pool, cap_workers(workers, sessions, cores, "cores", note)
+        return
+    from learning import cluster
+
+    local = cap_workers(workers, sessions, cores, "cores", note) if ray == "local" else None
+    cpus = cluster.connect(ray, local)
+    try:
+        yield cluster.run_on_ray, local or cap_workers(workers, sessions, cpus, "CPUs in the Ray cluster", note)
+    finally:
+        cluster.disconnect()
+
+
+def cap_workers(
+    requested: int | None, sessions: int, cores: int, cores_name: str, note: Callable[[str], None]
+) -> int:
+    """``requested`` workers (default all), at most ``sessions`` and ``cores``; a note if capped.
+
+    Raises:
+        StudyEngineError: If there are no cores (a Ray cluster without CPUs).
+    """
+    if cores < 1:
+        raise StudyEngineError(f"No {cores_name} to run sessions on; got {cores}.")
+    limit = min(sessions, cores)
+    if requested is None or requested <= limit:
+        return requested or limit
+    note(f"{requested} workers capped at {limit} ({sessions} sessions to run, {cores} {cores_name})")
+    return limit
+
+
+def _write_results(
+    config: ExperimentConfig, out: Path, engine: dict[str, Any], minutes: float
+) -> dict[str, Any]:
     from learning.figures import draw_figures
 
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    workers = workers or os.cpu_count() or 1
-    if workers < 1:
-        raise InvalidParameterError(f"workers must be >= 1; got {workers!r}.")
-    start = time.perf_counter()
-    sessions = config.sessions()
-    expected = config.iterations + 1  # episodes of a session that does not stop early
-    context = multiprocessing.get_context("spawn")
-    results: list[dict[str, Any]] = []
-    with context.Manager() as manager, tqdm(
-        total=len(sessions) * expected, unit="episode", disable=not progress, smoothing=0.05
-    ) as bar, concurrent.futures.ProcessPoolExecutor(workers, mp_context=context) as pool:
-        ticks = manager.Queue()
-        futures = {
-            pool.submit(_run, s, str(session_dir(out, s)), ticks): s for s in sessions
-        }
-        pending = set(futures)
-        while pending:
-            done, pending = concurrent.futures.wait(pending, timeout=0.5)
-            bar.update(_drain(ticks))
-            for future in done:
-                result = future.result()
-                results.append(result)
-                # A subject who stopped early leaves episodes the bar counted on.
-                bar.update(config.iterations - len(result["iterations"]))
-        bar.update(_drain(ticks))
+    results = []
+    for s in config.sessions():
+        session = finished_session(session_dir(out, s), s)
+        if session is None:
+            raise StudyEngineError(f"The session in {session_dir(out, s)} did not finish.")
+        results.append(session)
     results.sort(key=lambda r: (r["config"]["board"], r["config"]["method"], r["config"]["subject"]))
     summary = summarize(results)
-    minutes = (time.perf_counter() - start) / 60.0
     report = {
         "config": dataclasses.asdict(config),
-        "workers": workers,
+        **engine,
         "experiment_minutes": round(minutes, 2),
         **summary,
         "sessions": results,
     }
-    (out / "results.json").write_text(json.dumps(report, indent=1))
-    (out / "table.md").write_text(markdown_table(summary))
+    write_json_atomic(out / "results.json", report)
+    write_atomic(out / "table.md", markdown_table(summary).encode("utf-8"))
     draw_figures(report, out, out / "figures")
     return report
 
 
-def _drain(ticks) -> int:
-    n = 0
-    while True:
-        try:
-            n += ticks.get_nowait()
-        except queue.Empty:
-            return n
+def _say(line: str) -> None:
+    print(line, file=sys.stderr)

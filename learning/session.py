@@ -29,7 +29,6 @@ Outputs in the session folder::
 from __future__ import annotations
 
 import dataclasses
-import json
 import os
 import time
 from pathlib import Path
@@ -43,6 +42,7 @@ from stable_baselines3.common.callbacks import BaseCallback
 from control.human import Human
 from learning.errors import InvalidParameterError
 from learning.evl import EvlModel, check_posterior_memory
+from learning.files import write_json_atomic
 from learning.goal_frame import GoalFrame, map_peak
 from learning.grid import StateGrid
 from learning.metrics import episode_metrics
@@ -373,7 +373,8 @@ def run_session(
         seed=config.seed,
     )
     result = SessionResult(config, iterations, validation, time.perf_counter() - start_time, out)
-    (out / "session.json").write_text(json.dumps(result.to_json(), indent=1))
+    # Written last and whole: a complete session.json marks a finished session (resume).
+    write_json_atomic(out / "session.json", result.to_json())
     return result
 
 
