@@ -13,7 +13,7 @@ $(STAMP): pyproject.toml
 	# torch 2.13.0 first: its CPU build lies on this machine's disk; any other torch
 	# pulls a CUDA build of several GB.
 	$(BIN)/pip install --quiet torch==2.13.0
-	$(BIN)/pip install --quiet -e '.[dev]'
+	$(BIN)/pip install --quiet -e '.[dev,cluster]'
 	touch $(STAMP)
 
 install: $(STAMP)
