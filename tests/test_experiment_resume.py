@@ -54,6 +54,14 @@ def live_processes(group: int) -> list[int]:
     return pids
 
 
+def live_processes_after(group: int, timeout: float) -> list[int]:
+    """:func:`live_processes` once they are gone, or after ``timeout`` [s]."""
+    deadline = time.monotonic() + timeout
+    while (pids := live_processes(group)) and time.monotonic() < deadline:
+        time.sleep(0.1)
+    return pids
+
+
 def sessions_json(out: Path) -> dict[str, tuple[int, bytes]]:
     return {
         str(p.relative_to(out)): (p.stat().st_mtime_ns, p.read_bytes())
@@ -74,10 +82,7 @@ def test_a_study_killed_mid_run_finishes_on_the_same_command_without_rerunning_i
     wait_for(lambda: out.glob("sessions/*/*/*/session.json"), study)
     study.send_signal(signal.SIGKILL)  # the driver only: its workers die with it
     study.wait(timeout=30)
-    deadline = time.monotonic() + 30
-    while live_processes(study.pid) and time.monotonic() < deadline:
-        time.sleep(0.1)
-    assert live_processes(study.pid) == []
+    assert live_processes_after(study.pid, timeout=30) == []
     before = sessions_json(out)
     assert 1 <= len(before) < 4 and not (out / "results.json").exists()
 
@@ -107,10 +112,7 @@ def test_ctrl_c_stops_a_pool_of_too_many_workers_at_once_and_leaves_the_folder_r
         os.cpu_count() != 2 and "workers capped at" in err
     )
     assert err.rstrip().endswith("twin experiment: interrupted")
-    deadline = time.monotonic() + 30
-    while live_processes(study.pid) and time.monotonic() < deadline:
-        time.sleep(0.1)
-    assert live_processes(study.pid) == []
+    assert live_processes_after(study.pid, timeout=30) == []
     assert (out / "experiment.json").is_file() and not (out / "results.json").exists()
     assert len(sessions_json(out)) < 4  # stopped, not waited for
     assert not list(out.rglob("*.tmp"))
