@@ -1,11 +1,15 @@
 """``twin experiment``: the paper's study over boards, methods and simulated subjects.
 
     twin experiment --boards walled open --methods evl bayes fixed --subjects 15 --out DIR
-        [--workers W] [--quick] [--iterations K] [--seed S] [--no-goal-frame] [--policies DIR]
-        [--posterior-memory K] [--rehearsal-steps N] [--reward-shape log|eq10]
+        [--workers W] [--ray ADDRESS] [--quick] [--iterations K] [--seed S | --seeds S ...]
+        [--no-goal-frame] [--policies DIR] [--posterior-memory K] [--rehearsal-steps N]
+        [--reward-shape log|eq10] [--meshcat [--view-session BOARD/METHOD/SUBJECT]]
 
 Writes Table II (``table.md``, ``results.json``), the figures and every session's files
-to DIR (see :mod:`learning.experiment`).
+to DIR (see :mod:`learning.experiment`). DIR holding an interrupted run of the same
+options resumes it. ``--seeds`` runs one experiment per seed into DIR/seed_S and pools the
+comparison of the methods into DIR/pooled.md (:mod:`learning.sweep`). ``--ray`` runs the
+sessions as Ray tasks (:mod:`learning.cluster`).
 """
 
 from __future__ import annotations
@@ -36,12 +40,21 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--methods", nargs="+", metavar="METHOD", help="methods (default: evl bayes fixed)")
     p.add_argument("--subjects", type=positive_int, help="subjects per board and method (default: 15)")
     p.add_argument("--iterations", type=positive_int, help="most training episodes per session (default: 15)")
-    p.add_argument("--seed", type=non_negative_int, default=0, help="random seed (default: 0)")
+    seeds = p.add_mutually_exclusive_group()
+    seeds.add_argument("--seed", type=non_negative_int, default=0, help="random seed (default: 0)")
+    seeds.add_argument("--seeds", type=non_negative_int, nargs="+", metavar="S",
+                       help="a sweep: one experiment per seed into DIR/seed_S, pooled into DIR/pooled.md")
     p.add_argument("--workers", type=positive_int, default=None,
-                   help=f"worker processes (default: all cores, {os.cpu_count()})")
+                   help=f"sessions at a time (default and at most: all cores, {os.cpu_count()}, "
+                   "or the Ray cluster's CPUs, and the sessions to run)")
+    p.add_argument("--ray", metavar="ADDRESS",
+                   help="run the sessions as Ray tasks: local (a Ray instance on this machine), "
+                   "auto (the cluster this machine joined), ray://HOST:10001 (a remote one); "
+                   "needs pip install 'mico-board-twin[cluster]'")
     p.add_argument("--quick", action="store_true",
                    help="2 subjects, 3 iterations of 20 s: checks the pipeline in a few minutes")
-    p.add_argument("--out", required=True, metavar="DIR", help="experiment folder to write")
+    p.add_argument("--out", required=True, metavar="DIR",
+                   help="experiment folder to write, or an interrupted run's folder to resume")
     add_learner_arguments(p)
     add_viewer_arguments(p, pace=False)
     p.add_argument(
@@ -53,6 +66,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 def main(args: argparse.Namespace) -> int:
     import dataclasses
+    import json
+    import time
     from pathlib import Path
 
     from learning.experiment import ExperimentConfig, run_experiment
@@ -71,13 +86,42 @@ def main(args: argparse.Namespace) -> int:
     from learning.experiment import check_view_session, session_key
 
     key = check_view_session(config, args.view_session) if args.view_session else session_key(config.sessions()[0])
+    new_folder = not Path(args.out).exists()
     check_writable_folder(args.out, "Experiment folder")  # before the sessions start
-    with session_viewer(args) as viewer_factory:
-        if viewer_factory is None and args.view_session:
-            print("--view-session is shown by the viewer; add --meshcat or --meshcat-url to see it")
-        view = None if viewer_factory is None and not args.view_session else (key, viewer_factory)
-        report = run_experiment(config, args.out, workers=args.workers, view=view)
-    print((Path(args.out) / "table.md").read_text(), end="")
-    rehearsal = f"{rehearsal_summary(report['sessions'])}; " if config.rehearsal_steps else ""
-    print(f"experiment_minutes: {report['experiment_minutes']:.1f}; {rehearsal}wrote {args.out}")
+    engine = {"workers": args.workers, "ray": args.ray, "note": _note}
+    try:
+        with session_viewer(args) as viewer_factory:
+            if viewer_factory is None and args.view_session:
+                print("--view-session is shown by the viewer; add --meshcat or --meshcat-url to see it")
+            if args.seeds is not None:
+                from learning.sweep import run_sweep, seed_dir
+
+                if viewer_factory is not None:
+                    _note("the viewer shows one session of one experiment; a sweep runs without it")
+                start = time.perf_counter()
+                run_sweep(config, args.seeds, args.out, **engine)
+                print((Path(args.out) / "pooled.md").read_text(), end="")
+                minutes = (time.perf_counter() - start) / 60.0
+                sessions = [
+                    s for seed in args.seeds
+                    for s in json.loads((seed_dir(Path(args.out), seed) / "results.json").read_text())["sessions"]
+                ]
+            else:
+                view = None if viewer_factory is None else (key, viewer_factory)
+                report = run_experiment(config, args.out, view=view, **engine)
+                print((Path(args.out) / "table.md").read_text(), end="")
+                minutes = report["experiment_minutes"]
+                sessions = report["sessions"]
+    except BaseException:
+        if new_folder and Path(args.out).is_dir() and not any(Path(args.out).iterdir()):
+            Path(args.out).rmdir()  # a run that never started leaves no folder
+        raise
+    rehearsal = f"{rehearsal_summary(sessions)}; " if config.rehearsal_steps else ""
+    print(f"experiment_minutes: {minutes:.1f}; {rehearsal}wrote {args.out}")
     return 0
+
+
+def _note(line: str) -> None:
+    import sys
+
+    print(f"twin experiment: {line}", file=sys.stderr)
