@@ -24,8 +24,8 @@ from pathlib import Path
 from typing import Any, Callable, Sequence
 
 from learning.errors import StudyEngineError
-from learning.files import write_atomic
 from learning.session import SessionConfig, run_session
+from twin.outputs import write_atomic
 
 ADDRESSES = "local, auto, ray://HOST:10001 or HOST:6379"
 INSTALL = "pip install 'mico-board-twin[cluster]'"

@@ -41,9 +41,9 @@ import numpy as np
 from tqdm import tqdm
 
 from learning.errors import InvalidParameterError, StudyEngineError
-from learning.files import write_atomic, write_json_atomic
 from learning.session import METHODS, SessionConfig
 from learning.study_folder import check_folder, claim_folder, finished_session
+from twin.outputs import write_atomic, write_json_atomic
 from twin.scene import BOARDS
 
 TABLE_METRICS: tuple[str, ...] = ("L", "delta", "sigma", "phi")

@@ -49,22 +49,26 @@ from stable_baselines3.common.callbacks import BaseCallback
 from control.human import Human
 from learning.errors import InvalidParameterError
 from learning.evl import EvlModel, check_posterior_memory
-from learning.files import write_json_atomic
 from learning.goal_frame import GoalFrame, map_peak
 from learning.grid import StateGrid
 from learning.metrics import episode_metrics
 from learning.ppo import PPOConfig, check_ppo_file, load_ppo
+from learning.rehearsal import Rehearsal, check_rehearsal_steps
 from learning.reward import METHODS as REWARD_METHODS
 from learning.reward import RewardMap
-from learning.rehearsal import Rehearsal, check_rehearsal_steps
-from learning.reward_env import RewardMapEnv, check_reward_shape, shape_reward, start_reward
+from learning.reward_env import (
+    RewardMapEnv,
+    check_reward_shape,
+    shape_reward,
+    start_reward,
+)
 from learning.smbi import Smbi
 from twin.errors import UnknownNameError
 from twin.gym_env import BoardEnv
-from twin.outputs import check_writable_folder
+from twin.observers import StepObserver
+from twin.outputs import check_writable_folder, write_json_atomic
 from twin.recording import Episode, open_recording_folder, read_episode
 from twin.run import new_recorder, record_row
-from twin.observers import StepObserver
 from twin.scene import check_board
 
 if TYPE_CHECKING:

@@ -21,7 +21,7 @@ from pathlib import Path
 from typing import Any
 
 from learning.errors import StudyFolderError
-from learning.files import write_json_atomic
+from twin.outputs import write_json_atomic
 
 MARKERS: tuple[str, ...] = ("experiment.json", "sweep.json")
 

@@ -21,9 +21,14 @@ from typing import Any, Callable, Sequence
 
 from learning.errors import InvalidParameterError
 from learning.experiment import PAIRS, ExperimentConfig, run_studies
-from learning.files import write_atomic, write_json_atomic
-from learning.pooling import PairedDifference, load_sessions, markdown, paired_differences
+from learning.pooling import (
+    PairedDifference,
+    load_sessions,
+    markdown,
+    paired_differences,
+)
 from learning.study_folder import as_json, check_folder, claim_folder
+from twin.outputs import write_atomic, write_json_atomic
 
 SWEEP_FILE = "sweep.json"
 

@@ -10,10 +10,11 @@ its output path first, so a bad path costs one clear line instead of the work::
 from __future__ import annotations
 
 import contextlib
+import json
 import os
 import secrets
 from pathlib import Path
-from typing import Iterator, Sequence
+from typing import Any, Iterator, Sequence
 
 from twin.errors import OutputPathError
 
@@ -84,3 +85,21 @@ def atomic_path(path: str | os.PathLike[str]) -> Iterator[Path]:
     finally:
         with contextlib.suppress(FileNotFoundError):
             tmp.unlink()
+
+
+def write_atomic(path: str | os.PathLike[str], data: bytes) -> Path:
+    """Writes ``data`` to ``path`` whole or not at all (:func:`atomic_path`, synced before
+    the rename); the folder is created, the file gets the mode any new file would."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with atomic_path(path) as tmp:
+        with open(tmp, "wb") as fh:
+            fh.write(data)
+            fh.flush()
+            os.fsync(fh.fileno())
+    return path
+
+
+def write_json_atomic(path: str | os.PathLike[str], data: Any) -> Path:
+    """:func:`write_atomic` of ``data`` as indented JSON."""
+    return write_atomic(path, json.dumps(data, indent=1).encode("utf-8"))

@@ -13,7 +13,12 @@ from dm_control.rl import control
 
 from twin.observers import StepObserver
 from twin.policies import Policy
-from twin.recording import EpisodeRecorder, RecordingFolder, open_recording_folder, save_recording
+from twin.recording import (
+    EpisodeRecorder,
+    RecordingFolder,
+    open_recording_folder,
+    save_recording,
+)
 
 
 @dataclasses.dataclass(frozen=True)

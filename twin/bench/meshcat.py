@@ -42,6 +42,9 @@ def bench_meshcat(board: str = "open", steps: int = 200, pairs: int = 9) -> dict
             others = _all_cores() - loop_core
             if others and viewer.connection.server is not None:
                 os.sched_setaffinity(viewer.connection.server.pid, others)
+            # The scene's first upload (the arm's meshes) is drawing, not streaming: done first.
+            time_loop(env, random_policy(0), 5, (viewer,))
+            viewer.flush(timeout=30.0)
             cpu, streamed_total = 0.0, 0.0
             for r in range(pairs):
                 plain = time_loop(env, random_policy(r), steps).seconds
