@@ -66,11 +66,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 def main(args: argparse.Namespace) -> int:
     import dataclasses
-    import json
-    import time
     from pathlib import Path
 
-    from learning.experiment import ExperimentConfig, run_experiment
+    from learning.experiment import ExperimentConfig, check_view_session, session_key
     from twin.outputs import check_writable_folder
 
     config = ExperimentConfig.quick() if args.quick else ExperimentConfig()
@@ -83,35 +81,11 @@ def main(args: argparse.Namespace) -> int:
         **learner_options(args),
     }
     config = dataclasses.replace(config, **{k: v for k, v in given.items() if v is not None})
-    from learning.experiment import check_view_session, session_key
-
     key = check_view_session(config, args.view_session) if args.view_session else session_key(config.sessions()[0])
     new_folder = not Path(args.out).exists()
     check_writable_folder(args.out, "Experiment folder")  # before the sessions start
-    engine = {"workers": args.workers, "ray": args.ray, "note": _note}
     try:
-        with session_viewer(args) as viewer_factory:
-            if viewer_factory is None and args.view_session:
-                print("--view-session is shown by the viewer; add --meshcat or --meshcat-url to see it")
-            if args.seeds is not None:
-                from learning.sweep import run_sweep, seed_dir
-
-                if viewer_factory is not None:
-                    _note("the viewer shows one session of one experiment; a sweep runs without it")
-                start = time.perf_counter()
-                run_sweep(config, args.seeds, args.out, **engine)
-                print((Path(args.out) / "pooled.md").read_text(), end="")
-                minutes = (time.perf_counter() - start) / 60.0
-                sessions = [
-                    s for seed in args.seeds
-                    for s in json.loads((seed_dir(Path(args.out), seed) / "results.json").read_text())["sessions"]
-                ]
-            else:
-                view = None if viewer_factory is None else (key, viewer_factory)
-                report = run_experiment(config, args.out, view=view, **engine)
-                print((Path(args.out) / "table.md").read_text(), end="")
-                minutes = report["experiment_minutes"]
-                sessions = report["sessions"]
+        minutes, sessions = _run(args, config, key)
     except BaseException:
         if new_folder and Path(args.out).is_dir() and not any(Path(args.out).iterdir()):
             Path(args.out).rmdir()  # a run that never started leaves no folder
@@ -119,6 +93,37 @@ def main(args: argparse.Namespace) -> int:
     rehearsal = f"{rehearsal_summary(sessions)}; " if config.rehearsal_steps else ""
     print(f"experiment_minutes: {minutes:.1f}; {rehearsal}wrote {args.out}")
     return 0
+
+
+def _run(args: argparse.Namespace, config, key: str) -> tuple[float, list[dict]]:
+    """Runs the study (or the sweep) the arguments ask for; returns its minutes and sessions."""
+    import json
+    import time
+    from pathlib import Path
+
+    from learning.experiment import run_experiment
+
+    engine = {"workers": args.workers, "ray": args.ray, "note": _note}
+    with session_viewer(args) as viewer_factory:
+        if viewer_factory is None and args.view_session:
+            print("--view-session is shown by the viewer; add --meshcat or --meshcat-url to see it")
+        if args.seeds is None:
+            view = None if viewer_factory is None else (key, viewer_factory)
+            report = run_experiment(config, args.out, view=view, **engine)
+            print((Path(args.out) / "table.md").read_text(), end="")
+            return report["experiment_minutes"], report["sessions"]
+        from learning.sweep import run_sweep, seed_dir
+
+        if viewer_factory is not None:
+            _note("the viewer shows one session of one experiment; a sweep runs without it")
+        start = time.perf_counter()
+        run_sweep(config, args.seeds, args.out, **engine)
+        print((Path(args.out) / "pooled.md").read_text(), end="")
+        sessions = [
+            s for seed in args.seeds
+            for s in json.loads((seed_dir(Path(args.out), seed) / "results.json").read_text())["sessions"]
+        ]
+        return (time.perf_counter() - start) / 60.0, sessions
 
 
 def _note(line: str) -> None:
