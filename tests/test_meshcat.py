@@ -342,7 +342,9 @@ def test_the_bench_reports_the_overhead_and_the_stream_rate():
     figures = bench_meshcat(steps=40, pairs=1)
     assert set(figures) == {"meshcat_overhead", "meshcat_stream_hz", "meshcat_thread_cpu"}
     assert 0.0 <= figures["meshcat_thread_cpu"] < 0.5
-    assert 0.3 < figures["meshcat_overhead"] < 3.0 and figures["meshcat_stream_hz"] > 0
+    assert 0.3 < figures["meshcat_overhead"] < 3.0
+    # The viewer's default is 30 Hz: a loop far faster than that streams at it, not above.
+    assert 20.0 < figures["meshcat_stream_hz"] <= 30.5
 
 
 # -- one subtree, the heads-up line, the trail, the grip arrow ------------------------

@@ -24,6 +24,9 @@ from twin.bench.loop import one_core, time_loop
 from twin.policies import random_policy
 
 
+RATE_SECONDS = 2.0  # [s] of loop over which the stream rate is counted
+
+
 def bench_meshcat(board: str = "open", steps: int = 200, pairs: int = 9) -> dict[str, float]:
     import twin
     from twin.viewer import board_viewer
@@ -33,7 +36,7 @@ def bench_meshcat(board: str = "open", steps: int = 200, pairs: int = 9) -> dict
     viewer.set_reward_map(np.random.default_rng(0).random((64, 64)), env.task.info.ball_extent)
     viewer.set_goal(np.array([0.05, 0.0]))
     viewer.set_policy_goal(np.array([0.0, 0.05]))
-    ratios, rates = [], []
+    ratios = []
     try:
         with one_core():
             # The server gets the other cores: the figure is what streaming costs the
@@ -55,13 +58,18 @@ def bench_meshcat(board: str = "open", steps: int = 200, pairs: int = 9) -> dict
                 streamed_total += streamed
                 # Each pair runs back to back, so both halves see the same machine load.
                 ratios.append(streamed / plain)
-                # n frames a period apart span n - 1 periods.
-                rates.append((viewer.stats.sent - sent - 1) / streamed)
+            # The rate from one loop of about RATE_SECONDS: n frames a period apart span
+            # n - 1 periods, and a loop of a few periods would count the last one short.
+            rate_steps = max(steps, int(steps * RATE_SECONDS / plain))
+            viewer.flush(timeout=30.0)
+            sent = viewer.stats.sent
+            streamed = time_loop(env, random_policy(pairs), rate_steps, (viewer,)).seconds
+            stream_hz = (viewer.stats.sent - sent - 1) / streamed
     finally:
         viewer.close()
     figures = {
         "meshcat_overhead": float(np.median(ratios)),
-        "meshcat_stream_hz": float(np.median(rates)),
+        "meshcat_stream_hz": stream_hz,
     }
     if cpu == cpu:  # not NaN: /proc was there
         figures["meshcat_thread_cpu"] = cpu / streamed_total

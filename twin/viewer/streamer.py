@@ -27,6 +27,7 @@ import numpy as np
 import umsgpack
 from dm_control import mujoco as dm_mujoco
 
+from robots.pacing import Pacer
 from twin.errors import UnknownNameError
 from twin.viewer.connection import MeshcatConnection
 from twin.viewer.errors import ViewerError
@@ -378,9 +379,12 @@ class MeshcatViewer:
             self._trail.append((R_world_board.T @ (xpos[self._ball] - xpos[self._board]))[:2])
 
     def _stream(self) -> None:
-        next_send = time.monotonic()
+        # At most one frame per period, drift-free; a frame more than a period late (after
+        # an idle spell) restarts the schedule, so it is not followed by a burst.
+        pacer = Pacer(self.period)
         while True:
             frame, dirty, closing, connected = self._take()
+            pacer.tick()
             if closing and not connected:
                 self._settle(False, frame, dirty)
                 return
@@ -397,9 +401,8 @@ class MeshcatViewer:
             self._settle(True, frame, dirty)
             if closing:
                 return
-            # At most one frame per period; frames arriving meanwhile overwrite each other.
-            next_send = max(next_send + self.period, time.monotonic())
-            self._closed.wait(max(0.0, next_send - time.monotonic()))
+            # Frames arriving meanwhile overwrite each other.
+            self._closed.wait(max(0.0, pacer.next_due - pacer.clock.now()))
 
     def _take(self) -> tuple[tuple[np.ndarray, np.ndarray] | None, set[str], bool, bool]:
         """Waits for work; returns (frame, changed overlays, closing, connected)."""
