@@ -1,13 +1,14 @@
-"""The rehearsal design study against the issue's targets, pooled over experiment runs.
+"""A study against issue 14's targets, pooled over experiment runs (seeds, variants).
 
-    python scripts/rehearsal_summary.py RUN/results.json [RUN/results.json ...]
+    python scripts/study_summary.py RUN/results.json [RUN/results.json ...]
 
 Groups the sessions of every ``twin experiment`` results file by board and learner label
 (:func:`learning.pooling.session_label`, e.g. ``evl[goal_frame=False,rehearsal_steps=2048]``)
 and prints, per group: sessions, mean final U, the median goal error of the validation,
 U's last training episode over its first (median over sessions), training and validation
 falls, the mean rehearsal time per session, and, per learner option set, for how many
-subjects EVL's final U is below Bayes's (paired by board, seed and subject).
+subjects EVL's final U is below Bayes's (paired by board, seed and subject); then the
+validation's other metrics (L, delta, sigma, phi), mean ± standard error per group.
 """
 
 from __future__ import annotations
@@ -61,6 +62,19 @@ def main() -> None:
             f"| {board} | {options} | {int(np.sum(d < 0))}/{len(d)} | "
             f"{d.mean():+.2f} ± {d.std(ddof=1) / np.sqrt(len(d)):.2f} |"
         )
+    print()
+    print("| board | learner | sessions | " + " | ".join(METRICS) + " |")
+    print("|---|---|---" + "|---" * len(METRICS) + "|")
+    for (board, label), rows in sorted(groups.items()):
+        cells = []
+        for name in METRICS:
+            x = np.array([np.nan if r["validation"][name] is None else r["validation"][name] for r in rows], float)
+            x = x[np.isfinite(x)]
+            cells.append(f"{x.mean():.3g} ± {x.std(ddof=1) / np.sqrt(len(x)):.2g}" if len(x) > 1 else "-")
+        print(f"| {board} | {label} | {len(rows)} | " + " | ".join(cells) + " |")
+
+
+METRICS = ("L", "delta", "sigma", "phi")  # the validation's, as in the paper's Table II
 
 
 if __name__ == "__main__":
