@@ -19,6 +19,7 @@ import mink
 import mujoco
 import numpy as np
 
+from control import mink_cached
 from control.board import CONTROL_TIMESTEP
 from control.errors import IKError
 from robots.mico import JOINT_NAMES, MICO_XML, VELOCITY_LIMIT
@@ -65,12 +66,13 @@ class GripIK:
             orientation_cost=orientation_cost,
             lm_damping=1.0,
         )
-        self.posture_task = mink.PostureTask(self.model, cost=posture_cost)
+        self.posture_task = mink_cached.PostureTask(self.model, cost=posture_cost)
         self.posture_task.set_target(q_posture)
+        self._target_wxyz_xyz = np.empty(7)
         self.tasks = [self.frame_task, self.posture_task]
         self.limits = [
-            mink.ConfigurationLimit(self.model),
-            mink.VelocityLimit(self.model, dict(zip(JOINT_NAMES, velocity_limit))),
+            mink_cached.ConfigurationLimit(self.model),
+            mink_cached.VelocityLimit(self.model, dict(zip(JOINT_NAMES, velocity_limit))),
         ]
 
     @property
@@ -89,12 +91,14 @@ class GripIK:
 
     def step(self, p_world_tool: np.ndarray, R_world_tool: np.ndarray) -> np.ndarray:
         """One IK step toward a tool pose; returns the next joint targets [rad]."""
-        if not (np.all(np.isfinite(p_world_tool)) and np.all(np.isfinite(R_world_tool))):
+        if not (np.isfinite(p_world_tool).all() and np.isfinite(R_world_tool).all()):
             raise IKError(f"The tool target must be finite, got position {p_world_tool}.")
-        target = mink.SE3.from_rotation_and_translation(
-            mink.SO3.from_matrix(R_world_tool), p_world_tool
-        )
-        self.frame_task.set_target(target)
+        # mink.SE3.from_rotation_and_translation(mink.SO3.from_matrix(R), p) without
+        # the two intermediate objects: the same mju_mat2Quat, the same numbers.
+        target = self._target_wxyz_xyz
+        mujoco.mju_mat2Quat(target[:4], R_world_tool.ravel())
+        target[4:] = p_world_tool
+        self.frame_task.set_target(mink.SE3(wxyz_xyz=target))  # set_target copies
         problem = mink.build_ik(
             self.configuration, self.tasks, self.dt, damping=self.damping, limits=self.limits
         )
@@ -105,4 +109,4 @@ class GripIK:
                 "the limits cannot all hold from the current configuration."
             )
         self.configuration.integrate_inplace(dq / self.dt, self.dt)
-        return self.configuration.q.copy()
+        return self.configuration.q  # a copy

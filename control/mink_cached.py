@@ -1,0 +1,73 @@
+"""mink's posture task and joint limits with their constant parts computed once.
+
+The twin runs one mink QP per 50 ms control step, and a profile of the loop (docs/speed.md,
+"Loop overhead, issue 14") showed mink rebuilding the same matrices every step: the
+posture task's identity Jacobian, the velocity limit's ``G`` and ``h`` (constant for a fixed
+``dt``) and the configuration limit's ``G`` (only its ``h`` depends on ``q``). These
+subclasses return the same numbers as mink's classes, bit for bit (the same operations on
+the same inputs, only not repeated), through mink's own extension points
+(:class:`mink.Task` and :class:`mink.Limit` methods); mink still assembles and stacks the QP.
+"""
+
+from __future__ import annotations
+
+import mink
+import mujoco
+import numpy as np
+from mink.limits.limit import Constraint
+
+
+class PostureTask(mink.PostureTask):
+    """:class:`mink.PostureTask` whose Jacobian (the identity) is built once, read-only."""
+
+    def compute_jacobian(self, configuration: mink.Configuration) -> np.ndarray:
+        jacobian = getattr(self, "_jacobian", None)
+        if jacobian is None:
+            jacobian = super().compute_jacobian(configuration)
+            jacobian.setflags(write=False)
+            self._jacobian = jacobian
+        return jacobian
+
+
+class VelocityLimit(mink.VelocityLimit):
+    """:class:`mink.VelocityLimit` whose constraint (constant for one ``dt`` [s]) is built once."""
+
+    def compute_qp_inequalities(self, configuration: mink.Configuration, dt: float) -> Constraint:
+        cached = getattr(self, "_cached", None)
+        if cached is None or cached[0] != dt:
+            constraint = super().compute_qp_inequalities(configuration, dt)
+            for array in constraint:
+                if array is not None:
+                    array.setflags(write=False)
+            cached = self._cached = (dt, constraint)
+        return cached[1]
+
+
+class ConfigurationLimit(mink.ConfigurationLimit):
+    """:class:`mink.ConfigurationLimit` with ``G`` stacked once; only ``h`` follows ``q``.
+
+    ``h`` is mink's: ``gain * (q_max - q)`` over ``gain * (q - q_min)`` on the limited
+    degrees of freedom, by ``mj_differentiatePos``. A model with limited ball joints (whose
+    rows depend on ``q``) goes through mink's method unchanged.
+    """
+
+    def __init__(self, model: mujoco.MjModel, gain: float = 0.95, min_distance_from_limits: float = 0.0):
+        super().__init__(model, gain=gain, min_distance_from_limits=min_distance_from_limits)
+        self._hinges_only = self.projection_matrix is not None and len(self._ball_qposadr) == 0
+        if self._hinges_only:
+            self._G = np.vstack([self.projection_matrix, -self.projection_matrix])
+            self._G.setflags(write=False)
+            self._delta_max = np.empty(model.nv)
+            self._delta_min = np.empty(model.nv)
+
+    def compute_qp_inequalities(self, configuration: mink.Configuration, dt: float) -> Constraint:
+        if not self._hinges_only:
+            return super().compute_qp_inequalities(configuration, dt)
+        q = configuration.data.qpos
+        mujoco.mj_differentiatePos(self.model, self._delta_max, 1.0, q, self.upper)
+        mujoco.mj_differentiatePos(self.model, self._delta_min, 1.0, self.lower, q)
+        n = len(self.indices)
+        h = np.empty(2 * n)
+        np.multiply(self.gain, self._delta_max[self.indices], out=h[:n])
+        np.multiply(self.gain, self._delta_min[self.indices], out=h[n:])
+        return Constraint(G=self._G, h=h)
