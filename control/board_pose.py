@@ -13,6 +13,7 @@ angles.
 from __future__ import annotations
 
 import dataclasses
+import functools
 
 import numpy as np
 
@@ -32,7 +33,8 @@ def board_rotation(roll: float, pitch: float) -> np.ndarray:
 
 def board_angles(R_world_board: np.ndarray) -> np.ndarray:
     """(roll, pitch) [rad] of a board orientation (its yaw is ignored)."""
-    pitch = np.arcsin(np.clip(R_world_board[0, 2], -1.0, 1.0))
+    # min/max rather than np.clip on one number: the same value, a tenth of the time.
+    pitch = np.arcsin(min(max(R_world_board[0, 2], -1.0), 1.0))
     roll = np.arctan2(R_world_board[2, 1], R_world_board[1, 1])
     return np.array([roll, pitch])
 
@@ -50,11 +52,15 @@ class BoardGeometry:
     p_world_board: np.ndarray
     p_board_pivot_mid: np.ndarray
 
+    @functools.cached_property
+    def p_world_pivot_mid(self) -> np.ndarray:
+        """The pivots' midpoint in the world frame [m]: the fixed centre the board turns about."""
+        return self.p_world_board + self.p_board_pivot_mid
+
     def T_world_board(self, angles: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Board pose (position [m], rotation) for board angles (roll, pitch) [rad]."""
         R = board_rotation(float(angles[0]), float(angles[1]))
-        centre = self.p_world_board + self.p_board_pivot_mid
-        return centre - R @ self.p_board_pivot_mid, R
+        return self.p_world_pivot_mid - R @ self.p_board_pivot_mid, R
 
     def T_world_frame(
         self, angles: np.ndarray, p_board_frame: np.ndarray, R_board_frame: np.ndarray

@@ -61,7 +61,7 @@ class LevelHuman(Human):
 
     def act(self, observation: Observation) -> np.ndarray:
         angles = np.asarray(observation["board_angles"], dtype=float)
-        return np.clip(-self.gain * angles, -1.0, 1.0)
+        return (-self.gain * angles).clip(-1.0, 1.0)
 
 
 class ScriptedHuman(Human):

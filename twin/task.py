@@ -106,9 +106,11 @@ class BoardPhysics(dm_mujoco.Physics):
         r = d.xpos[self.ball_body] - p_wb
         v = d.qvel
         w = R_wb @ v[self.board_qvel + 3 : self.board_qvel + 6]
-        # Velocity of the board's material point under the ball: v_board + w x r.
+        # Velocity of the board's material point under the ball: v_board + w x r (on
+        # Python floats: the same IEEE products as on NumPy scalars, in a third of the time).
+        (w0, w1, w2), (r0, r1, r2) = w.tolist(), r.tolist()
         v_point = v[self.board_qvel : self.board_qvel + 3] + np.array(
-            [w[1] * r[2] - w[2] * r[1], w[2] * r[0] - w[0] * r[2], w[0] * r[1] - w[1] * r[0]]
+            [w1 * r2 - w2 * r1, w2 * r0 - w0 * r2, w0 * r1 - w1 * r0]
         )
         return R_wb.T @ r, R_wb.T @ (v[self.ball_qvel : self.ball_qvel + 3] - v_point)
 
@@ -225,8 +227,9 @@ class BoardTask(control.Task):
         """
         self.action = check_action(action, "robot")
         dt = self.control_timestep
-        self.robot_target = np.clip(
-            self.robot_target + self.rate_limit * dt * self.action, -self.max_tilt, self.max_tilt
+        # ndarray.clip is np.clip without its dispatch layers (the same ufunc, the same bits).
+        self.robot_target = (self.robot_target + self.rate_limit * dt * self.action).clip(
+            -self.max_tilt, self.max_tilt
         )
         p_tool, R_tool = self.geometry.T_world_frame(
             self.robot_target, self.info.p_board_robot_grip, self.info.R_board_robot_grip
@@ -240,11 +243,9 @@ class BoardTask(control.Task):
         """Asks the human for its command and moves the hand to its target pose."""
         observation = self._observation or self.get_observation(physics)
         self.human_action = check_action(self.human.act(observation), "human")
-        self.human_target = np.clip(
-            self.human_target + self.rate_limit * self.control_timestep * self.human_action,
-            -self.max_tilt,
-            self.max_tilt,
-        )
+        self.human_target = (
+            self.human_target + self.rate_limit * self.control_timestep * self.human_action
+        ).clip(-self.max_tilt, self.max_tilt)
         p_hand, R_hand = self.geometry.T_world_frame(
             self.human_target, self.info.p_board_human_grip, _IDENTITY
         )

@@ -140,6 +140,6 @@ def check_targets(q_target: np.ndarray) -> np.ndarray:
         ) from exc
     if q.shape != (6,):
         raise InvalidTargetError(f"Joint targets must have shape (6,), got {q.shape}.")
-    if not np.all(np.isfinite(q)):
+    if not np.isfinite(q).all():
         raise InvalidTargetError(f"Joint targets must be finite, got {q.tolist()}.")
     return q

@@ -59,12 +59,13 @@ def clip_targets(
         raise InvalidTargetError(
             f"Joint vectors must have shape (6,), got {q_target.shape} and {q_current.shape}."
         )
-    if not np.all(np.isfinite(q_target)):
+    if not np.isfinite(q_target).all():
         raise InvalidTargetError(f"Joint targets must be finite, got {q_target.tolist()}.")
-    if not np.all(np.isfinite(q_current)):
+    if not np.isfinite(q_current).all():
         raise InvalidTargetError(f"Current joint positions must be finite, got {q_current.tolist()}.")
     if not dt > 0:
         raise ConfigError(f"dt must be > 0 [s], got {dt}.")
     step = velocity_limit * dt
-    q = np.clip(q_target, q_current - step, q_current + step)
-    return np.clip(q, lower, upper)
+    # ndarray.clip is np.clip (the same ufunc) without np.clip's dispatch layers: this runs
+    # every control step.
+    return q_target.clip(q_current - step, q_current + step).clip(lower, upper)

@@ -102,9 +102,9 @@ class SimMico(Arm):
         q_target = check_targets(q_target)
         if self._stopped:
             raise ArmStopped("SimMico was stopped; call connect() to follow targets again.")
-        q_current = self.physics.data.qpos[self._qpos_ids]
-        q_sent = clip_targets(q_target, q_current, self.control_dt, self._lower, self._upper)
-        self.physics.data.ctrl[self._actuator_ids] = q_sent
+        d = self.physics.data.ptr  # MuJoCo's arrays, without dm_control's per-access wrapping
+        q_sent = clip_targets(q_target, d.qpos[self._qpos_ids], self.control_dt, self._lower, self._upper)
+        d.ctrl[self._actuator_ids] = q_sent
         return q_sent
 
     def stop(self) -> None:
