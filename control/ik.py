@@ -3,10 +3,12 @@
 One control step runs one mink QP: a :class:`mink.FrameTask` on the arm's
 ``attachment_site``, a :class:`mink.PostureTask` that keeps the arm near its grip pose (and
 resolves the redundancy of the wrist), :class:`mink.ConfigurationLimit` and
-:class:`mink.VelocityLimit` with the MICO's joint speed limits, solved by daqp. mink builds
-the QP (:func:`mink.build_ik`) and daqp solves it directly: :func:`mink.solve_ik` would go
-through qpsolvers, whose dense re-packing of this 6-variable problem cost as much as the
-solve itself (a third of the IK step at 20 Hz, see ``twin bench``). The IK integrates its own
+:class:`mink.VelocityLimit` with the MICO's joint speed limits, solved by daqp. mink computes
+every task residual and limit; :meth:`GripIK._qp` stacks them into the QP as
+:func:`mink.build_ik` does, with the constant parts kept (see there), and daqp solves it
+directly: :func:`mink.solve_ik` would go through qpsolvers, whose dense re-packing of this
+6-variable problem cost as much as the solve itself (a third of the IK step at 20 Hz, see
+``twin bench``). The IK integrates its own
 commanded configuration (not the measured one), as a position-controlled arm does, so
 gravity sag of the real or simulated joints does not feed back into the command; that
 configuration never leaves the joint ranges, because ConfigurationLimit holds every step.
@@ -74,6 +76,47 @@ class GripIK:
             mink_cached.ConfigurationLimit(self.model),
             mink_cached.VelocityLimit(self.model, dict(zip(JOINT_NAMES, velocity_limit))),
         ]
+        # The QP's buffers: W and e stack the tasks' weighted residuals (one row per task
+        # coordinate), G the limits' constant rows, h their bounds.
+        nv = self.model.nv
+        rows = sum(len(task.cost) for task in self.tasks)
+        self._W, self._e = np.empty((rows, nv)), np.empty(rows)
+        self._G_parts = [limit.compute_qp_inequalities(self.configuration, dt).G for limit in self.limits]
+        self._G = np.vstack(self._G_parts)
+        self._h = np.empty(len(self._G))
+        self._diagonal = slice(None, None, nv + 1)
+
+    def _qp(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """The IK's QP ``(H, c, G, h)`` at the commanded configuration, as mink builds it.
+
+        The stacking of mink 1.3's :func:`mink.build_ik` (``_compute_qp_objective``,
+        ``_compute_qp_inequalities``), operation for operation, so the numbers are the same
+        to the bit; only into buffers allocated once, with the limits' constant ``G``
+        stacked once, and without the :class:`qpsolvers.Problem` that daqp does not need.
+        mink offers no way to keep constant QP parts between calls, and this stacking was a
+        sixth of the IK step (docs/speed.md, "Loop overhead, issue 14").
+        """
+        configuration, W, e = self.configuration, self._W, self._e
+        row, mu_total = 0, 0.0
+        for task in self.tasks:
+            weighted_jacobian, weighted_error, mu = task.compute_qp_residual(configuration)
+            end = row + len(weighted_error)
+            W[row:end] = weighted_jacobian
+            e[row:end] = weighted_error
+            mu_total += mu
+            row = end
+        H = W.T @ W
+        c = -(e @ W)
+        H.flat[self._diagonal] += self.damping + mu_total
+        h, row = self._h, 0
+        for limit, G in zip(self.limits, self._G_parts):
+            constraint = limit.compute_qp_inequalities(configuration, self.dt)
+            if constraint.G is not G:
+                raise IKError(f"{type(limit).__name__}'s G changed; GripIK's limits must keep G constant.")
+            end = row + len(constraint.h)
+            h[row:end] = constraint.h
+            row = end
+        return H, c, self._G, h
 
     @property
     def q(self) -> np.ndarray:
@@ -99,10 +142,7 @@ class GripIK:
         mujoco.mju_mat2Quat(target[:4], R_world_tool.ravel())
         target[4:] = p_world_tool
         self.frame_task.set_target(mink.SE3(wxyz_xyz=target))  # set_target copies
-        problem = mink.build_ik(
-            self.configuration, self.tasks, self.dt, damping=self.damping, limits=self.limits
-        )
-        dq, _, exitflag, _ = daqp.solve(problem.P, problem.q, problem.G, problem.h)
+        dq, _, exitflag, _ = daqp.solve(*self._qp())
         if exitflag <= 0:
             raise IKError(
                 f"mink's QP has no solution for the tool target (daqp exit flag {exitflag}): "

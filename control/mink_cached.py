@@ -6,7 +6,7 @@ posture task's identity Jacobian, the velocity limit's ``G`` and ``h`` (constant
 ``dt``) and the configuration limit's ``G`` (only its ``h`` depends on ``q``). These
 subclasses return the same numbers as mink's classes, bit for bit (the same operations on
 the same inputs, only not repeated), through mink's own extension points
-(:class:`mink.Task` and :class:`mink.Limit` methods); mink still assembles and stacks the QP.
+(:class:`mink.Task` and :class:`mink.Limit` methods).
 """
 
 from __future__ import annotations
@@ -15,6 +15,8 @@ import mink
 import mujoco
 import numpy as np
 from mink.limits.limit import Constraint
+
+from control.errors import IKError
 
 
 class PostureTask(mink.PostureTask):
@@ -44,25 +46,29 @@ class VelocityLimit(mink.VelocityLimit):
 
 
 class ConfigurationLimit(mink.ConfigurationLimit):
-    """:class:`mink.ConfigurationLimit` with ``G`` stacked once; only ``h`` follows ``q``.
+    """:class:`mink.ConfigurationLimit` with ``G`` stacked once (the same array every call).
 
     ``h`` is mink's: ``gain * (q_max - q)`` over ``gain * (q - q_min)`` on the limited
-    degrees of freedom, by ``mj_differentiatePos``. A model with limited ball joints (whose
-    rows depend on ``q``) goes through mink's method unchanged.
+    degrees of freedom, by ``mj_differentiatePos``. Only for models whose limited joints
+    are hinges or slides (a limited ball joint's rows depend on ``q``).
+
+    Raises:
+        IKError: If the model has no limited joint or a limited ball joint.
     """
 
     def __init__(self, model: mujoco.MjModel, gain: float = 0.95, min_distance_from_limits: float = 0.0):
         super().__init__(model, gain=gain, min_distance_from_limits=min_distance_from_limits)
-        self._hinges_only = self.projection_matrix is not None and len(self._ball_qposadr) == 0
-        if self._hinges_only:
-            self._G = np.vstack([self.projection_matrix, -self.projection_matrix])
-            self._G.setflags(write=False)
-            self._delta_max = np.empty(model.nv)
-            self._delta_min = np.empty(model.nv)
+        if self.projection_matrix is None or len(self._ball_qposadr) > 0:
+            raise IKError(
+                "The cached ConfigurationLimit needs limited hinge or slide joints and no limited "
+                "ball joint; use mink.ConfigurationLimit for this model."
+            )
+        self._G = np.vstack([self.projection_matrix, -self.projection_matrix])
+        self._G.setflags(write=False)
+        self._delta_max = np.empty(model.nv)
+        self._delta_min = np.empty(model.nv)
 
     def compute_qp_inequalities(self, configuration: mink.Configuration, dt: float) -> Constraint:
-        if not self._hinges_only:
-            return super().compute_qp_inequalities(configuration, dt)
         q = configuration.data.qpos
         mujoco.mj_differentiatePos(self.model, self._delta_max, 1.0, q, self.upper)
         mujoco.mj_differentiatePos(self.model, self._delta_min, 1.0, self.lower, q)
