@@ -50,8 +50,10 @@ _IDENTITY = np.eye(3)
 def check_action(action: np.ndarray, who: str) -> np.ndarray:
     """Validates a (roll, pitch) rate command; returns it as a float array."""
     a = np.asarray(action, dtype=float)
-    if a.shape == (2,) and -1.0 <= a[0] <= 1.0 and -1.0 <= a[1] <= 1.0:
-        return a  # the common case, checked cheaply: NaN fails every comparison
+    if a.shape == (2,):
+        roll, pitch = a.tolist()
+        if -1.0 <= roll <= 1.0 and -1.0 <= pitch <= 1.0:
+            return a  # the common case, checked cheaply: NaN fails every comparison
     if a.shape != (2,):
         raise InvalidActionError(
             f"The {who}'s action must have shape (2,) (roll rate, pitch rate), got shape {a.shape}."
@@ -182,6 +184,11 @@ class BoardTask(control.Task):
         self.human_action = np.zeros(2)
         self.joint_targets = Q_GRIP.copy()
         self.fell = False
+        # Where the ball's centre may be, in the board frame [m]: over the plate (its
+        # extent grown by the ball's radius) and not below the plate by a diameter.
+        (x0, x1), (y0, y1) = np.asarray(info.plate_extent, dtype=float).tolist()
+        r = float(info.ball_radius)
+        self._ball_bounds = (x0 - r, x1 + r, y0 - r, y1 + r, -2.0 * r)
         self._observation: collections.OrderedDict[str, np.ndarray] | None = None
         self._arm: SimMico | None = None
         # Ball state after the last physics step, shared by termination, reward and observation.
@@ -257,11 +264,10 @@ class BoardTask(control.Task):
 
     def after_step(self, physics: BoardPhysics) -> None:
         self._ball = physics.ball_in_board()
-        p_ball = self._ball[0]
-        (x0, x1), (y0, y1) = self.info.plate_extent
-        r = self.info.ball_radius
-        off_plate = not (x0 - r <= p_ball[0] <= x1 + r and y0 - r <= p_ball[1] <= y1 + r)
-        self.fell = self.fell or off_plate or p_ball[2] < -2.0 * r
+        x, y, z = self._ball[0].tolist()
+        x_min, x_max, y_min, y_max, z_min = self._ball_bounds
+        off_plate = not (x_min <= x <= x_max and y_min <= y <= y_max)
+        self.fell = self.fell or off_plate or z < z_min
 
     def action_spec(self, physics: BoardPhysics) -> specs.BoundedArray:
         return specs.BoundedArray(
