@@ -70,7 +70,7 @@ class GripIK:
         )
         self.posture_task = mink_cached.PostureTask(self.model, cost=posture_cost)
         self.posture_task.set_target(q_posture)
-        self._target_wxyz_xyz = np.empty(7)
+        self.frame_task.set_target(mink.SE3.identity())  # the task's own pose, set in place by step
         self.tasks = [self.frame_task, self.posture_task]
         self.limits = [
             mink_cached.ConfigurationLimit(self.model),
@@ -84,7 +84,7 @@ class GripIK:
         self._G_parts = [limit.compute_qp_inequalities(self.configuration, dt).G for limit in self.limits]
         self._G = np.vstack(self._G_parts)
         self._h = np.empty(len(self._G))
-        self._diagonal = slice(None, None, nv + 1)
+        self._diagonal = slice(None, None, nv + 1)  # H's diagonal in H.reshape(-1)
 
     def _qp(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """The IK's QP ``(H, c, G, h)`` at the commanded configuration, as mink builds it.
@@ -107,7 +107,7 @@ class GripIK:
             row = end
         H = W.T @ W
         c = -(e @ W)
-        H.flat[self._diagonal] += self.damping + mu_total
+        H.reshape(-1)[self._diagonal] += self.damping + mu_total  # mink's H.flat[::nv + 1]
         h, row = self._h, 0
         for limit, G in zip(self.limits, self._G_parts):
             constraint = limit.compute_qp_inequalities(configuration, self.dt)
@@ -136,12 +136,12 @@ class GripIK:
         """One IK step toward a tool pose; returns the next joint targets [rad]."""
         if not (np.isfinite(p_world_tool).all() and np.isfinite(R_world_tool).all()):
             raise IKError(f"The tool target must be finite, got position {p_world_tool}.")
-        # mink.SE3.from_rotation_and_translation(mink.SO3.from_matrix(R), p) without
-        # the two intermediate objects: the same mju_mat2Quat, the same numbers.
-        target = self._target_wxyz_xyz
+        # set_target(SE3.from_rotation_and_translation(SO3.from_matrix(R), p)), written into
+        # the task's own target pose (set_target copies into it): the same mju_mat2Quat, the
+        # same numbers, without three intermediate objects.
+        target = self.frame_task.transform_target_to_world.wxyz_xyz
         mujoco.mju_mat2Quat(target[:4], R_world_tool.ravel())
         target[4:] = p_world_tool
-        self.frame_task.set_target(mink.SE3(wxyz_xyz=target))  # set_target copies
         dq, _, exitflag, _ = daqp.solve(*self._qp())
         if exitflag <= 0:
             raise IKError(

@@ -20,15 +20,30 @@ from control.errors import IKError
 
 
 class PostureTask(mink.PostureTask):
-    """:class:`mink.PostureTask` whose Jacobian (the identity) is built once, read-only."""
+    """:class:`mink.PostureTask` whose Jacobian (the identity) and cost-weighted Jacobian
+    are built once (read-only; :meth:`set_cost` rebuilds them)."""
+
+    _jacobian: np.ndarray | None = None
+    _weighted_jacobian: np.ndarray | None = None
+
+    def set_cost(self, cost) -> None:
+        super().set_cost(cost)
+        self._weighted_jacobian = None
 
     def compute_jacobian(self, configuration: mink.Configuration) -> np.ndarray:
-        jacobian = getattr(self, "_jacobian", None)
-        if jacobian is None:
-            jacobian = super().compute_jacobian(configuration)
-            jacobian.setflags(write=False)
-            self._jacobian = jacobian
-        return jacobian
+        if self._jacobian is None:
+            self._jacobian = super().compute_jacobian(configuration)
+            self._jacobian.setflags(write=False)
+        return self._jacobian
+
+    def compute_qp_residual(self, configuration: mink.Configuration) -> tuple[np.ndarray, np.ndarray, float]:
+        """mink's ``Task._weighted_residual``, with the weighted Jacobian kept between calls."""
+        error = self.compute_error(configuration)
+        if self._weighted_jacobian is None:
+            self._weighted_jacobian = self.cost[:, None] * self.compute_jacobian(configuration)
+            self._weighted_jacobian.setflags(write=False)
+        weighted_error = self.cost * (-self.gain * error)
+        return self._weighted_jacobian, weighted_error, self.lm_damping * float(weighted_error @ weighted_error)
 
 
 class VelocityLimit(mink.VelocityLimit):

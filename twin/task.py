@@ -105,6 +105,7 @@ class BoardPhysics(dm_mujoco.Physics):
         d = self.data.ptr
         p_wb = d.xpos[self.board_body]
         R_wb = d.xmat[self.board_body].reshape(3, 3)
+        R_bw = R_wb.T
         r = d.xpos[self.ball_body] - p_wb
         v = d.qvel
         w = R_wb @ v[self.board_qvel + 3 : self.board_qvel + 6]
@@ -114,7 +115,7 @@ class BoardPhysics(dm_mujoco.Physics):
         v_point = v[self.board_qvel : self.board_qvel + 3] + np.array(
             [w1 * r2 - w2 * r1, w2 * r0 - w0 * r2, w0 * r1 - w1 * r0]
         )
-        return R_wb.T @ r, R_wb.T @ (v[self.ball_qvel : self.ball_qvel + 3] - v_point)
+        return R_bw @ r, R_bw @ (v[self.ball_qvel : self.ball_qvel + 3] - v_point)
 
     def _grip_sensor_in_board(self, adr: int) -> np.ndarray:
         """A 3-D reading of the wrist sensor (site frame) expressed in the board frame."""
