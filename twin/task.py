@@ -90,6 +90,26 @@ class BoardPhysics(dm_mujoco.Physics):
         self.grip_force_adr = int(m.sensor("grip_force").adr[0])
         self.grip_torque_adr = int(m.sensor("grip_torque").adr[0])
         self.grip_site = m.site(f"{ARM_PREFIX}grip_site").id
+        self._bind_views()
+
+    def _bind_views(self) -> None:
+        """Views into MuJoCo's arrays that the getters read every step (no copies: they
+        follow the simulation; rebuilt whenever dm_control reloads the data)."""
+        d = self.data.ptr
+        self._p_world_board = d.xpos[self.board_body]
+        self._R_world_board = d.xmat[self.board_body].reshape(3, 3)
+        self._p_world_ball = d.xpos[self.ball_body]
+        self._v_board = d.qvel[self.board_qvel : self.board_qvel + 3]
+        self._w_board = d.qvel[self.board_qvel + 3 : self.board_qvel + 6]
+        self._v_ball = d.qvel[self.ball_qvel : self.ball_qvel + 3]
+        self._R_world_grip = d.site_xmat[self.grip_site].reshape(3, 3)
+        self._grip_force = d.sensordata[self.grip_force_adr : self.grip_force_adr + 3]
+        self._grip_torque = d.sensordata[self.grip_torque_adr : self.grip_torque_adr + 3]
+
+    def _reload_from_data(self, data) -> None:
+        super()._reload_from_data(data)
+        if "info" in self.__dict__:  # bound: the views must follow the new data
+            self._bind_views()
 
     def board_pose(self) -> tuple[np.ndarray, np.ndarray]:
         """``T_world_board``: board origin [m] and rotation matrix."""
@@ -98,31 +118,23 @@ class BoardPhysics(dm_mujoco.Physics):
 
     def board_angles(self) -> np.ndarray:
         """Measured board (roll, pitch) [rad]."""
-        return board_angles(self.data.ptr.xmat[self.board_body].reshape(3, 3))
+        return board_angles(self._R_world_board)
 
     def ball_in_board(self) -> tuple[np.ndarray, np.ndarray]:
         """Ball position [m] and velocity [m/s] relative to the board, in the board frame."""
-        d = self.data.ptr
-        p_wb = d.xpos[self.board_body]
-        R_wb = d.xmat[self.board_body].reshape(3, 3)
+        R_wb = self._R_world_board
         R_bw = R_wb.T
-        r = d.xpos[self.ball_body] - p_wb
-        v = d.qvel
-        w = R_wb @ v[self.board_qvel + 3 : self.board_qvel + 6]
+        r = self._p_world_ball - self._p_world_board
+        w = R_wb @ self._w_board
         # Velocity of the board's material point under the ball: v_board + w x r (on
         # Python floats: the same IEEE products as on NumPy scalars, in a third of the time).
         (w0, w1, w2), (r0, r1, r2) = w.tolist(), r.tolist()
-        v_point = v[self.board_qvel : self.board_qvel + 3] + np.array(
-            [w1 * r2 - w2 * r1, w2 * r0 - w0 * r2, w0 * r1 - w1 * r0]
-        )
-        return R_bw @ r, R_bw @ (v[self.ball_qvel : self.ball_qvel + 3] - v_point)
+        v_point = self._v_board + np.array([w1 * r2 - w2 * r1, w2 * r0 - w0 * r2, w0 * r1 - w1 * r0])
+        return R_bw @ r, R_bw @ (self._v_ball - v_point)
 
-    def _grip_sensor_in_board(self, adr: int) -> np.ndarray:
+    def _grip_sensor_in_board(self, reading: np.ndarray) -> np.ndarray:
         """A 3-D reading of the wrist sensor (site frame) expressed in the board frame."""
-        d = self.data.ptr
-        R_ws = d.site_xmat[self.grip_site].reshape(3, 3)
-        R_wb = d.xmat[self.board_body].reshape(3, 3)
-        return R_wb.T @ (R_ws @ d.sensordata[adr : adr + 3])
+        return self._R_world_board.T @ (self._R_world_grip @ reading)
 
     def grip_force(self) -> np.ndarray:
         """Force of the robot's grip on the board [N], in the board frame.
@@ -130,14 +142,14 @@ class BoardPhysics(dm_mujoco.Physics):
         The sensor reads the force between the grip body and the wrist, which the grip
         passes on to the board through the weld (it includes the grip's own 0.1 N).
         """
-        return self._grip_sensor_in_board(self.grip_force_adr)
+        return self._grip_sensor_in_board(self._grip_force)
 
     def grip_torque(self) -> np.ndarray:
         """Torque of the robot's grip on the board [Nm], in the board frame.
 
         When the holders disagree about the tilt, the grips carry it mostly as torque.
         """
-        return self._grip_sensor_in_board(self.grip_torque_adr)
+        return self._grip_sensor_in_board(self._grip_torque)
 
     def joint_positions(self) -> np.ndarray:
         return self.data.ptr.qpos[self.arm_qpos].copy()
