@@ -82,6 +82,11 @@ class ConfigurationLimit(mink.ConfigurationLimit):
         self._G.setflags(write=False)
         self._delta_max = np.empty(model.nv)
         self._delta_min = np.empty(model.nv)
+        # The limited degrees of freedom as a slice where they are contiguous (a view, not a
+        # copy, of the same numbers).
+        first, last = int(self.indices[0]), int(self.indices[-1])
+        contiguous = np.array_equal(self.indices, np.arange(first, last + 1))
+        self._limited = slice(first, last + 1) if contiguous else self.indices
 
     def compute_qp_inequalities(self, configuration: mink.Configuration, dt: float) -> Constraint:
         q = configuration.data.qpos
@@ -89,6 +94,6 @@ class ConfigurationLimit(mink.ConfigurationLimit):
         mujoco.mj_differentiatePos(self.model, self._delta_min, 1.0, self.lower, q)
         n = len(self.indices)
         h = np.empty(2 * n)
-        np.multiply(self.gain, self._delta_max[self.indices], out=h[:n])
-        np.multiply(self.gain, self._delta_min[self.indices], out=h[n:])
+        np.multiply(self.gain, self._delta_max[self._limited], out=h[:n])
+        np.multiply(self.gain, self._delta_min[self._limited], out=h[n:])
         return Constraint(G=self._G, h=h)

@@ -105,6 +105,8 @@ class BoardPhysics(dm_mujoco.Physics):
         self._R_world_grip = d.site_xmat[self.grip_site].reshape(3, 3)
         self._grip_force = d.sensordata[self.grip_force_adr : self.grip_force_adr + 3]
         self._grip_torque = d.sensordata[self.grip_torque_adr : self.grip_torque_adr + 3]
+        # The hand's mocap pose, which the task writes every step.
+        self.hand_pos, self.hand_quat = d.mocap_pos[0], d.mocap_quat[0]
 
     def _reload_from_data(self, data) -> None:
         super()._reload_from_data(data)
@@ -269,9 +271,8 @@ class BoardTask(control.Task):
         p_hand, R_hand = self.geometry.T_world_frame(
             self.human_target, self.info.p_board_human_grip, _IDENTITY
         )
-        d = physics.data.ptr
-        d.mocap_pos[0] = p_hand
-        mujoco.mju_mat2Quat(d.mocap_quat[0], R_hand.reshape(-1))
+        physics.hand_pos[:] = p_hand
+        mujoco.mju_mat2Quat(physics.hand_quat, R_hand.reshape(-1))
         self._observation = None
         self._ball = None
 
