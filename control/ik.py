@@ -3,15 +3,16 @@
 One control step runs one mink QP: a :class:`mink.FrameTask` on the arm's
 ``attachment_site``, a :class:`mink.PostureTask` that keeps the arm near its grip pose (and
 resolves the redundancy of the wrist), :class:`mink.ConfigurationLimit` and
-:class:`mink.VelocityLimit` with the MICO's joint speed limits, solved by daqp. mink computes
-every task residual and limit; :meth:`GripIK._qp` stacks them into the QP as
-:func:`mink.build_ik` does, with the constant parts kept (see there), and daqp solves it
-directly: :func:`mink.solve_ik` would go through qpsolvers, whose dense re-packing of this
-6-variable problem cost as much as the solve itself (a third of the IK step at 20 Hz, see
-``twin bench``). The IK integrates its own
-commanded configuration (not the measured one), as a position-controlled arm does, so
-gravity sag of the real or simulated joints does not feed back into the command; that
-configuration never leaves the joint ranges, because ConfigurationLimit holds every step.
+:class:`mink.VelocityLimit` with the MICO's joint speed limits (the last three as the
+subclasses of :mod:`control.mink_cached`, which keep their constant parts), solved by daqp.
+mink computes every task residual and limit; :meth:`GripIK._qp` stacks them into the QP as
+:func:`mink.build_ik` does (``tests/test_mink_cached.py`` holds it to build_ik's numbers), and
+daqp solves it directly: :func:`mink.solve_ik` would go through qpsolvers, whose dense
+re-packing of this 6-variable problem cost as much as the solve itself (a third of the IK
+step at 20 Hz, see ``twin bench``). The IK integrates its own commanded configuration (not
+the measured one), as a position-controlled arm does, so gravity sag of the real or
+simulated joints does not feed back into the command; that configuration never leaves the
+joint ranges, because ConfigurationLimit holds every step.
 """
 
 from __future__ import annotations
