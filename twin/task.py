@@ -50,8 +50,10 @@ _IDENTITY = np.eye(3)
 def check_action(action: np.ndarray, who: str) -> np.ndarray:
     """Validates a (roll, pitch) rate command; returns it as a float array."""
     a = np.asarray(action, dtype=float)
-    if a.shape == (2,) and -1.0 <= a[0] <= 1.0 and -1.0 <= a[1] <= 1.0:
-        return a  # the common case, checked cheaply: NaN fails every comparison
+    if a.shape == (2,):
+        roll, pitch = a.tolist()
+        if -1.0 <= roll <= 1.0 and -1.0 <= pitch <= 1.0:
+            return a  # the common case, checked cheaply: NaN fails every comparison
     if a.shape != (2,):
         raise InvalidActionError(
             f"The {who}'s action must have shape (2,) (roll rate, pitch rate), got shape {a.shape}."
@@ -88,6 +90,28 @@ class BoardPhysics(dm_mujoco.Physics):
         self.grip_force_adr = int(m.sensor("grip_force").adr[0])
         self.grip_torque_adr = int(m.sensor("grip_torque").adr[0])
         self.grip_site = m.site(f"{ARM_PREFIX}grip_site").id
+        self._bind_views()
+
+    def _bind_views(self) -> None:
+        """Views into MuJoCo's arrays that the getters read every step (no copies: they
+        follow the simulation; rebuilt whenever dm_control reloads the data)."""
+        d = self.data.ptr
+        self._p_world_board = d.xpos[self.board_body]
+        self._R_world_board = d.xmat[self.board_body].reshape(3, 3)
+        self._p_world_ball = d.xpos[self.ball_body]
+        self._v_board = d.qvel[self.board_qvel : self.board_qvel + 3]
+        self._w_board = d.qvel[self.board_qvel + 3 : self.board_qvel + 6]
+        self._v_ball = d.qvel[self.ball_qvel : self.ball_qvel + 3]
+        self._R_world_grip = d.site_xmat[self.grip_site].reshape(3, 3)
+        self._grip_force = d.sensordata[self.grip_force_adr : self.grip_force_adr + 3]
+        self._grip_torque = d.sensordata[self.grip_torque_adr : self.grip_torque_adr + 3]
+        # The hand's mocap pose, which the task writes every step.
+        self.hand_pos, self.hand_quat = d.mocap_pos[0], d.mocap_quat[0]
+
+    def _reload_from_data(self, data) -> None:
+        super()._reload_from_data(data)
+        if "info" in self.__dict__:  # bound: the views must follow the new data
+            self._bind_views()
 
     def board_pose(self) -> tuple[np.ndarray, np.ndarray]:
         """``T_world_board``: board origin [m] and rotation matrix."""
@@ -96,28 +120,23 @@ class BoardPhysics(dm_mujoco.Physics):
 
     def board_angles(self) -> np.ndarray:
         """Measured board (roll, pitch) [rad]."""
-        return board_angles(self.data.ptr.xmat[self.board_body].reshape(3, 3))
+        return board_angles(self._R_world_board)
 
     def ball_in_board(self) -> tuple[np.ndarray, np.ndarray]:
         """Ball position [m] and velocity [m/s] relative to the board, in the board frame."""
-        d = self.data.ptr
-        p_wb = d.xpos[self.board_body]
-        R_wb = d.xmat[self.board_body].reshape(3, 3)
-        r = d.xpos[self.ball_body] - p_wb
-        v = d.qvel
-        w = R_wb @ v[self.board_qvel + 3 : self.board_qvel + 6]
-        # Velocity of the board's material point under the ball: v_board + w x r.
-        v_point = v[self.board_qvel : self.board_qvel + 3] + np.array(
-            [w[1] * r[2] - w[2] * r[1], w[2] * r[0] - w[0] * r[2], w[0] * r[1] - w[1] * r[0]]
-        )
-        return R_wb.T @ r, R_wb.T @ (v[self.ball_qvel : self.ball_qvel + 3] - v_point)
+        R_wb = self._R_world_board
+        R_bw = R_wb.T
+        r = self._p_world_ball - self._p_world_board
+        w = R_wb @ self._w_board
+        # Velocity of the board's material point under the ball: v_board + w x r (on
+        # Python floats: the same IEEE products as on NumPy scalars, in a third of the time).
+        (w0, w1, w2), (r0, r1, r2) = w.tolist(), r.tolist()
+        v_point = self._v_board + np.array([w1 * r2 - w2 * r1, w2 * r0 - w0 * r2, w0 * r1 - w1 * r0])
+        return R_bw @ r, R_bw @ (self._v_ball - v_point)
 
-    def _grip_sensor_in_board(self, adr: int) -> np.ndarray:
+    def _grip_sensor_in_board(self, reading: np.ndarray) -> np.ndarray:
         """A 3-D reading of the wrist sensor (site frame) expressed in the board frame."""
-        d = self.data.ptr
-        R_ws = d.site_xmat[self.grip_site].reshape(3, 3)
-        R_wb = d.xmat[self.board_body].reshape(3, 3)
-        return R_wb.T @ (R_ws @ d.sensordata[adr : adr + 3])
+        return self._R_world_board.T @ (self._R_world_grip @ reading)
 
     def grip_force(self) -> np.ndarray:
         """Force of the robot's grip on the board [N], in the board frame.
@@ -125,14 +144,14 @@ class BoardPhysics(dm_mujoco.Physics):
         The sensor reads the force between the grip body and the wrist, which the grip
         passes on to the board through the weld (it includes the grip's own 0.1 N).
         """
-        return self._grip_sensor_in_board(self.grip_force_adr)
+        return self._grip_sensor_in_board(self._grip_force)
 
     def grip_torque(self) -> np.ndarray:
         """Torque of the robot's grip on the board [Nm], in the board frame.
 
         When the holders disagree about the tilt, the grips carry it mostly as torque.
         """
-        return self._grip_sensor_in_board(self.grip_torque_adr)
+        return self._grip_sensor_in_board(self._grip_torque)
 
     def joint_positions(self) -> np.ndarray:
         return self.data.ptr.qpos[self.arm_qpos].copy()
@@ -180,6 +199,11 @@ class BoardTask(control.Task):
         self.human_action = np.zeros(2)
         self.joint_targets = Q_GRIP.copy()
         self.fell = False
+        # Where the ball's centre may be, in the board frame [m]: over the plate (its
+        # extent grown by the ball's radius) and not below the plate by a diameter.
+        (x0, x1), (y0, y1) = np.asarray(info.plate_extent, dtype=float).tolist()
+        r = float(info.ball_radius)
+        self._ball_bounds = (x0 - r, x1 + r, y0 - r, y1 + r, -2.0 * r)
         self._observation: collections.OrderedDict[str, np.ndarray] | None = None
         self._arm: SimMico | None = None
         # Ball state after the last physics step, shared by termination, reward and observation.
@@ -225,8 +249,9 @@ class BoardTask(control.Task):
         """
         self.action = check_action(action, "robot")
         dt = self.control_timestep
-        self.robot_target = np.clip(
-            self.robot_target + self.rate_limit * dt * self.action, -self.max_tilt, self.max_tilt
+        # ndarray.clip is np.clip without its dispatch layers (the same ufunc, the same bits).
+        self.robot_target = (self.robot_target + self.rate_limit * dt * self.action).clip(
+            -self.max_tilt, self.max_tilt
         )
         p_tool, R_tool = self.geometry.T_world_frame(
             self.robot_target, self.info.p_board_robot_grip, self.info.R_board_robot_grip
@@ -240,27 +265,23 @@ class BoardTask(control.Task):
         """Asks the human for its command and moves the hand to its target pose."""
         observation = self._observation or self.get_observation(physics)
         self.human_action = check_action(self.human.act(observation), "human")
-        self.human_target = np.clip(
-            self.human_target + self.rate_limit * self.control_timestep * self.human_action,
-            -self.max_tilt,
-            self.max_tilt,
-        )
+        self.human_target = (
+            self.human_target + self.rate_limit * self.control_timestep * self.human_action
+        ).clip(-self.max_tilt, self.max_tilt)
         p_hand, R_hand = self.geometry.T_world_frame(
             self.human_target, self.info.p_board_human_grip, _IDENTITY
         )
-        d = physics.data.ptr
-        d.mocap_pos[0] = p_hand
-        mujoco.mju_mat2Quat(d.mocap_quat[0], R_hand.reshape(-1))
+        physics.hand_pos[:] = p_hand
+        mujoco.mju_mat2Quat(physics.hand_quat, R_hand.reshape(-1))
         self._observation = None
         self._ball = None
 
     def after_step(self, physics: BoardPhysics) -> None:
         self._ball = physics.ball_in_board()
-        p_ball = self._ball[0]
-        (x0, x1), (y0, y1) = self.info.plate_extent
-        r = self.info.ball_radius
-        off_plate = not (x0 - r <= p_ball[0] <= x1 + r and y0 - r <= p_ball[1] <= y1 + r)
-        self.fell = self.fell or off_plate or p_ball[2] < -2.0 * r
+        x, y, z = self._ball[0].tolist()
+        x_min, x_max, y_min, y_max, z_min = self._ball_bounds
+        off_plate = not (x_min <= x <= x_max and y_min <= y <= y_max)
+        self.fell = self.fell or off_plate or z < z_min
 
     def action_spec(self, physics: BoardPhysics) -> specs.BoundedArray:
         return specs.BoundedArray(
