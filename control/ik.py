@@ -25,6 +25,7 @@ import numpy as np
 from control import mink_cached
 from control.board import CONTROL_TIMESTEP
 from control.errors import IKError
+from robots.finite import all_finite
 from robots.mico import JOINT_NAMES, MICO_XML, VELOCITY_LIMIT
 
 TOOL_SITE = "attachment_site"
@@ -135,7 +136,7 @@ class GripIK:
 
     def step(self, p_world_tool: np.ndarray, R_world_tool: np.ndarray) -> np.ndarray:
         """One IK step toward a tool pose; returns the next joint targets [rad]."""
-        if not (np.isfinite(p_world_tool).all() and np.isfinite(R_world_tool).all()):
+        if not (all_finite(p_world_tool) and all_finite(R_world_tool)):
             raise IKError(f"The tool target must be finite, got position {p_world_tool}.")
         # set_target(SE3.from_rotation_and_translation(SO3.from_matrix(R), p)), written into
         # the task's own target pose (set_target copies into it): the same mju_mat2Quat, the

@@ -11,6 +11,7 @@ from __future__ import annotations
 import numpy as np
 
 from robots.errors import UnknownNameError  # noqa: F401 (re-exported: the one shared class)
+from robots.finite import all_finite
 
 
 class MicoError(Exception):
@@ -140,6 +141,6 @@ def check_targets(q_target: np.ndarray) -> np.ndarray:
         ) from exc
     if q.shape != (6,):
         raise InvalidTargetError(f"Joint targets must have shape (6,), got {q.shape}.")
-    if not np.isfinite(q).all():
+    if not all_finite(q):
         raise InvalidTargetError(f"Joint targets must be finite, got {q.tolist()}.")
     return q

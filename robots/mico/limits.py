@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from robots.finite import all_finite
 from robots.mico.errors import ConfigError, InvalidTargetError
 
 JOINT_NAMES: tuple[str, ...] = tuple(f"joint_{i}" for i in range(1, 7))
@@ -59,9 +60,9 @@ def clip_targets(
         raise InvalidTargetError(
             f"Joint vectors must have shape (6,), got {q_target.shape} and {q_current.shape}."
         )
-    if not np.isfinite(q_target).all():
+    if not all_finite(q_target):
         raise InvalidTargetError(f"Joint targets must be finite, got {q_target.tolist()}.")
-    if not np.isfinite(q_current).all():
+    if not all_finite(q_current):
         raise InvalidTargetError(f"Current joint positions must be finite, got {q_current.tolist()}.")
     if not dt > 0:
         raise ConfigError(f"dt must be > 0 [s], got {dt}.")
