@@ -3,19 +3,21 @@ PYTHON ?= python3
 VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
+# The versions the suite passed with; `make lock` resolves pyproject.toml's ranges anew.
+LOCK := requirements.lock
 # tests/test_meshcat_browser.py opens the meshcat page in Debian's chromium, headless.
 CHROMIUM ?= chromium
 export MUJOCO_GL ?= egl
 
-.PHONY: run test test-fast bench install chromium clean
+.PHONY: run test test-fast bench install lock chromium clean
 
-$(STAMP): pyproject.toml
+# torch 2.13.0 first: its CPU wheel is the one pip finds locally; any other torch pulls a
+# CUDA build of several GB.
+$(STAMP): pyproject.toml $(LOCK)
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/pip install --quiet --upgrade pip
-	# torch 2.13.0 first: its CPU build lies on this machine's disk; any other torch
-	# pulls a CUDA build of several GB.
-	$(BIN)/pip install --quiet torch==2.13.0
-	$(BIN)/pip install --quiet -e '.[dev,cluster]'
+	$(BIN)/pip install --quiet -c $(LOCK) torch==2.13.0
+	$(BIN)/pip install --quiet -c $(LOCK) -e '.[dev,cluster]'
 	touch $(STAMP)
 
 install: $(STAMP)
@@ -43,6 +45,18 @@ chromium:
 
 bench: $(STAMP)
 	$(BIN)/twin bench --json
+
+# Re-resolves every dependency in a scratch venv and writes the lock; then run make test.
+lock:
+	rm -rf .venv-lock
+	$(PYTHON) -m venv .venv-lock
+	.venv-lock/bin/pip install --quiet --upgrade pip
+	.venv-lock/bin/pip install --quiet torch==2.13.0
+	.venv-lock/bin/pip install --quiet -e '.[dev,cluster]'
+	{ sed -n '1,2p' $(LOCK); .venv-lock/bin/pip freeze --exclude-editable | sed 's/+cpu$$//'; } > $(LOCK).new
+	mv $(LOCK).new $(LOCK)
+	rm -rf .venv-lock
+	@echo "wrote $(LOCK); make test checks it"
 
 clean:
 	rm -rf $(VENV)

@@ -99,16 +99,35 @@ def test_a_rehearsal_of_k_steps_changes_the_policy_and_repeats_for_a_seed(record
     assert len(row["partner_r2"]) == 2
 
 
+def _within_the_kernels_spread(got: dict, expected: dict, steps: int) -> list[str]:
+    """The keys where a session's metrics left the spread that BLAS kernels alone make.
+
+    The reference was recorded on another CPU; OpenBLAS kernels round the IK's products
+    differently, which moves U, L and sigma by up to 7e-4 relative over three episodes and the
+    counted fractions (delta, phi) by a step or two (docs/reproducibility.md). The margins are
+    several times that, and far below what a changed reward, learner or subject moves.
+    """
+    margins = {"U": ("rel", 5e-3), "L": ("rel", 5e-3), "sigma": ("rel", 5e-3),
+               "mu_x": ("abs", 2e-4), "mu_y": ("abs", 2e-4),  # [m]
+               "delta": ("abs", 3.5 / steps), "phi": ("abs", 3.5 / steps)}
+    off = []
+    for key, want in expected.items():
+        kind, margin = margins[key]
+        scale = abs(want) if kind == "rel" else 1.0
+        if not abs(got[key] - want) <= margin * scale:
+            off.append(f"{key}: {got[key]!r} vs {want!r}")
+    return off
+
+
 @pytest.mark.timeout(240)
 @pytest.mark.parametrize("name", ["open_evl", "walled_bayes", "open_fixed"])
-def test_no_rehearsal_reproduces_the_sessions_of_the_base_commit_to_the_digit(name, tmp_path):
+def test_no_rehearsal_reproduces_the_sessions_of_the_base_commit_within_the_kernels_spread(name, tmp_path):
     reference = json.loads(REFERENCE.read_text())["sessions"][name]
     board, method = name.split("_")
     config = SessionConfig(board, method, 1, iterations=3, steps=300, validation_steps=300, rehearsal_steps=0)
     result = run_session(config, tmp_path)
-    for row, expected in zip(result.iterations, reference["iterations"], strict=True):
-        assert {k: row[k] for k in expected} == expected
-    assert {k: result.validation[k] for k in reference["validation"]} == reference["validation"]
+    rows = [*zip(result.iterations, reference["iterations"], strict=True), (result.validation, reference["validation"])]
+    assert [_within_the_kernels_spread(got, want, config.steps + 1) for got, want in rows] == [[]] * len(rows)
 
 
 @pytest.mark.timeout(240)
