@@ -18,7 +18,7 @@ MICO_XML: Path = Path(__file__).parent / "mico.xml"
 
 # The backends load python-can and dm_control; import them only when asked for, so the
 # model's facts stay cheap to import (the IK needs only those).
-_BACKENDS = {"CanMico": "robots.mico.can_arm", "SimMico": "robots.mico.sim"}
+_BACKENDS = {"CanMico": "robots.mico.can_arm", "KinovaMico": "robots.mico.kinova", "SimMico": "robots.mico.sim"}
 
 
 def __getattr__(name: str):
@@ -38,6 +38,7 @@ __all__ = [
     "JOINT_NAMES",
     "JOINT_UPPER",
     "JointState",
+    "KinovaMico",
     "MICO_XML",
     "MicoError",
     "SimMico",

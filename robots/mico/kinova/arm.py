@@ -1,0 +1,399 @@
+"""``KinovaMico``: the :class:`~robots.mico.arm.Arm` interface over Kinova's own SDK, on USB.
+
+The way kinova-ros drives the arm: ``InitAPI``, the arm picked by serial number
+(``GetDevices`` / ``SetActiveDevice``), ``StartControlAPI``, ``SetAngularControl``; then
+angular-velocity trajectory points (``SendBasicTrajectory``), one per 10 ms cycle of the
+arm's base, from a thread of its own held to 100 Hz by one :class:`~robots.pacing.Pacer`.
+A velocity point holds for one cycle: an arm whose stream stops, stops.
+
+Each cycle the thread reads the joint angles (``GetAngularPosition``) and sends the
+velocity that drives them to the last joint target; it reads one more of velocities,
+torques, currents and the trajectory FIFO's fill in turn, so a cycle costs three USB calls.
+
+Safety rules, as :class:`~robots.mico.can_arm.CanMico`'s:
+
+* targets that are NaN, infinite or of the wrong shape raise :class:`InvalidTargetError`;
+* every target is clipped with :func:`~robots.mico.limits.clip_targets` against the last
+  measured position: inside the joint ranges and one ``control_dt`` step of the speed
+  limits; a measured position so far out of a range that no target is both in it and one
+  step away stops the arm and raises :class:`NoSafeTarget`;
+* the velocity streamed is within the speed limits and never leaves a joint range in one
+  cycle;
+* a joint state older than ``feedback_timeout`` stops the arm and raises
+  :class:`FeedbackTimeout`; a FIFO holding more than ``BACKLOG_LIMIT`` points (points sent
+  faster than the base takes them) raises :class:`TrajectoryBacklog`;
+* every SDK call's return code is checked; an error code is named in one line
+  (:class:`KinovaCallFailed`), stops the arm and is raised by every later call until
+  ``disconnect()``.
+
+On stop: ``EraseAllTrajectories`` and one zero-velocity point; on disconnect, after those,
+``StopControlAPI`` and ``CloseAPI``.
+"""
+
+from __future__ import annotations
+
+import os
+import threading
+
+import numpy as np
+
+from robots.mico.arm import Arm, JointState
+from robots.mico.errors import (
+    ArmStopped,
+    FeedbackTimeout,
+    MicoError,
+    NoSafeTarget,
+    NotConnectedError,
+    check_positive,
+    check_targets,
+)
+from robots.mico.kinova import types as t
+from robots.mico.kinova import units
+from robots.mico.kinova.errors import KinovaCallFailed, KinovaDeviceNotFound, TrajectoryBacklog
+from robots.mico.kinova.sdk import DEFAULT_LIBRARY, KinovaSdk
+from robots.mico.limits import JOINT_LOWER, JOINT_NAMES, JOINT_UPPER, VELOCITY_LIMIT, clip_targets
+from robots.pacing import Clock, Pacer, WallClock
+
+# The base's control cycle [s]: one angular-velocity point per cycle.
+STREAM_PERIOD = 0.01
+# Time in which the streamed velocity would close the gap to the target [s]: three cycles,
+# so that the one cycle the base takes to act on a point cannot make the loop ring.
+RESPONSE_TIME = 0.03
+# Most points the FIFO may hold before the stream counts as too fast (50 ms of lag).
+BACKLOG_LIMIT = 5
+# How long stop() waits for the stream thread to erase the trajectories [s].
+STOP_WAIT = 0.05
+# Intervals between points kept for the statistics (10 minutes at 100 Hz).
+INTERVALS_KEPT = 60_000
+# The readings taken one per cycle, in turn, after the angles.
+_ROTATION = ("GetAngularVelocity", "GetAngularForce", "GetAngularCurrent", "GetGlobalTrajectoryInfo")
+
+
+def _six(answer: t.AngularPosition) -> np.ndarray:
+    a = answer.Actuators
+    return np.array([a.Actuator1, a.Actuator2, a.Actuator3, a.Actuator4, a.Actuator5, a.Actuator6], dtype=float)
+
+
+def _serial(device: t.KinovaDevice) -> str:
+    return device.SerialNumber.decode("ascii", "replace").strip()
+
+
+class KinovaMico(Arm):
+    """The real MICO, through Kinova's USB command layer.
+
+    Args:
+        library: Path of Kinova's ``USBCommandLayerUbuntu.so``, or a name on the loader's path.
+        serial: Serial number of the arm to drive; None: the only MICO on USB.
+        feedback_timeout: Longest time without a joint reading [s].
+        control_dt: Time between two ``send_targets`` calls [s]; one step of the joint
+            speed limits is allowed per call.
+        clock: Where the stream's time comes from; the wall clock by default.
+
+    Raises:
+        KinovaSdkMissing: The library cannot be loaded (at construction: before any arm moves).
+
+    Attributes:
+        points_sent: Velocity points sent since ``connect()``.
+        fifo_count: Points in the base's FIFO at the last look.
+    """
+
+    def __init__(
+        self,
+        library: str | os.PathLike = DEFAULT_LIBRARY,
+        serial: str | None = None,
+        feedback_timeout: float = 0.1,
+        control_dt: float = 0.01,
+        clock: Clock | None = None,
+    ) -> None:
+        check_positive(feedback_timeout=feedback_timeout, control_dt=control_dt)
+        self.sdk = KinovaSdk(library)
+        self.serial = serial
+        self.feedback_timeout = feedback_timeout
+        self.control_dt = control_dt
+        self.clock: Clock = clock if clock is not None else WallClock()
+        self._connected = False
+        self._thread: threading.Thread | None = None
+        self._lock = threading.Lock()  # guards the readings and the target; never taken by stop()
+        self.device: t.KinovaDevice | None = None
+        self._reset()
+
+    def _reset(self) -> None:
+        self._position_deg = np.zeros(6)
+        self._velocity_reading = np.zeros(6)
+        self._torque_nm = np.zeros(6)
+        self._current_a = np.zeros(6)
+        self._read_at = np.full(3, -np.inf)  # clock time of the angles, velocities, torques [s]
+        self._q_target: np.ndarray | None = None
+        self._running = False
+        self._error: MicoError | None = None
+        self._stop_requests = 0
+        self._stops_done = 0
+        self.points_sent = 0
+        self.fifo_count = 0
+        self._intervals = np.zeros(INTERVALS_KEPT)
+        self._last_point = -np.inf
+
+    # Connection.
+
+    @property
+    def is_connected(self) -> bool:
+        return self._connected
+
+    def connect(self) -> None:
+        """Opens the SDK, picks the arm, takes control and starts the 100 Hz stream.
+
+        Idempotent. After ``stop()`` or an error, ``disconnect()`` first.
+
+        Raises:
+            KinovaCallFailed: An SDK call returned an error code (named).
+            KinovaDeviceNotFound: No MICO on USB, or none with ``serial``.
+        """
+        if self._connected:
+            return
+        self._reset()
+        self.sdk.call("InitAPI")
+        self._connected = True
+        try:
+            self.device = self._pick(self.sdk.devices())
+            self.sdk.call("SetActiveDevice", self.device)
+            self.sdk.call("StartControlAPI")
+            self.sdk.call("SetAngularControl")
+            self.sdk.call("EraseAllTrajectories")
+            now = self.clock.now()
+            self._take("GetAngularPosition", now)
+            for name in _ROTATION:
+                self._take(name, now)
+            self._q_target = units.angles_from_kinova(self._position_deg)
+            self._running = True
+            self._thread = threading.Thread(target=self._stream, name="KinovaMico-stream", daemon=True)
+            self._thread.start()
+        except BaseException:
+            self.disconnect()
+            raise
+
+    def _pick(self, devices: list[t.KinovaDevice]) -> t.KinovaDevice:
+        """The arm asked for by serial, or the only one."""
+        found = ", ".join(f"{_serial(d)} ({t.MICO_DEVICE_TYPES.get(d.DeviceType, f'device type {d.DeviceType}, not a 6-DOF MICO')})" for d in devices) or "none"
+        if self.serial is not None:
+            chosen = [d for d in devices if _serial(d) == self.serial]
+            if not chosen:
+                raise KinovaDeviceNotFound(f"no Kinova arm with serial {self.serial!r} on USB; arms found: {found}.")
+        else:
+            chosen = devices
+            if len(chosen) > 1:
+                raise KinovaDeviceNotFound(f"{len(chosen)} Kinova arms on USB: {found}; choose one with --kinova-serial.")
+            if not chosen:
+                raise KinovaDeviceNotFound(
+                    "no Kinova arm on USB: is the MICO powered and plugged in, and does the udev "
+                    "rule for vendor 22cd let this user open it (docs/hardware.md)?"
+                )
+        if chosen[0].DeviceType not in t.MICO_DEVICE_TYPES:
+            raise KinovaDeviceNotFound(f"the arm {found} is not a 6-DOF MICO; this backend drives only the m1n6s200.")
+        return chosen[0]
+
+    def disconnect(self) -> None:
+        """Stops the arm, ends the stream, releases control and closes the SDK; idempotent.
+
+        The SDK calls of the shutdown are checked too; their failures (after the link was
+        lost they all fail) are kept in :attr:`shutdown_errors`, not raised over the error
+        that ended the connection.
+        """
+        if not self._connected:
+            return
+        self.stop()
+        self._running = False
+        if self._thread is not None and self._thread is not threading.current_thread():
+            self._thread.join(timeout=1.0)
+        self._thread = None
+        self.shutdown_errors: list[str] = []
+        if self._stops_done < self._stop_requests:
+            self._halt()  # the stream never ran, or ended before it could
+        for name in ("StopControlAPI", "CloseAPI"):
+            try:
+                self.sdk.call(name)
+            except KinovaCallFailed as exc:
+                self.shutdown_errors.append(str(exc))
+        self._connected = False
+
+    # The arm interface.
+
+    def read_state(self) -> JointState:
+        """Returns the latest joint state [rad, rad/s, Nm].
+
+        ``timestamp`` is the clock time of the oldest of its three readings [s].
+
+        Raises:
+            NotConnectedError: Before ``connect()``.
+            FeedbackTimeout: A reading is older than ``feedback_timeout``.
+            MicoError: Any earlier error of this connection, again.
+        """
+        self._check()
+        with self._lock:
+            return JointState(
+                position=units.angles_from_kinova(self._position_deg),
+                velocity=units.velocities_from_kinova(self._velocity_reading),
+                torque=self._torque_nm.copy(),
+                timestamp=float(self._read_at.min()),
+            )
+
+    def read_currents(self) -> np.ndarray:
+        """The joints' motor currents at the last reading [A], shape (6,)."""
+        self._check()
+        with self._lock:
+            return self._current_a.copy()
+
+    def send_targets(self, q_target: np.ndarray) -> np.ndarray:
+        """Sets the joint targets [rad] the stream drives to, clipped into the ranges and
+        one step of the speed limits from the measured position.
+
+        Returns:
+            The targets set [rad].
+
+        Raises:
+            InvalidTargetError: NaN, infinite or wrongly shaped targets (nothing set).
+            ArmStopped: After ``stop()`` (nothing set).
+            NoSafeTarget: No target is safe (the arm is stopped first).
+            MicoError: Any error :meth:`read_state` raises.
+        """
+        self._check()
+        q_target = check_targets(q_target)
+        if self._stop_requests:
+            raise ArmStopped("KinovaMico was stopped; disconnect() and connect() again to send targets.")
+        with self._lock:
+            q_measured = units.angles_from_kinova(self._position_deg)
+        step = VELOCITY_LIMIT * self.control_dt
+        unsafe = np.maximum(JOINT_LOWER, q_measured - step) > np.minimum(JOINT_UPPER, q_measured + step)
+        if unsafe.any():
+            error = NoSafeTarget(
+                f"{', '.join(JOINT_NAMES[i] for i in np.flatnonzero(unsafe))} measured at "
+                f"{np.rad2deg(q_measured[unsafe]).round(3).tolist()} deg, more than one speed "
+                "step outside the joint range: no target is safe; the arm was stopped."
+            )
+            self._fail(error)
+            raise error
+        q_sent = clip_targets(q_target, q_measured, self.control_dt)
+        with self._lock:
+            self._q_target = q_sent
+        return q_sent
+
+    def stop(self) -> None:
+        """Stops the arm: no more velocity points, the FIFO erased, one zero-velocity point.
+
+        Safe in a signal handler: it takes no lock. It raises a flag that
+        :meth:`send_targets` and the stream honour at once; the stream thread erases the
+        trajectories within one cycle, and this waits at most ``STOP_WAIT`` for it.
+        """
+        self._stop_requests += 1
+        thread = self._thread
+        if thread is None or not thread.is_alive() or thread is threading.current_thread():
+            if self._connected:
+                self._halt()
+            return
+        deadline = self.clock.now() + STOP_WAIT
+        while self._stops_done < self._stop_requests and self.clock.now() < deadline and thread.is_alive():
+            self.clock.sleep(0.001)
+
+    def command_intervals(self) -> np.ndarray:
+        """Time between two velocity points as the stream sent them [s] (the last ``INTERVALS_KEPT``)."""
+        n = max(0, self.points_sent - 1)
+        return self._intervals[: min(n, INTERVALS_KEPT)].copy()
+
+    # The stream.
+
+    def _halt(self) -> None:
+        """EraseAllTrajectories and one zero-velocity point; errors become the connection's."""
+        requests = self._stop_requests
+        try:
+            self.sdk.call("EraseAllTrajectories")
+            self.sdk.send_velocity([0.0] * t.MAX_ACTUATORS)
+        except KinovaCallFailed as exc:
+            if self._error is None:
+                self._error = exc
+        self._stops_done = requests
+
+    def _fail(self, error: MicoError) -> None:
+        """Records the first error of the connection and stops the arm."""
+        if self._error is None:
+            self._error = error
+        self._stop_requests += 1
+        if self._thread is None or self._thread is threading.current_thread():
+            self._halt()
+
+    def _check(self) -> None:
+        if not self._connected:
+            raise NotConnectedError("KinovaMico is not connected; call connect() first.")
+        if self._error is None:
+            age = self.clock.now() - float(self._read_at.min())
+            if age > self.feedback_timeout:
+                self._fail(self._stale(age))
+        if self._error is not None:
+            raise self._error
+
+    def _stale(self, age: float) -> FeedbackTimeout:
+        return FeedbackTimeout(
+            f"no joint reading from Kinova's SDK for {age * 1e3:.0f} ms (feedback timeout "
+            f"{self.feedback_timeout * 1e3:.0f} ms); the arm was stopped."
+        )
+
+    def _take(self, name: str, now: float) -> None:
+        """One reading through the SDK, stored with the time ``now`` [s]."""
+        if name == "GetGlobalTrajectoryInfo":
+            self.fifo_count = int(self.sdk.fifo().TrajectoryCount)
+            return
+        values = _six(self.sdk.angular(name))
+        with self._lock:
+            if name == "GetAngularPosition":
+                self._position_deg, self._read_at[0] = values, now
+            elif name == "GetAngularVelocity":
+                self._velocity_reading, self._read_at[1] = values, now
+            elif name == "GetAngularForce":
+                self._torque_nm, self._read_at[2] = values, now
+            else:
+                self._current_a = values
+
+    def _velocity(self) -> np.ndarray:
+        """The velocity [rad/s] that drives the joints to the target: within the speed
+        limits, and one cycle of it keeps every joint inside its range."""
+        with self._lock:
+            q = units.angles_from_kinova(self._position_deg)
+            q_target = self._q_target
+        v = np.clip((q_target - q) / RESPONSE_TIME, -VELOCITY_LIMIT, VELOCITY_LIMIT)
+        lower = np.minimum((JOINT_LOWER - q) / STREAM_PERIOD, 0.0)
+        upper = np.maximum((JOINT_UPPER - q) / STREAM_PERIOD, 0.0)
+        return np.clip(v, lower, upper)
+
+    def _send(self, v: np.ndarray) -> None:
+        self.sdk.send_velocity([*units.velocities_to_kinova(v), 0.0])
+        now = self.clock.now()
+        if self.points_sent:
+            self._intervals[(self.points_sent - 1) % INTERVALS_KEPT] = now - self._last_point
+        self._last_point = now
+        self.points_sent += 1
+
+    def _stream(self) -> None:
+        pacer = Pacer(STREAM_PERIOD, self.clock)
+        cycle = 0
+        while self._running:
+            try:
+                if self._stops_done != self._stop_requests:
+                    self._halt()
+                before = self._read_at[0]
+                now = self.clock.now()
+                self._take("GetAngularPosition", now)
+                if now - before > self.feedback_timeout and self._error is None:
+                    self._fail(self._stale(now - before))
+                self._take(_ROTATION[cycle % len(_ROTATION)], now)
+                if self.fifo_count > BACKLOG_LIMIT and self._error is None:
+                    self._fail(TrajectoryBacklog(
+                        f"the base's trajectory FIFO holds {self.fifo_count} points (at most "
+                        f"{BACKLOG_LIMIT}): points arrive faster than its 100 Hz takes them; "
+                        "the arm was stopped."
+                    ))
+                if not self._stop_requests:
+                    self._send(self._velocity())
+            except KinovaCallFailed as exc:
+                self._fail(exc.stopped())
+                if exc.link_lost:
+                    return  # nothing more goes through; the next call raises the error
+            cycle += 1
+            pacer.wait()
