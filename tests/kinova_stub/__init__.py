@@ -50,7 +50,7 @@ class Stub:
         lib.StubConsumeHz.argtypes = [ctypes.c_double]
         lib.StubAddDevice.argtypes = [ctypes.c_char_p, ctypes.c_int]
         lib.StubSizeof.argtypes = [ctypes.c_char_p]
-        for name in ("StubPoints", "StubRefused", "StubClamped", "StubPointTimes"):
+        for name in ("StubPoints", "StubRefused", "StubPointTimes"):
             getattr(lib, name).restype = ctypes.c_long
         lib.StubPointTimes.argtypes = [ctypes.POINTER(ctypes.c_double), ctypes.c_long]
 
@@ -108,10 +108,6 @@ class Stub:
         return int(self.lib.StubRefused())
 
     @property
-    def clamped(self) -> int:
-        return int(self.lib.StubClamped())
-
-    @property
     def fifo_count(self) -> int:
         return int(self.lib.StubFifoCount())
 
@@ -127,6 +123,11 @@ class Stub:
 
     def clear_calls(self) -> None:
         self.lib.StubClearLog()
+
+    def active_serial(self) -> str:
+        out = ctypes.create_string_buffer(21)
+        self.lib.StubActiveSerial(out)
+        return out.value.decode()
 
     def sizeof(self, name: str) -> int:
         return self.lib.StubSizeof(name.encode())

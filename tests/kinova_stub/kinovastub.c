@@ -87,9 +87,9 @@ static struct {
     long points;         /* points accepted */
     double point_times[POINTS_KEPT];
     long refused;        /* points refused: FIFO full */
-    long clamped;        /* points with a velocity beyond the limits */
     float last_point[7];
     char log[CALL_LOG];
+    char active_serial[20];
 } s;
 
 static double raw_now(void) {
@@ -139,10 +139,11 @@ static void run_base(void) {
             if (s.consume_credit > 1.0) s.consume_credit = 1.0;
             for (i = 0; i < 6; i++) s.v[i] = 0.0;
         }
-        for (i = 0; i < 6; i++) {
-            s.q[i] += s.v[i] * CYCLE;
-            if (s.q[i] < LOWER[i]) { s.q[i] = LOWER[i]; s.v[i] = 0.0; }
-            if (s.q[i] > UPPER[i]) { s.q[i] = UPPER[i]; s.v[i] = 0.0; }
+        for (i = 0; i < 6; i++) {  /* a joint stops at its range's end (or where it is, if beyond) */
+            double q = s.q[i] + s.v[i] * CYCLE;
+            if (s.v[i] < 0 && q < LOWER[i]) { q = s.q[i] < LOWER[i] ? s.q[i] : LOWER[i]; s.v[i] = 0.0; }
+            if (s.v[i] > 0 && q > UPPER[i]) { q = s.q[i] > UPPER[i] ? s.q[i] : UPPER[i]; s.v[i] = 0.0; }
+            s.q[i] = q;
         }
     }
     if (s.next_cycle <= now) s.next_cycle = now + CYCLE;  /* a clock jump: no burst */
@@ -198,7 +199,11 @@ int GetDevices(KinovaDevice list[MAX_KINOVA_DEVICE], int *result) {
 int SetActiveDevice(KinovaDevice device) {
     ENTER("SetActiveDevice", 1, 0)
     for (int i = 0; i < s.device_count; i++)
-        if (!strncmp(s.devices[i].SerialNumber, device.SerialNumber, sizeof device.SerialNumber)) { s.active = 1; LEAVE(NO_ERROR_KINOVA) }
+        if (!strncmp(s.devices[i].SerialNumber, device.SerialNumber, sizeof device.SerialNumber)) {
+            s.active = 1;
+            memcpy(s.active_serial, device.SerialNumber, sizeof s.active_serial);
+            LEAVE(NO_ERROR_KINOVA)
+        }
     LEAVE(ERROR_INVALID_PARAM)
 }
 
@@ -241,15 +246,14 @@ int SendBasicTrajectory(TrajectoryPoint point) {
     if (point.Position.Type != ANGULAR_VELOCITY) { LEAVE(ERROR_INVALID_PARAM) }
     if (s.fifo_count >= FIFO_SIZE) { s.refused++; LEAVE(ERROR_OPERATION_INCOMPLETED) }
     const float *a = &point.Position.Actuators.Actuator1;
-    int slot = (s.fifo_head + s.fifo_count) % FIFO_SIZE, over = 0;
+    int slot = (s.fifo_head + s.fifo_count) % FIFO_SIZE;
     for (int i = 0; i < 6; i++) {
         double v = a[i];
-        if (v > SPEED_LIMIT[i]) { v = SPEED_LIMIT[i]; over = 1; }
-        if (v < -SPEED_LIMIT[i]) { v = -SPEED_LIMIT[i]; over = 1; }
+        if (v > SPEED_LIMIT[i]) v = SPEED_LIMIT[i];
+        if (v < -SPEED_LIMIT[i]) v = -SPEED_LIMIT[i];
         s.fifo[slot][i] = (float)v;
     }
     for (int i = 0; i < 7; i++) s.last_point[i] = a[i];
-    s.clamped += over;
     s.fifo_count++;
     if (s.points < POINTS_KEPT) s.point_times[s.points] = raw_now();
     s.points++;
@@ -273,7 +277,6 @@ void StubAngles(double deg[6]) { pthread_mutex_lock(&lock); run_base(); memcpy(d
 void StubLastPoint(double out[7]) { pthread_mutex_lock(&lock); for (int i = 0; i < 7; i++) out[i] = s.last_point[i]; pthread_mutex_unlock(&lock); }
 long StubPoints(void) { return s.points; }
 long StubRefused(void) { return s.refused; }
-long StubClamped(void) { return s.clamped; }
 int StubFifoCount(void) { return s.fifo_count; }
 int StubState(void) { return s.initialized | s.active << 1 | s.control << 2 | s.angular << 3; }
 long StubPointTimes(double *out, long max) {
@@ -290,3 +293,4 @@ void StubCallLog(char *out, int size) {
     pthread_mutex_unlock(&lock);
 }
 void StubClearLog(void) { pthread_mutex_lock(&lock); s.log[0] = 0; pthread_mutex_unlock(&lock); }
+void StubActiveSerial(char out[21]) { pthread_mutex_lock(&lock); memcpy(out, s.active_serial, 20); out[20] = 0; pthread_mutex_unlock(&lock); }

@@ -49,7 +49,12 @@ from robots.mico.errors import (
 )
 from robots.mico.kinova import types as t
 from robots.mico.kinova import units
-from robots.mico.kinova.errors import KinovaCallFailed, KinovaDeviceNotFound, TrajectoryBacklog
+from robots.mico.kinova.errors import (
+    KinovaCallFailed,
+    KinovaDeviceNotFound,
+    KinovaSdkMissing,
+    TrajectoryBacklog,
+)
 from robots.mico.kinova.sdk import DEFAULT_LIBRARY, KinovaSdk
 from robots.mico.limits import JOINT_LOWER, JOINT_NAMES, JOINT_UPPER, VELOCITY_LIMIT, clip_targets
 from robots.pacing import Clock, Pacer, WallClock
@@ -65,6 +70,13 @@ BACKLOG_LIMIT = 5
 STOP_WAIT = 0.05
 # Intervals between points kept for the statistics (10 minutes at 100 Hz).
 INTERVALS_KEPT = 60_000
+# The codes InitAPI returns with Kinova's library but no comm layer, and with no arm on USB.
+ERROR_LOAD_COMM_DLL = 2002
+ERROR_NO_DEVICE_FOUND = 1015
+NO_ARM = (
+    "Is the MICO powered and plugged in, and does the udev rule for USB vendor 22cd let this "
+    "user open it (docs/hardware.md)?"
+)
 # The readings taken one per cycle, in turn, after the angles.
 _ROTATION = ("GetAngularVelocity", "GetAngularForce", "GetAngularCurrent", "GetGlobalTrajectoryInfo")
 
@@ -115,6 +127,7 @@ class KinovaMico(Arm):
         self._thread: threading.Thread | None = None
         self._lock = threading.Lock()  # guards the readings and the target; never taken by stop()
         self.device: t.KinovaDevice | None = None
+        self.shutdown_errors: list[str] = []
         self._reset()
 
     def _reset(self) -> None:
@@ -151,7 +164,7 @@ class KinovaMico(Arm):
         if self._connected:
             return
         self._reset()
-        self.sdk.call("InitAPI")
+        self._init_api()
         self._connected = True
         try:
             self.device = self._pick(self.sdk.devices())
@@ -171,6 +184,21 @@ class KinovaMico(Arm):
             self.disconnect()
             raise
 
+    def _init_api(self) -> None:
+        """InitAPI, with what to do for the two codes it gives on a desk without a working setup."""
+        try:
+            self.sdk.call("InitAPI")
+        except KinovaCallFailed as exc:
+            if exc.code == ERROR_LOAD_COMM_DLL:
+                raise KinovaSdkMissing(
+                    f"Kinova's InitAPI returned {t.error_name(exc.code)}: the command layer "
+                    f"{self.sdk.library!r} loads USBCommLayerUbuntu.so (and libusb-1.0) by name; put "
+                    "the folder holding both on LD_LIBRARY_PATH, or install both where ldconfig finds them."
+                ) from exc
+            if exc.code == ERROR_NO_DEVICE_FOUND:
+                raise KinovaDeviceNotFound(f"Kinova's InitAPI returned {t.error_name(exc.code)}. {NO_ARM}") from exc
+            raise
+
     def _pick(self, devices: list[t.KinovaDevice]) -> t.KinovaDevice:
         """The arm asked for by serial, or the only one."""
         found = ", ".join(f"{_serial(d)} ({t.MICO_DEVICE_TYPES.get(d.DeviceType, f'device type {d.DeviceType}, not a 6-DOF MICO')})" for d in devices) or "none"
@@ -183,10 +211,7 @@ class KinovaMico(Arm):
             if len(chosen) > 1:
                 raise KinovaDeviceNotFound(f"{len(chosen)} Kinova arms on USB: {found}; choose one with --kinova-serial.")
             if not chosen:
-                raise KinovaDeviceNotFound(
-                    "no Kinova arm on USB: is the MICO powered and plugged in, and does the udev "
-                    "rule for vendor 22cd let this user open it (docs/hardware.md)?"
-                )
+                raise KinovaDeviceNotFound(f"GetDevices lists no Kinova arm. {NO_ARM}")
         if chosen[0].DeviceType not in t.MICO_DEVICE_TYPES:
             raise KinovaDeviceNotFound(f"the arm {found} is not a 6-DOF MICO; this backend drives only the m1n6s200.")
         return chosen[0]
@@ -205,7 +230,7 @@ class KinovaMico(Arm):
         if self._thread is not None and self._thread is not threading.current_thread():
             self._thread.join(timeout=1.0)
         self._thread = None
-        self.shutdown_errors: list[str] = []
+        self.shutdown_errors = []
         if self._stops_done < self._stop_requests:
             self._halt()  # the stream never ran, or ended before it could
         for name in ("StopControlAPI", "CloseAPI"):
