@@ -369,7 +369,7 @@ def test_feedback_older_than_the_limit_stops_the_arm(stub):
     with arm:
         arm.read_state()
         stub.stall(0.4)  # every call now takes 0.4 s: the USB hangs
-        with pytest.raises(FeedbackTimeout, match=r"no joint reading from Kinova's SDK for \d+ ms \(feedback timeout 100 ms\)"):
+        with pytest.raises(FeedbackTimeout, match=r"no joint reading from Kinova's SDK for \d+ ms \([^;]+; feedback timeout 100 ms\)"):
             deadline = time.monotonic() + 3.0
             while time.monotonic() < deadline:
                 arm.read_state()

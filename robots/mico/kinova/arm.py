@@ -66,6 +66,8 @@ STREAM_PERIOD = 0.01
 RESPONSE_TIME = 0.03
 # Most points the FIFO may hold before the stream counts as too fast (50 ms of lag).
 BACKLOG_LIMIT = 5
+# Longest wait of a call for a stream thread that did not run to take its readings [s].
+STREAM_WAIT = 1.0
 # How long stop() waits for the stream thread to erase the trajectories [s].
 STOP_WAIT = 0.05
 # Intervals between points kept for the statistics (10 minutes at 100 Hz).
@@ -145,6 +147,7 @@ class KinovaMico(Arm):
         self.fifo_count = 0
         self._intervals = np.zeros(INTERVALS_KEPT)
         self._last_point = -np.inf
+        self._call_started = np.inf  # when the stream's SDK call in progress began [s]
 
     # Connection.
 
@@ -172,10 +175,9 @@ class KinovaMico(Arm):
             self.sdk.call("StartControlAPI")
             self.sdk.call("SetAngularControl")
             self.sdk.call("EraseAllTrajectories")
-            now = self.clock.now()
-            self._take("GetAngularPosition", now)
+            self._take("GetAngularPosition")
             for name in _ROTATION:
-                self._take(name, now)
+                self._take(name)
             self._q_target = units.angles_from_kinova(self._position_deg)
             self._running = True
             self._thread = threading.Thread(target=self._stream, name="KinovaMico-stream", daemon=True)
@@ -347,25 +349,53 @@ class KinovaMico(Arm):
     def _check(self) -> None:
         if not self._connected:
             raise NotConnectedError("KinovaMico is not connected; call connect() first.")
-        if self._error is None:
-            age = self.clock.now() - float(self._read_at.min())
-            if age > self.feedback_timeout:
-                self._fail(self._stale(age))
+        if self._error is None and self._running:
+            now = self.clock.now()
+            if now - float(self._read_at.min()) > self.feedback_timeout:
+                self._await_stream(now)
         if self._error is not None:
             raise self._error
 
-    def _stale(self, age: float) -> FeedbackTimeout:
+    def _await_stream(self, now: float) -> None:
+        """Judges stale readings: an SDK call hanging longer than the feedback timeout fails
+        the connection; a stream thread that merely did not run (this PC busy elsewhere;
+        without points the base stops the arm by itself) is waited for, up to ``STREAM_WAIT``.
+        """
+        deadline = now + STREAM_WAIT
+        while self._error is None:
+            t_now = self.clock.now()
+            if t_now - self._call_started > self.feedback_timeout:
+                self._fail(self._stale(t_now - self._call_started, "a call that has not returned"))
+            elif t_now - float(self._read_at.min()) <= self.feedback_timeout:
+                return
+            elif t_now > deadline or not (self._thread is not None and self._thread.is_alive()):
+                self._fail(self._stale(t_now - float(self._read_at.min()), "no reading"))
+            else:
+                self.clock.sleep(0.001)
+
+    def _stale(self, age: float, what: str) -> FeedbackTimeout:
         return FeedbackTimeout(
-            f"no joint reading from Kinova's SDK for {age * 1e3:.0f} ms (feedback timeout "
-            f"{self.feedback_timeout * 1e3:.0f} ms); the arm was stopped."
+            f"no joint reading from Kinova's SDK for {age * 1e3:.0f} ms ({what}; feedback "
+            f"timeout {self.feedback_timeout * 1e3:.0f} ms); the arm was stopped."
         )
 
-    def _take(self, name: str, now: float) -> None:
-        """One reading through the SDK, stored with the time ``now`` [s]."""
-        if name == "GetGlobalTrajectoryInfo":
-            self.fifo_count = int(self.sdk.fifo().TrajectoryCount)
-            return
-        values = _six(self.sdk.angular(name))
+    def _take(self, name: str) -> None:
+        """One reading through the SDK, stored with the time it returned [s].
+
+        A call that took longer than the feedback timeout (the USB hung) fails the
+        connection: the arm went that long without a reading.
+        """
+        started = self._call_started = self.clock.now()
+        try:
+            if name == "GetGlobalTrajectoryInfo":
+                self.fifo_count = int(self.sdk.fifo().TrajectoryCount)
+                return
+            values = _six(self.sdk.angular(name))
+        finally:
+            now = self.clock.now()
+            self._call_started = np.inf
+        if now - started > self.feedback_timeout and self._error is None:
+            self._fail(self._stale(now - started, f"{name} took that long"))
         with self._lock:
             if name == "GetAngularPosition":
                 self._position_deg, self._read_at[0] = values, now
@@ -402,12 +432,8 @@ class KinovaMico(Arm):
             try:
                 if self._stops_done != self._stop_requests:
                     self._halt()
-                before = self._read_at[0]
-                now = self.clock.now()
-                self._take("GetAngularPosition", now)
-                if now - before > self.feedback_timeout and self._error is None:
-                    self._fail(self._stale(now - before))
-                self._take(_ROTATION[cycle % len(_ROTATION)], now)
+                self._take("GetAngularPosition")
+                self._take(_ROTATION[cycle % len(_ROTATION)])
                 if self.fifo_count > BACKLOG_LIMIT and self._error is None:
                     self._fail(TrajectoryBacklog(
                         f"the base's trajectory FIFO holds {self.fifo_count} points (at most "
