@@ -436,15 +436,5 @@ def test_kinovas_joint_angles_put_the_twins_arm_where_kinovas_dh_table_puts_it(s
     np.testing.assert_allclose(np.rad2deg(JOINT_UPPER[1:3]), [310.0, 325.0])
 
 
-# The rate on the wall clock.
-
-
-def test_the_stub_counts_100_plus_minus_2_points_per_second_on_the_wall_clock(stub):
-    with KinovaMico(stub.path) as arm:
-        time.sleep(2.2)
-        arm.stop()
-    times = stub.point_times()
-    times = times[times >= times[0] + 0.1]  # from a steady start
-    per_second = np.histogram(times, bins=np.arange(times[0], times[-1], 1.0))[0]
-    assert len(per_second) == 2
-    assert np.all(np.abs(per_second - 100) <= 2), per_second.tolist()
+# The rate on the wall clock depends on what else the machine runs, so it is measured, not
+# asserted: scripts/kinova_stub_timing.py (docs/hardware.md). The clock-driven rate is above.

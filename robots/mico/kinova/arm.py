@@ -47,8 +47,8 @@ from robots.mico.errors import (
     check_positive,
     check_targets,
 )
-from robots.mico.kinova import types as t
-from robots.mico.kinova import units
+import robots.mico.kinova.types as t
+import robots.mico.kinova.units as units
 from robots.mico.kinova.errors import (
     KinovaCallFailed,
     KinovaDeviceNotFound,

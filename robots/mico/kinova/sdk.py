@@ -14,7 +14,7 @@ import os
 from pathlib import Path
 
 from robots.mico.kinova.errors import KinovaCallFailed, KinovaSdkMissing
-from robots.mico.kinova import types as t
+import robots.mico.kinova.types as t
 
 # The name kinova-ros gives the command layer; found on the loader's path (LD_LIBRARY_PATH,
 # ldconfig's cache), as kinova-ros finds it.
