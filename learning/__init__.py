@@ -21,12 +21,12 @@ from learning.errors import (
     LearningError,
     UnknownNameError,
 )
-from learning.evl import EvlModel
-from learning.features import FEATURE_NAMES, GuidanceFeatures, spectral_entropy
-from learning.grid import StateGrid
-from learning.kernel import KroneckerKernel
-from learning.reward import METHODS, RewardMap, RewardWeights, evolving_reward
-from learning.smbi import GoalPosterior, Smbi
+from learning.evl.model import EvlModel
+from learning.evl.features import FEATURE_NAMES, GuidanceFeatures, spectral_entropy
+from learning.evl.grid import StateGrid
+from learning.evl.kernel import KroneckerKernel
+from learning.evl.reward import METHODS, RewardMap, RewardWeights, evolving_reward
+from learning.evl.smbi import GoalPosterior, Smbi
 
 __all__ = [
     "ConvergenceError",

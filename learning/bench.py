@@ -17,8 +17,8 @@ import numpy as np
 import torch
 
 from control.board import CONTROL_TIMESTEP
-from learning.evl import EvlModel
-from learning.grid import StateGrid
+from learning.evl.model import EvlModel
+from learning.evl.grid import StateGrid
 from twin.task import EPISODE_STEPS
 
 
@@ -80,15 +80,15 @@ def bench_evl(
 def bench_rehearsal(steps: int = 4096, copies: int | None = None, board: str = "open") -> dict[str, float]:
     """``rehearsal_steps_per_s``: twin + PPO steps per wall second of a rehearsal, one core.
 
-    The workload is a session's (:class:`learning.rehearsal.Rehearsal`): Table I's PPO from
+    The workload is a session's (:class:`learning.agent.rehearsal.Rehearsal`): Table I's PPO from
     the board's pretrained policy, on the twin with a partner model fitted on 400 steps of
     a simulated subject (:func:`partner_episode`) and the reward of the ball's start;
-    ``copies`` twins side by side (default :data:`learning.rehearsal.REHEARSAL_COPIES`).
+    ``copies`` twins side by side (default :data:`learning.agent.rehearsal.REHEARSAL_COPIES`).
     """
-    from learning.ppo import load_ppo
-    from learning.rehearsal import REHEARSAL_COPIES, Rehearsal
-    from learning.reward_env import start_reward
-    from learning.session import pretrained_policy_path
+    from learning.agent.ppo import load_ppo
+    from learning.agent.rehearsal import REHEARSAL_COPIES, Rehearsal
+    from learning.agent.reward_env import start_reward
+    from learning.study.session import pretrained_policy_path
     from twin.bench.loop import one_core
     from twin.gym_env import BoardEnv
 

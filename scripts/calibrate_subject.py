@@ -16,7 +16,7 @@ Parts (``--only``, default all):
 * ``yield``: one episode with ``hold``, ``level`` and ``mirror``: how often subjects yield,
   and the hand-board mismatch [deg] each partner causes (what a subject's tolerance is set by);
 * ``session``: ``--episodes``-episode sessions with ``level`` and ``mirror`` on both boards:
-  ``U`` (Eq. 12, ``learning.metrics.goal_specificity``) of the first two over the last
+  ``U`` (Eq. 12, ``learning.study.metrics.goal_specificity``) of the first two over the last
   two episodes, the belief's spread after the first and the last episode, sessions that
   reach a stop, falls, the largest board tilt.
 
@@ -35,7 +35,7 @@ import numpy as np
 
 import twin
 from control.subject import G_BALL
-from learning.metrics import goal_specificity
+from learning.study.metrics import goal_specificity
 from twin.humans import make_subject
 from twin.policies import level_command
 from twin.scene import BOARDS, load_model

@@ -21,8 +21,8 @@ from pathlib import Path
 
 import numpy as np
 
-from learning.goal_frame import grid_peak
-from learning.grid import StateGrid
+from learning.agent.goal_frame import grid_peak
+from learning.evl.grid import StateGrid
 
 
 def board_peaks(sessions: list[Path]) -> dict[str, float]:

@@ -4,9 +4,9 @@
 
 For each session folder (``twin train --out``) and each k = 1..K of its training
 episodes, fits on episodes 1..k-1 and the first 75 % of episode k and scores the last
-25 % of episode k (:func:`learning.partner_model.held_out_split`), with
+25 % of episode k (:func:`learning.agent.partner_model.held_out_split`), with
 
-* ``ridge``: :func:`learning.partner_model.fit_series` (the model the sessions use);
+* ``ridge``: :func:`learning.agent.partner_model.fit_series` (the model the sessions use);
 * ``ridge_no_previous``: the same without the previous command among the features;
 * ``mlp``: a 2 x 64 tanh network (torch, Adam, early stopping on the training series' tail).
 
@@ -24,10 +24,10 @@ import time
 import numpy as np
 import torch
 
-from learning.partner_model import FEATURE_KEYS, fit_series, held_out_split, r_squared
+from learning.agent.partner_model import FEATURE_KEYS, fit_series, held_out_split, r_squared
 from twin.recording import read_episode
 
-PREVIOUS = slice(6, 8)  # the previous command's columns in learning.partner_model.features
+PREVIOUS = slice(6, 8)  # the previous command's columns in learning.agent.partner_model.features
 
 
 def mlp_predictor(x_train: list[np.ndarray], y_train: list[np.ndarray], seed: int = 0, epochs: int = 400):

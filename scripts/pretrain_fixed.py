@@ -2,7 +2,7 @@
 
 The paper's baseline (section IV-A) is "a pretrained policy that keeps the ball in the
 initial position, which is the midpoint of the two pivots"; ``evl`` and ``bayes`` start
-from it too. It is trained on the reward :func:`learning.reward_env.start_reward` (a
+from it too. It is trained on the reward :func:`learning.agent.reward_env.start_reward` (a
 Gaussian of the distance to the start, 5 cm wide by default) with the paper's Table I PPO
 settings; half of the training episodes start with the ball anywhere on the board
 (:class:`ScatteredStart`). It is saved
@@ -41,15 +41,15 @@ import torch
 import twin
 from cli.commands.common import non_negative_float, positive_float, share
 from control.human import LevelHuman
-from learning.ppo import PPOConfig, make_ppo
-from learning.pretraining import (
+from learning.agent.ppo import PPOConfig, make_ppo
+from learning.agent.pretraining import (
     AgreementBonus,
     PushingHuman,
     ScatteredStart,
     SometimesPushing,
     hold_distances,
 )
-from learning.reward_env import START_REWARD_WIDTH, RewardMapEnv, start_reward
+from learning.agent.reward_env import START_REWARD_WIDTH, RewardMapEnv, start_reward
 
 ROOT = Path(__file__).resolve().parents[1]
 OUT_DIR = ROOT / "assets" / "policies"
@@ -97,7 +97,7 @@ def main(argv: list[str] | None = None) -> int:
         "timesteps": args.timesteps,
         "train_minutes": round(minutes, 2),
         "ppo": {k: v for k, v in vars(config).items()},
-        "reward": f"learning.reward_env.start_reward (Gaussian, {100 * args.width:g} cm)"
+        "reward": f"learning.agent.reward_env.start_reward (Gaussian, {100 * args.width:g} cm)"
         + (f", agreement share {args.agreement:g} (AgreementBonus)" if args.agreement > 0 else ""),
         "partner": f"SometimesPushing({args.push_share:g}, push {args.push:g})"
         if args.push_share > 0 else "LevelHuman()",

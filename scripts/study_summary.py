@@ -3,7 +3,7 @@
     python scripts/study_summary.py RUN/results.json [RUN/results.json ...]
 
 Groups the sessions of every ``twin experiment`` results file by board and learner label
-(:func:`learning.pooling.session_label`, e.g. ``evl[goal_frame=False,rehearsal_steps=2048]``)
+(:func:`learning.study.pooling.session_label`, e.g. ``evl[goal_frame=False,rehearsal_steps=2048]``)
 and prints, per group: sessions, mean final U, the median goal error of the validation,
 U's last training episode over its first (median over sessions), training and validation
 falls, the mean rehearsal time per session, and, per learner option set, for how many
@@ -19,8 +19,8 @@ from collections import defaultdict
 
 import numpy as np
 
-from learning.experiment import goal_error
-from learning.pooling import load_sessions, session_label
+from learning.study.experiment import goal_error
+from learning.study.pooling import load_sessions, session_label
 
 
 def main() -> None:

@@ -72,7 +72,7 @@ def test_evl_plot_centres_the_prior_on_the_recording_s_ball_start_as_a_session_d
 def test_evl_plot_s_reward_scale_is_centred_on_zero_and_its_bars_are_labelled(tmp_path, monkeypatch):
     from matplotlib.figure import Figure
 
-    import learning.plot
+    import learning.study.update_figure
 
     saved = {}
     savefig = Figure.savefig
@@ -85,6 +85,6 @@ def test_evl_plot_s_reward_scale_is_centred_on_zero_and_its_bars_are_labelled(tm
     for image in reward_images:
         assert image.norm.vmin == pytest.approx(-image.norm.vmax)
     bars = [ax.get_ylabel() for ax in fig.axes if not ax.get_title() and ax.get_ylabel()]
-    assert learning.plot.REWARD_LABEL in bars and learning.plot.PROBABILITY_LABEL in bars
+    assert learning.study.update_figure.REWARD_LABEL in bars and learning.study.update_figure.PROBABILITY_LABEL in bars
     legends = [ax.get_legend() for ax in fig.axes if ax.get_legend() is not None]
     assert legends and {t.get_text() for t in legends[0].get_texts()} >= {"last episode", "ball start (prior centre)"}

@@ -78,8 +78,8 @@ def test_a_posterior_memory_beyond_the_memory_ends_the_command_with_the_valid_ra
 
 
 def test_the_help_texts_name_the_configurations_defaults(capsys):
-    from learning.experiment import ExperimentConfig
-    from learning.session import SessionConfig
+    from learning.study.experiment import ExperimentConfig
+    from learning.study.session import SessionConfig
 
     for command, default in (("experiment", ExperimentConfig()), ("train", SessionConfig("open", "evl", 0))):
         with pytest.raises(SystemExit):
@@ -88,14 +88,14 @@ def test_the_help_texts_name_the_configurations_defaults(capsys):
 
 
 def test_the_goal_error_is_the_distance_from_the_goal_position_to_the_intended_goal():
-    from learning.experiment import goal_error
+    from learning.study.experiment import goal_error
 
     assert goal_error({"mu_x": 0.1, "mu_y": 0.0, "intended_goal": [0.4, 0.4]}) == pytest.approx(0.5)
     assert np.isnan(goal_error({"mu_x": 0.1, "mu_y": 0.0, "intended_goal": None}))
 
 
 def test_paired_wins_count_per_subject_which_method_did_better_on_each_metric():
-    from learning.experiment import markdown_table, paired_wins, summarize
+    from learning.study.experiment import markdown_table, paired_wins, summarize
 
     def session(method, subject, U, delta):
         validation = {"U": U, "L": U / 10, "delta": delta, "sigma": 50.0, "phi": 0.5,

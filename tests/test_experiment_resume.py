@@ -14,8 +14,8 @@ from pathlib import Path
 import pytest
 
 from cli.main import main
-from learning.experiment import ExperimentConfig
-from learning.study_folder import claim_folder
+from learning.study.experiment import ExperimentConfig
+from learning.study.folder import claim_folder
 
 ROOT = Path(__file__).resolve().parents[1]
 # Four short sessions, one at a time: some finish before the kill, some are left to run.
@@ -143,7 +143,7 @@ def test_a_folder_of_other_files_or_of_a_sweep_is_refused_and_left_alone(tmp_pat
 
 
 def test_workers_beyond_the_sessions_and_the_cores_are_capped_with_a_line_saying_so():
-    from learning.experiment import cap_workers
+    from learning.study.experiment import cap_workers
 
     notes: list[str] = []
     assert cap_workers(100000, 12, 2, "cores", notes.append) == 2

@@ -6,14 +6,14 @@ import numpy as np
 import pytest
 
 from learning.errors import InvalidParameterError, InvalidTrajectoryError
-from learning.features import (
+from learning.evl.features import (
     FEATURE_NAMES,
     GuidanceFeatures,
     spectral_entropy,
     uniform_density_at_samples,
     windowed_spectral_entropy,
 )
-from learning.grid import StateGrid
+from learning.evl.grid import StateGrid
 
 OPEN = StateGrid((-0.25, 0.25), (-0.25, 0.25), (40, 40))
 DT = 0.05

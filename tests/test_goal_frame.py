@@ -9,10 +9,10 @@ from stable_baselines3 import PPO
 import twin
 from control.human import LevelHuman
 from learning.errors import InvalidParameterError
-from learning.goal_frame import GoalFrame, map_peak
-from learning.grid import StateGrid
-from learning.reward import RewardMap
-from learning.session import pretrained_policy_path
+from learning.agent.goal_frame import GoalFrame, map_peak
+from learning.evl.grid import StateGrid
+from learning.evl.reward import RewardMap
+from learning.study.session import pretrained_policy_path
 from twin.gym_env import flatten
 
 

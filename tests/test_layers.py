@@ -86,5 +86,33 @@ def test_no_two_modules_import_each_other_at_load_time():
 
 def test_the_layering_test_sees_an_upward_import(tmp_path):
     bad = tmp_path / "bad.py"
-    bad.write_text("def f():\n    from learning.smbi import Smbi\n")
-    assert [name for _, name in _imports(bad)] == ["learning.smbi", "learning.smbi.Smbi"]
+    bad.write_text("def f():\n    from learning.evl.smbi import Smbi\n")
+    assert [name for _, name in _imports(bad)] == ["learning.evl.smbi", "learning.evl.smbi.Smbi"]
+
+
+# Inside learning/: its errors below all, then the reward model, the learner, the study;
+# the package's own __init__ and bench, which gather all three, above them.
+ROOMS: tuple[str, ...] = ("learning.errors", "learning.evl", "learning.agent", "learning.study")
+
+
+def _room_rank(module: str) -> int:
+    for i, room in enumerate(ROOMS):
+        if module == room or module.startswith(room + "."):
+            return i
+    return len(ROOMS)
+
+
+@pytest.mark.parametrize("module", sorted(m for m in _modules() if _layer(m) == "learning"))
+def test_no_learning_module_imports_a_later_room(module):
+    path = _modules()[module]
+    own = _room_rank(module)
+    against = [
+        f"{path.relative_to(ROOT)}:{line} imports {name}"
+        for line, name in _imports(path)
+        if _layer(name) == "learning" and _room_rank(name) > own
+    ]
+    assert not against, "imports against " + " < ".join(ROOMS) + ":\n" + "\n".join(against)
+
+
+def test_the_room_order_ranks_a_study_import_from_the_agent_above_it():
+    assert _room_rank("learning.agent.ppo") < _room_rank("learning.study.session") < _room_rank("learning")

@@ -432,8 +432,8 @@ def test_twin_run_with_a_bad_reward_map_ends_with_one_line(tmp_path, capsys):
 
 @pytest.mark.timeout(60)
 def test_twin_run_puts_a_saved_reward_map_under_the_run(tmp_path, capsys, monkeypatch):
-    from learning.grid import StateGrid
-    from learning.session import save_reward_map
+    from learning.evl.grid import StateGrid
+    from learning.study.session import save_reward_map
 
     grid = StateGrid.from_extent(twin.load("open").task.info.ball_extent.tolist(), (8, 4))
     path = save_reward_map(tmp_path / "map_0003.npz", grid, np.arange(32.0).reshape(8, 4), "evl", 3)

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from learning.errors import LearningError
-from learning.metrics import (
+from learning.study.metrics import (
     METRIC_NAMES,
     agreement,
     board_rho_max,

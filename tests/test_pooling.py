@@ -8,7 +8,7 @@ import pytest
 
 from cli.main import main
 from learning.errors import InvalidParameterError
-from learning.pooling import load_sessions, paired_differences
+from learning.study.pooling import load_sessions, paired_differences
 
 
 def _session(method, seed, subject, U, iterations=3, goal=(0.0, 0.0), **options):
@@ -69,7 +69,7 @@ def test_methods_no_subject_ran_both_of_name_the_methods_there_are(two_runs):
 
 
 def test_a_learner_variant_from_a_run_of_its_own_pools_against_the_main_runs(two_runs, tmp_path):
-    from learning.pooling import session_label
+    from learning.study.pooling import session_label
 
     assert session_label({"method": "bayes", "posterior_memory": None, "goal_frame": True}) == "bayes"
     assert session_label({"method": "bayes", "posterior_memory": 0}) == "bayes[posterior_memory=0]"

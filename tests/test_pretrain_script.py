@@ -10,8 +10,8 @@ import numpy as np
 import pytest
 
 from control.human import Human, LevelHuman
-from learning import pretraining as pretrain
-from learning.reward_env import RewardMapEnv
+from learning.agent import pretraining as pretrain
+from learning.agent.reward_env import RewardMapEnv
 from twin.gym_env import BoardEnv
 
 _SCRIPT = Path(__file__).resolve().parents[1] / "scripts" / "pretrain_fixed.py"

@@ -9,7 +9,7 @@ import pytest
 
 import twin
 from control.human import LevelHuman
-from learning.session import pretrained_policy_path
+from learning.study.session import pretrained_policy_path
 from twin.policies import make_policy
 from twin.run import new_recorder, run_episode
 

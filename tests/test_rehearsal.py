@@ -11,11 +11,11 @@ import torch
 
 from cli.main import main
 from learning.errors import InvalidParameterError, LearningError, PartnerFitError
-from learning.partner_model import fit_partner, fit_series, held_out_r2, held_out_split, r_squared
-from learning.ppo import PPOConfig, load_ppo
-from learning.rehearsal import Rehearsal
-from learning.reward_env import StartReward, eq10_range, unit_range
-from learning.session import SessionConfig, pretrained_policy_path, run_session
+from learning.agent.partner_model import fit_partner, fit_series, held_out_r2, held_out_split, r_squared
+from learning.agent.ppo import PPOConfig, load_ppo
+from learning.agent.rehearsal import Rehearsal
+from learning.agent.reward_env import StartReward, eq10_range, unit_range
+from learning.study.session import SessionConfig, pretrained_policy_path, run_session
 from twin.gym_env import BoardEnv
 from twin.recording import episode_paths, read_episode
 
@@ -168,8 +168,8 @@ def test_bad_rehearsal_options_end_the_command_with_one_line(argv, message, caps
 
 
 def test_the_eq10_shape_is_the_map_rescaled_linearly_where_the_log_one_bends_it():
-    from learning.evl import EvlModel
-    from learning.grid import StateGrid
+    from learning.evl.model import EvlModel
+    from learning.evl.grid import StateGrid
 
     model = EvlModel(StateGrid((-0.2, 0.2), (-0.2, 0.2), (16, 16)), method="evl")
     t = np.linspace(0, 8, 160)

@@ -10,10 +10,10 @@ from learning.errors import (
     InvalidTrajectoryError,
     UnknownNameError,
 )
-from learning.evl import EvlModel
-from learning.features import FEATURE_NAMES
-from learning.grid import StateGrid
-from learning.reward import RewardMap, RewardWeights, evolving_reward
+from learning.evl.model import EvlModel
+from learning.evl.features import FEATURE_NAMES
+from learning.evl.grid import StateGrid
+from learning.evl.reward import RewardMap, RewardWeights, evolving_reward
 
 WALLED = StateGrid((-0.28, 0.28), (-0.18, 0.18), (32, 24))
 DT = 0.05

@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from learning.grid import StateGrid
-from learning.reward import RewardMap
-from learning.reward_env import unit_range
+from learning.evl.grid import StateGrid
+from learning.evl.reward import RewardMap
+from learning.agent.reward_env import unit_range
 
 
 def reward_map(values: np.ndarray) -> RewardMap:

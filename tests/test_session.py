@@ -9,9 +9,9 @@ import pytest
 import torch
 
 from learning.errors import LearningError
-from learning.ppo import PPOConfig, make_ppo
-from learning.reward_env import RewardMapEnv, StartReward
-from learning.session import SessionConfig, run_session
+from learning.agent.ppo import PPOConfig, make_ppo
+from learning.agent.reward_env import RewardMapEnv, StartReward
+from learning.study.session import SessionConfig, run_session
 from twin.errors import UnknownNameError
 from twin.gym_env import BoardEnv
 from twin.humans import make_subject
@@ -148,9 +148,9 @@ def test_a_policies_folder_without_the_boards_policy_names_the_file_it_expected(
 def test_a_posterior_memory_of_zero_learns_the_posterior_from_the_latest_episode_only(
     start_policy, tmp_path
 ):
-    from learning.evl import EvlModel
-    from learning.grid import StateGrid
-    from learning.smbi import Smbi
+    from learning.evl.model import EvlModel
+    from learning.evl.grid import StateGrid
+    from learning.evl.smbi import Smbi
 
     config = SessionConfig(
         "walled", "bayes", subject=1, seed=0, iterations=2, steps=200, validation_steps=50,

@@ -10,8 +10,8 @@ import numpy as np
 import pytest
 
 from cli.main import main
-from learning.ppo import PPOConfig, make_ppo
-from learning.session import SessionConfig, run_session
+from learning.agent.ppo import PPOConfig, make_ppo
+from learning.study.session import SessionConfig, run_session
 from twin.gym_env import BoardEnv
 from twin.viewer import MeshcatConnection, board_viewer
 from twin.viewer.overlays import reward_texture_png

@@ -11,9 +11,9 @@ from learning.errors import (
     InvalidParameterError,
     InvalidTrajectoryError,
 )
-from learning.grid import StateGrid
-from learning.kernel import KroneckerKernel
-from learning.smbi import Smbi
+from learning.evl.grid import StateGrid
+from learning.evl.kernel import KroneckerKernel
+from learning.evl.smbi import Smbi
 
 WALLED = StateGrid((-0.28, 0.28), (-0.18, 0.18), (32, 24))
 DT = 0.05

@@ -19,7 +19,7 @@ from control.belief import BeliefParameters, GoalBelief
 from control.errors import InputError
 from control.goal import BoardSides, GoalRegion
 from control.subject import ACCEPT_COMFORT, G_BALL, STOP_AFTER, SimulatedHuman
-from learning.metrics import goal_specificity
+from learning.study.metrics import goal_specificity
 from twin.humans import make_human, make_subject, population
 from twin.policies import level_command
 from twin.scene import load_model

@@ -4,7 +4,7 @@
 
 Prints, per board and metric, both methods' means over the subjects both ran, the mean
 paired difference with its standard error, and for how many subjects the first method
-is better (see :mod:`learning.pooling`). Runs of different ``--seed`` pool into more
+is better (see :mod:`learning.study.pooling`). Runs of different ``--seed`` pool into more
 subjects.
 """
 
@@ -27,7 +27,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def main(args: argparse.Namespace) -> int:
-    from learning.pooling import load_sessions, markdown, paired_differences
+    from learning.study.pooling import load_sessions, markdown, paired_differences
 
     a, b = args.methods
     rows = paired_differences(load_sessions(args.results), a, b)

@@ -2,7 +2,7 @@
 
     twin evl-plot RECORDING_DIR --out PNG [--method evl|bayes] [--grid 64] [--run RUN]
 
-The model is built as a session builds it (:func:`learning.session.run_session`): the
+The model is built as a session builds it (:func:`learning.study.session.run_session`): the
 board's ball region from each recording's ``board_extent`` meta entry, the SMBI prior
 centred on its ``ball_start``, the sample time from ``control_timestep``; the episodes
 are learned from in order. A folder that holds the recordings of several runs
@@ -18,10 +18,10 @@ import numpy as np
 
 from cli.commands.common import int_in_range
 from learning.errors import InvalidGridError, InvalidTrajectoryError
-from learning.evl import EvlModel
-from learning.grid import StateGrid
-from learning.reward import METHODS, RewardMap
-from learning.smbi import Smbi
+from learning.evl.model import EvlModel
+from learning.evl.grid import StateGrid
+from learning.evl.reward import METHODS, RewardMap
+from learning.evl.smbi import Smbi
 
 # Grid cells per axis at most: the EVL update's memory and time grow with the cells
 # (512 x 512: about 5 s an episode; 100000 would need hundreds of GB).
@@ -96,7 +96,7 @@ def reward_from_recordings(
 
 
 def run(args: argparse.Namespace) -> int:
-    from learning.plot import check_figure_path, plot_reward_map  # matplotlib only when drawing
+    from learning.study.update_figure import check_figure_path, plot_reward_map  # matplotlib only when drawing
 
     check_figure_path(args.out)  # before the work
     shape = (args.grid, args.grid)

@@ -6,10 +6,10 @@
         [--reward-shape log|eq10] [--meshcat [--view-session BOARD/METHOD/SUBJECT]]
 
 Writes Table II (``table.md``, ``results.json``), the figures and every session's files
-to DIR (see :mod:`learning.experiment`). DIR holding an interrupted run of the same
+to DIR (see :mod:`learning.study.experiment`). DIR holding an interrupted run of the same
 options resumes it. ``--seeds`` runs one experiment per seed into DIR/seed_S and pools the
-comparison of the methods into DIR/pooled.md (:mod:`learning.sweep`). ``--ray`` runs the
-sessions as Ray tasks (:mod:`learning.cluster`).
+comparison of the methods into DIR/pooled.md (:mod:`learning.study.sweep`). ``--ray`` runs the
+sessions as Ray tasks (:mod:`learning.study.cluster`).
 """
 
 from __future__ import annotations
@@ -29,7 +29,7 @@ from cli.commands.common import (
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
-    # Defaults stay with learning.experiment.ExperimentConfig; importing it here would
+    # Defaults stay with learning.study.experiment.ExperimentConfig; importing it here would
     # load torch for every twin command.
     p = subparsers.add_parser(
         "experiment",
@@ -68,7 +68,7 @@ def main(args: argparse.Namespace) -> int:
     import dataclasses
     from pathlib import Path
 
-    from learning.experiment import ExperimentConfig, check_view_session, session_key
+    from learning.study.experiment import ExperimentConfig, check_view_session, session_key
     from twin.outputs import check_writable_folder
 
     config = ExperimentConfig.quick() if args.quick else ExperimentConfig()
@@ -101,7 +101,7 @@ def _run(args: argparse.Namespace, config, key: str) -> tuple[float, list[dict]]
     import time
     from pathlib import Path
 
-    from learning.experiment import run_experiment
+    from learning.study.experiment import run_experiment
 
     engine = {"workers": args.workers, "ray": args.ray, "note": _note}
     with session_viewer(args) as viewer_factory:
@@ -112,7 +112,7 @@ def _run(args: argparse.Namespace, config, key: str) -> tuple[float, list[dict]]
             report = run_experiment(config, args.out, view=view, **engine)
             print((Path(args.out) / "table.md").read_text(), end="")
             return report["experiment_minutes"], report["sessions"]
-        from learning.sweep import run_sweep, seed_dir
+        from learning.study.sweep import run_sweep, seed_dir
 
         if viewer_factory is not None:
             _note("the viewer shows one session of one experiment; a sweep runs without it")

@@ -4,7 +4,7 @@
         [--rehearsal-steps N] [--reward-shape log|eq10]
 
 Writes the policy, the reward maps, the recordings and ``session.json`` to DIR (see
-:mod:`learning.session`). With ``--meshcat`` the session is shown live, with the reward map
+:mod:`learning.study.session`). With ``--meshcat`` the session is shown live, with the reward map
 after every episode (docs/viewer.md).
 """
 
@@ -35,7 +35,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--seed", type=non_negative_int, default=0, help="random seed (default: 0)")
     p.add_argument("--out", required=True, metavar="DIR", help="session folder to write")
     add_learner_arguments(p)
-    # Defaults stay with learning.session.SessionConfig; importing it here would load
+    # Defaults stay with learning.study.session.SessionConfig; importing it here would load
     # torch for every twin command.
     p.add_argument("--iterations", type=positive_int, help="most training episodes (default: 15)")
     p.add_argument("--steps", type=positive_int, help="control steps of 0.05 s per episode (default: 800)")
@@ -47,7 +47,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 def main(args: argparse.Namespace) -> int:
     from tqdm import tqdm
 
-    from learning.session import SessionConfig, run_session
+    from learning.study.session import SessionConfig, run_session
     from twin.outputs import check_writable_folder
 
     lengths = {"iterations": args.iterations, "steps": args.steps, "validation_steps": args.steps}

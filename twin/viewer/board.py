@@ -26,7 +26,7 @@ def board_view(model: mujoco.MjModel, info) -> dict:
 
 def reward_map_of(reward) -> tuple[np.ndarray, np.ndarray] | None:
     """(values (nx, ny), extent [m]) of a reward with ``values`` and a ``grid``
-    (``x_range``, ``y_range``), such as :class:`learning.reward.RewardMap`; else None."""
+    (``x_range``, ``y_range``), such as :class:`learning.evl.reward.RewardMap`; else None."""
     if hasattr(reward, "values") and hasattr(reward, "grid"):
         return np.asarray(reward.values), np.array([reward.grid.x_range, reward.grid.y_range])
     return None

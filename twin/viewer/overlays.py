@@ -150,7 +150,7 @@ def load_reward_map(path: str) -> tuple[np.ndarray, np.ndarray]:
     """(values (nx, ny), extent [[x_min, x_max], [y_min, y_max]] [m]) of a saved reward map.
 
     The file is an ``.npz`` with ``values``, ``x_range`` and ``y_range``, as a session's
-    ``reward_maps/map_NNNN.npz`` (:func:`learning.session.save_reward_map`).
+    ``reward_maps/map_NNNN.npz`` (:func:`learning.study.session.save_reward_map`).
 
     Raises:
         ViewerError: Naming what the file lacks.

@@ -46,7 +46,7 @@ from typing import Mapping, Sequence
 import numpy as np
 
 from learning.errors import InvalidParameterError
-from learning.grid import StateGrid, as_states
+from learning.evl.grid import StateGrid, as_states
 
 FEATURE_NAMES: tuple[str, ...] = ("H1", "H2", "H3", "H4")
 FEATURE_LABELS: Mapping[str, str] = {

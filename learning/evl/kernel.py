@@ -27,7 +27,7 @@ import dataclasses
 import numpy as np
 
 from learning.errors import InvalidParameterError
-from learning.grid import StateGrid
+from learning.evl.grid import StateGrid
 
 
 def gaussian_kernel_1d(points: np.ndarray, length_scale: float) -> np.ndarray:

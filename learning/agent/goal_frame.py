@@ -22,8 +22,8 @@ import gymnasium as gym
 import numpy as np
 
 from learning.errors import InvalidParameterError
-from learning.grid import StateGrid
-from learning.reward import RewardMap
+from learning.evl.grid import StateGrid
+from learning.evl.reward import RewardMap
 
 # The ball position (x, y) [m] leads the flat observation (twin.gym_env.OBS_KEYS).
 BALL_COLUMNS = slice(0, 2)

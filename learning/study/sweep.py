@@ -1,11 +1,11 @@
 """The experiment over several seeds in one run, and the methods compared over all of them.
 
 Each seed draws its own population, so a sweep over ``seeds`` pools ``len(seeds)`` times
-the subjects of one experiment into the paired comparison of :mod:`learning.pooling`.
+the subjects of one experiment into the paired comparison of :mod:`learning.study.pooling`.
 All seeds' sessions share one engine and one progress bar. Outputs in the sweep folder::
 
     sweep.json        the configuration without the seed (written first)
-    seed_S/           one experiment folder per seed (see learning.experiment)
+    seed_S/           one experiment folder per seed (see learning.study.experiment)
     pooled.md         per method pair, ``twin compare``'s table over all seeds
     pooled.json       the same rows as JSON
 
@@ -20,14 +20,14 @@ from pathlib import Path
 from typing import Any, Callable, Sequence
 
 from learning.errors import InvalidParameterError
-from learning.experiment import PAIRS, ExperimentConfig, run_studies
-from learning.pooling import (
+from learning.study.experiment import PAIRS, ExperimentConfig, run_studies
+from learning.study.pooling import (
     PairedDifference,
     load_sessions,
     markdown,
     paired_differences,
 )
-from learning.study_folder import as_json, check_folder, claim_folder
+from learning.study.folder import as_json, check_folder, claim_folder
 from twin.outputs import write_atomic, write_json_atomic
 
 SWEEP_FILE = "sweep.json"
@@ -52,7 +52,7 @@ def run_sweep(
         config: The experiment (its ``seed`` is ignored).
         seeds: Distinct seeds.
         out_dir: The sweep folder: new, empty, or an earlier sweep of ``config``.
-        workers, progress, ray, note: See :func:`learning.experiment.run_experiment`.
+        workers, progress, ray, note: See :func:`learning.study.experiment.run_experiment`.
 
     Returns:
         The contents of ``pooled.json``.

@@ -6,9 +6,9 @@ persists across the session's episodes) with a robot policy on one board:
 * ``evl`` and ``bayes`` start from the board's pretrained ``fixed`` policy. PPO learns
   continuously (one ``learn`` call); after each episode the EVL model learns from the
   episode's ball trajectory (Algorithm 1, lines 5-9) and the environment's reward map is
-  swapped for the new one (rescaled to [0, 1] by ``reward_shape``, :data:`learning.reward_env.REWARD_SHAPES`), so the policy
+  swapped for the new one (rescaled to [0, 1] by ``reward_shape``, :data:`learning.agent.reward_env.REWARD_SHAPES`), so the policy
   keeps learning from the evolved reward (line 10). The policy sees the ball relative
-  to the new map's peak (:mod:`learning.goal_frame`), so the pretrained holding moves to
+  to the new map's peak (:mod:`learning.agent.goal_frame`), so the pretrained holding moves to
   the goal the map points to at once, and PPO refines it from there.
 * ``fixed`` runs the same episodes with the pretrained policy and learns nothing.
 
@@ -48,21 +48,21 @@ from stable_baselines3.common.callbacks import BaseCallback
 
 from control.human import Human
 from learning.errors import InvalidParameterError
-from learning.evl import EvlModel, check_posterior_memory
-from learning.goal_frame import GoalFrame, map_peak
-from learning.grid import StateGrid
-from learning.metrics import episode_metrics
-from learning.ppo import PPOConfig, check_ppo_file, load_ppo
-from learning.rehearsal import Rehearsal, check_rehearsal_steps
-from learning.reward import METHODS as REWARD_METHODS
-from learning.reward import RewardMap
-from learning.reward_env import (
+from learning.evl.model import EvlModel, check_posterior_memory
+from learning.agent.goal_frame import GoalFrame, map_peak
+from learning.evl.grid import StateGrid
+from learning.study.metrics import episode_metrics
+from learning.agent.ppo import PPOConfig, check_ppo_file, load_ppo
+from learning.agent.rehearsal import Rehearsal, check_rehearsal_steps
+from learning.evl.reward import METHODS as REWARD_METHODS
+from learning.evl.reward import RewardMap
+from learning.agent.reward_env import (
     RewardMapEnv,
     check_reward_shape,
     shape_reward,
     start_reward,
 )
-from learning.smbi import Smbi
+from learning.evl.smbi import Smbi
 from twin.errors import UnknownNameError
 from twin.gym_env import BoardEnv
 from twin.observers import StepObserver
@@ -123,18 +123,18 @@ class SessionConfig:
         validation_steps: Control steps of the validation episode.
         memory: Earlier episodes the EVL model remembers.
         posterior_memory: Of those, how many the SMBI posterior learns from; None: all
-            (see :class:`learning.evl.EvlModel`).
+            (see :class:`learning.evl.model.EvlModel`).
         goal_frame: ``evl`` and ``bayes`` show the policy the ball relative to the peak of
-            the latest reward map (:mod:`learning.goal_frame`); False shows it the twin's
+            the latest reward map (:mod:`learning.agent.goal_frame`); False shows it the twin's
             observation as is, so only PPO's updates can move the goal.
         policies: Folder of the pretrained policy every method starts from
             (``fixed_{board}.zip``); None: the committed ones in ``assets/policies``.
         ppo: PPO hyperparameters (Table I).
         rehearsal_steps: Twin steps of PPO with a fitted partner model after each
-            training episode of ``evl`` and ``bayes`` (:mod:`learning.rehearsal`); 0: none.
+            training episode of ``evl`` and ``bayes`` (:mod:`learning.agent.rehearsal`); 0: none.
         reward_shape: How the learner sees each reward map, one of
-            :data:`learning.reward_env.REWARD_SHAPES` ("log": :func:`unit_range`; "eq10":
-            Eq. 10's own shape, :func:`learning.reward_env.eq10_range`).
+            :data:`learning.agent.reward_env.REWARD_SHAPES` ("log": :func:`unit_range`; "eq10":
+            Eq. 10's own shape, :func:`learning.agent.reward_env.eq10_range`).
     """
 
     board: str

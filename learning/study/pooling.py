@@ -28,8 +28,8 @@ from typing import Any, Sequence
 import numpy as np
 
 from learning.errors import InvalidParameterError
-from learning.experiment import BETTER, goal_error
-from learning.session import SessionConfig
+from learning.study.experiment import BETTER, goal_error
+from learning.study.session import SessionConfig
 
 # Metrics compared: the validation's Table II metrics, its final U and goal error, and
 # the number of training episodes before the subject stopped.

@@ -21,7 +21,7 @@ from pathlib import Path
 from typing import Any, Callable, Sequence
 
 from learning.errors import StudyEngineError
-from learning.session import SessionConfig, run_session
+from learning.study.session import SessionConfig, run_session
 
 _PR_SET_PDEATHSIG = 1  # prctl(2)
 _ticks = None  # the worker's episode queue (set by _start_worker)

@@ -1,19 +1,19 @@
 """The paper's experiment: every (board, method, subject) session, then Table II and the figures.
 
-Each session (:func:`learning.session.run_session`) trains one simulated subject with one
+Each session (:func:`learning.study.session.run_session`) trains one simulated subject with one
 method, then runs the validation episode with the policy frozen. Sessions run in
 parallel, each on one CPU and one torch thread, in a process pool on this machine
-(:mod:`learning.pool`) or as Ray tasks on a cluster (:mod:`learning.cluster`); one
+(:mod:`learning.study.processes`) or as Ray tasks on a cluster (:mod:`learning.study.cluster`); one
 progress bar counts the episodes of all.
 
-The folder resumes (:mod:`learning.study_folder`): the configuration is written first,
+The folder resumes (:mod:`learning.study.folder`): the configuration is written first,
 each session's ``session.json`` last, so a run into the folder of an interrupted run of
 the same configuration keeps its finished sessions and runs the rest.
 
 Outputs in the experiment folder::
 
     experiment.json                         the configuration (written first)
-    sessions/{board}/{method}/subject_NN/   one session folder each (see learning.session)
+    sessions/{board}/{method}/subject_NN/   one session folder each (see learning.study.session)
     results.json                            per-session metrics, Table II, final U, timing
     table.md                                Table II and the final U as Markdown
     figures/goal_traces.png                 Fig. 3c-d: (mu_x, mu_y) per iteration
@@ -41,8 +41,8 @@ import numpy as np
 from tqdm import tqdm
 
 from learning.errors import InvalidParameterError, StudyEngineError
-from learning.session import METHODS, SessionConfig
-from learning.study_folder import check_folder, claim_folder, finished_session
+from learning.study.session import METHODS, SessionConfig
+from learning.study.folder import check_folder, claim_folder, finished_session
 from twin.outputs import write_atomic, write_json_atomic
 from twin.scene import BOARDS
 
@@ -72,18 +72,18 @@ class ExperimentConfig:
 
     Attributes:
         boards: Boards, each of :data:`twin.scene.BOARDS`.
-        methods: Methods, each of :data:`learning.session.METHODS`.
+        methods: Methods, each of :data:`learning.study.session.METHODS`.
         subjects: Subjects per (board, method); subject k is the same person for every
             method (same index and seed).
         iterations: Most training episodes per session.
         steps: Control steps per training episode.
         validation_steps: Control steps of each validation episode.
         seed: Seeds the population and the sessions.
-        goal_frame: See :class:`learning.session.SessionConfig`.
-        policies: See :class:`learning.session.SessionConfig`.
-        posterior_memory: See :class:`learning.session.SessionConfig`.
-        rehearsal_steps: See :class:`learning.session.SessionConfig`.
-        reward_shape: See :class:`learning.session.SessionConfig`.
+        goal_frame: See :class:`learning.study.session.SessionConfig`.
+        policies: See :class:`learning.study.session.SessionConfig`.
+        posterior_memory: See :class:`learning.study.session.SessionConfig`.
+        rehearsal_steps: See :class:`learning.study.session.SessionConfig`.
+        reward_shape: See :class:`learning.study.session.SessionConfig`.
     """
 
     boards: tuple[str, ...] = BOARDS
@@ -303,11 +303,11 @@ def run_experiment(
             on Ray) and the sessions to run.
         progress: Whether to show the progress bar.
         ray: None runs the sessions in a process pool here; else the Ray address
-            (:mod:`learning.cluster`: ``local``, ``auto``, ``ray://HOST:10001``).
+            (:mod:`learning.study.cluster`: ``local``, ``auto``, ``ray://HOST:10001``).
         note: Told each remark worth a line (workers capped, a study resumed); default
             printed on stderr.
         view: (:func:`session_key` of one session, a picklable viewer factory as
-            :func:`learning.session.run_session` takes): that session is watched.
+            :func:`learning.study.session.run_session` takes): that session is watched.
 
     Returns:
         The contents of ``results.json``.
@@ -409,11 +409,11 @@ def _engine(ray: str | None, workers: int | None, sessions: int, note: Callable[
     """The engine, up: yields its ``run`` function and the workers; disconnects Ray at the end."""
     cores = os.cpu_count() or 1
     if ray is None:
-        from learning.pool import run_in_pool
+        from learning.study.processes import run_in_pool
 
         yield run_in_pool, cap_workers(workers, sessions, cores, "cores", note)
         return
-    from learning import cluster
+    from learning.study import cluster
 
     local = cap_workers(workers, sessions, cores, "cores", note) if ray == "local" else None
     cpus = cluster.connect(ray, local)
@@ -443,7 +443,7 @@ def cap_workers(
 def _write_results(
     config: ExperimentConfig, out: Path, engine: dict[str, Any], minutes: float
 ) -> dict[str, Any]:
-    from learning.figures import draw_figures
+    from learning.study.figures import draw_figures
 
     results = []
     for s in config.sessions():

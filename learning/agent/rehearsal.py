@@ -1,6 +1,6 @@
 """Rehearsal: between two episodes with the partner, the robot practises on the twin.
 
-After Algorithm 1's reward update, :class:`Rehearsal` fits a :class:`learning.partner_model.PartnerModel`
+After Algorithm 1's reward update, :class:`Rehearsal` fits a :class:`learning.agent.partner_model.PartnerModel`
 on the session's recorded episodes so far and runs PPO (Table I) for a budget of twin
 steps with that model as the partner and the session's current reward map. The rehearsing
 PPO agent shares the session agent's policy object (network and Adam state), so the next
@@ -20,10 +20,10 @@ from stable_baselines3 import PPO
 from stable_baselines3.common.vec_env import DummyVecEnv
 
 from learning.errors import InvalidParameterError, PartnerFitError
-from learning.goal_frame import GoalFrame
-from learning.partner_model import fit_partner, held_out_r2
-from learning.ppo import PPOConfig, make_ppo
-from learning.reward_env import RewardMapEnv, StateReward
+from learning.agent.goal_frame import GoalFrame
+from learning.agent.partner_model import fit_partner, held_out_r2
+from learning.agent.ppo import PPOConfig, make_ppo
+from learning.agent.reward_env import RewardMapEnv, StateReward
 from twin.gym_env import BoardEnv
 
 MAX_REHEARSAL_STEPS = 200_000  # twin steps per rehearsal; more is hours per session

@@ -1,10 +1,10 @@
 """State-based Multivariate Bayesian Inference (SMBI, Eq. 1-5): the goal posterior.
 
 The latent goal function ``g`` (the paper's ``F``) lives on the cells of a
-:class:`~learning.grid.StateGrid`. Readings of the paper's equations:
+:class:`~learning.evl.grid.StateGrid`. Readings of the paper's equations:
 
 * Prior (Eq. 2, 3): ``g ~ N(m, K)`` with the Kronecker Gaussian kernel of
-  :mod:`learning.kernel` (Eq. 3's ``Gamma`` read as the precision ``1 / l^2``). The
+  :mod:`learning.evl.kernel` (Eq. 3's ``Gamma`` read as the precision ``1 / l^2``). The
   mean ``m(s) = -|s - c|^2 / (2 w^2)`` makes the prior goal distribution ``P(F)`` the
   2-D Gaussian of section IV-A, centred on the start position ``c`` with width ``w``
   (``w = inf`` gives a flat prior).
@@ -39,8 +39,8 @@ from typing import Callable
 import numpy as np
 
 from learning.errors import ConvergenceError, InvalidParameterError
-from learning.grid import StateGrid, as_states
-from learning.kernel import KroneckerKernel
+from learning.evl.grid import StateGrid, as_states
+from learning.evl.kernel import KroneckerKernel
 
 
 def normalized_exp(log_values: np.ndarray) -> np.ndarray:
@@ -139,7 +139,7 @@ class Smbi:
         jitter: Added to each 1-D kernel's diagonal [-]; SMBI never inverts ``K``, so
             it needs none.
         rank_tol: Eigenmodes of ``K`` with a variance below ``rank_tol`` times the
-            largest are left out (see :class:`~learning.kernel.KroneckerKernel`).
+            largest are left out (see :class:`~learning.evl.kernel.KroneckerKernel`).
         prior_center: Centre ``c`` (x, y) of the prior goal distribution [m]; None is
             the grid centre.
         prior_width: Width ``w`` of the prior goal distribution [m]; None is a quarter

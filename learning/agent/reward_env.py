@@ -24,7 +24,7 @@ import gymnasium as gym
 import numpy as np
 
 from learning.errors import InvalidParameterError, UnknownNameError
-from learning.reward import RewardMap
+from learning.evl.reward import RewardMap
 
 StateReward = Callable[[np.ndarray], np.ndarray]  # (N, 2) [m] -> (N,)
 

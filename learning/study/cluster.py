@@ -24,7 +24,7 @@ from pathlib import Path
 from typing import Any, Callable, Sequence
 
 from learning.errors import StudyEngineError
-from learning.session import SessionConfig, run_session
+from learning.study.session import SessionConfig, run_session
 from twin.outputs import write_atomic
 
 ADDRESSES = "local, auto, ray://HOST:10001 or HOST:6379"
@@ -78,7 +78,7 @@ def run_on_ray(
     """Runs each ``(config, folder)`` of ``jobs`` as a Ray task, ``workers`` at a time.
 
     This process must be connected (:func:`connect`). The arguments are those of
-    :func:`learning.pool.run_in_pool`.
+    :func:`learning.study.processes.run_in_pool`.
     """
     ray = import_ray()
     counter = ray.remote(num_cpus=0)(_EpisodeCounter).remote()

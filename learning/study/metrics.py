@@ -30,7 +30,7 @@ from typing import Any, Mapping, Sequence
 import numpy as np
 
 from learning.errors import InvalidParameterError, InvalidTrajectoryError
-from learning.grid import as_states
+from learning.evl.grid import as_states
 
 DENSITY_RADIUS_FRACTION = 0.05  # Eq. 14's 5 % of rho_max.
 METRIC_NAMES: tuple[str, ...] = ("mu_x", "mu_y", "U", "L", "delta", "sigma", "phi")

@@ -4,7 +4,7 @@
 ``V(s) = alpha P(F | s) - eta`` (method ``"bayes"``, the SMBI-only baseline).
 
 Normalisation: ``P(F | s)`` (:attr:`GoalPosterior.distribution`) and every ``H_m``
-(:mod:`learning.features`) sum to 1 over the grid; in Eq. 10 each enters as its
+(:mod:`learning.evl.features`) sum to 1 over the grid; in Eq. 10 each enters as its
 probability per reference cell, ``n_cells / reference_cells`` times the cell's mass,
 with ``reference_cells = 64 * 64``. So the reward does not change with the grid's
 resolution, and with the paper's Table I weights a uniform distribution is worth
@@ -25,8 +25,8 @@ from typing import Mapping
 import numpy as np
 
 from learning.errors import InvalidParameterError, UnknownNameError
-from learning.features import FEATURE_NAMES
-from learning.grid import StateGrid, as_states
+from learning.evl.features import FEATURE_NAMES
+from learning.evl.grid import StateGrid, as_states
 
 METHODS: tuple[str, ...] = ("evl", "bayes")
 

@@ -26,10 +26,10 @@ import dataclasses
 import numpy as np
 
 from learning.errors import InvalidParameterError
-from learning.features import EpisodeEvidence, GuidanceFeatures
-from learning.grid import StateGrid, as_states
-from learning.reward import RewardMap, RewardWeights, check_method, evolving_reward
-from learning.smbi import GoalPosterior, Smbi
+from learning.evl.features import EpisodeEvidence, GuidanceFeatures
+from learning.evl.grid import StateGrid, as_states
+from learning.evl.reward import RewardMap, RewardWeights, check_method, evolving_reward
+from learning.evl.smbi import GoalPosterior, Smbi
 
 
 def check_posterior_memory(posterior_memory: int | None, memory: int) -> None:

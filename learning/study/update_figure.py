@@ -23,8 +23,8 @@ from matplotlib.backend_bases import FigureCanvasBase
 from matplotlib.colors import Normalize
 from matplotlib.figure import Figure
 
-from learning.features import FEATURE_LABELS, FEATURE_NAMES
-from learning.reward import RewardMap
+from learning.evl.features import FEATURE_LABELS, FEATURE_NAMES
+from learning.evl.reward import RewardMap
 from twin.outputs import atomic_path, check_output_file
 
 # The image formats matplotlib writes, as file suffixes (.png, .pdf, .svg, ...).

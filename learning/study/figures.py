@@ -13,7 +13,7 @@ from typing import Any
 import numpy as np
 from matplotlib.figure import Figure
 
-from learning.plot import save_figure
+from learning.study.update_figure import save_figure
 from twin.recording import read_episode
 
 METHOD_COLORS = {"evl": "tab:blue", "bayes": "tab:orange", "fixed": "tab:gray"}
