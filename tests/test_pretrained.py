@@ -11,7 +11,8 @@ import twin
 from control.human import LevelHuman
 from learning.study.session import pretrained_policy_path
 from twin.policies import make_policy
-from twin.run import new_recorder, run_episode
+from twin.recording import EpisodeRecording
+from twin.run import run_episode
 
 
 @pytest.mark.timeout(120)
@@ -19,11 +20,11 @@ from twin.run import new_recorder, run_episode
 def test_the_fixed_policy_keeps_the_ball_within_a_few_cm_of_its_start(board):
     path = pretrained_policy_path(board)
     env = twin.load(board, seed=7, human=LevelHuman(), steps=800)
-    recorder = new_recorder(env, {})
-    summary = run_episode(env, make_policy(str(path)), recorder=recorder)
+    recording = EpisodeRecording(env)
+    summary = run_episode(env, make_policy(str(path)), recording=recording)
     assert summary.steps == 800 and not summary.fell
     start = env.task.info.p_board_ball_start[:2]
-    distance = np.linalg.norm(recorder.arrays()["ball_position"] - start, axis=1)
+    distance = np.linalg.norm(recording.recorder.arrays()["ball_position"] - start, axis=1)
     assert distance.max() < 0.03
 
 

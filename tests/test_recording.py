@@ -11,8 +11,8 @@ import twin
 import twin.recording
 from cli.main import main
 from twin.errors import RecordingError
-from twin.recording import episode_paths, read_episode
-from twin.run import new_recorder, run_episode
+from twin.recording import EpisodeRecording, episode_paths, read_episode
+from twin.run import run_episode
 
 
 def test_twin_run_records_each_episode_with_its_series_and_units(tmp_path, capsys):
@@ -46,7 +46,7 @@ def test_an_interrupted_episode_keeps_what_was_recorded(tmp_path):
 
     path = tmp_path / "episode_0000.npz"
     with pytest.raises(KeyboardInterrupt):
-        run_episode(env, policy, recorder=new_recorder(env, {}), record_path=path)
+        run_episode(env, policy, recording=EpisodeRecording(env, path))
     episode = read_episode(path)
     assert len(episode["t"]) == 13 and episode.meta["steps_run"] == 12
 
@@ -92,3 +92,13 @@ def test_a_row_cut_short_by_an_interrupt_is_left_out_not_saved_half(tmp_path):
     recorder.save(tmp_path / "episode_0000.npz")
     episode = read_episode(tmp_path / "episode_0000.npz")
     assert episode["t"].shape == (1,) and episode["ball_position"].shape == (1, 2)
+
+
+def test_a_recording_without_a_target_keeps_the_episode_and_stamps_how_it_ended():
+    env = twin.load("walled", seed=0, steps=20)
+    recording = EpisodeRecording(env, meta={"robot": "level"})
+    summary = run_episode(env, lambda observation: np.zeros(2), episode=4, recording=recording)
+    assert summary.recording is None
+    meta = recording.recorder.meta
+    assert meta["robot"] == "level" and meta["episode"] == 4 and meta["steps_run"] == 20
+    assert meta["fell"] is False and len(recording.recorder) == 21

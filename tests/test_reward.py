@@ -57,9 +57,9 @@ def test_bayes_reward_leaves_the_features_out():
 
 
 def test_an_unknown_method_is_refused_with_the_valid_ones():
-    with pytest.raises(UnknownNameError, match="Valid methods: bayes, evl"):
+    with pytest.raises(UnknownNameError, match="Valid reward methods: bayes, evl"):
         evolving_reward(uniform(WALLED), {}, method="fixed")
-    with pytest.raises(UnknownNameError, match="Valid methods: bayes, evl"):
+    with pytest.raises(UnknownNameError, match="Valid reward methods: bayes, evl"):
         EvlModel(WALLED, method="Bayes")
 
 

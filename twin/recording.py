@@ -27,12 +27,15 @@ import secrets
 import time
 import zipfile
 from pathlib import Path
-from typing import Any, Mapping, Sequence
+from typing import TYPE_CHECKING, Any, Mapping, Sequence
 
 import numpy as np
 
 from twin.errors import RecordingError
 from twin.outputs import check_writable_folder
+
+if TYPE_CHECKING:
+    from dm_control.rl import control
 
 FORMAT = "mico-board-twin/episode"
 VERSION = 1
@@ -256,6 +259,111 @@ def save_recording(recorder: EpisodeRecorder, target: RecordingFolder | str | os
     if isinstance(target, RecordingFolder):
         return target.save(recorder)
     return recorder.save(target)
+
+
+def record_row(
+    recorder: EpisodeRecorder, env: control.Environment, observation, **measured: object
+) -> None:
+    """Appends one step of ``env`` to ``recorder``; ``measured`` series replace the twin's own
+    (the hardware run records the arm's measured joints) or add extra ones."""
+    task, physics = env.task, env.physics
+    d = physics.data.ptr
+    row = dict(
+        t=d.time,
+        ball_position=observation["ball_position"],
+        ball_velocity=observation["ball_velocity"],
+        board_angles=observation["board_angles"],
+        joint_positions=physics.joint_positions(),
+        action=task.action,
+        human_action=task.human_action,
+        grip_force=observation["grip_force"],
+        robot_target=task.robot_target,
+        human_target=task.human_target,
+        joint_targets=task.joint_targets,
+        qpos=d.qpos,
+        mocap_pose=np.concatenate([d.mocap_pos[0], d.mocap_quat[0]]),
+    )
+    row.update(measured)
+    recorder.append(**row)
+
+
+def new_recorder(env: control.Environment, meta: dict) -> EpisodeRecorder:
+    """A recorder whose header describes this environment's series."""
+    info = env.task.info
+    recorder = EpisodeRecorder(
+        meta={
+            "board": info.name,
+            "control_timestep": env.control_timestep(),
+            "board_extent": info.ball_extent.tolist(),
+            "plate_extent": info.plate_extent.tolist(),
+            "ball_start": info.p_board_ball_start[:2].tolist(),
+            "rate_limit": env.task.rate_limit,
+            "max_tilt": env.task.max_tilt,
+            **meta,
+        }
+    )
+    recorder.describe("robot_target", "rad", "world", ("roll", "pitch"))
+    recorder.describe("human_target", "rad", "world", ("roll", "pitch"))
+    recorder.describe("joint_targets", "rad", "joint", tuple(f"joint_{i}" for i in range(1, 7)))
+    model = env.physics.model.ptr
+    recorder.describe("qpos", "mixed", "mujoco", tuple(f"qpos_{i}" for i in range(model.nq)))
+    recorder.describe("mocap_pose", "m, quat", "world", ("x", "y", "z", "qw", "qx", "qy", "qz"))
+    return recorder
+
+
+class EpisodeRecording:
+    """A step observer that records an episode of ``env`` and saves it when it ends.
+
+    Every recording loop uses it: :func:`twin.run.run_episode`, the sessions' gym
+    episodes (:class:`learning.study.session.EpisodeLog`). Its :meth:`on_reset` starts
+    a new recording (:func:`new_recorder`), each :meth:`on_step` adds the step's row
+    (:func:`record_row`, the observation the policy saw), and :meth:`end` stamps how
+    the episode ended and saves it, also when the loop was interrupted.
+
+    Args:
+        env: An environment from :func:`twin.load`.
+        target: Where :meth:`end` saves: the next episode of a :class:`RecordingFolder`,
+            a file path, or None to keep the episode in memory only (:attr:`recorder`).
+        meta: Extra meta entries of every recording.
+    """
+
+    def __init__(
+        self,
+        env: control.Environment,
+        target: RecordingFolder | str | os.PathLike[str] | None = None,
+        meta: Mapping[str, Any] | None = None,
+    ) -> None:
+        self.env = env
+        self.target = target
+        self.meta = dict(meta or {})
+        self.recorder: EpisodeRecorder | None = None
+
+    def on_reset(self, physics: Any) -> None:
+        self.recorder = new_recorder(self.env, dict(self.meta))
+        self.append()
+
+    def on_step(self, physics: Any) -> None:
+        self.append()
+
+    def append(self, **measured: Any) -> None:
+        """Adds the environment's current step; ``measured`` as in :func:`record_row`."""
+        record_row(self.recorder, self.env, self.env.task.latest_observation(self.env.physics), **measured)
+
+    def end(self, episode: int) -> Path | None:
+        """Stamps the episode's end (fell, stopped, steps run, its index) into the meta and
+        saves it to :attr:`target`; returns the file's path (None without a target, or if
+        the episode was interrupted before its reset recorded a first row)."""
+        if self.recorder is None:
+            return None
+        task = self.env.task
+        self.recorder.meta.update(
+            fell=bool(task.fell), stopped=bool(task.human.wants_to_stop),
+            steps_run=len(self.recorder) - 1, episode=episode,
+        )
+        return None if self.target is None else save_recording(self.recorder, self.target)
+
+    def close(self) -> None:
+        """Nothing to release: :meth:`end` has saved the episode."""
 
 
 @dataclasses.dataclass(frozen=True)

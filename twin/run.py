@@ -8,16 +8,16 @@ import time
 from pathlib import Path
 from typing import Callable, Sequence
 
-import numpy as np
 from dm_control.rl import control
 
 from twin.observers import StepObserver
 from twin.policies import Policy
-from twin.recording import (
-    EpisodeRecorder,
+from twin.recording import (  # noqa: F401 (new_recorder, record_row: also twin.run's)
+    EpisodeRecording,
     RecordingFolder,
+    new_recorder,
     open_recording_folder,
-    save_recording,
+    record_row,
 )
 
 
@@ -57,63 +57,12 @@ class EpisodeSummary:
         )
 
 
-def record_row(
-    recorder: EpisodeRecorder, env: control.Environment, observation, **measured: object
-) -> None:
-    """Appends one step of ``env`` to ``recorder``; ``measured`` series replace the twin's own
-    (the hardware run records the arm's measured joints) or add extra ones."""
-    task, physics = env.task, env.physics
-    d = physics.data.ptr
-    row = dict(
-        t=d.time,
-        ball_position=observation["ball_position"],
-        ball_velocity=observation["ball_velocity"],
-        board_angles=observation["board_angles"],
-        joint_positions=physics.joint_positions(),
-        action=task.action,
-        human_action=task.human_action,
-        grip_force=observation["grip_force"],
-        robot_target=task.robot_target,
-        human_target=task.human_target,
-        joint_targets=task.joint_targets,
-        qpos=d.qpos,
-        mocap_pose=np.concatenate([d.mocap_pos[0], d.mocap_quat[0]]),
-    )
-    row.update(measured)
-    recorder.append(**row)
-
-
-def new_recorder(env: control.Environment, meta: dict) -> EpisodeRecorder:
-    """A recorder whose header describes this environment's series."""
-    info = env.task.info
-    recorder = EpisodeRecorder(
-        meta={
-            "board": info.name,
-            "control_timestep": env.control_timestep(),
-            "board_extent": info.ball_extent.tolist(),
-            "plate_extent": info.plate_extent.tolist(),
-            "ball_start": info.p_board_ball_start[:2].tolist(),
-            "rate_limit": env.task.rate_limit,
-            "max_tilt": env.task.max_tilt,
-            **meta,
-        }
-    )
-    recorder.describe("robot_target", "rad", "world", ("roll", "pitch"))
-    recorder.describe("human_target", "rad", "world", ("roll", "pitch"))
-    recorder.describe("joint_targets", "rad", "joint", tuple(f"joint_{i}" for i in range(1, 7)))
-    model = env.physics.model.ptr
-    recorder.describe("qpos", "mixed", "mujoco", tuple(f"qpos_{i}" for i in range(model.nq)))
-    recorder.describe("mocap_pose", "m, quat", "world", ("x", "y", "z", "qw", "qx", "qy", "qz"))
-    return recorder
-
-
 def run_episode(
     env: control.Environment,
     policy: Policy,
     *,
     episode: int = 0,
-    recorder: EpisodeRecorder | None = None,
-    record_path: RecordingFolder | str | os.PathLike[str] | None = None,
+    recording: EpisodeRecording | None = None,
     observers: Sequence[StepObserver] = (),
 ) -> EpisodeSummary:
     """Runs one episode; the recording (if any) is saved even when interrupted.
@@ -121,34 +70,27 @@ def run_episode(
     Args:
         env: An environment from :func:`twin.load`.
         policy: The robot's policy (observation -> action).
-        episode: Episode index, for the summary.
-        recorder: Collects the episode's series; saved to ``record_path``.
-        record_path: Where the recording goes: a file, or the next episode of a
-            :class:`twin.recording.RecordingFolder`.
+        episode: Episode index, for the summary and the recording's meta.
+        recording: Records the episode's steps and saves it as it ends; it sees each
+            step before the other observers (which may add series to it).
         observers: Viewers and probes called after reset and each step.
     """
     start = time.perf_counter()
     steps = 0
     ts = env.reset()
-    for obs in observers:
+    chain = ([recording] if recording is not None else []) + list(observers)
+    for obs in chain:
         obs.on_reset(env.physics)
-    if recorder is not None:
-        record_row(recorder, env, ts.observation)
     try:
         while not ts.last():
             ts = env.step(policy(ts.observation))
             steps += 1
-            if recorder is not None:
-                record_row(recorder, env, ts.observation)
-            for obs in observers:
+            for obs in chain:
                 obs.on_step(env.physics)
     finally:
         wall = time.perf_counter() - start
         fell, stopped = bool(env.task.fell), bool(env.task.human.wants_to_stop)
-        saved = None
-        if recorder is not None and record_path is not None:
-            recorder.meta.update(fell=fell, stopped=stopped, steps_run=steps, episode=episode)
-            saved = save_recording(recorder, record_path)
+        saved = recording.end(episode) if recording is not None else None
     return EpisodeSummary(
         episode=episode,
         steps=steps,
@@ -180,8 +122,8 @@ def run(
     folder = record_dir if isinstance(record_dir, RecordingFolder) else open_recording_folder(record_dir)
     summaries = []
     for i in range(episodes):
-        recorder = new_recorder(env, dict(meta or {})) if folder is not None else None
-        summary = run_episode(env, policy, episode=i, recorder=recorder, record_path=folder, observers=observers)
+        recording = EpisodeRecording(env, folder, meta) if folder is not None else None
+        summary = run_episode(env, policy, episode=i, recording=recording, observers=observers)
         summaries.append(summary)
         if on_episode is not None:
             on_episode(summary)

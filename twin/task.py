@@ -263,7 +263,7 @@ class BoardTask(control.Task):
 
     def command_human(self, physics: BoardPhysics) -> None:
         """Asks the human for its command and moves the hand to its target pose."""
-        observation = self._observation or self.get_observation(physics)
+        observation = self.latest_observation(physics)
         self.human_action = check_action(self.human.act(observation), "human")
         self.human_target = (
             self.human_target + self.rate_limit * self.control_timestep * self.human_action
@@ -287,6 +287,11 @@ class BoardTask(control.Task):
         return specs.BoundedArray(
             shape=(2,), dtype=np.float64, minimum=-1.0, maximum=1.0, name="roll_pitch_rate"
         )
+
+    def latest_observation(self, physics: BoardPhysics) -> collections.OrderedDict:
+        """The observation of the current step: the one the policy was given, computed once
+        per step and shared by the human and the recording."""
+        return self._observation or self.get_observation(physics)
 
     def get_observation(self, physics: BoardPhysics) -> collections.OrderedDict:
         p_ball, v_ball = self._ball if self._ball is not None else physics.ball_in_board()

@@ -20,7 +20,7 @@ from cli.commands.common import int_in_range
 from learning.errors import InvalidGridError, InvalidTrajectoryError
 from learning.evl.model import EvlModel
 from learning.evl.grid import StateGrid
-from learning.evl.reward import METHODS, RewardMap
+from learning.evl.reward import REWARD_METHODS, RewardMap
 from learning.evl.smbi import Smbi
 
 # Grid cells per axis at most: the EVL update's memory and time grow with the cells
@@ -122,7 +122,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "--out", required=True, metavar="PNG", help="image file to write (.png, .pdf, .svg, ...)"
     )
     parser.add_argument(
-        "--method", choices=METHODS, default="evl", help="reward method (default evl)"
+        "--method", choices=REWARD_METHODS, default="evl", help="reward method (default evl)"
     )
     parser.add_argument(
         "--grid", type=int_in_range(2, MAX_GRID), default=64,

@@ -19,7 +19,8 @@ from control.board import CONTROL_TIMESTEP
 from control.human import Human, LevelHuman, Observation
 from twin.gym_env import flatten
 from twin.policies import load_sb3_policy
-from twin.run import new_recorder, run_episode
+from twin.recording import EpisodeRecording
+from twin.run import run_episode
 from twin.task import EPISODE_STEPS
 
 
@@ -136,7 +137,7 @@ class ScatteredStart(gym.Wrapper):
 def hold_distances(path: Path, board: str, seed: int, human: Human, steps: int = EPISODE_STEPS) -> np.ndarray:
     """The ball's distance [m] from its start at each step of one episode of the saved policy."""
     env = twin.load(board, seed=seed, human=human, steps=steps)
-    recorder = new_recorder(env, {})
-    run_episode(env, load_sb3_policy(path), recorder=recorder)
+    recording = EpisodeRecording(env)
+    run_episode(env, load_sb3_policy(path), recording=recording)
     start = env.task.info.p_board_ball_start[:2]
-    return np.linalg.norm(recorder.arrays()["ball_position"] - start, axis=1)
+    return np.linalg.norm(recording.recorder.arrays()["ball_position"] - start, axis=1)

@@ -73,7 +73,7 @@ class EvlModel:
         features: GuidanceFeatures | None = None,
         weights: RewardWeights | None = None,
     ) -> None:
-        self.method = check_method(method)
+        self.method = check_method(method, learning=True)
         if int(memory) < 0:
             raise InvalidParameterError(f"memory must be >= 0 episodes; got {memory!r}.")
         check_posterior_memory(posterior_memory, memory)

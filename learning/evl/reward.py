@@ -28,14 +28,25 @@ from learning.errors import InvalidParameterError, UnknownNameError
 from learning.evl.features import FEATURE_NAMES
 from learning.evl.grid import StateGrid, as_states
 
-METHODS: tuple[str, ...] = ("evl", "bayes")
+# The study's methods and whether each learns a reward: "evl" (Eq. 10), "bayes" (Eq. 10
+# without H1-H4, the SMBI-only baseline) and "fixed" (the pretrained policy, learning nothing).
+LEARNS_REWARD: dict[str, bool] = {"evl": True, "bayes": True, "fixed": False}
+METHODS: tuple[str, ...] = tuple(LEARNS_REWARD)
+REWARD_METHODS: tuple[str, ...] = tuple(m for m, learns in LEARNS_REWARD.items() if learns)
 
 
-def check_method(method: str) -> str:
-    """Returns ``method`` if it is one of :data:`METHODS`, else raises UnknownNameError."""
-    if method not in METHODS:
-        raise UnknownNameError("method", method, METHODS)
+def check_method(method: str, *, learning: bool = False) -> str:
+    """Returns ``method`` if it is one of :data:`METHODS` (with ``learning``, of
+    :data:`REWARD_METHODS`, those that learn a reward), else raises UnknownNameError."""
+    valid = REWARD_METHODS if learning else METHODS
+    if method not in valid:
+        raise UnknownNameError("reward method" if learning else "method", method, valid)
     return method
+
+
+def learns_reward(method: str) -> bool:
+    """Whether ``method`` (one of :data:`METHODS`) learns a reward."""
+    return LEARNS_REWARD[check_method(method)]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -84,7 +95,7 @@ def evolving_reward(
     Returns:
         The reward at each cell centre, shape (nx, ny).
     """
-    check_method(method)
+    check_method(method, learning=True)
     scale = posterior.size / weights.reference_cells
     values = weights.alpha * scale * posterior - weights.eta
     if method == "evl":
@@ -123,7 +134,7 @@ class RewardMap:
     episodes: int = 0
 
     def __post_init__(self) -> None:
-        check_method(self.method)
+        check_method(self.method, learning=True)
         maps = (("values", self.values), ("prior", self.prior), ("posterior", self.posterior))
         for name, array in maps:
             if np.shape(array) != self.grid.shape:

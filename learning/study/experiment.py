@@ -41,7 +41,8 @@ import numpy as np
 from tqdm import tqdm
 
 from learning.errors import InvalidParameterError, StudyEngineError
-from learning.study.session import METHODS, SessionConfig
+from learning.evl.reward import METHODS
+from learning.study.session import SessionConfig
 from learning.study.folder import check_folder, claim_folder, finished_session
 from twin.outputs import write_atomic, write_json_atomic
 from twin.scene import BOARDS
@@ -72,7 +73,7 @@ class ExperimentConfig:
 
     Attributes:
         boards: Boards, each of :data:`twin.scene.BOARDS`.
-        methods: Methods, each of :data:`learning.study.session.METHODS`.
+        methods: Methods, each of :data:`learning.evl.reward.METHODS`.
         subjects: Subjects per (board, method); subject k is the same person for every
             method (same index and seed).
         iterations: Most training episodes per session.

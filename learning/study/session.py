@@ -54,35 +54,25 @@ from learning.evl.grid import StateGrid
 from learning.study.metrics import episode_metrics
 from learning.agent.ppo import PPOConfig, check_ppo_file, load_ppo
 from learning.agent.rehearsal import Rehearsal, check_rehearsal_steps
-from learning.evl.reward import METHODS as REWARD_METHODS
-from learning.evl.reward import RewardMap
+from learning.evl.reward import RewardMap, check_method, learns_reward
 from learning.agent.reward_env import (
     RewardMapEnv,
+    StateReward,
     check_reward_shape,
     shape_reward,
     start_reward,
 )
 from learning.evl.smbi import Smbi
-from twin.errors import UnknownNameError
 from twin.gym_env import BoardEnv
 from twin.observers import StepObserver
 from twin.outputs import check_writable_folder, write_json_atomic
-from twin.recording import Episode, open_recording_folder, read_episode
-from twin.run import new_recorder, record_row
+from twin.recording import Episode, EpisodeRecording, open_recording_folder, read_episode
 from twin.scene import check_board
 
 if TYPE_CHECKING:
     from twin.viewer import MeshcatViewer
 
-METHODS: tuple[str, ...] = (*REWARD_METHODS, "fixed")
 GRID_SHAPE = (64, 64)
-
-
-def check_method(method: str) -> str:
-    """Returns ``method`` if it is one of :data:`METHODS`, else raises UnknownNameError."""
-    if method not in METHODS:
-        raise UnknownNameError("method", method, METHODS)
-    return method
 
 
 def pretrained_policy_path(board: str, folder: str | os.PathLike[str] | None = None) -> Path:
@@ -174,6 +164,7 @@ class EpisodeLog(gym.Wrapper):
             already there); opened (created, checked writable) here.
         meta: Extra meta entries of every recording.
         on_episode_end: Called with each finished episode, read back from its file.
+        observers: Viewers and probes, called after the recording at reset and each step.
     """
 
     def __init__(
@@ -185,38 +176,23 @@ class EpisodeLog(gym.Wrapper):
         observers: Sequence[StepObserver] = (),
     ) -> None:
         super().__init__(env)
-        self.folder = open_recording_folder(record_dir)
-        self.meta = meta
+        self.recording = EpisodeRecording(env.unwrapped.env, open_recording_folder(record_dir), meta)
         self.on_episode_end = on_episode_end
-        self.observers = tuple(observers)
+        self.observers = (self.recording, *observers)
         self.episodes = 0
-        self._recorder = None
-
-    def _row(self) -> None:
-        dm_env = self.env.unwrapped.env
-        record_row(self._recorder, dm_env, dm_env.task.get_observation(dm_env.physics))
 
     def reset(self, **kwargs):
         obs, info = self.env.reset(**kwargs)
-        self._recorder = new_recorder(self.env.unwrapped.env, dict(self.meta))
-        self._row()
         for observer in self.observers:
             observer.on_reset(self.env.unwrapped.physics)
         return obs, info
 
     def step(self, action):
         obs, reward, terminated, truncated, info = self.env.step(action)
-        self._row()
         for observer in self.observers:
             observer.on_step(self.env.unwrapped.physics)
         if terminated or truncated:
-            task = self.env.unwrapped.task
-            steps = len(self._recorder) - 1
-            self._recorder.meta.update(
-                fell=bool(task.fell), stopped=bool(task.human.wants_to_stop), steps_run=steps,
-                episode=self.episodes,
-            )
-            path = self.folder.save(self._recorder)
+            path = self.recording.end(self.episodes)
             self.episodes += 1
             self.on_episode_end(read_episode(path))
         return obs, reward, terminated, truncated, info
@@ -309,6 +285,209 @@ def _summary(episode: Episode, human: Human) -> dict[str, Any]:
     }
 
 
+class Session:
+    """One session of Algorithm 1: a partner (the subject) and a learning robot on one board.
+
+    Made, a session has started its reward (:meth:`start_reward`: ``map_0000``, the
+    reward its training env gives) and loaded the starting policy on that env. A driver
+    then steps it, whoever the partner is (a simulated subject, a person at a gamepad)
+    and whatever moves the board (the twin's arm, the arm over CAN)::
+
+        session = Session(config, out_dir, human=partner, env=env)  # env: a BoardEnv
+        session.train()             # lines 2-11: episodes until the partner stops
+        session.validate()          # the frozen, deterministic validation episode
+        result = session.finish()   # session.json, written last
+
+    :meth:`train` plays on :attr:`env` (``env`` wrapped in the reward, the goal frame and
+    the recording, :class:`EpisodeLog`); each training episode's end calls
+    :meth:`learn_from` (lines 5-10: the EVL update, the new reward and goal, a
+    rehearsal). For ``evl`` and ``bayes`` it is one continuous PPO ``learn``: PPO's
+    rollouts run across episode ends, so PPO cannot learn one episode at a time; the
+    driver paces episodes from inside (its partner's ``reset``, an observer, or
+    ``on_episode``). For ``fixed``, :meth:`play_episode` until :attr:`over`. Call
+    :meth:`close` in a ``finally`` (it closes the viewer; :func:`run_session` does).
+
+    Args:
+        config: The session.
+        out_dir: The session folder (created; OutputPathError if it cannot be written).
+        human: The partner; default the one of ``env``, else subject ``config.subject``
+            of the population drawn with ``config.seed`` (:func:`twin.humans.make_subject`).
+        env: The training episodes' :class:`twin.BoardEnv`; default the twin on
+            ``config.board`` with ``human``, ``config.steps`` a episode.
+        policy_path: The starting policy; default the board's pretrained ``fixed`` one
+            (from ``config.policies``).
+        on_episode: Called with each episode's summary (training and validation).
+        viewer_factory: Makes a viewer of a :func:`twin.load` environment
+            (:func:`twin.viewer.board_viewer`); it watches every episode.
+    """
+
+    def __init__(
+        self,
+        config: SessionConfig,
+        out_dir: str | os.PathLike[str],
+        human: Human | None = None,
+        env: BoardEnv | None = None,
+        policy_path: str | os.PathLike[str] | None = None,
+        on_episode: Callable[[dict[str, Any]], None] | None = None,
+        viewer_factory: Callable[[Any], MeshcatViewer] | None = None,
+    ) -> None:
+        self.start_time = time.perf_counter()
+        torch.set_num_threads(1)
+        self.config, self.on_episode = config, on_episode
+        self.out = check_writable_folder(out_dir, "Session folder")
+        self.human, self.board_env = _partner_and_env(config, human, env)
+        info = self.board_env.task.info
+        self.grid = StateGrid.from_extent(info.ball_extent.tolist(), GRID_SHAPE)
+        # The goal prior of section IV-A: a 2-D Gaussian around the ball's start.
+        self.smbi = Smbi(self.grid, prior_center=tuple(float(c) for c in info.p_board_ball_start[:2]))
+        self.evl: EvlModel | None = None
+        self.reward_env = RewardMapEnv(self.board_env, self.start_reward())
+        self.start_xy = info.p_board_ball_start[:2]
+        self.frame = GoalFrame(self.reward_env, self.start_xy)
+        self.iterations: list[dict[str, Any]] = []
+        self.validation: dict[str, Any] = {}
+        self.viewer = viewer_factory(self.board_env.env) if viewer_factory is not None else None
+        self._show_map(self.out / "reward_maps" / "map_0000.npz")
+        self.episodes: list[Episode] = []  # what a rehearsal's partner model is fitted on
+        self.meta = {
+            "seed": config.seed, "method": config.method, "subject": config.subject,
+            "human": type(self.human).__name__, "robot": f"ppo-{config.method}",
+        }
+        self.env = EpisodeLog(self.frame, self.out / "recordings", self.meta, self.learn_from, self._observers())
+        self.model = load_ppo(
+            policy_path or pretrained_policy_path(config.board, config.policies), self.env, config.ppo
+        )
+        self.rehearsal: Rehearsal | None = None
+        if self.evl is not None and config.rehearsal_steps > 0:
+            self.rehearsal = Rehearsal(
+                self.model, config.board, config.rehearsal_steps, config.steps, self.start_xy,
+                config.seed, config.ppo,
+            )
+        self.model.set_random_seed(config.seed)  # after the rehearsal's set-up draws its own
+
+    def start_reward(self) -> StateReward:
+        """Line 1: the reward the first episode learns from, saved as ``map_0000``.
+
+        ``evl`` and ``bayes``: the EVL model's reward before any episode (its prior);
+        ``fixed``: the pretraining reward (:func:`learning.agent.reward_env.start_reward`).
+        """
+        config, path = self.config, self.out / "reward_maps" / "map_0000.npz"
+        if learns_reward(config.method):
+            self.evl = EvlModel(
+                self.grid, method=config.method, memory=config.memory,
+                posterior_memory=config.posterior_memory, smbi=self.smbi,
+            )
+            _save_map(self.evl.reward, path)
+            return shape_reward(self.evl.reward, config.reward_shape)
+        reward = start_reward(self.board_env)
+        xx, yy = np.meshgrid(self.grid.x_centers, self.grid.y_centers, indexing="ij")
+        save_reward_map(
+            path, self.grid, reward(np.stack([xx, yy], axis=-1)), "fixed", 0,
+            prior=self.smbi.prior().distribution,
+        )
+        return reward
+
+    @property
+    def over(self) -> bool:
+        """Line 11: the partner stopped, or ``config.iterations`` episodes were played."""
+        rows = self.iterations
+        return len(rows) >= self.config.iterations or bool(rows and rows[-1]["stopped"])
+
+    def play_episode(self) -> None:
+        """One training episode of the policy, sampled as PPO samples, without PPO updates;
+        its end calls :meth:`learn_from`. The first one is seeded with ``config.seed``."""
+        play_episode(self.model, self.env, deterministic=False, seed=None if self.iterations else self.config.seed)
+
+    def learn_from(self, episode: Episode) -> dict[str, Any]:
+        """Lines 5-10 after a training episode: its summary row, then (``evl``, ``bayes``)
+        the EVL update, the env's new reward and the policy's new goal, saved as the
+        next ``map_NNNN``, and the rehearsal's PPO steps. Returns the row."""
+        row = _summary(episode, self.human)
+        row["policy_goal"] = self.frame.goal.tolist()  # where the policy held the ball this episode
+        self.iterations.append(row)
+        if self.evl is not None:
+            config = self.config
+            new = self.evl.update(episode["ball_position"], float(episode.meta["control_timestep"]))
+            self.reward_env.set_reward(shape_reward(new, config.reward_shape))
+            if config.goal_frame:
+                self.frame.set_goal(map_peak(new))
+            self._show_map(_save_map(new, self.out / "reward_maps" / f"map_{len(self.iterations):04d}.npz"))
+            if self.rehearsal is not None:
+                self.episodes.append(episode)
+                row.update(self.rehearsal(self.episodes, self.reward_env.reward, self.frame.goal))
+        if self.on_episode is not None:
+            self.on_episode(row)
+        return row
+
+    def train(self) -> None:
+        """Lines 2-11: training episodes until :attr:`over`; then saves ``policy.zip``."""
+        if self.evl is not None:
+            budget = self.config.iterations * self.config.steps + self.config.ppo.n_steps
+            self.model.learn(total_timesteps=budget, callback=_StopWhen(lambda: self.over))
+        else:
+            while not self.over:
+                self.play_episode()
+        self.model.save(self.out / "policy.zip")
+
+    def validate(self, env: BoardEnv | None = None) -> dict[str, Any]:
+        """The validation episode: the policy frozen and deterministic, held at the last
+        goal, with the partner's wish to stop ignored; returns its summary row.
+
+        Args:
+            env: Its :class:`twin.BoardEnv`; default the twin with the partner,
+                ``config.validation_steps`` long.
+        """
+        config = self.config
+        if env is None:
+            env = BoardEnv(config.board, human=_NoStop(self.human), steps=config.validation_steps)
+        if self.viewer is not None:
+            self.viewer.watch(env.env)
+        log = EpisodeLog(
+            GoalFrame(env, self.start_xy, self.frame.goal), self.out / "validation", self.meta,
+            self._validated, self._observers(),
+        )
+        play_episode(self.model, log, deterministic=True, seed=config.seed)
+        return self.validation
+
+    def finish(self) -> SessionResult:
+        """Writes ``session.json``, last and whole: a complete one marks a finished
+        session (a resumed study skips it)."""
+        result = SessionResult(
+            self.config, self.iterations, self.validation, time.perf_counter() - self.start_time, self.out
+        )
+        write_json_atomic(self.out / "session.json", result.to_json())
+        return result
+
+    def close(self) -> None:
+        """Closes the viewer, if any."""
+        if self.viewer is not None:
+            self.viewer.close()
+
+    def _observers(self) -> tuple[StepObserver, ...]:
+        return (self.viewer,) if self.viewer is not None else ()
+
+    def _validated(self, episode: Episode) -> None:
+        self.validation.update(_summary(episode, self.human))
+        if self.on_episode is not None:
+            self.on_episode(self.validation)
+
+    def _show_map(self, path: Path) -> None:
+        if self.viewer is not None:
+            with np.load(path) as saved:
+                self.viewer.set_reward_map(saved["values"], [saved["x_range"], saved["y_range"]])
+            self.viewer.set_policy_goal(self.frame.goal)
+
+
+def _partner_and_env(config: SessionConfig, human: Human | None, env: BoardEnv | None) -> tuple[Human, BoardEnv]:
+    if env is not None:
+        return (human or env.task.human), env
+    if human is None:
+        from twin.humans import make_subject
+
+        human = make_subject(config.subject, config.board, config.seed)
+    return human, BoardEnv(config.board, human=human, steps=config.steps)
+
+
 def run_session(
     config: SessionConfig,
     out_dir: str | os.PathLike[str],
@@ -317,129 +496,18 @@ def run_session(
     on_episode: Callable[[dict[str, Any]], None] | None = None,
     viewer_factory: Callable[[Any], MeshcatViewer] | None = None,
 ) -> SessionResult:
-    """Runs one session of Algorithm 1 and writes its outputs to ``out_dir``.
-
-    Args:
-        config: The session.
-        out_dir: The session folder (created; OutputPathError if it cannot be written).
-        human: The subject; default subject ``config.subject`` of the population drawn
-            with ``config.seed`` (:func:`twin.humans.make_subject`).
-        policy_path: The starting policy; default the board's pretrained ``fixed`` one
-            (from ``config.policies``).
-        on_episode: Called with each episode's summary (training and validation).
-        viewer_factory: Makes a viewer of a :func:`twin.load` environment
-            (:func:`twin.viewer.board_viewer`); it watches every episode and is closed
-            at the end.
-    """
-    start_time = time.perf_counter()
-    torch.set_num_threads(1)
-    out = check_writable_folder(out_dir, "Session folder")
-    if human is None:
-        from twin.humans import make_subject
-
-        human = make_subject(config.subject, config.board, config.seed)
-    base = BoardEnv(config.board, human=human, steps=config.steps)
-    info = base.task.info
-    grid = StateGrid.from_extent(info.ball_extent.tolist(), GRID_SHAPE)
-    # The goal prior of section IV-A: a 2-D Gaussian around the ball's start.
-    smbi = Smbi(grid, prior_center=tuple(float(c) for c in info.p_board_ball_start[:2]))
-    evl = None
-    if config.method in REWARD_METHODS:
-        evl = EvlModel(
-            grid, method=config.method, memory=config.memory,
-            posterior_memory=config.posterior_memory, smbi=smbi,
-        )
-        _save_map(evl.reward, out / "reward_maps" / "map_0000.npz")
-        reward = shape_reward(evl.reward, config.reward_shape)
-    else:
-        reward = start_reward(base)
-        xx, yy = np.meshgrid(grid.x_centers, grid.y_centers, indexing="ij")
-        save_reward_map(
-            out / "reward_maps" / "map_0000.npz", grid, reward(np.stack([xx, yy], axis=-1)),
-            "fixed", 0, prior=smbi.prior().distribution,
-        )
-    reward_env = RewardMapEnv(base, reward)
-    start_xy = info.p_board_ball_start[:2]
-    frame = GoalFrame(reward_env, start_xy)
-    iterations: list[dict[str, Any]] = []
-    viewer = viewer_factory(base.env) if viewer_factory is not None else None
-    observers = (viewer,) if viewer is not None else ()
-
-    def show_map(path: Path) -> None:
-        if viewer is not None:
-            with np.load(path) as saved:
-                viewer.set_reward_map(saved["values"], [saved["x_range"], saved["y_range"]])
-            viewer.set_policy_goal(frame.goal)
-
-    show_map(out / "reward_maps" / "map_0000.npz")
-    episodes: list[Episode] = []  # what a rehearsal's partner model is fitted on
-    rehearse: Rehearsal | None = None
-
-    def learn_from(episode: Episode) -> None:
-        row = _summary(episode, human)
-        row["policy_goal"] = frame.goal.tolist()  # where the policy held the ball this episode
-        iterations.append(row)
-        if evl is not None:
-            new = evl.update(episode["ball_position"], float(episode.meta["control_timestep"]))
-            reward_env.set_reward(shape_reward(new, config.reward_shape))
-            if config.goal_frame:
-                frame.set_goal(map_peak(new))
-            show_map(_save_map(new, out / "reward_maps" / f"map_{len(iterations):04d}.npz"))
-            if rehearse is not None:
-                episodes.append(episode)
-                row.update(rehearse(episodes, reward_env.reward, frame.goal))
-        if on_episode is not None:
-            on_episode(row)
-
-    meta = {
-        "seed": config.seed, "method": config.method, "subject": config.subject,
-        "human": type(human).__name__, "robot": f"ppo-{config.method}",
-    }
-    env = EpisodeLog(frame, out / "recordings", meta, learn_from, observers)
-    model = load_ppo(
-        policy_path or pretrained_policy_path(config.board, config.policies), env, config.ppo
+    """Runs one :class:`Session` through (train, validate) and writes its outputs to
+    ``out_dir``; the arguments are the session's."""
+    session = Session(
+        config, out_dir, human=human, policy_path=policy_path, on_episode=on_episode,
+        viewer_factory=viewer_factory,
     )
-    if evl is not None and config.rehearsal_steps > 0:
-        rehearse = Rehearsal(
-            model, config.board, config.rehearsal_steps, config.steps, start_xy, config.seed,
-            config.ppo,
-        )
-    model.set_random_seed(config.seed)  # after the rehearsal's set-up draws its own
-
-    def session_over() -> bool:
-        return len(iterations) >= config.iterations or bool(iterations and iterations[-1]["stopped"])
-
-    if evl is not None:
-        budget = config.iterations * config.steps + config.ppo.n_steps
-        model.learn(total_timesteps=budget, callback=_StopWhen(session_over))
-    else:
-        while not session_over():
-            play_episode(model, env, deterministic=False, seed=None if iterations else config.seed)
-    model.save(out / "policy.zip")
-
-    validation: dict[str, Any] = {}
-
-    def validated(episode: Episode) -> None:
-        validation.update(_summary(episode, human))
-        if on_episode is not None:
-            on_episode(validation)
-
-    check_env = BoardEnv(config.board, human=_NoStop(human), steps=config.validation_steps)
-    if viewer is not None:
-        viewer.watch(check_env.env)
-    check_env = GoalFrame(check_env, start_xy, frame.goal)
     try:
-        play_episode(
-            model, EpisodeLog(check_env, out / "validation", meta, validated, observers),
-            deterministic=True, seed=config.seed,
-        )
+        session.train()
+        session.validate()
     finally:
-        if viewer is not None:
-            viewer.close()
-    result = SessionResult(config, iterations, validation, time.perf_counter() - start_time, out)
-    # Written last and whole: a complete session.json marks a finished session (resume).
-    write_json_atomic(out / "session.json", result.to_json())
-    return result
+        session.close()
+    return session.finish()
 
 
 def play_episode(model, env: gym.Env, deterministic: bool, seed: int | None = None) -> None:

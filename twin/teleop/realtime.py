@@ -29,8 +29,8 @@ from robots.pacing import Clock, Pacer
 from twin.errors import TwinError
 from twin.observers import StepObserver
 from twin.policies import Policy
-from twin.recording import EpisodeRecorder, RecordingFolder
-from twin.run import EpisodeSummary, new_recorder, run_episode
+from twin.recording import EpisodeRecorder, EpisodeRecording, RecordingFolder
+from twin.run import EpisodeSummary, run_episode
 
 _CLEAR_LINE = "\r\x1b[2K"
 
@@ -103,19 +103,25 @@ class StatusLine:
 
 
 class InputLog:
-    """Adds the input's series to a recording, one row per recorded row.
+    """Adds the input's series to an episode's recording, one row per recorded row (the
+    recording sees each step first).
 
     ``input_latency`` [s]: arrival-to-command latency of the command first applied at
     that step, NaN where the step applied no new command; ``input_silent``: 1 where the
     input was silent and the hand held.
     """
 
-    def __init__(self, human: LiveHuman, recorder: EpisodeRecorder) -> None:
-        self.human, self.recorder = human, recorder
-        recorder.describe("input_latency", "s", "-", ("latency",))
-        recorder.describe("input_silent", "1", "-", ("silent",))
+    def __init__(self, human: LiveHuman, recording: EpisodeRecording) -> None:
+        self.human, self.recording = human, recording
+
+    @property
+    def recorder(self) -> EpisodeRecorder:
+        """The recording's recorder of the current episode."""
+        return self.recording.recorder
 
     def on_reset(self, physics: dm_mujoco.Physics) -> None:
+        self.recorder.describe("input_latency", "s", "-", ("latency",))
+        self.recorder.describe("input_silent", "1", "-", ("silent",))
         self.recorder.append(input_latency=np.nan, input_silent=1.0)
 
     def on_step(self, physics: dm_mujoco.Physics) -> None:
@@ -245,16 +251,16 @@ def run_teleop(
         )
     pacer = Pacer(env.control_timestep(), clock)
     chain: list[StepObserver] = list(observers)
-    recorder = None
+    recording = None
     if record_path is not None:
-        recorder = new_recorder(env, dict(meta or {}))
-        chain.append(InputLog(human, recorder))
+        recording = EpisodeRecording(env, record_path, meta)
+        chain.append(InputLog(human, recording))
     if status is not None:
         chain.append(StatusLine(human, pacer, status, status_interval))
     chain.append(pacer)  # last: its wait comes after everything else of the step
     try:
         with stop_on_signals(human):
-            summary = run_episode(env, policy, recorder=recorder, record_path=record_path, observers=chain)
+            summary = run_episode(env, policy, recording=recording, observers=chain)
     finally:
         for observer in chain[len(observers) :]:
             observer.close()
