@@ -2,9 +2,10 @@
 
 Each command lives in its own module, which provides
 ``register(subparsers) -> None``; the parser it adds sets ``func=handler`` where
-``handler(args) -> int`` returns the exit code. Errors of the project's packages end the
-command with one line on stderr and exit code 2. SIGTERM ends a command as Ctrl-C does
-(exit 143), so its ``finally`` blocks run: a local meshcat server it started is closed.
+``handler(args) -> int`` returns the exit code. Errors of the project's packages (all
+derive from :class:`robots.errors.ProjectError`) end the command with one line on stderr
+and exit code 2. SIGTERM ends a command as Ctrl-C does (exit 143), so its ``finally``
+blocks run: a local meshcat server it started is closed.
 """
 
 from __future__ import annotations
@@ -18,6 +19,7 @@ import threading
 from typing import Sequence
 
 from cli.commands.common import Terminated
+from robots.errors import ProjectError
 
 # Modules that register subcommands, in the order `twin --help` lists them.
 COMMAND_MODULES: tuple[str, ...] = (
@@ -32,24 +34,6 @@ COMMAND_MODULES: tuple[str, ...] = (
     "cli.commands.calibrate_camera",
     "cli.commands.replay",
 )
-
-
-# The base exception of each package area; an error of these ends a command with one line.
-ERROR_BASES: tuple[str, ...] = (
-    "twin.errors:TwinError",
-    "control.errors:ControlError",
-    "learning.errors:LearningError",
-    "robots.mico.errors:MicoError",
-    "robots.errors:UnknownNameError",
-)
-
-
-def _project_errors() -> tuple[type[BaseException], ...]:
-    bases = []
-    for entry in ERROR_BASES:
-        module, name = entry.split(":")
-        bases.append(getattr(importlib.import_module(module), name))
-    return tuple(bases)
 
 
 def one_line(exc: BaseException) -> str:
@@ -87,11 +71,10 @@ def _sigterm_unwinds():
 def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
-    expected = _project_errors()
     try:
         with _sigterm_unwinds():
             return int(args.func(args) or 0)
-    except expected as exc:
+    except ProjectError as exc:  # the root of every package's errors
         print(f"twin {args.command}: error: {one_line(exc)}", file=sys.stderr)
         return 2
     except Terminated:

@@ -1,11 +1,16 @@
-"""Exceptions raised by the control package (IK and the human side)."""
+"""Exceptions raised by the control package (IK and the human side).
+
+Its errors derive from :class:`ControlError`; a bad argument raises the project's one
+:class:`robots.errors.ParameterError`, re-exported here.
+"""
 
 from __future__ import annotations
 
-from robots.errors import UnknownNameError  # noqa: F401 (re-exported: the one shared class)
+from robots.errors import ProjectError
+from robots.errors import ParameterError, UnknownNameError  # noqa: F401 (re-exported: shared)
 
 
-class ControlError(Exception):
+class ControlError(ProjectError):
     """Base class for errors raised by the control package."""
 
 
@@ -15,7 +20,3 @@ class IKError(ControlError):
 
 class InputError(ControlError, ValueError):
     """A human input device or packet that cannot be used; the message says why."""
-
-
-class ParameterError(ControlError, ValueError):
-    """A constructor argument outside its valid range; the message names the range."""

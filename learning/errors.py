@@ -1,16 +1,17 @@
 """Exceptions raised by the learning package (SMBI, guidance features, EVL reward).
 
-Every error of the package derives from :class:`LearningError`; each message says what
-was wrong and what is valid. ``twin`` commands print a :class:`LearningError` as one
-line and exit with code 2.
+Every error of the package derives from :class:`LearningError` (and so from the project's
+root, :class:`robots.errors.ProjectError`); each message says what was wrong and what is
+valid. ``twin`` commands print it as one line and exit with code 2.
 """
 
 from __future__ import annotations
 
-from robots.errors import UnknownNameError  # noqa: F401 (re-exported: the one shared class)
+from robots.errors import ProjectError
+from robots.errors import ParameterError, UnknownNameError  # noqa: F401 (re-exported: shared)
 
 
-class LearningError(Exception):
+class LearningError(ProjectError):
     """Base class for errors raised by the learning package."""
 
 
@@ -22,7 +23,7 @@ class InvalidTrajectoryError(LearningError, ValueError):
     """A trajectory that is empty, not of shape (N, 2), or holds NaN or inf."""
 
 
-class InvalidParameterError(LearningError, ValueError):
+class InvalidParameterError(LearningError, ParameterError):
     """A model parameter outside its valid range; the message names the range."""
 
 

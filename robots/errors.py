@@ -1,8 +1,12 @@
-"""The one error every package area shares: a name that is not one of the known ones.
+"""The root of the project's errors and the two every package area shares.
 
-It lives in the lowest room that raises it (the arm's joints, actuators and faults); the
-other areas re-export it from their own ``errors`` module, and the command line turns it
-into one line like every package error.
+:class:`ProjectError` is the one base class of every error the project raises on purpose:
+each package area's own base (``MicoError``, ``ControlError``, ``TwinError``,
+``LearningError``) derives from it, and the command line turns any of them into one line
+through it. :class:`UnknownNameError` (a name that is not one of the known ones) and
+:class:`ParameterError` (a value outside its valid range) are shared by every area; they
+live in the lowest room that raises them, and the other areas re-export them from their
+own ``errors`` module.
 """
 
 from __future__ import annotations
@@ -10,7 +14,21 @@ from __future__ import annotations
 from typing import Iterable
 
 
-class UnknownNameError(ValueError):
+class ProjectError(Exception):
+    """Base class of every error the project raises; its message says what was wrong and
+    what is valid, and the command line prints it as one line."""
+
+
+class ParameterError(ProjectError, ValueError):
+    """An argument outside its valid range; the message names the range.
+
+    The one parameter error of the project: each area raises it or its own subclass
+    (``robots.mico.errors.ConfigError``, ``learning.errors.InvalidParameterError``), so
+    ``except ParameterError`` catches a bad value from any of them.
+    """
+
+
+class UnknownNameError(ProjectError, ValueError):
     """A name (board, method, joint, fault, camera, ...) that is not one of the known ones.
 
     Attributes:

@@ -1,15 +1,18 @@
 """Exceptions raised by the twin package.
 
-Every error of the twin derives from :class:`TwinError`; each message says what was
-wrong and lists what is valid.
+Every error of the twin derives from :class:`TwinError` (and so from the project's root,
+:class:`robots.errors.ProjectError`), except the two every area shares and re-exports:
+:class:`~robots.errors.ParameterError` and :class:`~robots.errors.UnknownNameError`. Each
+message says what was wrong and lists what is valid.
 """
 
 from __future__ import annotations
 
-from robots.errors import UnknownNameError  # noqa: F401 (re-exported: the one shared class)
+from robots.errors import ProjectError
+from robots.errors import ParameterError, UnknownNameError  # noqa: F401 (re-exported: shared)
 
 
-class TwinError(Exception):
+class TwinError(ProjectError):
     """Base class for errors raised by the twin."""
 
 
@@ -23,10 +26,6 @@ class AssetError(TwinError):
 
 class RecordingError(TwinError):
     """A recording file that is missing, corrupt, or not of this format."""
-
-
-class ParameterError(TwinError, ValueError):
-    """An argument outside its valid range; the message names the range."""
 
 
 class OutputPathError(TwinError, ValueError):

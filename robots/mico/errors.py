@@ -10,15 +10,16 @@ from __future__ import annotations
 
 import numpy as np
 
-from robots.errors import UnknownNameError  # noqa: F401 (re-exported: the one shared class)
+from robots.errors import ProjectError
+from robots.errors import ParameterError, UnknownNameError  # noqa: F401 (re-exported: shared)
 from robots.finite import all_finite
 
 
-class MicoError(Exception):
+class MicoError(ProjectError):
     """Base class for errors raised by the MICO backends."""
 
 
-class ConfigError(MicoError, ValueError):
+class ConfigError(MicoError, ParameterError):
     """A constructor or command-line argument outside its valid range."""
 
 
