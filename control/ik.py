@@ -96,7 +96,7 @@ class GripIK:
         to the bit; only into buffers allocated once, with the limits' constant ``G``
         stacked once, and without the :class:`qpsolvers.Problem` that daqp does not need.
         mink offers no way to keep constant QP parts between calls, and this stacking was a
-        sixth of the IK step (docs/speed.md, "Loop overhead, issue 14").
+        sixth of the IK step (docs/speed.md, "Loop overhead").
         """
         configuration, W, e = self.configuration, self._W, self._e
         row, mu_total = 0, 0.0

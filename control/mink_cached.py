@@ -1,7 +1,7 @@
 """mink's posture task and joint limits with their constant parts computed once.
 
 The twin runs one mink QP per 50 ms control step, and a profile of the loop (docs/speed.md,
-"Loop overhead, issue 14") showed mink rebuilding the same matrices every step: the
+"Loop overhead") showed mink rebuilding the same matrices every step: the
 posture task's identity Jacobian, the velocity limit's ``G`` and ``h`` (constant for a fixed
 ``dt``) and the configuration limit's ``G`` (only its ``h`` depends on ``q``). These
 subclasses return the same numbers as mink's classes, bit for bit (the same operations on

@@ -4,7 +4,7 @@
 stretch; this runs the bench's own pairs (``twin.bench.loop.time_loop``, then
 ``time_physics`` on the same commands) and reads ``time.process_time`` around each, on one
 core. Run it alternately on two trees (``PYTHONPATH=TREE``) and compare the medians
-(docs/speed.md, "Loop overhead, issue 14").
+(docs/speed.md, "Loop overhead").
 
     PYTHONPATH=$PWD MUJOCO_GL=egl nice -n 5 python scripts/loop_overhead_cpu.py --board open --pairs 5
 """

@@ -1,4 +1,4 @@
-"""A study against issue 14's targets, pooled over experiment runs (seeds, variants).
+"""A study against its targets (docs/rehearsal.md), pooled over experiment runs (seeds, variants).
 
     python scripts/study_summary.py RUN/results.json [RUN/results.json ...]
 

@@ -1,4 +1,4 @@
-"""Issue 16, line by line: no recording is lost, and every bad input ends with one line and exit 2.
+"""No recording is lost, and every bad input ends with one line and exit 2.
 
 Each case runs the real ``twin`` command (``cli.main.main``, or a subprocess where a real
 process is needed) and checks the one error line, the exit code, and that nothing half

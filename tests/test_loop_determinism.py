@@ -3,7 +3,7 @@
 The study's results (docs/results) are reproduced to the digit from their seeds, so every
 change to the loop (mink IK, the human, the task's observation and reward, the arm's
 clipping) must leave each physics state, command and observation bit-identical. These
-digests were recorded from main before the loop-overhead work of issue 14; if one fails,
+digests were recorded from main before the loop-overhead work (docs/speed.md); if one fails,
 the change altered the twin's behaviour (a reordered floating-point sum is enough), not
 just its speed. The digests hold on this project's machine and CI (same wheels, same CPU
 family); a BLAS or MuJoCo of another build may round differently.

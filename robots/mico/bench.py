@@ -68,7 +68,7 @@ with ArmEmulator(bus_config("udp_multicast", sys.argv[1]), realtime=sys.argv[2] 
     print("ready", flush=True)
     sys.stdin.read()
 """
-# A busy process of the loaded figure, as the target load of issue 15 has it.
+# A busy process of the loaded figure: the target load of docs/hardware.md (two of these).
 _BUSY = ["nice", "-n", "10", sys.executable, "-c", "while True: pass"]
 
 

@@ -87,8 +87,8 @@ def open_bus(config: dict[str, Any]) -> can.BusABC:
 
 # The interpreter's thread switch interval for a process that talks CAN [s]: a thread that
 # waits for the interpreter gets it after at most this much of another thread's Python
-# code (Python's default is 5 ms). Measured on the hardware run (2 shared cores, load ~8):
-# the reader thread's longest pause fell from 32 ms to 28 ms, its p99 from 12.8 to 8.8 ms.
+# code (Python's default is 5 ms), so the CAN reader thread waits less behind the busy main
+# thread (its pauses before and after: docs/speed.md).
 IO_SWITCH_INTERVAL = 0.001
 
 

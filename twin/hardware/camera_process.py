@@ -1,9 +1,8 @@
 """The ``sim`` camera of a hardware run, in a process of its own.
 
-Rendering a frame holds the interpreter: measured on this machine (software OpenGL, 2 shared
-cores), 136 ms a frame with another thread of the process stalled for up to 67 ms. In the
-run's process that stalls the CAN I/O thread (and, with ``--emulate-arm``, the emulated arm
-itself) past the 50 ms feedback timeout. So the camera renders in its own process, as a real
+Rendering a frame holds the interpreter, with software OpenGL for longer than the 50 ms
+feedback timeout (the figures: docs/speed.md). In the run's process that stalls the CAN I/O
+thread (and, with ``--emulate-arm``, the emulated arm itself) past that timeout. So the camera renders in its own process, as a real
 camera's driver works beside the run: it receives the world's state stream
 (:class:`~twin.hardware.world.WorldStream`), renders each new state once into shared memory,
 and :class:`ProcessCamera` hands the frames to the run.
