@@ -1,4 +1,4 @@
-"""Tests of the MICO arm model (robots/mico/mico.xml) against shared/reference/mico-facts.md."""
+"""Tests of the MICO arm model (robots/mico/mico.xml) against its facts (robots/mico/FACTS.md)."""
 
 from __future__ import annotations
 
@@ -313,3 +313,20 @@ def test_position_actuators_hold_home_with_1_5_kg_at_the_tool_within_two_degrees
     assert np.degrees(max_error) < 2.0
     # Strictly inside the force range: the actuators hold without saturating.
     assert np.all(max_force < 0.99 * loaded.actuator_forcerange[:, 1])
+
+
+def test_the_scene_loads_the_arm_alone_on_a_lit_floor_and_it_holds_home():
+    from robots.mico import MICO_SCENE_XML
+
+    scene = mujoco.MjModel.from_xml_path(str(MICO_SCENE_XML))
+    arm = mujoco.MjModel.from_xml_path(str(MICO_XML))
+    floor = scene.geom("floor")
+    assert floor.type == mujoco.mjtGeom.mjGEOM_PLANE and scene.nlight >= 1
+    assert (scene.njnt, scene.nu, scene.nbody) == (arm.njnt, arm.nu, arm.nbody)
+    data = mujoco.MjData(scene)
+    mujoco.mj_resetDataKeyframe(scene, data, scene.key("home").id)
+    home = data.qpos.copy()
+    mujoco.mj_step(scene, data, nstep=500)  # 1 s
+    assert np.abs(data.qpos - home).max() < np.radians(1.0)
+    # Nothing of the arm touches the floor at home (the mounting face stands on it).
+    assert all(floor.id not in (c.geom1, c.geom2) for c in data.contact[: data.ncon])

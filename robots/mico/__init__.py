@@ -15,6 +15,8 @@ from robots.mico.limits import (
 )
 
 MICO_XML: Path = Path(__file__).parent / "mico.xml"
+# The arm alone on a floor, for MuJoCo's viewer (it includes mico.xml).
+MICO_SCENE_XML: Path = Path(__file__).parent / "scene.xml"
 
 # The backends load python-can and dm_control; import them only when asked for, so the
 # model's facts stay cheap to import (the IK needs only those).

@@ -1,6 +1,6 @@
 """Joint facts of the Kinova MICO (m1n6s200) and the clipping every backend shares.
 
-Numbers from ``shared/reference/mico-facts.md`` (kinova-ros m1n6s200 description and
+Numbers from ``robots/mico/FACTS.md`` (kinova-ros m1n6s200 description and
 Kinova's published limits). Angles are the Kinova API angles in [rad].
 """
 

@@ -2,7 +2,7 @@
   Kinova MICO 6-DOF arm with the 2-finger hand (m1n6s200): primitive collision shapes and
   Kinova's own visual meshes.
 
-  Numbers come from shared/reference/mico-facts.md (see README.md next to this file):
+  Numbers come from FACTS.md next to this file (README.md says which section holds which number):
   kinematic chain = kinova-ros m1n6s200 URDF (body quaternions computed from its rpy),
   inertials = kinova-ros inertial description, limits and efforts = Kinova.
   Gains, armature, damping, colours and the collision shapes' lengths along the joint axes
