@@ -73,6 +73,46 @@ def _correlation(a: np.ndarray, b: np.ndarray) -> float:
     return float(a @ b) / denominator if denominator > 0 else float("nan")
 
 
+def _panels(reward: RewardMap) -> tuple[list[tuple[str, np.ndarray, str, dict]], Normalize]:
+    """The figure's maps (title, values, colour-bar label, style): prior, posterior, each
+    feature mask and the reward; and the reward's colour scale."""
+    panels: list[tuple[str, np.ndarray, str, dict]] = [
+        ("P(F): prior", reward.prior, PROBABILITY_LABEL, {"cmap": "viridis"}),
+        ("P(F|s): SMBI posterior", reward.posterior, PROBABILITY_LABEL, {"cmap": "viridis"}),
+    ]
+    histogram = reward.features.get("H2")
+    for name in FEATURE_NAMES:
+        if name not in reward.features:
+            continue
+        heading = FEATURE_LABELS[name]
+        if histogram is not None and name != "H2":
+            heading += f" (r={_correlation(reward.features[name], histogram):.2f} vs H2)"
+        panels.append((heading, reward.features[name], PROBABILITY_LABEL, {"cmap": "magma"}))
+    # Zero-centred and symmetric: equal colours mean equal |V| on both sides of 0.
+    bound = max(float(np.abs(reward.values).max()), 1e-9)
+    norm = Normalize(vmin=-bound, vmax=bound)
+    panels.append((f"V: {reward.method} reward", reward.values, REWARD_LABEL, {"cmap": "RdBu_r", "norm": norm}))
+    return panels, norm
+
+
+def _draw_trajectories(ax, trajectories: Sequence[np.ndarray], ball_start: Sequence[float] | None) -> None:
+    """The ball's trajectories [m] over the reward panel, the last one highlighted, and the
+    ball's start."""
+    for k, trajectory in enumerate(trajectories):
+        last = k == len(trajectories) - 1
+        ax.plot(
+            trajectory[:, 0], trajectory[:, 1],
+            color="black" if last else "0.35", linewidth=0.9 if last else 0.4,
+            alpha=1.0 if last else 0.4,
+            label="last episode" if last else ("earlier episodes" if k == 0 else None),
+        )
+    if ball_start is not None:
+        ax.plot(*ball_start[:2], "*", color="gold", markeredgecolor="black", markersize=10,
+                label="ball start (prior centre)")
+    if trajectories or ball_start is not None:
+        ax.legend(fontsize=7, loc="upper right")
+
+
 def plot_reward_map(
     reward: RewardMap,
     trajectories: Sequence[np.ndarray],
@@ -94,22 +134,7 @@ def plot_reward_map(
     Returns:
         The path written.
     """
-    panels: list[tuple[str, np.ndarray, str, dict]] = [
-        ("P(F): prior", reward.prior, PROBABILITY_LABEL, {"cmap": "viridis"}),
-        ("P(F|s): SMBI posterior", reward.posterior, PROBABILITY_LABEL, {"cmap": "viridis"}),
-    ]
-    histogram = reward.features.get("H2")
-    for name in FEATURE_NAMES:
-        if name not in reward.features:
-            continue
-        heading = FEATURE_LABELS[name]
-        if histogram is not None and name != "H2":
-            heading += f" (r={_correlation(reward.features[name], histogram):.2f} vs H2)"
-        panels.append((heading, reward.features[name], PROBABILITY_LABEL, {"cmap": "magma"}))
-    # Zero-centred and symmetric: equal colours mean equal |V| on both sides of 0.
-    bound = max(float(np.abs(reward.values).max()), 1e-9)
-    norm = Normalize(vmin=-bound, vmax=bound)
-    panels.append((f"V: {reward.method} reward", reward.values, REWARD_LABEL, {"cmap": "RdBu_r", "norm": norm}))
+    panels, norm = _panels(reward)
     columns = 4 if len(panels) > 4 else 2
     rows = -(-(len(panels) + 1) // columns)
     grid = reward.grid
@@ -122,19 +147,7 @@ def plot_reward_map(
     _draw_map(
         fig, ax, reward, reward.values, "V with trajectories", REWARD_LABEL, cmap="RdBu_r", norm=norm, alpha=0.6
     )
-    for k, trajectory in enumerate(trajectories):
-        last = k == len(trajectories) - 1
-        ax.plot(
-            trajectory[:, 0], trajectory[:, 1],
-            color="black" if last else "0.35", linewidth=0.9 if last else 0.4,
-            alpha=1.0 if last else 0.4,
-            label="last episode" if last else ("earlier episodes" if k == 0 else None),
-        )
-    if ball_start is not None:
-        ax.plot(*ball_start[:2], "*", color="gold", markeredgecolor="black", markersize=10,
-                label="ball start (prior centre)")
-    if trajectories or ball_start is not None:
-        ax.legend(fontsize=7, loc="upper right")
+    _draw_trajectories(ax, trajectories, ball_start)
     for ax in axes[len(panels) + 1:]:
         ax.set_visible(False)
     fig.suptitle(
