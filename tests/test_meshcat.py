@@ -26,6 +26,7 @@ from twin.scene import load_model
 from twin.viewer import (
     MeshcatConnection,
     MeshcatViewer,
+    ViewerOptions,
     Scene,
     ViewerError,
     check_zmq_url,
@@ -188,7 +189,7 @@ def test_a_remote_server_s_page_is_given_under_the_host_it_was_reached_at():
 def test_a_server_that_does_not_answer_fails_at_start_with_a_clear_error():
     model, _ = load_model("walled")
     with pytest.raises(ViewerError, match="did not answer within 0.3 s"):
-        MeshcatViewer(model, zmq_url=f"tcp://127.0.0.1:{free_port()}", timeout=0.3)
+        MeshcatViewer(model, ViewerOptions(zmq_url=f"tcp://127.0.0.1:{free_port()}", timeout=0.3))
 
 
 # -- streaming ------------------------------------------------------------------------
@@ -197,7 +198,7 @@ def test_a_server_that_does_not_answer_fails_at_start_with_a_clear_error():
 @pytest.mark.timeout(60)
 def test_the_server_holds_the_scene_and_the_last_pose_of_each_body():
     env = twin.load("walled", seed=0, steps=20)
-    viewer = MeshcatViewer(env.physics.model.ptr, show_reward=False, show_goal=False)
+    viewer = MeshcatViewer(env.physics.model.ptr, ViewerOptions(reward_map=False, goals=False))
     try:
         run_episode(env, lambda obs: np.array([0.0, 1.0]), observers=[viewer])
         assert viewer.flush()
@@ -217,7 +218,7 @@ def test_the_server_holds_the_scene_and_the_last_pose_of_each_body():
 @pytest.mark.timeout(60)
 def test_streaming_drops_frames_instead_of_blocking_when_the_server_freezes():
     env = twin.load("walled", seed=0, steps=400)
-    viewer = MeshcatViewer(env.physics.model.ptr, timeout=0.5, retry_interval=0.2)
+    viewer = MeshcatViewer(env.physics.model.ptr, ViewerOptions(timeout=0.5, retry_interval=0.2))
     server = viewer.connection.server
     step_seconds = []
 
@@ -252,7 +253,7 @@ def test_streaming_drops_frames_instead_of_blocking_when_the_server_freezes():
 @pytest.mark.timeout(60)
 def test_a_server_that_goes_away_is_logged_once_and_the_run_goes_on(caplog):
     env = twin.load("walled", seed=0, steps=400)
-    viewer = MeshcatViewer(env.physics.model.ptr, timeout=0.2, retry_interval=0.1)
+    viewer = MeshcatViewer(env.physics.model.ptr, ViewerOptions(timeout=0.2, retry_interval=0.1))
     viewer.connection.server.kill()
     viewer.connection.server.wait()
     with caplog.at_level(logging.WARNING, logger="twin.viewer"):
@@ -302,7 +303,7 @@ def test_the_goal_marker_follows_the_goal_source_and_hides_without_a_goal():
 def test_switched_off_overlays_are_never_drawn():
     env = twin.load("walled", seed=0, steps=10)
     viewer = MeshcatViewer(
-        env.physics.model.ptr, show_reward=False, show_goal=False, goal_source=lambda: np.array([0.1, 0.1])
+        env.physics.model.ptr, ViewerOptions(reward_map=False, goals=False), goal_source=lambda: np.array([0.1, 0.1])
     )
     probe = MeshcatConnection(viewer.connection.zmq_url)
     try:
@@ -358,14 +359,14 @@ def paths_of(commands: list[dict], kind: str) -> set[str]:
 def test_a_second_scene_on_the_same_server_replaces_the_first_entirely():
     with MeshcatConnection() as server:
         first_env = twin.load("open", seed=0, steps=5)
-        first = twin.viewer.board_viewer(first_env, server.zmq_url)
+        first = twin.viewer.board_viewer(first_env, ViewerOptions(zmq_url=server.zmq_url))
         run_episode(first_env, lambda obs: np.zeros(2), observers=[first])
         assert first.flush()
         first.close()
         assert "/meshcat/twin/board/aruco_4" in paths_of(server.scene_commands(), "set_object")
 
         second_env = twin.load("walled", seed=0, steps=5)
-        second = twin.viewer.board_viewer(second_env, server.zmq_url)
+        second = twin.viewer.board_viewer(second_env, ViewerOptions(zmq_url=server.zmq_url))
         run_episode(second_env, lambda obs: np.zeros(2), observers=[second])
         assert second.flush()
         second.close()
@@ -386,7 +387,7 @@ def test_the_heads_up_line_trail_and_grip_arrow_show_the_running_episode(monkeyp
     monkeypatch.setattr(twin.viewer.streamer, "hud_text", lambda *a: texts.append(hud_text(*a)) or texts[-1])
     env = twin.load("open", seed=0, steps=30)
     with MeshcatConnection() as server:
-        viewer = twin.viewer.board_viewer(env, server.zmq_url, overlay_hz=1000.0)
+        viewer = twin.viewer.board_viewer(env, ViewerOptions(zmq_url=server.zmq_url, overlay_hz=1000.0))
         viewer.set_reward_map(np.tile(np.linspace(0.0, 1.0, 8)[:, None], (1, 4)), env.task.info.ball_extent)
         try:
             run_episode(env, lambda obs: np.array([0.3, -0.2]), observers=[viewer, Pacer(env.control_timestep() / 10.0)])

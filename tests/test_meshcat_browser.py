@@ -25,7 +25,7 @@ import twin
 from control.human import Human
 from robots.pacing import Pacer
 from twin.run import run_episode
-from twin.viewer import MeshcatViewer, board_view
+from twin.viewer import MeshcatViewer, ViewerOptions, board_view
 
 CHROMIUM = "chromium"
 CHROMIUM_FLAGS = (
@@ -272,14 +272,14 @@ def test_a_second_run_on_one_meshcat_server_shows_its_meshed_arm_board_ball_map_
     server = MeshcatServer()
     try:
         first_env = twin.load("open", seed=0, steps=10)
-        first = board_viewer(first_env, server.zmq_url)
+        first = board_viewer(first_env, ViewerOptions(zmq_url=server.zmq_url))
         first.set_reward_map(np.ones((4, 4)), first_env.task.info.ball_extent)
         run_episode(first_env, lambda obs: np.zeros(2), observers=[first])
         first.flush()
         first.close()
 
         env = twin.load("walled", seed=0, steps=60)
-        viewer = board_viewer(env, server.zmq_url)
+        viewer = board_viewer(env, ViewerOptions(zmq_url=server.zmq_url))
         viewer.set_reward_map(np.tile(np.linspace(0.0, 1.0, 16)[:, None], (1, 8)), env.task.info.ball_extent)
         viewer.set_policy_goal(np.array([0.0, 0.1]))
         run_episode(env, lambda obs: np.array([0.0, 0.3]), observers=[viewer, Pacer(env.control_timestep() / 4.0)])

@@ -13,7 +13,7 @@ from cli.main import main
 from learning.ppo import PPOConfig, make_ppo
 from learning.session import SessionConfig, run_session
 from twin.gym_env import BoardEnv
-from twin.viewer import MeshcatConnection, board_viewer
+from twin.viewer import MeshcatConnection, ViewerOptions, board_viewer
 from twin.viewer.overlays import reward_texture_png
 
 TINY = PPOConfig(n_steps=32, batch_size=16)
@@ -23,7 +23,7 @@ class Watching:
     """A real viewer whose map and policy-goal updates are also kept here."""
 
     def __init__(self, env, zmq_url: str, seen: dict) -> None:
-        self.viewer = board_viewer(env, zmq_url)
+        self.viewer = board_viewer(env, ViewerOptions(zmq_url=zmq_url))
         self.seen = seen
         seen.setdefault("maps", [])
         seen.setdefault("policy_goals", [])

@@ -127,34 +127,71 @@ def zmq_url(text: str) -> str:
         raise argparse.ArgumentTypeError(str(exc)) from None
 
 
+def meshcat_host(text: str) -> str:
+    from twin.viewer.errors import ViewerError
+    from twin.viewer.options import check_host
+
+    try:
+        return check_host(text)
+    except ViewerError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+
+
 def add_viewer_arguments(parser: argparse.ArgumentParser, *, live: bool = True, pace: bool = True) -> None:
-    """Adds the meshcat viewer's options: ``--meshcat``, ``--meshcat-url``, ``--keep-open``
-    and, for a live run (``live``), the overlay switches and (``pace``, for loops that do not
-    pace themselves) ``--view-speed``."""
+    """Adds the meshcat viewer's options: ``--meshcat``, ``--meshcat-url``, ``--meshcat-host``,
+    ``--keep-open``, ``--view`` and, for a live run (``live``), the preset, the overlay
+    switches and (``pace``, for loops that do not pace themselves) ``--view-speed``."""
+    from twin.viewer.options import PRESETS, VIEWS
+
     group = parser.add_argument_group("viewer (meshcat, in a browser; docs/viewer.md)")
     where = group.add_mutually_exclusive_group()
     where.add_argument(
         "--meshcat", action="store_true",
-        help="start a local meshcat server, print its URL and show the twin there; its web page "
-        "(port 7000 or the next free one) is served on every network interface, so any machine "
-        "that reaches this one can watch (not steer); its command port stays on 127.0.0.1",
+        help="start a local meshcat server, print its URL and show the twin there; the page "
+        "(port 7000 or the next free one) is served on 127.0.0.1 only, unless --meshcat-host "
+        "opens it; the server ends with this command",
     )
     where.add_argument(
         "--meshcat-url", metavar="tcp://HOST:PORT", type=zmq_url,
         help="show the twin on a meshcat-server running elsewhere "
         "(start it there with: meshcat-server --zmq-url tcp://0.0.0.0:6000)",
     )
-    if not live:
-        return
+    group.add_argument(
+        "--meshcat-host", metavar="ADDR", type=meshcat_host, default="127.0.0.1",
+        help="with --meshcat, serve the page (HTTP and its websocket) on ADDR: 0.0.0.0 for "
+        "every interface, so that other machines can watch (not steer), or one address of "
+        "this machine (default: 127.0.0.1, this machine only); the command port stays on "
+        "127.0.0.1, and the printed URL names the address a browser elsewhere would use",
+    )
     group.add_argument(
         "--keep-open", action="store_true",
         help="with --meshcat, keep the local server and page up after the run ends (Ctrl-C to leave)",
+    )
+    group.add_argument(
+        "--view", choices=VIEWS, default="perspective",
+        help="the page's start view: perspective, top (the board from above) or side (the arm "
+        "from the side); the page's buttons switch between them (default: perspective)",
+    )
+    if not live:
+        return
+    group.add_argument(
+        "--view-preset", choices=sorted(PRESETS), default="experimenter",
+        help="experimenter: everything (default); participant: the board, ball, arm, hand and "
+        "the episode's status, nothing of the robot's reward map, goals or commands",
     )
     group.add_argument("--no-reward-overlay", action="store_true", help="do not draw the reward map on the board")
     group.add_argument("--no-goal-overlay", action="store_true", help="do not draw the intended and the policy's goal")
     group.add_argument("--no-hud", action="store_true", help="do not draw the heads-up line")
     group.add_argument("--no-trail", action="store_true", help="do not draw the ball's trail")
     group.add_argument("--no-force-arrow", action="store_true", help="do not draw the grip force arrow")
+    group.add_argument(
+        "--show-collision", action="store_true",
+        help="also draw the collision geometry (MuJoCo's collision geom groups), translucent",
+    )
+    group.add_argument(
+        "--contacts", action="store_true",
+        help="draw the contact points and their normal-force arrows, as MuJoCo's viewer does",
+    )
     if not pace:
         return
     group.add_argument(
@@ -166,6 +203,26 @@ def add_viewer_arguments(parser: argparse.ArgumentParser, *, live: bool = True, 
 
 def viewer_requested(args: argparse.Namespace) -> bool:
     return bool(getattr(args, "meshcat", False) or getattr(args, "meshcat_url", None))
+
+
+def viewer_options(args: argparse.Namespace):
+    """The one :class:`twin.viewer.ViewerOptions` of the command line: the preset, then the
+    switches that turn its parts off (or collisions and contacts on)."""
+    from twin.viewer.options import preset
+
+    options = preset(getattr(args, "view_preset", "experimenter"), view=getattr(args, "view", "perspective"))
+    off = {
+        "reward_map": "no_reward_overlay", "goals": "no_goal_overlay", "hud": "no_hud",
+        "trail": "no_trail", "grip_arrow": "no_force_arrow",
+    }
+    changes = {field: False for field, flag in off.items() if getattr(args, flag, False)}
+    changes.update(
+        zmq_url=getattr(args, "meshcat_url", None), host=getattr(args, "meshcat_host", "127.0.0.1"),
+        keep_open=bool(getattr(args, "keep_open", False)),
+        collision=options.collision or bool(getattr(args, "show_collision", False)),
+        contacts=options.contacts or bool(getattr(args, "contacts", False)),
+    )
+    return options.replace(**changes)
 
 
 @contextlib.contextmanager
@@ -181,25 +238,15 @@ def session_viewer(args: argparse.Namespace) -> Iterator[Callable | None]:
 
     from twin.viewer import MeshcatConnection, board_viewer
 
-    connection = MeshcatConnection(args.meshcat_url)
+    options = viewer_options(args)
+    connection = MeshcatConnection(options.zmq_url, host=options.host)
     try:
         print(f"meshcat: open {connection.web_url} (zmq {connection.zmq_url})", flush=True)
-        yield functools.partial(board_viewer, zmq_url=connection.zmq_url, **viewer_options(args))
-        if args.keep_open:
+        yield functools.partial(board_viewer, options=options.replace(zmq_url=connection.zmq_url))
+        if options.keep_open:
             keep_serving(connection)
     finally:
         connection.close()
-
-
-def viewer_options(args: argparse.Namespace) -> dict:
-    """The overlay switches of ``args`` as :class:`twin.viewer.MeshcatViewer` keywords."""
-    return {
-        "show_reward": not args.no_reward_overlay,
-        "show_goal": not args.no_goal_overlay,
-        "show_hud": not args.no_hud,
-        "show_trail": not args.no_trail,
-        "show_force": not args.no_force_arrow,
-    }
 
 
 def make_viewer(args: argparse.Namespace, env) -> list[StepObserver]:
@@ -217,7 +264,7 @@ def make_viewer(args: argparse.Namespace, env) -> list[StepObserver]:
     from twin.viewer import board_viewer, load_reward_map
 
     shown = load_reward_map(args.reward_map) if getattr(args, "reward_map", None) else None
-    viewer = board_viewer(env, args.meshcat_url, **viewer_options(args))
+    viewer = board_viewer(env, viewer_options(args))
     if shown is not None:
         viewer.set_reward_map(*shown)
     print(f"meshcat: open {viewer.web_url} (zmq {viewer.connection.zmq_url})", flush=True)

@@ -1,29 +1,40 @@
 """The twin seen remotely in a browser: meshcat, live (:class:`MeshcatViewer`) and in replay.
 
-``MeshcatViewer`` is a :class:`twin.observers.StepObserver`: give it to the run loop and
-it draws the model once, then streams body poses beside the loop; :func:`board_viewer`
-makes one for a board environment. ``episode_animation`` turns a recording into a meshcat
-animation with a time slider. What is drawn where: docs/viewer.md.
+What a view shows and where is one :class:`ViewerOptions` (presets ``experimenter`` and
+``participant``), built once by the CLI and passed whole. ``MeshcatViewer`` is a
+:class:`twin.observers.StepObserver`: give it to the run loop and it draws the model once,
+then streams body poses beside the loop; :func:`board_viewer` makes one for a board
+environment. ``episode_animation`` turns a recording into a meshcat animation with a time
+slider. What is drawn where: docs/viewer.md.
+
+The names load their modules when first used, so that the CLI can read the options'
+choices without importing meshcat.
 """
 
-from twin.viewer.animation import episode_animation, episode_poses
-from twin.viewer.board import board_view, board_viewer
-from twin.viewer.connection import MeshcatConnection, check_zmq_url
-from twin.viewer.errors import ViewerError
-from twin.viewer.overlays import load_reward_map
-from twin.viewer.scene import Scene
-from twin.viewer.streamer import MeshcatViewer, StreamStats
+import importlib
 
-__all__ = [
-    "MeshcatConnection",
-    "MeshcatViewer",
-    "Scene",
-    "StreamStats",
-    "ViewerError",
-    "board_view",
-    "board_viewer",
-    "check_zmq_url",
-    "episode_animation",
-    "episode_poses",
-    "load_reward_map",
-]
+_LAZY = {
+    "episode_animation": "twin.viewer.animation",
+    "episode_poses": "twin.viewer.animation",
+    "board_view": "twin.viewer.board",
+    "board_viewer": "twin.viewer.board",
+    "MeshcatConnection": "twin.viewer.connection",
+    "check_zmq_url": "twin.viewer.connection",
+    "ViewerError": "twin.viewer.errors",
+    "PRESETS": "twin.viewer.options",
+    "ViewerOptions": "twin.viewer.options",
+    "preset": "twin.viewer.options",
+    "load_reward_map": "twin.viewer.overlays",
+    "Scene": "twin.viewer.scene",
+    "MeshcatViewer": "twin.viewer.streamer",
+    "StreamStats": "twin.viewer.streamer",
+}
+
+
+def __getattr__(name: str):
+    if name in _LAZY:
+        return getattr(importlib.import_module(_LAZY[name]), name)
+    raise AttributeError(f"module 'twin.viewer' has no attribute {name!r}")
+
+
+__all__ = sorted(_LAZY)

@@ -11,6 +11,7 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 
+from twin.viewer.options import ViewerOptions
 from twin.viewer.streamer import MeshcatViewer
 
 # The scene camera the viewer starts from (assets/mjcf/room.xml), aimed at the board.
@@ -32,17 +33,16 @@ def reward_map_of(reward) -> tuple[np.ndarray, np.ndarray] | None:
     return None
 
 
-def board_viewer(env, zmq_url: str | None = None, **options) -> MeshcatViewer:
-    """A viewer of ``env`` (a :func:`twin.load` environment) on the server at ``zmq_url``
-    (None: a local one); ``options`` are :class:`MeshcatViewer`'s switches.
+def board_viewer(env, options: ViewerOptions = ViewerOptions()) -> MeshcatViewer:
+    """A viewer of ``env`` (a :func:`twin.load` environment) as ``options`` say (on the
+    server at ``options.zmq_url``, or a local one).
 
     Raises:
         ViewerError: If the server cannot be started or reached.
     """
     task, model = env.task, env.physics.model.ptr
     viewer = MeshcatViewer(
-        model, zmq_url=zmq_url, goal_source=lambda: task.human.intended_goal,
-        **board_view(model, task.info), **options,
+        model, options, goal_source=lambda: task.human.intended_goal, **board_view(model, task.info),
     )
     viewer.watch(env)
     shown = reward_map_of(task.reward_fn)

@@ -25,9 +25,9 @@ from typing import Iterator
 
 import umsgpack
 import zmq
-from meshcat.servers.zmqserver import start_zmq_server_as_subprocess
-
 from twin.viewer.errors import ViewerError
+from twin.viewer.options import LOOPBACK, check_host
+from twin.viewer.server import start_server
 
 ZMQ_URL_FORM = "tcp://HOST:PORT"
 _ZMQ_URL = re.compile(r"^tcp://(?P<host>[A-Za-z0-9.\-]+|\[[0-9A-Fa-f:.]+\]):(?P<port>\d{1,5})$")
@@ -60,8 +60,12 @@ class MeshcatConnection:
 
     Args:
         zmq_url: ``tcp://HOST:PORT`` of a running ``meshcat-server``; None starts one as
-            a subprocess on this machine (closed with :meth:`close`).
+            a subprocess on this machine (:mod:`twin.viewer.server`, closed with
+            :meth:`close`, and gone by itself when this process is).
         timeout: Longest wait for the server's reply to one command [s].
+        host: Address the page of a server started here listens on (127.0.0.1: this
+            machine only; 0.0.0.0: every interface). Its command socket is on 127.0.0.1.
+        web_port: The page's port of a server started here; None: the first free from 7000.
 
     Attributes:
         zmq_url: Where commands go.
@@ -71,7 +75,9 @@ class MeshcatConnection:
         ViewerError: If the server does not start or does not answer within ``timeout``.
     """
 
-    def __init__(self, zmq_url: str | None = None, timeout: float = 2.0) -> None:
+    def __init__(
+        self, zmq_url: str | None = None, timeout: float = 2.0, host: str = LOOPBACK, web_port: int | None = None
+    ) -> None:
         if not timeout > 0:
             raise ViewerError(f"timeout must be > 0 [s], got {timeout!r}.")
         self.timeout = float(timeout)
@@ -81,7 +87,7 @@ class MeshcatConnection:
         self.server: subprocess.Popen | None = None
         if zmq_url is None:
             try:
-                self.server, self.zmq_url, self.web_url = start_zmq_server_as_subprocess()
+                self.server, self.zmq_url, self.web_url = start_server(check_host(host), web_port)
             except (RuntimeError, OSError) as exc:
                 raise ViewerError(f"The local meshcat-server did not start: {exc}") from exc
             self.reconnect()
@@ -94,7 +100,7 @@ class MeshcatConnection:
             self.reconnect()
 
     def _public_web_url(self, web_url: str) -> str:
-        # The server reports its page on 127.0.0.1 but serves it on every interface; a
+        # meshcat-server reports its page on 127.0.0.1 but serves it on every interface; a
         # browser on another machine reaches it under the host we reached the server at.
         zmq_host = urllib.parse.urlsplit(self.zmq_url).hostname or ""
         page = urllib.parse.urlsplit(web_url)

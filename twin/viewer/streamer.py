@@ -31,7 +31,8 @@ from robots.pacing import Pacer
 from twin.errors import UnknownNameError
 from twin.viewer.connection import MeshcatConnection
 from twin.viewer.errors import ViewerError
-from twin.viewer.hud import HUD_HZ, HUD_PATH, Status, draw_hud, hud_text
+from twin.viewer.hud import HUD_HZ, HUD_PATH, STATUS_PATH, Status, draw_hud, draw_status, hud_text
+from twin.viewer.options import ViewerOptions
 from twin.viewer.overlays import (
     GOAL_HEIGHT,
     check_extent,
@@ -99,24 +100,14 @@ class MeshcatViewer:
 
     Args:
         model: The MuJoCo model of the physics that will be observed.
-        zmq_url: ``tcp://HOST:PORT`` of a running meshcat-server; None starts one here.
-        rate_hz: Most frames sent per second [Hz].
-        show_reward: Whether :meth:`set_reward_map` draws the reward map on the board.
-        show_goal: Whether the human's intended goal (green) and the policy's goal (blue,
-            :meth:`set_policy_goal`) are drawn as markers.
-        show_hud: Whether the heads-up line is drawn (needs :meth:`watch`).
-        show_trail: Whether the ball's fading trail is drawn on the board.
-        show_force: Whether the robot's grip force is drawn as an arrow at its pivot
-            (needs :meth:`watch`).
+        options: What to show and where (:class:`twin.viewer.ViewerOptions`; its presets
+            ``experimenter`` and ``participant``).
         goal_source: Returns the intended goal (x, y) [m] in the board frame, or None;
-            polled each step when ``show_goal``.
+            polled each step when ``options.goals``.
         overlay_body: Body whose frame carries the overlays (its z = 0 plane is the top).
         ball_body: The body whose trail is drawn.
-        overlay_hz: Most updates of the heads-up line, the trail and the arrow a second [Hz].
         camera: Name of a model camera to view from; None: MuJoCo's default free camera.
         target: World point [m] the view looks at; see :class:`twin.viewer.scene.Scene`.
-        timeout: Longest wait for the server's answer to one command [s].
-        retry_interval: Time between attempts to reach a server that went away [s].
 
     Raises:
         ViewerError: If the server cannot be started or reached.
@@ -126,40 +117,28 @@ class MeshcatViewer:
     def __init__(
         self,
         model: mujoco.MjModel,
-        zmq_url: str | None = None,
+        options: ViewerOptions = ViewerOptions(),
         *,
-        rate_hz: float = 30.0,
-        show_reward: bool = True,
-        show_goal: bool = True,
-        show_hud: bool = True,
-        show_trail: bool = True,
-        show_force: bool = True,
         goal_source: GoalSource | None = None,
         overlay_body: str = "board",
         ball_body: str = "ball",
-        overlay_hz: float = 5.0,
         camera: str | None = None,
         target: np.ndarray | None = None,
-        timeout: float = 1.0,
-        retry_interval: float = 1.0,
     ) -> None:
-        if not rate_hz > 0:
-            raise ViewerError(f"rate_hz must be > 0 [Hz], got {rate_hz!r}.")
-        if not retry_interval > 0:
-            raise ViewerError(f"retry_interval must be > 0 [s], got {retry_interval!r}.")
-        if not overlay_hz > 0:
-            raise ViewerError(f"overlay_hz must be > 0 [Hz], got {overlay_hz!r}.")
+        if not isinstance(options, ViewerOptions):
+            raise ViewerError(f"options must be a twin.viewer.ViewerOptions; got {type(options).__name__}.")
+        self.options = options
         self.scene = Scene(model, camera=camera, target=target)
-        self.show_reward = bool(show_reward)
-        self.show_goal = bool(show_goal)
-        self.show_hud = bool(show_hud)
-        self.show_trail = bool(show_trail)
-        self.show_force = bool(show_force)
+        self.show_reward = options.reward_map
+        self.show_goal = options.goals
+        self.show_hud = options.hud
+        self.show_trail = options.trail
+        self.show_force = options.grip_arrow
         self.goal_source = goal_source
         self.status_source: StatusSource | None = None
-        self.period = 1.0 / rate_hz
-        self.overlay_period = 1.0 / overlay_hz
-        self.retry_interval = float(retry_interval)
+        self.period = 1.0 / options.rate_hz
+        self.overlay_period = 1.0 / options.overlay_hz
+        self.retry_interval = float(options.retry_interval)
         drawn = [model.body(b).name for b in self.scene.body_ids]
         self._board = self._ball = -1
         if self.show_reward or self.show_goal or self.show_trail:
@@ -171,7 +150,9 @@ class MeshcatViewer:
             if self._ball not in self.scene.body_ids:
                 raise UnknownNameError("ball body", ball_body, drawn)
 
-        self.connection = MeshcatConnection(zmq_url, timeout=timeout)
+        self.connection = MeshcatConnection(
+            options.zmq_url, timeout=options.timeout, host=options.host, web_port=options.web_port
+        )
         self.vis = meshcat.Visualizer(window=self.connection)
         self._pose_messages = [_pose_message_prefix(self.vis[path].path.lower()) for path in self.scene.body_paths]
         board = self.scene.body_path(self._board) if self._board >= 0 else None
@@ -179,6 +160,7 @@ class MeshcatViewer:
         self._goal_vis = {name: self.vis[f"{board}/{name}"] for name in GOALS} if board else {}
         self._trail_vis = self.vis[f"{board}/trail"] if board and self.show_trail else None
         self._hud_vis = self.vis[HUD_PATH] if self.show_hud else None
+        self._status_vis = self.vis[STATUS_PATH] if options.status else None
         self._arrow_vis = self.vis[f"{ROOT}/grip_force"] if self.show_force else None
         self._arrow_shown = False
         self._arrow_messages = {
@@ -192,6 +174,7 @@ class MeshcatViewer:
         self._goals: dict[str, np.ndarray | None] = dict.fromkeys(GOALS)
         self._goals_shown: dict[str, bool | None] = dict.fromkeys(GOALS)
         self._status: Status | None = None
+        self._episode_status: tuple[str, float | None] | None = None
         self._status_wanted = False
         self._next_overlay = self._next_hud = 0.0
         self._episode = 0
@@ -291,6 +274,32 @@ class MeshcatViewer:
         """Shows the policy's goal (x, y) [m] in the board frame (blue), or hides it for None."""
         self.set_goal(p_board_goal, "policy_goal")
 
+    def show_status(self, text: str | None, progress: float | None = None) -> None:
+        """Shows the episode's status in large type at the bottom of the view, on every
+        preset that has ``options.status`` (the participant's page too); None hides it.
+
+        For the person at the board: "Episode 2 of 10", a countdown ("starts in 3 s"),
+        "The robot is learning..." with ``progress``, "Press SPACE when ready", "Input
+        lost: check the gamepad". Call it from any thread; it costs the caller nothing
+        (the streaming thread draws it).
+
+        Args:
+            text: One or two short lines (``\\n`` between them), or None to hide it.
+            progress: A share in [0, 1] drawn as a bar under the text; None: no bar.
+
+        Raises:
+            ViewerError: For a ``progress`` that is not a finite number in [0, 1].
+        """
+        if progress is not None and not (np.isfinite(progress) and 0.0 <= progress <= 1.0):
+            raise ViewerError(f"progress must be a share in [0, 1] or None; got {progress!r}.")
+        if self._status_vis is None:
+            return
+        shown = None if text is None else (str(text), None if progress is None else float(progress))
+        with self._cond:
+            self._episode_status = shown
+            self._dirty.add("episode_status")
+            self._cond.notify_all()
+
     def flush(self, timeout: float = 5.0) -> bool:
         """Waits until everything handed over so far was sent (or dropped); True if so."""
         with self._cond:
@@ -328,12 +337,18 @@ class MeshcatViewer:
                 draw_force_arrow(self._arrow_vis)
                 self._arrow_vis.set_property("visible", False)  # until the first status
                 self._arrow_shown = False
-            self._draw_overlays({"reward", *GOALS, "status"})
+            self._draw_overlays({"reward", *GOALS, "status", "episode_status"})
         self._T_sent = None
 
     def _draw_overlays(self, names: set[str]) -> None:
         with self._cond:
             reward, goals, status, episode = self._reward, dict(self._goals), self._status, self._episode
+            episode_status = self._episode_status
+        if "episode_status" in names and self._status_vis is not None:
+            if episode_status is None:
+                self._status_vis.delete()
+            else:
+                draw_status(self._status_vis, *episode_status)
         if "reward" in names and reward is not None and self._reward_vis is not None:
             draw_reward_map(self._reward_vis, *reward)
         for which in GOALS:
