@@ -2,12 +2,16 @@
 
 Every colour bar is labelled in its map's units: the distributions (prior, posterior,
 H1-H4) in probability per cell (each sums to 1 over the grid), the reward V of Eq. 10
-in its own dimensionless units on a diverging scale centred on 0 (red above, blue
-below). Why H1-H4 look alike: each is the same box-filtered histogram of the visited
+in its own dimensionless units. Why H1-H4 look alike: each is the same box-filtered histogram of the visited
 states, weighted per state by one statistic (H1 the spectral entropy of the window
 around it, H2 nothing, H3 how usual its pace is, H4 how usual its reaction is); where
 the ball spent its time dominates all four, and they differ only where it moved
 unusually. Each feature's title gives its correlation with H2, the plain histogram.
+
+V is drawn in viridis from its minimum to its maximum (an EVL map spans about -10 to
+several hundred: a scale centred on 0 left half of its bar unused), and beside it what
+the learner trains on, the same map rescaled (:func:`learning.reward_env.unit_range`), in
+the same colour map as the live view's board (twin.viewer draws that one).
 
 Uses matplotlib's object API (no pyplot), so it changes no global backend state.
 """
@@ -15,6 +19,7 @@ Uses matplotlib's object API (no pyplot), so it changes no global backend state.
 from __future__ import annotations
 
 import os
+import textwrap
 from pathlib import Path
 from typing import Sequence
 
@@ -25,6 +30,7 @@ from matplotlib.figure import Figure
 
 from learning.features import FEATURE_LABELS, FEATURE_NAMES
 from learning.reward import RewardMap
+from learning.reward_env import unit_range
 from twin.outputs import atomic_path, check_output_file
 
 # The image formats matplotlib writes, as file suffixes (.png, .pdf, .svg, ...).
@@ -51,6 +57,9 @@ def save_figure(fig: Figure, path: str | os.PathLike[str], dpi: int = 110) -> Pa
 
 PROBABILITY_LABEL = "probability per cell [-]"
 REWARD_LABEL = "reward V [-] (Eq. 10)"
+LEARNER_LABEL = "reward the learner sees [-]"
+REWARD_COLORMAP = "viridis"  # the live view's too (twin.viewer.overlays)
+TITLE_WIDTH = 34  # [characters] a panel's title wraps at: clear of its colour bar
 
 
 def _draw_map(fig: Figure, ax, reward: RewardMap, values: np.ndarray, title: str, label: str, **style) -> None:
@@ -58,7 +67,7 @@ def _draw_map(fig: Figure, ax, reward: RewardMap, values: np.ndarray, title: str
     extent = (*grid.x_range, *grid.y_range)
     # values[i, j] is x_i, y_j; imshow wants rows along y.
     image = ax.imshow(values.T, origin="lower", extent=extent, interpolation="nearest", **style)
-    ax.set_title(title, fontsize=9)
+    ax.set_title(textwrap.fill(title, TITLE_WIDTH), fontsize=9)
     ax.set_xlabel("x [m]", fontsize=8)
     ax.set_ylabel("y [m]", fontsize=8)
     ax.tick_params(labelsize=7)
@@ -106,10 +115,14 @@ def plot_reward_map(
         if histogram is not None and name != "H2":
             heading += f" (r={_correlation(reward.features[name], histogram):.2f} vs H2)"
         panels.append((heading, reward.features[name], PROBABILITY_LABEL, {"cmap": "magma"}))
-    # Zero-centred and symmetric: equal colours mean equal |V| on both sides of 0.
-    bound = max(float(np.abs(reward.values).max()), 1e-9)
-    norm = Normalize(vmin=-bound, vmax=bound)
-    panels.append((f"V: {reward.method} reward", reward.values, REWARD_LABEL, {"cmap": "RdBu_r", "norm": norm}))
+    # The scale fits the data: minimum to maximum (a flat map gets a unit-wide bar).
+    low, high = float(reward.values.min()), float(reward.values.max())
+    norm = Normalize(vmin=low, vmax=high if high > low else low + 1.0)
+    panels.append((f"V: {reward.method} reward", reward.values, REWARD_LABEL, {"cmap": REWARD_COLORMAP, "norm": norm}))
+    panels.append((
+        "What the learner sees (log rescale)", unit_range(reward).values, LEARNER_LABEL,
+        {"cmap": REWARD_COLORMAP, "norm": Normalize(vmin=0.0, vmax=1.0)},
+    ))
     columns = 4 if len(panels) > 4 else 2
     rows = -(-(len(panels) + 1) // columns)
     grid = reward.grid
@@ -120,7 +133,7 @@ def plot_reward_map(
         _draw_map(fig, ax, reward, values, name, label, **style)
     ax = axes[len(panels)]
     _draw_map(
-        fig, ax, reward, reward.values, "V with trajectories", REWARD_LABEL, cmap="RdBu_r", norm=norm, alpha=0.6
+        fig, ax, reward, reward.values, "V with trajectories", REWARD_LABEL, cmap=REWARD_COLORMAP, norm=norm, alpha=0.6
     )
     for k, trajectory in enumerate(trajectories):
         last = k == len(trajectories) - 1

@@ -69,7 +69,7 @@ def test_evl_plot_centres_the_prior_on_the_recording_s_ball_start_as_a_session_d
     assert abs(reward.grid.x_centers[i] - 0.15) <= 0.01 and abs(reward.grid.y_centers[j] + 0.1) <= 0.01
 
 
-def test_evl_plot_s_reward_scale_is_centred_on_zero_and_its_bars_are_labelled(tmp_path, monkeypatch):
+def test_evl_plot_s_reward_scale_fits_the_data_in_viridis_and_no_title_runs_into_a_colour_bar(tmp_path, monkeypatch):
     from matplotlib.figure import Figure
 
     import learning.plot
@@ -83,7 +83,23 @@ def test_evl_plot_s_reward_scale_is_centred_on_zero_and_its_bars_are_labelled(tm
     reward_images = [ax.images[0] for ax in fig.axes if ax.images and ax.get_title().startswith("V")]
     assert len(reward_images) == 2
     for image in reward_images:
-        assert image.norm.vmin == pytest.approx(-image.norm.vmax)
+        values = image.get_array()
+        assert image.norm.vmin == pytest.approx(float(values.min()))
+        assert image.norm.vmax == pytest.approx(float(values.max()))
+        assert image.get_cmap().name == "viridis"
+    learner = [ax.images[0] for ax in fig.axes if ax.images and ax.get_title().startswith("What the learner")]
+    assert len(learner) == 1 and learner[0].get_cmap().name == "viridis"
+    assert (learner[0].norm.vmin, learner[0].norm.vmax) == (0.0, 1.0)
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+
+    renderer = FigureCanvasAgg(fig).get_renderer()
+    fig.draw(renderer)  # the constrained layout as saved
+    titled = [ax for ax in fig.axes if ax.get_title()]
+    colour_bars = [ax for ax in fig.axes if not ax.get_title() and ax.get_ylabel()]
+    for ax in titled:
+        box = ax.title.get_window_extent(renderer)
+        for bar in colour_bars:
+            assert not box.overlaps(bar.get_window_extent(renderer)), f"{ax.get_title()!r} runs into a colour bar"
     bars = [ax.get_ylabel() for ax in fig.axes if not ax.get_title() and ax.get_ylabel()]
     assert learning.plot.REWARD_LABEL in bars and learning.plot.PROBABILITY_LABEL in bars
     legends = [ax.get_legend() for ax in fig.axes if ax.get_legend() is not None]

@@ -164,16 +164,16 @@ def add_viewer_arguments(parser: argparse.ArgumentParser, *, live: bool = True, 
         "127.0.0.1, and the printed URL names the address a browser elsewhere would use",
     )
     group.add_argument(
-        "--keep-open", action="store_true",
-        help="with --meshcat, keep the local server and page up after the run ends (Ctrl-C to leave)",
-    )
-    group.add_argument(
         "--view", choices=VIEWS, default="perspective",
         help="the page's start view: perspective, top (the board from above) or side (the arm "
         "from the side); the page's buttons switch between them (default: perspective)",
     )
     if not live:
         return
+    group.add_argument(
+        "--keep-open", action="store_true",
+        help="with --meshcat, keep the local server and page up after the run ends (Ctrl-C to leave)",
+    )
     group.add_argument(
         "--view-preset", choices=sorted(PRESETS), default="experimenter",
         help="experimenter: everything (default); participant: the board, ball, arm, hand and "
