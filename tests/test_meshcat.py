@@ -482,3 +482,66 @@ def test_a_kept_open_page_closes_its_server_on_sigterm_and_sigint(signum):
             process.wait()
     assert code == (143 if signum == signal.SIGTERM else 0)
     assert not any(listening(p) for p in ports), "a meshcat server still listens"
+
+
+def gone(pid: int) -> bool:
+    """Whether process ``pid`` has ended (a zombie not yet reaped by init counts as ended)."""
+    try:
+        with open(f"/proc/{pid}/stat") as stat:
+            return stat.read().rsplit(")", 1)[1].split()[0] in ("Z", "X")
+    except FileNotFoundError:
+        return True
+
+
+def server_pids_of(pid: int) -> list[int]:
+    """Pids of the twin's meshcat servers started by process ``pid``."""
+    found = []
+    for entry in os.listdir("/proc"):
+        if entry.isdigit():
+            try:
+                with open(f"/proc/{entry}/cmdline", "rb") as f:
+                    argv = f.read().split(b"\0")
+            except OSError:
+                continue
+            if any(a.endswith(b"twin/viewer/server.py") for a in argv) and str(pid).encode() in argv:
+                found.append(int(entry))
+    return found
+
+
+@pytest.mark.timeout(120)
+@pytest.mark.parametrize("keep_open", [False, True], ids=["while-running", "kept-open"])
+def test_sigkill_of_the_run_takes_its_meshcat_server_and_both_ports_with_it(keep_open):
+    import re
+    import subprocess
+    import sys
+
+    # Paced at real time, 2000 steps run for 40 s: the kill lands while the run streams.
+    command = [sys.executable, "-m", "cli.main", "run", "--steps", "2000" if not keep_open else "5", "--meshcat"]
+    command += ["--view-speed", "1"] if not keep_open else ["--view-speed", "0", "--keep-open"]
+    process = subprocess.Popen(
+        command, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+        env={**os.environ, "PYTHONPATH": os.getcwd()},
+    )
+    wanted = "press Ctrl-C to leave" if keep_open else "meshcat: open"
+    try:
+        lines = []
+        while not any(wanted in line for line in lines):
+            line = process.stdout.readline()
+            assert line, f"twin run ended early: {''.join(lines)} {process.stderr.read()}"
+            lines.append(line)
+        opened = next(line for line in lines if line.startswith("meshcat: open"))
+        web, zmq_port = re.search(r"http://127\.0\.0\.1:(\d+)/.*zmq tcp://127\.0\.0\.1:(\d+)", opened).groups()
+        ports = (int(web), int(zmq_port))
+        servers = server_pids_of(process.pid)
+        assert len(servers) == 1 and all(listening(p) for p in ports)
+        process.kill()  # SIGKILL: the run gets no chance to close anything
+        assert process.wait(timeout=10) == -signal.SIGKILL
+    finally:
+        if process.poll() is None:
+            process.kill()
+            process.wait()
+    deadline = time.monotonic() + 10.0
+    while not (gone(servers[0]) and not any(listening(p) for p in ports)) and time.monotonic() < deadline:
+        time.sleep(0.1)
+    assert gone(servers[0]), "the meshcat server outlived its run"
+    assert not any(listening(p) for p in ports), "a meshcat port still listens"
