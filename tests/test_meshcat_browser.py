@@ -308,3 +308,58 @@ def test_a_second_run_on_one_meshcat_server_shows_its_meshed_arm_board_ball_map_
     assert len(reward_teal_pixels(image)) >= 100, "the reward map's texture is missing"
     dark, white = hud_rows(image)
     assert dark >= 3000 and white >= 150, f"the heads-up line is missing ({dark} dark, {white} white pixels)"
+
+
+def page_has(browser: HeadlessChromium, path: str) -> bool:
+    """Whether the page's scene tree holds ``path`` (without creating it, as ``find`` would)."""
+    parts = json.dumps(path.strip("/").split("/"))
+    return bool(browser.evaluate(
+        f"(function () {{ var n = viewer.scene_tree; for (var p of {parts}) {{ n = n.children[p];"
+        f" if (n === undefined) return false; }} return true; }})()"
+    ))
+
+
+@pytest.mark.timeout(240)
+def test_a_tab_left_open_says_the_run_ended_then_shows_the_next_run_on_the_same_address(tmp_path):
+    from twin.viewer import board_viewer
+
+    if shutil.which(CHROMIUM) is None:
+        pytest.fail("chromium is not installed; install Debian's: apt-get install -y chromium (.ci/run does)")
+    first_env = twin.load("open", seed=0, steps=20)
+    first = board_viewer(first_env, ViewerOptions())
+    address = first.web_url
+    port = int(address.rsplit(":", 1)[1].split("/")[0])
+    browser = HeadlessChromium(address)
+    second = None
+    try:
+        run_episode(first_env, lambda obs: np.zeros(2), observers=[first])
+        assert first.flush()
+        wait_until(lambda: page_has(browser, "meshcat/twin/board"), 60, "the page to show the first run")
+        assert not page_has(browser, "meshcat/twin/board/wall_pos_x")  # the open board has no walls
+        first.close()  # the run ends, and its server with it
+        wait_until(lambda: browser.evaluate("window.twinRunEnded === true"), 20, "the page to notice the end")
+        notice = browser.evaluate("document.getElementById('twin-notice').innerText")
+        assert "run has ended" in notice and "twin run --meshcat" in notice
+        assert browser.evaluate("getComputedStyle(document.getElementById('twin-notice')).display") == "block"
+        ended = browser.screenshot()
+
+        env = twin.load("walled", seed=0, steps=60)
+        second = board_viewer(env, ViewerOptions(web_port=port))  # the next run, on the same address
+        assert second.web_url == address
+        run_episode(env, lambda obs: np.array([0.0, 0.3]), observers=[second, Pacer(env.control_timestep() / 4.0)])
+        assert second.flush()
+        wait_until(lambda: bool(browser.evaluate("typeof viewer !== 'undefined' && !window.twinRunEnded"))
+                   and page_has(browser, "meshcat/twin/board/wall_pos_x"), 60, "the tab to show the second run")
+        time.sleep(2.0)  # the page draws the textures it decoded
+        shown = browser.screenshot()
+        hidden = browser.evaluate("getComputedStyle(document.getElementById('twin-notice')).display")
+    finally:
+        browser.close()
+        first.close()
+        if second is not None:
+            second.close()
+    Image.fromarray(ended).save(tmp_path / "ended.png")
+    Image.fromarray(shown).save(tmp_path / "next_run.png")
+
+    assert hidden == "none", "the notice stays over the next run"
+    assert len(board_tan_pixels(shown)) >= 300 and len(red_ball_pixels(shown)) >= 30, "the second run is not drawn"
