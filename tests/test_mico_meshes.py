@@ -90,8 +90,9 @@ def test_each_link_mesh_reaches_the_next_joint_and_the_hand_the_tool_in_the_home
         mesh_vertices_in("world", model, data, model.geom(f"finger_{k}_tip_visual").id) for k in (1, 2)
     ])
     tool = data.site("attachment_site").xpos
-    # The fingertips close around the tool point, 4 cm past the hand's end.
-    assert np.linalg.norm(fingers.mean(axis=0) - tool) < 0.02
+    # The fingertips close around the board's edge at the tool point, 4 cm past the hand's
+    # end: plate and wall, whose middle is 2 cm off the tool point (tests/test_grip_visuals.py).
+    assert np.linalg.norm(fingers.mean(axis=0) - tool) < 0.03
     assert np.linalg.norm(hand - tool, axis=1).min() > 0.03
 
 

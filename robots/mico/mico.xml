@@ -130,17 +130,23 @@
                   <geom name="hand_visual" class="visual" mesh="hand"/>
                   <geom name="link_6_ring" class="ring" mesh="ring_small"/>
                   <!-- Fingers (kinova_finger_set.xacro): proximal at xyz -0.0025 +-0.03095
-                       -0.11482, rpy -pi/2 0.6493 +-pi/2, turned 1 rad about its z (finger
-                       joint 1 of 0..1.51, closed on the board's edge); distal at xyz 0.044
-                       -0.003 0 in the proximal frame. Drawn, not simulated. -->
+                       -0.11482, rpy -pi/2 0.6493 +-pi/2, turned about its z by its finger
+                       joint (0..1.51); distal at xyz 0.044 -0.003 0 in the proximal frame,
+                       its own joint at 0. Drawn, not simulated: the board hangs on the
+                       robot_grip weld at the plate's mid-height, and the board's edge under
+                       the grip is the plate with its wall on top (50 mm), off that centre
+                       by 20 mm. Kinova's fingers move one by one, so each is drawn closed on
+                       its side of that edge: finger 1 (up) at 0.58 rad on the wall's top,
+                       finger 2 (down) at 1.30 rad under the plate; no vertex of either
+                       enters the board by more than 0.5 mm (tests/test_grip_visuals.py). -->
                   <geom name="finger_1_visual" class="finger" mesh="finger_proximal"
-                    pos="-0.0025 0.03095 -0.11482" quat="-0.027735 -0.706563 0.027735 0.706563"/>
+                    pos="-0.0025 0.03095 -0.11482" quat="0.120151 -0.696824 -0.120151 0.696824"/>
                   <geom name="finger_1_tip_visual" class="finger" mesh="finger_distal"
-                    pos="-0.0025 0.03049 -0.15892" quat="-0.027735 -0.706563 0.027735 0.706563"/>
+                    pos="-0.0025 0.04851 -0.15527" quat="0.120151 -0.696824 -0.120151 0.696824"/>
                   <geom name="finger_2_visual" class="finger" mesh="finger_proximal"
-                    pos="-0.0025 -0.03095 -0.11482" quat="0.706563 0.027735 0.706563 0.027735"/>
+                    pos="-0.0025 -0.03095 -0.11482" quat="0.694482 0.133024 0.694482 0.133024"/>
                   <geom name="finger_2_tip_visual" class="finger" mesh="finger_distal"
-                    pos="-0.0025 -0.03049 -0.15892" quat="0.706563 0.027735 0.706563 0.027735"/>
+                    pos="-0.0025 -0.01748 -0.15681" quat="0.694482 0.133024 0.694482 0.133024"/>
                   <geom name="hand_collision" class="collision" type="box"
                     size="0.0315 0.054 0.06" pos="0 0 -0.06"/>
                   <!-- Kinova end-effector frame: link_6 -> EE xyz 0 0 -0.1600, rpy pi 0 pi/2.
