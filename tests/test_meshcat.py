@@ -545,3 +545,70 @@ def test_sigkill_of_the_run_takes_its_meshcat_server_and_both_ports_with_it(keep
         time.sleep(0.1)
     assert gone(servers[0]), "the meshcat server outlived its run"
     assert not any(listening(p) for p in ports), "a meshcat port still listens"
+
+
+# -- what the physics touches ----------------------------------------------------------
+
+
+def test_show_collision_draws_every_contact_geom_as_a_wireframe_over_the_visual_meshes():
+    from twin.viewer.contacts import is_collision_geom
+
+    model, _ = load_model("walled")
+    plain = Scene(model)
+    scene = Scene(model, collision=True)
+    wire = {s.path: s for s in scene.shapes if "/collision:" in s.path}
+    assert not any("/collision:" in s.path for s in plain.shapes)
+    assert {"/".join(["twin/mico:link_6", "collision:mico:hand_collision"]), "twin/board/collision:wall_neg_y",
+            "twin/ball/collision:ball"} <= set(wire)
+    colliding = [g for g in range(model.ngeom) if is_collision_geom(model, g) and model.geom_type[g] != mujoco.mjtGeom.mjGEOM_PLANE]
+    assert len(wire) == len(colliding)
+    assert all(s.material.wireframe for s in wire.values())
+    hand = wire["twin/mico:link_6/collision:mico:hand_collision"]
+    assert isinstance(hand.geometry, g.Box) and hand.T_body_shape[2, 3] == pytest.approx(-0.06)
+
+
+def float32s(ext) -> np.ndarray:
+    return np.frombuffer(ext.data, "<f4").reshape(-1, 3)
+
+
+@pytest.mark.timeout(60)
+def test_contacts_show_the_ball_s_point_on_the_board_and_its_weight_as_a_force_line():
+    from twin.viewer.contacts import CONTACT_FORCE_SCALE
+
+    env = twin.load("walled", seed=0, steps=20)
+    with MeshcatConnection() as server:
+        viewer = twin.viewer.board_viewer(env, ViewerOptions(zmq_url=server.zmq_url, overlay_hz=1000.0, contacts=True))
+        try:
+            run_episode(env, lambda obs: np.zeros(2), observers=[viewer, Pacer(env.control_timestep() / 10.0)])
+            assert viewer.flush()
+        finally:
+            viewer.close()
+        commands = server.scene_commands()
+    objects = {c["path"]: c["object"] for c in commands if c["type"] == "set_object"}
+    points = float32s(objects["/meshcat/twin/contacts/points"]["geometries"][0]["data"]["attributes"]["position"]["array"])
+    lines = float32s(objects["/meshcat/twin/contacts/forces"]["geometries"][0]["data"]["attributes"]["position"]["array"])
+    ball = env.physics.named.data.xpos["ball"]
+    radius = env.physics.named.model.geom_size["ball"][0]
+    under_ball = np.linalg.norm(points - (ball - [0, 0, radius]), axis=1)
+    assert under_ball.min() < 0.01, "no contact point under the ball"  # read a step or two before the end
+    start, end = lines[0::2], lines[1::2]
+    k = int(np.argmin(np.linalg.norm(start - (ball - [0, 0, radius]), axis=1)))
+    weight = env.physics.named.model.body_mass["ball"] * 9.81
+    segment = end[k] - start[k]
+    assert np.linalg.norm(segment) == pytest.approx(CONTACT_FORCE_SCALE * weight, rel=0.1)
+    assert segment[2] / np.linalg.norm(segment) > 0.95, "the board's push on the ball points up"
+
+
+@pytest.mark.timeout(60)
+def test_contacts_are_never_read_with_contacts_off(monkeypatch):
+    reads = []
+    real = twin.viewer.streamer.read_contacts
+    monkeypatch.setattr(twin.viewer.streamer, "read_contacts", lambda *a: reads.append(1) or real(*a))
+    env = twin.load("walled", seed=0, steps=20)
+    viewer = twin.viewer.board_viewer(env, ViewerOptions(overlay_hz=1000.0))
+    try:
+        run_episode(env, lambda obs: np.zeros(2), observers=[viewer, Pacer(env.control_timestep() / 10.0)])
+        assert viewer.flush()
+    finally:
+        viewer.close()
+    assert reads == []

@@ -186,11 +186,11 @@ def add_viewer_arguments(parser: argparse.ArgumentParser, *, live: bool = True, 
     group.add_argument("--no-force-arrow", action="store_true", help="do not draw the grip force arrow")
     group.add_argument(
         "--show-collision", action="store_true",
-        help="also draw the collision geometry (MuJoCo's collision geom groups), translucent",
+        help="also draw the collision geometry (every geom that takes part in contacts, any group) as orange wireframes",
     )
     group.add_argument(
         "--contacts", action="store_true",
-        help="draw the contact points and their normal-force arrows, as MuJoCo's viewer does",
+        help="draw the contact points (red dots) and their contact forces (red lines, 5 cm per newton), as MuJoCo's viewer does",
     )
     if not pace:
         return

@@ -27,6 +27,7 @@ import mujoco
 import numpy as np
 
 from twin.errors import UnknownNameError
+from twin.viewer.contacts import collision_material, is_collision_geom
 
 log = logging.getLogger(__name__)
 
@@ -198,6 +199,8 @@ class Scene:
             elevation).
         target: World point [m] the view looks at and orbits about; by default the
             model's centre (for a named camera: the point of its view axis nearest it).
+        collision: Also draw every geom that takes part in contacts (any group) as a
+            wireframe, ``twin/<body>/collision:<geom>`` (:mod:`twin.viewer.contacts`).
 
     Attributes:
         shapes: The drawn geoms.
@@ -211,6 +214,7 @@ class Scene:
         max_group: int = MAX_GROUP,
         camera: str | None = None,
         target: np.ndarray | None = None,
+        collision: bool = False,
     ) -> None:
         self.model = model
         self.camera = camera
@@ -230,22 +234,24 @@ class Scene:
                     mujoco.mjtGeom(model.geom_type[geom]).name,
                 )
                 continue
-            geometry, T_geom_shape, face_size = shape
-            body = int(model.geom_bodyid[geom])
-            if body != 0 and body not in bodies:
-                bodies.append(body)
-            shapes.append(
-                Shape(
-                    geom=geom,
-                    path=f"{self.body_path(body)}/{node_name(model, mujoco.mjtObj.mjOBJ_GEOM, geom)}",
-                    geometry=geometry,
-                    material=_material(model, geom, face_size),
-                    T_body_shape=_geom_pose(model, geom) @ T_geom_shape,
-                )
-            )
+            self._add(shapes, bodies, geom, shape, _material(model, geom, shape[2]), "")
+        if collision:
+            for geom in range(model.ngeom):
+                shape = _shape(model, geom) if is_collision_geom(model, geom) else None
+                if shape is not None and model.geom_type[geom] != mujoco.mjtGeom.mjGEOM_PLANE:
+                    self._add(shapes, bodies, geom, shape, collision_material(), "collision:")
         self.shapes: tuple[Shape, ...] = tuple(shapes)
         self.body_ids = np.array(sorted(bodies), dtype=int)
         self.body_paths: tuple[str, ...] = tuple(self.body_path(b) for b in self.body_ids)
+
+    def _add(self, shapes: list, bodies: list, geom: int, shape, material: g.Material, prefix: str) -> None:
+        geometry, T_geom_shape, _ = shape
+        body = int(self.model.geom_bodyid[geom])
+        if body != 0 and body not in bodies:
+            bodies.append(body)
+        name = node_name(self.model, mujoco.mjtObj.mjOBJ_GEOM, geom)
+        shapes.append(Shape(geom=geom, path=f"{self.body_path(body)}/{prefix}{name}", geometry=geometry,
+                            material=material, T_body_shape=_geom_pose(self.model, geom) @ T_geom_shape))
 
     def body_path(self, body: int) -> str:
         """meshcat path of a body's node."""

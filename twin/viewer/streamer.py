@@ -30,6 +30,7 @@ from dm_control import mujoco as dm_mujoco
 from robots.pacing import Pacer
 from twin.errors import UnknownNameError
 from twin.viewer.connection import MeshcatConnection
+from twin.viewer.contacts import CONTACTS_PATH, draw_contacts, read_contacts
 from twin.viewer.errors import ViewerError
 from twin.viewer.hud import HUD_HZ, HUD_PATH, STATUS_PATH, Status, draw_hud, draw_status, hud_text
 from twin.viewer.options import ViewerOptions
@@ -128,7 +129,8 @@ class MeshcatViewer:
         if not isinstance(options, ViewerOptions):
             raise ViewerError(f"options must be a twin.viewer.ViewerOptions; got {type(options).__name__}.")
         self.options = options
-        self.scene = Scene(model, camera=camera, target=target)
+        self.scene = Scene(model, camera=camera, target=target, collision=options.collision)
+        self.show_contacts = options.contacts
         self.show_reward = options.reward_map
         self.show_goal = options.goals
         self.show_hud = options.hud
@@ -162,6 +164,9 @@ class MeshcatViewer:
         self._hud_vis = self.vis[HUD_PATH] if self.show_hud else None
         self._status_vis = self.vis[STATUS_PATH] if options.status else None
         self._arrow_vis = self.vis[f"{ROOT}/grip_force"] if self.show_force else None
+        self._contacts_vis = self.vis[f"{ROOT}/{CONTACTS_PATH}"] if self.show_contacts else None
+        self._contacts: tuple[np.ndarray, np.ndarray] | None = None
+        self._contacts_wanted = False
         self._arrow_shown = False
         self._arrow_messages = {
             child: _pose_message_prefix((self._arrow_vis[child] if child else self._arrow_vis).path.lower())
@@ -218,6 +223,7 @@ class MeshcatViewer:
             if self._published:
                 self._episode += 1  # the thread starts a new trail
             self._status_wanted = True
+            self._contacts_wanted = self.show_contacts
         self.on_step(physics)
 
     def on_step(self, physics: dm_mujoco.Physics) -> None:
@@ -225,7 +231,12 @@ class MeshcatViewer:
         frame = (d.xpos.copy(), d.xmat.copy())
         # Read only when the thread asked for one (at most overlay_hz): a few microseconds.
         status = self.status_source() if self._status_wanted and self.status_source is not None else None
+        # Contacts too, only when asked for and due: with them off this costs one attribute read.
+        contacts = read_contacts(physics.model.ptr, d) if self._contacts_wanted else None
         with self._cond:
+            if contacts is not None:
+                self._contacts, self._contacts_wanted = contacts, False
+                self._dirty.add("contacts")
             if self._frame is not None:
                 self._dropped += 1
             self._frame = frame
@@ -337,13 +348,15 @@ class MeshcatViewer:
                 draw_force_arrow(self._arrow_vis)
                 self._arrow_vis.set_property("visible", False)  # until the first status
                 self._arrow_shown = False
-            self._draw_overlays({"reward", *GOALS, "status", "episode_status"})
+            self._draw_overlays({"reward", *GOALS, "status", "episode_status", "contacts"})
         self._T_sent = None
 
     def _draw_overlays(self, names: set[str]) -> None:
         with self._cond:
             reward, goals, status, episode = self._reward, dict(self._goals), self._status, self._episode
-            episode_status = self._episode_status
+            episode_status, contacts = self._episode_status, self._contacts
+        if "contacts" in names and contacts is not None and self._contacts_vis is not None:
+            draw_contacts(self._contacts_vis, *contacts)
         if "episode_status" in names and self._status_vis is not None:
             if episode_status is None:
                 self._status_vis.delete()
@@ -445,6 +458,8 @@ class MeshcatViewer:
                     draw_trail(self._trail_vis, np.array(self._trail))
                 if self.status_source is not None and (self._hud_vis is not None or self._arrow_vis is not None):
                     self._status_wanted = True
+                if self._contacts_vis is not None:
+                    self._contacts_wanted = True
 
     def _settle(self, ok: bool, frame, dirty: set[str], error: bool = False) -> None:
         """Books the outcome of one round; a failed round's overlays wait for the redraw."""
