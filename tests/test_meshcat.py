@@ -406,7 +406,8 @@ def test_the_heads_up_line_trail_and_grip_arrow_show_the_running_episode(monkeyp
     np.testing.assert_allclose(T_arrow[:3, 2], final.f_world_grip / np.linalg.norm(final.f_world_grip), atol=1e-9)
     T_head = last_transform(commands, "/meshcat/twin/grip_force/head")
     length = T_head[2, 3] + twin.viewer.overlays.FORCE_HEAD_LENGTH / 2
-    assert length == pytest.approx(twin.viewer.overlays.FORCE_SCALE * np.linalg.norm(final.f_world_grip))
+    expected = twin.viewer.overlays.FORCE_SCALE * np.linalg.norm(final.f_world_grip)
+    assert length == pytest.approx(min(expected, twin.viewer.overlays.FORCE_MAX_LENGTH))
 
 
 def test_the_reward_at_the_ball_is_bilinear_between_cell_centres():
@@ -612,3 +613,15 @@ def test_contacts_are_never_read_with_contacts_off(monkeypatch):
     finally:
         viewer.close()
     assert reads == []
+
+
+def test_the_grip_arrow_is_1_cm_per_newton_up_to_its_cap():
+    from twin.viewer.overlays import FORCE_HEAD_LENGTH, FORCE_MAX_LENGTH, FORCE_SCALE, force_arrow_transforms
+
+    def length(newtons: float) -> float:
+        head = force_arrow_transforms(np.zeros(3), np.array([0.0, 0.0, newtons]))["head"]
+        return head[2, 3] + FORCE_HEAD_LENGTH / 2
+
+    assert length(6.0) == pytest.approx(6.0 * FORCE_SCALE)
+    assert length(140.0) == pytest.approx(FORCE_MAX_LENGTH) == length(1e4)
+    assert FORCE_MAX_LENGTH < 0.3  # inside the view of the grip

@@ -4,7 +4,7 @@ The board's overlays live in the board body's frame, a little above its top surf
 board frame's z = 0 plane), so they tilt with the board: the reward map, the human's
 intended goal (green disc), the policy's goal (blue ring) and the ball's fading trail.
 The robot's grip force is an arrow in the world frame from the robot's pivot, 1 cm per
-newton.
+newton up to 25 cm (25 N); the heads-up line gives its value.
 """
 
 from __future__ import annotations
@@ -29,6 +29,7 @@ TRAIL_POINT_SIZE = 0.012  # [m]
 TRAIL_NEW_RGB = np.array([1.0, 0.35, 0.1])  # the newest point; older ones fade to white
 TRAIL_OLD_RGB = np.array([1.0, 1.0, 1.0])
 FORCE_SCALE = 0.01  # [m/N]: arrow length per newton
+FORCE_MAX_LENGTH = 0.25  # [m]: a larger force (25 N and up) stops here; the heads-up line has its value
 FORCE_COLOR = 0xE8C21B
 FORCE_SHAFT_RADIUS = 0.004  # [m]
 FORCE_HEAD_LENGTH = 0.02  # [m]
@@ -111,10 +112,11 @@ def draw_force_arrow(vis: meshcat.Visualizer) -> None:
 
 def force_arrow_transforms(p_world_pivot: np.ndarray, f_world: np.ndarray) -> dict[str, np.ndarray]:
     """Transforms of the arrow's node, ``shaft`` and ``head`` for a force ``f_world`` [N]
-    at ``p_world_pivot`` [m]: the whole arrow is ``FORCE_SCALE`` per newton long."""
+    at ``p_world_pivot`` [m]: the whole arrow is ``FORCE_SCALE`` per newton long, at most
+    :data:`FORCE_MAX_LENGTH` (a 140 N spike would otherwise run 1.4 m out of the view)."""
     f = np.asarray(f_world, dtype=float)
     magnitude = float(np.linalg.norm(f))
-    shaft = max(FORCE_SCALE * magnitude - FORCE_HEAD_LENGTH, 1e-4)
+    shaft = max(min(FORCE_SCALE * magnitude, FORCE_MAX_LENGTH) - FORCE_HEAD_LENGTH, 1e-4)
     z = f / magnitude if magnitude > 1e-9 else np.array([0.0, 0.0, 1.0])
     helper = np.array([1.0, 0.0, 0.0]) if abs(z[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
     x = np.cross(helper, z)
