@@ -625,3 +625,22 @@ def test_the_grip_arrow_is_1_cm_per_newton_up_to_its_cap():
     assert length(6.0) == pytest.approx(6.0 * FORCE_SCALE)
     assert length(140.0) == pytest.approx(FORCE_MAX_LENGTH) == length(1e4)
     assert FORCE_MAX_LENGTH < 0.3  # inside the view of the grip
+
+
+@pytest.mark.timeout(60)
+def test_the_board_from_above_and_the_arm_from_the_side_are_views_the_page_can_switch_to():
+    from twin.viewer.scene import VIEW_OFFSETS, camera_frame
+
+    env = twin.load("walled", seed=0, steps=5)
+    with MeshcatConnection() as server:
+        options = ViewerOptions(zmq_url=server.zmq_url, view="top")
+        viewer = twin.viewer.board_viewer(env, options)
+        viewer.close()
+        commands = server.scene_commands()
+    views = {name: last_transform(commands, f"/meshcat/twin/views/{name}")[:3, 3] for name in ("perspective", "top", "side")}
+    np.testing.assert_allclose(views["top"], camera_frame(VIEW_OFFSETS["top"]))
+    assert views["top"][1] > 1.0, "the top view looks down from above the board"
+    assert views["side"][0] > 1.0 and abs(views["side"][1]) < 0.3, "the side view is level, from +x"
+    position = [c for c in commands if c["type"] == "set_property" and c["property"] == "position"
+                and c["path"] == "/Cameras/default/rotated/<object>"]
+    np.testing.assert_allclose(position[-1]["value"], views["top"])  # the start view asked for

@@ -353,6 +353,10 @@ def test_a_tab_left_open_says_the_run_ended_then_shows_the_next_run_on_the_same_
         time.sleep(2.0)  # the page draws the textures it decoded
         shown = browser.screenshot()
         hidden = browser.evaluate("getComputedStyle(document.getElementById('twin-notice')).display")
+        camera = "(function () { var p = viewer.camera.position; return [p.x, p.y, p.z]; })()"
+        start = browser.evaluate(camera)
+        browser.evaluate("document.querySelectorAll('#twin-views button')[1].click()")  # "Board from above"
+        above = browser.evaluate(camera)
     finally:
         browser.close()
         first.close()
@@ -362,4 +366,5 @@ def test_a_tab_left_open_says_the_run_ended_then_shows_the_next_run_on_the_same_
     Image.fromarray(shown).save(tmp_path / "next_run.png")
 
     assert hidden == "none", "the notice stays over the next run"
+    assert above[1] > 1.0 and above != start, f"the board-from-above button left the camera at {above}"
     assert len(board_tan_pixels(shown)) >= 300 and len(red_ball_pixels(shown)) >= 30, "the second run is not drawn"

@@ -40,6 +40,9 @@ STATUS_PATH = "/Cameras/default/rotated/<object>/twin_status"
 COLORBAR_PATH = "/Cameras/default/rotated/<object>/twin_colorbar"
 OWNED_PATHS: tuple[str, ...] = (ROOT, HUD_PATH, STATUS_PATH, COLORBAR_PATH)
 MAX_GROUP = 2
+# The page's fixed views: the camera's offset from the target [m], world frame. "top" is a
+# little behind the vertical (straight down, the orbit controls lose their up direction).
+VIEW_OFFSETS = {"top": (0.0, -0.02, 1.1), "side": (1.3, -0.25, 0.15)}
 INFINITE_PLANE_HALF_SIZE = 5.0  # [m]
 PLANE_THICKNESS = 0.001  # [m]
 CAPSULE_SEGMENTS = 24  # around the axis
@@ -199,6 +202,8 @@ class Scene:
             elevation).
         target: World point [m] the view looks at and orbits about; by default the
             model's centre (for a named camera: the point of its view axis nearest it).
+        view: The start view: ``perspective`` (the camera above), ``top`` (the target from
+            above) or ``side`` (from the side, +x); the page's buttons switch between them.
         collision: Also draw every geom that takes part in contacts (any group) as a
             wireframe, ``twin/<body>/collision:<geom>`` (:mod:`twin.viewer.contacts`).
 
@@ -215,7 +220,11 @@ class Scene:
         camera: str | None = None,
         target: np.ndarray | None = None,
         collision: bool = False,
+        view: str = "perspective",
     ) -> None:
+        if view not in VIEW_OFFSETS and view != "perspective":
+            raise UnknownNameError("view", view, ("perspective", *VIEW_OFFSETS))
+        self.view = view
         self.model = model
         self.camera = camera
         self.target = None if target is None else np.array(target, dtype=float)
@@ -274,20 +283,31 @@ class Scene:
         # meshcat's orbit controls always look at and turn about meshcat's origin (0.3.2
         # cannot move that target), so the scene is shifted to put the target there.
         vis[ROOT].set_transform(tf.translation_matrix(-p_target))
+        self._draw_views(vis)
         for shape in self.shapes:
             vis[shape.path].set_object(shape.geometry, shape.material)
             vis[shape.path].set_transform(shape.T_body_shape)
 
+    def view_offsets(self) -> dict[str, np.ndarray]:
+        """Each view's camera position relative to the target [m], world frame."""
+        p_target, p_camera, _ = self._view()
+        return {"perspective": p_camera - p_target, **{k: np.array(v) for k, v in VIEW_OFFSETS.items()}}
+
     def _draw_camera(self, vis: meshcat.Visualizer) -> np.ndarray:
-        """Places meshcat's camera; returns the target [m] the scene must be shifted by."""
-        p_target, p_camera, fovy = self._view()
-        # The camera's parent frame "rotated" is y-up: a world offset (x, y, z) is
-        # (x, z, -y) in it.
-        offset = p_camera - p_target
+        """Places meshcat's camera at the start view and stores every view for the page's
+        buttons; returns the target [m] the scene must be shifted by."""
+        p_target, _, fovy = self._view()
+        offsets = self.view_offsets()
         camera = vis["/Cameras/default/rotated/<object>"]
-        camera.set_property("position", [float(offset[0]), float(offset[2]), float(-offset[1])])
+        camera.set_property("position", camera_frame(offsets[self.view]))
         camera.set_property("fov", float(fovy))
         return p_target
+
+    def _draw_views(self, vis: meshcat.Visualizer) -> None:
+        # The page's view buttons read each view's camera position from an empty node's
+        # translation (twin/viewer/server.py): under ROOT, deleted and redrawn with the scene.
+        for name, offset in self.view_offsets().items():
+            vis[f"{ROOT}/views/{name}"].set_transform(tf.translation_matrix(camera_frame(offset)))
 
     def _view(self) -> tuple[np.ndarray, np.ndarray, float]:
         """(target [m], camera position [m], vertical field of view [deg]) in the world."""
@@ -315,6 +335,12 @@ class Scene:
         T[:, :3, 3] = xpos[self.body_ids]
         T[:, 3, 3] = 1.0
         return T
+
+
+def camera_frame(p_world: np.ndarray) -> list[float]:
+    """A world offset (x, y, z) [m] in meshcat's y-up camera frame ``rotated``: (x, z, -y)."""
+    x, y, z = (float(c) for c in p_world)
+    return [x, z, -y]
 
 
 def _geom_pose(model: mujoco.MjModel, geom: int) -> np.ndarray:

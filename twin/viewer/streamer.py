@@ -129,7 +129,7 @@ class MeshcatViewer:
         if not isinstance(options, ViewerOptions):
             raise ViewerError(f"options must be a twin.viewer.ViewerOptions; got {type(options).__name__}.")
         self.options = options
-        self.scene = Scene(model, camera=camera, target=target, collision=options.collision)
+        self.scene = Scene(model, camera=camera, target=target, collision=options.collision, view=options.view)
         self.show_contacts = options.contacts
         self.show_reward = options.reward_map
         self.show_goal = options.goals
