@@ -644,3 +644,37 @@ def test_the_board_from_above_and_the_arm_from_the_side_are_views_the_page_can_s
     position = [c for c in commands if c["type"] == "set_property" and c["property"] == "position"
                 and c["path"] == "/Cameras/default/rotated/<object>"]
     np.testing.assert_allclose(position[-1]["value"], views["top"])  # the start view asked for
+
+
+@pytest.mark.timeout(60)
+def test_the_heads_up_line_ends_at_the_episode_s_last_time_before_the_viewer_closes(monkeypatch):
+    texts = []
+    hud_text = twin.viewer.hud.hud_text
+    monkeypatch.setattr(twin.viewer.streamer, "hud_text", lambda *a: texts.append(hud_text(*a)) or texts[-1])
+    env = twin.load("open", seed=0, steps=30)
+    viewer = twin.viewer.board_viewer(env, ViewerOptions())  # the line at its own 1 Hz
+    try:
+        run_episode(env, lambda obs: np.zeros(2), observers=[viewer, Pacer(env.control_timestep() / 10.0)])
+        assert viewer.flush()
+        seen = list(texts)
+    finally:
+        viewer.close()
+    assert seen[-1].startswith("t   1.50 s"), seen
+
+
+def test_the_heads_up_line_fits_a_narrow_window_in_three_lines_none_cut():
+    from PIL import Image, ImageDraw
+
+    from twin.viewer.hud import HUD_DISTANCE, HUD_PIXELS, HUD_TOP, HUD_WIDTH, _font, hud_lines
+
+    status = twin.viewer.hud.Status(
+        t=123.45, p_board_ball=np.array([-0.271, -0.169]), human_command=np.array([-1.0, -1.0]),
+        robot_command=np.array([-1.0, -1.0]), p_world_pivot=np.zeros(3), f_world_grip=np.array([0.0, 0.0, -142.3]),
+    )
+    lines = hud_lines(twin.viewer.hud.hud_text(status, 1234, -999.9))
+    assert len(lines) == 3 and lines[0].startswith("t 123.45 s") and lines[2].endswith("grip 142.3 N")
+    draw = ImageDraw.Draw(Image.new("L", HUD_PIXELS))
+    assert max(draw.textlength(line, font=_font()) for line in lines) <= HUD_PIXELS[0] - 24, "a line is cut"
+    half_height = HUD_DISTANCE * np.tan(np.deg2rad(45.0) / 2)  # the board view's 45 deg
+    assert HUD_WIDTH / 2 <= 0.65 * half_height, "wider than a window of aspect 0.65"
+    assert HUD_TOP + HUD_WIDTH * HUD_PIXELS[1] / HUD_PIXELS[0] / 2 <= half_height, "above the view's top"

@@ -1,11 +1,15 @@
-"""The heads-up line: one line of text pinned to the top of the page's view.
+"""The heads-up line: a short block of text pinned to the top of the page's view.
 
 The line is a PNG (drawn here with Pillow) on a thin plane that is a child of meshcat's
-camera, so it stays at the top of the view however the user turns it. It reads::
+camera, so it stays at the top of the view however the user turns it. It reads, in three
+lines that fit a narrow window::
 
-    t 12.35 s | episode 3 | ball +0.123 -0.045 m | human +0.50 -1.00 | robot +0.10 +0.00 | reward +12.3 | grip 4.1 N
+    t  12.35 s | episode 3 | ball +0.123 -0.045 m
+    human +0.50 -1.00 | robot +0.10 +0.00
+    reward +0.73 | grip 4.1 N
 
 (commands are the (roll, pitch) rates in [-1, 1]; the reward is the map's at the ball).
+The viewer draws it at most :data:`HUD_HZ`, and always on an episode's last step.
 """
 
 from __future__ import annotations
@@ -20,12 +24,15 @@ import numpy as np
 
 from twin.viewer.scene import HUD_PATH, STATUS_PATH
 
-__all__ = ["HUD_PATH", "STATUS_PATH", "Status", "draw_hud", "draw_status", "hud_png", "hud_text", "status_png"]
+__all__ = ["HUD_PATH", "STATUS_PATH", "Status", "draw_hud", "draw_status", "hud_lines", "hud_png", "hud_text", "status_png"]
 HUD_DISTANCE = 0.5  # [m] in front of the camera
-HUD_WIDTH = 0.5  # [m] at that distance: inside a 45 deg view of any aspect from 4:3 to 16:9
-HUD_PIXELS = (1400, 44)  # (width, height) of the text image
-HUD_TOP = 0.17  # [m] above the view's centre at HUD_DISTANCE (the top edge is ~0.21)
+# [m] at that distance: inside a 45 deg view down to an aspect of 0.65 (500 x 770 px, a
+# phone or a narrow window); one 0.5 m line was cut on windows under about 700 px wide.
+HUD_WIDTH = 0.26
+HUD_PIXELS = (720, 112)  # (width, height) of the text image: three lines
+HUD_TOP = 0.165  # [m] above the view's centre at HUD_DISTANCE (the view's top edge is ~0.207)
 HUD_FONT_SIZE = 26  # [px]
+HUD_LINE_PARTS = (3, 2)  # parts on the first and the second line; the rest on the third
 HUD_HZ = 1.0  # most redraws a second [Hz]: each costs the streaming thread a few ms
 
 
@@ -74,6 +81,15 @@ def _font():
     return ImageFont.load_default(size=HUD_FONT_SIZE)
 
 
+def hud_lines(text: str) -> list[str]:
+    """The heads-up line's text as the three lines it is drawn in (its parts as
+    :data:`HUD_LINE_PARTS` say): where, then the commands, then reward and grip."""
+    parts = text.split(" | ")
+    first, second = HUD_LINE_PARTS
+    lines = [parts[:first], parts[first : first + second], parts[first + second :]]
+    return [" | ".join(line) for line in lines if line]
+
+
 def hud_png(text: str) -> bytes:
     """``text`` in white on a dark grey strip, as a grayscale PNG of :data:`HUD_PIXELS`
     (grayscale and light compression: a few milliseconds, on the streaming thread)."""
@@ -82,7 +98,12 @@ def hud_png(text: str) -> bytes:
     from PIL import Image, ImageDraw
 
     image = Image.new("L", HUD_PIXELS, 28)
-    ImageDraw.Draw(image).text((12, HUD_PIXELS[1] // 2), text, fill=255, font=_font(), anchor="lm")
+    draw = ImageDraw.Draw(image)
+    lines = hud_lines(text)
+    font = _font()
+    while max(draw.textlength(line, font=font) for line in lines) > HUD_PIXELS[0] - 24 and font.size > 14:
+        font = _font_of(font.size - 2)  # a longer line shrinks rather than run off the strip
+    draw.multiline_text((12, HUD_PIXELS[1] // 2), "\n".join(lines), fill=255, font=font, anchor="lm", spacing=6)
     buffer = io.BytesIO()
     image.save(buffer, format="PNG", compress_level=1)
     return buffer.getvalue()

@@ -138,6 +138,7 @@ class MeshcatViewer:
         self.show_force = options.grip_arrow
         self.goal_source = goal_source
         self.status_source: StatusSource | None = None
+        self._t_last: float | None = None  # [s] the last step's time (watch)
         self.period = 1.0 / options.rate_hz
         self.overlay_period = 1.0 / options.overlay_hz
         self.retry_interval = float(options.retry_interval)
@@ -215,8 +216,12 @@ class MeshcatViewer:
 
     def watch(self, env) -> None:
         """Reads the heads-up line's and the grip arrow's numbers from ``env`` (a
-        :func:`twin.load` environment) from now on."""
+        :func:`twin.load` environment) from now on, and draws them on its episodes' last step."""
         self.status_source = env_status(env)
+        # dm_control keeps the episode's length private; without it only close() draws the last step.
+        steps = getattr(env, "_step_limit", None)  # control steps per episode
+        dt = float(env.control_timestep())
+        self._t_last = (float(steps) - 0.5) * dt if steps is not None and np.isfinite(steps) else None
 
     def on_reset(self, physics: dm_mujoco.Physics) -> None:
         with self._cond:
@@ -230,7 +235,9 @@ class MeshcatViewer:
         d = physics.data.ptr
         frame = (d.xpos.copy(), d.xmat.copy())
         # Read only when the thread asked for one (at most overlay_hz): a few microseconds.
-        status = self.status_source() if self._status_wanted and self.status_source is not None else None
+        last = self._t_last is not None and physics.data.time >= self._t_last
+        wanted = self._status_wanted or last
+        status = self.status_source() if wanted and self.status_source is not None else None
         # Contacts too, only when asked for and due: with them off this costs one attribute read.
         contacts = read_contacts(physics.model.ptr, d) if self._contacts_wanted else None
         with self._cond:
@@ -244,6 +251,8 @@ class MeshcatViewer:
             if status is not None:
                 self._status, self._status_wanted = status, False
                 self._dirty.add("status")
+                if last:
+                    self._next_hud = 0.0  # the episode's last time, whatever the rate
             self._cond.notify_all()
         if self.show_goal and self.goal_source is not None:
             goal = self.goal_source()
