@@ -367,8 +367,13 @@ def run_session(
 
     def show_map(path: Path) -> None:
         if viewer is not None:
-            with np.load(path) as saved:
-                viewer.set_reward_map(saved["values"], [saved["x_range"], saved["y_range"]])
+            shown = reward_env.reward
+            if isinstance(shown, RewardMap):  # what the policy trains on: the rescaled map
+                label = f"reward the learner sees ({config.reward_shape} rescale)"
+                viewer.set_reward_map(shown.values, [shown.grid.x_range, shown.grid.y_range], label=label)
+            else:
+                with np.load(path) as saved:
+                    viewer.set_reward_map(saved["values"], [saved["x_range"], saved["y_range"]])
             viewer.set_policy_goal(frame.goal)
 
     show_map(out / "reward_maps" / "map_0000.npz")

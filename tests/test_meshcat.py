@@ -678,3 +678,45 @@ def test_the_heads_up_line_fits_a_narrow_window_in_three_lines_none_cut():
     half_height = HUD_DISTANCE * np.tan(np.deg2rad(45.0) / 2)  # the board view's 45 deg
     assert HUD_WIDTH / 2 <= 0.65 * half_height, "wider than a window of aspect 0.65"
     assert HUD_TOP + HUD_WIDTH * HUD_PIXELS[1] / HUD_PIXELS[0] / 2 <= half_height, "above the view's top"
+
+
+@pytest.mark.timeout(60)
+def test_the_reward_map_is_opaque_viridis_from_its_minimum_to_its_maximum_with_a_colour_bar_of_that_range(monkeypatch):
+    import base64
+    import re
+
+    import matplotlib
+
+    from twin.viewer.colorbar import COLORBAR_PATH, range_text
+
+    bars = []
+    real = twin.viewer.streamer.draw_colorbar
+    monkeypatch.setattr(twin.viewer.streamer, "draw_colorbar", lambda vis, *a: (bars.append(a), real(vis, *a)))
+    env = twin.load("walled", seed=0, steps=5)
+    values = np.linspace(-9.9, 902.0, 32).reshape(8, 4)
+    with MeshcatConnection() as server:
+        viewer = twin.viewer.board_viewer(env, ViewerOptions(zmq_url=server.zmq_url))
+        viewer.set_reward_map(values, env.task.info.ball_extent, label="reward the learner sees (log rescale)")
+        assert viewer.flush()
+        viewer.close()
+        commands = server.scene_commands()
+    assert bars[-1] == (-9.9, 902.0, "reward the learner sees (log rescale)", "viridis")
+    assert (range_text(-9.9), range_text(902.0), range_text(1.0)) == ("-9.90", "902", "1.00")
+    objects = {c["path"]: c["object"] for c in commands if c["type"] == "set_object"}
+    reward_material = objects["/meshcat/twin/board/reward_map"]["materials"][0]
+    assert reward_material["opacity"] == 1.0 and not reward_material["transparent"]
+    url = objects[COLORBAR_PATH]["images"][0]["url"]
+    bar = np.asarray(Image.open(io.BytesIO(base64.b64decode(re.sub(r"^data:image/png;base64,", "", url)))).convert("RGB"))
+    row = bar[20].astype(int)
+    viridis = matplotlib.colormaps["viridis"]
+    np.testing.assert_allclose(row[13], np.array(viridis(0.0)[:3]) * 255, atol=3)
+    np.testing.assert_allclose(row[-14], np.array(viridis(1.0)[:3]) * 255, atol=3)
+
+
+def test_the_heads_up_line_gives_the_reward_with_the_map_s_range():
+    status = twin.viewer.hud.Status(
+        t=1.0, p_board_ball=np.zeros(2), human_command=np.zeros(2), robot_command=np.zeros(2),
+        p_world_pivot=np.zeros(3), f_world_grip=np.array([0.0, 0.0, 5.0]),
+    )
+    assert "reward +0.73 of 0.00 to 1.00" in twin.viewer.hud.hud_text(status, 0, 0.734, (0.0, 1.0))
+    assert "reward +244.6 of -9.90 to 902" in twin.viewer.hud.hud_text(status, 0, 244.6, (-9.9, 902.0))

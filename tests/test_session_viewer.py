@@ -26,12 +26,14 @@ class Watching:
         self.viewer = board_viewer(env, ViewerOptions(zmq_url=zmq_url))
         self.seen = seen
         seen.setdefault("maps", [])
+        seen.setdefault("labels", [])
         seen.setdefault("policy_goals", [])
         seen.setdefault("steps", 0)
 
-    def set_reward_map(self, values, extent) -> None:
+    def set_reward_map(self, values, extent, label="reward") -> None:
         self.seen["maps"].append(np.array(values))
-        self.viewer.set_reward_map(values, extent)
+        self.seen["labels"].append(label)
+        self.viewer.set_reward_map(values, extent, label=label)
 
     def set_policy_goal(self, goal) -> None:
         self.seen["policy_goals"].append(np.array(goal))
@@ -69,13 +71,19 @@ def watched_session(tmp_path_factory):
 
 
 @pytest.mark.timeout(240)
-def test_a_watched_session_shows_the_map_after_every_episode_and_the_policy_s_goal(watched_session):
+def test_a_watched_session_shows_what_the_learner_sees_after_every_episode_and_the_policy_s_goal(watched_session):
+    from learning.reward_env import UNIT_RANGE_SCALE
+
     result, out, seen, _ = watched_session
     saved = sorted((out / "reward_maps").glob("map_*.npz"))
     assert len(seen["maps"]) == len(saved) == len(result.iterations) + 1
     for values, path in zip(seen["maps"], saved):
         with np.load(path) as m:
-            np.testing.assert_array_equal(values, m["values"])
+            v = m["values"]
+        # The session's map as the policy trains on it: the log rescale to [0, 1].
+        learned = np.log1p((v - v.min()) / UNIT_RANGE_SCALE) / np.log1p((v.max() - v.min()) / UNIT_RANGE_SCALE)
+        np.testing.assert_allclose(values, learned, atol=1e-12)
+    assert set(seen["labels"]) == {"reward the learner sees (log rescale)"}
     assert len(seen["policy_goals"]) == len(saved)
     np.testing.assert_allclose(seen["policy_goals"][0], out_start := result.iterations[0]["policy_goal"])
     assert out_start is not None

@@ -57,8 +57,11 @@ class Status:
     f_world_grip: np.ndarray
 
 
-def hud_text(status: Status, episode: int, reward: float | None) -> str:
-    """The heads-up line of ``status`` in episode ``episode``; ``reward`` None leaves it out."""
+def hud_text(
+    status: Status, episode: int, reward: float | None, reward_range: tuple[float, float] | None = None
+) -> str:
+    """The heads-up line of ``status`` in episode ``episode``; ``reward`` None leaves it out,
+    ``reward_range`` (the map's (min, max)) follows it."""
     x, y = status.p_board_ball[:2]
     h, r = status.human_command, status.robot_command
     parts = [
@@ -69,7 +72,12 @@ def hud_text(status: Status, episode: int, reward: float | None) -> str:
         f"robot {r[0]:+.2f} {r[1]:+.2f}",
     ]
     if reward is not None:
-        parts.append(f"reward {reward:+.1f}")
+        shown = f"reward {reward:+.2f}" if abs(reward) < 10 else f"reward {reward:+.1f}"
+        if reward_range is not None:
+            from twin.viewer.colorbar import range_text
+
+            shown += f" of {range_text(reward_range[0])} to {range_text(reward_range[1])}"
+        parts.append(shown)
     parts.append(f"grip {float(np.linalg.norm(status.f_world_grip)):.1f} N")
     return " | ".join(parts)
 

@@ -18,8 +18,9 @@ from twin.viewer.errors import ViewerError
 from twin.viewer.scene import R_Y_TO_Z, png_bytes
 
 OVERLAY_HEIGHT = 0.002  # [m] above the board's top, clear of the 0.5 mm ArUco markers
-REWARD_OPACITY = 0.6
-REWARD_COLORMAP = "viridis"
+REWARD_OPACITY = 1.0  # opaque: viridis blended with the tan board gave colours that are on no scale
+REWARD_COLORMAP = "viridis"  # twin evl-plot's too (learning/plot.py)
+REWARD_LABEL = "reward"  # under the colour bar, unless the caller says what the map is
 GOAL_RADIUS = 0.025  # [m]
 GOAL_HEIGHT = 0.004  # [m]
 GOAL_COLOR = 0x1fd655
@@ -54,13 +55,18 @@ def check_reward_values(values: object) -> np.ndarray:
     return v
 
 
+def value_range(values: np.ndarray) -> tuple[float, float]:
+    """(min, max) of a map's finite values, the range its colours and its bar span; (0, 1) if none."""
+    finite = np.asarray(values, dtype=float)[np.isfinite(values)]
+    return (float(finite.min()), float(finite.max())) if finite.size else (0.0, 1.0)
+
+
 def reward_texture_png(values: np.ndarray, colormap: str = REWARD_COLORMAP) -> bytes:
     """The reward map ``values`` (nx, ny) as a PNG: x to the right, y up, low to high colours."""
     import matplotlib
 
     v = check_reward_values(values)
-    finite = v[np.isfinite(v)]
-    lo, hi = (float(finite.min()), float(finite.max())) if finite.size else (0.0, 1.0)
+    lo, hi = value_range(v)
     normed = (v - lo) / (hi - lo) if hi > lo else np.zeros_like(v)
     rgba = matplotlib.colormaps[colormap](normed, bytes=True)  # (nx, ny, 4)
     # Image row 0 is the top (largest y); column i is x cell i.
@@ -71,7 +77,8 @@ def draw_reward_map(vis: meshcat.Visualizer, values: np.ndarray, extent: np.ndar
     """Draws ``values`` (nx, ny) over ``extent`` [m] as a semi-transparent texture."""
     (x0, x1), (y0, y1) = check_extent(extent)
     texture = g.ImageTexture(g.PngImage(reward_texture_png(values)))
-    material = g.MeshBasicMaterial(color=0xFFFFFF, map=texture, opacity=REWARD_OPACITY, transparent=True)
+    material = g.MeshBasicMaterial(color=0xFFFFFF, map=texture, opacity=REWARD_OPACITY,
+                                   transparent=REWARD_OPACITY < 1.0)
     vis.set_object(g.Box([x1 - x0, y1 - y0, 1e-4]), material)
     vis.set_transform(tf.translation_matrix([(x0 + x1) / 2, (y0 + y1) / 2, OVERLAY_HEIGHT]))
 

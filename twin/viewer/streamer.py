@@ -29,6 +29,7 @@ from dm_control import mujoco as dm_mujoco
 
 from robots.pacing import Pacer
 from twin.errors import UnknownNameError
+from twin.viewer.colorbar import COLORBAR_PATH, draw_colorbar
 from twin.viewer.connection import MeshcatConnection
 from twin.viewer.contacts import CONTACTS_PATH, draw_contacts, read_contacts
 from twin.viewer.errors import ViewerError
@@ -36,6 +37,8 @@ from twin.viewer.hud import HUD_HZ, HUD_PATH, STATUS_PATH, Status, draw_hud, dra
 from twin.viewer.options import ViewerOptions
 from twin.viewer.overlays import (
     GOAL_HEIGHT,
+    REWARD_COLORMAP,
+    REWARD_LABEL,
     check_extent,
     check_reward_values,
     draw_force_arrow,
@@ -46,6 +49,7 @@ from twin.viewer.overlays import (
     force_arrow_transforms,
     move_goal,
     reward_at,
+    value_range,
 )
 from twin.viewer.scene import ROOT, Scene
 
@@ -177,6 +181,8 @@ class MeshcatViewer:
         self._cond = threading.Condition()
         self._frame: tuple[np.ndarray, np.ndarray] | None = None
         self._reward: tuple[np.ndarray, np.ndarray] | None = None
+        self._reward_label = REWARD_LABEL
+        self._colorbar_vis = self.vis[COLORBAR_PATH] if self.show_reward else None
         self._goals: dict[str, np.ndarray | None] = dict.fromkeys(GOALS)
         self._goals_shown: dict[str, bool | None] = dict.fromkeys(GOALS)
         self._status: Status | None = None
@@ -259,18 +265,23 @@ class MeshcatViewer:
             if not _same_goal(goal, self._goals["goal"]):
                 self.set_goal(goal)
 
-    def set_reward_map(self, values: np.ndarray, extent: np.ndarray) -> None:
-        """Shows a reward map on the board (if ``show_reward``).
+    def set_reward_map(self, values: np.ndarray, extent: np.ndarray, label: str = REWARD_LABEL) -> None:
+        """Shows a reward map on the board (if ``show_reward``), coloured from its minimum
+        to its maximum, with a colour bar giving that range and ``label``.
 
         Args:
             values: Reward at each cell centre, (nx, ny); cell [i, j] is the i-th along x.
+                Give what the learner sees (a session's rescaled map), so the colours are
+                the policy's reward.
             extent: [[x_min, x_max], [y_min, y_max]] the cells cover [m], board frame.
+            label: What the values are, under the colour bar.
         """
         if not self.show_reward:
             return
         reward = (check_reward_values(values), check_extent(extent))
         with self._cond:
             self._reward = reward
+            self._reward_label = str(label)
             self._dirty.add("reward")
             self._cond.notify_all()
 
@@ -363,7 +374,7 @@ class MeshcatViewer:
     def _draw_overlays(self, names: set[str]) -> None:
         with self._cond:
             reward, goals, status, episode = self._reward, dict(self._goals), self._status, self._episode
-            episode_status, contacts = self._episode_status, self._contacts
+            episode_status, contacts, label = self._episode_status, self._contacts, self._reward_label
         if "contacts" in names and contacts is not None and self._contacts_vis is not None:
             draw_contacts(self._contacts_vis, *contacts)
         if "episode_status" in names and self._status_vis is not None:
@@ -373,6 +384,8 @@ class MeshcatViewer:
                 draw_status(self._status_vis, *episode_status)
         if "reward" in names and reward is not None and self._reward_vis is not None:
             draw_reward_map(self._reward_vis, *reward)
+            if self._colorbar_vis is not None:
+                draw_colorbar(self._colorbar_vis, *value_range(reward[0]), label, REWARD_COLORMAP)
         for which in GOALS:
             if which in names and self.show_goal and self._goal_vis:
                 self._move_goal(which, goals[which])
@@ -381,7 +394,8 @@ class MeshcatViewer:
             if self._hud_vis is not None and now >= self._next_hud:
                 self._next_hud = now + 1.0 / HUD_HZ
                 value = None if reward is None else reward_at(*reward, status.p_board_ball)
-                draw_hud(self._hud_vis, hud_text(status, episode, value))
+                bounds = None if reward is None else value_range(reward[0])
+                draw_hud(self._hud_vis, hud_text(status, episode, value, bounds))
             if self._arrow_vis is not None:
                 for child, T in force_arrow_transforms(status.p_world_pivot, status.f_world_grip).items():
                     path, prefix = self._arrow_messages[child]
