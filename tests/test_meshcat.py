@@ -720,3 +720,21 @@ def test_the_heads_up_line_gives_the_reward_with_the_map_s_range():
     )
     assert "reward +0.73 of 0.00 to 1.00" in twin.viewer.hud.hud_text(status, 0, 0.734, (0.0, 1.0))
     assert "reward +244.6 of -9.90 to 902" in twin.viewer.hud.hud_text(status, 0, 244.6, (-9.9, 902.0))
+
+
+@pytest.mark.timeout(60)
+def test_resets_without_a_step_between_them_do_not_number_an_episode(monkeypatch):
+    texts = []
+    hud_text = twin.viewer.hud.hud_text
+    monkeypatch.setattr(twin.viewer.streamer, "hud_text", lambda *a: texts.append(hud_text(*a)) or texts[-1])
+    env = twin.load("open", seed=0, steps=5)
+    viewer = twin.viewer.board_viewer(env, ViewerOptions())
+    try:
+        run_episode(env, lambda obs: np.zeros(2), observers=[viewer])
+        env.reset()
+        viewer.on_reset(env.physics)  # a learner's reset that no step follows
+        run_episode(env, lambda obs: np.zeros(2), observers=[viewer])
+        assert viewer.flush()
+    finally:
+        viewer.close()
+    assert "episode 1" in texts[-1], texts[-1]

@@ -196,6 +196,7 @@ class MeshcatViewer:
         self._closing = False
         self._closed = threading.Event()
         self._published = self._sent = self._dropped = self._errors = 0
+        self._stepped = False  # a step since the last reset
         self._connected = True
         self._warned = False
         self._T_sent: np.ndarray | None = None
@@ -231,11 +232,15 @@ class MeshcatViewer:
 
     def on_reset(self, physics: dm_mujoco.Physics) -> None:
         with self._cond:
-            if self._published:
+            if self._stepped:
+                # Only a reset after steps starts a new episode: a learner's resets with no
+                # step between them numbered the line past the recordings on disk.
                 self._episode += 1  # the thread starts a new trail
             self._status_wanted = True
             self._contacts_wanted = self.show_contacts
         self.on_step(physics)
+        with self._cond:
+            self._stepped = False  # the reset's own frame is no step
 
     def on_step(self, physics: dm_mujoco.Physics) -> None:
         d = physics.data.ptr
@@ -254,6 +259,7 @@ class MeshcatViewer:
                 self._dropped += 1
             self._frame = frame
             self._published += 1
+            self._stepped = True
             if status is not None:
                 self._status, self._status_wanted = status, False
                 self._dirty.add("status")
