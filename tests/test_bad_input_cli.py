@@ -403,7 +403,8 @@ def test_the_help_says_where_the_udp_input_and_the_meshcat_page_listen(capsys):
         main(["teleop", "--help"])
     text = " ".join(capsys.readouterr().out.split())
     assert "udp:PORT listens on 127.0.0.1 only" in text
-    assert "served on every network interface" in text and "command port stays on 127.0.0.1" in text
+    assert "is served on 127.0.0.1 only" in text and "0.0.0.0 for every interface" in text
+    assert "command port stays on 127.0.0.1" in text
 
 
 def test_output_path_errors_are_twin_errors_that_name_the_path():

@@ -51,6 +51,13 @@ def watching(env, zmq_url, seen):
     return Watching(env, zmq_url, seen)
 
 
+def learned(v: np.ndarray) -> np.ndarray:
+    """A saved map as the session's policy trains on it: the log rescale to [0, 1]."""
+    from learning.reward_env import UNIT_RANGE_SCALE
+
+    return np.log1p((v - v.min()) / UNIT_RANGE_SCALE) / np.log1p((v.max() - v.min()) / UNIT_RANGE_SCALE)
+
+
 def drawn_reward_png(commands: list[dict]) -> bytes:
     found = [c for c in commands if c["type"] == "set_object" and c["path"] == "/meshcat/twin/board/reward_map"]
     url = found[-1]["object"]["images"][0]["url"]
@@ -72,17 +79,13 @@ def watched_session(tmp_path_factory):
 
 @pytest.mark.timeout(240)
 def test_a_watched_session_shows_what_the_learner_sees_after_every_episode_and_the_policy_s_goal(watched_session):
-    from learning.reward_env import UNIT_RANGE_SCALE
-
     result, out, seen, _ = watched_session
     saved = sorted((out / "reward_maps").glob("map_*.npz"))
     assert len(seen["maps"]) == len(saved) == len(result.iterations) + 1
     for values, path in zip(seen["maps"], saved):
         with np.load(path) as m:
             v = m["values"]
-        # The session's map as the policy trains on it: the log rescale to [0, 1].
-        learned = np.log1p((v - v.min()) / UNIT_RANGE_SCALE) / np.log1p((v.max() - v.min()) / UNIT_RANGE_SCALE)
-        np.testing.assert_allclose(values, learned, atol=1e-12)
+        np.testing.assert_allclose(values, learned(v), atol=1e-12)
     assert set(seen["labels"]) == {"reward the learner sees (log rescale)"}
     assert len(seen["policy_goals"]) == len(saved)
     np.testing.assert_allclose(seen["policy_goals"][0], out_start := result.iterations[0]["policy_goal"])
@@ -92,16 +95,37 @@ def test_a_watched_session_shows_what_the_learner_sees_after_every_episode_and_t
 
 
 @pytest.mark.timeout(240)
-def test_replaying_an_episode_of_the_session_shows_the_map_it_ran_under(watched_session, capsys):
+def test_replaying_an_episode_of_the_session_shows_the_map_it_ran_under_as_the_learner_saw_it(watched_session, capsys):
     _, out, _, server = watched_session
     recording = out / "recordings" / "episode_0001.npz"
     assert main(["replay", str(recording), "--meshcat-url", server.zmq_url]) == 0
     assert "map_0001.npz" in capsys.readouterr().out
     with np.load(out / "reward_maps" / "map_0001.npz") as m:
-        assert drawn_reward_png(server.scene_commands()) == reward_texture_png(m["values"])
+        assert drawn_reward_png(server.scene_commands()) == reward_texture_png(learned(m["values"]))
     commands = server.scene_commands()
     assert any(c["path"] == "/meshcat/twin/board/policy_goal" for c in commands if c["type"] == "set_transform")
     assert any(c["type"] == "set_animation" and c["path"] == "/meshcat/twin" for c in commands)
+
+
+@pytest.mark.timeout(240)
+def test_a_replay_has_the_live_view_s_trail_grip_arrow_and_heads_up_line_ending_at_its_last_time(watched_session, capsys):
+    from twin.recording import read_episode
+    from twin.viewer.hud import HUD_PATH
+
+    _, out, _, server = watched_session
+    recording = out / "recordings" / "episode_0001.npz"
+    assert main(["replay", str(recording), "--meshcat-url", server.zmq_url]) == 0
+    commands = server.scene_commands()
+    objects = {c["path"] for c in commands if c["type"] == "set_object"}
+    assert {"/meshcat/twin/board/trail/dot_0", "/meshcat/twin/grip_force/shaft"} <= objects
+    huds = sorted(int(p.rsplit("_", 1)[1]) for p in objects if p.startswith(f"{HUD_PATH}/at_"))
+    t = np.asarray(read_episode(recording)["t"])
+    assert huds[0] == 0 and huds[-1] == len(t) - 1, "the line's last image is the episode's last step"
+    animation = next(c for c in commands if c["type"] == "set_animation")["animations"]
+    tracked = {a["path"]: {t["name"] for t in a["clip"]["tracks"]} for a in animation}
+    assert ".position" in tracked["/meshcat/twin/board/trail/dot_0"]
+    assert ".scale" in tracked["/meshcat/twin/grip_force/shaft"]
+    assert ".visible" in tracked[f"{HUD_PATH}/at_{huds[-1]}"]
 
 
 def test_an_experiment_view_of_a_session_it_does_not_run_names_the_ones_it_does(tmp_path, capsys):

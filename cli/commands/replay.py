@@ -60,11 +60,13 @@ def session_overlays(episode) -> dict:
         return {}
     rows: list = []
     validation: dict = {}
+    report: dict = {}
     if (root / "session.json").is_file():
         report = json.loads((root / "session.json").read_text())
         rows, validation = report.get("iterations", []), report.get("validation", {})
+    shape = report.get("config", {}).get("reward_shape") if rows or validation else None
     if path.parent.name == "validation":
-        return {"reward_map": maps[-1], "goal": validation.get("intended_goal")}
+        return {"reward_map": maps[-1], "goal": validation.get("intended_goal"), "reward_shape": shape}
     index = int(episode.meta.get("episode", path.stem.rsplit("_", 1)[-1]))
     row = rows[index] if index < len(rows) else {}
     chosen = root / "reward_maps" / f"map_{index:04d}.npz"
@@ -72,7 +74,27 @@ def session_overlays(episode) -> dict:
         "reward_map": chosen if chosen.is_file() else None,
         "goal": row.get("intended_goal"),
         "policy_goal": row.get("policy_goal"),
+        "reward_shape": shape,
     }
+
+
+def learner_map(path, shape: str | None) -> tuple[np.ndarray, np.ndarray, str]:
+    """(values, extent [m], label) of a session's saved map as its learner saw it: rescaled
+    by the session's ``reward_shape`` where the map is an EVL or Bayes one, else as saved."""
+    from learning.grid import StateGrid
+    from learning.reward import METHODS, RewardMap
+    from learning.reward_env import REWARD_SHAPES, shape_reward
+    from twin.viewer import load_reward_map
+
+    values, extent = load_reward_map(str(path))
+    with np.load(path) as saved:
+        method = str(saved["method"]) if "method" in saved.files else ""
+    if shape not in REWARD_SHAPES or method not in METHODS:
+        return values, extent, "reward (as saved)"
+    grid = StateGrid(tuple(extent[0]), tuple(extent[1]), shape=values.shape)
+    flat = np.full(values.shape, 1.0 / values.size)  # the rescale reads the values only
+    shaped = shape_reward(RewardMap(grid, values, method, flat, flat), shape).values
+    return shaped, extent, f"reward the learner sees ({shape} rescale)"
 
 
 def draw_session_overlays(vis, scene, overlays: dict) -> None:
@@ -80,8 +102,11 @@ def draw_session_overlays(vis, scene, overlays: dict) -> None:
     import mujoco
 
     from twin.viewer import load_reward_map
+    from twin.viewer.colorbar import COLORBAR_PATH, draw_colorbar
     from twin.viewer.overlays import (
         GOAL_HEIGHT,
+        REWARD_COLORMAP,
+        value_range,
         draw_goal_marker,
         draw_policy_goal_marker,
         draw_reward_map,
@@ -90,7 +115,9 @@ def draw_session_overlays(vis, scene, overlays: dict) -> None:
 
     board = scene.body_path(mujoco.mj_name2id(scene.model, mujoco.mjtObj.mjOBJ_BODY, "board"))
     if overlays.get("reward_map") is not None:
-        draw_reward_map(vis[f"{board}/reward_map"], *load_reward_map(str(overlays["reward_map"])))
+        values, extent, label = learner_map(overlays["reward_map"], overlays.get("reward_shape"))
+        draw_reward_map(vis[f"{board}/reward_map"], values, extent)
+        draw_colorbar(vis[COLORBAR_PATH], *value_range(values), label, REWARD_COLORMAP)
     for name, draw, lift in (("goal", draw_goal_marker, 0.0), ("policy_goal", draw_policy_goal_marker, GOAL_HEIGHT)):
         if overlays.get(name) is not None:
             draw(vis[f"{board}/{name}"])
@@ -108,7 +135,7 @@ def show(episode, connection) -> None:
     from twin.errors import RecordingError
     from twin.scene import load_model
     from twin.viewer import Scene, board_view, episode_animation, episode_poses
-    from twin.viewer.animation import set_animation
+    from twin.viewer.animation import replay_overlays, set_animation
 
     meta = episode.meta
     if "board" not in meta:
@@ -141,7 +168,16 @@ def show(episode, connection) -> None:
         for path, T in zip(scene.body_paths, poses[0]):
             vis[path].set_transform(T)
         draw_session_overlays(vis, scene, overlays)
-    set_animation(vis, episode_animation(vis, scene, poses, fps=1.0 / dt), play=True, repetitions=1)
+    animation = episode_animation(vis, scene, poses, fps=1.0 / dt)
+    series = {k: np.asarray(episode[k]) for k in ("t", "ball_position", "grip_force", "human_action", "action")
+              if k in episode.arrays}
+    reward = None
+    if overlays.get("reward_map") is not None:
+        reward = learner_map(overlays["reward_map"], overlays.get("reward_shape"))[:2]
+    with connection.batch():
+        replay_overlays(vis, animation, scene, poses, series, info.p_board_robot_grip,
+                        episode=int(meta.get("episode", 0)), reward=reward)
+    set_animation(vis, animation, play=True, repetitions=1)
     if overlays.get("reward_map") is not None:
         print(f"reward map: {overlays['reward_map']}")
 

@@ -66,3 +66,119 @@ def set_animation(vis: meshcat.Visualizer, animation: Animation, play: bool = Tr
     data = SetAnimation(animation, play=play, repetitions=repetitions).lower()
     data["path"] = vis[ROOT].path.lower()
     vis.window.send_packed("set_animation", data["path"], umsgpack.packb(data))
+
+
+REPLAY_TRAIL_DOTS = 12  # the trail's dots in a replay, each REPLAY_TRAIL_STRIDE steps behind the last
+REPLAY_TRAIL_STRIDE = 3
+REPLAY_HUD_PERIOD = 1.0  # [s] between the replay's heads-up lines (one image each), and its last step
+
+
+def replay_overlays(
+    vis: meshcat.Visualizer,
+    animation: Animation,
+    scene: Scene,
+    poses: np.ndarray,
+    series: dict[str, np.ndarray],
+    p_board_pivot: np.ndarray,
+    episode: int = 0,
+    reward: tuple[np.ndarray, np.ndarray] | None = None,
+) -> None:
+    """The live view's overlays, as tracks of the replay's ``animation``: the ball's trail,
+    the grip arrow and the heads-up line (one image a :data:`REPLAY_HUD_PERIOD` and one for
+    the last step, each shown by a visibility track while it is the current one).
+
+    Args:
+        vis: The visualizer the scene is drawn in; the overlays are drawn here too.
+        animation: From :func:`episode_animation`; gets the overlays' tracks.
+        scene: The drawn scene (its board body ``board``).
+        poses: From :func:`episode_poses`, (N, n_bodies, 4, 4).
+        series: The recording's ``t`` (N,) [s], ``ball_position`` (N, 2) [m, board],
+            ``grip_force`` (N, 3) [N, board], ``human_action`` and ``action`` (N, 2); any
+            missing leaves its overlay out.
+        p_board_pivot: The robot's grip on the board [m], board frame.
+        episode: The episode's number, for the heads-up line.
+        reward: (values, extent) of the map the episode ran under, for the line's reward.
+    """
+    from twin.viewer.hud import HUD_PATH, Status, draw_hud, hud_text
+    from twin.viewer.overlays import (
+        FORCE_HEAD_LENGTH,
+        FORCE_MAX_LENGTH,
+        FORCE_SCALE,
+        OVERLAY_HEIGHT,
+        R_Y_TO_Z,
+        TRAIL_POINT_SIZE,
+        draw_force_arrow,
+        force_arrow_transforms,
+        reward_at,
+        value_range,
+    )
+    import meshcat.geometry as g
+    import meshcat.transformations as tf
+
+    n = len(poses)
+    board = int(np.flatnonzero(scene.body_ids == scene.model.body("board").id)[0])
+    board_path = scene.body_paths[board]
+    R_world_board = poses[:, board, :3, :3]
+    p_world_pivot = poses[:, board, :3, 3] + R_world_board @ np.asarray(p_board_pivot, dtype=float)
+    ball = series.get("ball_position")
+    force = series.get("grip_force")
+    f_world = None if force is None else np.einsum("nij,nj->ni", R_world_board, np.asarray(force, dtype=float))
+    if ball is not None:
+        for j in range(REPLAY_TRAIL_DOTS):
+            shade = 1.0 - j / REPLAY_TRAIL_DOTS  # the newest dot orange, older ones paler
+            color = (255 << 16) | (int(90 + 165 * (1 - shade)) << 8) | int(25 + 230 * (1 - shade))
+            vis[f"{board_path}/trail/dot_{j}"].set_object(
+                g.Sphere(TRAIL_POINT_SIZE / 2), g.MeshBasicMaterial(color=color)
+            )
+    if f_world is not None:
+        draw_force_arrow(vis[f"{ROOT}/grip_force"])
+    if ball is not None and f_world is not None and "t" in series:
+        hud_steps = _hud_steps(np.asarray(series["t"], dtype=float))
+        human = series.get("human_action", np.zeros((n, 2)))
+        robot = series.get("action", np.zeros((n, 2)))
+        bounds = None if reward is None else value_range(reward[0])
+        for k in hud_steps:
+            status = Status(float(series["t"][k]), np.asarray(ball[k]), np.asarray(human[k]), np.asarray(robot[k]),
+                            p_world_pivot[k], f_world[k])
+            value = None if reward is None else reward_at(*reward, status.p_board_ball)
+            draw_hud(vis[f"{HUD_PATH}/at_{k}"], hud_text(status, episode, value, bounds))
+    else:
+        hud_steps = []
+    for k in range(n):
+        with animation.at_frame(vis, k) as frame:
+            if ball is not None:
+                for j in range(REPLAY_TRAIL_DOTS):
+                    x, y = ball[max(k - j * REPLAY_TRAIL_STRIDE, 0)][:2]
+                    frame[f"{board_path}/trail/dot_{j}"].set_transform(
+                        tf.translation_matrix([float(x), float(y), OVERLAY_HEIGHT]))
+            if f_world is not None:
+                arrow = force_arrow_transforms(p_world_pivot[k], f_world[k])
+                shaft = max(min(FORCE_SCALE * float(np.linalg.norm(f_world[k])), FORCE_MAX_LENGTH) - FORCE_HEAD_LENGTH, 1e-4)
+                frame[f"{ROOT}/grip_force"].set_transform(arrow[""])
+                # An animation moves and turns a node; its length is the shaft's scale along y.
+                frame[f"{ROOT}/grip_force/shaft"].set_transform(tf.translation_matrix([0, 0, shaft / 2]) @ R_Y_TO_Z)
+                frame[f"{ROOT}/grip_force/shaft"].set_property("scale", "vector3", [1.0, shaft, 1.0])
+                frame[f"{ROOT}/grip_force/head"].set_transform(arrow["head"])
+    # Each line is shown from its step to the next line's (a boolean track holds each key
+    # until the next one).
+    for i, k in enumerate(hud_steps):
+        path = f"{HUD_PATH}/at_{k}"
+        if k > 0:
+            vis[path].set_property("visible", False)  # before the animation first applies
+        keys = {0: False, k: True}
+        if i + 1 < len(hud_steps):
+            keys[hud_steps[i + 1]] = False
+        for frame_index, visible in sorted(keys.items()):
+            with animation.at_frame(vis, frame_index) as frame:
+                frame[path].set_property("visible", "boolean", visible)
+
+
+def _hud_steps(t: np.ndarray) -> list[int]:
+    """The steps that get a heads-up line: the first, one each REPLAY_HUD_PERIOD, the last."""
+    if len(t) == 0:
+        return []
+    marks = np.floor((t - t[0]) / REPLAY_HUD_PERIOD + 1e-9)
+    steps = [0] + [int(k) for k in np.flatnonzero(np.diff(marks) > 0) + 1]
+    if steps[-1] != len(t) - 1:
+        steps.append(len(t) - 1)
+    return steps
