@@ -446,6 +446,30 @@ def test_twin_run_puts_a_saved_reward_map_under_the_run(tmp_path, capsys, monkey
     assert drawn and np.array_equal(drawn[-1], np.arange(32.0).reshape(8, 4))
 
 
+def meshcat_ports_once(process, wanted: str) -> tuple[int, int]:
+    """Reads a `twin run --meshcat` process's output up to a line with ``wanted``; returns
+    the (web, zmq) ports its "meshcat: open" line names."""
+    import re
+
+    lines: list[str] = []
+    while not any(wanted in line for line in lines):
+        line = process.stdout.readline()
+        assert line, f"twin run ended early: {''.join(lines)} {process.stderr.read()}"
+        lines.append(line)
+    opened = next(line for line in lines if line.startswith("meshcat: open"))
+    web, zmq_port = re.search(r"http://127\.0\.0\.1:(\d+)/.*zmq tcp://127\.0\.0\.1:(\d+)", opened).groups()
+    return int(web), int(zmq_port)
+
+
+@pytest.fixture
+def hud_texts(monkeypatch) -> list[str]:
+    """Every heads-up line the viewers draw from now on, in order."""
+    texts: list[str] = []
+    hud_text = twin.viewer.hud.hud_text
+    monkeypatch.setattr(twin.viewer.streamer, "hud_text", lambda *a: texts.append(hud_text(*a)) or texts[-1])
+    return texts
+
+
 def listening(port: int) -> bool:
     with socket.socket() as s:
         s.settimeout(0.5)
@@ -455,7 +479,6 @@ def listening(port: int) -> bool:
 @pytest.mark.timeout(120)
 @pytest.mark.parametrize("signum", [signal.SIGTERM, signal.SIGINT])
 def test_a_kept_open_page_closes_its_server_on_sigterm_and_sigint(signum):
-    import re
     import subprocess
     import sys
 
@@ -465,14 +488,7 @@ def test_a_kept_open_page_closes_its_server_on_sigterm_and_sigint(signum):
         env={**os.environ, "PYTHONPATH": os.getcwd()},
     )
     try:
-        lines = []
-        while not any("press Ctrl-C to leave" in line for line in lines):
-            line = process.stdout.readline()
-            assert line, f"twin run ended early: {''.join(lines)} {process.stderr.read()}"
-            lines.append(line)
-        opened = next(line for line in lines if line.startswith("meshcat: open"))
-        web, zmq_port = re.search(r"http://127\.0\.0\.1:(\d+)/.*zmq tcp://127\.0\.0\.1:(\d+)", opened).groups()
-        ports = (int(web), int(zmq_port))
+        ports = meshcat_ports_once(process, "press Ctrl-C to leave")
         assert all(listening(p) for p in ports)
         assert process.poll() is None  # the run is over, the page stays up
         process.send_signal(signum)
@@ -512,7 +528,6 @@ def server_pids_of(pid: int) -> list[int]:
 @pytest.mark.timeout(120)
 @pytest.mark.parametrize("keep_open", [False, True], ids=["while-running", "kept-open"])
 def test_sigkill_of_the_run_takes_its_meshcat_server_and_both_ports_with_it(keep_open):
-    import re
     import subprocess
     import sys
 
@@ -523,16 +538,8 @@ def test_sigkill_of_the_run_takes_its_meshcat_server_and_both_ports_with_it(keep
         command, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
         env={**os.environ, "PYTHONPATH": os.getcwd()},
     )
-    wanted = "press Ctrl-C to leave" if keep_open else "meshcat: open"
     try:
-        lines = []
-        while not any(wanted in line for line in lines):
-            line = process.stdout.readline()
-            assert line, f"twin run ended early: {''.join(lines)} {process.stderr.read()}"
-            lines.append(line)
-        opened = next(line for line in lines if line.startswith("meshcat: open"))
-        web, zmq_port = re.search(r"http://127\.0\.0\.1:(\d+)/.*zmq tcp://127\.0\.0\.1:(\d+)", opened).groups()
-        ports = (int(web), int(zmq_port))
+        ports = meshcat_ports_once(process, "press Ctrl-C to leave" if keep_open else "meshcat: open")
         servers = server_pids_of(process.pid)
         assert len(servers) == 1 and all(listening(p) for p in ports)
         process.kill()  # SIGKILL: the run gets no chance to close anything
@@ -647,10 +654,8 @@ def test_the_board_from_above_and_the_arm_from_the_side_are_views_the_page_can_s
 
 
 @pytest.mark.timeout(60)
-def test_the_heads_up_line_ends_at_the_episode_s_last_time_before_the_viewer_closes(monkeypatch):
-    texts = []
-    hud_text = twin.viewer.hud.hud_text
-    monkeypatch.setattr(twin.viewer.streamer, "hud_text", lambda *a: texts.append(hud_text(*a)) or texts[-1])
+def test_the_heads_up_line_ends_at_the_episode_s_last_time_before_the_viewer_closes(hud_texts):
+    texts = hud_texts
     env = twin.load("open", seed=0, steps=30)
     viewer = twin.viewer.board_viewer(env, ViewerOptions())  # the line at its own 1 Hz
     try:
@@ -723,10 +728,8 @@ def test_the_heads_up_line_gives_the_reward_with_the_map_s_range():
 
 
 @pytest.mark.timeout(60)
-def test_resets_without_a_step_between_them_do_not_number_an_episode(monkeypatch):
-    texts = []
-    hud_text = twin.viewer.hud.hud_text
-    monkeypatch.setattr(twin.viewer.streamer, "hud_text", lambda *a: texts.append(hud_text(*a)) or texts[-1])
+def test_resets_without_a_step_between_them_do_not_number_an_episode(hud_texts):
+    texts = hud_texts
     env = twin.load("open", seed=0, steps=5)
     viewer = twin.viewer.board_viewer(env, ViewerOptions())
     try:
