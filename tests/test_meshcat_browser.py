@@ -47,14 +47,15 @@ CHROMIUM_FLAGS = (
 class HeadlessChromium:
     """One chromium page at ``url``, driven over the DevTools protocol (fds 3 and 4)."""
 
-    def __init__(self, url: str) -> None:
+    def __init__(self, url: str, window: tuple[int, int] = (800, 600)) -> None:
+        flags = [f"--window-size={window[0]},{window[1]}" if f.startswith("--window-size") else f for f in CHROMIUM_FLAGS]
         self._profile = tempfile.TemporaryDirectory(ignore_cleanup_errors=True)
         to_chromium, self._commands = os.pipe()
         self._replies, from_chromium = os.pipe()
         # bash puts the pipes on the fds chromium expects (no preexec_fn: threads run).
         self.process = subprocess.Popen(
             ["bash", "-c", f'exec "$0" "$@" 3<&{to_chromium} 4>&{from_chromium}', CHROMIUM,
-             *CHROMIUM_FLAGS, f"--user-data-dir={self._profile.name}", url],
+             *flags, f"--user-data-dir={self._profile.name}", url],
             pass_fds=(to_chromium, from_chromium),
             stdout=subprocess.DEVNULL,
             stderr=subprocess.DEVNULL,
@@ -368,3 +369,39 @@ def test_a_tab_left_open_says_the_run_ended_then_shows_the_next_run_on_the_same_
     assert hidden == "none", "the notice stays over the next run"
     assert above[1] > 1.0 and above != start, f"the board-from-above button left the camera at {above}"
     assert len(board_tan_pixels(shown)) >= 300 and len(red_ball_pixels(shown)) >= 30, "the second run is not drawn"
+
+
+@pytest.mark.timeout(180)
+def test_in_a_narrow_window_the_heads_up_line_and_the_colour_bar_are_whole(tmp_path):
+    from twin.viewer import board_viewer
+
+    if shutil.which(CHROMIUM) is None:
+        pytest.fail("chromium is not installed; install Debian's: apt-get install -y chromium (.ci/run does)")
+    env = twin.load("walled", seed=0, steps=40)
+    viewer = board_viewer(env, ViewerOptions())
+    viewer.set_reward_map(np.tile(np.linspace(0.0, 1.0, 16)[:, None], (1, 8)), env.task.info.ball_extent)
+    browser = HeadlessChromium(viewer.web_url, window=(520, 800))
+    try:
+        run_episode(env, lambda obs: np.array([0.0, 0.3]), observers=[viewer])
+        assert viewer.flush()
+        wait_until(lambda: (browser.evaluate("viewer.num_messages_received") or 0) > len(viewer.scene.shapes),
+                   60, "the page to receive the scene")
+        time.sleep(2.0)
+        image = browser.screenshot()
+    finally:
+        browser.close()
+        viewer.close()
+    Image.fromarray(image).save(tmp_path / "narrow.png")
+
+    # Below meshcat's "Open Controls" bar (the top 24 px), above the scene.
+    top = image[24 : image.shape[0] // 4].astype(float)
+    # The strips' 85-90 % dark grey over the sky.
+    strip = (top.max(axis=-1) < 80).sum(axis=0) > 20  # columns crossed by the dark strips
+    columns = np.flatnonzero(strip)
+    assert len(columns) > 0.5 * image.shape[1], "the heads-up line is missing or tiny"
+    assert columns[0] > 3 and columns[-1] < image.shape[1] - 4, (
+        f"the strips run off the {image.shape[1]} px page (columns {columns[0]}-{columns[-1]})")
+    text = (top.min(axis=-1) > 170)[:, columns[0] : columns[-1]].sum()
+    assert text >= 150, "the line's text is missing"
+    viridis_yellow = (top[..., 0] > 180) & (top[..., 1] > 180) & (top[..., 2] < 90)
+    assert viridis_yellow.sum() >= 20, "the colour bar's top end is missing"
