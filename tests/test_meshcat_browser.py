@@ -44,6 +44,12 @@ CHROMIUM_FLAGS = (
 )
 
 
+def need_chromium() -> None:
+    """Fails (never skips) a test where chromium is missing, saying how to install it."""
+    if shutil.which(CHROMIUM) is None:
+        pytest.fail("chromium is not installed; install Debian's: apt-get install -y chromium (.ci/run and make test do)")
+
+
 class HeadlessChromium:
     """One chromium page at ``url``, driven over the DevTools protocol (fds 3 and 4)."""
 
@@ -170,8 +176,7 @@ def wait_until(condition, timeout: float, what: str) -> None:
 @pytest.mark.slow
 @pytest.mark.timeout(180)
 def test_the_streamed_twin_is_drawn_in_chromium_and_the_ball_moves_between_screenshots(tmp_path):
-    if shutil.which(CHROMIUM) is None:
-        pytest.fail("chromium is not installed; install Debian's: apt-get install -y chromium (make test does, as root)")
+    need_chromium()
     human = TiltingHuman()
     env = twin.load("walled", seed=0, human=human, steps=4000)
     viewer = MeshcatViewer(
@@ -268,8 +273,7 @@ class MeshcatServer:
 def test_a_second_run_on_one_meshcat_server_shows_its_meshed_arm_board_ball_map_and_line_alone(tmp_path):
     from twin.viewer import MeshcatConnection, board_viewer
 
-    if shutil.which(CHROMIUM) is None:
-        pytest.fail("chromium is not installed; install Debian's: apt-get install -y chromium (.ci/run does)")
+    need_chromium()
     server = MeshcatServer()
     try:
         first_env = twin.load("open", seed=0, steps=10)
@@ -324,8 +328,7 @@ def page_has(browser: HeadlessChromium, path: str) -> bool:
 def test_a_tab_left_open_says_the_run_ended_then_shows_the_next_run_on_the_same_address(tmp_path):
     from twin.viewer import board_viewer
 
-    if shutil.which(CHROMIUM) is None:
-        pytest.fail("chromium is not installed; install Debian's: apt-get install -y chromium (.ci/run does)")
+    need_chromium()
     first_env = twin.load("open", seed=0, steps=20)
     first = board_viewer(first_env, ViewerOptions())
     address = first.web_url
@@ -375,8 +378,7 @@ def test_a_tab_left_open_says_the_run_ended_then_shows_the_next_run_on_the_same_
 def test_in_a_narrow_window_the_heads_up_line_and_the_colour_bar_are_whole(tmp_path):
     from twin.viewer import board_viewer
 
-    if shutil.which(CHROMIUM) is None:
-        pytest.fail("chromium is not installed; install Debian's: apt-get install -y chromium (.ci/run does)")
+    need_chromium()
     env = twin.load("walled", seed=0, steps=40)
     viewer = board_viewer(env, ViewerOptions())
     viewer.set_reward_map(np.tile(np.linspace(0.0, 1.0, 16)[:, None], (1, 8)), env.task.info.ball_extent)
