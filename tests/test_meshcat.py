@@ -26,6 +26,7 @@ from twin.scene import load_model
 from twin.viewer import (
     MeshcatConnection,
     MeshcatViewer,
+    ViewerOptions,
     Scene,
     ViewerError,
     check_zmq_url,
@@ -188,7 +189,7 @@ def test_a_remote_server_s_page_is_given_under_the_host_it_was_reached_at():
 def test_a_server_that_does_not_answer_fails_at_start_with_a_clear_error():
     model, _ = load_model("walled")
     with pytest.raises(ViewerError, match="did not answer within 0.3 s"):
-        MeshcatViewer(model, zmq_url=f"tcp://127.0.0.1:{free_port()}", timeout=0.3)
+        MeshcatViewer(model, ViewerOptions(zmq_url=f"tcp://127.0.0.1:{free_port()}", timeout=0.3))
 
 
 # -- streaming ------------------------------------------------------------------------
@@ -197,7 +198,7 @@ def test_a_server_that_does_not_answer_fails_at_start_with_a_clear_error():
 @pytest.mark.timeout(60)
 def test_the_server_holds_the_scene_and_the_last_pose_of_each_body():
     env = twin.load("walled", seed=0, steps=20)
-    viewer = MeshcatViewer(env.physics.model.ptr, show_reward=False, show_goal=False)
+    viewer = MeshcatViewer(env.physics.model.ptr, ViewerOptions(reward_map=False, goals=False))
     try:
         run_episode(env, lambda obs: np.array([0.0, 1.0]), observers=[viewer])
         assert viewer.flush()
@@ -217,7 +218,7 @@ def test_the_server_holds_the_scene_and_the_last_pose_of_each_body():
 @pytest.mark.timeout(60)
 def test_streaming_drops_frames_instead_of_blocking_when_the_server_freezes():
     env = twin.load("walled", seed=0, steps=400)
-    viewer = MeshcatViewer(env.physics.model.ptr, timeout=0.5, retry_interval=0.2)
+    viewer = MeshcatViewer(env.physics.model.ptr, ViewerOptions(timeout=0.5, retry_interval=0.2))
     server = viewer.connection.server
     step_seconds = []
 
@@ -252,7 +253,7 @@ def test_streaming_drops_frames_instead_of_blocking_when_the_server_freezes():
 @pytest.mark.timeout(60)
 def test_a_server_that_goes_away_is_logged_once_and_the_run_goes_on(caplog):
     env = twin.load("walled", seed=0, steps=400)
-    viewer = MeshcatViewer(env.physics.model.ptr, timeout=0.2, retry_interval=0.1)
+    viewer = MeshcatViewer(env.physics.model.ptr, ViewerOptions(timeout=0.2, retry_interval=0.1))
     viewer.connection.server.kill()
     viewer.connection.server.wait()
     with caplog.at_level(logging.WARNING, logger="twin.viewer"):
@@ -302,7 +303,7 @@ def test_the_goal_marker_follows_the_goal_source_and_hides_without_a_goal():
 def test_switched_off_overlays_are_never_drawn():
     env = twin.load("walled", seed=0, steps=10)
     viewer = MeshcatViewer(
-        env.physics.model.ptr, show_reward=False, show_goal=False, goal_source=lambda: np.array([0.1, 0.1])
+        env.physics.model.ptr, ViewerOptions(reward_map=False, goals=False), goal_source=lambda: np.array([0.1, 0.1])
     )
     probe = MeshcatConnection(viewer.connection.zmq_url)
     try:
@@ -358,14 +359,14 @@ def paths_of(commands: list[dict], kind: str) -> set[str]:
 def test_a_second_scene_on_the_same_server_replaces_the_first_entirely():
     with MeshcatConnection() as server:
         first_env = twin.load("open", seed=0, steps=5)
-        first = twin.viewer.board_viewer(first_env, server.zmq_url)
+        first = twin.viewer.board_viewer(first_env, ViewerOptions(zmq_url=server.zmq_url))
         run_episode(first_env, lambda obs: np.zeros(2), observers=[first])
         assert first.flush()
         first.close()
         assert "/meshcat/twin/board/aruco_4" in paths_of(server.scene_commands(), "set_object")
 
         second_env = twin.load("walled", seed=0, steps=5)
-        second = twin.viewer.board_viewer(second_env, server.zmq_url)
+        second = twin.viewer.board_viewer(second_env, ViewerOptions(zmq_url=server.zmq_url))
         run_episode(second_env, lambda obs: np.zeros(2), observers=[second])
         assert second.flush()
         second.close()
@@ -386,7 +387,7 @@ def test_the_heads_up_line_trail_and_grip_arrow_show_the_running_episode(monkeyp
     monkeypatch.setattr(twin.viewer.streamer, "hud_text", lambda *a: texts.append(hud_text(*a)) or texts[-1])
     env = twin.load("open", seed=0, steps=30)
     with MeshcatConnection() as server:
-        viewer = twin.viewer.board_viewer(env, server.zmq_url, overlay_hz=1000.0)
+        viewer = twin.viewer.board_viewer(env, ViewerOptions(zmq_url=server.zmq_url, overlay_hz=1000.0))
         viewer.set_reward_map(np.tile(np.linspace(0.0, 1.0, 8)[:, None], (1, 4)), env.task.info.ball_extent)
         try:
             run_episode(env, lambda obs: np.array([0.3, -0.2]), observers=[viewer, Pacer(env.control_timestep() / 10.0)])
@@ -405,7 +406,8 @@ def test_the_heads_up_line_trail_and_grip_arrow_show_the_running_episode(monkeyp
     np.testing.assert_allclose(T_arrow[:3, 2], final.f_world_grip / np.linalg.norm(final.f_world_grip), atol=1e-9)
     T_head = last_transform(commands, "/meshcat/twin/grip_force/head")
     length = T_head[2, 3] + twin.viewer.overlays.FORCE_HEAD_LENGTH / 2
-    assert length == pytest.approx(twin.viewer.overlays.FORCE_SCALE * np.linalg.norm(final.f_world_grip))
+    expected = twin.viewer.overlays.FORCE_SCALE * np.linalg.norm(final.f_world_grip)
+    assert length == pytest.approx(min(expected, twin.viewer.overlays.FORCE_MAX_LENGTH))
 
 
 def test_the_reward_at_the_ball_is_bilinear_between_cell_centres():
@@ -444,6 +446,30 @@ def test_twin_run_puts_a_saved_reward_map_under_the_run(tmp_path, capsys, monkey
     assert drawn and np.array_equal(drawn[-1], np.arange(32.0).reshape(8, 4))
 
 
+def meshcat_ports_once(process, wanted: str) -> tuple[int, int]:
+    """Reads a `twin run --meshcat` process's output up to a line with ``wanted``; returns
+    the (web, zmq) ports its "meshcat: open" line names."""
+    import re
+
+    lines: list[str] = []
+    while not any(wanted in line for line in lines):
+        line = process.stdout.readline()
+        assert line, f"twin run ended early: {''.join(lines)} {process.stderr.read()}"
+        lines.append(line)
+    opened = next(line for line in lines if line.startswith("meshcat: open"))
+    web, zmq_port = re.search(r"http://127\.0\.0\.1:(\d+)/.*zmq tcp://127\.0\.0\.1:(\d+)", opened).groups()
+    return int(web), int(zmq_port)
+
+
+@pytest.fixture
+def hud_texts(monkeypatch) -> list[str]:
+    """Every heads-up line the viewers draw from now on, in order."""
+    texts: list[str] = []
+    hud_text = twin.viewer.hud.hud_text
+    monkeypatch.setattr(twin.viewer.streamer, "hud_text", lambda *a: texts.append(hud_text(*a)) or texts[-1])
+    return texts
+
+
 def listening(port: int) -> bool:
     with socket.socket() as s:
         s.settimeout(0.5)
@@ -453,7 +479,6 @@ def listening(port: int) -> bool:
 @pytest.mark.timeout(120)
 @pytest.mark.parametrize("signum", [signal.SIGTERM, signal.SIGINT])
 def test_a_kept_open_page_closes_its_server_on_sigterm_and_sigint(signum):
-    import re
     import subprocess
     import sys
 
@@ -463,14 +488,7 @@ def test_a_kept_open_page_closes_its_server_on_sigterm_and_sigint(signum):
         env={**os.environ, "PYTHONPATH": os.getcwd()},
     )
     try:
-        lines = []
-        while not any("press Ctrl-C to leave" in line for line in lines):
-            line = process.stdout.readline()
-            assert line, f"twin run ended early: {''.join(lines)} {process.stderr.read()}"
-            lines.append(line)
-        opened = next(line for line in lines if line.startswith("meshcat: open"))
-        web, zmq_port = re.search(r"http://127\.0\.0\.1:(\d+)/.*zmq tcp://127\.0\.0\.1:(\d+)", opened).groups()
-        ports = (int(web), int(zmq_port))
+        ports = meshcat_ports_once(process, "press Ctrl-C to leave")
         assert all(listening(p) for p in ports)
         assert process.poll() is None  # the run is over, the page stays up
         process.send_signal(signum)
@@ -481,3 +499,245 @@ def test_a_kept_open_page_closes_its_server_on_sigterm_and_sigint(signum):
             process.wait()
     assert code == (143 if signum == signal.SIGTERM else 0)
     assert not any(listening(p) for p in ports), "a meshcat server still listens"
+
+
+def gone(pid: int) -> bool:
+    """Whether process ``pid`` has ended (a zombie not yet reaped by init counts as ended)."""
+    try:
+        with open(f"/proc/{pid}/stat") as stat:
+            return stat.read().rsplit(")", 1)[1].split()[0] in ("Z", "X")
+    except FileNotFoundError:
+        return True
+
+
+def server_pids_of(pid: int) -> list[int]:
+    """Pids of the twin's meshcat servers started by process ``pid``."""
+    found = []
+    for entry in os.listdir("/proc"):
+        if entry.isdigit():
+            try:
+                with open(f"/proc/{entry}/cmdline", "rb") as f:
+                    argv = f.read().split(b"\0")
+            except OSError:
+                continue
+            if any(a.endswith(b"twin/viewer/server.py") for a in argv) and str(pid).encode() in argv:
+                found.append(int(entry))
+    return found
+
+
+@pytest.mark.timeout(120)
+@pytest.mark.parametrize("keep_open", [False, True], ids=["while-running", "kept-open"])
+def test_sigkill_of_the_run_takes_its_meshcat_server_and_both_ports_with_it(keep_open):
+    import subprocess
+    import sys
+
+    # Paced at real time, 2000 steps run for 40 s: the kill lands while the run streams.
+    command = [sys.executable, "-m", "cli.main", "run", "--steps", "2000" if not keep_open else "5", "--meshcat"]
+    command += ["--view-speed", "1"] if not keep_open else ["--view-speed", "0", "--keep-open"]
+    process = subprocess.Popen(
+        command, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+        env={**os.environ, "PYTHONPATH": os.getcwd()},
+    )
+    try:
+        ports = meshcat_ports_once(process, "press Ctrl-C to leave" if keep_open else "meshcat: open")
+        servers = server_pids_of(process.pid)
+        assert len(servers) == 1 and all(listening(p) for p in ports)
+        process.kill()  # SIGKILL: the run gets no chance to close anything
+        assert process.wait(timeout=10) == -signal.SIGKILL
+    finally:
+        if process.poll() is None:
+            process.kill()
+            process.wait()
+    deadline = time.monotonic() + 10.0
+    while not (gone(servers[0]) and not any(listening(p) for p in ports)) and time.monotonic() < deadline:
+        time.sleep(0.1)
+    assert gone(servers[0]), "the meshcat server outlived its run"
+    assert not any(listening(p) for p in ports), "a meshcat port still listens"
+
+
+# -- what the physics touches ----------------------------------------------------------
+
+
+def test_show_collision_draws_every_contact_geom_as_a_wireframe_over_the_visual_meshes():
+    from twin.viewer.contacts import is_collision_geom
+
+    model, _ = load_model("walled")
+    plain = Scene(model)
+    scene = Scene(model, collision=True)
+    wire = {s.path: s for s in scene.shapes if "/collision:" in s.path}
+    assert not any("/collision:" in s.path for s in plain.shapes)
+    assert {"/".join(["twin/mico:link_6", "collision:mico:hand_collision"]), "twin/board/collision:wall_neg_y",
+            "twin/ball/collision:ball"} <= set(wire)
+    colliding = [g for g in range(model.ngeom) if is_collision_geom(model, g) and model.geom_type[g] != mujoco.mjtGeom.mjGEOM_PLANE]
+    assert len(wire) == len(colliding)
+    assert all(s.material.wireframe for s in wire.values())
+    hand = wire["twin/mico:link_6/collision:mico:hand_collision"]
+    assert isinstance(hand.geometry, g.Box) and hand.T_body_shape[2, 3] == pytest.approx(-0.06)
+
+
+def float32s(ext) -> np.ndarray:
+    return np.frombuffer(ext.data, "<f4").reshape(-1, 3)
+
+
+@pytest.mark.timeout(60)
+def test_contacts_show_the_ball_s_point_on_the_board_and_its_weight_as_a_force_line():
+    from twin.viewer.contacts import CONTACT_FORCE_SCALE
+
+    env = twin.load("walled", seed=0, steps=20)
+    with MeshcatConnection() as server:
+        viewer = twin.viewer.board_viewer(env, ViewerOptions(zmq_url=server.zmq_url, overlay_hz=1000.0, contacts=True))
+        try:
+            run_episode(env, lambda obs: np.zeros(2), observers=[viewer, Pacer(env.control_timestep() / 10.0)])
+            assert viewer.flush()
+        finally:
+            viewer.close()
+        commands = server.scene_commands()
+    objects = {c["path"]: c["object"] for c in commands if c["type"] == "set_object"}
+    points = float32s(objects["/meshcat/twin/contacts/points"]["geometries"][0]["data"]["attributes"]["position"]["array"])
+    lines = float32s(objects["/meshcat/twin/contacts/forces"]["geometries"][0]["data"]["attributes"]["position"]["array"])
+    ball = env.physics.named.data.xpos["ball"]
+    radius = env.physics.named.model.geom_size["ball"][0]
+    under_ball = np.linalg.norm(points - (ball - [0, 0, radius]), axis=1)
+    assert under_ball.min() < 0.01, "no contact point under the ball"  # read a step or two before the end
+    start, end = lines[0::2], lines[1::2]
+    k = int(np.argmin(np.linalg.norm(start - (ball - [0, 0, radius]), axis=1)))
+    weight = env.physics.named.model.body_mass["ball"] * 9.81
+    segment = end[k] - start[k]
+    assert np.linalg.norm(segment) == pytest.approx(CONTACT_FORCE_SCALE * weight, rel=0.1)
+    assert segment[2] / np.linalg.norm(segment) > 0.95, "the board's push on the ball points up"
+
+
+@pytest.mark.timeout(60)
+def test_contacts_are_never_read_with_contacts_off(monkeypatch):
+    reads = []
+    real = twin.viewer.streamer.read_contacts
+    monkeypatch.setattr(twin.viewer.streamer, "read_contacts", lambda *a: reads.append(1) or real(*a))
+    env = twin.load("walled", seed=0, steps=20)
+    viewer = twin.viewer.board_viewer(env, ViewerOptions(overlay_hz=1000.0))
+    try:
+        run_episode(env, lambda obs: np.zeros(2), observers=[viewer, Pacer(env.control_timestep() / 10.0)])
+        assert viewer.flush()
+    finally:
+        viewer.close()
+    assert reads == []
+
+
+def test_the_grip_arrow_is_1_cm_per_newton_up_to_its_cap():
+    from twin.viewer.overlays import FORCE_HEAD_LENGTH, FORCE_MAX_LENGTH, FORCE_SCALE, force_arrow_transforms
+
+    def length(newtons: float) -> float:
+        head = force_arrow_transforms(np.zeros(3), np.array([0.0, 0.0, newtons]))["head"]
+        return head[2, 3] + FORCE_HEAD_LENGTH / 2
+
+    assert length(6.0) == pytest.approx(6.0 * FORCE_SCALE)
+    assert length(140.0) == pytest.approx(FORCE_MAX_LENGTH) == length(1e4)
+    assert FORCE_MAX_LENGTH < 0.3  # inside the view of the grip
+
+
+@pytest.mark.timeout(60)
+def test_the_board_from_above_and_the_arm_from_the_side_are_views_the_page_can_switch_to():
+    from twin.viewer.scene import VIEW_OFFSETS, camera_frame
+
+    env = twin.load("walled", seed=0, steps=5)
+    with MeshcatConnection() as server:
+        options = ViewerOptions(zmq_url=server.zmq_url, view="top")
+        viewer = twin.viewer.board_viewer(env, options)
+        viewer.close()
+        commands = server.scene_commands()
+    views = {name: last_transform(commands, f"/meshcat/twin/views/{name}")[:3, 3] for name in ("perspective", "top", "side")}
+    np.testing.assert_allclose(views["top"], camera_frame(VIEW_OFFSETS["top"]))
+    assert views["top"][1] > 1.0, "the top view looks down from above the board"
+    assert views["side"][0] > 1.0 and abs(views["side"][1]) < 0.3, "the side view is level, from +x"
+    position = [c for c in commands if c["type"] == "set_property" and c["property"] == "position"
+                and c["path"] == "/Cameras/default/rotated/<object>"]
+    np.testing.assert_allclose(position[-1]["value"], views["top"])  # the start view asked for
+
+
+@pytest.mark.timeout(60)
+def test_the_heads_up_line_ends_at_the_episode_s_last_time_before_the_viewer_closes(hud_texts):
+    texts = hud_texts
+    env = twin.load("open", seed=0, steps=30)
+    viewer = twin.viewer.board_viewer(env, ViewerOptions())  # the line at its own 1 Hz
+    try:
+        run_episode(env, lambda obs: np.zeros(2), observers=[viewer, Pacer(env.control_timestep() / 10.0)])
+        assert viewer.flush()
+        seen = list(texts)
+    finally:
+        viewer.close()
+    assert seen[-1].startswith("t   1.50 s"), seen
+
+
+def test_the_heads_up_line_fits_a_narrow_window_in_three_lines_none_cut():
+    from PIL import Image, ImageDraw
+
+    from twin.viewer.hud import HUD_DISTANCE, HUD_PIXELS, HUD_TOP, HUD_WIDTH, _font, hud_lines
+
+    status = twin.viewer.hud.Status(
+        t=123.45, p_board_ball=np.array([-0.271, -0.169]), human_command=np.array([-1.0, -1.0]),
+        robot_command=np.array([-1.0, -1.0]), p_world_pivot=np.zeros(3), f_world_grip=np.array([0.0, 0.0, -142.3]),
+    )
+    lines = hud_lines(twin.viewer.hud.hud_text(status, 1234, -999.9))
+    assert len(lines) == 3 and lines[0].startswith("t 123.45 s") and lines[2].endswith("grip 142.3 N")
+    draw = ImageDraw.Draw(Image.new("L", HUD_PIXELS))
+    assert max(draw.textlength(line, font=_font()) for line in lines) <= HUD_PIXELS[0] - 24, "a line is cut"
+    half_height = HUD_DISTANCE * np.tan(np.deg2rad(45.0) / 2)  # the board view's 45 deg
+    assert HUD_WIDTH / 2 <= 0.65 * half_height, "wider than a window of aspect 0.65"
+    assert HUD_TOP + HUD_WIDTH * HUD_PIXELS[1] / HUD_PIXELS[0] / 2 <= half_height, "above the view's top"
+
+
+@pytest.mark.timeout(60)
+def test_the_reward_map_is_opaque_viridis_from_its_minimum_to_its_maximum_with_a_colour_bar_of_that_range(monkeypatch):
+    import base64
+    import re
+
+    import matplotlib
+
+    from twin.viewer.colorbar import COLORBAR_PATH, range_text
+
+    bars = []
+    real = twin.viewer.streamer.draw_colorbar
+    monkeypatch.setattr(twin.viewer.streamer, "draw_colorbar", lambda vis, *a: (bars.append(a), real(vis, *a)))
+    env = twin.load("walled", seed=0, steps=5)
+    values = np.linspace(-9.9, 902.0, 32).reshape(8, 4)
+    with MeshcatConnection() as server:
+        viewer = twin.viewer.board_viewer(env, ViewerOptions(zmq_url=server.zmq_url))
+        viewer.set_reward_map(values, env.task.info.ball_extent, label="reward the learner sees (log rescale)")
+        assert viewer.flush()
+        viewer.close()
+        commands = server.scene_commands()
+    assert bars[-1] == (-9.9, 902.0, "reward the learner sees (log rescale)", "viridis")
+    assert (range_text(-9.9), range_text(902.0), range_text(1.0)) == ("-9.90", "902", "1.00")
+    objects = {c["path"]: c["object"] for c in commands if c["type"] == "set_object"}
+    reward_material = objects["/meshcat/twin/board/reward_map"]["materials"][0]
+    assert reward_material["opacity"] == 1.0 and not reward_material["transparent"]
+    url = objects[COLORBAR_PATH]["images"][0]["url"]
+    bar = np.asarray(Image.open(io.BytesIO(base64.b64decode(re.sub(r"^data:image/png;base64,", "", url)))).convert("RGB"))
+    row = bar[20].astype(int)
+    viridis = matplotlib.colormaps["viridis"]
+    np.testing.assert_allclose(row[13], np.array(viridis(0.0)[:3]) * 255, atol=3)
+    np.testing.assert_allclose(row[-14], np.array(viridis(1.0)[:3]) * 255, atol=3)
+
+
+def test_the_heads_up_line_gives_the_reward_with_the_map_s_range():
+    status = twin.viewer.hud.Status(
+        t=1.0, p_board_ball=np.zeros(2), human_command=np.zeros(2), robot_command=np.zeros(2),
+        p_world_pivot=np.zeros(3), f_world_grip=np.array([0.0, 0.0, 5.0]),
+    )
+    assert "reward +0.73 of 0.00 to 1.00" in twin.viewer.hud.hud_text(status, 0, 0.734, (0.0, 1.0))
+    assert "reward +244.6 of -9.90 to 902" in twin.viewer.hud.hud_text(status, 0, 244.6, (-9.9, 902.0))
+
+
+@pytest.mark.timeout(60)
+def test_resets_without_a_step_between_them_do_not_number_an_episode(hud_texts):
+    texts = hud_texts
+    env = twin.load("open", seed=0, steps=5)
+    viewer = twin.viewer.board_viewer(env, ViewerOptions())
+    try:
+        run_episode(env, lambda obs: np.zeros(2), observers=[viewer])
+        env.reset()
+        viewer.on_reset(env.physics)  # a learner's reset that no step follows
+        run_episode(env, lambda obs: np.zeros(2), observers=[viewer])
+        assert viewer.flush()
+    finally:
+        viewer.close()
+    assert "episode 1" in texts[-1], texts[-1]

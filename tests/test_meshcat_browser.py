@@ -25,7 +25,7 @@ import twin
 from control.human import Human
 from robots.pacing import Pacer
 from twin.run import run_episode
-from twin.viewer import MeshcatViewer, board_view
+from twin.viewer import MeshcatViewer, ViewerOptions, board_view
 
 CHROMIUM = "chromium"
 CHROMIUM_FLAGS = (
@@ -44,17 +44,24 @@ CHROMIUM_FLAGS = (
 )
 
 
+def need_chromium() -> None:
+    """Fails (never skips) a test where chromium is missing, saying how to install it."""
+    if shutil.which(CHROMIUM) is None:
+        pytest.fail("chromium is not installed; install Debian's: apt-get install -y chromium (.ci/run and make test do)")
+
+
 class HeadlessChromium:
     """One chromium page at ``url``, driven over the DevTools protocol (fds 3 and 4)."""
 
-    def __init__(self, url: str) -> None:
+    def __init__(self, url: str, window: tuple[int, int] = (800, 600)) -> None:
+        flags = [f"--window-size={window[0]},{window[1]}" if f.startswith("--window-size") else f for f in CHROMIUM_FLAGS]
         self._profile = tempfile.TemporaryDirectory(ignore_cleanup_errors=True)
         to_chromium, self._commands = os.pipe()
         self._replies, from_chromium = os.pipe()
         # bash puts the pipes on the fds chromium expects (no preexec_fn: threads run).
         self.process = subprocess.Popen(
             ["bash", "-c", f'exec "$0" "$@" 3<&{to_chromium} 4>&{from_chromium}', CHROMIUM,
-             *CHROMIUM_FLAGS, f"--user-data-dir={self._profile.name}", url],
+             *flags, f"--user-data-dir={self._profile.name}", url],
             pass_fds=(to_chromium, from_chromium),
             stdout=subprocess.DEVNULL,
             stderr=subprocess.DEVNULL,
@@ -169,8 +176,7 @@ def wait_until(condition, timeout: float, what: str) -> None:
 @pytest.mark.slow
 @pytest.mark.timeout(180)
 def test_the_streamed_twin_is_drawn_in_chromium_and_the_ball_moves_between_screenshots(tmp_path):
-    if shutil.which(CHROMIUM) is None:
-        pytest.fail("chromium is not installed; install Debian's: apt-get install -y chromium (make test does, as root)")
+    need_chromium()
     human = TiltingHuman()
     env = twin.load("walled", seed=0, human=human, steps=4000)
     viewer = MeshcatViewer(
@@ -267,19 +273,18 @@ class MeshcatServer:
 def test_a_second_run_on_one_meshcat_server_shows_its_meshed_arm_board_ball_map_and_line_alone(tmp_path):
     from twin.viewer import MeshcatConnection, board_viewer
 
-    if shutil.which(CHROMIUM) is None:
-        pytest.fail("chromium is not installed; install Debian's: apt-get install -y chromium (.ci/run does)")
+    need_chromium()
     server = MeshcatServer()
     try:
         first_env = twin.load("open", seed=0, steps=10)
-        first = board_viewer(first_env, server.zmq_url)
+        first = board_viewer(first_env, ViewerOptions(zmq_url=server.zmq_url))
         first.set_reward_map(np.ones((4, 4)), first_env.task.info.ball_extent)
         run_episode(first_env, lambda obs: np.zeros(2), observers=[first])
         first.flush()
         first.close()
 
         env = twin.load("walled", seed=0, steps=60)
-        viewer = board_viewer(env, server.zmq_url)
+        viewer = board_viewer(env, ViewerOptions(zmq_url=server.zmq_url))
         viewer.set_reward_map(np.tile(np.linspace(0.0, 1.0, 16)[:, None], (1, 8)), env.task.info.ball_extent)
         viewer.set_policy_goal(np.array([0.0, 0.1]))
         run_episode(env, lambda obs: np.array([0.0, 0.3]), observers=[viewer, Pacer(env.control_timestep() / 4.0)])
@@ -308,3 +313,97 @@ def test_a_second_run_on_one_meshcat_server_shows_its_meshed_arm_board_ball_map_
     assert len(reward_teal_pixels(image)) >= 100, "the reward map's texture is missing"
     dark, white = hud_rows(image)
     assert dark >= 3000 and white >= 150, f"the heads-up line is missing ({dark} dark, {white} white pixels)"
+
+
+def page_has(browser: HeadlessChromium, path: str) -> bool:
+    """Whether the page's scene tree holds ``path`` (without creating it, as ``find`` would)."""
+    parts = json.dumps(path.strip("/").split("/"))
+    return bool(browser.evaluate(
+        f"(function () {{ var n = viewer.scene_tree; for (var p of {parts}) {{ n = n.children[p];"
+        f" if (n === undefined) return false; }} return true; }})()"
+    ))
+
+
+@pytest.mark.timeout(240)
+def test_a_tab_left_open_says_the_run_ended_then_shows_the_next_run_on_the_same_address(tmp_path):
+    from twin.viewer import board_viewer
+
+    need_chromium()
+    first_env = twin.load("open", seed=0, steps=20)
+    first = board_viewer(first_env, ViewerOptions())
+    address = first.web_url
+    port = int(address.rsplit(":", 1)[1].split("/")[0])
+    browser = HeadlessChromium(address)
+    second = None
+    try:
+        run_episode(first_env, lambda obs: np.zeros(2), observers=[first])
+        assert first.flush()
+        wait_until(lambda: page_has(browser, "meshcat/twin/board"), 60, "the page to show the first run")
+        assert not page_has(browser, "meshcat/twin/board/wall_pos_x")  # the open board has no walls
+        first.close()  # the run ends, and its server with it
+        wait_until(lambda: browser.evaluate("window.twinRunEnded === true"), 20, "the page to notice the end")
+        notice = browser.evaluate("document.getElementById('twin-notice').innerText")
+        assert "run has ended" in notice and "twin run --meshcat" in notice
+        assert browser.evaluate("getComputedStyle(document.getElementById('twin-notice')).display") == "block"
+        ended = browser.screenshot()
+
+        env = twin.load("walled", seed=0, steps=60)
+        second = board_viewer(env, ViewerOptions(web_port=port))  # the next run, on the same address
+        assert second.web_url == address
+        run_episode(env, lambda obs: np.array([0.0, 0.3]), observers=[second, Pacer(env.control_timestep() / 4.0)])
+        assert second.flush()
+        wait_until(lambda: bool(browser.evaluate("typeof viewer !== 'undefined' && !window.twinRunEnded"))
+                   and page_has(browser, "meshcat/twin/board/wall_pos_x"), 60, "the tab to show the second run")
+        time.sleep(2.0)  # the page draws the textures it decoded
+        shown = browser.screenshot()
+        hidden = browser.evaluate("getComputedStyle(document.getElementById('twin-notice')).display")
+        camera = "(function () { var p = viewer.camera.position; return [p.x, p.y, p.z]; })()"
+        start = browser.evaluate(camera)
+        browser.evaluate("document.querySelectorAll('#twin-views button')[1].click()")  # "Board from above"
+        above = browser.evaluate(camera)
+    finally:
+        browser.close()
+        first.close()
+        if second is not None:
+            second.close()
+    Image.fromarray(ended).save(tmp_path / "ended.png")
+    Image.fromarray(shown).save(tmp_path / "next_run.png")
+
+    assert hidden == "none", "the notice stays over the next run"
+    assert above[1] > 1.0 and above != start, f"the board-from-above button left the camera at {above}"
+    assert len(board_tan_pixels(shown)) >= 300 and len(red_ball_pixels(shown)) >= 30, "the second run is not drawn"
+
+
+@pytest.mark.timeout(180)
+def test_in_a_narrow_window_the_heads_up_line_and_the_colour_bar_are_whole(tmp_path):
+    from twin.viewer import board_viewer
+
+    need_chromium()
+    env = twin.load("walled", seed=0, steps=40)
+    viewer = board_viewer(env, ViewerOptions())
+    viewer.set_reward_map(np.tile(np.linspace(0.0, 1.0, 16)[:, None], (1, 8)), env.task.info.ball_extent)
+    browser = HeadlessChromium(viewer.web_url, window=(520, 800))
+    try:
+        run_episode(env, lambda obs: np.array([0.0, 0.3]), observers=[viewer])
+        assert viewer.flush()
+        wait_until(lambda: (browser.evaluate("viewer.num_messages_received") or 0) > len(viewer.scene.shapes),
+                   60, "the page to receive the scene")
+        time.sleep(2.0)
+        image = browser.screenshot()
+    finally:
+        browser.close()
+        viewer.close()
+    Image.fromarray(image).save(tmp_path / "narrow.png")
+
+    # Below meshcat's "Open Controls" bar (the top 24 px), above the scene.
+    top = image[24 : image.shape[0] // 4].astype(float)
+    # The strips' 85-90 % dark grey over the sky.
+    strip = (top.max(axis=-1) < 80).sum(axis=0) > 20  # columns crossed by the dark strips
+    columns = np.flatnonzero(strip)
+    assert len(columns) > 0.5 * image.shape[1], "the heads-up line is missing or tiny"
+    assert columns[0] > 3 and columns[-1] < image.shape[1] - 4, (
+        f"the strips run off the {image.shape[1]} px page (columns {columns[0]}-{columns[-1]})")
+    text = (top.min(axis=-1) > 170)[:, columns[0] : columns[-1]].sum()
+    assert text >= 150, "the line's text is missing"
+    viridis_yellow = (top[..., 0] > 180) & (top[..., 1] > 180) & (top[..., 2] < 90)
+    assert viridis_yellow.sum() >= 20, "the colour bar's top end is missing"

@@ -29,11 +29,16 @@ from dm_control import mujoco as dm_mujoco
 
 from robots.pacing import Pacer
 from twin.errors import UnknownNameError
+from twin.viewer.colorbar import COLORBAR_PATH, draw_colorbar
 from twin.viewer.connection import MeshcatConnection
+from twin.viewer.contacts import CONTACTS_PATH, draw_contacts, read_contacts
 from twin.viewer.errors import ViewerError
-from twin.viewer.hud import HUD_HZ, HUD_PATH, Status, draw_hud, hud_text
+from twin.viewer.hud import HUD_HZ, HUD_PATH, STATUS_PATH, Status, draw_hud, draw_status, hud_text
+from twin.viewer.options import ViewerOptions
 from twin.viewer.overlays import (
     GOAL_HEIGHT,
+    REWARD_COLORMAP,
+    REWARD_LABEL,
     check_extent,
     check_reward_values,
     draw_force_arrow,
@@ -44,6 +49,7 @@ from twin.viewer.overlays import (
     force_arrow_transforms,
     move_goal,
     reward_at,
+    value_range,
 )
 from twin.viewer.scene import ROOT, Scene
 
@@ -99,24 +105,14 @@ class MeshcatViewer:
 
     Args:
         model: The MuJoCo model of the physics that will be observed.
-        zmq_url: ``tcp://HOST:PORT`` of a running meshcat-server; None starts one here.
-        rate_hz: Most frames sent per second [Hz].
-        show_reward: Whether :meth:`set_reward_map` draws the reward map on the board.
-        show_goal: Whether the human's intended goal (green) and the policy's goal (blue,
-            :meth:`set_policy_goal`) are drawn as markers.
-        show_hud: Whether the heads-up line is drawn (needs :meth:`watch`).
-        show_trail: Whether the ball's fading trail is drawn on the board.
-        show_force: Whether the robot's grip force is drawn as an arrow at its pivot
-            (needs :meth:`watch`).
+        options: What to show and where (:class:`twin.viewer.ViewerOptions`; its presets
+            ``experimenter`` and ``participant``).
         goal_source: Returns the intended goal (x, y) [m] in the board frame, or None;
-            polled each step when ``show_goal``.
+            polled each step when ``options.goals``.
         overlay_body: Body whose frame carries the overlays (its z = 0 plane is the top).
         ball_body: The body whose trail is drawn.
-        overlay_hz: Most updates of the heads-up line, the trail and the arrow a second [Hz].
         camera: Name of a model camera to view from; None: MuJoCo's default free camera.
         target: World point [m] the view looks at; see :class:`twin.viewer.scene.Scene`.
-        timeout: Longest wait for the server's answer to one command [s].
-        retry_interval: Time between attempts to reach a server that went away [s].
 
     Raises:
         ViewerError: If the server cannot be started or reached.
@@ -126,40 +122,30 @@ class MeshcatViewer:
     def __init__(
         self,
         model: mujoco.MjModel,
-        zmq_url: str | None = None,
+        options: ViewerOptions = ViewerOptions(),
         *,
-        rate_hz: float = 30.0,
-        show_reward: bool = True,
-        show_goal: bool = True,
-        show_hud: bool = True,
-        show_trail: bool = True,
-        show_force: bool = True,
         goal_source: GoalSource | None = None,
         overlay_body: str = "board",
         ball_body: str = "ball",
-        overlay_hz: float = 5.0,
         camera: str | None = None,
         target: np.ndarray | None = None,
-        timeout: float = 1.0,
-        retry_interval: float = 1.0,
     ) -> None:
-        if not rate_hz > 0:
-            raise ViewerError(f"rate_hz must be > 0 [Hz], got {rate_hz!r}.")
-        if not retry_interval > 0:
-            raise ViewerError(f"retry_interval must be > 0 [s], got {retry_interval!r}.")
-        if not overlay_hz > 0:
-            raise ViewerError(f"overlay_hz must be > 0 [Hz], got {overlay_hz!r}.")
-        self.scene = Scene(model, camera=camera, target=target)
-        self.show_reward = bool(show_reward)
-        self.show_goal = bool(show_goal)
-        self.show_hud = bool(show_hud)
-        self.show_trail = bool(show_trail)
-        self.show_force = bool(show_force)
+        if not isinstance(options, ViewerOptions):
+            raise ViewerError(f"options must be a twin.viewer.ViewerOptions; got {type(options).__name__}.")
+        self.options = options
+        self.scene = Scene(model, camera=camera, target=target, collision=options.collision, view=options.view)
+        self.show_contacts = options.contacts
+        self.show_reward = options.reward_map
+        self.show_goal = options.goals
+        self.show_hud = options.hud
+        self.show_trail = options.trail
+        self.show_force = options.grip_arrow
         self.goal_source = goal_source
         self.status_source: StatusSource | None = None
-        self.period = 1.0 / rate_hz
-        self.overlay_period = 1.0 / overlay_hz
-        self.retry_interval = float(retry_interval)
+        self._t_last: float | None = None  # [s] the last step's time (watch)
+        self.period = 1.0 / options.rate_hz
+        self.overlay_period = 1.0 / options.overlay_hz
+        self.retry_interval = float(options.retry_interval)
         drawn = [model.body(b).name for b in self.scene.body_ids]
         self._board = self._ball = -1
         if self.show_reward or self.show_goal or self.show_trail:
@@ -171,7 +157,9 @@ class MeshcatViewer:
             if self._ball not in self.scene.body_ids:
                 raise UnknownNameError("ball body", ball_body, drawn)
 
-        self.connection = MeshcatConnection(zmq_url, timeout=timeout)
+        self.connection = MeshcatConnection(
+            options.zmq_url, timeout=options.timeout, host=options.host, web_port=options.web_port
+        )
         self.vis = meshcat.Visualizer(window=self.connection)
         self._pose_messages = [_pose_message_prefix(self.vis[path].path.lower()) for path in self.scene.body_paths]
         board = self.scene.body_path(self._board) if self._board >= 0 else None
@@ -179,7 +167,11 @@ class MeshcatViewer:
         self._goal_vis = {name: self.vis[f"{board}/{name}"] for name in GOALS} if board else {}
         self._trail_vis = self.vis[f"{board}/trail"] if board and self.show_trail else None
         self._hud_vis = self.vis[HUD_PATH] if self.show_hud else None
+        self._status_vis = self.vis[STATUS_PATH] if options.status else None
         self._arrow_vis = self.vis[f"{ROOT}/grip_force"] if self.show_force else None
+        self._contacts_vis = self.vis[f"{ROOT}/{CONTACTS_PATH}"] if self.show_contacts else None
+        self._contacts: tuple[np.ndarray, np.ndarray] | None = None
+        self._contacts_wanted = False
         self._arrow_shown = False
         self._arrow_messages = {
             child: _pose_message_prefix((self._arrow_vis[child] if child else self._arrow_vis).path.lower())
@@ -189,9 +181,12 @@ class MeshcatViewer:
         self._cond = threading.Condition()
         self._frame: tuple[np.ndarray, np.ndarray] | None = None
         self._reward: tuple[np.ndarray, np.ndarray] | None = None
+        self._reward_label = REWARD_LABEL
+        self._colorbar_vis = self.vis[COLORBAR_PATH] if self.show_reward else None
         self._goals: dict[str, np.ndarray | None] = dict.fromkeys(GOALS)
         self._goals_shown: dict[str, bool | None] = dict.fromkeys(GOALS)
         self._status: Status | None = None
+        self._episode_status: tuple[str, float | None] | None = None
         self._status_wanted = False
         self._next_overlay = self._next_hud = 0.0
         self._episode = 0
@@ -201,6 +196,7 @@ class MeshcatViewer:
         self._closing = False
         self._closed = threading.Event()
         self._published = self._sent = self._dropped = self._errors = 0
+        self._stepped = False  # a step since the last reset
         self._connected = True
         self._warned = False
         self._T_sent: np.ndarray | None = None
@@ -227,47 +223,71 @@ class MeshcatViewer:
 
     def watch(self, env) -> None:
         """Reads the heads-up line's and the grip arrow's numbers from ``env`` (a
-        :func:`twin.load` environment) from now on."""
+        :func:`twin.load` environment) from now on, and draws them on its episodes' last step."""
         self.status_source = env_status(env)
+        # dm_control keeps the episode's length private; without it only close() draws the last step.
+        steps = getattr(env, "_step_limit", None)  # control steps per episode
+        dt = float(env.control_timestep())
+        self._t_last = (float(steps) - 0.5) * dt if steps is not None and np.isfinite(steps) else None
 
     def on_reset(self, physics: dm_mujoco.Physics) -> None:
         with self._cond:
-            if self._published:
+            if self._stepped:
+                # Only a reset after steps starts a new episode: a learner's resets with no
+                # step between them numbered the line past the recordings on disk.
                 self._episode += 1  # the thread starts a new trail
             self._status_wanted = True
+            self._contacts_wanted = self.show_contacts
         self.on_step(physics)
+        with self._cond:
+            self._stepped = False  # the reset's own frame is no step
 
     def on_step(self, physics: dm_mujoco.Physics) -> None:
         d = physics.data.ptr
         frame = (d.xpos.copy(), d.xmat.copy())
         # Read only when the thread asked for one (at most overlay_hz): a few microseconds.
-        status = self.status_source() if self._status_wanted and self.status_source is not None else None
+        last = self._t_last is not None and physics.data.time >= self._t_last
+        wanted = self._status_wanted or last
+        status = self.status_source() if wanted and self.status_source is not None else None
+        # Contacts too, only when asked for and due: with them off this costs one attribute read.
+        contacts = read_contacts(physics.model.ptr, d) if self._contacts_wanted else None
         with self._cond:
+            if contacts is not None:
+                self._contacts, self._contacts_wanted = contacts, False
+                self._dirty.add("contacts")
             if self._frame is not None:
                 self._dropped += 1
             self._frame = frame
             self._published += 1
+            self._stepped = True
             if status is not None:
                 self._status, self._status_wanted = status, False
                 self._dirty.add("status")
+                if last:
+                    self._next_hud = 0.0  # the episode's last time, whatever the rate
             self._cond.notify_all()
         if self.show_goal and self.goal_source is not None:
             goal = self.goal_source()
             if not _same_goal(goal, self._goals["goal"]):
                 self.set_goal(goal)
 
-    def set_reward_map(self, values: np.ndarray, extent: np.ndarray) -> None:
-        """Shows a reward map on the board (if ``show_reward``).
+    def set_reward_map(self, values: np.ndarray, extent: np.ndarray, label: str = REWARD_LABEL) -> None:
+        """Shows a reward map on the board (if ``show_reward``), coloured from its minimum
+        to its maximum, with a colour bar giving that range and ``label``.
 
         Args:
             values: Reward at each cell centre, (nx, ny); cell [i, j] is the i-th along x.
+                Give what the learner sees (a session's rescaled map), so the colours are
+                the policy's reward.
             extent: [[x_min, x_max], [y_min, y_max]] the cells cover [m], board frame.
+            label: What the values are, under the colour bar.
         """
         if not self.show_reward:
             return
         reward = (check_reward_values(values), check_extent(extent))
         with self._cond:
             self._reward = reward
+            self._reward_label = str(label)
             self._dirty.add("reward")
             self._cond.notify_all()
 
@@ -290,6 +310,32 @@ class MeshcatViewer:
     def set_policy_goal(self, p_board_goal: np.ndarray | None) -> None:
         """Shows the policy's goal (x, y) [m] in the board frame (blue), or hides it for None."""
         self.set_goal(p_board_goal, "policy_goal")
+
+    def show_status(self, text: str | None, progress: float | None = None) -> None:
+        """Shows the episode's status in large type at the bottom of the view, on every
+        preset that has ``options.status`` (the participant's page too); None hides it.
+
+        For the person at the board: "Episode 2 of 10", a countdown ("starts in 3 s"),
+        "The robot is learning..." with ``progress``, "Press SPACE when ready", "Input
+        lost: check the gamepad". Call it from any thread; it costs the caller nothing
+        (the streaming thread draws it).
+
+        Args:
+            text: One or two short lines (``\\n`` between them), or None to hide it.
+            progress: A share in [0, 1] drawn as a bar under the text; None: no bar.
+
+        Raises:
+            ViewerError: For a ``progress`` that is not a finite number in [0, 1].
+        """
+        if progress is not None and not (np.isfinite(progress) and 0.0 <= progress <= 1.0):
+            raise ViewerError(f"progress must be a share in [0, 1] or None; got {progress!r}.")
+        if self._status_vis is None:
+            return
+        shown = None if text is None else (str(text), None if progress is None else float(progress))
+        with self._cond:
+            self._episode_status = shown
+            self._dirty.add("episode_status")
+            self._cond.notify_all()
 
     def flush(self, timeout: float = 5.0) -> bool:
         """Waits until everything handed over so far was sent (or dropped); True if so."""
@@ -328,14 +374,24 @@ class MeshcatViewer:
                 draw_force_arrow(self._arrow_vis)
                 self._arrow_vis.set_property("visible", False)  # until the first status
                 self._arrow_shown = False
-            self._draw_overlays({"reward", *GOALS, "status"})
+            self._draw_overlays({"reward", *GOALS, "status", "episode_status", "contacts"})
         self._T_sent = None
 
     def _draw_overlays(self, names: set[str]) -> None:
         with self._cond:
             reward, goals, status, episode = self._reward, dict(self._goals), self._status, self._episode
+            episode_status, contacts, label = self._episode_status, self._contacts, self._reward_label
+        if "contacts" in names and contacts is not None and self._contacts_vis is not None:
+            draw_contacts(self._contacts_vis, *contacts)
+        if "episode_status" in names and self._status_vis is not None:
+            if episode_status is None:
+                self._status_vis.delete()
+            else:
+                draw_status(self._status_vis, *episode_status)
         if "reward" in names and reward is not None and self._reward_vis is not None:
             draw_reward_map(self._reward_vis, *reward)
+            if self._colorbar_vis is not None:
+                draw_colorbar(self._colorbar_vis, *value_range(reward[0]), label, REWARD_COLORMAP)
         for which in GOALS:
             if which in names and self.show_goal and self._goal_vis:
                 self._move_goal(which, goals[which])
@@ -344,7 +400,8 @@ class MeshcatViewer:
             if self._hud_vis is not None and now >= self._next_hud:
                 self._next_hud = now + 1.0 / HUD_HZ
                 value = None if reward is None else reward_at(*reward, status.p_board_ball)
-                draw_hud(self._hud_vis, hud_text(status, episode, value))
+                bounds = None if reward is None else value_range(reward[0])
+                draw_hud(self._hud_vis, hud_text(status, episode, value, bounds))
             if self._arrow_vis is not None:
                 for child, T in force_arrow_transforms(status.p_world_pivot, status.f_world_grip).items():
                     path, prefix = self._arrow_messages[child]
@@ -430,6 +487,8 @@ class MeshcatViewer:
                     draw_trail(self._trail_vis, np.array(self._trail))
                 if self.status_source is not None and (self._hud_vis is not None or self._arrow_vis is not None):
                     self._status_wanted = True
+                if self._contacts_vis is not None:
+                    self._contacts_wanted = True
 
     def _settle(self, ok: bool, frame, dirty: set[str], error: bool = False) -> None:
         """Books the outcome of one round; a failed round's overlays wait for the redraw."""
