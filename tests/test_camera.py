@@ -343,7 +343,7 @@ def without(key: str) -> dict:
 @pytest.mark.parametrize(
     "content, message",
     [
-        (None, "does not exist; write one with `twin calibrate-camera`"),
+        (None, "does not exist; give the JSON file `twin calibrate-camera` wrote"),
         ("{not json", "is not valid JSON"),
         (json.dumps({"format": "something else"}), "is not a camera calibration"),
         (json.dumps({**good_calibration_json(), "version": 7}), "has version 7"),

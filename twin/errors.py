@@ -31,3 +31,16 @@ class ParameterError(TwinError, ValueError):
 
 class OutputPathError(TwinError, ValueError):
     """An output file or folder that cannot be written; found before the work starts."""
+
+
+class InputFileError(TwinError, ValueError):
+    """An input file that is missing, not a regular file, unreadable or too large."""
+
+
+class FolderInUseError(TwinError):
+    """An output folder another live process holds the lock of."""
+
+
+class OutputWriteError(TwinError):
+    """A write that failed part way (a full disk, a file-size limit); nothing half
+    written is left under the final name."""

@@ -14,8 +14,11 @@ import numpy as np
 
 from control.board import CONTROL_TIMESTEP, RATE_LIMIT
 from twin.errors import AssetError, UnknownNameError
+from twin.inputs import MiB, check_input_file
 
 Policy = Callable[[Mapping[str, np.ndarray]], np.ndarray]
+# A saved PPO of the twin is about 0.2 MiB; far larger files are not one.
+MAX_POLICY_BYTES = 256 * MiB
 
 
 def level_command(observation: Mapping[str, np.ndarray], gain: float = 5.0) -> np.ndarray:
@@ -52,6 +55,7 @@ def load_sb3_policy(path: str | os.PathLike[str]) -> Policy:
 
     from twin.gym_env import flatten
 
+    check_input_file(path, "Robot policy", MAX_POLICY_BYTES, "give a saved PPO .zip", AssetError)
     try:
         model = PPO.load(path, device="cpu")
     except Exception as exc:  # SB3 reports a bad file as ValueError, AssertionError, KeyError...
@@ -60,6 +64,12 @@ def load_sb3_policy(path: str | os.PathLike[str]) -> Policy:
         raise AssetError(
             f"{str(path)!r} gives actions of shape {model.action_space.shape}; "
             "the robot's action is (2,) (roll rate, pitch rate)."
+        )
+    broken = [name for name, p in model.policy.state_dict().items() if not bool(p.isfinite().all())]
+    if broken:
+        raise AssetError(
+            f"{str(path)!r} holds NaN or infinite weights ({', '.join(broken[:3])}"
+            f"{', ...' if len(broken) > 3 else ''}); it cannot act. Give a policy a finished training saved."
         )
     expected = model.observation_space.shape
 

@@ -19,7 +19,11 @@ from pathlib import Path
 import numpy as np
 
 from twin.camera.errors import CalibrationError
-from twin.outputs import atomic_path, check_output_file
+from twin.inputs import MiB, read_input_file
+from twin.outputs import check_output_file, write_atomic
+
+# A calibration is a few hundred bytes of JSON.
+MAX_CALIBRATION_BYTES = MiB
 
 FORMAT = "twin-camera-calibration"
 VERSION = 1
@@ -118,9 +122,7 @@ class CameraCalibration:
             OutputPathError: If ``path`` is a folder or its folder cannot be written.
         """
         path = check_output_file(path, "Camera calibration")
-        with atomic_path(path) as tmp:
-            tmp.write_text(json.dumps(self.to_json(), indent=2) + "\n")
-        return path
+        return write_atomic(path, (json.dumps(self.to_json(), indent=2) + "\n").encode(), "Camera calibration")
 
     @classmethod
     def load(cls, path: str | os.PathLike) -> CameraCalibration:
@@ -129,21 +131,12 @@ class CameraCalibration:
         Raises:
             CalibrationError: if the file is missing, not JSON, or not a valid calibration.
         """
-        path = Path(path)
+        data = read_input_file(
+            path, "Camera calibration", MAX_CALIBRATION_BYTES,
+            "give the JSON file `twin calibrate-camera` wrote", CalibrationError,
+        )
         try:
-            text = path.read_text()
-        except FileNotFoundError:
-            raise CalibrationError(
-                f"Camera calibration {str(path)!r} does not exist; write one with `twin calibrate-camera`."
-            ) from None
-        except IsADirectoryError:
-            raise CalibrationError(
-                f"Camera calibration {str(path)!r} is a folder; give the JSON file `twin calibrate-camera` wrote."
-            ) from None
-        except OSError as exc:
-            raise CalibrationError(f"Camera calibration {str(path)!r} cannot be read: {exc}.") from None
-        try:
-            data = json.loads(text)
-        except json.JSONDecodeError as exc:
+            data = json.loads(data)
+        except (json.JSONDecodeError, UnicodeDecodeError) as exc:
             raise CalibrationError(f"Camera calibration {str(path)!r} is not valid JSON: {exc}.") from None
         return cls.from_json(data, source=f"Camera calibration {str(path)!r}")

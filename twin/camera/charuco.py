@@ -17,6 +17,8 @@ from twin.camera.calibration import CameraCalibration
 from twin.camera.errors import CalibrationError
 
 MIN_VIEWS = 4
+# More views add nothing to a calibration but minutes of corner finding.
+MAX_VIEWS = 500
 
 
 @dataclasses.dataclass(frozen=True)
@@ -41,6 +43,14 @@ class CharucoTarget:
             raise CalibrationError(
                 f"A ChArUco target needs at least 3 x 3 squares and 0 < marker_m < square_m, got "
                 f"squares={self.squares}, square_m={self.square_m}, marker_m={self.marker_m}."
+            )
+        # Every other square holds a marker, each a different one of the dictionary's.
+        markers = self.squares[0] * self.squares[1] // 2
+        available = cv2.aruco.getPredefinedDictionary(self.dictionary_id).bytesList.shape[0]
+        if markers > available:
+            raise CalibrationError(
+                f"A ChArUco target of {self.squares[0]}x{self.squares[1]} squares needs {markers} markers; "
+                f"its dictionary has {available} (at most {2 * available + 1} squares, e.g. 9x6 or 14x14)."
             )
 
     def board(self) -> cv2.aruco.CharucoBoard:

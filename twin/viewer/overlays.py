@@ -156,7 +156,12 @@ def load_reward_map(path: str) -> tuple[np.ndarray, np.ndarray]:
         ViewerError: Naming what the file lacks.
     """
     import zipfile
+    import zlib
 
+    from twin.inputs import MiB, check_input_file
+
+    hint = "expected a session's reward_maps/map_NNNN.npz"
+    check_input_file(path, "Reward map", 64 * MiB, hint, ViewerError)
     try:
         with np.load(path, allow_pickle=False) as data:
             missing = [k for k in ("values", "x_range", "y_range") if k not in data.files]
@@ -166,14 +171,14 @@ def load_reward_map(path: str) -> tuple[np.ndarray, np.ndarray]:
                     f"values (nx, ny), x_range and y_range, as a session's reward_maps/map_NNNN.npz."
                 )
             values, extent = data["values"], np.array([data["x_range"], data["y_range"]])
-    except (OSError, ValueError, zipfile.BadZipFile, EOFError) as exc:
+    except (OSError, ValueError, zipfile.BadZipFile, EOFError, zlib.error) as exc:
         if isinstance(exc, ViewerError):
             raise
-        raise ViewerError(
-            f"Reward map {path!r} cannot be read as an .npz ({exc}); expected a session's "
-            f"reward_maps/map_NNNN.npz."
-        ) from exc
+        raise ViewerError(f"Reward map {path!r} cannot be read as an .npz ({exc}); {hint}.") from exc
     try:
-        return check_reward_values(values), check_extent(extent)
-    except ViewerError as exc:
+        values, extent = check_reward_values(values), check_extent(extent)
+    except (ViewerError, ValueError, TypeError) as exc:
         raise ViewerError(f"Reward map {path!r}: {exc}") from exc
+    if not np.isfinite(values).any():
+        raise ViewerError(f"Reward map {path!r} holds no finite value (all NaN or infinite); {hint}.")
+    return values, extent
