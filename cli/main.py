@@ -3,7 +3,8 @@
 Each command lives in its own module, which provides
 ``register(subparsers) -> None``; the parser it adds sets ``func=handler`` where
 ``handler(args) -> int`` returns the exit code. Errors of the project's packages end the
-command with one line on stderr and exit code 2. SIGTERM ends a command as Ctrl-C does
+command with one line on stderr and exit code 2, as does an ``OSError`` (a full disk, a
+permission, a device gone: the machine's state, named with its file). SIGTERM ends a command as Ctrl-C does
 (exit 143), so its ``finally`` blocks run: a local meshcat server it started is closed.
 """
 
@@ -57,6 +58,13 @@ def one_line(exc: BaseException) -> str:
     return "; ".join(part.strip() for part in str(exc).splitlines() if part.strip())
 
 
+def os_error_line(exc: OSError) -> str:
+    """An ``OSError`` as one line: its reason and the file(s) it names."""
+    names = [repr(str(n)) for n in (exc.filename, exc.filename2) if n is not None]
+    reason = exc.strerror or one_line(exc) or type(exc).__name__
+    return f"{reason}: {' -> '.join(names)}." if names else f"{reason}."
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="twin",
@@ -93,6 +101,9 @@ def main(argv: Sequence[str] | None = None) -> int:
             return int(args.func(args) or 0)
     except expected as exc:
         print(f"twin {args.command}: error: {one_line(exc)}", file=sys.stderr)
+        return 2
+    except OSError as exc:
+        print(f"twin {args.command}: error: {os_error_line(exc)}", file=sys.stderr)
         return 2
     except Terminated:
         print(f"twin {args.command}: terminated", file=sys.stderr)

@@ -10,7 +10,7 @@ import pytest
 import twin
 import twin.recording
 from cli.main import main
-from twin.errors import RecordingError
+from twin.errors import OutputWriteError, RecordingError
 from twin.recording import episode_paths, read_episode
 from twin.run import new_recorder, run_episode
 
@@ -56,7 +56,7 @@ def test_a_crash_while_writing_leaves_no_half_file(tmp_path, monkeypatch):
         raise OSError("disk full")
 
     monkeypatch.setattr(twin.recording.np, "savez_compressed", crash)
-    with pytest.raises(OSError, match="disk full"):
+    with pytest.raises(OutputWriteError, match="could not be written: disk full"):
         twin.recording.write_episode(tmp_path / "episode_0000.npz", {"t": np.arange(3.0)}, {})
     assert list(tmp_path.iterdir()) == []
 

@@ -5,20 +5,28 @@ its output path first, so a bad path costs one clear line instead of the work::
 
     folder = check_writable_folder("runs/today")        # created, probed, or OutputPathError
     png = check_output_file("fig.png", suffixes=(".png", ".pdf"))
+
+A folder that one command fills as a whole (a session, an experiment) is held by
+:func:`lock_folder` for the command's life, so a second command into it is refused with
+one line naming the first; files are written whole or not at all (:func:`write_atomic`).
 """
 
 from __future__ import annotations
 
 import contextlib
+import errno
+import fcntl
 import json
 import os
 import secrets
+import stat
 from pathlib import Path
 from typing import Any, Iterator, Sequence
 
-from twin.errors import OutputPathError
+from twin.errors import FolderInUseError, OutputPathError, OutputWriteError
 
 _PROBE_PREFIX = ".write-probe."
+LOCK_NAME = ".twin.lock"
 
 
 def _reason(exc: OSError) -> str:
@@ -31,8 +39,23 @@ def check_writable_folder(directory: str | os.PathLike[str], what: str = "Output
     Raises:
         OutputPathError: If it is a file, lies under a file, or cannot be created or written.
     """
+    if os.fspath(directory) == "":
+        raise OutputPathError(f"{what}: the path is empty; give a folder path (. for this folder).")
     path = Path(directory)
-    if path.exists() and not path.is_dir():
+    try:
+        is_file = not stat.S_ISDIR(os.stat(path).st_mode)
+    except (FileNotFoundError, NotADirectoryError):
+        if path.is_symlink():
+            raise OutputPathError(
+                f"{what} {str(path)!r} is a symlink to {os.readlink(path)!r}, which does not exist; give a folder path."
+            ) from None
+        is_file = False  # made below, or refused by mkdir with the reason
+    except OSError as exc:  # a parent that cannot be searched; a symlink loop
+        loop = exc.errno == errno.ELOOP
+        raise OutputPathError(
+            f"{what} {str(path)!r} " + ("is a symlink loop; give a folder path." if loop else f"cannot be reached: {_reason(exc)}.")
+        ) from None
+    if is_file:
         raise OutputPathError(f"{what} {str(path)!r} is a file, not a folder; give a folder path.")
     try:
         path.mkdir(parents=True, exist_ok=True)
@@ -87,19 +110,88 @@ def atomic_path(path: str | os.PathLike[str]) -> Iterator[Path]:
             tmp.unlink()
 
 
-def write_atomic(path: str | os.PathLike[str], data: bytes) -> Path:
+@contextlib.contextmanager
+def write_failures(path: str | os.PathLike[str], what: str = "File") -> Iterator[None]:
+    """Turns an ``OSError`` of the block (a full disk, a file-size limit) into one
+    :class:`OutputWriteError` naming ``path``."""
+    try:
+        yield
+    except OSError as exc:
+        raise OutputWriteError(
+            f"{what} {str(path)!r} could not be written: {_reason(exc)}; nothing half written "
+            "was left under that name (free some space or choose another folder)."
+        ) from exc
+
+
+def write_atomic(path: str | os.PathLike[str], data: bytes, what: str = "File") -> Path:
     """Writes ``data`` to ``path`` whole or not at all (:func:`atomic_path`, synced before
-    the rename); the folder is created, the file gets the mode any new file would."""
+    the rename); the folder is created, the file gets the mode any new file would.
+
+    Raises:
+        OutputWriteError: If the write fails (no file, whole or half, is left).
+    """
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    with atomic_path(path) as tmp:
-        with open(tmp, "wb") as fh:
-            fh.write(data)
-            fh.flush()
-            os.fsync(fh.fileno())
+    with write_failures(path, what):
+        path.parent.mkdir(parents=True, exist_ok=True)
+        with atomic_path(path) as tmp:
+            with open(tmp, "wb") as fh:
+                fh.write(data)
+                fh.flush()
+                os.fsync(fh.fileno())
     return path
 
 
-def write_json_atomic(path: str | os.PathLike[str], data: Any) -> Path:
+def write_json_atomic(path: str | os.PathLike[str], data: Any, what: str = "File") -> Path:
     """:func:`write_atomic` of ``data`` as indented JSON."""
-    return write_atomic(path, json.dumps(data, indent=1).encode("utf-8"))
+    return write_atomic(path, json.dumps(data, indent=1).encode("utf-8"), what)
+
+
+class FolderLock:
+    """The advisory lock of one output folder: ``fcntl.flock`` on ``FOLDER/.twin.lock``,
+    which holds the owner's pid. The kernel drops the lock when its process ends however
+    it ends (SIGKILL too), so a lock file left by a dead owner is simply taken over.
+
+    Attributes:
+        path: The lock file.
+    """
+
+    def __init__(self, path: Path, fd: int) -> None:
+        self.path, self._fd = path, fd
+
+    def release(self) -> None:
+        """Unlocks; the file stays (removing it would race a next owner's open)."""
+        if self._fd is not None:
+            os.close(self._fd)
+            self._fd = None
+
+    def __enter__(self) -> FolderLock:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.release()
+
+
+def lock_folder(directory: str | os.PathLike[str], what: str = "Output folder") -> FolderLock:
+    """Checks ``directory`` (:func:`check_writable_folder`) and takes its lock before the
+    first write; held until :meth:`FolderLock.release` or the process's end.
+
+    Raises:
+        FolderInUseError: If a live process holds it; the message names its pid.
+    """
+    folder = check_writable_folder(directory, what)
+    path = folder / LOCK_NAME
+    fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o666)
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except OSError as exc:
+        owner = os.pread(fd, 32, 0).decode("ascii", "replace").strip() or "unknown"
+        os.close(fd)
+        if exc.errno not in (errno.EWOULDBLOCK, errno.EAGAIN):
+            raise OutputPathError(f"{what} {str(folder)!r} cannot be locked: {_reason(exc)}.") from None
+        raise FolderInUseError(
+            f"{what} {str(folder)!r} is in use by process {owner} (lock file {str(path)!r}); "
+            "wait for that command to end or choose another folder."
+        ) from None
+    os.ftruncate(fd, 0)
+    os.pwrite(fd, f"{os.getpid()}\n".encode("ascii"), 0)
+    return FolderLock(path, fd)

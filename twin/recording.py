@@ -21,22 +21,29 @@ from __future__ import annotations
 import contextlib
 import dataclasses
 import json
+import math
 import os
 import re
 import secrets
 import time
 import zipfile
+import zlib
 from pathlib import Path
 from typing import Any, Mapping, Sequence
 
 import numpy as np
 
 from twin.errors import RecordingError
-from twin.outputs import check_writable_folder
+from twin.inputs import MiB, check_input_file
+from twin.outputs import check_writable_folder, write_failures
 
 FORMAT = "mico-board-twin/episode"
 VERSION = 1
 TEMP_SUFFIX = ".npz.tmp"
+# Larger files are refused before reading: a 24 h teleop session is about 0.5 GiB.
+MAX_RECORDING_BYTES = 2048 * MiB
+# Zip headers and the JSON meta on top of the rows, in a reservation (RecordingFolder.reserve).
+_RESERVE_SLACK = 256 * 1024
 _EPISODE_NAME = re.compile(r"episode_(\d{4,})\.npz")
 # .episode_NNNN.PID.HEX.npz.tmp; older versions wrote .episode_NNNN.RANDOM.npz.tmp (no pid).
 _TEMP_NAME = re.compile(r"\.episode_\d{4,}\.(?:(?P<pid>\d+)\.[0-9a-f]+|[^.]+)\.npz\.tmp")
@@ -74,6 +81,10 @@ class EpisodeRecorder:
         for name, value in series.items():
             # A copy: callers pass live buffers such as MjData.qpos.
             self._rows.setdefault(name, []).append(np.array(value, dtype=float))
+
+    def row_bytes(self) -> int:
+        """The size of the latest row of all series [bytes], uncompressed."""
+        return sum(rows[-1].nbytes for rows in self._rows.values() if rows)
 
     def describe(self, name: str, unit: str, frame: str, columns: tuple[str, ...]) -> None:
         """Declares an extra series, so the file stays self-describing."""
@@ -116,16 +127,33 @@ def _header(
     }
 
 
-def _write_temp(directory: Path, stem: str, arrays: Mapping[str, np.ndarray], header: dict) -> Path:
+def _temp_name(directory: Path, stem: str) -> Path:
+    return directory / f".{stem}.{os.getpid()}.{secrets.token_hex(4)}{TEMP_SUFFIX}"
+
+
+def _write_temp(
+    directory: Path, stem: str, arrays: Mapping[str, np.ndarray], header: dict, reserved: Path | None = None
+) -> Path:
     """Writes the file under a hidden temporary name (``.STEM.PID.HEX.npz.tmp``) in
-    ``directory``, created with the umask's permissions; returns that name."""
-    tmp = directory / f".{stem}.{os.getpid()}.{secrets.token_hex(4)}{TEMP_SUFFIX}"
-    fd = os.open(tmp, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o666)
+    ``directory``, created with the umask's permissions, or into the ``reserved`` one
+    (:meth:`RecordingFolder.reserve`); returns that name.
+
+    Raises:
+        OutputWriteError: If the disk is full (or a file-size limit is hit); the
+            temporary file is removed.
+    """
+    tmp = reserved or _temp_name(directory, stem)
     try:
-        with os.fdopen(fd, "wb") as fh:
-            np.savez_compressed(fh, meta=np.array(json.dumps(header)), **dict(arrays))
-            fh.flush()
-            os.fsync(fh.fileno())
+        with write_failures(directory / f"{stem}.npz", "Recording"):
+            if reserved is None:
+                fh = os.fdopen(os.open(tmp, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o666), "wb")
+            else:
+                fh = open(tmp, "r+b")  # writes into the space set aside, then cuts the rest
+            with fh:
+                np.savez_compressed(fh, meta=np.array(json.dumps(header)), **dict(arrays))
+                fh.truncate()
+                fh.flush()
+                os.fsync(fh.fileno())
     except BaseException:
         tmp.unlink(missing_ok=True)
         raise
@@ -142,7 +170,8 @@ def write_episode(
     already there is replaced. Folders of episodes use :class:`RecordingFolder`, which
     never replaces one."""
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
+    with write_failures(path, "Recording"):
+        path.parent.mkdir(parents=True, exist_ok=True)
     tmp = _write_temp(path.parent, path.stem, arrays, _header(arrays, meta, fields))
     try:
         os.replace(tmp, path)
@@ -157,7 +186,7 @@ def _writer_alive(pid: int) -> bool:
         return True
     try:
         os.kill(pid, 0)
-    except ProcessLookupError:
+    except (ProcessLookupError, OverflowError):  # OverflowError: no pid is that large
         return False
     except PermissionError:  # someone else's live process
         return True
@@ -205,6 +234,41 @@ class RecordingFolder:
         self.path = check_writable_folder(path, what="Recording folder")
         self.run = run or new_run_id()
         self.removed = remove_stale_temps(self.path)
+        self._reserved: Path | None = None
+
+    def reserve_episode(self, recorder: EpisodeRecorder, rows: float) -> None:
+        """:meth:`reserve` of ``rows`` rows like ``recorder``'s latest, uncompressed (a
+        compressed file is never much larger), with room for the header."""
+        if math.isfinite(rows):
+            self.reserve(recorder.row_bytes() * int(rows) + len(json.dumps(recorder.meta)) + _RESERVE_SLACK)
+
+    def reserve(self, nbytes: int) -> None:
+        """Sets aside ``nbytes`` [bytes] of the folder's disk for the next :meth:`save`,
+        which writes into it: a full disk is found before an episode starts, not after
+        it ran (a teleop session would be lost).
+
+        Raises:
+            OutputWriteError: If the disk lacks the space (nothing is left behind).
+        """
+        self.release()
+        tmp = _temp_name(self.path, Path(episode_filename(self.next_index())).stem)
+        try:
+            with write_failures(tmp, f"Recording folder {str(self.path)!r}: the space for the next episode,"):
+                fd = os.open(tmp, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o666)
+                try:
+                    os.posix_fallocate(fd, 0, max(1, int(nbytes)))
+                finally:
+                    os.close(fd)
+        except BaseException:
+            tmp.unlink(missing_ok=True)
+            raise
+        self._reserved = tmp
+
+    def release(self) -> None:
+        """Gives back space :meth:`reserve` set aside and no save used."""
+        if self._reserved is not None:
+            self._reserved.unlink(missing_ok=True)
+            self._reserved = None
 
     def next_index(self) -> int:
         """The number after the highest ``episode_NNNN.npz`` in the folder (0 if none)."""
@@ -219,8 +283,10 @@ class RecordingFolder:
         recorder.meta["run"] = self.run
         arrays = recorder.arrays()
         index = self.next_index()
+        reserved, self._reserved = self._reserved, None
         tmp = _write_temp(
-            self.path, Path(episode_filename(index)).stem, arrays, _header(arrays, recorder.meta, recorder.fields)
+            self.path, Path(episode_filename(index)).stem, arrays,
+            _header(arrays, recorder.meta, recorder.fields), reserved,
         )
         try:
             while True:
@@ -234,7 +300,8 @@ class RecordingFolder:
                     if path.exists():
                         index += 1
                         continue
-                    os.replace(tmp, path)
+                    with write_failures(path, "Recording"):
+                        os.replace(tmp, path)
                     break
         finally:
             tmp.unlink(missing_ok=True)
@@ -281,12 +348,12 @@ def read_episode(path: str | os.PathLike[str]) -> Episode:
     path = Path(path)
     if path.is_dir():
         raise RecordingError(f"Recording {str(path)!r} is a folder; give an episode_NNNN.npz file in it.")
-    if not path.is_file():
-        raise RecordingError(f"Recording {str(path)!r} does not exist.")
+    check_input_file(path, "Recording", MAX_RECORDING_BYTES, "give an episode_NNNN.npz file", RecordingError)
     try:
         with np.load(path, allow_pickle=False) as data:
             arrays = {k: data[k] for k in data.files}
-    except (OSError, ValueError, zipfile.BadZipFile, EOFError) as exc:
+    except (OSError, ValueError, zipfile.BadZipFile, EOFError, zlib.error) as exc:
+        # zlib.error: a flipped byte inside a compressed member.
         raise RecordingError(f"Recording {str(path)!r} is not a readable .npz file ({exc}).") from exc
     if "meta" not in arrays:
         raise RecordingError(f"Recording {str(path)!r} has no 'meta' entry; not a {FORMAT} file.")
@@ -297,6 +364,13 @@ def read_episode(path: str | os.PathLike[str]) -> Episode:
     if not isinstance(meta, dict) or meta.get("format") != FORMAT:
         found = meta.get("format") if isinstance(meta, dict) else type(meta).__name__
         raise RecordingError(f"Recording {str(path)!r} has format {found!r}; expected {FORMAT!r}.")
+    _check_version(path, meta)
+    odd_types = [f"{name} ({a.dtype})" for name, a in arrays.items() if a.dtype.kind not in "biuf"]
+    if odd_types:
+        raise RecordingError(
+            f"Recording {str(path)!r} has series that are not numbers: {', '.join(odd_types)}; "
+            "every series holds numbers."
+        )
     lengths = {name: len(a) if a.ndim else 0 for name, a in arrays.items()}
     if len(set(lengths.values())) > 1:
         common = max(set(lengths.values()), key=list(lengths.values()).count)
@@ -305,7 +379,37 @@ def read_episode(path: str | os.PathLike[str]) -> Episode:
             f"Recording {str(path)!r} has series of unequal length: {odd} rows, the others {common}; "
             "every series must have one row per step."
         )
+    _check_counts(path, meta, next(iter(lengths.values()), 0))
     return Episode(path=path, meta=meta, arrays=arrays)
+
+
+def _is_int(value: Any) -> bool:
+    return isinstance(value, int) and not isinstance(value, bool)
+
+
+def _check_version(path: Path, meta: Mapping[str, Any]) -> None:
+    version = meta.get("version")
+    if not (_is_int(version) and 1 <= version <= VERSION):
+        newer = " (written by a newer twin)" if _is_int(version) and version > VERSION else ""
+        raise RecordingError(
+            f"Recording {str(path)!r} has meta version {version!r}{newer}; this twin reads version 1..{VERSION}."
+        )
+
+
+def _check_counts(path: Path, meta: Mapping[str, Any], rows: int) -> None:
+    """The header's numbers that readers use: of the right type and agreeing with the rows."""
+    where = f"Recording {str(path)!r}"
+    dt = meta.get("control_timestep", 1.0)
+    if not (isinstance(dt, (int, float)) and not isinstance(dt, bool) and np.isfinite(dt) and dt > 0):
+        raise RecordingError(f"{where} has control_timestep {dt!r} in its meta; expected a number of seconds > 0.")
+    steps = meta.get("steps", rows)
+    if not (_is_int(steps) and steps == rows):
+        raise RecordingError(f"{where} has meta steps {steps!r} but {rows} rows; expected the two to agree.")
+    steps_run = meta.get("steps_run", 0)
+    if not (_is_int(steps_run) and 0 <= steps_run <= rows):
+        raise RecordingError(
+            f"{where} has steps_run {steps_run!r} in its meta; expected an integer in 0..{rows} (its rows)."
+        )
 
 
 def one_run(episodes: Sequence[Episode], run: str | None = None) -> list[Episode]:

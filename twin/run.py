@@ -134,6 +134,9 @@ def run_episode(
         obs.on_reset(env.physics)
     if recorder is not None:
         record_row(recorder, env, ts.observation)
+        if isinstance(record_path, RecordingFolder):
+            # dm_control keeps the episode's length private; the first row and the rest.
+            record_path.reserve_episode(recorder, 1 + getattr(env, "_step_limit", float("inf")))
     try:
         while not ts.last():
             ts = env.step(policy(ts.observation))
