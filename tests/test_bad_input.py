@@ -65,8 +65,8 @@ def test_a_malformed_mjcf_file_is_named_with_the_parser_message(monkeypatch, tmp
     "argv, message",
     [
         (["run", "--board", "round"], "invalid choice: 'round' (choose from 'walled', 'open')"),
-        (["run", "--steps", "-3"], "expected a positive integer, got -3"),
-        (["run", "--episodes", "two"], "expected a positive integer, got 'two'"),
+        (["run", "--steps", "-3"], "expected an integer in 1..200000, got -3"),
+        (["run", "--episodes", "two"], "expected an integer in 1..100000, got 'two'"),
         (["fly"], "invalid choice: 'fly'"),
     ],
 )

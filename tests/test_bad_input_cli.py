@@ -205,11 +205,11 @@ ONE_LINE_CASES = {
     "teleop --seconds 1e308": (["teleop", "--seconds", "1e308"], "expected seconds in (0, 86400], got 1e+308"),
     "emulate-arm --seed -1": (
         ["emulate-arm", "--can-interface", "virtual", "--can-channel", "x", "--seed", "-1"],
-        "expected an integer >= 0, got -1",
+        "expected an integer in 0..4294967295, got -1",
     ),
     "calibrate-camera --width 100000": (
         ["calibrate-camera", "--source", "sim", "--out", "{tmp}/cal.json", "--width", "100000"],
-        "width and height must be in 1..4096 px",
+        "argument --width: expected an integer in 1..4096, got 100000",
     ),
     "calibrate-camera --out unwritable": (
         ["calibrate-camera", "--source", "sim", "--out", "/proc/nope/cal.json"],
@@ -320,8 +320,8 @@ EMULATOR_CASES = {
     "--duration -1": (["--duration", "-1"], "expected a finite number > 0, got -1.0"),
     "--duration nan": (["--duration", "nan"], "expected a finite number > 0, got nan"),
     "--fault-after nan": (["--fault-after", "nan"], "argument --fault-after: expected a finite number >= 0, got nan"),
-    "--fault delay=inf": (["--fault", "delay=inf"], "delay must be a finite number >= 0 [s], got inf"),
-    "--bitrate 0": (["--bitrate", "0"], "argument --bitrate: expected a positive integer, got 0"),
+    "--fault delay=inf": (["--fault", "delay=inf"], "delay must be a number in 0..60 [s], got inf"),
+    "--bitrate 0": (["--bitrate", "0"], "argument --bitrate: expected an integer in 5000..1000000, got 0"),
     "--fault bus-gone=maybe": (["--fault", "bus-gone=maybe"], "bus-gone takes no value or one of 1, true, yes, 0, false, no"),
     "--fault actuator=2:70000": (["--fault", "actuator=2:70000"], "fault_code must be a nonzero combination of the error bits"),
 }
@@ -369,7 +369,7 @@ MISLEADING_CASES = {
     "a folder as the replay file": (["replay", "{tmp}"], "is a folder; give an episode_NNNN.npz file"),
     "a folder as --calibration": (
         ["run", "--backend", "can", "--can-interface", "virtual", "--can-channel", "h16", "--camera", "63", "--calibration", "{tmp}"],
-        "is a folder; give the JSON file",
+        "is a folder, not a regular file; give the JSON file",
     ),
     "a folder as compare's results file": (["compare", "{tmp}"], "is a folder; give the results.json"),
     "a file as evl-plot's recording folder": (["evl-plot", "{tmp}/file", "--out", "{tmp}/f.png"], "is a file; give the folder"),

@@ -263,7 +263,7 @@ def test_keyboard_input_refuses_a_file_that_is_not_a_terminal():
 
 
 @pytest.mark.timeout(60)
-def test_ctrl_c_ends_the_session_cleanly_with_a_complete_recording(tmp_path):
+def test_ctrl_c_ends_the_session_with_a_complete_recording_and_exit_130(tmp_path):
     proc = subprocess.Popen(
         [sys.executable, "-m", "cli.main", "teleop", "--input", "udp:127.0.0.1:0",
          "--record", str(tmp_path), "--seconds", "30"],
@@ -279,7 +279,8 @@ def test_ctrl_c_ends_the_session_cleanly_with_a_complete_recording(tmp_path):
             out, err = proc.communicate(timeout=20)
     finally:
         proc.kill()
-    assert proc.returncode == 0, err
+    assert proc.returncode == 130, err  # as twin run's: the session was interrupted
+    assert err.strip().splitlines()[-1] == "twin teleop: interrupted"
     assert "stopped: Ctrl-C" in out and "latency p50" in out
     episode = read_episode(tmp_path / "episode_0000.npz")
     n = len(episode["t"])

@@ -40,6 +40,8 @@ from twin.errors import InvalidActionError
 from twin.scene import ARM_PREFIX, Q_GRIP
 
 EPISODE_STEPS = 800  # 40 s episodes (Table I).
+# Most steps of one episode a command takes: 10000 s simulated; a recorder holds every row in memory.
+MAX_EPISODE_STEPS = 200_000
 BALL_START_JITTER = 0.003  # [m] uniform jitter of the ball's start, per axis.
 ACTION_TOLERANCE = 1e-6  # slack on the [-1, 1] bound for float round-off.
 

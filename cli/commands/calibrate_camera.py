@@ -7,13 +7,15 @@ from typing import Iterator
 
 import numpy as np
 
-from cli.commands.common import positive_float, positive_int
+from cli.commands.common import int_in_range, positive_float
+from twin.camera.charuco import MAX_VIEWS, MIN_VIEWS
+from twin.camera.sim_target import MAX_FRAME_PX
 
 
 def _squares(text: str) -> tuple[int, int]:
     try:
-        cols, rows = (int(v) for v in text.lower().split("x"))
-    except ValueError:
+        cols, rows = (int_in_range(1, 1000)(v) for v in text.lower().split("x"))
+    except (ValueError, argparse.ArgumentTypeError):
         raise argparse.ArgumentTypeError(f"expected COLUMNSxROWS such as 9x6, got {text!r}") from None
     if min(cols, rows) < 3:
         raise argparse.ArgumentTypeError(f"a ChArUco target needs at least 3x3 squares, got {text!r}")
@@ -39,20 +41,21 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--camera", default="overhead", help="the twin's camera, for --source sim (default: overhead)"
     )
-    p.add_argument("--views", type=positive_int, default=12, help="views to calibrate from (default: 12)")
+    p.add_argument("--views", type=int_in_range(MIN_VIEWS, MAX_VIEWS), default=12,
+        help=f"views to calibrate from, {MIN_VIEWS}..{MAX_VIEWS} (default: 12)",)
     p.add_argument(
-        "--stride", type=positive_int, default=10,
+        "--stride", type=int_in_range(1, 10_000), default=10,
         help="look at every STRIDE-th frame of a device or video (default: 10)",
     )
     p.add_argument(
-        "--max-frames", type=positive_int, default=3000, help="frames to read at most (default: 3000)"
+        "--max-frames", type=int_in_range(1, 1_000_000), default=3000, help="frames to read at most (default: 3000)"
     )
     p.add_argument("--squares", type=_squares, default=(9, 6), help="target squares COLSxROWS (default: 9x6)")
     p.add_argument("--square-m", type=positive_float, default=0.05, help="square side [m] (default: 0.05)")
     p.add_argument("--marker-m", type=positive_float, default=0.037, help="marker side [m] (default: 0.037)")
     for name, default in (("width", 640), ("height", 480)):
         p.add_argument(
-            f"--{name}", type=positive_int, default=default,
+            f"--{name}", type=int_in_range(1, MAX_FRAME_PX), default=default,
             help=f"frame {name} for --source sim [px] (default: {default})",
         )
     p.set_defaults(func=main)

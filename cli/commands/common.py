@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import contextlib
 import math
+import re
 from typing import TYPE_CHECKING, Callable, Iterator
 
 if TYPE_CHECKING:
@@ -15,27 +16,22 @@ class Terminated(KeyboardInterrupt):
     """SIGTERM, raised in the main thread (cli.main) so that a command unwinds as after Ctrl-C."""
 
 
-def _int_at_least(minimum: int, name: str):
-    def parse(text: str) -> int:
-        try:
-            value = int(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"expected {name}, got {text!r}") from None
-        if value < minimum:
-            raise argparse.ArgumentTypeError(f"expected {name}, got {value}")
-        return value
-
-    parse.__name__ = name.replace(" ", "_")
-    return parse
+# Seeds go to numpy's legacy RandomState too, which takes 0..2**32 - 1.
+SEED_MAX = 2**32 - 1
+# int() and float() also read "1_0" and the digits of other scripts ("١٠", "１"); an
+# argument is plain ASCII decimal, as it is written in the help and the docs.
+_DECIMAL_INT = re.compile(r"[+-]?[0-9]{1,30}")
 
 
 def int_in_range(low: int, high: int):
-    """An argument type: an integer in [``low``, ``high``]."""
+    """An argument type: a decimal integer of ASCII digits in [``low``, ``high``]."""
     name = f"an integer in {low}..{high}"
 
     def parse(text: str) -> int:
-        value = _int_at_least(low, name)(text)
-        if value > high:
+        if not _DECIMAL_INT.fullmatch(text.strip()):
+            raise argparse.ArgumentTypeError(f"expected {name}, got {text!r}")
+        value = int(text)
+        if not low <= value <= high:
             raise argparse.ArgumentTypeError(f"expected {name}, got {value}")
         return value
 
@@ -43,8 +39,7 @@ def int_in_range(low: int, high: int):
     return parse
 
 
-positive_int = _int_at_least(1, "a positive integer")
-non_negative_int = _int_at_least(0, "an integer >= 0")
+seed_int = int_in_range(0, SEED_MAX)
 
 
 def finite_float(name: str, valid: Callable[[float], bool]):
@@ -53,6 +48,8 @@ def finite_float(name: str, valid: Callable[[float], bool]):
 
     def parse(text: str) -> float:
         try:
+            if not text.isascii() or "_" in text:
+                raise ValueError(text)
             value = float(text)
         except ValueError:
             raise argparse.ArgumentTypeError(f"expected {name}, got {text!r}") from None
@@ -69,6 +66,14 @@ positive_float = finite_float("a finite number > 0", lambda value: value > 0)
 share = finite_float("a share in [0, 1]", lambda value: 0 <= value <= 1)
 
 
+def description(doc: str) -> str:
+    """A command's ``--help`` description from its module docstring: the first line
+    without the leading ``twin CMD``: and without RST markup (the help is plain text)."""
+    line = doc.strip().splitlines()[0]
+    line = re.sub(r"^``[^`]*``:\s*", "", line).replace("``", "")
+    return line[:1].upper() + line[1:]
+
+
 def add_learner_arguments(parser: argparse.ArgumentParser) -> None:
     """Adds the learner's options of a session: ``--no-goal-frame``, ``--policies``,
     ``--posterior-memory``, ``--rehearsal-steps`` and ``--reward-shape``."""
@@ -83,12 +88,12 @@ def add_learner_arguments(parser: argparse.ArgumentParser) -> None:
         "scripts/pretrain_fixed.py --out writes them (default: assets/policies)",
     )
     parser.add_argument(
-        "--posterior-memory", type=non_negative_int, metavar="K",
+        "--posterior-memory", type=int_in_range(0, 50), metavar="K",
         help="earlier episodes the SMBI posterior learns from, of the 50 remembered "
         "(default: all; 0: the latest episode's posterior only, the features keep the history)",
     )
     parser.add_argument(
-        "--rehearsal-steps", type=non_negative_int, metavar="N",
+        "--rehearsal-steps", type=int_in_range(0, 10**9), metavar="N",
         help="after each evl/bayes episode, N twin steps of PPO with a partner model fitted "
         "on the episodes so far (default: 0, off; at most 200000)",
     )

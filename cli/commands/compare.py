@@ -12,12 +12,14 @@ from __future__ import annotations
 
 import argparse
 
+from cli.commands.common import description
+
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     p = subparsers.add_parser(
         "compare",
         help="compare two methods subject by subject over one or more experiment runs",
-        description=__doc__.splitlines()[0],
+        description=description(__doc__),
     )
     p.add_argument("results", nargs="+", metavar="RESULTS_JSON",
                    help="results.json files written by `twin experiment`")

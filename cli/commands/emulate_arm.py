@@ -7,7 +7,9 @@ import signal
 import sys
 import time
 
-from cli.commands.common import non_negative_float, non_negative_int, positive_float, positive_int
+from cli.commands.common import int_in_range, non_negative_float, positive_float, seed_int
+from robots.mico.bus import MAX_BITRATE, MIN_BITRATE
+from robots.mico.emulator import MAX_FAULT_DELAY
 from robots.mico.errors import EmulatorStopped
 from twin.humans import HUMANS
 from twin.scene import BOARDS
@@ -38,7 +40,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         help="channel on that interface: udp_multicast GROUP[:PORT] (e.g. 239.74.163.2:43113), socketcan vcan0",
     )
     p.add_argument(
-        "--bitrate", type=positive_int, default=1_000_000, help="bus bitrate [bit/s] (default: 1000000)"
+        "--bitrate", type=int_in_range(MIN_BITRATE, MAX_BITRATE), default=MAX_BITRATE,
+        help=f"bus bitrate [bit/s], {MIN_BITRATE}..{MAX_BITRATE} (default: {MAX_BITRATE})",
     )
     p.add_argument(
         "--world", choices=BOARDS, default=None, metavar="BOARD",
@@ -53,7 +56,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     p.add_argument(
         "--fault", action="append", default=[], metavar="KEY=VALUE",
-        help="inject a fault (repeatable): drop=RATE (0..1), delay=SECONDS (finite, >= 0), "
+        help=f"inject a fault (each key once): drop=RATE (0..1), delay=SECONDS (0..{MAX_FAULT_DELAY:g}), "
         "corrupt=RATE (0..1), actuator=JOINT[:CODE] (joint 1-6, CODE the error bits of robots/mico/PROTOCOL.md), bus-gone[=yes|no]",
     )
     p.add_argument(
@@ -66,7 +69,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "(root or CAP_SYS_NICE): it stands in for the gateway's own microcontroller (default: on)",
     )
     p.add_argument(
-        "--seed", type=non_negative_int, default=0,
+        "--seed", type=seed_int, default=0,
         help="seed of the fault injection and the --world's person (>= 0; default: 0)",
     )
     p.set_defaults(func=main)

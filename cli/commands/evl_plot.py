@@ -16,7 +16,7 @@ import os
 
 import numpy as np
 
-from cli.commands.common import int_in_range
+from cli.commands.common import description, int_in_range
 from learning.errors import InvalidGridError, InvalidTrajectoryError
 from learning.evl import EvlModel
 from learning.grid import StateGrid
@@ -113,7 +113,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser = subparsers.add_parser(
         "evl-plot",
         help="Draw prior, posterior, feature masks and EVL reward of recorded episodes (Fig. 5).",
-        description=__doc__.splitlines()[0],
+        description=description(__doc__),
     )
     parser.add_argument(
         "recording_dir", metavar="RECORDING_DIR", help="folder of episode_*.npz files"

@@ -18,12 +18,13 @@ import argparse
 import os
 
 from cli.commands.common import (
+    description,
     add_learner_arguments,
     add_viewer_arguments,
     learner_options,
-    non_negative_int,
-    positive_int,
+    int_in_range,
     rehearsal_summary,
+    seed_int,
     session_viewer,
 )
 
@@ -34,17 +35,17 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p = subparsers.add_parser(
         "experiment",
         help="run the paper's experiment (every board, method and subject) in parallel",
-        description=__doc__.splitlines()[0],
+        description=description(__doc__),
     )
     p.add_argument("--boards", nargs="+", metavar="BOARD", help="boards (default: walled open)")
     p.add_argument("--methods", nargs="+", metavar="METHOD", help="methods (default: evl bayes fixed)")
-    p.add_argument("--subjects", type=positive_int, help="subjects per board and method (default: 15)")
-    p.add_argument("--iterations", type=positive_int, help="most training episodes per session (default: 15)")
+    p.add_argument("--subjects", type=int_in_range(1, 1000), help="subjects per board and method (default: 15)")
+    p.add_argument("--iterations", type=int_in_range(1, 1000), help="most training episodes per session (default: 15)")
     seeds = p.add_mutually_exclusive_group()
-    seeds.add_argument("--seed", type=non_negative_int, default=0, help="random seed (default: 0)")
-    seeds.add_argument("--seeds", type=non_negative_int, nargs="+", metavar="S",
+    seeds.add_argument("--seed", type=seed_int, default=0, help="random seed (default: 0)")
+    seeds.add_argument("--seeds", type=seed_int, nargs="+", metavar="S",
                        help="a sweep: one experiment per seed into DIR/seed_S, pooled into DIR/pooled.md")
-    p.add_argument("--workers", type=positive_int, default=None,
+    p.add_argument("--workers", type=int_in_range(1, 1024), default=None,
                    help=f"sessions at a time (default and at most: all cores, {os.cpu_count()}, "
                    "or the Ray cluster's CPUs, and the sessions to run)")
     p.add_argument("--ray", metavar="ADDRESS",

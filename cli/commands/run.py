@@ -7,15 +7,16 @@ import argparse
 from cli.commands.common import (
     add_viewer_arguments,
     make_viewer,
-    non_negative_int,
-    positive_int,
+    int_in_range,
+    seed_int,
     viewer_requested,
     viewing,
 )
 from twin.humans import HUMANS, make_human
 from twin.policies import POLICIES, make_policy
 from twin.scene import BOARDS
-from twin.task import EPISODE_STEPS
+from robots.mico.bus import MAX_BITRATE, MIN_BITRATE
+from twin.task import EPISODE_STEPS, MAX_EPISODE_STEPS
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -25,11 +26,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         description="Run cooperation episodes headless and print a summary of each.",
     )
     p.add_argument("--board", choices=BOARDS, default="open", help="board (default: open)")
-    p.add_argument("--episodes", type=positive_int, default=1, help="episodes (default: 1)")
-    p.add_argument("--seed", type=non_negative_int, default=0, help="random seed (default: 0)")
+    p.add_argument("--episodes", type=int_in_range(1, 100_000), default=1, help="episodes (default: 1)")
+    p.add_argument("--seed", type=seed_int, default=0, help="random seed (default: 0)")
     p.add_argument(
-        "--steps", type=positive_int, default=EPISODE_STEPS,
-        help=f"control steps of 0.05 s per episode (default: {EPISODE_STEPS})",
+        "--steps", type=int_in_range(1, MAX_EPISODE_STEPS), default=EPISODE_STEPS,
+        help=f"control steps of 0.05 s per episode, at most {MAX_EPISODE_STEPS} (default: {EPISODE_STEPS})",
     )
     p.add_argument(
         "--robot", default="level", metavar="POLICY",
@@ -57,7 +58,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     hw.add_argument("--can-interface", metavar="NAME", help="python-can interface: socketcan, pcan, kvaser, slcan, udp_multicast (other processes on this machine), virtual (this process)")
     hw.add_argument("--can-channel", metavar="NAME", help="channel on that interface, e.g. can0; udp_multicast: GROUP[:PORT], e.g. 239.74.163.2:43113")
-    hw.add_argument("--can-bitrate", type=positive_int, default=1_000_000, help="bit rate [bit/s] (default: 1000000)")
+    hw.add_argument("--can-bitrate", type=int_in_range(MIN_BITRATE, MAX_BITRATE), default=MAX_BITRATE,
+        help=f"bit rate [bit/s], {MIN_BITRATE}..{MAX_BITRATE} (default: {MAX_BITRATE})",)
     hw.add_argument(
         "--emulate-arm", action="store_true",
         help="stand a full twin (arm, board, ball, human) in for the real setup: as twin emulate-arm --world in a process of its own, or with --can-interface virtual in this process",

@@ -54,6 +54,9 @@ def run_can(args: argparse.Namespace) -> int:
     from twin.hardware.world import RemoteWorld, WorldStandIn, world_address
 
     check_args(args)
+    # A bad calibration file ends the run before any bus is opened (python-can warns of an
+    # open bus at exit, after the error line).
+    calibration = CameraCalibration.load(args.calibration) if args.calibration else None
     favour_io_threads()  # the CAN I/O thread gets the interpreter within 1 ms
     policy = make_policy(args.robot, args.seed)
     folder = open_recording_folder(args.record)  # a bad --record DIR stops here, before the arm moves
@@ -83,10 +86,7 @@ def run_can(args: argparse.Namespace) -> int:
     if source == "sim":
         model = world.physics.model.ptr
         fovy = float(model.cam_fovy[model.camera("overhead").id])
-        calibration = (
-            CameraCalibration.load(args.calibration) if args.calibration
-            else CameraCalibration.from_fovy(fovy, 640, 480)
-        )
+        calibration = calibration or CameraCalibration.from_fovy(fovy, 640, 480)
         if isinstance(world, RemoteWorld):
             try:
                 world.wait_first(WORLD_WAIT)
@@ -95,7 +95,6 @@ def run_can(args: argparse.Namespace) -> int:
                 raise
         camera = LatestFrame(world.camera)
     else:
-        calibration = CameraCalibration.load(args.calibration)
         camera = LatestFrame(lambda: open_source(source))
     tracker = BallTracker.for_board(args.board, calibration)
     try:

@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 import sys
 
-from cli.commands.common import add_viewer_arguments, finite_float, make_viewer, non_negative_int, viewing
+from cli.commands.common import Terminated, add_viewer_arguments, finite_float, make_viewer, seed_int, viewing
 from control.errors import InputError
 from control.teleop.inputs import INPUT_FORMS, InputSpec, parse_input
 from twin.policies import POLICIES
@@ -57,7 +57,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "--seconds", type=session_seconds, default=EPISODE_STEPS * CONTROL_TIMESTEP,
         help=f"length of the session [s], at most {MAX_SECONDS:g} (default: {EPISODE_STEPS * CONTROL_TIMESTEP:g}, the paper's episode)",
     )
-    p.add_argument("--seed", type=non_negative_int, default=0, help="random seed (default: 0)")
+    p.add_argument("--seed", type=seed_int, default=0, help="random seed (default: 0)")
     add_viewer_arguments(p, pace=False)  # the teleop loop paces itself in real time
     p.set_defaults(func=main)
 
@@ -93,4 +93,9 @@ def main(args: argparse.Namespace) -> int:
     finally:
         human.close()
     print(summary.line(), flush=True)
+    # The recording is whole; the exit code still says how the session ended, as twin run's.
+    if summary.stop_reason == "Ctrl-C":
+        raise KeyboardInterrupt
+    if summary.stop_reason == "SIGTERM":
+        raise Terminated
     return 0

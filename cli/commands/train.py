@@ -12,13 +12,16 @@ from __future__ import annotations
 
 import argparse
 
+from twin.task import MAX_EPISODE_STEPS
+
 from cli.commands.common import (
+    description,
     add_learner_arguments,
     add_viewer_arguments,
     learner_options,
-    non_negative_int,
-    positive_int,
+    int_in_range,
     rehearsal_summary,
+    seed_int,
     session_viewer,
 )
 
@@ -27,18 +30,19 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p = subparsers.add_parser(
         "train",
         help="train the robot with one simulated subject (one session)",
-        description=__doc__.splitlines()[0],
+        description=description(__doc__),
     )
     p.add_argument("--board", default="open", help="walled or open (default: open)")
     p.add_argument("--method", default="evl", help="evl, bayes or fixed (default: evl)")
-    p.add_argument("--subject", type=non_negative_int, default=0, help="subject index (default: 0)")
-    p.add_argument("--seed", type=non_negative_int, default=0, help="random seed (default: 0)")
+    p.add_argument("--subject", type=int_in_range(0, 10_000), default=0, help="subject index (default: 0)")
+    p.add_argument("--seed", type=seed_int, default=0, help="random seed (default: 0)")
     p.add_argument("--out", required=True, metavar="DIR", help="session folder to write")
     add_learner_arguments(p)
     # Defaults stay with learning.session.SessionConfig; importing it here would load
     # torch for every twin command.
-    p.add_argument("--iterations", type=positive_int, help="most training episodes (default: 15)")
-    p.add_argument("--steps", type=positive_int, help="control steps of 0.05 s per episode (default: 800)")
+    p.add_argument("--iterations", type=int_in_range(1, 1000), help="most training episodes (default: 15)")
+    p.add_argument("--steps", type=int_in_range(1, MAX_EPISODE_STEPS),
+                   help=f"control steps of 0.05 s per episode, at most {MAX_EPISODE_STEPS} (default: 800)")
     # Training runs as fast as it goes; the view fast-forwards (frames drop, never the run).
     add_viewer_arguments(p, pace=False)
     p.set_defaults(func=main)

@@ -23,6 +23,10 @@ UDP_MULTICAST = "udp_multicast"
 # python-can's default port of the udp_multicast interface.
 UDP_DEFAULT_PORT = 43113
 
+# Classical CAN bit rates [bit/s]: ISO 11898 stops at 1 Mbit/s; below 5 kbit/s no adapter goes.
+MIN_BITRATE = 5_000
+MAX_BITRATE = 1_000_000
+
 
 def split_udp_channel(channel: str) -> tuple[str, int]:
     """Splits a ``udp_multicast`` channel ``GROUP[:PORT]`` (IPv6 ``[GROUP]:PORT``).

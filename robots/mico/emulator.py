@@ -48,6 +48,9 @@ FAULT_KEYS: tuple[str, ...] = ("drop", "delay", "corrupt", "actuator", "bus-gone
 _YES, _NO = ("", "1", "true", "yes"), ("0", "false", "no")
 
 
+# The longest injected delay [s]: a minute is far past every timeout of PROTOCOL.md.
+MAX_FAULT_DELAY = 60.0
+
 @dataclasses.dataclass(frozen=True)
 class FaultPlan:
     """Faults the emulator injects.
@@ -73,8 +76,8 @@ class FaultPlan:
         for name in ("drop_rate", "corrupt_rate"):
             if not 0.0 <= getattr(self, name) <= 1.0:
                 raise ConfigError(f"{name} must be in [0, 1], got {getattr(self, name)}.")
-        if not 0.0 <= self.delay < math.inf:
-            raise ConfigError(f"delay must be a finite number >= 0 [s], got {self.delay}.")
+        if not 0.0 <= self.delay <= MAX_FAULT_DELAY:
+            raise ConfigError(f"delay must be a number in 0..{MAX_FAULT_DELAY:g} [s], got {self.delay}.")
         if self.actuator_fault is not None and self.actuator_fault not in range(1, 7):
             raise ConfigError(
                 f"actuator_fault must be a joint 1-6 or None, got {self.actuator_fault}."
@@ -99,8 +102,12 @@ class FaultPlan:
             ConfigError: For a value that is not a number in its range.
         """
         fields: dict[str, Any] = {}
+        seen: dict[str, str] = {}
         for spec in specs:
             key, _, value = spec.partition("=")
+            if key in seen:  # the last would win silently
+                raise ConfigError(f"Fault {key!r} is given twice ({seen[key]!r} and {spec!r}); give each fault once.")
+            seen[key] = spec
             try:
                 if key == "drop":
                     fields["drop_rate"] = float(value)
