@@ -31,7 +31,6 @@ import contextlib
 import dataclasses
 import json
 import os
-import shutil
 import sys
 import time
 from pathlib import Path
@@ -42,7 +41,7 @@ from tqdm import tqdm
 
 from learning.errors import InvalidParameterError, StudyEngineError
 from learning.session import METHODS, SessionConfig
-from learning.study_folder import check_folder, claim_folder, finished_session
+from learning.study_folder import check_folder, claim_folder, finished_session, set_aside
 from twin.outputs import write_atomic, write_json_atomic
 from twin.scene import BOARDS
 
@@ -370,7 +369,7 @@ def run_sessions(
     ready: Callable[[], None] = lambda: None,
     view: tuple[str, Callable[[Any], Any]] | None = None,
 ) -> dict[str, Any]:
-    """Runs each ``(config, folder)`` of ``jobs`` (any folder there first removed) on the
+    """Runs each ``(config, folder)`` of ``jobs`` (any folder there first set aside) on the
     process pool or on Ray, with one progress bar; returns the engine and its workers.
     ``ready`` is called once the engine is up, before any session starts; the session
     ``view`` names (:func:`session_key`) gets its viewer factory.
@@ -390,8 +389,9 @@ def run_sessions(
         engine["workers"] = used
         ready()
         for _, folder in jobs:
-            if folder.exists():
-                shutil.rmtree(folder)  # an unfinished session, run again from the start
+            aside = set_aside(folder)  # an unfinished session, run again from the start
+            if aside is not None:
+                note(f"kept the files of the unfinished session {folder} in {aside.name}")
         with tqdm(total=expected, unit="episode", disable=not progress, smoothing=0.05) as bar:
 
             def finished(i: int) -> None:

@@ -10,6 +10,10 @@ same session configuration is finished and is not run again::
     check_folder(out, "experiment.json", config_json)   # raises if another study is there
     claim_folder(out, "experiment.json", config_json)   # writes the marker if new
     finished_session(out / "sessions/open/evl/subject_00", session_config)
+
+A session folder that is not finished (interrupted, or its ``session.json`` broken) is
+run again from the start in a fresh folder; the old one is kept beside it as
+``subject_00.unfinished-N`` (:func:`set_aside`), since its recordings are whole.
 """
 
 from __future__ import annotations
@@ -21,7 +25,7 @@ from pathlib import Path
 from typing import Any
 
 from learning.errors import StudyFolderError
-from twin.outputs import write_json_atomic
+from twin.outputs import LOCK_NAME, write_json_atomic
 
 MARKERS: tuple[str, ...] = ("experiment.json", "sweep.json")
 
@@ -73,7 +77,7 @@ def check_folder(out: str | os.PathLike[str], marker: str, config: dict[str, Any
     if others:
         kind = "a seed sweep (run it with --seeds)" if others[0] == "sweep.json" else "one experiment (run it without --seeds)"
         raise StudyFolderError(f"{out} holds {kind}, not this study; give another folder.")
-    if out.is_dir() and any(out.iterdir()):
+    if out.is_dir() and any(p.name != LOCK_NAME for p in out.iterdir()):
         raise StudyFolderError(
             f"{out} holds files but no {marker} (not an earlier run of this study): give a "
             f"new or empty folder."
@@ -86,6 +90,29 @@ def claim_folder(out: str | os.PathLike[str], marker: str, config: dict[str, Any
     path = Path(out) / marker
     if not path.is_file():
         write_json_atomic(path, {"config": as_json(config)})
+
+
+def set_aside(folder: str | os.PathLike[str]) -> Path | None:
+    """Renames ``folder`` to ``FOLDER.unfinished-N`` (the first free N >= 1), so a session
+    that runs again there starts empty and loses nothing; returns the new name, or None
+    if ``folder`` does not exist or is empty (an empty one is removed)."""
+    folder = Path(folder)
+    if not folder.is_dir():
+        return None
+    if not any(folder.iterdir()):
+        folder.rmdir()
+        return None
+    n = 1
+    while True:
+        aside = folder.with_name(f"{folder.name}.unfinished-{n}")
+        try:
+            # os.rename would replace an empty folder of that name; mkdir first refuses any.
+            aside.mkdir()
+        except FileExistsError:
+            n += 1
+            continue
+        os.replace(folder, aside)
+        return aside
 
 
 def finished_session(folder: str | os.PathLike[str], config: Any) -> dict[str, Any] | None:

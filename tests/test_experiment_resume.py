@@ -154,3 +154,23 @@ def test_workers_beyond_the_sessions_and_the_cores_are_capped_with_a_line_saying
         "100000 workers capped at 2 (12 sessions to run, 2 cores)",
         "8 workers capped at 3 (3 sessions to run, 16 cores)",
     ]
+
+
+@pytest.mark.slow
+@pytest.mark.timeout(300)
+def test_a_resume_keeps_the_recordings_of_a_session_whose_session_json_is_broken(tmp_path, capsys):
+    out = tmp_path / "broken"
+    study = ["experiment", "--quick", "--boards", "open", "--methods", "fixed", "--subjects", "1",
+             "--iterations", "1", "--out", str(out)]  # fmt: skip
+    assert main(study) == 0
+    session = out / "sessions" / "open" / "fixed" / "subject_00"
+    before = {str(p.relative_to(session)): p.read_bytes() for p in session.rglob("*.npz")}
+    assert "recordings/episode_0000.npz" in before and "validation/episode_0000.npz" in before
+    (session / "session.json").write_text((session / "session.json").read_text()[:100])  # cut off
+    capsys.readouterr()
+    assert main(study) == 0
+    assert f"kept the files of the unfinished session {session} in subject_00.unfinished-1" in capsys.readouterr().err
+    aside = session.with_name("subject_00.unfinished-1")
+    assert {str(p.relative_to(aside)): p.read_bytes() for p in aside.rglob("*.npz")} == before
+    rerun = json.loads((session / "session.json").read_text())
+    assert [row["recording"] for row in rerun["iterations"]] == ["recordings/episode_0000.npz"]
