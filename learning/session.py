@@ -36,6 +36,7 @@ goal and the policy's goal.
 from __future__ import annotations
 
 import dataclasses
+import io
 import os
 import time
 from pathlib import Path
@@ -66,7 +67,7 @@ from learning.smbi import Smbi
 from twin.errors import UnknownNameError
 from twin.gym_env import BoardEnv
 from twin.observers import StepObserver
-from twin.outputs import check_writable_folder, write_json_atomic
+from twin.outputs import check_writable_folder, write_atomic, write_json_atomic
 from twin.recording import Episode, open_recording_folder, read_episode
 from twin.run import new_recorder, record_row
 from twin.scene import check_board
@@ -236,10 +237,11 @@ class _StopWhen(BaseCallback):
 def save_reward_map(
     path: Path, grid: StateGrid, values: np.ndarray, method: str, episodes: int, **distributions: np.ndarray
 ) -> Path:
-    """Writes a reward over the grid (and the distributions it was built from) as ``.npz``."""
-    path.parent.mkdir(parents=True, exist_ok=True)
+    """Writes a reward over the grid (and the distributions it was built from) as ``.npz``,
+    whole or not at all (:func:`twin.outputs.write_atomic`; OutputWriteError on a full disk)."""
+    buffer = io.BytesIO()
     np.savez_compressed(
-        path,
+        buffer,
         values=values,
         x_range=np.array(grid.x_range),
         y_range=np.array(grid.y_range),
@@ -247,7 +249,7 @@ def save_reward_map(
         episodes=np.array(episodes),
         **distributions,
     )
-    return path
+    return write_atomic(path, buffer.getvalue(), "Reward map")
 
 
 def _save_map(reward: RewardMap, path: Path) -> Path:
@@ -415,7 +417,9 @@ def run_session(
     else:
         while not session_over():
             play_episode(model, env, deterministic=False, seed=None if iterations else config.seed)
-    model.save(out / "policy.zip")
+    buffer = io.BytesIO()
+    model.save(buffer)
+    write_atomic(out / "policy.zip", buffer.getvalue(), "Policy")
 
     validation: dict[str, Any] = {}
 

@@ -164,6 +164,16 @@ class FolderLock:
             os.close(self._fd)
             self._fd = None
 
+    def remove_folder_if_unused(self) -> None:
+        """Removes the lock file and the folder if nothing else is in it (a command that
+        wrote nothing leaves no folder); else leaves both."""
+        folder = self.path.parent
+        if any(p.name != LOCK_NAME for p in folder.iterdir()):
+            return
+        self.path.unlink(missing_ok=True)
+        with contextlib.suppress(OSError):  # a next owner's lock file came in between
+            folder.rmdir()
+
     def __enter__(self) -> FolderLock:
         return self
 

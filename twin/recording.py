@@ -33,7 +33,7 @@ from typing import Any, Mapping, Sequence
 
 import numpy as np
 
-from twin.errors import RecordingError
+from twin.errors import OutputWriteError, RecordingError
 from twin.inputs import MiB, check_input_file
 from twin.outputs import check_writable_folder, write_failures
 
@@ -253,12 +253,18 @@ class RecordingFolder:
         self.release()
         tmp = _temp_name(self.path, Path(episode_filename(self.next_index())).stem)
         try:
-            with write_failures(tmp, f"Recording folder {str(self.path)!r}: the space for the next episode,"):
-                fd = os.open(tmp, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o666)
-                try:
-                    os.posix_fallocate(fd, 0, max(1, int(nbytes)))
-                finally:
-                    os.close(fd)
+            fd = os.open(tmp, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o666)
+            try:
+                os.posix_fallocate(fd, 0, max(1, int(nbytes)))
+            finally:
+                os.close(fd)
+        except OSError as exc:
+            tmp.unlink(missing_ok=True)
+            raise OutputWriteError(
+                f"Recording folder {str(self.path)!r} has no room for the next episode "
+                f"({nbytes / MiB:.1f} MiB): {exc.strerror or exc}; nothing was recorded "
+                "(free some space or choose another folder)."
+            ) from exc
         except BaseException:
             tmp.unlink(missing_ok=True)
             raise

@@ -70,7 +70,7 @@ def main(args: argparse.Namespace) -> int:
     from pathlib import Path
 
     from learning.experiment import ExperimentConfig, check_view_session, session_key
-    from twin.outputs import check_writable_folder
+    from twin.outputs import lock_folder
 
     config = ExperimentConfig.quick() if args.quick else ExperimentConfig()
     given = {
@@ -84,13 +84,15 @@ def main(args: argparse.Namespace) -> int:
     config = dataclasses.replace(config, **{k: v for k, v in given.items() if v is not None})
     key = check_view_session(config, args.view_session) if args.view_session else session_key(config.sessions()[0])
     new_folder = not Path(args.out).exists()
-    check_writable_folder(args.out, "Experiment folder")  # before the sessions start
+    lock = lock_folder(args.out, "Experiment folder")  # before the sessions start
     try:
         minutes, sessions = _run(args, config, key)
     except BaseException:
-        if new_folder and Path(args.out).is_dir() and not any(Path(args.out).iterdir()):
-            Path(args.out).rmdir()  # a run that never started leaves no folder
+        if new_folder:
+            lock.remove_folder_if_unused()  # a run that never started leaves no folder
         raise
+    finally:
+        lock.release()
     rehearsal = f"{rehearsal_summary(sessions)}; " if config.rehearsal_steps else ""
     print(f"experiment_minutes: {minutes:.1f}; {rehearsal}wrote {args.out}")
     return 0

@@ -52,15 +52,16 @@ def main(args: argparse.Namespace) -> int:
     from tqdm import tqdm
 
     from learning.session import SessionConfig, run_session
-    from twin.outputs import check_writable_folder
+    from twin.outputs import lock_folder
 
     lengths = {"iterations": args.iterations, "steps": args.steps, "validation_steps": args.steps}
     config = SessionConfig(
         args.board, args.method, args.subject, seed=args.seed, **learner_options(args),
         **{k: v for k, v in lengths.items() if v is not None},
     )
-    check_writable_folder(args.out, "Session folder")  # before the progress bar starts
-    with session_viewer(args) as viewer_factory, tqdm(total=config.iterations + 1, unit="episode") as bar:
+    # Checked and held before the progress bar starts: a second train into it is refused.
+    with lock_folder(args.out, "Session folder"), session_viewer(args) as viewer_factory, \
+            tqdm(total=config.iterations + 1, unit="episode") as bar:
         def report(row: dict) -> None:
             bar.set_postfix(U=f"{row['U']:.1f}", stopped=row["stopped"])
             bar.update(1)
