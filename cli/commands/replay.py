@@ -58,21 +58,48 @@ def session_overlays(episode) -> dict:
     maps = sorted((root / "reward_maps").glob("map_*.npz"))
     if path.parent.name not in ("recordings", "validation") or not maps:
         return {}
-    rows: list = []
-    validation: dict = {}
-    if (root / "session.json").is_file():
-        report = json.loads((root / "session.json").read_text())
-        rows, validation = report.get("iterations", []), report.get("validation", {})
+    rows, validation = _session_rows(root / "session.json") if (root / "session.json").exists() else ([], {})
     if path.parent.name == "validation":
         return {"reward_map": maps[-1], "goal": validation.get("intended_goal")}
     index = int(episode.meta.get("episode", path.stem.rsplit("_", 1)[-1]))
-    row = rows[index] if index < len(rows) else {}
+    row = rows[index] if 0 <= index < len(rows) else {}
     chosen = root / "reward_maps" / f"map_{index:04d}.npz"
     return {
         "reward_map": chosen if chosen.is_file() else None,
         "goal": row.get("intended_goal"),
         "policy_goal": row.get("policy_goal"),
     }
+
+
+# A session.json is a few kB per episode.
+MAX_SESSION_JSON_BYTES = 64 << 20
+
+
+def _session_rows(path) -> tuple[list[dict], dict]:
+    """The ``iterations`` rows and the ``validation`` row of a session's ``session.json``.
+
+    Raises:
+        RecordingError: If the file is not a whole session.json (cut off, another shape).
+    """
+    import json
+
+    from twin.errors import RecordingError
+    from twin.inputs import read_input_file
+
+    hint = "a session folder's session.json is written last and whole by twin train; run the session again"
+    data = read_input_file(path, "Session file", MAX_SESSION_JSON_BYTES, hint, RecordingError)
+    try:
+        report = json.loads(data)
+    except (ValueError, UnicodeDecodeError) as exc:
+        raise RecordingError(f"Session file {str(path)!r} is not valid JSON ({exc}); {hint}.") from None
+    rows = report.get("iterations", []) if isinstance(report, dict) else None
+    validation = report.get("validation", {}) if isinstance(report, dict) else None
+    if not (isinstance(rows, list) and all(isinstance(r, dict) for r in rows) and isinstance(validation, dict)):
+        raise RecordingError(
+            f"Session file {str(path)!r} holds a {type(report).__name__}, not a session (an object with "
+            f"a list of iterations and a validation object); {hint}."
+        )
+    return rows, validation
 
 
 def draw_session_overlays(vis, scene, overlays: dict) -> None:
@@ -147,9 +174,12 @@ def show(episode, connection) -> None:
 
 
 def main(args: argparse.Namespace) -> int:
+    from twin.errors import RecordingError
     from twin.recording import read_episode
 
     episode = read_episode(args.recording)
+    if not len(episode["t"]):
+        raise RecordingError(f"Recording {str(episode.path)!r} holds no rows (it ended before its first step); nothing to replay.")
     print(describe(episode))
     if not viewer_requested(args):
         print("add --meshcat (or --meshcat-url tcp://HOST:PORT) to play it in a browser")
