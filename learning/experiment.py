@@ -279,6 +279,9 @@ def markdown_table(summary: dict[str, Any], paper: bool = True) -> str:
 
 
 EXPERIMENT_FILE = "experiment.json"
+# results.json names its format; files of older runs have neither key (read as version 1).
+RESULTS_FORMAT = "twin-experiment-results"
+RESULTS_VERSION = 1
 
 
 def run_experiment(
@@ -454,6 +457,8 @@ def _write_results(
     results.sort(key=lambda r: (r["config"]["board"], r["config"]["method"], r["config"]["subject"]))
     summary = summarize(results)
     report = {
+        "format": RESULTS_FORMAT,
+        "version": RESULTS_VERSION,
         "config": dataclasses.asdict(config),
         **engine,
         "experiment_minutes": round(minutes, 2),

@@ -28,7 +28,8 @@ from typing import Any, Sequence
 import numpy as np
 
 from learning.errors import InvalidParameterError
-from learning.experiment import BETTER, goal_error
+from learning.experiment import BETTER, RESULTS_FORMAT, RESULTS_VERSION, goal_error
+from twin.inputs import MiB, read_input_file
 from learning.session import SessionConfig
 
 # Metrics compared: the validation's Table II metrics, its final U and goal error, and
@@ -42,6 +43,9 @@ LEARNER_OPTIONS: tuple[str, ...] = (
 # What a session's validation must hold to be compared (the Table II metrics, U, the goal).
 _VALIDATION_KEYS: tuple[str, ...] = (*BETTER, "mu_x", "mu_y")
 _DEFAULTS = {f.name: f.default for f in dataclasses.fields(SessionConfig) if f.name in LEARNER_OPTIONS}
+# A results.json is about 10 kB per session.
+MAX_RESULTS_BYTES = 256 * MiB
+_HINT = "give a results.json of `twin experiment`"
 
 
 def session_label(config: dict[str, Any]) -> str:
@@ -94,13 +98,17 @@ def load_sessions(paths: Sequence[str | os.PathLike[str]]) -> list[dict[str, Any
     for path in paths:
         if Path(path).is_dir():
             raise InvalidParameterError(f"{path} is a folder; give the results.json `twin experiment` wrote in it.")
-        if not Path(path).is_file():
-            raise InvalidParameterError(f"{path} does not exist; give a results.json of `twin experiment`.")
+        if not Path(path).exists():
+            raise InvalidParameterError(f"{path} does not exist; {_HINT}.")
+        text = read_input_file(path, "Results file", MAX_RESULTS_BYTES, _HINT, InvalidParameterError)
         try:
-            data = json.loads(Path(path).read_text(encoding="utf-8"))
+            data = json.loads(text)
+            _check_format(path, data)
             runs = data["sessions"]
-            keys = [_key(s) + (session_label(s["config"]),) for s in runs]
-        except (OSError, ValueError, KeyError, TypeError) as exc:
+            keys = [_checked_key(path, s["config"]) + (session_label(s["config"]),) for s in runs]
+        except (ValueError, KeyError, TypeError) as exc:
+            if isinstance(exc, InvalidParameterError):
+                raise
             raise InvalidParameterError(
                 f"{path} is not the results.json of `twin experiment` (a JSON object whose "
                 f"'sessions' each have a 'config' with board, method, seed and subject): {exc!r}"
@@ -112,11 +120,17 @@ def load_sessions(paths: Sequence[str | os.PathLike[str]]) -> list[dict[str, Any
             else:
                 missing = ["validation"]
             missing += [] if isinstance(session.get("iterations"), list) else ["iterations"]
+            where = f"{path}: the session of board {key[0]!r}, seed {key[1]}, subject {key[2]}, method {key[3]!r}"
             if missing:
                 raise InvalidParameterError(
-                    f"{path}: the session of board {key[0]!r}, seed {key[1]}, subject {key[2]}, method "
-                    f"{key[3]!r} has no {', '.join(missing)}; was it interrupted? Every session needs "
+                    f"{where} has no {', '.join(missing)}; was it interrupted? Every session needs "
                     f"its validation ({', '.join(_VALIDATION_KEYS)}) and iterations."
+                )
+            odd = [f"{m} {validation[m]!r}" for m in _VALIDATION_KEYS if not _number_or_null(validation[m])]
+            if odd:
+                raise InvalidParameterError(
+                    f"{where} has validation {', '.join(odd)}; each metric is a number (or null where "
+                    "it could not be computed)."
                 )
             if key in seen:
                 raise InvalidParameterError(
@@ -139,6 +153,8 @@ def paired_differences(
         InvalidParameterError: If no subject ran both methods; the message lists the
             methods the sessions have.
     """
+    if a == b:
+        raise InvalidParameterError(f"Compare two different methods; got {a!r} twice (e.g. --methods evl bayes).")
     values: dict[tuple[str, str], dict[tuple, dict[str, float]]] = {}
     for s in sessions:
         values.setdefault((s["config"]["board"], session_label(s["config"])), {})[_key(s)] = _metrics(s)
@@ -154,7 +170,8 @@ def paired_differences(
             y = np.array([second[k][metric] for k in common])
             finite = np.isfinite(x) & np.isfinite(y)
             skipped = int(np.sum(~finite))
-            if not finite.any():
+            if not finite.any():  # kept for the note of left-out subjects, not drawn in the table
+                rows.append(PairedDifference(board, metric, *[float("nan")] * 4, 0, 0, skipped))
                 continue
             x, y = x[finite], y[finite]
             d = x - y
@@ -165,7 +182,7 @@ def paired_differences(
                 standard_error=float(d.std(ddof=1) / np.sqrt(d.size)) if d.size > 1 else float("nan"),
                 a_better=int(np.sum(sign * d > 0)), subjects=int(d.size), skipped=skipped,
             ))
-    if not rows:
+    if not any(r.subjects for r in rows):
         methods = sorted({m for _, m in values})
         raise InvalidParameterError(
             f"No subject ran both {a!r} and {b!r} on one board with finite metrics; the sessions "
@@ -181,15 +198,68 @@ def markdown(rows: Sequence[PairedDifference], a: str, b: str) -> str:
         "|---|---|---|---|---|---|",
     ]
     for r in rows:
+        if not r.subjects:
+            continue
+        # One subject has no standard error; "n/a", not a number that looks measured.
+        error = f"{r.standard_error:.2g}" if np.isfinite(r.standard_error) else "n/a"
         lines.append(
             f"| {r.board} | {r.metric} | {r.mean_a:.3g} | {r.mean_b:.3g} | "
-            f"{r.difference:+.3g} ± {r.standard_error:.2g} | {r.a_better}/{r.subjects} |"
+            f"{r.difference:+.3g} ± {error} | {r.a_better}/{r.subjects} |"
         )
-    skipped = [f"{r.board} {r.metric} {r.skipped}" for r in rows if r.skipped]
+    skipped = [f"{r.board} {r.metric} {r.skipped}" + ("" if r.subjects else " (all)") for r in rows if r.skipped]
     if skipped:
         lines.append("")
         lines.append(f"Left out, subjects with a NaN or infinite value: {', '.join(skipped)}.")
+    if any(r.subjects == 1 for r in rows):
+        lines.append("")
+        lines.append("n/a: one subject, no standard error.")
     return "\n".join(lines) + "\n"
+
+
+def other_methods(sessions: Sequence[dict[str, Any]], a: str, b: str) -> str:
+    """A line naming the methods of ``sessions`` besides ``a`` and ``b`` (not compared),
+    e.g. a rehearsal variant; "" if there are none."""
+    counts: dict[str, int] = {}
+    for s in sessions:
+        label = session_label(s["config"])
+        if label not in (a, b):
+            counts[label] = counts.get(label, 0) + 1
+    if not counts:
+        return ""
+    listed = ", ".join(f"{label} ({n} session{'s' * (n != 1)})" for label, n in sorted(counts.items()))
+    return f"Not compared: {listed}; name two of them with --methods A B.\n"
+
+
+def _check_format(path: str | os.PathLike[str], data: Any) -> None:
+    """A results.json names :data:`RESULTS_FORMAT` and a version this reads (older ones name neither)."""
+    if not isinstance(data, dict):
+        raise InvalidParameterError(f"{path} holds a JSON {type(data).__name__}, not the object of a results.json; {_HINT}.")
+    found, version = data.get("format", RESULTS_FORMAT), data.get("version", 1)
+    if found != RESULTS_FORMAT:
+        raise InvalidParameterError(f"{path} has format {found!r}; expected {RESULTS_FORMAT!r}; {_HINT}.")
+    if not (isinstance(version, int) and not isinstance(version, bool) and 1 <= version <= RESULTS_VERSION):
+        raise InvalidParameterError(
+            f"{path} has version {version!r}; this twin reads results.json version 1..{RESULTS_VERSION}."
+        )
+
+
+def _number_or_null(value: Any) -> bool:
+    return value is None or (isinstance(value, (int, float)) and not isinstance(value, bool))
+
+
+def _checked_key(path: str | os.PathLike[str], config: Any) -> tuple:
+    """:func:`_key` of a session's ``config``, whose board and method are names and seed and subject integers."""
+    kinds = {"board": str, "method": str, "seed": int, "subject": int}
+    odd = [
+        f"{name} {config.get(name)!r}" for name, kind in kinds.items()
+        if not isinstance(config.get(name), kind) or isinstance(config.get(name), bool)
+    ] if isinstance(config, dict) else [f"config {config!r}"]
+    if odd:
+        raise InvalidParameterError(
+            f"{path}: a session has {', '.join(odd)} in its config; board and method are names, "
+            "seed and subject integers."
+        )
+    return _key({"config": config})
 
 
 def _key(session: dict[str, Any]) -> tuple:

@@ -29,9 +29,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def main(args: argparse.Namespace) -> int:
-    from learning.pooling import load_sessions, markdown, paired_differences
+    from learning.pooling import load_sessions, markdown, other_methods, paired_differences
 
     a, b = args.methods
-    rows = paired_differences(load_sessions(args.results), a, b)
-    print(markdown(rows, a, b), end="")
+    sessions = load_sessions(args.results)
+    rows = paired_differences(sessions, a, b)
+    print(markdown(rows, a, b) + other_methods(sessions, a, b), end="")
     return 0
