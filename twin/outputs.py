@@ -149,7 +149,8 @@ def write_json_atomic(path: str | os.PathLike[str], data: Any, what: str = "File
 class FolderLock:
     """The advisory lock of one output folder: ``fcntl.flock`` on ``FOLDER/.twin.lock``,
     which holds the owner's pid. The kernel drops the lock when its process ends however
-    it ends (SIGKILL too), so a lock file left by a dead owner is simply taken over.
+    it ends (SIGKILL too), so a lock file left by a dead owner is simply taken over; a
+    clean end removes the file.
 
     Attributes:
         path: The lock file.
@@ -159,20 +160,20 @@ class FolderLock:
         self.path, self._fd = path, fd
 
     def release(self) -> None:
-        """Unlocks; the file stays (removing it would race a next owner's open)."""
+        """Removes the lock file, then unlocks (in that order: a next owner who opened
+        the old file finds it unlinked and opens anew, see :func:`lock_folder`)."""
         if self._fd is not None:
+            with contextlib.suppress(OSError):
+                self.path.unlink()
             os.close(self._fd)
             self._fd = None
 
     def remove_folder_if_unused(self) -> None:
-        """Removes the lock file and the folder if nothing else is in it (a command that
-        wrote nothing leaves no folder); else leaves both."""
-        folder = self.path.parent
-        if any(p.name != LOCK_NAME for p in folder.iterdir()):
-            return
-        self.path.unlink(missing_ok=True)
-        with contextlib.suppress(OSError):  # a next owner's lock file came in between
-            folder.rmdir()
+        """Releases the lock and removes the folder if nothing else is in it (a command
+        that wrote nothing leaves no folder)."""
+        self.release()
+        with contextlib.suppress(OSError):  # not empty, or a next owner's lock file came in
+            self.path.parent.rmdir()
 
     def __enter__(self) -> FolderLock:
         return self
@@ -187,21 +188,33 @@ def lock_folder(directory: str | os.PathLike[str], what: str = "Output folder") 
 
     Raises:
         FolderInUseError: If a live process holds it; the message names its pid.
+        OutputPathError: If the lock file cannot be made or locked.
     """
     folder = check_writable_folder(directory, what)
     path = folder / LOCK_NAME
-    fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o666)
-    try:
-        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-    except OSError as exc:
-        owner = os.pread(fd, 32, 0).decode("ascii", "replace").strip() or "unknown"
-        os.close(fd)
-        if exc.errno not in (errno.EWOULDBLOCK, errno.EAGAIN):
+    while True:
+        try:
+            fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o666)
+        except OSError as exc:
             raise OutputPathError(f"{what} {str(folder)!r} cannot be locked: {_reason(exc)}.") from None
-        raise FolderInUseError(
-            f"{what} {str(folder)!r} is in use by process {owner} (lock file {str(path)!r}); "
-            "wait for that command to end or choose another folder."
-        ) from None
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError as exc:
+            owner = os.pread(fd, 32, 0).decode("ascii", "replace").strip() or "unknown"
+            os.close(fd)
+            if exc.errno not in (errno.EWOULDBLOCK, errno.EAGAIN):
+                raise OutputPathError(f"{what} {str(folder)!r} cannot be locked: {_reason(exc)}.") from None
+            raise FolderInUseError(
+                f"{what} {str(folder)!r} is in use by process {owner} (lock file {str(path)!r}); "
+                "wait for that command to end or choose another folder."
+            ) from None
+        try:
+            same = os.fstat(fd).st_ino == os.stat(path).st_ino
+        except FileNotFoundError:
+            same = False
+        if same:
+            break
+        os.close(fd)  # locked a file its owner removed on release: open the new one
     os.ftruncate(fd, 0)
     os.pwrite(fd, f"{os.getpid()}\n".encode("ascii"), 0)
     return FolderLock(path, fd)

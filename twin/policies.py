@@ -90,10 +90,10 @@ def make_policy(name: str, seed: int | None = None) -> Policy:
     """A robot policy by name (see :data:`POLICIES`) or the path of a saved PPO ``.zip``."""
     if name in POLICIES:
         return POLICIES[name](seed)
-    if os.path.isfile(name):
-        return load_sb3_policy(name)
     if os.path.isdir(name):
         raise AssetError(f"Robot policy {name!r} is a folder; give the .zip file of a saved PPO in it.")
+    if os.path.lexists(name):  # a file, or a FIFO, device or symlink loop load_sb3_policy names
+        return load_sb3_policy(name)
     if name.endswith(".zip") or os.sep in name:
         raise AssetError(
             f"Robot policy file {name!r} does not exist; give the path of a saved PPO .zip "

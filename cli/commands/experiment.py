@@ -92,7 +92,7 @@ def main(args: argparse.Namespace) -> int:
             lock.remove_folder_if_unused()  # a run that never started leaves no folder
         raise
     finally:
-        lock.release()
+        lock.release()  # a no-op after remove_folder_if_unused
     rehearsal = f"{rehearsal_summary(sessions)}; " if config.rehearsal_steps else ""
     print(f"experiment_minutes: {minutes:.1f}; {rehearsal}wrote {args.out}")
     return 0
