@@ -368,3 +368,27 @@ def test_a_command_help_is_plain_text(command, capsys):
         main([command, "--help"])
     help_text = capsys.readouterr().out
     assert "``" not in help_text.split("options:")[0]
+
+
+# --- evl-plot: the grid's real lower bound, the bad episode named ----------------------------
+
+
+def test_evl_plot_of_a_grid_too_coarse_for_the_board_gives_the_smallest_that_works(recording, tmp_path, capsys):
+    (tmp_path / "rec").mkdir()
+    (tmp_path / "rec" / "episode_0000.npz").write_bytes(recording.read_bytes())
+    argv = ["evl-plot", str(tmp_path / "rec"), "--out", str(tmp_path / "f.png"), "--grid", "8"]
+    code, _, err = twin_cli(argv, capsys)
+    assert_one_error_line(code, err, "evl-plot", "--grid 8 is too coarse for this board", "give --grid 16..512")
+    assert twin_cli([*argv[:-1], "16"], capsys)[0] == 0 and (tmp_path / "f.png").is_file()
+
+
+def test_evl_plot_names_the_one_bad_episode_of_a_folder(recording, tmp_path, capsys):
+    (tmp_path / "rec").mkdir()
+    (tmp_path / "rec" / "episode_0000.npz").write_bytes(recording.read_bytes())
+    with np.load(recording) as data:
+        ball = data["ball_position"].copy()
+    ball[1] = np.nan
+    bad = rewritten(recording, tmp_path / "rec" / "episode_0001.npz", ball_position=ball)
+    code, _, err = twin_cli(["evl-plot", str(tmp_path / "rec"), "--out", str(tmp_path / "f.png"), "--grid", "24"], capsys)
+    assert_one_error_line(code, err, "evl-plot", f"{bad}: ")
+    assert not (tmp_path / "f.png").exists()

@@ -17,7 +17,7 @@ import os
 import numpy as np
 
 from cli.commands.common import description, int_in_range
-from learning.errors import InvalidGridError, InvalidTrajectoryError
+from learning.errors import InvalidGridError, InvalidParameterError, InvalidTrajectoryError, LearningError
 from learning.evl import EvlModel
 from learning.grid import StateGrid
 from learning.reward import METHODS, RewardMap
@@ -50,6 +50,30 @@ def _ball_start(episode, grid: StateGrid) -> tuple[float, float]:
     return float(start[0]), float(start[1])
 
 
+def _model(grid: StateGrid, method: str, center, extent, shape: tuple[int, int]) -> EvlModel:
+    """The EVL model on ``grid``; a grid too coarse for the features' state box is refused
+    with the smallest ``--grid`` the board allows."""
+    try:
+        return EvlModel(grid, method=method, smbi=Smbi(grid, prior_center=center))
+    except InvalidParameterError as exc:
+        def builds(n: int) -> bool:
+            try:
+                EvlModel(StateGrid.from_extent(extent, (n, n)), method=method)
+            except InvalidParameterError:
+                return False
+            return True
+
+        coarse, fine = shape[0], MAX_GRID  # the features only need smaller cells: bisect
+        if not builds(fine):
+            raise
+        while fine - coarse > 1:
+            middle = (coarse + fine) // 2
+            coarse, fine = (coarse, middle) if builds(middle) else (middle, fine)
+        raise InvalidGridError(
+            f"--grid {shape[0]} is too coarse for this board ({str(exc).rstrip('.')}); give --grid {fine}..{MAX_GRID}."
+        ) from exc
+
+
 def reward_from_recordings(
     directory: str | os.PathLike[str],
     method: str = "evl",
@@ -79,9 +103,13 @@ def reward_from_recordings(
                 f"{path} has no 'board_extent' meta entry; it must give the ball region "
                 f"[[x_min, x_max], [y_min, y_max]] [m]."
             )
-        grid = StateGrid.from_extent(extent, shape)
+        try:
+            grid = StateGrid.from_extent(extent, shape)
+            center = _ball_start(episode, grid)
+        except (LearningError, ValueError, TypeError, IndexError) as exc:
+            raise InvalidGridError(f"{path}: board_extent {extent!r} or ball_start: {exc}") from exc
         if model is None:
-            model = EvlModel(grid, method=method, smbi=Smbi(grid, prior_center=_ball_start(episode, grid)))
+            model = _model(grid, method, center, extent, shape)
         elif grid != model.grid:
             raise InvalidGridError(
                 f"{path} has board_extent {extent}, unlike the folder's first episode "
@@ -89,7 +117,10 @@ def reward_from_recordings(
                 f"one folder is one board."
             )
         trajectory = np.asarray(episode["ball_position"], dtype=float)
-        model.update(trajectory, _sample_time(episode))
+        try:
+            model.update(trajectory, _sample_time(episode))
+        except LearningError as exc:  # the one bad episode of a folder, named
+            raise InvalidTrajectoryError(f"{path}: {exc}") from exc
         trajectories.append(trajectory)
     assert model is not None  # episode_paths raises on an empty folder
     return model.reward, trajectories
@@ -126,7 +157,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     parser.add_argument(
         "--grid", type=int_in_range(2, MAX_GRID), default=64,
-        help=f"grid cells per axis, 2..{MAX_GRID} (default 64)",
+        help=f"grid cells per axis, at most {MAX_GRID}; at least as many as keep a cell within "
+        "twice the features' state box (16 on the open board, 18 on the walled one) (default 64)",
     )
     parser.add_argument(
         "--run", metavar="RUN",
