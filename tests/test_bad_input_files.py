@@ -392,3 +392,15 @@ def test_evl_plot_names_the_one_bad_episode_of_a_folder(recording, tmp_path, cap
     code, _, err = twin_cli(["evl-plot", str(tmp_path / "rec"), "--out", str(tmp_path / "f.png"), "--grid", "24"], capsys)
     assert_one_error_line(code, err, "evl-plot", f"{bad}: ")
     assert not (tmp_path / "f.png").exists()
+
+
+def test_an_experiment_naming_the_default_policies_folder_resumes_a_run_made_without_it(tmp_path, capsys):
+    from assets import ASSETS_DIR
+    from learning.experiment import ExperimentConfig
+    from learning.study_folder import claim_folder
+
+    claim_folder(tmp_path, "experiment.json", ExperimentConfig.quick())
+    argv = ["experiment", "--quick", "--policies", str(ASSETS_DIR / "policies"), "--ray", "nowhere", "--out", str(tmp_path)]
+    code, _, err = twin_cli(argv, capsys)
+    # The folder is accepted as the same configuration; the study stops at the engine.
+    assert_one_error_line(code, err, "experiment", "Cannot reach Ray at 'nowhere'")

@@ -107,11 +107,25 @@ def add_learner_arguments(parser: argparse.ArgumentParser) -> None:
 def learner_options(args: argparse.Namespace) -> dict:
     """The learner's options given on the command line, by their config field names."""
     given = {
-        "goal_frame": args.goal_frame, "policies": args.policies,
+        "goal_frame": args.goal_frame, "policies": _given_policies(args.policies),
         "posterior_memory": args.posterior_memory, "rehearsal_steps": args.rehearsal_steps,
         "reward_shape": args.reward_shape,
     }
     return {k: v for k, v in given.items() if v is not None}
+
+
+def _given_policies(folder: str | None) -> str | None:
+    """``--policies``, None if it names the default folder: a study run without the option
+    and one naming assets/policies are one configuration (and resume each other)."""
+    import os
+
+    from assets import ASSETS_DIR
+
+    try:
+        default = folder is not None and os.path.samefile(folder, ASSETS_DIR / "policies")
+    except OSError:  # missing: refused later with the session's own message
+        default = False
+    return None if default else folder
 
 
 def rehearsal_summary(sessions: list[dict]) -> str:

@@ -53,7 +53,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                    "auto (the cluster this machine joined), ray://HOST:10001 (a remote one); "
                    "needs pip install 'mico-board-twin[cluster]'")
     p.add_argument("--quick", action="store_true",
-                   help="2 subjects, 3 iterations of 20 s: checks the pipeline in a few minutes")
+                   help="2 subjects, 3 iterations of 20 s: checks the whole pipeline in about 30 s "
+                   "(docs/experiment.md)")
     p.add_argument("--out", required=True, metavar="DIR",
                    help="experiment folder to write, or an interrupted run's folder to resume")
     add_learner_arguments(p)

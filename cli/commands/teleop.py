@@ -8,6 +8,7 @@ import sys
 from cli.commands.common import Terminated, add_viewer_arguments, finite_float, make_viewer, seed_int, viewing
 from control.errors import InputError
 from control.teleop.inputs import INPUT_FORMS, InputSpec, parse_input
+from control.teleop.keyboard import HELP as KEYBOARD_HELP
 from twin.policies import POLICIES
 from twin.scene import BOARDS
 from twin.task import CONTROL_TIMESTEP, EPISODE_STEPS
@@ -32,8 +33,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         description=(
             "Steer the human's edge of the board yourself in real time (20 Hz) while the robot "
             "policy holds the other edge. The episode ends when the ball falls, after --seconds, "
-            "or on q / Ctrl-C; the recording is complete in every case. The UDP datagram "
-            "format is in control/teleop/PROTOCOL.md."
+            "or on q / Ctrl-C; the recording is complete in every case. Keyboard: "
+            f"{KEYBOARD_HELP}. The UDP datagram format is in control/teleop/PROTOCOL.md."
         ),
     )
     p.add_argument("--board", choices=BOARDS, default="open", help="board (default: open)")
