@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import gc
 import importlib
 import signal
 import sys
@@ -100,17 +101,18 @@ def main(argv: Sequence[str] | None = None) -> int:
         with _sigterm_unwinds():
             return int(args.func(args) or 0)
     except expected as exc:
-        print(f"twin {args.command}: error: {one_line(exc)}", file=sys.stderr)
-        return 2
+        code, line = 2, f"error: {one_line(exc)}"
     except OSError as exc:
-        print(f"twin {args.command}: error: {os_error_line(exc)}", file=sys.stderr)
-        return 2
+        code, line = 2, f"error: {os_error_line(exc)}"
     except Terminated:
-        print(f"twin {args.command}: terminated", file=sys.stderr)
-        return 143
+        code, line = 143, "terminated"
     except KeyboardInterrupt:
-        print(f"twin {args.command}: interrupted", file=sys.stderr)
-        return 130
+        code, line = 130, "interrupted"
+    # What the command left behind goes now, with the exception's frames, so that its
+    # warnings (python-can's "bus was not properly shut down") stand above the last line.
+    gc.collect()
+    print(f"twin {args.command}: {line}", file=sys.stderr)
+    return code
 
 
 if __name__ == "__main__":

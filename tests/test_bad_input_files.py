@@ -404,3 +404,38 @@ def test_an_experiment_naming_the_default_policies_folder_resumes_a_run_made_wit
     code, _, err = twin_cli(argv, capsys)
     # The folder is accepted as the same configuration; the study stops at the engine.
     assert_one_error_line(code, err, "experiment", "Cannot reach Ray at 'nowhere'")
+
+
+def test_a_bus_left_open_by_a_failed_command_warns_above_the_error_line():
+    code = textwrap.dedent(
+        """
+        import sys, can
+        import cli.commands.replay
+        from cli.main import main
+        from twin.errors import RecordingError
+
+        def fails(args):
+            bus = can.Bus(interface="virtual", channel="h28-left-open")  # never shut down
+            raise RecordingError("Recording 'x.npz' is broken.")
+
+        cli.commands.replay.main = fails
+        sys.exit(main(["replay", "x.npz"]))
+        """
+    )
+    result = subprocess.run(
+        [sys.executable, "-c", code], cwd=REPO, env={**os.environ, "PYTHONPATH": str(REPO)},
+        capture_output=True, text=True, timeout=60,
+    )
+    assert "not properly shut down" in result.stderr
+    assert_one_error_line(result.returncode, result.stderr, "replay", "Recording 'x.npz' is broken.")
+
+
+def test_an_os_error_of_a_command_is_one_line_naming_the_file(monkeypatch, capsys):
+    import cli.commands.replay
+
+    def fails(args) -> int:
+        raise PermissionError(13, "Permission denied", "noperm/episode_0000.npz")
+
+    monkeypatch.setattr(cli.commands.replay, "main", fails)
+    code, _, err = twin_cli(["replay", "x.npz"], capsys)
+    assert_one_error_line(code, err, "replay", "Permission denied: 'noperm/episode_0000.npz'.")

@@ -41,6 +41,12 @@ def test_a_udp_port_outside_1_to_65535_is_one_clear_error(channel: str) -> None:
         split_udp_channel(channel)
 
 
+@pytest.mark.parametrize("channel", ["garbage", "10.1.1.1:43113", "localhost", "[::1]:45000"])
+def test_a_udp_channel_that_is_no_multicast_group_is_refused_before_the_bus_opens(channel: str) -> None:
+    with pytest.raises(ConfigError, match="is not an IP multicast group .* e.g. 239.74.163.2:43113"):
+        bus_config("udp_multicast", channel)
+
+
 def test_only_real_buses_get_the_wiring_hint() -> None:
     assert "wiring" in connection_hint("socketcan", "can0", 1_000_000)
     assert "ip link set can0 up" in connection_hint("socketcan", "can0", 1_000_000)

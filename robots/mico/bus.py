@@ -13,6 +13,7 @@ same words. Two interfaces get help:
 
 from __future__ import annotations
 
+import ipaddress
 from typing import Any
 
 import can
@@ -32,7 +33,8 @@ def split_udp_channel(channel: str) -> tuple[str, int]:
     """Splits a ``udp_multicast`` channel ``GROUP[:PORT]`` (IPv6 ``[GROUP]:PORT``).
 
     Raises:
-        ConfigError: If the port is not a number in 1-65535.
+        ConfigError: If the group is not an IP multicast address or the port not a number
+            in 1-65535.
     """
     if channel.startswith("["):
         group, _, rest = channel[1:].partition("]")
@@ -41,9 +43,19 @@ def split_udp_channel(channel: str) -> tuple[str, int]:
         group, port_text = channel.split(":")
     else:
         group, port_text = channel, ""
+    try:
+        multicast = ipaddress.ip_address(group).is_multicast
+    except ValueError:  # a host name or garbage: python-can would fail with a resolver error
+        multicast = False
+    if not multicast:
+        raise ConfigError(
+            f"udp_multicast channel {channel!r}: {group!r} is not an IP multicast group "
+            "(224.0.0.0-239.255.255.255 or ff00::/8); give GROUP, GROUP:PORT or [IPv6 GROUP]:PORT, "
+            "e.g. 239.74.163.2:43113."
+        )
     if not port_text:
         return group, UDP_DEFAULT_PORT
-    if not port_text.isdigit() or not 0 < int(port_text) < 65536:
+    if not (port_text.isascii() and port_text.isdigit()) or not 0 < int(port_text) < 65536:
         raise ConfigError(
             f"udp_multicast channel {channel!r}: the port must be a number in 1-65535 "
             "(GROUP, GROUP:PORT or [IPv6 GROUP]:PORT, e.g. 239.74.163.2:43113)."
