@@ -15,6 +15,7 @@ from matplotlib.figure import Figure
 
 from learning.plot import save_figure
 from twin.recording import read_episode
+from twin.viewer import load_reward_map
 
 METHOD_COLORS = {"evl": "tab:blue", "bayes": "tab:orange", "fixed": "tab:gray"}
 
@@ -32,8 +33,7 @@ def _boards_methods(report: dict[str, Any]) -> tuple[list[str], list[str]]:
 
 def _board_box(ax, session_root: Path) -> None:
     """Draws the ball's reachable extent and its start, from a session's files."""
-    with np.load(session_root / "reward_maps" / "map_0000.npz") as m:
-        (x0, x1), (y0, y1) = m["x_range"], m["y_range"]
+    _, ((x0, x1), (y0, y1)) = load_reward_map(str(session_root / "reward_maps" / "map_0000.npz"))
     ax.plot([x0, x1, x1, x0, x0], [y0, y0, y1, y1, y0], color="0.6", linewidth=0.8)
     start = read_episode(next((session_root / "recordings").glob("episode_*.npz"))).meta["ball_start"]
     ax.plot(*start, "*", color="black", markersize=9, label="start")
@@ -127,8 +127,7 @@ def validation_maps(report: dict[str, Any], out: Path, path: Path) -> Path:
                 continue
             root = _session_root(out, sessions[0])
             last = sorted((root / "reward_maps").glob("map_*.npz"))[-1]
-            with np.load(last) as m:
-                values, (x0, x1), (y0, y1) = m["values"], m["x_range"], m["y_range"]
+            values, ((x0, x1), (y0, y1)) = load_reward_map(str(last))  # checked: a flipped byte is one line
             span = float(values.max() - values.min())
             scaled = (values - values.min()) / span if span > 0 else np.zeros_like(values)
             image = ax.imshow(scaled.T, origin="lower", extent=(x0, x1, y0, y1), cmap="RdBu_r",

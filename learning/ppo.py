@@ -28,6 +28,8 @@ from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
 from control.board import CONTROL_TIMESTEP
 from learning.errors import InvalidParameterError
 from twin.gym_env import OBS_KEYS
+from twin.inputs import check_input_file
+from twin.policies import MAX_POLICY_BYTES
 
 # Typical magnitude of each observation entry the network sees.
 _KEY_SCALE: dict[str, tuple[float, ...]] = {
@@ -183,8 +185,7 @@ def check_ppo_file(path: str | os.PathLike[str]) -> Path:
     path = Path(path)
     if path.is_dir():
         raise InvalidParameterError(f"Policy {str(path)!r} is a folder; give the .zip file of a saved PPO.")
-    if not path.is_file():
-        raise InvalidParameterError(f"Policy {str(path)!r} does not exist.")
+    check_input_file(path, "Policy", MAX_POLICY_BYTES, "give the .zip file of a saved PPO", InvalidParameterError)
     try:
         with zipfile.ZipFile(path) as archive:
             names = set(archive.namelist())

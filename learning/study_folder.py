@@ -25,9 +25,14 @@ from pathlib import Path
 from typing import Any
 
 from learning.errors import StudyFolderError
+from twin.errors import InputFileError
+from twin.inputs import MiB, read_input_file
 from twin.outputs import LOCK_NAME, write_json_atomic
 
 MARKERS: tuple[str, ...] = ("experiment.json", "sweep.json")
+# A marker holds one configuration (a few kB); a session.json a few kB per episode.
+MAX_MARKER_BYTES = MiB
+MAX_SESSION_BYTES = 64 * MiB
 
 
 def as_json(config: Any) -> Any:
@@ -61,9 +66,12 @@ def check_folder(out: str | os.PathLike[str], marker: str, config: dict[str, Any
     if out.exists() and not out.is_dir():
         raise StudyFolderError(f"{out} is a file; give a new folder or an earlier run's folder.")
     path = out / marker
-    if path.is_file():
+    if path.exists():
         try:
-            theirs = json.loads(path.read_text(encoding="utf-8"))["config"]
+            text = read_input_file(path, marker, MAX_MARKER_BYTES, "a study's marker file", StudyFolderError)
+            theirs = json.loads(text)["config"]
+        except StudyFolderError:
+            raise
         except (OSError, ValueError, KeyError, TypeError) as exc:
             raise StudyFolderError(f"{path} is not a {marker} this project wrote: {exc!r}") from exc
         changed = differences(as_json(config), theirs)
@@ -118,8 +126,9 @@ def set_aside(folder: str | os.PathLike[str]) -> Path | None:
 def finished_session(folder: str | os.PathLike[str], config: Any) -> dict[str, Any] | None:
     """The ``session.json`` in ``folder`` if it is complete and ran ``config``, else None."""
     try:
-        session = json.loads((Path(folder) / "session.json").read_text(encoding="utf-8"))
-    except (OSError, ValueError):
+        text = read_input_file(Path(folder) / "session.json", "Session file", MAX_SESSION_BYTES)
+        session = json.loads(text)
+    except (InputFileError, ValueError):  # missing, a FIFO, cut off: not finished
         return None
     if not isinstance(session, dict) or "validation" not in session or "iterations" not in session:
         return None

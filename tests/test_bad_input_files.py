@@ -110,6 +110,12 @@ def test_a_full_disk_ends_twin_run_before_the_episode_with_one_line(tmp_path):
     assert list(tmp_path.iterdir()) == []  # no half file, no reservation left
 
 
+def test_a_full_disk_ends_twin_teleop_before_the_person_starts(tmp_path):
+    result = twin_with_file_limit(20_000, ["teleop", "--input", "udp:127.0.0.1:0", "--record", str(tmp_path), "--seconds", "5"])
+    assert_one_error_line(result.returncode, result.stderr, "teleop", "has no room for the next episode", "nothing was recorded")
+    assert list(tmp_path.iterdir()) == []
+
+
 @pytest.mark.timeout(300)
 def test_a_full_disk_in_twin_train_leaves_every_file_whole_or_absent(tmp_path):
     # The first reward map (about 64 kB) fits, the second (about 82 kB) does not.
@@ -345,6 +351,7 @@ ARGUMENT_CASES = {
     "--steps fullwidth one": (["run", "--steps", "１"], "got '１'"),
     "--steps 1_0": (["run", "--steps", "1_0"], "got '1_0'"),
     "--steps 10^20": (["run", "--steps", "99999999999999999999"], "expected an integer in 1..200000, got 99999999999999999999"),
+    "--views 3": (["calibrate-camera", "--source", "sim", "--out", "{tmp}/c.json", "--views", "3"], "argument --views: expected an integer in 4..500, got 3"),
     "--views 1000000": (["calibrate-camera", "--source", "sim", "--out", "{tmp}/c.json", "--views", "1000000"], "expected an integer in 4..500"),
     "--squares 100x100": (["calibrate-camera", "--source", "sim", "--out", "{tmp}/c.json", "--squares", "100x100"], "needs 5000 markers; its dictionary has"),
     "--fault delay=1e308": ([*EMULATE, "--fault", "delay=1e308"], "delay must be a number in 0..60 [s], got 1e+308"),
@@ -439,3 +446,35 @@ def test_an_os_error_of_a_command_is_one_line_naming_the_file(monkeypatch, capsy
     monkeypatch.setattr(cli.commands.replay, "main", fails)
     code, _, err = twin_cli(["replay", "x.npz"], capsys)
     assert_one_error_line(code, err, "replay", "Permission denied: 'noperm/episode_0000.npz'.")
+
+
+@pytest.mark.timeout(30)
+def test_a_study_folder_whose_files_are_fifos_is_never_blocked_on(tmp_path):
+    from learning.errors import InvalidParameterError, StudyFolderError
+    from learning.ppo import check_ppo_file
+    from learning.study_folder import check_folder, finished_session
+
+    os.mkfifo(tmp_path / "session.json")
+    assert finished_session(tmp_path, {"board": "open"}) is None  # not finished: run again
+    os.mkfifo(tmp_path / "experiment.json")
+    with pytest.raises(StudyFolderError, match="is a named pipe"):
+        check_folder(tmp_path, "experiment.json", {})
+    os.mkfifo(tmp_path / "fixed_open.zip")
+    with pytest.raises(InvalidParameterError, match="Policy '.*fixed_open.zip' is a named pipe"):
+        check_ppo_file(tmp_path / "fixed_open.zip")
+
+
+def test_the_figures_of_a_study_name_a_reward_map_with_a_flipped_byte(tmp_path):
+    from matplotlib.figure import Figure
+
+    from learning.figures import _board_box
+    from learning.grid import StateGrid
+    from learning.session import save_reward_map
+    from twin.viewer import ViewerError
+
+    grid = StateGrid.from_extent([[-0.2, 0.2], [-0.1, 0.1]], (32, 32))
+    good = save_reward_map(tmp_path / "good.npz", grid, np.random.default_rng(0).random((32, 32)), "evl", 0)
+    (tmp_path / "reward_maps").mkdir()
+    flipped(good, tmp_path / "reward_maps" / "map_0000.npz")
+    with pytest.raises(ViewerError, match=r"map_0000.npz' cannot be read as an .npz"):
+        _board_box(Figure().add_subplot(), tmp_path)

@@ -71,10 +71,6 @@ def session_overlays(episode) -> dict:
     }
 
 
-# A session.json is a few kB per episode.
-MAX_SESSION_JSON_BYTES = 64 << 20
-
-
 def _session_rows(path) -> tuple[list[dict], dict]:
     """The ``iterations`` rows and the ``validation`` row of a session's ``session.json``.
 
@@ -83,11 +79,12 @@ def _session_rows(path) -> tuple[list[dict], dict]:
     """
     import json
 
+    from learning.study_folder import MAX_SESSION_BYTES
     from twin.errors import RecordingError
     from twin.inputs import read_input_file
 
     hint = "a session folder's session.json is written last and whole by twin train; run the session again"
-    data = read_input_file(path, "Session file", MAX_SESSION_JSON_BYTES, hint, RecordingError)
+    data = read_input_file(path, "Session file", MAX_SESSION_BYTES, hint, RecordingError)
     try:
         report = json.loads(data)
     except (ValueError, UnicodeDecodeError) as exc:
