@@ -11,6 +11,7 @@ a worker dies with the driver (SIGKILL of the driver kills the workers too).
 from __future__ import annotations
 
 import concurrent.futures
+import contextlib
 import ctypes
 import multiprocessing
 import os
@@ -93,7 +94,11 @@ def _stop(pool: concurrent.futures.ProcessPoolExecutor) -> None:
     """Cancels the queued sessions and terminates the workers (and their sessions)."""
     # Python 3.14 has pool.terminate_workers(); before it, the processes are private.
     processes = list((getattr(pool, "_processes", None) or {}).values())
-    pool.shutdown(wait=False, cancel_futures=True)
+    # An interrupt can land inside the pool's own pipe handling and leave its wakeup
+    # pipe closed (EBADF here): the workers are still terminated, the interrupt is what
+    # the caller re-raises.
+    with contextlib.suppress(OSError):
+        pool.shutdown(wait=False, cancel_futures=True)
     for process in processes:
         process.terminate()
     for process in processes:

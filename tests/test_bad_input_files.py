@@ -478,3 +478,29 @@ def test_the_figures_of_a_study_name_a_reward_map_with_a_flipped_byte(tmp_path):
     flipped(good, tmp_path / "reward_maps" / "map_0000.npz")
     with pytest.raises(ViewerError, match=r"map_0000.npz' cannot be read as an .npz"):
         _board_box(Figure().add_subplot(), tmp_path)
+
+
+@pytest.mark.timeout(60)
+def test_stopping_the_pool_after_an_interrupt_broke_its_pipe_still_ends_the_workers(monkeypatch):
+    import concurrent.futures
+    import errno
+    import multiprocessing
+    import time
+
+    from learning.pool import _stop
+
+    pool = concurrent.futures.ProcessPoolExecutor(1, mp_context=multiprocessing.get_context("spawn"))
+    try:
+        pool.submit(time.sleep, 60)
+        while not pool._processes:  # the worker is started by the submit
+            time.sleep(0.05)
+        processes = list(pool._processes.values())
+
+        def broken(*args, **kwargs):
+            raise OSError(errno.EBADF, "Bad file descriptor")
+
+        monkeypatch.setattr(pool, "shutdown", broken)
+        _stop(pool)  # does not raise: the caller's interrupt is the one that counts
+        assert not any(p.is_alive() for p in processes)
+    finally:
+        type(pool).shutdown(pool, wait=False, cancel_futures=True)
