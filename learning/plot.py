@@ -25,7 +25,7 @@ from matplotlib.figure import Figure
 
 from learning.features import FEATURE_LABELS, FEATURE_NAMES
 from learning.reward import RewardMap
-from twin.outputs import atomic_path, check_output_file
+from twin.outputs import atomic_path, check_output_file, write_failures
 
 # The image formats matplotlib writes, as file suffixes (.png, .pdf, .svg, ...).
 FIGURE_SUFFIXES: tuple[str, ...] = tuple(f".{s}" for s in sorted(FigureCanvasBase.get_supported_filetypes()))
@@ -42,9 +42,13 @@ def check_figure_path(path: str | os.PathLike[str]) -> Path:
 
 
 def save_figure(fig: Figure, path: str | os.PathLike[str], dpi: int = 110) -> Path:
-    """Writes ``fig`` to ``path`` whole or not at all (a temporary file, then a rename)."""
+    """Writes ``fig`` to ``path`` whole or not at all (a temporary file, then a rename).
+
+    Raises:
+        OutputWriteError: If the disk is full (no file, whole or half, is left).
+    """
     path = check_figure_path(path)
-    with atomic_path(path) as tmp:
+    with write_failures(path, "Figure"), atomic_path(path) as tmp:
         fig.savefig(tmp, dpi=dpi, format=path.suffix[1:].lower())
     return path
 

@@ -504,3 +504,12 @@ def test_stopping_the_pool_after_an_interrupt_broke_its_pipe_still_ends_the_work
         assert not any(p.is_alive() for p in processes)
     finally:
         type(pool).shutdown(pool, wait=False, cancel_futures=True)
+
+
+def test_a_full_disk_under_evl_plot_names_the_figure_and_leaves_no_file(recording, tmp_path):
+    (tmp_path / "rec").mkdir()
+    (tmp_path / "rec" / "episode_0000.npz").write_bytes(recording.read_bytes())
+    out = tmp_path / "figs"
+    result = twin_with_file_limit(5_000, ["evl-plot", str(tmp_path / "rec"), "--out", str(out / "f.png"), "--grid", "24"])
+    assert_one_error_line(result.returncode, result.stderr, "evl-plot", f"Figure '{out / 'f.png'}' could not be written: File too large")
+    assert list(out.iterdir()) == []
