@@ -88,7 +88,7 @@ def add_learner_arguments(parser: argparse.ArgumentParser) -> None:
         "scripts/pretrain_fixed.py --out writes them (default: assets/policies)",
     )
     parser.add_argument(
-        "--posterior-memory", type=int_in_range(0, 50), metavar="K",
+        "--posterior-memory", type=int_in_range(0, 10**6), metavar="K",  # the session checks it against memory
         help="earlier episodes the SMBI posterior learns from, of the 50 remembered "
         "(default: all; 0: the latest episode's posterior only, the features keep the history)",
     )
