@@ -18,11 +18,11 @@ import argparse
 import os
 
 from cli.commands.common import (
-    description,
     add_learner_arguments,
     add_viewer_arguments,
-    learner_options,
+    description,
     int_in_range,
+    learner_options,
     rehearsal_summary,
     seed_int,
     session_viewer,

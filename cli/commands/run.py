@@ -6,16 +6,16 @@ import argparse
 
 from cli.commands.common import (
     add_viewer_arguments,
-    make_viewer,
     int_in_range,
+    make_viewer,
     seed_int,
     viewer_requested,
     viewing,
 )
+from robots.mico.bus import MAX_BITRATE, MIN_BITRATE
 from twin.humans import HUMANS, make_human
 from twin.policies import POLICIES, make_policy
 from twin.scene import BOARDS
-from robots.mico.bus import MAX_BITRATE, MIN_BITRATE
 from twin.task import EPISODE_STEPS, MAX_EPISODE_STEPS
 
 

@@ -12,18 +12,17 @@ from __future__ import annotations
 
 import argparse
 
-from twin.task import MAX_EPISODE_STEPS
-
 from cli.commands.common import (
-    description,
     add_learner_arguments,
     add_viewer_arguments,
-    learner_options,
+    description,
     int_in_range,
+    learner_options,
     rehearsal_summary,
     seed_int,
     session_viewer,
 )
+from twin.task import MAX_EPISODE_STEPS
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
