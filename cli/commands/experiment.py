@@ -45,7 +45,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     seeds.add_argument("--seed", type=seed_int, default=0, help="random seed (default: 0)")
     seeds.add_argument("--seeds", type=seed_int, nargs="+", metavar="S",
                        help="a sweep: one experiment per seed into DIR/seed_S, pooled into DIR/pooled.md")
-    p.add_argument("--workers", type=int_in_range(1, 1024), default=None,
+    p.add_argument("--workers", type=int_in_range(1, 10**6), default=None,
                    help=f"sessions at a time (default and at most: all cores, {os.cpu_count()}, "
                    "or the Ray cluster's CPUs, and the sessions to run)")
     p.add_argument("--ray", metavar="ADDRESS",
