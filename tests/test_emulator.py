@@ -293,3 +293,44 @@ def test_twin_emulate_arm_exits_non_zero_with_one_line_naming_what_stopped_it(
     assert code == 2 and time.monotonic() - start < 2.0
     last = capsys.readouterr().err.strip().splitlines()[-1]
     assert last == "twin emulate-arm: error: the arm emulator stopped: RuntimeError: the simulation diverged"
+
+
+def _wait_until(condition: Callable[[], bool], timeout: float = 2.0) -> bool:
+    end = time.monotonic() + timeout
+    while not condition() and time.monotonic() < end:
+        time.sleep(0.01)
+    return condition()
+
+
+def test_an_emulator_alone_on_its_channel_hears_no_other_arm(pc: Pc, emulator: ArmEmulator) -> None:
+    pc.start_servo()
+    assert _wait_until(lambda: emulator.frames_sent > 100)
+    assert emulator.foreign_frames == 0
+
+
+def test_an_emulator_started_next_to_another_hears_the_other_arm(channel: str, emulator: ArmEmulator) -> None:
+    assert _wait_until(lambda: emulator.cycles > 20)
+    with ArmEmulator({"interface": "virtual", "channel": channel}, seed=1) as second:
+        assert _wait_until(lambda: second.foreign_frames > 70)
+
+
+def test_twin_emulate_arm_warns_of_another_arm_on_its_channel(channel: str, emulator: ArmEmulator, capsys) -> None:
+    assert _wait_until(lambda: emulator.cycles > 20)
+    code = _twin_emulate_arm("--can-interface", "virtual", "--can-channel", channel, "--duration", "0.5")
+    err = capsys.readouterr().err
+    assert code == 0
+    assert f"warning: another arm answers on virtual:{channel} (" in err
+    assert "Give each emulator a channel of its own." in err and "frames of another arm" in err
+
+
+def test_on_udp_multicast_its_own_looped_back_frames_are_not_another_arm() -> None:
+    import random
+
+    from robots.mico.bus import bus_config
+
+    channel = f"239.74.163.2:{random.Random(uuid.uuid4().int).randrange(40000, 60000, 2)}"
+    with ArmEmulator(bus_config("udp_multicast", channel), seed=0) as first:
+        assert _wait_until(lambda: first.frames_sent > 200)
+        assert first.foreign_frames == 0
+        with ArmEmulator(bus_config("udp_multicast", channel), seed=1) as second:
+            assert _wait_until(lambda: second.foreign_frames > 70 and first.foreign_frames > 70)

@@ -16,6 +16,9 @@ from twin.scene import BOARDS
 
 # How often the command looks at the emulator and the clock [s].
 POLL = 0.01
+# Frames not its own an emulator hears before it warns: a tenth of a second of another
+# arm's state frames (7 a cycle at 100 Hz).
+FOREIGN_FRAMES = 70
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -104,7 +107,7 @@ def main(args: argparse.Namespace) -> int:
         emulator = ArmEmulator(config, seed=args.seed, realtime=args.realtime)
         what = "the arm alone"
     start = time.monotonic()
-    injected = False
+    injected = warned = False
     running = world if world is not None else emulator
     signal.signal(signal.SIGTERM, _interrupt)  # `kill` stops it as Ctrl-C does
     try:
@@ -120,6 +123,14 @@ def main(args: argparse.Namespace) -> int:
                 injected = True
             if not running.is_running:
                 break
+            if not warned and emulator.foreign_frames > FOREIGN_FRAMES:
+                warned = True
+                print(
+                    f"twin emulate-arm: warning: another arm answers on {args.can_interface}:"
+                    f"{channel_name(config)} ({emulator.foreign_frames} frames this emulator did not "
+                    "send); a run on it hears both. Give each emulator a channel of its own.",
+                    file=sys.stderr, flush=True,
+                )
             time.sleep(POLL)
     except KeyboardInterrupt:
         pass
@@ -129,7 +140,8 @@ def main(args: argparse.Namespace) -> int:
         f"{emulator.cycles} cycles, {emulator.commands} position commands, "
         f"{emulator.rejected_frames} rejected frames, {emulator.saturated_frames} saturated readings, "
         f"longest gap between state cycles {emulator.longest_cycle_gap * 1e3:.1f} ms"
-        + (", real-time" if emulator.is_realtime else ""),
+        + (", real-time" if emulator.is_realtime else "")
+        + (f", {emulator.foreign_frames} frames of another arm" if emulator.foreign_frames else ""),
         file=sys.stderr,
     )
     error = emulator.error or (world.error if world is not None else None)

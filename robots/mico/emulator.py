@@ -18,6 +18,7 @@ shut down; nothing is sent or answered any more) and the servos stop.
 
 from __future__ import annotations
 
+import collections
 import contextlib
 import dataclasses
 import heapq
@@ -50,6 +51,8 @@ _YES, _NO = ("", "1", "true", "yes"), ("0", "false", "no")
 
 # The longest injected delay [s]: a minute is far past every timeout of PROTOCOL.md.
 MAX_FAULT_DELAY = 60.0
+# Own frames remembered to tell their loopback from another arm's: a second of frames.
+_OWN_FRAMES_KEPT = 1000
 
 @dataclasses.dataclass(frozen=True)
 class FaultPlan:
@@ -221,6 +224,15 @@ class ArmEmulator:
         self.rejected_frames = 0
         self.saturated_frames = 0
         self.longest_cycle_gap = 0.0
+        # Arm frames heard that this emulator did not send (UDP multicast loops its own
+        # back; the virtual bus does not): another arm answers on the channel.
+        self.frames_sent = 0
+        self.foreign_frames = 0
+        # The last frames sent, oldest first; of each, how many are not yet heard back
+        # and how many are (the loopback comes in the order of sending).
+        self._own_sent: collections.deque[tuple[int, bytes]] = collections.deque()
+        self._own_pending: collections.Counter[tuple[int, bytes]] = collections.Counter()
+        self._own_heard: collections.Counter[tuple[int, bytes]] = collections.Counter()
         self._last_cycle = 0.0
         self.error: BaseException | None = None
         self._last_command = 0.0
@@ -347,7 +359,8 @@ class ArmEmulator:
     def _handle(self, message: can.Message, now: float) -> None:
         """Answers one frame from the PC; frames not for the arm are ignored."""
         if message.arbitration_id >> 8 & 0xFF != p.PC:
-            return  # not from the PC: the arm's own frames (UDP multicast loops them back)
+            self._hear_arm_frame(message)  # its own (UDP multicast loops them back), or another arm's
+            return
         try:
             frame = p.decode(message)
         except ProtocolError:
@@ -429,4 +442,31 @@ class ArmEmulator:
 
     def _send(self, message: can.Message) -> None:
         if not self.faults.bus_gone:
+            self._remember_own(message)  # first: its loopback can arrive before send returns
             self._bus.send(message)
+
+    def _remember_own(self, message: can.Message) -> None:
+        key = (message.arbitration_id, bytes(message.data))
+        self.frames_sent += 1
+        self._own_sent.append(key)
+        self._own_pending[key] += 1
+        if len(self._own_sent) > _OWN_FRAMES_KEPT:
+            old = self._own_sent.popleft()  # heard back already, or never to be
+            counts = self._own_heard if self._own_heard[old] > 0 else self._own_pending
+            counts[old] -= 1
+            if not counts[old]:
+                del counts[old]
+
+    def _hear_arm_frame(self, message: can.Message) -> None:
+        """Counts ``message`` in :attr:`foreign_frames` unless it is one this emulator sent.
+
+        A lower bound: another arm's frame equal to one of ours counts as ours. Frames at
+        rest are equal, the heartbeats carry each arm's cycle count: an emulator started
+        after another hears that one's heartbeats (counts it has not reached) as foreign.
+        """
+        key = (message.arbitration_id, bytes(message.data))
+        if self._own_pending[key] > 0:
+            self._own_pending[key] -= 1
+            self._own_heard[key] += 1
+        else:
+            self.foreign_frames += 1
