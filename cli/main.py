@@ -4,14 +4,16 @@ Each command lives in its own module, which provides
 ``register(subparsers) -> None``; the parser it adds sets ``func=handler`` where
 ``handler(args) -> int`` returns the exit code. Errors of the project's packages (all
 derive from :class:`robots.errors.ProjectError`) end the command with one line on stderr
-and exit code 2. SIGTERM ends a command as Ctrl-C does (exit 143), so its ``finally``
-blocks run: a local meshcat server it started is closed.
+and exit code 2, as does an ``OSError`` (a full disk, a permission, a device gone: the
+machine's state, named with its file). SIGTERM ends a command as Ctrl-C does (exit 143), so
+its ``finally`` blocks run: a local meshcat server it started is closed.
 """
 
 from __future__ import annotations
 
 import argparse
 import contextlib
+import gc
 import importlib
 import signal
 import sys
@@ -39,6 +41,13 @@ COMMAND_MODULES: tuple[str, ...] = (
 def one_line(exc: BaseException) -> str:
     """The error's message on one line (a message from a library may span several)."""
     return "; ".join(part.strip() for part in str(exc).splitlines() if part.strip())
+
+
+def os_error_line(exc: OSError) -> str:
+    """An ``OSError`` as one line: its reason and the file(s) it names."""
+    names = [repr(str(n)) for n in (exc.filename, exc.filename2) if n is not None]
+    reason = exc.strerror or one_line(exc) or type(exc).__name__
+    return f"{reason}: {' -> '.join(names)}." if names else f"{reason}."
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -75,14 +84,18 @@ def main(argv: Sequence[str] | None = None) -> int:
         with _sigterm_unwinds():
             return int(args.func(args) or 0)
     except ProjectError as exc:  # the root of every package's errors
-        print(f"twin {args.command}: error: {one_line(exc)}", file=sys.stderr)
-        return 2
+        code, line = 2, f"error: {one_line(exc)}"
+    except OSError as exc:
+        code, line = 2, f"error: {os_error_line(exc)}"
     except Terminated:
-        print(f"twin {args.command}: terminated", file=sys.stderr)
-        return 143
+        code, line = 143, "terminated"
     except KeyboardInterrupt:
-        print(f"twin {args.command}: interrupted", file=sys.stderr)
-        return 130
+        code, line = 130, "interrupted"
+    # What the command left behind goes now, with the exception's frames, so that its
+    # warnings (python-can's "bus was not properly shut down") stand above the last line.
+    gc.collect()
+    print(f"twin {args.command}: {line}", file=sys.stderr)
+    return code
 
 
 if __name__ == "__main__":

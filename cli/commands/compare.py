@@ -12,12 +12,14 @@ from __future__ import annotations
 
 import argparse
 
+from cli.commands.common import description
+
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     p = subparsers.add_parser(
         "compare",
         help="compare two methods subject by subject over one or more experiment runs",
-        description=__doc__.splitlines()[0],
+        description=description(__doc__),
     )
     p.add_argument("results", nargs="+", metavar="RESULTS_JSON",
                    help="results.json files written by `twin experiment`")
@@ -27,9 +29,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def main(args: argparse.Namespace) -> int:
-    from learning.study.pooling import load_sessions, markdown, paired_differences
+    from learning.study.pooling import load_sessions, markdown, other_methods, paired_differences
 
     a, b = args.methods
-    rows = paired_differences(load_sessions(args.results), a, b)
-    print(markdown(rows, a, b), end="")
+    sessions = load_sessions(args.results)
+    rows = paired_differences(sessions, a, b)
+    print(markdown(rows, a, b) + other_methods(sessions, a, b), end="")
     return 0

@@ -7,13 +7,18 @@ import signal
 import sys
 import time
 
-from cli.commands.common import non_negative_float, non_negative_int, positive_float, positive_int
+from cli.commands.common import int_in_range, non_negative_float, positive_float, seed_int
+from robots.mico.bus import MAX_BITRATE, MIN_BITRATE
+from robots.mico.emulator import MAX_FAULT_DELAY
 from robots.mico.errors import EmulatorStopped
 from twin.humans import HUMANS
 from twin.scene import BOARDS
 
 # How often the command looks at the emulator and the clock [s].
 POLL = 0.01
+# Frames not its own an emulator hears before it warns: a tenth of a second of another
+# arm's state frames (7 a cycle at 100 Hz).
+FOREIGN_FRAMES = 70
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -38,7 +43,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         help="channel on that interface: udp_multicast GROUP[:PORT] (e.g. 239.74.163.2:43113), socketcan vcan0",
     )
     p.add_argument(
-        "--bitrate", type=positive_int, default=1_000_000, help="bus bitrate [bit/s] (default: 1000000)"
+        "--bitrate", type=int_in_range(MIN_BITRATE, MAX_BITRATE), default=MAX_BITRATE,
+        help=f"bus bitrate [bit/s], {MIN_BITRATE}..{MAX_BITRATE} (default: {MAX_BITRATE})",
     )
     p.add_argument(
         "--world", choices=BOARDS, default=None, metavar="BOARD",
@@ -53,7 +59,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     p.add_argument(
         "--fault", action="append", default=[], metavar="KEY=VALUE",
-        help="inject a fault (repeatable): drop=RATE (0..1), delay=SECONDS (finite, >= 0), "
+        help=f"inject a fault (each key once): drop=RATE (0..1), delay=SECONDS (0..{MAX_FAULT_DELAY:g}), "
         "corrupt=RATE (0..1), actuator=JOINT[:CODE] (joint 1-6, CODE the error bits of robots/mico/PROTOCOL.md), bus-gone[=yes|no]",
     )
     p.add_argument(
@@ -66,7 +72,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "(root or CAP_SYS_NICE): it stands in for the gateway's own microcontroller (default: on)",
     )
     p.add_argument(
-        "--seed", type=non_negative_int, default=0,
+        "--seed", type=seed_int, default=0,
         help="seed of the fault injection and the --world's person (>= 0; default: 0)",
     )
     p.set_defaults(func=main)
@@ -101,7 +107,7 @@ def main(args: argparse.Namespace) -> int:
         emulator = ArmEmulator(config, seed=args.seed, realtime=args.realtime)
         what = "the arm alone"
     start = time.monotonic()
-    injected = False
+    injected = warned = False
     running = world if world is not None else emulator
     signal.signal(signal.SIGTERM, _interrupt)  # `kill` stops it as Ctrl-C does
     try:
@@ -117,6 +123,14 @@ def main(args: argparse.Namespace) -> int:
                 injected = True
             if not running.is_running:
                 break
+            if not warned and emulator.foreign_frames > FOREIGN_FRAMES:
+                warned = True
+                print(
+                    f"twin emulate-arm: warning: another arm answers on {args.can_interface}:"
+                    f"{channel_name(config)} ({emulator.foreign_frames} frames this emulator did not "
+                    "send); a run on it hears both. Give each emulator a channel of its own.",
+                    file=sys.stderr, flush=True,
+                )
             time.sleep(POLL)
     except KeyboardInterrupt:
         pass
@@ -126,7 +140,8 @@ def main(args: argparse.Namespace) -> int:
         f"{emulator.cycles} cycles, {emulator.commands} position commands, "
         f"{emulator.rejected_frames} rejected frames, {emulator.saturated_frames} saturated readings, "
         f"longest gap between state cycles {emulator.longest_cycle_gap * 1e3:.1f} ms"
-        + (", real-time" if emulator.is_realtime else ""),
+        + (", real-time" if emulator.is_realtime else "")
+        + (f", {emulator.foreign_frames} frames of another arm" if emulator.foreign_frames else ""),
         file=sys.stderr,
     )
     error = emulator.error or (world.error if world is not None else None)

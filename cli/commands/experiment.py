@@ -20,10 +20,11 @@ import os
 from cli.commands.common import (
     add_learner_arguments,
     add_viewer_arguments,
+    description,
+    int_in_range,
     learner_options,
-    non_negative_int,
-    positive_int,
     rehearsal_summary,
+    seed_int,
     session_viewer,
 )
 
@@ -34,17 +35,17 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p = subparsers.add_parser(
         "experiment",
         help="run the paper's experiment (every board, method and subject) in parallel",
-        description=__doc__.splitlines()[0],
+        description=description(__doc__),
     )
     p.add_argument("--boards", nargs="+", metavar="BOARD", help="boards (default: walled open)")
     p.add_argument("--methods", nargs="+", metavar="METHOD", help="methods (default: evl bayes fixed)")
-    p.add_argument("--subjects", type=positive_int, help="subjects per board and method (default: 15)")
-    p.add_argument("--iterations", type=positive_int, help="most training episodes per session (default: 15)")
+    p.add_argument("--subjects", type=int_in_range(1, 1000), help="subjects per board and method (default: 15)")
+    p.add_argument("--iterations", type=int_in_range(1, 1000), help="most training episodes per session (default: 15)")
     seeds = p.add_mutually_exclusive_group()
-    seeds.add_argument("--seed", type=non_negative_int, default=0, help="random seed (default: 0)")
-    seeds.add_argument("--seeds", type=non_negative_int, nargs="+", metavar="S",
+    seeds.add_argument("--seed", type=seed_int, default=0, help="random seed (default: 0)")
+    seeds.add_argument("--seeds", type=seed_int, nargs="+", metavar="S",
                        help="a sweep: one experiment per seed into DIR/seed_S, pooled into DIR/pooled.md")
-    p.add_argument("--workers", type=positive_int, default=None,
+    p.add_argument("--workers", type=int_in_range(1, 10**6), default=None,
                    help=f"sessions at a time (default and at most: all cores, {os.cpu_count()}, "
                    "or the Ray cluster's CPUs, and the sessions to run)")
     p.add_argument("--ray", metavar="ADDRESS",
@@ -52,7 +53,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                    "auto (the cluster this machine joined), ray://HOST:10001 (a remote one); "
                    "needs pip install 'mico-board-twin[cluster]'")
     p.add_argument("--quick", action="store_true",
-                   help="2 subjects, 3 iterations of 20 s: checks the pipeline in a few minutes")
+                   help="2 subjects, 3 iterations of 20 s: checks the whole pipeline in about 30 s "
+                   "(docs/experiment.md)")
     p.add_argument("--out", required=True, metavar="DIR",
                    help="experiment folder to write, or an interrupted run's folder to resume")
     add_learner_arguments(p)
@@ -69,7 +71,7 @@ def main(args: argparse.Namespace) -> int:
     from pathlib import Path
 
     from learning.study.experiment import ExperimentConfig, check_view_session, session_key
-    from twin.outputs import check_writable_folder
+    from twin.outputs import lock_folder
 
     config = ExperimentConfig.quick() if args.quick else ExperimentConfig()
     given = {
@@ -83,13 +85,15 @@ def main(args: argparse.Namespace) -> int:
     config = dataclasses.replace(config, **{k: v for k, v in given.items() if v is not None})
     key = check_view_session(config, args.view_session) if args.view_session else session_key(config.sessions()[0])
     new_folder = not Path(args.out).exists()
-    check_writable_folder(args.out, "Experiment folder")  # before the sessions start
+    lock = lock_folder(args.out, "Experiment folder")  # before the sessions start
     try:
         minutes, sessions = _run(args, config, key)
     except BaseException:
-        if new_folder and Path(args.out).is_dir() and not any(Path(args.out).iterdir()):
-            Path(args.out).rmdir()  # a run that never started leaves no folder
+        if new_folder:
+            lock.remove_folder_if_unused()  # a run that never started leaves no folder
         raise
+    finally:
+        lock.release()  # a no-op after remove_folder_if_unused
     rehearsal = f"{rehearsal_summary(sessions)}; " if config.rehearsal_steps else ""
     print(f"experiment_minutes: {minutes:.1f}; {rehearsal}wrote {args.out}")
     return 0

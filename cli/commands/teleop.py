@@ -5,9 +5,10 @@ from __future__ import annotations
 import argparse
 import sys
 
-from cli.commands.common import add_viewer_arguments, finite_float, make_viewer, non_negative_int, viewing
+from cli.commands.common import Terminated, add_viewer_arguments, finite_float, make_viewer, seed_int, viewing
 from control.errors import InputError
 from control.teleop.inputs import INPUT_FORMS, InputSpec, parse_input
+from control.teleop.keyboard import HELP as KEYBOARD_HELP
 from twin.policies import POLICIES
 from twin.scene import BOARDS
 from twin.task import CONTROL_TIMESTEP, EPISODE_STEPS
@@ -32,8 +33,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         description=(
             "Steer the human's edge of the board yourself in real time (20 Hz) while the robot "
             "policy holds the other edge. The episode ends when the ball falls, after --seconds, "
-            "or on q / Ctrl-C; the recording is complete in every case. The UDP datagram "
-            "format is in control/teleop/PROTOCOL.md."
+            "or on q / Ctrl-C; the recording is complete in every case. Keyboard: "
+            f"{KEYBOARD_HELP}. The UDP datagram format is in control/teleop/PROTOCOL.md."
         ),
     )
     p.add_argument("--board", choices=BOARDS, default="open", help="board (default: open)")
@@ -57,7 +58,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "--seconds", type=session_seconds, default=EPISODE_STEPS * CONTROL_TIMESTEP,
         help=f"length of the session [s], at most {MAX_SECONDS:g} (default: {EPISODE_STEPS * CONTROL_TIMESTEP:g}, the paper's episode)",
     )
-    p.add_argument("--seed", type=non_negative_int, default=0, help="random seed (default: 0)")
+    p.add_argument("--seed", type=seed_int, default=0, help="random seed (default: 0)")
     add_viewer_arguments(p, pace=False)  # the teleop loop paces itself in real time
     p.set_defaults(func=main)
 
@@ -93,4 +94,9 @@ def main(args: argparse.Namespace) -> int:
     finally:
         human.close()
     print(summary.line(), flush=True)
+    # The recording is whole; the exit code still says how the session ended, as twin run's.
+    if summary.stop_reason == "Ctrl-C":
+        raise KeyboardInterrupt
+    if summary.stop_reason == "SIGTERM":
+        raise Terminated
     return 0

@@ -15,30 +15,33 @@ import argparse
 from cli.commands.common import (
     add_learner_arguments,
     add_viewer_arguments,
+    description,
+    int_in_range,
     learner_options,
-    non_negative_int,
-    positive_int,
     rehearsal_summary,
+    seed_int,
     session_viewer,
 )
+from twin.task import MAX_EPISODE_STEPS
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     p = subparsers.add_parser(
         "train",
         help="train the robot with one simulated subject (one session)",
-        description=__doc__.splitlines()[0],
+        description=description(__doc__),
     )
     p.add_argument("--board", default="open", help="walled or open (default: open)")
     p.add_argument("--method", default="evl", help="evl, bayes or fixed (default: evl)")
-    p.add_argument("--subject", type=non_negative_int, default=0, help="subject index (default: 0)")
-    p.add_argument("--seed", type=non_negative_int, default=0, help="random seed (default: 0)")
+    p.add_argument("--subject", type=int_in_range(0, 10_000), default=0, help="subject index (default: 0)")
+    p.add_argument("--seed", type=seed_int, default=0, help="random seed (default: 0)")
     p.add_argument("--out", required=True, metavar="DIR", help="session folder to write")
     add_learner_arguments(p)
     # Defaults stay with learning.study.session.SessionConfig; importing it here would load
     # torch for every twin command.
-    p.add_argument("--iterations", type=positive_int, help="most training episodes (default: 15)")
-    p.add_argument("--steps", type=positive_int, help="control steps of 0.05 s per episode (default: 800)")
+    p.add_argument("--iterations", type=int_in_range(1, 1000), help="most training episodes (default: 15)")
+    p.add_argument("--steps", type=int_in_range(1, MAX_EPISODE_STEPS),
+                   help=f"control steps of 0.05 s per episode, at most {MAX_EPISODE_STEPS} (default: 800)")
     # Training runs as fast as it goes; the view fast-forwards (frames drop, never the run).
     add_viewer_arguments(p, pace=False)
     p.set_defaults(func=main)
@@ -48,15 +51,16 @@ def main(args: argparse.Namespace) -> int:
     from tqdm import tqdm
 
     from learning.study.session import SessionConfig, run_session
-    from twin.outputs import check_writable_folder
+    from twin.outputs import lock_folder
 
     lengths = {"iterations": args.iterations, "steps": args.steps, "validation_steps": args.steps}
     config = SessionConfig(
         args.board, args.method, args.subject, seed=args.seed, **learner_options(args),
         **{k: v for k, v in lengths.items() if v is not None},
     )
-    check_writable_folder(args.out, "Session folder")  # before the progress bar starts
-    with session_viewer(args) as viewer_factory, tqdm(total=config.iterations + 1, unit="episode") as bar:
+    # Checked and held before the progress bar starts: a second train into it is refused.
+    with lock_folder(args.out, "Session folder"), session_viewer(args) as viewer_factory, \
+            tqdm(total=config.iterations + 1, unit="episode") as bar:
         def report(row: dict) -> None:
             bar.set_postfix(U=f"{row['U']:.1f}", stopped=row["stopped"])
             bar.update(1)

@@ -31,7 +31,6 @@ import contextlib
 import dataclasses
 import json
 import os
-import shutil
 import sys
 import time
 from pathlib import Path
@@ -43,7 +42,7 @@ from tqdm import tqdm
 from learning.errors import InvalidParameterError, StudyEngineError
 from learning.evl.reward import METHODS
 from learning.study.session import SessionConfig
-from learning.study.folder import check_folder, claim_folder, finished_session
+from learning.study.folder import check_folder, claim_folder, finished_session, set_aside
 from twin.outputs import write_atomic, write_json_atomic
 from twin.scene import BOARDS
 
@@ -281,6 +280,9 @@ def markdown_table(summary: dict[str, Any], paper: bool = True) -> str:
 
 
 EXPERIMENT_FILE = "experiment.json"
+# results.json names its format; files of older runs have neither key (read as version 1).
+RESULTS_FORMAT = "twin-experiment-results"
+RESULTS_VERSION = 1
 
 
 def run_experiment(
@@ -371,7 +373,7 @@ def run_sessions(
     ready: Callable[[], None] = lambda: None,
     view: tuple[str, Callable[[Any], Any]] | None = None,
 ) -> dict[str, Any]:
-    """Runs each ``(config, folder)`` of ``jobs`` (any folder there first removed) on the
+    """Runs each ``(config, folder)`` of ``jobs`` (any folder there first set aside) on the
     process pool or on Ray, with one progress bar; returns the engine and its workers.
     ``ready`` is called once the engine is up, before any session starts; the session
     ``view`` names (:func:`session_key`) gets its viewer factory.
@@ -391,8 +393,9 @@ def run_sessions(
         engine["workers"] = used
         ready()
         for _, folder in jobs:
-            if folder.exists():
-                shutil.rmtree(folder)  # an unfinished session, run again from the start
+            aside = set_aside(folder)  # an unfinished session, run again from the start
+            if aside is not None:
+                note(f"kept the files of the unfinished session {folder} in {aside.name}")
         with tqdm(total=expected, unit="episode", disable=not progress, smoothing=0.05) as bar:
 
             def finished(i: int) -> None:
@@ -455,6 +458,8 @@ def _write_results(
     results.sort(key=lambda r: (r["config"]["board"], r["config"]["method"], r["config"]["subject"]))
     summary = summarize(results)
     report = {
+        "format": RESULTS_FORMAT,
+        "version": RESULTS_VERSION,
         "config": dataclasses.asdict(config),
         **engine,
         "experiment_minutes": round(minutes, 2),

@@ -36,6 +36,7 @@ goal and the policy's goal.
 from __future__ import annotations
 
 import dataclasses
+import io
 import os
 import time
 from pathlib import Path
@@ -65,7 +66,7 @@ from learning.agent.reward_env import (
 from learning.evl.smbi import Smbi
 from twin.gym_env import BoardEnv
 from twin.observers import StepObserver
-from twin.outputs import check_writable_folder, write_json_atomic
+from twin.outputs import check_writable_folder, write_atomic, write_json_atomic
 from twin.recording import Episode, EpisodeRecording, open_recording_folder, read_episode
 from twin.scene import check_board
 
@@ -212,10 +213,11 @@ class _StopWhen(BaseCallback):
 def save_reward_map(
     path: Path, grid: StateGrid, values: np.ndarray, method: str, episodes: int, **distributions: np.ndarray
 ) -> Path:
-    """Writes a reward over the grid (and the distributions it was built from) as ``.npz``."""
-    path.parent.mkdir(parents=True, exist_ok=True)
+    """Writes a reward over the grid (and the distributions it was built from) as ``.npz``,
+    whole or not at all (:func:`twin.outputs.write_atomic`; OutputWriteError on a full disk)."""
+    buffer = io.BytesIO()
     np.savez_compressed(
-        path,
+        buffer,
         values=values,
         x_range=np.array(grid.x_range),
         y_range=np.array(grid.y_range),
@@ -223,7 +225,7 @@ def save_reward_map(
         episodes=np.array(episodes),
         **distributions,
     )
-    return path
+    return write_atomic(path, buffer.getvalue(), "Reward map")
 
 
 def _save_map(reward: RewardMap, path: Path) -> Path:
@@ -427,7 +429,9 @@ class Session:
         else:
             while not self.over:
                 self.play_episode()
-        self.model.save(self.out / "policy.zip")
+        buffer = io.BytesIO()
+        self.model.save(buffer)
+        write_atomic(self.out / "policy.zip", buffer.getvalue(), "Policy")
 
     def validate(self, env: BoardEnv | None = None) -> dict[str, Any]:
         """The validation episode: the policy frozen and deterministic, held at the last
