@@ -414,12 +414,16 @@ class EpisodeRecording:
     def on_reset(self, physics: Any) -> None:
         self.recorder = new_recorder(self.env, dict(self.meta))
         self.append()
-        if isinstance(self.target, RecordingFolder):
-            # dm_control keeps the episode's length private; the first row and the rest.
-            self.target.reserve_episode(self.recorder, 1 + getattr(self.env, "_step_limit", float("inf")))
 
     def on_step(self, physics: Any) -> None:
         self.append()
+
+    def reserve(self) -> None:
+        """Sets aside the disk space of a whole episode in the target folder, so that a full
+        disk stops a run before the episode, not after it (:meth:`RecordingFolder.reserve_episode`)."""
+        if isinstance(self.target, RecordingFolder):
+            # dm_control keeps the episode's length private; the first row and the rest.
+            self.target.reserve_episode(self.recorder, 1 + getattr(self.env, "_step_limit", float("inf")))
 
     def append(self, **measured: Any) -> None:
         """Adds the environment's current step; ``measured`` as in :func:`record_row`."""

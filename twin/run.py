@@ -81,6 +81,8 @@ def run_episode(
     chain = ([recording] if recording is not None else []) + list(observers)
     for obs in chain:
         obs.on_reset(env.physics)
+    if recording is not None:
+        recording.reserve()
     try:
         while not ts.last():
             ts = env.step(policy(ts.observation))
