@@ -13,6 +13,7 @@ import pytest
 
 from robots.mico.bus import bus_config, channel_name, split_udp_channel
 from robots.mico.can_arm import CanMico
+from robots.mico.config import CanArmConfig
 from robots.mico.errors import ConfigError, connection_hint
 
 pytestmark = pytest.mark.timeout(60)
@@ -60,7 +61,7 @@ def test_the_client_drives_an_emulator_in_another_process() -> None:
     emulator = subprocess.Popen([sys.executable, "-c", script], stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
     try:
         assert emulator.stdout.readline().strip() == "ready"
-        with CanMico("udp_multicast", channel, control_dt=0.01) as arm:
+        with CanMico(CanArmConfig("udp_multicast", channel, control_dt=0.01)) as arm:
             start = arm.read_state().position
             goal = start + np.deg2rad([3, -3, 3, 5, -5, 5])
             for _ in range(60):

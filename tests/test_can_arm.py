@@ -18,6 +18,7 @@ import pytest
 from robots.mico import JOINT_LOWER, JOINT_UPPER, VELOCITY_LIMIT
 from robots.mico import protocol as p
 from robots.mico.can_arm import CanMico
+from robots.mico.config import CanArmConfig, EmulatorConfig
 from robots.mico.emulator import ArmEmulator
 from robots.mico.errors import (
     ActuatorFault,
@@ -71,7 +72,7 @@ def channel() -> str:
 
 @pytest.fixture
 def emulator(channel: str) -> Iterator[ArmEmulator]:
-    with ArmEmulator({"interface": "virtual", "channel": channel}, seed=0) as emulator:
+    with ArmEmulator({"interface": "virtual", "channel": channel}, EmulatorConfig(seed=0)) as emulator:
         yield emulator
 
 
@@ -84,7 +85,7 @@ def spy(channel: str, emulator: ArmEmulator) -> Iterator[Spy]:
 
 @pytest.fixture
 def arm(channel: str, emulator: ArmEmulator, spy: Spy) -> Iterator[CanMico]:
-    arm = CanMico("virtual", channel, control_dt=DT)
+    arm = CanMico(CanArmConfig("virtual", channel, control_dt=DT))
     arm.connect()
     yield arm
     arm.disconnect()
@@ -312,14 +313,14 @@ def test_a_failing_bus_becomes_a_connection_error(arm: CanMico, emulator: ArmEmu
 
 
 def test_a_bus_that_cannot_open_is_a_connection_error_with_a_hint() -> None:
-    arm = CanMico("socketcan", "can7", bitrate=500_000)
+    arm = CanMico(CanArmConfig("socketcan", "can7", bitrate=500_000))
     with pytest.raises(ConnectionError, match=r"channel='can7' bitrate=500000: check .*can7 up.*wiring"):
         arm.connect()
     assert not arm.is_connected
 
 
 def test_connect_without_a_gateway_times_out(channel: str) -> None:
-    arm = CanMico("virtual", channel, connect_timeout=0.1)
+    arm = CanMico(CanArmConfig("virtual", channel, connect_timeout=0.1))
     with pytest.raises(GatewayLost, match="nothing at all heard"):
         arm.connect()
     assert not arm.is_connected
@@ -331,8 +332,8 @@ def test_connect_refuses_a_faulted_arm_unless_asked_to_clear(
     emulator.inject(actuator_fault=2)
     time.sleep(0.03)
     with pytest.raises(ActuatorFault, match="joint_2"):
-        CanMico("virtual", channel).connect()
-    with CanMico("virtual", channel, clear_faults=True) as arm:
+        CanMico(CanArmConfig("virtual", channel)).connect()
+    with CanMico(CanArmConfig("virtual", channel, clear_faults=True)) as arm:
         arm.send_targets(arm.read_state().position)
     assert emulator.latched_faults == {}
 
@@ -363,7 +364,7 @@ def test_stop_from_a_signal_handler_ends_a_send_loop(
 
 
 def test_stop_works_in_any_state(channel: str, emulator: ArmEmulator) -> None:
-    arm = CanMico("virtual", channel)
+    arm = CanMico(CanArmConfig("virtual", channel))
     arm.stop()  # never connected
     arm.connect()
     arm.stop()
@@ -403,8 +404,8 @@ def _within(seconds: float, condition) -> bool:
 
 
 def test_the_pc_heartbeat_keeps_the_servos_on_while_idle(channel: str) -> None:
-    with ArmEmulator({"interface": "virtual", "channel": channel}, pc_timeout=0.25) as emulator:
-        with CanMico("virtual", channel) as arm:
+    with ArmEmulator({"interface": "virtual", "channel": channel}, EmulatorConfig(pc_timeout=0.25)) as emulator:
+        with CanMico(CanArmConfig("virtual", channel)) as arm:
             time.sleep(0.4)
             arm.read_state()
             assert emulator.servo_on and not emulator.pc_lost

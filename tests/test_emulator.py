@@ -14,6 +14,7 @@ import pytest
 from cli import main as cli
 from robots.mico import JOINT_UPPER
 from robots.mico import protocol as p
+from robots.mico.config import EmulatorConfig
 from robots.mico.emulator import ArmEmulator, FaultPlan
 from robots.mico.errors import ConfigError, ProtocolError, UnknownNameError
 
@@ -65,7 +66,7 @@ def pc(channel: str) -> Iterator[Pc]:
 
 @pytest.fixture
 def emulator(channel: str, pc: Pc) -> Iterator[ArmEmulator]:
-    with ArmEmulator({"interface": "virtual", "channel": channel}, seed=0) as emulator:
+    with ArmEmulator({"interface": "virtual", "channel": channel}, EmulatorConfig(seed=0)) as emulator:
         yield emulator
 
 
@@ -136,7 +137,7 @@ def test_watchdog_holds_the_arm_100_ms_after_the_last_command(
 
 
 def test_servos_stop_without_the_pc_heartbeat(channel: str, pc: Pc) -> None:
-    with ArmEmulator({"interface": "virtual", "channel": channel}, pc_timeout=0.1):
+    with ArmEmulator({"interface": "virtual", "channel": channel}, EmulatorConfig(pc_timeout=0.1)):
         pc.start_servo()
         beat = pc.wait_for(lambda f: isinstance(f, p.ArmHeartbeat) and not f.servo_on, 0.3)
         assert beat.pc_lost

@@ -16,7 +16,8 @@ import twin
 from cli.main import main
 from control.human import ScriptedHuman
 from twin.camera.calibration import CameraCalibration
-from twin.hardware.episode import Mirror
+from twin.hardware.mirror import Mirror
+from twin.policies import level_command
 from twin.recording import read_episode
 
 
@@ -37,7 +38,7 @@ def test_the_mirror_predicts_an_identical_twin_to_within_millimetres():
         )
         if step > 5:
             ball_gaps.append(gap.ball)
-        q = mirror.task.command_robot(twin.policies.level_command(mirror.observation))
+        q = mirror.task.command_robot(level_command(mirror.observation))
         mirror.predict(q)
         world.task.command_human(world.physics)
         world.physics.data.ptr.ctrl[world.physics.arm_ctrl] = q
@@ -134,13 +135,15 @@ def test_twin_run_against_twin_emulate_arm_in_another_process_completes_an_episo
     assert np.max(np.abs(episode["joint_positions"][-1] - episode["joint_targets"][-1])) < np.deg2rad(5)
 
 
-def test_a_sim_camera_without_an_emulated_world_is_one_clear_line(monkeypatch, capsys):
-    monkeypatch.setattr("cli.commands.run_can.WORLD_WAIT", 0.3)
-    argv = ["run", "--backend", "can", "--can-interface", "udp_multicast", "--can-channel",
-            _free_udp_channel(), "--camera", "sim", "--board", "walled"]
-    assert main(argv) == 2
-    err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and "no world heard from an emulator" in err[0] and "twin emulate-arm --world walled" in err[0]
+def test_a_sim_camera_without_an_emulated_world_says_what_to_start():
+    from robots.mico.config import CanArmConfig
+    from twin.hardware.errors import HardwareError
+    from twin.hardware.run import HardwareConfig, hardware_rig
+
+    config = HardwareConfig("walled", CanArmConfig("udp_multicast", _free_udp_channel()), "sim", world_wait=0.3)
+    with pytest.raises(HardwareError, match="no world heard from an emulator.*twin emulate-arm --world walled"):
+        with hardware_rig(config):
+            pass
 
 
 @pytest.mark.parametrize("camera", ["7", "broken.mp4"], ids=["no-device", "broken-video"])

@@ -56,23 +56,39 @@ def test_no_module_imports_a_higher_layer(module):
     assert not upward, "imports against " + " < ".join(LAYERS) + ":\n" + "\n".join(upward)
 
 
-def test_no_two_modules_import_each_other_at_load_time():
-    modules = _modules()
-    graph: dict[str, set[str]] = {}
-    for module, path in modules.items():
-        targets = set()
-        for _, name in _imports(path, top_level_only=True):
-            while name and name not in modules:
-                name = name.rpartition(".")[0]
-            if name and name != module:
-                targets.add(name)
-        graph[module] = targets
+def _imported_modules(path: Path, modules: dict[str, Path]) -> set[str]:
+    """The project's modules ``path`` imports: at load time, inside functions, and by
+    importlib's strings. ``from pkg import mod`` is the module ``pkg.mod`` (the package's
+    ``__init__`` runs first, but importing a sibling is no circle through it);
+    ``from pkg import name`` is ``pkg``."""
+    tree = ast.parse(path.read_text(), str(path))
+    names = []
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Import):
+            names += [a.name for a in node.names]
+        elif isinstance(node, ast.ImportFrom) and node.level == 0 and node.module:
+            names += [f"{node.module}.{a.name}" if f"{node.module}.{a.name}" in modules else node.module for a in node.names]
+        elif isinstance(node, ast.Constant) and isinstance(node.value, str) and _ENTRY.match(node.value):
+            names.append(node.value.split(":")[0])
+    found = set()
+    for name in names:
+        while name and name not in modules:
+            name = name.rpartition(".")[0]
+        if name:
+            found.add(name)
+    return found
 
+
+def _import_graph(modules: dict[str, Path]) -> dict[str, set[str]]:
+    return {module: _imported_modules(path, modules) - {module} for module, path in modules.items()}
+
+
+def _cycles(graph: dict[str, set[str]]) -> list[list[str]]:
     def cycle_from(start: str) -> list[str] | None:
         stack, seen = [(start, [start])], set()
         while stack:
             node, trail = stack.pop()
-            for nxt in graph.get(node, ()):
+            for nxt in sorted(graph.get(node, ())):
                 if nxt == start:
                     return trail + [start]
                 if nxt not in seen:
@@ -80,8 +96,19 @@ def test_no_two_modules_import_each_other_at_load_time():
                     stack.append((nxt, trail + [nxt]))
         return None
 
-    cycles = [c for m in sorted(graph) if (c := cycle_from(m))]
-    assert not cycles, "file-level import circles:\n" + "\n".join(" -> ".join(c) for c in cycles)
+    return [c for m in sorted(graph) if (c := cycle_from(m))]
+
+
+def test_no_modules_import_each_other_in_a_circle():
+    cycles = _cycles(_import_graph(_modules()))
+    assert not cycles, "import circles (at load time or inside functions):\n" + "\n".join(" -> ".join(c) for c in cycles)
+
+
+def test_the_circle_test_sees_a_circle_through_an_import_inside_a_function(tmp_path):
+    (tmp_path / "a.py").write_text("import robots.b\n")
+    (tmp_path / "b.py").write_text("def f():\n    from robots.a import g\n")
+    modules = {"robots.a": tmp_path / "a.py", "robots.b": tmp_path / "b.py"}
+    assert _cycles(_import_graph(modules)) == [["robots.a", "robots.b", "robots.a"], ["robots.b", "robots.a", "robots.b"]]
 
 
 def test_the_layering_test_sees_an_upward_import(tmp_path):

@@ -14,7 +14,6 @@ import numpy as np
 
 from control.human import Human
 from twin.env import load
-from twin.registration import ENV_IDS, register  # noqa: F401 (the ids, registered by import twin)
 from twin.task import EPISODE_STEPS, RewardFn
 
 OBS_KEYS: tuple[str, ...] = (

@@ -202,12 +202,12 @@ def viewer_options(args: argparse.Namespace) -> dict:
     }
 
 
-def make_viewer(args: argparse.Namespace, env) -> list[StepObserver]:
+def make_viewer(args: argparse.Namespace, env, pace: bool = True) -> list[StepObserver]:
     """The viewer observers the arguments ask for (none without ``--meshcat``/``--meshcat-url``).
 
     Starts a :func:`twin.viewer.board_viewer` on ``env`` (a :func:`twin.load` environment)
-    and prints its URL; with ``--view-speed`` > 0 a :class:`robots.pacing.Pacer` holds the
-    run to that speed. A reward map on the task is drawn on the board, and with
+    and prints its URL; with ``--view-speed`` > 0 and ``pace`` a :class:`robots.pacing.Pacer`
+    holds the run to that speed (a loop that keeps wall-clock time itself passes False). A reward map on the task is drawn on the board, and with
     ``--reward-map`` the saved map of that file. The caller closes the observers when
     done (:func:`viewing`).
     """
@@ -222,7 +222,7 @@ def make_viewer(args: argparse.Namespace, env) -> list[StepObserver]:
         viewer.set_reward_map(*shown)
     print(f"meshcat: open {viewer.web_url} (zmq {viewer.connection.zmq_url})", flush=True)
     observers: list[StepObserver] = [viewer]
-    if getattr(args, "view_speed", 0) > 0:
+    if pace and getattr(args, "view_speed", 0) > 0:
         observers.append(Pacer(env.control_timestep() / args.view_speed))
     return observers
 

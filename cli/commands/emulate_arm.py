@@ -78,9 +78,11 @@ def _interrupt(signum: int, frame: object) -> None:
 
 def main(args: argparse.Namespace) -> int:
     from robots.mico.bus import bus_config, channel_name, favour_io_threads
-    from robots.mico.emulator import ArmEmulator, FaultPlan
+    from robots.mico.config import EmulatorConfig, FaultPlan
+    from robots.mico.emulator import ArmEmulator
 
     faults = FaultPlan.parse(args.fault)
+    emulation = EmulatorConfig(seed=args.seed, realtime=args.realtime)
     favour_io_threads()  # the CAN I/O thread gets the interpreter within 1 ms
     config = bus_config(args.can_interface, args.can_channel, args.bitrate)
     if args.world is not None:
@@ -91,14 +93,13 @@ def main(args: argparse.Namespace) -> int:
         human = make_human(args.human, args.seed, args.world)
         env = twin.load(args.world, seed=args.seed, human=human)
         world = WorldStandIn(
-            env, config, args.world, stream=WorldStream(world_address(config), args.world),
-            realtime=args.realtime,
+            env, config, args.world, emulation, stream=WorldStream(world_address(config), args.world)
         )
         emulator = world.emulator
         what = f"the {args.world} world ({args.human} {args.seed}), its state on {world.stream.address[0]}:{world.stream.address[1]}"
     else:
         world = None
-        emulator = ArmEmulator(config, seed=args.seed, realtime=args.realtime)
+        emulator = ArmEmulator(config, emulation)
         what = "the arm alone"
     start = time.monotonic()
     injected = False

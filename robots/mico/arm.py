@@ -31,8 +31,25 @@ class JointState:
     timestamp: float
 
 
+@dataclasses.dataclass(frozen=True)
+class LinkReport:
+    """What the link to a real arm saw (an arm behind a wire; the twin's has none).
+
+    Attributes:
+        feedback_gaps: Time between two state readings of a joint, as the PC took them in [s].
+        saturated_readings: State readings clamped to the wire's range.
+    """
+
+    feedback_gaps: np.ndarray
+    saturated_readings: int
+
+
 class Arm(abc.ABC):
     """A MICO arm, simulated or real."""
+
+    def link_report(self) -> LinkReport | None:
+        """What the link to the arm saw so far; None for an arm without one."""
+        return None
 
     @abc.abstractmethod
     def connect(self) -> None:

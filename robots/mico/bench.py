@@ -15,6 +15,7 @@ import numpy as np
 from robots.mico import protocol as p
 from robots.mico.bus import favour_io_threads
 from robots.mico.can_arm import CanMico
+from robots.mico.config import CanArmConfig
 from robots.mico.emulator import ArmEmulator
 from robots.mico.errors import MicoError
 from robots.pacing import Pacer
@@ -61,10 +62,11 @@ def bench_can(round_trips: int = 200) -> dict[str, float]:
 _EMULATOR = """
 import sys
 from robots.mico.bus import bus_config, favour_io_threads
+from robots.mico.config import EmulatorConfig
 from robots.mico.emulator import ArmEmulator
 from robots.mico.errors import MicoError
 favour_io_threads()
-with ArmEmulator(bus_config("udp_multicast", sys.argv[1]), realtime=sys.argv[2] == "1"):
+with ArmEmulator(bus_config("udp_multicast", sys.argv[1]), EmulatorConfig(realtime=sys.argv[2] == "1")):
     print("ready", flush=True)
     sys.stdin.read()
 """
@@ -101,7 +103,7 @@ def _feedback_gaps_ms(seconds: float, busy: int, realtime: bool = False) -> np.n
     try:
         assert emulator.stdout is not None and emulator.stdout.readline().strip() == "ready"
         favour_io_threads()
-        with CanMico("udp_multicast", channel, control_dt=0.05, realtime=realtime) as arm:
+        with CanMico(CanArmConfig("udp_multicast", channel, control_dt=0.05, realtime=realtime)) as arm:
             try:
                 _busy_main_thread(arm, seconds, work=0.6)
             except MicoError as exc:  # a tripped link is a figure too: its gaps are kept

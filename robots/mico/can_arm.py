@@ -27,15 +27,16 @@ from __future__ import annotations
 
 import threading
 import time
-from typing import Any, Callable
+from typing import Callable
 
 import can
 import numpy as np
 
 from robots.mico import local_emulators
 from robots.mico import protocol as p
-from robots.mico.arm import Arm, JointState
-from robots.mico.bus import bus_config, make_this_thread_realtime, open_bus
+from robots.mico.arm import Arm, JointState, LinkReport
+from robots.mico.bus import make_this_thread_realtime, open_bus
+from robots.mico.config import CanArmConfig
 from robots.mico.errors import (
     ActuatorFault,
     ArmStopped,
@@ -49,7 +50,6 @@ from robots.mico.errors import (
     NotConnectedError,
     ProtocolError,
     ReadingSaturated,
-    check_positive,
     check_targets,
 )
 from robots.mico.limits import (
@@ -78,18 +78,8 @@ class CanMico(Arm):
     """The real MICO, through a CAN gateway.
 
     Args:
-        interface: python-can interface, e.g. ``"socketcan"``, ``"pcan"``, ``"virtual"``.
-        channel: Channel on that interface, e.g. ``"can0"``.
-        bitrate: Bus bitrate [bit/s].
-        feedback_timeout: Longest time without a state from every joint [s].
-        control_dt: Time between two ``send_targets`` calls [s]; one step of the joint
-            speed limits is allowed per call.
-        connect_timeout: Longest wait for the servos to start and the first state [s].
-        heartbeat_period: Period of the PC heartbeat [s] (the gateway stops after 0.5 s).
-        clear_faults: Clear latched actuator faults when connecting.
-        realtime: Run the I/O thread (only it) at real-time priority, where allowed
-            (root or CAP_SYS_NICE; :func:`~robots.mico.bus.make_this_thread_realtime`).
-        **bus_kwargs: Further arguments of ``can.Bus``.
+        config: Which bus, the timeouts, the control period and the I/O's priority; see
+            :class:`~robots.mico.config.CanArmConfig`.
 
     Attributes:
         arm_holding: The arm's command watchdog holds it (no command for 100 ms).
@@ -98,37 +88,19 @@ class CanMico(Arm):
         is_realtime: The I/O thread got real-time priority.
     """
 
-    def __init__(
-        self,
-        interface: str,
-        channel: str,
-        bitrate: int = 1_000_000,
-        feedback_timeout: float = 0.05,
-        control_dt: float = 0.01,
-        connect_timeout: float = 1.0,
-        heartbeat_period: float = 0.1,
-        clear_faults: bool = False,
-        realtime: bool = False,
-        **bus_kwargs: Any,
-    ) -> None:
-        check_positive(
-            feedback_timeout=feedback_timeout,
-            control_dt=control_dt,
-            connect_timeout=connect_timeout,
-            heartbeat_period=heartbeat_period,
-        )
-        self.interface = interface
-        self.channel = channel
-        self.bitrate = bitrate
-        self.feedback_timeout = feedback_timeout
-        self.control_dt = control_dt
-        self.connect_timeout = connect_timeout
-        self.heartbeat_period = heartbeat_period
-        self.clear_faults = clear_faults
-        self.realtime = realtime
+    def __init__(self, config: CanArmConfig) -> None:
+        self.config = config
+        self.interface = config.interface
+        self.channel = config.channel
+        self.bitrate = config.bitrate
+        self.feedback_timeout = config.feedback_timeout
+        self.control_dt = config.control_dt
+        self.connect_timeout = config.connect_timeout
+        self.heartbeat_period = config.heartbeat_period
+        self.clear_faults = config.clear_faults
+        self.realtime = config.realtime
         self.is_realtime = False
-        self.bus_kwargs = bus_kwargs
-        self.bus_config = bus_config(interface, channel, bitrate, **bus_kwargs)
+        self.bus_config = config.bus
         self._bus: can.BusABC | None = None
         self._reader: threading.Thread | None = None
         self._running = False
@@ -180,6 +152,10 @@ class CanMico(Arm):
         """Time between two state frames of a joint, as the reader took them in [s]
         (the last ``GAPS_KEPT``, all joints)."""
         return self._gaps[: min(self._gap_count, GAPS_KEPT)].copy()
+
+    def link_report(self) -> LinkReport:
+        """The feedback gaps and the saturated readings of this connection."""
+        return LinkReport(self.feedback_gaps(), int(self.saturated_readings.sum()))
 
     def connect(self) -> None:
         """Opens the bus, starts the servos and waits for the first complete state.
@@ -515,7 +491,7 @@ class CanMico(Arm):
             self._fail(ActuatorFault(
                 f"{JOINT_NAMES[frame.joint - 1]} reports error {frame.code:#06x} "
                 f"({p.ErrorCode(frame.code)!r}); the arm stopped. Fix the cause, then connect "
-                "with CanMico(..., clear_faults=True)."
+                "with CanMico(CanArmConfig(..., clear_faults=True))."
             ))
         elif isinstance(frame, p.Ack):
             self._acks.get((frame.command, frame.seq), set()).add(frame.joint)
@@ -540,7 +516,7 @@ class CanMico(Arm):
         faulted = np.array([fault_mask >> i & 1 for i in range(6)], dtype=bool)
         return ActuatorFault(
             f"the arm reports a latched fault on {_names(faulted)}; its servos are off. Fix "
-            "the cause, then connect with CanMico(..., clear_faults=True)."
+            "the cause, then connect with CanMico(CanArmConfig(..., clear_faults=True))."
         )
 
     def _nack(self, frame: p.Nack) -> None:
@@ -554,7 +530,7 @@ class CanMico(Arm):
         what = f"{source} refused command {frame.command:#04x} (seq {frame.seq}): {reason!r}"
         if reason == p.NackReason.FAULTED:
             self._fail(ActuatorFault(
-                f"{what}; fix the cause, then connect with CanMico(..., clear_faults=True)."
+                f"{what}; fix the cause, then connect with CanMico(CanArmConfig(..., clear_faults=True))."
             ))
         else:
             self._fail(CommandRejected(f"{what}; the arm was stopped."))

@@ -22,9 +22,8 @@ import contextlib
 import dataclasses
 import heapq
 import itertools
-import math
 import threading
-from typing import Any, Callable, Mapping, Sequence
+from typing import Any, Callable, Mapping
 
 import can
 import numpy as np
@@ -33,100 +32,12 @@ from dm_control import mujoco as dm_mujoco
 from robots.mico import local_emulators
 from robots.mico import protocol as p
 from robots.mico.bus import make_this_thread_realtime, open_bus
-from robots.mico.errors import (
-    ConfigError,
-    ProtocolError,
-    UnknownNameError,
-    check_positive,
-)
+from robots.mico.config import EmulatorConfig, FaultPlan
+from robots.mico.errors import ProtocolError
 from robots.mico.limits import JOINT_LOWER, JOINT_UPPER
 from robots.mico.arm import JointState
 from robots.mico.sim import SimMico
 from robots.pacing import Clock, Pacer
-
-FAULT_KEYS: tuple[str, ...] = ("drop", "delay", "corrupt", "actuator", "bus-gone")
-_YES, _NO = ("", "1", "true", "yes"), ("0", "false", "no")
-
-
-@dataclasses.dataclass(frozen=True)
-class FaultPlan:
-    """Faults the emulator injects.
-
-    Attributes:
-        drop_rate: Probability in [0, 1] that a frame from a joint is lost.
-        delay: Extra latency of every frame from a joint [s].
-        corrupt_rate: Probability in [0, 1] that a frame from a joint has one bit flipped.
-        actuator_fault: Joint number 1-6 that reports ``fault_code`` and stops the arm,
-            or None. Cleared by a ClearFault frame.
-        fault_code: :class:`~robots.mico.protocol.ErrorCode` bits of that fault.
-        bus_gone: The gateway leaves the bus for good.
-    """
-
-    drop_rate: float = 0.0
-    delay: float = 0.0
-    corrupt_rate: float = 0.0
-    actuator_fault: int | None = None
-    fault_code: int = p.ErrorCode.OVERCURRENT
-    bus_gone: bool = False
-
-    def __post_init__(self) -> None:
-        for name in ("drop_rate", "corrupt_rate"):
-            if not 0.0 <= getattr(self, name) <= 1.0:
-                raise ConfigError(f"{name} must be in [0, 1], got {getattr(self, name)}.")
-        if not 0.0 <= self.delay < math.inf:
-            raise ConfigError(f"delay must be a finite number >= 0 [s], got {self.delay}.")
-        if self.actuator_fault is not None and self.actuator_fault not in range(1, 7):
-            raise ConfigError(
-                f"actuator_fault must be a joint 1-6 or None, got {self.actuator_fault}."
-            )
-        known = sum(p.ErrorCode)
-        if not (isinstance(self.fault_code, int) and 0 < self.fault_code and not self.fault_code & ~known):
-            valid = ", ".join(f"{code.value:#06x} {code.name.lower()}" for code in p.ErrorCode)
-            raise ConfigError(
-                f"fault_code must be a nonzero combination of the error bits {valid} "
-                f"(at most {known:#06x}), got {self.fault_code!r}."
-            )
-
-    @classmethod
-    def parse(cls, specs: Sequence[str]) -> "FaultPlan":
-        """Builds a plan from ``KEY=VALUE`` strings, as ``twin emulate-arm --fault`` takes.
-
-        Keys: ``drop=RATE``, ``delay=SECONDS``, ``corrupt=RATE``, ``actuator=JOINT[:CODE]``
-        and ``bus-gone``.
-
-        Raises:
-            UnknownNameError: For a key not in :data:`FAULT_KEYS`.
-            ConfigError: For a value that is not a number in its range.
-        """
-        fields: dict[str, Any] = {}
-        for spec in specs:
-            key, _, value = spec.partition("=")
-            try:
-                if key == "drop":
-                    fields["drop_rate"] = float(value)
-                elif key == "delay":
-                    fields["delay"] = float(value)
-                elif key == "corrupt":
-                    fields["corrupt_rate"] = float(value)
-                elif key == "actuator":
-                    joint, _, code = value.partition(":")
-                    fields["actuator_fault"] = int(joint)
-                    if code:
-                        fields["fault_code"] = int(code, 0)
-                elif key == "bus-gone":
-                    if value.lower() not in _YES + _NO:
-                        raise ConfigError(
-                            f"Fault {spec!r}: bus-gone takes no value or one of {', '.join(_YES[1:] + _NO)}."
-                        )
-                    fields["bus_gone"] = value.lower() in _YES
-                else:
-                    raise UnknownNameError("fault", key, FAULT_KEYS)
-            except ValueError as exc:
-                if isinstance(exc, (UnknownNameError, ConfigError)):
-                    raise
-                raise ConfigError(f"Fault {spec!r}: {exc}.") from exc
-        return cls(**fields)
-
 
 def load_arm_physics() -> dm_mujoco.Physics:
     """Returns the physics of ``mico.xml`` alone, at its ``home`` keyframe."""
@@ -143,21 +54,15 @@ class ArmEmulator:
     Args:
         bus: An open ``can.Bus`` (the caller closes it unless ``bus_gone`` does), or the
             keyword arguments of ``can.Bus`` (the emulator opens and closes it).
+        config: How it runs (rate, watchdogs, faults, priority); see
+            :class:`~robots.mico.config.EmulatorConfig`.
         physics: Physics holding the arm; None loads ``mico.xml`` at its home pose.
         prefix: Prefix of the arm's names in ``physics`` (``"mico/"`` in the board scene).
-        rate_hz: Rate of the state frames and the control loop [Hz].
-        watchdog: Time without a position command after which the arm holds [s].
-        pc_timeout: Time without a PC heartbeat after which the servos stop [s].
-        step_physics: Step the physics in real time; False when something else does.
         world_step: Steps ``physics`` one cycle (:attr:`substeps` physics steps) in place
             of ``physics.step``: a larger world (board, ball, person) that this thread
             owns. No other thread may touch ``physics`` then (MuJoCo releases the GIL
             while it steps: a read from another thread can see half a step).
-        faults: Faults to inject from the start.
-        seed: Seed of the fault injection's random numbers.
         clock: The loop's clock; the wall clock by default.
-        realtime: Run the loop's thread at real-time priority where allowed: it stands in
-            for the gateway's own microcontroller, which a busy PC does not slow down.
 
     Attributes:
         error: The exception that stopped the loop, or None. Any exception stops it (the
@@ -169,36 +74,31 @@ class ArmEmulator:
     def __init__(
         self,
         bus: can.BusABC | Mapping[str, Any],
+        config: EmulatorConfig | None = None,
+        *,
         physics: dm_mujoco.Physics | None = None,
         prefix: str = "",
-        *,
-        rate_hz: float = 100.0,
-        watchdog: float = 0.1,
-        pc_timeout: float = 0.5,
-        step_physics: bool = True,
         world_step: Callable[[], None] | None = None,
-        faults: FaultPlan | None = None,
-        seed: int | None = None,
         clock: Clock | None = None,
-        realtime: bool = False,
     ) -> None:
-        check_positive(rate_hz=rate_hz, watchdog=watchdog, pc_timeout=pc_timeout)
-        self.period = 1.0 / rate_hz
+        config = config if config is not None else EmulatorConfig()
+        self.config = config
+        self.period = 1.0 / config.rate_hz
         self.pacer = Pacer(self.period, clock)
         self.clock = self.pacer.clock
-        self.watchdog = watchdog
-        self.pc_timeout = pc_timeout
-        self.step_physics = step_physics
+        self.watchdog = config.watchdog
+        self.pc_timeout = config.pc_timeout
+        self.step_physics = config.step_physics
         self.world_step = world_step
-        self.realtime = realtime
+        self.realtime = config.realtime
         self.is_realtime = False
         self.physics = physics if physics is not None else load_arm_physics()
         self.arm = SimMico(self.physics, prefix, control_dt=self.period)
         self.arm.connect()
         self.arm.stop()  # servo off until StartServo
         self.substeps = max(1, round(self.period / self.physics.timestep()))
-        self.faults = faults or FaultPlan()
-        self._random = np.random.default_rng(seed)
+        self.faults = config.faults
+        self._random = np.random.default_rng(config.seed)
         self._thread: threading.Thread | None = None
         self._running = False
         self._delayed: list[tuple[float, int, can.Message]] = []

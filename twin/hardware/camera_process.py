@@ -1,12 +1,11 @@
 """The ``sim`` camera of a hardware run, in a process of its own.
 
-Rendering a frame holds the interpreter: measured on this machine (software OpenGL, 2 shared
-cores), 136 ms a frame with another thread of the process stalled for up to 67 ms. In the
-run's process that stalls the CAN I/O thread (and, with ``--emulate-arm``, the emulated arm
-itself) past the 50 ms feedback timeout. So the camera renders in its own process, as a real
-camera's driver works beside the run: it receives the world's state stream
-(:class:`~twin.hardware.world.WorldStream`), renders each new state once into shared memory,
-and :class:`ProcessCamera` hands the frames to the run.
+Rendering a frame with software OpenGL holds the interpreter for longer than the CAN link's
+50 ms feedback timeout (docs/hardware.md has the figures). In the run's process that would
+stall the CAN I/O (and, in the one-process way, the emulated arm itself), so the camera
+renders in its own process, as a real camera's driver works beside the run: it receives
+the world's state stream (:class:`~twin.hardware.world.WorldStream`), renders each new
+state once into shared memory, and :class:`ProcessCamera` hands the frames to the run.
 """
 
 from __future__ import annotations

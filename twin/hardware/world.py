@@ -6,11 +6,18 @@ through :class:`~robots.mico.emulator.ArmEmulator`. It runs in the run's own pro
 the real arm, board and ball are not part of the PC. Its physics has one owner, the
 emulator's thread, which steps the whole world each 10 ms cycle.
 
+Its person plays the ball as a person at the real setup does: while the arm is not
+commanded (its servos off, or its watchdog holding it: the run is between episodes) the
+person keeps still and holds a ball on the board's start mark, a new one if the last fell;
+when the commands come, the person lets go and plays. So every episode of a run starts
+with a ball at rest at its start, and a ball that falls ends only its own episode.
+
 It streams its state after each step (:class:`WorldStream`, UDP on this machine only:
 multicast next to the CAN bus for another process, or a private port). The ``sim`` camera
 renders that stream in a process of its own (:mod:`twin.hardware.camera_process`), and
-:class:`RemoteWorld` gives a run in another process the ball's ground truth and whether it
-fell, as a camera cable and a person's eyes would on the real setup.
+:class:`RemoteWorld` gives a run in another process the ball's ground truth, whether it
+fell and whether a ball waits at the start, as a camera cable and a person's eyes would
+on the real setup.
 """
 
 from __future__ import annotations
@@ -19,25 +26,32 @@ import ipaddress
 import socket
 import struct
 import threading
-from typing import TYPE_CHECKING, Any
+import time
+from typing import Any
 
 import numpy as np
 from dm_control.rl import control
 
 from robots.mico.bus import UDP_DEFAULT_PORT, UDP_MULTICAST
+from robots.mico.config import EmulatorConfig
+from robots.mico.emulator import ArmEmulator
 from robots.pacing import Clock
 from twin.env import physics_steps_per_control_step
 from twin.hardware.errors import HardwareError
 from twin.scene import ARM_PREFIX
 
-if TYPE_CHECKING:
-    from twin.camera.sources import FrameSource
-
 # The world's state travels on this group, at the CAN bus's UDP port + 1.
 WORLD_GROUP = "239.74.163.3"
 _MAGIC = b"MWS1"
-# magic, step counter, board name, ball fell, ball (x, y) in the board frame [m].
+# magic, step counter, board name, flags (_FELL, _AT_START), ball (x, y) in the board frame [m].
 _HEADER = struct.Struct("<4sI16sB2d")
+_FELL, _AT_START = 1, 2
+# How often a run looks whether the ball is back at its start [s].
+BALL_POLL = 0.02
+# How long the arm stays uncommanded before the person takes the ball to its start [s]:
+# longer than any pause of a run inside an episode (the run's 50 ms feedback watchdog
+# stops it first), so only a run between episodes sees its ball put back.
+PERSON_RESET_AFTER = 0.5
 
 
 def world_address(can_config: dict[str, Any]) -> tuple[str, int]:
@@ -65,16 +79,30 @@ class World:
     def fell(self) -> bool:
         raise NotImplementedError
 
+    @property
+    def ball_at_start(self) -> bool:
+        """A ball rests on the start mark, held there by the person until the arm moves."""
+        raise NotImplementedError
+
     def ball_position(self) -> np.ndarray:
         """Ground truth: the ball in the board frame [m]."""
         raise NotImplementedError
 
-    def camera(self, width: int = 640, height: int = 480) -> "FrameSource":
-        """The ``sim`` camera over this world: rendered in a process of its own
-        (:mod:`twin.hardware.camera_process`) from the world's stream."""
-        from twin.hardware.camera_process import ProcessCamera
+    def wait_ball_at_start(self, timeout: float) -> None:
+        """Waits until the person holds a ball at its start: the next episode may begin.
 
-        return ProcessCamera(self.board, self.stream_address, width, height)
+        Raises:
+            HardwareError: No ball came within ``timeout`` [s], or the world stopped.
+        """
+        deadline = time.monotonic() + timeout
+        while not self.ball_at_start:
+            if self.error is not None:
+                raise HardwareError(f"the stand-in world stopped: {self.error!r}") from self.error
+            if time.monotonic() > deadline:
+                raise HardwareError(
+                    f"the emulated person placed no ball at its start within {timeout:g} s"
+                )
+            time.sleep(BALL_POLL)
 
 
 def free_local_address() -> tuple[str, int]:
@@ -94,8 +122,9 @@ class WorldStream:
         self._socket.setsockopt(socket.IPPROTO_IP, socket.IP_MULTICAST_TTL, 0)
         self._socket.setsockopt(socket.IPPROTO_IP, socket.IP_MULTICAST_LOOP, 1)
 
-    def send(self, step: int, fell: bool, ball_xy: np.ndarray, state: np.ndarray) -> None:
-        header = _HEADER.pack(_MAGIC, step & 0xFFFFFFFF, self._board, fell, *ball_xy)
+    def send(self, step: int, fell: bool, at_start: bool, ball_xy: np.ndarray, state: np.ndarray) -> None:
+        flags = _FELL * fell | _AT_START * at_start
+        header = _HEADER.pack(_MAGIC, step & 0xFFFFFFFF, self._board, flags, *ball_xy)
         try:
             self._socket.sendto(header + state.tobytes(), self.address)
         except OSError:
@@ -128,10 +157,13 @@ class WorldStandIn(World):
         env: The world's environment (``twin.load``) with its human partner.
         can_config: ``can.Bus`` keyword arguments of the bus the emulated arm answers on.
         board: The board's name.
+        emulation: How the emulated arm runs (:class:`~robots.mico.config.EmulatorConfig`).
         clock: The emulator's clock; the wall clock by default.
-        realtime: Run the emulator's loop at real-time priority where allowed.
         stream: Where each control step's state goes (a run in another process, the
             camera process); by default a private stream on this machine.
+
+    Attributes:
+        balls: Balls the person has put on the start mark so far (the first at reset).
     """
 
     def __init__(
@@ -139,19 +171,17 @@ class WorldStandIn(World):
         env: control.Environment,
         can_config: dict,
         board: str,
+        emulation: EmulatorConfig | None = None,
         clock: Clock | None = None,
         stream: WorldStream | None = None,
-        realtime: bool = False,
     ) -> None:
-        from robots.mico.emulator import ArmEmulator
-
         self.env = env
         self.env.reset()
         self.physics = env.physics
         self.task = env.task
         self.emulator = ArmEmulator(
-            can_config, physics=self.physics, prefix=ARM_PREFIX, world_step=self._step, clock=clock,
-            realtime=realtime,
+            can_config, emulation, physics=self.physics, prefix=ARM_PREFIX, world_step=self._step,
+            clock=clock,
         )
         n_sub = physics_steps_per_control_step(env)
         self._cycles_per_step, rest = divmod(n_sub, self.emulator.substeps)
@@ -164,14 +194,33 @@ class WorldStandIn(World):
         self.stream = stream if stream is not None else WorldStream(free_local_address(), board)
         self.stream_address = self.stream.address
         self.steps = 0
+        self.balls = 1
         self._cycle = 0
+        self._idle_cycles = round(PERSON_RESET_AFTER / self.emulator.period)  # not yet commanded
         self._fell = False
+        self._at_start = True
+        m = self.physics.model.ptr
+        self._ball_qpos = m.jnt_qposadr[m.joint("ball").id]
+        self._ball_qvel = m.jnt_dofadr[m.joint("ball").id]
+        info = self.task.info
+        self._p_board_start = info.p_board_ball_start + np.array([0.0, 0.0, info.ball_radius])
         self._ball = self.physics.ball_in_board()[0][:2].copy()
+
+    def _arm_commanded(self) -> bool:
+        """The run drives the arm, or paused it for less than :data:`PERSON_RESET_AFTER`."""
+        if self.emulator.servo_on and not self.emulator.holding:
+            self._idle_cycles = 0
+        else:
+            self._idle_cycles += 1
+        return self._idle_cycles * self.emulator.period < PERSON_RESET_AFTER
 
     def _step(self) -> None:
         """One emulator cycle of the world, in the emulator's thread."""
-        if self._cycle % self._cycles_per_step == 0:
+        commanded = self._arm_commanded()
+        if commanded and self._cycle % self._cycles_per_step == 0:
             self.task.command_human(self.physics)
+        if not commanded:
+            self._hold_ball_at_start()
         self.physics.step(self.emulator.substeps)
         self._cycle += 1
         if self._cycle % self._cycles_per_step == 0:
@@ -179,11 +228,26 @@ class WorldStandIn(World):
             self.steps += 1
             self._ball = self.physics.ball_in_board()[0][:2].copy()
             self._fell = bool(self.task.fell)
-            self.stream.send(self.steps, self._fell, self._ball, _state_of(self.physics.data.ptr))
+            self._at_start = not commanded and not self._fell
+            self.stream.send(self.steps, self._fell, self._at_start, self._ball, _state_of(self.physics.data.ptr))
+
+    def _hold_ball_at_start(self) -> None:
+        """The person's hand on the ball: at rest on the start mark, a new ball if it fell."""
+        if self.task.fell:
+            self.task.fell = False
+            self.balls += 1
+        p_world_board, R_world_board = self.physics.board_pose()
+        d = self.physics.data.ptr
+        d.qpos[self._ball_qpos : self._ball_qpos + 3] = p_world_board + R_world_board @ self._p_board_start
+        d.qvel[self._ball_qvel : self._ball_qvel + 6] = 0.0
 
     @property
     def fell(self) -> bool:
         return self._fell
+
+    @property
+    def ball_at_start(self) -> bool:
+        return self._at_start
 
     @property
     def error(self) -> BaseException | None:  # type: ignore[override]
@@ -224,6 +288,7 @@ class RemoteWorld(World):
         self._state: np.ndarray | None = None
         self._step = -1
         self._fell = False
+        self._at_start = False
         self._ball = np.full(2, np.nan)
         self.packets = 0
         self.error = None
@@ -268,7 +333,7 @@ class RemoteWorld(World):
                 continue
             except OSError:
                 return
-            magic, step, board, fell, x, y = _HEADER.unpack_from(packet)
+            magic, step, board, flags, x, y = _HEADER.unpack_from(packet)
             name = board.rstrip(b"\0").decode(errors="replace")
             if magic != _MAGIC:
                 continue  # someone else's datagram on the port
@@ -281,7 +346,8 @@ class RemoteWorld(World):
                 return
             state = np.frombuffer(packet, dtype=float, offset=_HEADER.size)
             with self._lock:
-                self._state, self._step, self._fell = state, step, bool(fell)
+                self._state, self._step = state, step
+                self._fell, self._at_start = bool(flags & _FELL), bool(flags & _AT_START)
                 self._ball = np.array([x, y])
                 self.packets += 1
             self._first.set()
@@ -289,6 +355,10 @@ class RemoteWorld(World):
     @property
     def fell(self) -> bool:
         return self._fell
+
+    @property
+    def ball_at_start(self) -> bool:
+        return self._at_start
 
     def ball_position(self) -> np.ndarray:
         with self._lock:

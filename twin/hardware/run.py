@@ -1,0 +1,193 @@
+"""The hardware run composed: the emulator's process, the bus, the camera and the arm,
+opened in order and closed in reverse by one :class:`contextlib.ExitStack`.
+
+:func:`hardware_rig` opens everything that can fail without the arm first (the recording
+folder is the caller's, the stand-in world, the camera's first frame), each failure one
+line, and only then connects the arm; Ctrl-C stops the arm at once whatever the loop is
+doing. On the way out the arm is stopped and disconnected before the camera, the world
+and the emulator's process go.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import dataclasses
+import signal
+import sys
+from pathlib import Path
+from typing import Callable, Iterator, Sequence
+
+import twin
+from robots.mico.can_arm import CanMico
+from robots.mico.config import CanArmConfig
+from twin.camera.calibration import CameraCalibration
+from twin.camera.errors import CameraError
+from twin.camera.latest import LatestFrame
+from twin.camera.sources import FrameSource, open_source, parse_source
+from twin.camera.tracker import BallTracker
+from twin.hardware.camera_process import ProcessCamera
+from twin.hardware.emulator_process import EmulatedWorld, EmulatorProcess
+from twin.hardware.episode import Rig, level_board, run_hardware_episode
+from twin.hardware.errors import HardwareError
+from twin.hardware.mirror import Mirror
+from twin.hardware.summary import HardwareSummary
+from twin.hardware.world import RemoteWorld, World, WorldStandIn, world_address
+from twin.humans import make_human
+from twin.observers import StepObserver
+from twin.policies import Policy
+from twin.recording import RecordingFolder
+from twin.task import EPISODE_STEPS
+
+# The sim camera's frame [px] and the camera of the scene it renders.
+SIM_FRAME = (640, 480)
+SIM_CAMERA = "overhead"
+
+
+@dataclasses.dataclass(frozen=True)
+class HardwareConfig:
+    """Everything a hardware run is, built once by the command line.
+
+    Attributes:
+        board: The board's name.
+        arm: The CAN arm (its ``control_dt`` is the run's control period).
+        camera: Ball camera: ``"sim"`` (renders the stand-in world), a device index, a video.
+        calibration: Camera calibration file; ``sim`` knows its own.
+        world: What stands in for the real setup, or None on the real setup (with
+            ``camera="sim"``: a ``twin emulate-arm --world`` of another terminal).
+        seed: Seed of the mirror's twin.
+        steps: Control steps per episode.
+        world_wait: Longest wait for the stand-in world's first state [s].
+        ball_wait: Longest wait for the emulated person's ball at its start [s].
+        level_seconds: Time the run levels the board after an episode [s].
+    """
+
+    board: str
+    arm: CanArmConfig
+    camera: str
+    calibration: Path | None = None
+    world: EmulatedWorld | None = None
+    seed: int = 0
+    steps: int = EPISODE_STEPS
+    world_wait: float = 15.0
+    ball_wait: float = 60.0
+    level_seconds: float = 1.0
+
+    @property
+    def control_timestep(self) -> float:
+        """The run's control period [s]."""
+        return self.arm.control_dt
+
+
+def _open_world(config: HardwareConfig, stack: contextlib.ExitStack) -> World | None:
+    """The stand-in world: in this process, in the emulator's process, or another terminal's."""
+    bus = config.arm.bus
+    emulated = config.world
+    if emulated is not None and not emulated.own_process:
+        env = twin.load(config.board, seed=emulated.seed, human=make_human(emulated.human, emulated.seed, config.board))
+        return stack.enter_context(contextlib.closing(WorldStandIn(env, bus, config.board, emulated.emulation)))
+    if emulated is None and config.camera != "sim":
+        return None  # the real setup: the camera sees the real ball
+    process = stack.enter_context(EmulatorProcess(emulated, bus)) if emulated is not None else None
+    world = stack.enter_context(contextlib.closing(RemoteWorld(twin.load(config.board), world_address(bus), config.board)))
+    try:
+        world.wait_first(config.world_wait)
+    except HardwareError:
+        if process is not None:
+            process.check()  # the process's own words say more than "nothing heard"
+        raise
+    return world
+
+
+def _calibration(config: HardwareConfig, world: World | None) -> CameraCalibration:
+    if config.calibration is not None:
+        return CameraCalibration.load(config.calibration)
+    model = world.physics.model.ptr
+    fovy = float(model.cam_fovy[model.camera(SIM_CAMERA).id])
+    return CameraCalibration.from_fovy(fovy, *SIM_FRAME)
+
+
+def _camera_opener(config: HardwareConfig, world: World | None) -> Callable[[], FrameSource]:
+    if config.camera == "sim":
+        return lambda: ProcessCamera(world.board, world.stream_address, *SIM_FRAME)
+    source = parse_source(config.camera)
+    return lambda: open_source(source)
+
+
+@contextlib.contextmanager
+def _arm_stops_on_ctrl_c(arm: CanMico) -> Iterator[None]:
+    """Ctrl-C stops the arm at once, whatever the loop is doing; the loop then unwinds."""
+
+    def on_sigint(signum: int, frame: object) -> None:
+        arm.stop()
+        raise KeyboardInterrupt
+
+    previous = signal.signal(signal.SIGINT, on_sigint)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, previous)
+
+
+def _person_places_ball() -> None:
+    """On the real setup the person places the ball on its start mark and says ready."""
+    print("place the ball on its start mark, then press Enter", file=sys.stderr, flush=True)
+    sys.stdin.readline()
+
+
+def _ball_ready(config: HardwareConfig, world: World | None) -> Callable[[], None]:
+    if world is None:
+        return _person_places_ball
+    return lambda: world.wait_ball_at_start(config.ball_wait)
+
+
+@contextlib.contextmanager
+def hardware_rig(config: HardwareConfig) -> Iterator[Rig]:
+    """Opens the run's parts in order (world, camera, arm) and closes them in reverse.
+
+    Raises:
+        HardwareError: A part that did not start (the world, the camera); the arm was not
+            enabled. The arm's own errors are :class:`~robots.mico.errors.MicoError`.
+    """
+    with contextlib.ExitStack() as stack:
+        world = _open_world(config, stack)
+        mirror = Mirror(twin.load(config.board, seed=config.seed, steps=config.steps,
+                                  control_timestep=config.control_timestep))
+        tracker = BallTracker.for_board(config.board, _calibration(config, world))
+        camera = stack.enter_context(LatestFrame(_camera_opener(config, world)))
+        if isinstance(world, WorldStandIn):
+            world.start()  # the stand-in renders once it steps
+        try:
+            camera.wait_ready()
+        except CameraError as exc:
+            raise HardwareError(f"{exc}; the arm was not enabled") from exc
+        arm = CanMico(config.arm)
+        stack.enter_context(_arm_stops_on_ctrl_c(arm))
+        stack.enter_context(arm)
+        if config.arm.realtime and not arm.is_realtime:
+            print("twin: note: the CAN I/O runs at normal priority (real-time needs root or "
+                  "CAP_SYS_NICE)", file=sys.stderr)
+        yield Rig(arm, camera, tracker, mirror, world, _ball_ready(config, world))
+
+
+def run_episodes(
+    rig: Rig,
+    config: HardwareConfig,
+    policy: Policy,
+    episodes: int,
+    *,
+    record_path: RecordingFolder | None = None,
+    meta: dict | None = None,
+    observers: Sequence[StepObserver] = (),
+    on_summary: Callable[[HardwareSummary], None] = lambda summary: None,
+) -> list[HardwareSummary]:
+    """``episodes`` episodes of ``policy`` on the rig, the board levelled between them."""
+    summaries = []
+    for episode in range(episodes):
+        if episode:
+            level_board(rig, config.level_seconds)
+        summary = run_hardware_episode(
+            rig, policy, config.steps, episode=episode, record_path=record_path, meta=meta, observers=observers
+        )
+        on_summary(summary)
+        summaries.append(summary)
+    return summaries
