@@ -241,7 +241,7 @@ def test_readings_beyond_every_range_are_counted_or_stop_the_arm_and_nothing_uns
 
 
 def test_a_pc_busy_elsewhere_for_a_moment_is_not_taken_for_a_silent_arm(arm: CanMico) -> None:
-    recv, paused = arm._bus.recv, []
+    recv, paused = arm._link._bus.recv, []
 
     def slow_recv(timeout=None):
         if not paused:  # the reader thread does not run for 80 ms; the frames wait on the bus
@@ -249,7 +249,7 @@ def test_a_pc_busy_elsewhere_for_a_moment_is_not_taken_for_a_silent_arm(arm: Can
             time.sleep(0.08)
         return recv(timeout=timeout)
 
-    arm._bus.recv = slow_recv  # type: ignore[method-assign]
+    arm._link._bus.recv = slow_recv  # type: ignore[method-assign]
     _drive(arm, arm.read_state().position, 0.3)
     assert paused and arm.read_state().timestamp > time.monotonic() - 0.05
     assert arm.feedback_gaps().max() > 0.07, "the gap is seen and kept"
@@ -258,7 +258,7 @@ def test_a_pc_busy_elsewhere_for_a_moment_is_not_taken_for_a_silent_arm(arm: Can
 def test_a_reader_that_loses_the_interpreter_after_finding_the_bus_empty_judges_no_missing_frames(
     arm: CanMico,
 ) -> None:
-    recv, paused = arm._bus.recv, []
+    recv, paused = arm._link._bus.recv, []
 
     def recv_then_pause(timeout=None):
         message = recv(timeout=timeout)
@@ -267,7 +267,7 @@ def test_a_reader_that_loses_the_interpreter_after_finding_the_bus_empty_judges_
             time.sleep(0.08)
         return message
 
-    arm._bus.recv = recv_then_pause  # type: ignore[method-assign]
+    arm._link._bus.recv = recv_then_pause  # type: ignore[method-assign]
     _drive(arm, arm.read_state().position, 0.3)
     assert paused
 
@@ -305,7 +305,7 @@ def test_a_client_of_a_stopped_emulator_in_its_process_names_what_stopped_it(
 
 
 def test_a_failing_bus_becomes_a_connection_error(arm: CanMico, emulator: ArmEmulator) -> None:
-    arm._bus.shutdown()  # the USB-CAN adapter is unplugged
+    arm._link._bus.shutdown()  # the USB-CAN adapter is unplugged
     raised = _drive_until_error(arm)
     assert isinstance(raised, CanConnectionError) and isinstance(raised, ConnectionError)
     assert "closed bus" in str(raised)

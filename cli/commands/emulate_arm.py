@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import os
 import signal
 import sys
 import time
@@ -66,6 +67,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "(root or CAP_SYS_NICE): it stands in for the gateway's own microcontroller (default: on)",
     )
     p.add_argument(
+        "--exit-with-parent", action="store_true",
+        help="stop when the process that started this one ends (twin run --emulate-arm starts it so)",
+    )
+    p.add_argument(
         "--seed", type=non_negative_int, default=0,
         help="seed of the fault injection and the --world's person (>= 0; default: 0)",
     )
@@ -101,6 +106,7 @@ def main(args: argparse.Namespace) -> int:
         emulator = ArmEmulator(config, seed=args.seed, realtime=args.realtime)
         what = "the arm alone"
     start = time.monotonic()
+    parent = os.getppid()
     injected = False
     running = world if world is not None else emulator
     signal.signal(signal.SIGTERM, _interrupt)  # `kill` stops it as Ctrl-C does
@@ -115,7 +121,7 @@ def main(args: argparse.Namespace) -> int:
             if not injected and time.monotonic() - start >= args.fault_after:
                 emulator.inject(faults)
                 injected = True
-            if not running.is_running:
+            if not running.is_running or (args.exit_with_parent and os.getppid() != parent):
                 break
             time.sleep(POLL)
     except KeyboardInterrupt:

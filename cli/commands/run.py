@@ -60,7 +60,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     hw.add_argument("--can-bitrate", type=positive_int, default=1_000_000, help="bit rate [bit/s] (default: 1000000)")
     hw.add_argument(
         "--emulate-arm", action="store_true",
-        help="stand a full twin (arm, board, ball, human) in for the real setup: as twin emulate-arm --world in a process of its own, or with --can-interface virtual in this process",
+        help="stand a full twin (arm, board, ball, human) in for the real setup: always as twin emulate-arm --world in a process of its own (with --can-interface virtual: over a private udp_multicast bus)",
     )
     hw.add_argument(
         "--camera", metavar="SOURCE",

@@ -4,13 +4,10 @@ from __future__ import annotations
 
 import argparse
 import signal
-import subprocess
 import sys
-import tempfile
 
 from cli.commands.common import make_viewer
 from twin.errors import TwinError
-from twin.humans import make_human
 from twin.policies import make_policy
 from twin.recording import open_recording_folder
 
@@ -51,32 +48,29 @@ def run_can(args: argparse.Namespace) -> int:
     from twin.camera.sources import open_source, parse_source
     from twin.camera.tracker import BallTracker
     from twin.hardware.episode import LatestFrame, Mirror, run_hardware_episode
-    from twin.hardware.world import RemoteWorld, WorldStandIn, world_address
+    from twin.hardware.emulator_process import EmulatorProcess
+    from twin.hardware.world import RemoteWorld, world_address
 
     check_args(args)
     favour_io_threads()  # the CAN I/O thread gets the interpreter within 1 ms
     policy = make_policy(args.robot, args.seed)
     folder = open_recording_folder(args.record)  # a bad --record DIR stops here, before the arm moves
-    can_config = bus_config(args.can_interface, args.can_channel, args.can_bitrate)
     source = parse_source(args.camera)
     world = None
     emulator = None
-    if args.emulate_arm and args.can_interface != "virtual":
-        # The bus crosses processes: the stand-in runs as `twin emulate-arm --world` in a
-        # process (and session) of its own, as in the two-terminal way.
-        emulator = _start_emulator_process(args)
-        world = RemoteWorld(twin.load(args.board), world_address(can_config), args.board)
-    elif args.emulate_arm:
-        human = make_human(args.human, args.seed, args.board)
-        world = WorldStandIn(
-            twin.load(args.board, seed=args.seed, human=human), can_config, args.board,
-            realtime=args.realtime,
+    interface, channel = args.can_interface, args.can_channel
+    if args.emulate_arm:
+        # The stand-in is hardware the PC does not run: always a process of its own.
+        emulator = EmulatorProcess.start(
+            interface, channel, args.can_bitrate, args.board, args.human, args.seed, args.realtime,
         )
-    elif source == "sim":
+        interface, channel = emulator.interface, emulator.channel
+    can_config = bus_config(interface, channel, args.can_bitrate)
+    if args.emulate_arm or source == "sim":
         world = RemoteWorld(twin.load(args.board), world_address(can_config), args.board)
     mirror = Mirror(twin.load(args.board, seed=args.seed, steps=args.steps))
     arm = CanMico(
-        args.can_interface, args.can_channel, bitrate=args.can_bitrate,
+        interface, channel, bitrate=args.can_bitrate,
         control_dt=mirror.env.control_timestep(), realtime=args.realtime,
     )
     # Everything that can fail without the arm fails here, one line each, before it is enabled.
@@ -91,7 +85,8 @@ def run_can(args: argparse.Namespace) -> int:
             try:
                 world.wait_first(WORLD_WAIT)
             except BaseException:
-                _stop_emulator_process(emulator)
+                if emulator is not None:
+                    emulator.stop()
                 raise
         camera = LatestFrame(world.camera)
     else:
@@ -99,14 +94,13 @@ def run_can(args: argparse.Namespace) -> int:
         camera = LatestFrame(lambda: open_source(source))
     tracker = BallTracker.for_board(args.board, calibration)
     try:
-        if isinstance(world, WorldStandIn):
-            world.start()  # the stand-in renders once it steps
         camera.wait_ready()
     except BaseException:
         camera.close()
         if world is not None:
             world.close()
-        _stop_emulator_process(emulator)
+        if emulator is not None:
+            emulator.stop()
         raise
     # Ctrl-C must stop the arm at once, whatever the loop is doing; the loop then unwinds.
     previous = signal.getsignal(signal.SIGINT)
@@ -137,37 +131,7 @@ def run_can(args: argparse.Namespace) -> int:
         camera.close()
         if world is not None:
             world.close()
-        _stop_emulator_process(emulator)
+        if emulator is not None:
+            emulator.stop()
     return 0
 
-
-def _start_emulator_process(args: argparse.Namespace) -> subprocess.Popen:
-    """``twin emulate-arm --world BOARD`` for this run, in a session of its own."""
-    log = tempfile.TemporaryFile(mode="w+")
-    argv = [
-        sys.executable, "-m", "cli.main", "emulate-arm", "--can-interface", args.can_interface,
-        "--can-channel", args.can_channel, "--bitrate", str(args.can_bitrate), "--world", args.board,
-        "--human", args.human, "--seed", str(args.seed), "--realtime" if args.realtime else "--no-realtime",
-    ]
-    process = subprocess.Popen(argv, stdin=subprocess.DEVNULL, stdout=log, stderr=log, start_new_session=True)
-    process.log = log  # type: ignore[attr-defined]
-    return process
-
-
-def _stop_emulator_process(process: subprocess.Popen | None) -> None:
-    """Stops the emulator's process; says on stderr what stopped it if it failed."""
-    if process is None:
-        return
-    if process.poll() is None:
-        process.terminate()
-        try:
-            process.wait(timeout=10)
-        except subprocess.TimeoutExpired:
-            process.kill()
-            process.wait()
-    log = process.log  # type: ignore[attr-defined]
-    log.seek(0)
-    lines = log.read().strip().splitlines()
-    log.close()
-    if process.returncode not in (0, -signal.SIGTERM) and lines:
-        print(f"twin run: the emulator's process: {lines[-1]}", file=sys.stderr)

@@ -1,81 +1,36 @@
 """``CanMico``: the :class:`~robots.mico.arm.Arm` interface over CAN, through python-can.
 
 It speaks ``PROTOCOL.md`` to the MICO's CAN gateway (or to
-:class:`~robots.mico.emulator.ArmEmulator`) on any python-can interface: socketcan, pcan,
-kvaser, slcan, udp_multicast (across processes), virtual (one process). A background
-thread does the I/O and nothing else: it reads the arm's frames, keeps the latest state of
-each joint, sends the PC heartbeat and watches the feedback: without a complete state for
-``feedback_timeout`` the arm is stopped and the next call raises. It takes in every frame
-waiting on the bus before it judges the feedback, so a PC busy elsewhere for a moment is
-not mistaken for a silent arm; the gaps it sees are kept (:meth:`CanMico.feedback_gaps`).
+:class:`~robots.mico.emulator.ArmEmulator`) on any python-can interface. The link itself
+(:class:`~robots.mico.can_link.CanLink`: feedback, PC heartbeat, the feedback watch, the
+safety clamps) runs in a small process of its own (:mod:`robots.mico.io_process`) that holds
+the bus, so nothing this process does (a PPO update, rendering, the camera tracker, garbage
+collection, a thread holding the GIL) delays a frame. Each call is one request to that
+process; ``stop()`` is a signal, safe in a signal handler. If the I/O process dies, the arm
+is stopped from here and the next call raises :class:`~robots.mico.errors.IOProcessLost`.
 
-Safety rules, all before a frame leaves:
-
-* targets that are NaN, infinite or of the wrong shape raise :class:`InvalidTargetError`;
-* every target is clipped with :func:`~robots.mico.limits.clip_targets` against the last
-  measured position, and rounded to the wire's 0.001 deg grid towards the allowed interval,
-  so what is sent is inside the joint ranges and one ``control_dt`` step of the speed limits;
-* a measured position that saturated the wire's range (the joint's angle is unknown), or
-  one so far out of a joint's range that no target is both in the range and one step
-  away, stops the arm and raises; saturated velocity or torque readings are counted
-  (:attr:`CanMico.saturated_readings`);
-* any error (feedback timeout, NACK, actuator fault, corrupt frame, bus failure) stops the
-  arm and is raised by the next call; it is raised again until ``disconnect()``.
+On python-can's ``virtual`` interface, which reaches only one process, the link runs in a
+thread of this process, next to an emulator on the same bus.
 """
 
 from __future__ import annotations
 
-import threading
-import time
-from typing import Any, Callable
+from typing import Any
 
-import can
 import numpy as np
 
-from robots.mico import local_emulators
-from robots.mico import protocol as p
 from robots.mico.arm import Arm, JointState
-from robots.mico.bus import bus_config, make_this_thread_realtime, open_bus
-from robots.mico.errors import (
-    ActuatorFault,
-    ArmStopped,
-    CanConnectionError,
-    CommandRejected,
-    EmulatorStopped,
-    FeedbackTimeout,
-    GatewayLost,
-    MicoError,
-    NoSafeTarget,
-    NotConnectedError,
-    ProtocolError,
-    ReadingSaturated,
-    check_positive,
-    check_targets,
-)
-from robots.mico.limits import (
-    JOINT_LOWER,
-    JOINT_NAMES,
-    JOINT_UPPER,
-    VELOCITY_LIMIT,
-    clip_targets,
-)
+from robots.mico.bus import bus_config
+from robots.mico.can_link import CanLink
+from robots.mico.errors import ArmStopped, NotConnectedError, check_positive
+from robots.mico.io_process import LinkProcess
 
-# How long stop() waits for the reader thread to put the stop frame on the bus [s].
-STOP_WAIT = 0.02
-# Reader thread's longest sleep in bus.recv [s]: the latency of stop() and of the watch.
-READER_POLL = 0.005
-# Longest wait of a call for the reader thread to take in the bus [s].
-READER_WAIT = 1.0
-# Feedback gaps kept for the statistics (the last 10 minutes of one joint at 100 Hz).
-GAPS_KEPT = 60_000
-
-
-def _names(joints: np.ndarray) -> str:
-    return ", ".join(JOINT_NAMES[i] for i in np.flatnonzero(joints))
+# The interface whose bus reaches only the process that opened it.
+ONE_PROCESS_INTERFACE = "virtual"
 
 
 class CanMico(Arm):
-    """The real MICO, through a CAN gateway.
+    """The real MICO, through a CAN gateway, its I/O in a process of its own.
 
     Args:
         interface: python-can interface, e.g. ``"socketcan"``, ``"pcan"``, ``"virtual"``.
@@ -88,7 +43,8 @@ class CanMico(Arm):
         heartbeat_period: Period of the PC heartbeat [s] (the gateway stops after 0.5 s).
         clear_faults: Clear latched actuator faults when connecting.
         realtime: Run the I/O thread (only it) at real-time priority, where allowed
-            (root or CAP_SYS_NICE; :func:`~robots.mico.bus.make_this_thread_realtime`).
+            (root or CAP_SYS_NICE; :func:`~robots.mico.bus.make_this_thread_realtime`);
+            an extra: the I/O process keeps the feedback on time without it.
         **bus_kwargs: Further arguments of ``can.Bus``.
 
     Attributes:
@@ -96,6 +52,7 @@ class CanMico(Arm):
         replies: Number of position command replies (0x11) received.
         saturated_readings: State frames with the saturation flag, per joint.
         is_realtime: The I/O thread got real-time priority.
+        io_pid: The I/O process's pid while connected (None on the virtual bus).
     """
 
     def __init__(
@@ -126,163 +83,92 @@ class CanMico(Arm):
         self.heartbeat_period = heartbeat_period
         self.clear_faults = clear_faults
         self.realtime = realtime
-        self.is_realtime = False
         self.bus_kwargs = bus_kwargs
         self.bus_config = bus_config(interface, channel, bitrate, **bus_kwargs)
-        self._bus: can.BusABC | None = None
-        self._reader: threading.Thread | None = None
-        self._running = False
-        self._lock = threading.Lock()  # guards the joint state; never taken by stop()
-        self._reset()
+        self._link_kwargs: dict[str, Any] = dict(
+            interface=interface, channel=channel, bitrate=bitrate,
+            feedback_timeout=feedback_timeout, control_dt=control_dt,
+            connect_timeout=connect_timeout, heartbeat_period=heartbeat_period,
+            clear_faults=clear_faults, realtime=realtime, **bus_kwargs,
+        )
+        # The virtual bus reaches only this process: its link is a thread here.
+        self._link: CanLink | None = CanLink(**self._link_kwargs) if interface == ONE_PROCESS_INTERFACE else None
+        self._process: LinkProcess | None = None
+        self._status: dict[str, Any] = {
+            "arm_holding": False, "replies": 0, "saturated_readings": np.zeros(6, dtype=int), "is_realtime": False,
+        }
+        self._gaps = np.zeros(0)
+        self._stopped = False
 
-    def _reset(self) -> None:
-        """Forgets everything of a previous connection."""
-        self._position_deg = np.zeros(6)
-        self._velocity_deg_s = np.zeros(6)
-        self._torque_nm = np.zeros(6)
-        self._rx_time = np.full(6, -np.inf)  # monotonic arrival of each joint's state [s]
-        self._last_heard = -np.inf  # arrival of any valid frame from the arm [s]
-        self._heartbeats = 0
-        self._last_heartbeat = -np.inf  # arrival of the gateway's last heartbeat [s]
-        self._fault_mask = 0
-        self._acks: dict[tuple[int, int], set[int | None]] = {}
-        self._streaming = False
-        self._error: MicoError | None = None
-        self._stop_requests = 0
-        self._stops_sent = 0
-        self._seq = 0
-        self.arm_holding = False
-        self.replies = 0
-        self.saturated_readings = np.zeros(6, dtype=int)
-        self._gaps = np.zeros(GAPS_KEPT)
-        self._gap_count = 0
-        self._reader_beat = -np.inf  # when the reader last took in the bus and watched [s]
+    # What the link counts, from this process's link or the I/O process's last answer.
 
-    # Connection.
+    def _counter(self, name: str) -> Any:
+        if self._link is not None:
+            return getattr(self._link, name)
+        if self._process is not None and self._process.status:
+            self._status = self._process.status
+        return self._status[name]
+
+    arm_holding = property(lambda self: self._counter("arm_holding"))
+    replies = property(lambda self: self._counter("replies"))
+    saturated_readings = property(lambda self: self._counter("saturated_readings"))
+    is_realtime = property(lambda self: self._counter("is_realtime"))
+
+    @property
+    def io_pid(self) -> int | None:
+        return None if self._process is None else self._process.pid
 
     @property
     def is_connected(self) -> bool:
-        return self._bus is not None
+        if self._link is not None:
+            return self._link.is_connected
+        return self._process is not None
 
-    def _connection_error(self, what: str) -> CanConnectionError:
-        return CanConnectionError(what, self.interface, self.channel, self.bitrate)
-
-    def _link_lost(self, what: str) -> MicoError:
-        """GatewayLost, or, when this process's emulator on the bus stopped, what stopped it."""
-        error = local_emulators.stopped_error(self.bus_config)
-        if error is not None:
-            return EmulatorStopped(
-                f"the arm emulator stopped: {type(error).__name__}: {error} ({what})"
-            )
-        return GatewayLost(what, self.interface, self.channel, self.bitrate)
-
-    def feedback_gaps(self) -> np.ndarray:
-        """Time between two state frames of a joint, as the reader took them in [s]
-        (the last ``GAPS_KEPT``, all joints)."""
-        return self._gaps[: min(self._gap_count, GAPS_KEPT)].copy()
+    # The arm interface.
 
     def connect(self) -> None:
-        """Opens the bus, starts the servos and waits for the first complete state.
-
-        Idempotent. After ``stop()`` or an error, ``disconnect()`` first.
+        """Starts the I/O process, opens the bus there, starts the servos and waits for the
+        first complete state. Idempotent. After ``stop()`` or an error, ``disconnect()`` first.
 
         Raises:
             CanConnectionError: The bus cannot be opened.
             GatewayLost: Nothing heard from the gateway within ``connect_timeout``.
             FeedbackTimeout: Not every joint answered within ``connect_timeout``.
             ActuatorFault: A joint has a latched fault (see ``clear_faults``).
+            IOProcessLost: The I/O process did not start.
         """
-        if self._bus is not None:
+        if self._link is not None:
+            self._link.connect()
             return
-        self._bus = open_bus(self.bus_config)
-        self._reset()
-        self._running = True
-        self._reader = threading.Thread(target=self._read, name="CanMico-reader", daemon=True)
-        self._reader.start()
+        if self._process is not None:
+            return
+        process = LinkProcess(self._link_kwargs, self.bus_config)
+        process.start()
+        self._process, self._stopped = process, False
         try:
-            start = time.monotonic()
-            self._send(p.PcHeartbeat(0), "sending the PC heartbeat")
-            self._wait(lambda: self._heartbeats > 0, "the gateway's heartbeat", start)
-            if self._fault_mask and not self.clear_faults:
-                raise self._fault_error(self._fault_mask)
-            if self._fault_mask:
-                self._request(p.ClearFault, start)
-                self._wait(lambda: self._fault_mask == 0, "the faults to clear", start)
-            self._request(p.StartServo, start)
-            asked = time.monotonic()
-            self._send(p.GetPosition(None, self._next_seq()), "asking for the joint state")
-            self._wait(lambda: bool(np.all(self._rx_time >= asked)), "the first state", start)
-            self._streaming = True
+            process.call("connect", timeout=self.connect_timeout)
         except BaseException:
             self.disconnect()
             raise
 
-    def _next_seq(self) -> int:
-        self._seq = (self._seq + 1) & 0xFF
-        return self._seq
-
-    def _request(self, frame_type: type[p.Frame], start: float) -> None:
-        """Sends a request to all joints and waits for the six ACKs."""
-        seq = self._next_seq()
-        key = (frame_type.COMMAND, seq)
-        self._acks[key] = set()
-        self._send(frame_type(None, seq), f"sending {frame_type.__name__}")
-        self._wait(lambda: len(self._acks[key]) == 6, f"the ACKs of {frame_type.__name__}", start)
-
-    def _wait(self, done: Callable[[], bool], what: str, start: float) -> None:
-        """Polls until ``done()``, an error, or ``connect_timeout`` after ``start``."""
-        while not done():
-            if self._error is not None:
-                raise self._error
-            if time.monotonic() - start > self.connect_timeout:
-                waited = f"waited {self.connect_timeout:g} s for {what}"
-                if self._last_heard < start:
-                    raise self._link_lost(f"{waited}; nothing at all heard from the gateway")
-                raise FeedbackTimeout(f"{waited}; joints answering: {self._answering(start)}.")
-            time.sleep(0.001)
-
-    def _answering(self, since: float) -> str:
-        return _names(self._rx_time >= since) or "none"
-
-    def disconnect(self) -> None:
-        """Stops the arm, ends the reader thread and closes the bus; idempotent."""
-        if self._bus is None:
-            return
-        self.stop()
-        self._running = False
-        if self._reader is not None and self._reader is not threading.current_thread():
-            self._reader.join(timeout=1.0)
-        try:
-            self._bus.shutdown()
-        except (can.CanError, OSError):
-            pass  # the bus is already gone; there is nothing left to close
-        self._bus = None
-        self._reader = None
-
-    # The arm interface.
-
     def read_state(self) -> JointState:
         """Returns the latest complete joint state [rad, rad/s, Nm].
 
-        ``timestamp`` is the monotonic arrival time of the oldest joint's state [s].
+        ``timestamp`` is the monotonic arrival time of the oldest joint's state [s] (the
+        clock is the machine's, the same in every process).
 
         Raises:
             NotConnectedError: Before ``connect()``.
             FeedbackTimeout: A joint's state is older than ``feedback_timeout``.
             GatewayLost: Nothing at all heard from the gateway for ``feedback_timeout``.
+            IOProcessLost: The I/O process died; the arm was stopped from here.
             MicoError: Any earlier error of this connection, again.
         """
-        self._check()
-        with self._lock:
-            return JointState(
-                position=np.deg2rad(self._position_deg),
-                velocity=np.deg2rad(self._velocity_deg_s),
-                torque=self._torque_nm.copy(),
-                timestamp=float(self._rx_time.min()),
-            )
+        return self._call("read_state")
 
     def send_targets(self, q_target: np.ndarray) -> np.ndarray:
-        """Sends joint targets [rad], clipped into the ranges and one step of the speed limits.
+        """Sends joint targets [rad], clipped (in the I/O process, against its latest
+        measured position) into the ranges and one step of the speed limits.
 
         Returns:
             The targets sent [rad], exactly as the arm decodes them.
@@ -293,268 +179,56 @@ class CanMico(Arm):
             CanConnectionError: The bus failed while sending.
             MicoError: Any error :meth:`read_state` raises.
         """
-        self._check()
-        q_target = check_targets(q_target)
-        if self._stop_requests:
-            raise ArmStopped(
-                "CanMico was stopped; disconnect() and connect() again to send targets."
-            )
-        with self._lock:
-            q_measured = np.deg2rad(self._position_deg)
-        q_clipped = clip_targets(q_target, q_measured, self.control_dt)
-        counts = self._wire_counts(q_clipped, q_measured)
-        seq = self._next_seq()
-        for i, count in enumerate(counts):
-            if self._stop_requests:  # an error of the reader, or stop() from a signal handler
-                raise self._error or ArmStopped("CanMico was stopped while sending targets.")
-            frame = p.PositionCommand(i + 1, count / p.POSITION_PER_DEG, seq)
-            self._send(frame, "sending a position command")
-        return np.deg2rad(counts / p.POSITION_PER_DEG)
+        if self._link is None and self._process is not None and self._stopped:
+            raise ArmStopped("CanMico was stopped; disconnect() and connect() again to send targets.")
+        return self._call("send_targets", np.asarray(q_target))
 
-    def _wire_counts(self, q_clipped: np.ndarray, q_measured: np.ndarray) -> np.ndarray:
-        """Rounds clipped targets to the wire's counts, never outside the allowed interval.
+    def _call(self, method: str, *args: Any) -> Any:
+        if self._link is not None:
+            return getattr(self._link, method)(*args)
+        if self._process is None:
+            raise NotConnectedError("CanMico is not connected; call connect() first.")
+        return self._process.call(method, *args)
 
-        Raises:
-            NoSafeTarget: No count of a joint is in its range and one step from the
-                measured position (the arm is stopped first).
-        """
-        step = VELOCITY_LIMIT * self.control_dt
-        per_rad = np.rad2deg(1.0) * p.POSITION_PER_DEG
-        lower = np.ceil(np.maximum(JOINT_LOWER, q_measured - step) * per_rad)
-        upper = np.floor(np.minimum(JOINT_UPPER, q_measured + step) * per_rad)
-        if np.any(lower > upper):
-            error = NoSafeTarget(
-                f"{_names(lower > upper)} measured at "
-                f"{np.rad2deg(q_measured[lower > upper]).round(3).tolist()} deg, more than one "
-                "speed step outside the joint range: no target is safe; the arm was stopped."
-            )
-            self._fail(error)
-            raise error
-        counts = np.clip(np.round(q_clipped * per_rad), lower, upper)
-        return counts.astype(np.int64)
+    def feedback_gaps(self) -> np.ndarray:
+        """Time between two state frames of a joint, as the I/O loop took them in [s]
+        (the last ``GAPS_KEPT``, all joints; after ``disconnect()``, those of the last
+        connection)."""
+        if self._link is not None:
+            return self._link.feedback_gaps()
+        if self._process is not None:
+            try:
+                self._gaps = self._process.call("feedback_gaps")
+            except Exception:  # a lost I/O process: what it sent last is what there is
+                pass
+        return self._gaps.copy()
 
     def stop(self) -> None:
         """Stops the servos: the arm holds where it is. Works in any state.
 
-        Safe in a signal handler: it takes no lock. It raises a flag that
-        :meth:`send_targets` honours at once, and the reader thread sends StopServo to all
-        joints; it waits at most 20 ms for that frame to leave.
+        Safe in a signal handler: it takes no lock and signals the I/O process, whose link
+        sends StopServo to all joints at once; ``send_targets`` refuses from now on.
         """
-        self._stop_requests += 1
-        reader = self._reader
-        if reader is None or not reader.is_alive() or reader is threading.current_thread():
-            self._send_stop()
+        if self._link is not None:
+            self._link.stop()
             return
-        deadline = time.monotonic() + STOP_WAIT
-        while self._stops_sent < self._stop_requests and time.monotonic() < deadline:
-            time.sleep(0.0005)
+        self._stopped = True
+        if self._process is not None:
+            self._process.stop()
 
-    def _send_stop(self) -> None:
-        """Puts StopServo to all joints on the bus, best effort."""
-        requests, bus = self._stop_requests, self._bus
-        if bus is None:
+    def disconnect(self) -> None:
+        """Stops the arm, ends the I/O process (it closes the bus); idempotent."""
+        if self._link is not None:
+            self._link.disconnect()
             return
+        process = self._process
+        if process is None:
+            return
+        self.stop()
+        self.feedback_gaps()  # kept for after the connection
         try:
-            bus.send(p.encode(p.StopServo(None, 0)), timeout=self.feedback_timeout)
-        except (can.CanError, OSError):
-            pass  # best effort: the bus is failing; that error is raised by the next call
-        self._stops_sent = requests
-
-    def _send(self, frame: p.Frame, what: str) -> None:
-        bus = self._bus
-        if bus is None:
-            raise NotConnectedError("CanMico is not connected; call connect() first.")
-        try:
-            bus.send(p.encode(frame), timeout=self.feedback_timeout)
-        except (can.CanError, OSError) as exc:
-            error = self._connection_error(f"{what} failed ({exc})")
-            self._fail(error)
-            raise error from exc
-
-    # Errors and the feedback watch.
-
-    def _check(self) -> None:
-        if self._bus is None:
-            raise NotConnectedError("CanMico is not connected; call connect() first.")
-        now = time.monotonic()
-        if self._streaming and self._error is None and np.any(now - self._rx_time > self.feedback_timeout):
-            self._await_reader(now)
-        if self._error is not None:
-            raise self._error
-
-    def _await_reader(self, now: float) -> None:
-        """Lets the reader judge stale feedback: it takes in what waits on the bus first.
-
-        A reader that has not run since ``now`` (this process was busy elsewhere) is waited
-        for; nothing is sent meanwhile, and the arm's own 100 ms watchdog holds it. One
-        that does not come within ``READER_WAIT`` fails the connection.
-        """
-        deadline = now + READER_WAIT
-        while self._reader_beat < now and self._reader_alive() and time.monotonic() < deadline:
-            time.sleep(0.001)
-        if self._reader_beat < now and self._error is None:
-            self._fail(FeedbackTimeout(
-                f"the CAN reader thread did not run for {time.monotonic() - now:.2f} s (this PC "
-                "is overloaded, or the thread died); the arm was stopped."
-            ))
-
-    def _reader_alive(self) -> bool:
-        return self._reader is not None and self._reader.is_alive()
-
-    def _fail(self, error: MicoError) -> None:
-        """Records the first error of the connection and stops the arm."""
-        if self._error is None:
-            self._error = error
-        self._stop_requests += 1
-        if self._reader is threading.current_thread():
-            self._send_stop()
-
-    def _watch(self, now: float) -> None:
-        """Fails if a joint's state is older than the feedback timeout."""
-        if not self._streaming or self._error is not None:
-            return
-        stale = now - self._rx_time > self.feedback_timeout
-        if not stale.any():
-            return
-        timeout_ms = f"{self.feedback_timeout * 1e3:.0f} ms"
-        silence = now - self._last_heartbeat
-        # The gateway's 100 Hz heartbeat tells a silent joint from a dead link.
-        if silence > self.feedback_timeout / 2:
-            self._fail(self._link_lost(
-                f"nothing heard from the gateway for {silence * 1e3:.0f} ms (no state, no "
-                f"heartbeat; feedback timeout {timeout_ms}); the arm was stopped"
-            ))
-        else:
-            age = (now - self._rx_time.min()) * 1e3
-            self._fail(FeedbackTimeout(
-                f"no state from {_names(stale)} for {age:.0f} ms (feedback timeout "
-                f"{timeout_ms}) while the gateway is alive; the arm was stopped."
-            ))
-
-    # The reader thread.
-
-    def _read(self) -> None:
-        bus = self._bus
-        assert bus is not None
-        if self.realtime:
-            self.is_realtime = make_this_thread_realtime()
-        next_heartbeat = time.monotonic() + self.heartbeat_period
-        counter = 1
-        while self._running:
-            if self._stops_sent != self._stop_requests:
-                self._send_stop()
-            now = time.monotonic()
-            if now >= next_heartbeat:
-                next_heartbeat = now + self.heartbeat_period
-                try:
-                    bus.send(p.encode(p.PcHeartbeat(counter & 0xFFFF)))
-                except (can.CanError, OSError) as exc:
-                    self._fail(self._connection_error(f"sending the PC heartbeat failed ({exc})"))
-                    return
-                counter += 1
-            try:
-                now = self._take_in(bus)
-            except (can.CanError, OSError) as exc:
-                if self._running:
-                    self._fail(self._connection_error(f"receiving failed ({exc})"))
-                return
-            self._watch(now)
-            self._reader_beat = now
-
-    def _take_in(self, bus: can.BusABC) -> float:
-        """Handles every frame waiting on the bus; returns a time [s] by which every frame
-        that had come is handled: the time to judge the feedback at.
-
-        The time is read before a last look finds the bus empty: this thread can lose the
-        interpreter after any look (another thread holds it, and may itself be off the
-        cores), and a time read after that would judge frames still waiting as missing.
-        """
-        message = bus.recv(timeout=READER_POLL)
-        while True:
-            while message is not None:
-                self._handle(message)
-                message = bus.recv(timeout=0.0)
-            now = time.monotonic()
-            message = bus.recv(timeout=0.0)
-            if message is None:
-                return now
-
-    def _handle(self, message: can.Message) -> None:
-        """Takes in one frame; frames not addressed to the PC are someone else's."""
-        if not message.is_extended_id or message.arbitration_id & 0xFF != p.PC:
-            return
-        try:
-            frame = p.decode(message)
-        except ProtocolError as exc:
-            self._fail(exc)
-            return
-        now = time.monotonic()
-        self._last_heard = now
-        if isinstance(frame, p.JointStateReply):
-            i = frame.joint - 1
-            if self._streaming:
-                self._gaps[self._gap_count % GAPS_KEPT] = now - self._rx_time[i]
-                self._gap_count += 1
-            if frame.saturated:
-                self._saturated(frame)
-            with self._lock:
-                self._position_deg[i] = frame.position_deg
-                self._velocity_deg_s[i] = frame.velocity_deg_s
-                self._torque_nm[i] = frame.torque_nm
-                self._rx_time[i] = now
-        elif isinstance(frame, p.ArmHeartbeat):
-            self.arm_holding = frame.holding
-            self._fault_mask = frame.fault_mask
-            self._heartbeats += 1
-            self._last_heartbeat = now
-            if self._streaming and frame.fault_mask:
-                self._fail(self._fault_error(frame.fault_mask))
-            elif self._streaming and frame.pc_lost:
-                self._fail(ArmStopped("the gateway missed the PC heartbeat; its servos are off."))
-        elif isinstance(frame, p.ReportError):
-            self._fail(ActuatorFault(
-                f"{JOINT_NAMES[frame.joint - 1]} reports error {frame.code:#06x} "
-                f"({p.ErrorCode(frame.code)!r}); the arm stopped. Fix the cause, then connect "
-                "with CanMico(..., clear_faults=True)."
-            ))
-        elif isinstance(frame, p.Ack):
-            self._acks.get((frame.command, frame.seq), set()).add(frame.joint)
-        elif isinstance(frame, p.Nack):
-            self._nack(frame)
-        elif isinstance(frame, p.PositionCommandReply):
-            self.replies += 1
-
-    def _saturated(self, frame: p.JointStateReply) -> None:
-        """Counts a saturated reading; a saturated position (the angle is unknown) fails."""
-        self.saturated_readings[frame.joint - 1] += 1
-        edge = (p.POSITION_MASK >> 1) / p.POSITION_PER_DEG
-        if abs(frame.position_deg) >= edge:
-            self._fail(ReadingSaturated(
-                f"{JOINT_NAMES[frame.joint - 1]}'s position reading saturated at "
-                f"{frame.position_deg:g} deg (the wire's range is +-{edge:g} deg): where the "
-                "joint is, is unknown; the arm was stopped."
-            ))
-
-    @staticmethod
-    def _fault_error(fault_mask: int) -> ActuatorFault:
-        faulted = np.array([fault_mask >> i & 1 for i in range(6)], dtype=bool)
-        return ActuatorFault(
-            f"the arm reports a latched fault on {_names(faulted)}; its servos are off. Fix "
-            "the cause, then connect with CanMico(..., clear_faults=True)."
-        )
-
-    def _nack(self, frame: p.Nack) -> None:
-        try:
-            reason: int = p.NackReason(frame.reason)
-        except ValueError:
-            reason = frame.reason
-        if reason == p.NackReason.SERVO_OFF and self._stop_requests:
-            return  # a command that crossed our own stop on the bus
-        source = "the gateway" if frame.joint is None else JOINT_NAMES[frame.joint - 1]
-        what = f"{source} refused command {frame.command:#04x} (seq {frame.seq}): {reason!r}"
-        if reason == p.NackReason.FAULTED:
-            self._fail(ActuatorFault(
-                f"{what}; fix the cause, then connect with CanMico(..., clear_faults=True)."
-            ))
-        else:
-            self._fail(CommandRejected(f"{what}; the arm was stopped."))
+            process.call("disconnect")
+        except Exception:  # lost, or the link's own error again: the arm is stopped either way
+            pass
+        process.close()
+        self._process = None

@@ -110,6 +110,11 @@ class NoSafeTarget(MicoError, RuntimeError):
     the range and one speed step from it; nothing was sent and the arm was stopped."""
 
 
+class IOProcessLost(MicoError, RuntimeError):
+    """The CAN I/O process of :class:`~robots.mico.can_arm.CanMico` died or stopped
+    answering; the run stopped the arm from its own process (or the gateway's watchdog did)."""
+
+
 class GatewayLost(FeedbackTimeout, CanConnectionError):
     """Nothing at all heard from the gateway, not even its heartbeat: the link is down."""
 
