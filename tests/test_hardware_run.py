@@ -74,7 +74,7 @@ def test_twin_run_on_can_with_the_emulated_arm_and_the_rendered_camera_completes
 
 
 @pytest.mark.timeout(120)
-def test_the_one_process_way_on_the_virtual_bus_completes_a_short_episode():
+def test_emulate_arm_on_the_virtual_bus_runs_its_world_in_a_process_of_its_own_on_a_private_bus():
     argv = [
         sys.executable, "-m", "cli.main", "run", "--backend", "can", "--can-interface", "virtual",
         "--can-channel", f"twin-e2e-{uuid.uuid4().hex[:8]}", "--emulate-arm", "--camera", "sim",

@@ -40,19 +40,18 @@ def check_args(args: argparse.Namespace) -> None:
 def hardware_config(args: argparse.Namespace, control_timestep: float = CONTROL_TIMESTEP):
     """The run's :class:`~twin.hardware.run.HardwareConfig` from checked arguments."""
     from robots.mico.config import CanArmConfig, EmulatorConfig
-    from twin.hardware.emulator_process import EmulatedWorld
+    from twin.hardware.emulator_process import EmulatedWorld, emulated_bus
     from twin.hardware.run import HardwareConfig
 
     check_args(args)
     world = None
+    interface, channel = args.can_interface, args.can_channel
     if args.emulate_arm:
-        world = EmulatedWorld(
-            args.board, args.human, args.seed, EmulatorConfig(seed=args.seed, realtime=args.realtime),
-            own_process=args.can_interface != "virtual",
-        )
-    arm = CanArmConfig(
-        args.can_interface, args.can_channel, args.can_bitrate, control_dt=control_timestep, realtime=args.realtime
-    )
+        # The stand-in is hardware the PC does not run: always a process of its own, on a
+        # bus that reaches it (a private udp_multicast one for --can-interface virtual).
+        world = EmulatedWorld(args.board, args.human, args.seed, EmulatorConfig(seed=args.seed, realtime=args.realtime))
+        interface, channel = emulated_bus(interface, channel)
+    arm = CanArmConfig(interface, channel, args.can_bitrate, control_dt=control_timestep, realtime=args.realtime)
     return HardwareConfig(
         board=args.board, arm=arm, camera=args.camera,
         calibration=Path(args.calibration) if args.calibration else None,

@@ -2,9 +2,8 @@
 
 Rendering a frame with software OpenGL holds the interpreter for longer than the CAN link's
 50 ms feedback timeout (docs/hardware.md has the figures). In the run's process that would
-stall the CAN I/O (and, in the one-process way, the emulated arm itself), so the camera
-renders in its own process, as a real camera's driver works beside the run: it receives
-the world's state stream (:class:`~twin.hardware.world.WorldStream`), renders each new
+stall the run's loop and its calls to the CAN link, so the camera renders in its own
+process, as a real camera's driver works beside the run: it receives the world's state stream (:class:`~twin.hardware.world.WorldStream`), renders each new
 state once into shared memory, and :class:`ProcessCamera` hands the frames to the run.
 """
 

@@ -145,8 +145,9 @@ def run_hardware_episode(
     stats, pacer, done, fell = EpisodeStats(), Pacer(rig.dt, rig.clock), 0, False
     start = time.perf_counter()
     try:
-        for done in range(1, steps + 1):
+        while done < steps:
             step = control_step(rig, policy, stats)
+            done += 1  # counted once the step went out: a step that raised is not run
             if recorder is not None:
                 record_row(recorder, rig.mirror.env, step.observation, t=done * rig.dt,
                            joint_positions=step.joint_positions, joint_targets=step.joint_targets, **step.extra)

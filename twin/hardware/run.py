@@ -31,8 +31,7 @@ from twin.hardware.episode import Rig, level_board, run_hardware_episode
 from twin.hardware.errors import HardwareError
 from twin.hardware.mirror import Mirror
 from twin.hardware.summary import HardwareSummary
-from twin.hardware.world import RemoteWorld, World, WorldStandIn, world_address
-from twin.humans import make_human
+from twin.hardware.world import RemoteWorld, World, world_address
 from twin.observers import StepObserver
 from twin.policies import Policy
 from twin.recording import RecordingFolder
@@ -79,12 +78,9 @@ class HardwareConfig:
 
 
 def _open_world(config: HardwareConfig, stack: contextlib.ExitStack) -> World | None:
-    """The stand-in world: in this process, in the emulator's process, or another terminal's."""
+    """The stand-in world: in the emulator's process, or another terminal's."""
     bus = config.arm.bus
     emulated = config.world
-    if emulated is not None and not emulated.own_process:
-        env = twin.load(config.board, seed=emulated.seed, human=make_human(emulated.human, emulated.seed, config.board))
-        return stack.enter_context(contextlib.closing(WorldStandIn(env, bus, config.board, emulated.emulation)))
     if emulated is None and config.camera != "sim":
         return None  # the real setup: the camera sees the real ball
     process = stack.enter_context(EmulatorProcess(emulated, bus)) if emulated is not None else None
@@ -154,8 +150,6 @@ def hardware_rig(config: HardwareConfig) -> Iterator[Rig]:
                                   control_timestep=config.control_timestep))
         tracker = BallTracker.for_board(config.board, _calibration(config, world))
         camera = stack.enter_context(LatestFrame(_camera_opener(config, world)))
-        if isinstance(world, WorldStandIn):
-            world.start()  # the stand-in renders once it steps
         try:
             camera.wait_ready()
         except CameraError as exc:

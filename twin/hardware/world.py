@@ -197,6 +197,7 @@ class WorldStandIn(World):
         self.balls = 1
         self._cycle = 0
         self._idle_cycles = round(PERSON_RESET_AFTER / self.emulator.period)  # not yet commanded
+        self._commands_seen = self.emulator.commands
         self._fell = False
         self._at_start = True
         m = self.physics.model.ptr
@@ -207,11 +208,15 @@ class WorldStandIn(World):
         self._ball = self.physics.ball_in_board()[0][:2].copy()
 
     def _arm_commanded(self) -> bool:
-        """The run drives the arm, or paused it for less than :data:`PERSON_RESET_AFTER`."""
-        if self.emulator.servo_on and not self.emulator.holding:
+        """The run drives the arm (position commands come), or paused it for less than
+        :data:`PERSON_RESET_AFTER`. Servos merely on are not driven: a run that connects
+        starts them before its first episode."""
+        commands = self.emulator.commands
+        if self.emulator.servo_on and commands != self._commands_seen:
             self._idle_cycles = 0
         else:
             self._idle_cycles += 1
+        self._commands_seen = commands
         return self._idle_cycles * self.emulator.period < PERSON_RESET_AFTER
 
     def _step(self) -> None:
