@@ -117,3 +117,47 @@ def partner_episode(board: str = "open", steps: int = 400) -> dict[str, np.ndarr
         if terminated or truncated:
             break
     return {k: np.array([row[k] for row in rows], dtype=float) for k in rows[0]}
+
+
+# Table I's physical column: horizon, minibatch and entropy of the arm's sessions.
+PHYSICAL_PPO = {"n_steps": 256, "batch_size": 128, "ent_coef": 0.04}
+
+
+def bench_can_learning(seconds: float = 10.0) -> dict[str, float]:
+    """``can_feedback_gap_p99_ms_learning``: CanMico's feedback gaps while a learner works.
+
+    Between two episodes of a session on the arm the run's main thread learns (PPO on the
+    twin: rollouts in MuJoCo and gradient updates, Table I's physical column) while the arm
+    holds the board, its heartbeat and feedback kept by the CAN I/O process. The emulator
+    (the arm alone) runs in its own process on ``udp_multicast``; everything at normal
+    priority (``--no-realtime``). ``_loaded``: with two busy processes (``nice -n 10``) on the
+    cores. The feedback timeout is 50 ms; the state period 10 ms. Also the largest gap
+    (``_max``) and the learner's steps per second (the premise: it did work).
+    """
+    from learning.ppo import PPOConfig, make_ppo
+    from robots.mico.bench import feedback_gaps_ms
+    from twin.gym_env import BoardEnv
+
+    torch.set_num_threads(1)
+    model = make_ppo(BoardEnv("walled", steps=EPISODE_STEPS), PPOConfig(**PHYSICAL_PPO), seed=0)
+    learned = []
+
+    def learn(arm, seconds: float) -> None:
+        start = time.monotonic()
+        while time.monotonic() - start < seconds:
+            model.learn(PHYSICAL_PPO["n_steps"], reset_num_timesteps=False)
+        learned.append(model.num_timesteps / (time.monotonic() - start))
+
+    learn(None, 0.0)  # the first update builds torch's kernels: not part of the figure
+    model.num_timesteps, learned[:] = 0, []
+    idle = feedback_gaps_ms(seconds, busy=0, realtime=False, main_thread=learn)
+    model.num_timesteps = 0
+    loaded = feedback_gaps_ms(seconds, busy=2, realtime=False, main_thread=learn)
+    return {
+        "can_feedback_gap_p99_ms_learning": float(np.percentile(idle, 99)),
+        "can_feedback_gap_max_ms_learning": float(idle.max()),
+        "can_feedback_gap_p99_ms_learning_loaded": float(np.percentile(loaded, 99)),
+        "can_feedback_gap_max_ms_learning_loaded": float(loaded.max()),
+        "can_learning_steps_per_s": learned[0],
+        "can_learning_steps_per_s_loaded": learned[1],
+    }

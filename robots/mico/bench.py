@@ -8,6 +8,7 @@ import subprocess
 import sys
 import time
 import uuid
+from typing import Callable
 
 import can
 import numpy as np
@@ -88,10 +89,21 @@ def _busy_main_thread(arm: CanMico, seconds: float, work: float) -> None:
         pacer.wait()
 
 
-def _feedback_gaps_ms(seconds: float, busy: int, realtime: bool = False) -> np.ndarray:
+def feedback_gaps_ms(
+    seconds: float,
+    busy: int,
+    realtime: bool = False,
+    main_thread: Callable[[CanMico, float], None] | None = None,
+) -> np.ndarray:
     """Feedback gaps of CanMico [ms] against an emulator in another process over UDP
     multicast, with ``busy`` busy processes (nice 10) on the cores; ``realtime``: the
-    emulator's loop and the client's I/O thread at real-time priority."""
+    emulator's loop and the client's I/O at real-time priority.
+
+    Args:
+        main_thread: What the client's main thread does for ``seconds`` [s] with the arm
+            connected; by default a run's control loop (:func:`_busy_main_thread`).
+    """
+    work = main_thread if main_thread is not None else lambda arm, s: _busy_main_thread(arm, s, work=0.6)
     channel = f"239.74.163.2:{random.Random(uuid.uuid4().int).randrange(40000, 60000, 2)}"
     # Each in a session of its own, as from a terminal of its own: Linux's autogroup
     # scheduler shares the cores between sessions first, then within one.
@@ -105,9 +117,10 @@ def _feedback_gaps_ms(seconds: float, busy: int, realtime: bool = False) -> np.n
         favour_io_threads()
         with CanMico(CanArmConfig("udp_multicast", channel, control_dt=0.05, realtime=realtime)) as arm:
             try:
-                _busy_main_thread(arm, seconds, work=0.6)
+                work(arm, seconds)
+                arm.read_state()  # a link that tripped meanwhile says so here
             except MicoError as exc:  # a tripped link is a figure too: its gaps are kept
-                print(f"bench_can_feedback: the link tripped: {exc}", file=sys.stderr)
+                print(f"bench: the CAN link tripped: {exc}", file=sys.stderr)
             return arm.feedback_gaps() * 1e3
     finally:
         for process in load:
@@ -126,9 +139,9 @@ def bench_can_feedback(seconds: float = 10.0) -> dict[str, float]:
     each in a session of its own (as from another terminal). ``_loaded_normal_priority``:
     loaded, ``--no-realtime``. The feedback timeout is 50 ms; the state period 10 ms.
     """
-    idle = _feedback_gaps_ms(seconds, busy=0, realtime=True)
-    loaded = _feedback_gaps_ms(seconds, busy=2, realtime=True)
-    normal = _feedback_gaps_ms(seconds, busy=2, realtime=False)
+    idle = feedback_gaps_ms(seconds, busy=0, realtime=True)
+    loaded = feedback_gaps_ms(seconds, busy=2, realtime=True)
+    normal = feedback_gaps_ms(seconds, busy=2, realtime=False)
     return {
         "can_feedback_gap_p99_ms": float(np.percentile(idle, 99)),
         "can_feedback_gap_p99_ms_loaded": float(np.percentile(loaded, 99)),
