@@ -8,6 +8,7 @@ import subprocess
 import sys
 import time
 import uuid
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -174,3 +175,95 @@ def test_a_camera_process_that_stops_says_why(tmp_path):
                 time.sleep(0.05)
     finally:
         camera.close()
+
+
+def _descendants(pid: int) -> dict[int, str]:
+    """The processes under ``pid`` (children, theirs, ...) with their command lines."""
+    found: dict[int, str] = {}
+    todo = [pid]
+    while todo:
+        for task in Path(f"/proc/{todo.pop()}/task").glob("*"):
+            try:  # threads and processes come and go while they are read
+                children = [int(c) for c in (task / "children").read_text().split()]
+            except FileNotFoundError:
+                continue
+            for child in children:
+                try:
+                    found[child] = Path(f"/proc/{child}/cmdline").read_bytes().replace(b"\0", b" ").decode()
+                except FileNotFoundError:
+                    continue
+                todo.append(child)
+    return found
+
+
+def _alive(pid: int) -> bool:
+    """Whether ``pid`` runs (a zombie that its new parent has not reaped yet does not)."""
+    try:
+        return Path(f"/proc/{pid}/stat").read_text().rpartition(")")[2].split()[0] != "Z"
+    except FileNotFoundError:
+        return False
+
+
+def _within(seconds: float, condition) -> bool:
+    end = time.monotonic() + seconds
+    while not condition() and time.monotonic() < end:
+        time.sleep(0.01)
+    return condition()
+
+
+@pytest.mark.slow
+@pytest.mark.timeout(240)
+def test_a_run_killed_mid_episode_has_the_arm_stopped_and_leaves_no_process_behind(tmp_path):
+    from robots.mico.bus import bus_config
+    from robots.mico.config import EmulatorConfig
+    from twin.hardware.world import WorldStandIn, WorldStream, world_address
+    from twin.humans import make_human
+
+    channel = _free_udp_channel()
+    bus = bus_config("udp_multicast", channel)
+    # The arm and its world in this process, as twin emulate-arm --world in another terminal;
+    # the gateway's own heartbeat watch is off, so servos that go off were stopped by a frame.
+    env = twin.load("walled", seed=0, human=make_human("sine", 0, "walled"))
+    world = WorldStandIn(env, bus, "walled", EmulatorConfig(pc_timeout=600.0), stream=WorldStream(world_address(bus), "walled"))
+    world.start()
+    argv = [sys.executable, "-m", "cli.main", "run", "--backend", "can", "--can-interface", "udp_multicast",
+            "--can-channel", channel, "--camera", "sim", "--board", "walled", "--steps", "2000"]
+    log = tmp_path / "stderr.txt"
+    run = subprocess.Popen(argv, stdout=subprocess.DEVNULL, stderr=log.open("w"))
+    try:
+        assert _within(150.0, lambda: world.emulator.commands > 60 or run.poll() is not None)
+        assert run.poll() is None and world.error is None, log.read_text()[-2000:]  # the episode is under way
+        processes = _descendants(run.pid)
+        assert any("robots.mico.io_process" in c for c in processes.values()), processes
+        assert any("twin.hardware.camera_process" in c for c in processes.values()), processes
+        assert world.emulator.servo_on
+        run.kill()
+        run.wait()
+        assert _within(1.0, lambda: not world.emulator.servo_on), "the orphaned CAN I/O process stopped the arm"
+        assert not world.emulator.pc_lost and world.error is None
+        assert _within(5.0, lambda: not any(_alive(pid) for pid in processes)), _descendants(1)
+    finally:
+        run.kill()
+        run.wait()
+        world.close()
+
+
+@pytest.mark.slow
+@pytest.mark.timeout(240)
+def test_a_run_with_an_emulated_arm_killed_mid_episode_takes_its_emulator_along():
+    argv = [sys.executable, "-m", "cli.main", "run", "--backend", "can", "--can-interface", "virtual",
+            "--can-channel", "killed", "--emulate-arm", "--camera", "sim", "--board", "walled", "--steps", "2000"]
+    run = subprocess.Popen(argv, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        assert _within(150.0, lambda: any("robots.mico.io_process" in c for c in _descendants(run.pid).values()))
+        time.sleep(1.0)
+        processes = _descendants(run.pid)
+        assert any("multiprocessing" in c for c in processes.values()), processes  # the emulator's
+        run.kill()
+        run.wait()
+        assert _within(5.0, lambda: not any(_alive(pid) for pid in processes)), {
+            pid: c for pid, c in processes.items() if _alive(pid)
+        }
+    finally:
+        run.kill()
+        run.wait()

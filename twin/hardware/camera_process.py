@@ -45,6 +45,7 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("frame_file")
     parser.add_argument("width", type=int)
     parser.add_argument("height", type=int)
+    parser.add_argument("parent", type=int, help="the run's pid: the camera ends with it")
     args = parser.parse_args(argv)
     import mujoco
 
@@ -58,7 +59,7 @@ def main(argv: list[str] | None = None) -> None:
     world = RemoteWorld(env, (args.host, args.port), args.board)
     camera = SimCamera(env.physics, width=args.width, height=args.height)
     step = -1
-    while True:
+    while os.getppid() == args.parent:
         if world.error is not None:
             raise world.error
         copied = world.copy_state(env.physics.data.ptr, step)
@@ -71,6 +72,8 @@ def main(argv: list[str] | None = None) -> None:
         counter[0] += 1  # odd: being written
         frame[:] = image
         counter[0] += 1  # even: whole
+    # The run is gone (killed: it did not close this camera), and with it the frame's reader.
+    Path(args.frame_file).unlink(missing_ok=True)
 
 
 class ProcessCamera(FrameSource):
@@ -93,7 +96,7 @@ class ProcessCamera(FrameSource):
         self._log = tempfile.TemporaryFile(mode="w+")
         self._process = subprocess.Popen(
             [sys.executable, "-m", "twin.hardware.camera_process", board, address[0],
-             str(address[1]), name, str(width), str(height)],
+             str(address[1]), name, str(width), str(height), str(os.getpid())],
             stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=self._log, text=True,
         )
         self._seen = 0
