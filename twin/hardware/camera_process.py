@@ -1,10 +1,11 @@
 """The ``sim`` camera of a hardware run, in a process of its own.
 
 Rendering a frame with software OpenGL holds the interpreter for longer than the CAN link's
-50 ms feedback timeout (docs/hardware.md has the figures). In the run's process that would
-stall the run's loop and its calls to the CAN link, so the camera renders in its own
-process, as a real camera's driver works beside the run: it receives the world's state stream (:class:`~twin.hardware.world.WorldStream`), renders each new
-state once into shared memory, and :class:`ProcessCamera` hands the frames to the run.
+50 ms feedback timeout (the figures: docs/speed.md). In the run's process that would stall
+the run's loop and its calls to the CAN link, so the camera renders in its own process, as
+a real camera's driver works beside the run: it receives the world's state stream
+(:class:`~twin.hardware.world.WorldStream`), renders each new state once into shared memory,
+and :class:`ProcessCamera` hands the frames to the run.
 """
 
 from __future__ import annotations

@@ -67,8 +67,8 @@ class EmulatedWorld:
     emulation: EmulatorConfig = dataclasses.field(default_factory=EmulatorConfig)
 
 
-class _Stop(Exception):
-    """SIGTERM in the emulator's process."""
+class _Stop(KeyboardInterrupt):
+    """SIGTERM in the emulator's process: an interrupt, as Ctrl-C is."""
 
 
 def _on_sigterm(signum: int, frame: object) -> None:
