@@ -14,7 +14,7 @@ import numpy as np
 
 from control.human import Human
 from twin.env import load
-from twin.task import EPISODE_STEPS, RewardFn
+from twin.task import CONTROL_TIMESTEP, EPISODE_STEPS, RewardFn
 
 OBS_KEYS: tuple[str, ...] = (
     "ball_position",
@@ -38,6 +38,7 @@ class BoardEnv(gym.Env):
         human: Partner on the human's edge (level-holding by default).
         reward: Reward of a ball position in the board frame [m]; 1 while on board by default.
         steps: Control steps per episode.
+        control_timestep: Sample time [s].
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 20}
@@ -49,9 +50,10 @@ class BoardEnv(gym.Env):
         reward: RewardFn | None = None,
         steps: int = EPISODE_STEPS,
         render_mode: str | None = None,
+        control_timestep: float = CONTROL_TIMESTEP,
     ) -> None:
         self.board = board
-        self.env = load(board, human=human, reward=reward, steps=steps)
+        self.env = load(board, human=human, reward=reward, steps=steps, control_timestep=control_timestep)
         self.render_mode = render_mode
         size = sum(int(np.prod(s.shape)) for s in self.env.observation_spec().values())
         self.observation_space = gym.spaces.Box(-np.inf, np.inf, shape=(size,), dtype=np.float32)

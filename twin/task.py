@@ -23,7 +23,7 @@ ends early when the ball leaves the board (discount 0) or the human stops (disco
 from __future__ import annotations
 
 import collections
-from typing import Callable
+from typing import Callable, Mapping
 
 import mujoco
 import numpy as np
@@ -287,6 +287,11 @@ class BoardTask(control.Task):
         return specs.BoundedArray(
             shape=(2,), dtype=np.float64, minimum=-1.0, maximum=1.0, name="roll_pitch_rate"
         )
+
+    def take_observation(self, observation: Mapping[str, np.ndarray]) -> None:
+        """Takes the current step's observation as measured elsewhere (the hardware run's
+        mirror): :meth:`latest_observation` returns it until the next step."""
+        self._observation = collections.OrderedDict(observation)
 
     def latest_observation(self, physics: BoardPhysics) -> collections.OrderedDict:
         """The observation of the current step: the one the policy was given, computed once

@@ -1,6 +1,7 @@
 """``twin compare``: two methods subject by subject, pooled over experiment runs.
 
     twin compare RUN_S0/results.json RUN_S1/results.json ... [--methods evl bayes]
+    twin compare EVL/session.json FIXED/session.json --methods evl fixed
 
 Prints, per board and metric, both methods' means over the subjects both ran, the mean
 paired difference with its standard error, and for how many subjects the first method
@@ -20,7 +21,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         description=__doc__.splitlines()[0],
     )
     p.add_argument("results", nargs="+", metavar="RESULTS_JSON",
-                   help="results.json files written by `twin experiment`")
+                   help="results.json files written by `twin experiment`, or session.json files of `twin train`")
     p.add_argument("--methods", nargs=2, metavar=("A", "B"), default=("evl", "bayes"),
                    help="the two methods, A - B is reported (default: evl bayes)")
     p.set_defaults(func=main)

@@ -12,6 +12,7 @@ from cli.commands.common import (
     viewer_requested,
     viewing,
 )
+from cli.commands.run_can import add_hardware_arguments
 from twin.humans import HUMANS, make_human
 from twin.policies import POLICIES, make_policy
 from twin.scene import BOARDS
@@ -50,27 +51,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         help="with a viewer, draw this saved reward map on the board (e.g. a session's "
         "reward_maps/map_NNNN.npz); the heads-up line reads the reward at the ball from it",
     )
-    hw = p.add_argument_group("hardware (--backend can)")
-    hw.add_argument(
-        "--backend", choices=("sim", "can"), default="sim",
-        help="sim: the twin alone (default); can: a MICO over CAN, mirrored by the twin",
-    )
-    hw.add_argument("--can-interface", metavar="NAME", help="python-can interface: socketcan, pcan, kvaser, slcan, udp_multicast (other processes on this machine), virtual (this process)")
-    hw.add_argument("--can-channel", metavar="NAME", help="channel on that interface, e.g. can0; udp_multicast: GROUP[:PORT], e.g. 239.74.163.2:43113")
-    hw.add_argument("--can-bitrate", type=positive_int, default=1_000_000, help="bit rate [bit/s] (default: 1000000)")
-    hw.add_argument(
-        "--emulate-arm", action="store_true",
-        help="stand a full twin (arm, board, ball, human) in for the real setup: always as twin emulate-arm --world in a process of its own (with --can-interface virtual: over a private udp_multicast bus)",
-    )
-    hw.add_argument(
-        "--camera", metavar="SOURCE",
-        help="ball camera: 'sim' (renders the stand-in world: --emulate-arm, or twin emulate-arm --world in another process), a device index, or a video file",
-    )
-    hw.add_argument(
-        "--realtime", action=argparse.BooleanOptionalAction, default=True,
-        help="run the CAN I/O thread (only it) at real-time priority (SCHED_FIFO 10) where allowed (root or CAP_SYS_NICE; default: on)",
-    )
-    hw.add_argument("--calibration", metavar="FILE", help="camera calibration JSON (twin calibrate-camera); 'sim' knows its own")
+    add_hardware_arguments(p)
     p.set_defaults(func=main)
 
 

@@ -6,11 +6,37 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from cli.commands.common import make_viewer, viewing
+from cli.commands.common import make_viewer, positive_int, viewing
 from twin.errors import TwinError
 from twin.policies import make_policy
 from twin.recording import open_recording_folder
 from twin.task import CONTROL_TIMESTEP
+
+
+def add_hardware_arguments(parser: argparse.ArgumentParser) -> None:
+    """The hardware options of ``twin run`` and ``twin train``: ``--backend`` and the CAN
+    bus, the emulated setup, the camera and the I/O's priority."""
+    hw = parser.add_argument_group("hardware (--backend can)")
+    hw.add_argument(
+        "--backend", choices=("sim", "can"), default="sim",
+        help="sim: the twin alone (default); can: a MICO over CAN, mirrored by the twin",
+    )
+    hw.add_argument("--can-interface", metavar="NAME", help="python-can interface: socketcan, pcan, kvaser, slcan, udp_multicast (other processes on this machine), virtual (this process)")
+    hw.add_argument("--can-channel", metavar="NAME", help="channel on that interface, e.g. can0; udp_multicast: GROUP[:PORT], e.g. 239.74.163.2:43113")
+    hw.add_argument("--can-bitrate", type=positive_int, default=1_000_000, help="bit rate [bit/s] (default: 1000000)")
+    hw.add_argument(
+        "--emulate-arm", action="store_true",
+        help="stand a full twin (arm, board, ball, human) in for the real setup: always as twin emulate-arm --world in a process of its own (with --can-interface virtual: over a private udp_multicast bus)",
+    )
+    hw.add_argument(
+        "--camera", metavar="SOURCE",
+        help="ball camera: 'sim' (renders the stand-in world: --emulate-arm, or twin emulate-arm --world in another process), a device index, or a video file",
+    )
+    hw.add_argument(
+        "--realtime", action=argparse.BooleanOptionalAction, default=True,
+        help="also run the CAN I/O (only it) at real-time priority (SCHED_FIFO 10) where allowed (root or CAP_SYS_NICE; default: on); the I/O runs in a process of its own either way",
+    )
+    hw.add_argument("--calibration", metavar="FILE", help="camera calibration JSON (twin calibrate-camera); 'sim' knows its own")
 
 
 class HardwareArgumentError(TwinError, ValueError):
@@ -37,8 +63,19 @@ def check_args(args: argparse.Namespace) -> None:
         )
 
 
-def hardware_config(args: argparse.Namespace, control_timestep: float = CONTROL_TIMESTEP):
-    """The run's :class:`~twin.hardware.run.HardwareConfig` from checked arguments."""
+def hardware_config(
+    args: argparse.Namespace,
+    control_timestep: float = CONTROL_TIMESTEP,
+    person: tuple[str, int] | None = None,
+    steps: int | None = None,
+):
+    """The run's :class:`~twin.hardware.run.HardwareConfig` from checked arguments.
+
+    Args:
+        control_timestep: The arm's control period [s].
+        person: The emulated person's name and seed; default ``--human`` and ``--seed``.
+        steps: Control steps per episode; default ``--steps``.
+    """
     from robots.mico.config import CanArmConfig, EmulatorConfig
     from twin.hardware.emulator_process import EmulatedWorld, emulated_bus
     from twin.hardware.run import HardwareConfig
@@ -49,13 +86,14 @@ def hardware_config(args: argparse.Namespace, control_timestep: float = CONTROL_
     if args.emulate_arm:
         # The stand-in is hardware the PC does not run: always a process of its own, on a
         # bus that reaches it (a private udp_multicast one for --can-interface virtual).
-        world = EmulatedWorld(args.board, args.human, args.seed, EmulatorConfig(seed=args.seed, realtime=args.realtime))
+        human, seed = person if person is not None else (args.human, args.seed)
+        world = EmulatedWorld(args.board, human, seed, EmulatorConfig(seed=seed, realtime=args.realtime))
         interface, channel = emulated_bus(interface, channel)
     arm = CanArmConfig(interface, channel, args.can_bitrate, control_dt=control_timestep, realtime=args.realtime)
     return HardwareConfig(
         board=args.board, arm=arm, camera=args.camera,
         calibration=Path(args.calibration) if args.calibration else None,
-        world=world, seed=args.seed, steps=args.steps,
+        world=world, seed=args.seed, steps=steps if steps is not None else args.steps,
     )
 
 

@@ -1,11 +1,15 @@
 """``twin train``: one cooperation session (Algorithm 1) of one simulated subject.
 
     twin train --board open --method evl --subject 3 --seed 0 --out DIR [--iterations K]
-        [--rehearsal-steps N] [--reward-shape log|eq10]
+        [--rehearsal-steps N] [--reward-shape log|eq10] [--profile simulation|physical]
+    twin train --backend can --can-interface ... --camera ... [--emulate-arm] ...
 
 Writes the policy, the reward maps, the recordings and ``session.json`` to DIR (see
 :mod:`learning.study.session`). With ``--meshcat`` the session is shown live, with the reward map
-after every episode (docs/viewer.md).
+after every episode (docs/viewer.md). ``--profile physical`` takes Table I's physical column
+(0.1 s, 400 steps, horizon 256, minibatch 128, entropy 0.04), on the twin or the arm.
+``--backend can`` runs the session on a MICO over CAN (:mod:`learning.study.arm_session`;
+with ``--emulate-arm`` the emulated person is simulated subject ``--subject``).
 """
 
 from __future__ import annotations
@@ -21,6 +25,7 @@ from cli.commands.common import (
     rehearsal_summary,
     session_viewer,
 )
+from cli.commands.run_can import add_hardware_arguments
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -38,30 +43,63 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     # Defaults stay with learning.study.session.SessionConfig; importing it here would load
     # torch for every twin command.
     p.add_argument("--iterations", type=positive_int, help="most training episodes (default: 15)")
-    p.add_argument("--steps", type=positive_int, help="control steps of 0.05 s per episode (default: 800)")
+    p.add_argument("--steps", type=positive_int, help="control steps per episode (default: the profile's, 800 or 400)")
+    p.add_argument(
+        "--profile", choices=("simulation", "physical"), default="simulation",
+        help="Table I's column: simulation (0.05 s, 800 steps; default) or physical (0.1 s, 400 steps, "
+        "horizon 256, minibatch 128, entropy 0.04)",
+    )
     # Training runs as fast as it goes; the view fast-forwards (frames drop, never the run).
     add_viewer_arguments(p, pace=False)
+    add_hardware_arguments(p)
     p.set_defaults(func=main)
+
+
+def _config(args: argparse.Namespace):
+    """The session's :class:`~learning.study.session.SessionConfig` from the arguments."""
+    from learning.agent.ppo import ppo_profile
+    from learning.study.session import SessionConfig
+
+    ppo = ppo_profile(args.profile)
+    steps = args.steps if args.steps is not None else ppo.episode_steps
+    lengths = {"iterations": args.iterations, "steps": steps, "validation_steps": steps}
+    return SessionConfig(
+        args.board, args.method, args.subject, seed=args.seed, ppo=ppo, **learner_options(args),
+        **{k: v for k, v in lengths.items() if v is not None},
+    )
+
+
+def _run(args: argparse.Namespace, config, on_episode):
+    """The session on the twin, or with ``--backend can`` on the arm."""
+    if args.backend == "can":
+        from cli.commands.run_can import hardware_config
+        from learning.study.arm_session import run_arm_session
+        from robots.mico.bus import favour_io_threads
+
+        hardware = hardware_config(
+            args, config.ppo.control_timestep, person=("subject", args.subject), steps=config.steps
+        )
+        favour_io_threads()
+        return run_arm_session(config, hardware, args.out, on_episode=on_episode)
+    from learning.study.session import run_session
+
+    with session_viewer(args) as viewer_factory:
+        return run_session(config, args.out, on_episode=on_episode, viewer_factory=viewer_factory)
 
 
 def main(args: argparse.Namespace) -> int:
     from tqdm import tqdm
 
-    from learning.study.session import SessionConfig, run_session
     from twin.outputs import check_writable_folder
 
-    lengths = {"iterations": args.iterations, "steps": args.steps, "validation_steps": args.steps}
-    config = SessionConfig(
-        args.board, args.method, args.subject, seed=args.seed, **learner_options(args),
-        **{k: v for k, v in lengths.items() if v is not None},
-    )
+    config = _config(args)
     check_writable_folder(args.out, "Session folder")  # before the progress bar starts
-    with session_viewer(args) as viewer_factory, tqdm(total=config.iterations + 1, unit="episode") as bar:
+    with tqdm(total=config.iterations + 1, unit="episode") as bar:
         def report(row: dict) -> None:
             bar.set_postfix(U=f"{row['U']:.1f}", stopped=row["stopped"])
             bar.update(1)
 
-        result = run_session(config, args.out, on_episode=report, viewer_factory=viewer_factory)
+        result = _run(args, config, report)
         bar.total = bar.n  # a subject who stopped early ends the bar there
         bar.refresh()
     v = result.validation

@@ -26,7 +26,7 @@ from stable_baselines3.common.logger import Logger
 from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
 
 from control.board import CONTROL_TIMESTEP
-from learning.errors import InvalidParameterError
+from learning.errors import InvalidParameterError, UnknownNameError
 from twin.gym_env import OBS_KEYS
 
 # Typical magnitude of each observation entry the network sees.
@@ -114,6 +114,27 @@ class PPOConfig:
             raise InvalidParameterError(
                 f"clip_range and learning_rate must be > 0 and ent_coef >= 0; got {self!r}."
             )
+
+
+# Table I's two columns: the simulation experiment (the defaults) and the physical one, on
+# the real MICO (sample time 0.1 s, 400 steps, horizon 256, minibatch 128, entropy 0.04).
+PROFILES: dict[str, PPOConfig] = {
+    "simulation": PPOConfig(),
+    "physical": PPOConfig(
+        n_steps=256, batch_size=128, ent_coef=0.04, control_timestep=0.1, episode_steps=400
+    ),
+}
+
+
+def ppo_profile(name: str) -> PPOConfig:
+    """Table I's column ``name`` (:data:`PROFILES`).
+
+    Raises:
+        UnknownNameError: naming the profiles.
+    """
+    if name not in PROFILES:
+        raise UnknownNameError("profile", name, PROFILES)
+    return PROFILES[name]
 
 
 def make_ppo(env: gym.Env, config: PPOConfig = PPOConfig(), seed: int | None = None) -> PPO:

@@ -81,7 +81,8 @@ class PairedDifference:
 
 
 def load_sessions(paths: Sequence[str | os.PathLike[str]]) -> list[dict[str, Any]]:
-    """The sessions of ``twin experiment`` results files, in order.
+    """The sessions of ``twin experiment`` results files (or ``twin train``'s
+    ``session.json``, one session each), in order.
 
     Raises:
         InvalidParameterError: If a file is missing, not JSON or holds no ``sessions``;
@@ -98,7 +99,8 @@ def load_sessions(paths: Sequence[str | os.PathLike[str]]) -> list[dict[str, Any
             raise InvalidParameterError(f"{path} does not exist; give a results.json of `twin experiment`.")
         try:
             data = json.loads(Path(path).read_text(encoding="utf-8"))
-            runs = data["sessions"]
+            # A session.json of `twin train` (on the twin or the arm) is one session.
+            runs = [data] if isinstance(data, dict) and "sessions" not in data and "config" in data else data["sessions"]
             keys = [_key(s) + (session_label(s["config"]),) for s in runs]
         except (OSError, ValueError, KeyError, TypeError) as exc:
             raise InvalidParameterError(

@@ -439,7 +439,10 @@ class Session:
         """
         config = self.config
         if env is None:
-            env = BoardEnv(config.board, human=_NoStop(self.human), steps=config.validation_steps)
+            env = BoardEnv(
+                config.board, human=_NoStop(self.human), steps=config.validation_steps,
+                control_timestep=config.ppo.control_timestep,
+            )
         if self.viewer is not None:
             self.viewer.watch(env.env)
         log = EpisodeLog(
@@ -485,7 +488,7 @@ def _partner_and_env(config: SessionConfig, human: Human | None, env: BoardEnv |
         from twin.humans import make_subject
 
         human = make_subject(config.subject, config.board, config.seed)
-    return human, BoardEnv(config.board, human=human, steps=config.steps)
+    return human, BoardEnv(config.board, human=human, steps=config.steps, control_timestep=config.ppo.control_timestep)
 
 
 def run_session(

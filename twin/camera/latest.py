@@ -79,6 +79,18 @@ class LatestFrame:
             if self.source is not None:
                 self.source.close()  # in this thread, which owns its OpenGL context
 
+    def wait_new(self, frames: int = 1, timeout: float = 2.0) -> bool:
+        """Waits until ``frames`` more frames came (not taking them); False after ``timeout``
+        [s]. A loop that just changed the scene waits so for a frame that shows it (a
+        frame read now may have been taken before the change)."""
+        end = time.monotonic() + timeout
+        target = self.frames + frames
+        while self.frames < target and self.error is None:
+            if time.monotonic() > end:
+                return False
+            time.sleep(POLL)
+        return self.error is None
+
     def take(self) -> np.ndarray | None:
         """The newest frame once, or None while none is new.
 

@@ -94,17 +94,24 @@ class StepResult:
     extra: dict[str, float]
 
 
-def control_step(rig: Rig, policy: Policy, stats: EpisodeStats | None = None) -> StepResult:
-    """Measures, mirrors, acts: one control step on the arm (see the module's steps 1-4)."""
+@dataclasses.dataclass(frozen=True)
+class Measurement:
+    """What one control step measured, mirrored into the twin (steps 1-2)."""
+
+    observation: dict
+    joint_positions: np.ndarray
+    extra: dict[str, float]
+
+
+def measure(rig: Rig, stats: EpisodeStats | None = None) -> Measurement:
+    """Steps 1-2: reads the arm and a camera frame, tracks the ball, mirrors both into the
+    twin; the twin's observation is the policy's."""
     rig.check_world()
     state = rig.arm.read_state()
     frame = rig.camera.take()
     result = rig.tracker.track(frame) if frame is not None else None
     ball = result.position_board if result is not None and result.seen else None
     gap = rig.mirror.update(state.position, state.velocity, ball, rig.dt)
-    observation = rig.mirror.observation
-    sent = rig.arm.send_targets(rig.mirror.task.command_robot(policy(observation)))
-    rig.mirror.predict(sent)
     if stats is not None:
         stats.ball_gaps.append(gap.ball)
         stats.joint_gaps.append(gap.joints)
@@ -113,7 +120,22 @@ def control_step(rig: Rig, policy: Policy, stats: EpisodeStats | None = None) ->
         if rig.world is not None and ball is not None:
             stats.tracking_errors.append(float(np.linalg.norm(ball - rig.world.ball_position())))
     extra = {"ball_gap": gap.ball, "joint_gap": gap.joints, "ball_seen": float(ball is not None)}
-    return StepResult(observation, state.position, sent, extra)
+    return Measurement(rig.mirror.observation, state.position, extra)
+
+
+def act(rig: Rig, action: np.ndarray) -> np.ndarray:
+    """Steps 3-4: the robot's command through the twin's IK to the arm, and the twin's
+    prediction with the targets sent; returns them [rad]."""
+    sent = rig.arm.send_targets(rig.mirror.task.command_robot(action))
+    rig.mirror.predict(sent)
+    return sent
+
+
+def control_step(rig: Rig, policy: Policy, stats: EpisodeStats | None = None) -> StepResult:
+    """Measures, mirrors, acts: one control step on the arm (see the module's steps 1-4)."""
+    measured = measure(rig, stats)
+    sent = act(rig, policy(measured.observation))
+    return StepResult(measured.observation, measured.joint_positions, sent, measured.extra)
 
 
 def _new_recorder(rig: Rig, meta: dict | None) -> EpisodeRecorder:

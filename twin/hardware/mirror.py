@@ -107,6 +107,7 @@ class Mirror:
             "human_action": np.zeros(2),
             "grip_force": self.physics.grip_force(),
         }
+        self.task.take_observation(self.observation)  # what a recording of the twin reads
         return gap
 
     def predict(self, q_targets: np.ndarray) -> None:

@@ -1,0 +1,97 @@
+"""``ArmBoardEnv``: the board task as a gymnasium environment on the arm over CAN.
+
+It has :class:`twin.BoardEnv`'s face (the same flat observation, the same action, ``env``,
+``task`` and ``physics`` of the mirror twin), so a session (:mod:`learning.study.session`)
+and PPO drive the arm as they drive the twin. Each step sends the action through the
+twin's IK to the arm, waits for the next control period and measures
+(:func:`~twin.hardware.episode.act`, :func:`~twin.hardware.episode.measure`); the
+observation is the mirror's.
+
+Between episodes the arm is not commanded: it holds its last targets, which were checked
+and clipped when sent, by the arm's own command watchdog, and the CAN I/O process keeps
+the heartbeat and the feedback, so a learner that holds the interpreter for seconds (the
+reward update, a rehearsal) cannot move it. :meth:`ArmBoardEnv.reset` then levels the
+board and starts the next episode once a ball rests at its start (the emulated person
+puts a new one there; on the real setup the person places it and presses Enter).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+
+from robots.pacing import Pacer
+from twin.gym_env import flatten
+from twin.hardware.episode import Rig, act, level_board, measure
+
+
+class ArmBoardEnv(gym.Env):
+    """The cooperation task on the rig's arm, as a gymnasium environment.
+
+    Args:
+        rig: The open hardware run (:func:`twin.hardware.run.hardware_rig`).
+        steps: Control steps per episode.
+        level_seconds: Time :meth:`reset` levels the board before an episode [s].
+        level_first: Level the board before the first episode too (the arm played an
+            episode of another environment before).
+
+    Attributes:
+        episodes: Episodes begun.
+    """
+
+    metadata = {"render_modes": []}
+    # Longest wait at reset for camera frames taken after the ball was placed [s].
+    FRESH_FRAME_WAIT = 2.0
+
+    def __init__(self, rig: Rig, steps: int, level_seconds: float = 1.0, level_first: bool = False) -> None:
+        self.rig = rig
+        self.env = rig.mirror.env
+        self.board = self.env.task.info.name
+        self.steps = steps
+        self.level_seconds = level_seconds
+        self.episodes = 0
+        self._level_next = level_first
+        self._step = 0
+        self._pacer = Pacer(rig.dt, rig.clock)
+        size = sum(int(np.prod(s.shape)) for s in self.env.observation_spec().values())
+        self.observation_space = gym.spaces.Box(-np.inf, np.inf, shape=(size,), dtype=np.float32)
+        self.action_space = gym.spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
+
+    @property
+    def task(self):
+        return self.env.task
+
+    @property
+    def physics(self):
+        return self.env.physics
+
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[np.ndarray, dict[str, Any]]:
+        """Levels the board (after an episode), waits for a ball at its start and
+        measures the first observation."""
+        super().reset(seed=seed)
+        if self.episodes or self._level_next:
+            level_board(self.rig, self.level_seconds)
+        self.rig.ball_ready()
+        # The first observation shows the ball at its start: a frame taken after it was placed.
+        self.rig.camera.wait_new(frames=2, timeout=self.FRESH_FRAME_WAIT)
+        self.rig.mirror.reset(self.rig.arm.read_state().position)
+        self.episodes += 1
+        self._step = 0
+        self._pacer = Pacer(self.rig.dt, self.rig.clock)
+        return flatten(measure(self.rig).observation), {}
+
+    def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
+        act(self.rig, np.asarray(action, dtype=np.float64))
+        self._pacer.wait()
+        observation = measure(self.rig).observation
+        self._step += 1
+        fell = self.rig.world is not None and self.rig.world.fell
+        self.task.fell = fell  # the recording and the metrics read the fall from the task
+        terminated = fell
+        truncated = not terminated and self._step >= self.steps
+        reward = 0.0 if fell else 1.0
+        return flatten(observation), reward, terminated, truncated, {"fell": fell}
