@@ -113,6 +113,9 @@ class LinkProcess:
         self.process = subprocess.Popen(
             [sys.executable, "-m", "robots.mico.io_process", str(theirs.fileno()), str(os.getpid())],
             pass_fds=(theirs.fileno(),), stdin=subprocess.DEVNULL, env=env,
+            # A session of its own: Linux's autogroup shares the cores between sessions
+            # first, so a learner busy in the run's session does not take the I/O's share.
+            start_new_session=True,
         )
         theirs.close()
         self._conn = ours
