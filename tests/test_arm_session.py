@@ -61,3 +61,21 @@ def test_a_session_on_the_emulated_arm_learns_over_its_episodes_each_with_a_new_
         assert np.linalg.norm(episode["ball_position"][0] - start) < 0.02
         # The policy drove the arm: its measured joints moved during the episode.
         assert np.ptp(episode["joint_positions"], axis=0).max() > np.deg2rad(0.5)
+
+
+def test_train_on_the_arm_without_its_camera_is_one_clear_line(tmp_path, capsys):
+    argv = ["train", "--backend", "can", "--can-interface", "virtual", "--can-channel", "x", "--out", str(tmp_path / "s")]
+    assert main(argv) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "--backend can needs --camera" in err[-1]
+
+
+@pytest.mark.timeout(120)
+def test_the_learning_bench_takes_the_feedback_gaps_while_ppo_learns():
+    from learning.bench import bench_can_learning
+
+    figures = bench_can_learning(seconds=1.0)
+    assert figures["can_learning_steps_per_s"] > 0 and figures["can_learning_steps_per_s_loaded"] > 0
+    for name in ("learning", "learning_loaded"):
+        p99, worst = figures[f"can_feedback_gap_p99_ms_{name}"], figures[f"can_feedback_gap_max_ms_{name}"]
+        assert 0 < p99 <= worst < 1000, "gaps of 10 ms state frames were taken in while PPO ran"

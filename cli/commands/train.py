@@ -24,6 +24,7 @@ from cli.commands.common import (
     positive_int,
     rehearsal_summary,
     session_viewer,
+    viewer_requested,
 )
 from cli.commands.run_can import add_hardware_arguments
 
@@ -69,16 +70,23 @@ def _config(args: argparse.Namespace):
     )
 
 
-def _run(args: argparse.Namespace, config, on_episode):
-    """The session on the twin, or with ``--backend can`` on the arm."""
-    if args.backend == "can":
-        from cli.commands.run_can import hardware_config
+def _hardware(args: argparse.Namespace, config):
+    """With ``--backend can``: the hardware run's configuration, checked; else None."""
+    if args.backend != "can":
+        return None
+    from cli.commands.run_can import HardwareArgumentError, hardware_config
+
+    if viewer_requested(args):
+        raise HardwareArgumentError("twin train --backend can has no viewer yet; leave out --meshcat and --meshcat-url.")
+    return hardware_config(args, config.ppo.control_timestep, person=("subject", args.subject), steps=config.steps)
+
+
+def _run(args: argparse.Namespace, config, hardware, on_episode):
+    """The session on the twin, or with a hardware configuration on the arm."""
+    if hardware is not None:
         from learning.study.arm_session import run_arm_session
         from robots.mico.bus import favour_io_threads
 
-        hardware = hardware_config(
-            args, config.ppo.control_timestep, person=("subject", args.subject), steps=config.steps
-        )
         favour_io_threads()
         return run_arm_session(config, hardware, args.out, on_episode=on_episode)
     from learning.study.session import run_session
@@ -93,13 +101,14 @@ def main(args: argparse.Namespace) -> int:
     from twin.outputs import check_writable_folder
 
     config = _config(args)
+    hardware = _hardware(args, config)  # a bad hardware option ends here, one line
     check_writable_folder(args.out, "Session folder")  # before the progress bar starts
     with tqdm(total=config.iterations + 1, unit="episode") as bar:
         def report(row: dict) -> None:
             bar.set_postfix(U=f"{row['U']:.1f}", stopped=row["stopped"])
             bar.update(1)
 
-        result = _run(args, config, report)
+        result = _run(args, config, hardware, report)
         bar.total = bar.n  # a subject who stopped early ends the bar there
         bar.refresh()
     v = result.validation
