@@ -3,13 +3,14 @@
 from __future__ import annotations
 
 import argparse
+import os
 import signal
 import sys
 import time
 
 from cli.commands.common import int_in_range, non_negative_float, positive_float, seed_int
 from robots.mico.bus import MAX_BITRATE, MIN_BITRATE
-from robots.mico.emulator import MAX_FAULT_DELAY
+from robots.mico.config import MAX_FAULT_DELAY
 from robots.mico.errors import EmulatorStopped
 from twin.humans import HUMANS
 from twin.scene import BOARDS
@@ -72,6 +73,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "(root or CAP_SYS_NICE): it stands in for the gateway's own microcontroller (default: on)",
     )
     p.add_argument(
+        "--exit-with-parent", action="store_true",
+        help="stop when the process that started this one ends (twin run --emulate-arm starts it so)",
+    )
+    p.add_argument(
         "--seed", type=seed_int, default=0,
         help="seed of the fault injection and the --world's person (>= 0; default: 0)",
     )
@@ -84,9 +89,11 @@ def _interrupt(signum: int, frame: object) -> None:
 
 def main(args: argparse.Namespace) -> int:
     from robots.mico.bus import bus_config, channel_name, favour_io_threads
-    from robots.mico.emulator import ArmEmulator, FaultPlan
+    from robots.mico.config import EmulatorConfig, FaultPlan
+    from robots.mico.emulator import ArmEmulator
 
     faults = FaultPlan.parse(args.fault)
+    emulation = EmulatorConfig(seed=args.seed, realtime=args.realtime)
     favour_io_threads()  # the CAN I/O thread gets the interpreter within 1 ms
     config = bus_config(args.can_interface, args.can_channel, args.bitrate)
     if args.world is not None:
@@ -97,16 +104,16 @@ def main(args: argparse.Namespace) -> int:
         human = make_human(args.human, args.seed, args.world)
         env = twin.load(args.world, seed=args.seed, human=human)
         world = WorldStandIn(
-            env, config, args.world, stream=WorldStream(world_address(config), args.world),
-            realtime=args.realtime,
+            env, config, args.world, emulation, stream=WorldStream(world_address(config), args.world)
         )
         emulator = world.emulator
         what = f"the {args.world} world ({args.human} {args.seed}), its state on {world.stream.address[0]}:{world.stream.address[1]}"
     else:
         world = None
-        emulator = ArmEmulator(config, seed=args.seed, realtime=args.realtime)
+        emulator = ArmEmulator(config, emulation)
         what = "the arm alone"
     start = time.monotonic()
+    parent = os.getppid()
     injected = warned = False
     running = world if world is not None else emulator
     signal.signal(signal.SIGTERM, _interrupt)  # `kill` stops it as Ctrl-C does
@@ -121,7 +128,7 @@ def main(args: argparse.Namespace) -> int:
             if not injected and time.monotonic() - start >= args.fault_after:
                 emulator.inject(faults)
                 injected = True
-            if not running.is_running:
+            if not running.is_running or (args.exit_with_parent and os.getppid() != parent):
                 break
             if not warned and emulator.foreign_frames > FOREIGN_FRAMES:
                 warned = True

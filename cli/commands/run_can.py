@@ -1,18 +1,43 @@
-"""``twin run --backend can``: checks the hardware arguments and runs :mod:`twin.hardware.episode`."""
+"""``twin run --backend can``: checks the hardware arguments, builds the run's configuration
+and runs :mod:`twin.hardware.run`."""
 
 from __future__ import annotations
 
 import argparse
-import signal
-import subprocess
-import sys
-import tempfile
 
-from cli.commands.common import make_viewer
+from cli.commands.common import int_in_range, make_viewer, viewing
+from robots.mico.bus import MAX_BITRATE, MIN_BITRATE
 from twin.errors import TwinError
-from twin.humans import make_human
 from twin.policies import make_policy
 from twin.recording import open_recording_folder
+from twin.task import CONTROL_TIMESTEP
+
+
+def add_hardware_arguments(parser: argparse.ArgumentParser) -> None:
+    """The hardware options of ``twin run`` and ``twin train``: ``--backend`` and the CAN
+    bus, the emulated setup, the camera and the I/O's priority."""
+    hw = parser.add_argument_group("hardware (--backend can)")
+    hw.add_argument(
+        "--backend", choices=("sim", "can"), default="sim",
+        help="sim: the twin alone (default); can: a MICO over CAN, mirrored by the twin",
+    )
+    hw.add_argument("--can-interface", metavar="NAME", help="python-can interface: socketcan, pcan, kvaser, slcan, udp_multicast (other processes on this machine), virtual (this process)")
+    hw.add_argument("--can-channel", metavar="NAME", help="channel on that interface, e.g. can0; udp_multicast: GROUP[:PORT], e.g. 239.74.163.2:43113")
+    hw.add_argument("--can-bitrate", type=int_in_range(MIN_BITRATE, MAX_BITRATE), default=MAX_BITRATE,
+        help=f"bit rate [bit/s], {MIN_BITRATE}..{MAX_BITRATE} (default: {MAX_BITRATE})",)
+    hw.add_argument(
+        "--emulate-arm", action="store_true",
+        help="stand a full twin (arm, board, ball, human) in for the real setup: always as twin emulate-arm --world in a process of its own (with --can-interface virtual: over a private udp_multicast bus)",
+    )
+    hw.add_argument(
+        "--camera", metavar="SOURCE",
+        help="ball camera: 'sim' (renders the stand-in world: --emulate-arm, or twin emulate-arm --world in another process), a device index, or a video file",
+    )
+    hw.add_argument(
+        "--realtime", action=argparse.BooleanOptionalAction, default=True,
+        help="also run the CAN I/O (only it) at real-time priority (SCHED_FIFO 10) where allowed (root or CAP_SYS_NICE; default: on); the I/O runs in a process of its own either way",
+    )
+    hw.add_argument("--calibration", metavar="FILE", help="camera calibration JSON (twin calibrate-camera); 'sim' knows its own")
 
 
 class HardwareArgumentError(TwinError, ValueError):
@@ -39,134 +64,56 @@ def check_args(args: argparse.Namespace) -> None:
         )
 
 
-# How long the run waits for the emulator's world before saying it heard none [s].
-WORLD_WAIT = 15.0
+def hardware_config(
+    args: argparse.Namespace,
+    control_timestep: float = CONTROL_TIMESTEP,
+    person: tuple[str, int] | None = None,
+    steps: int | None = None,
+):
+    """The run's :class:`~twin.hardware.run.HardwareConfig` from checked arguments.
+
+    Args:
+        control_timestep: The arm's control period [s].
+        person: The emulated person's name and seed; default ``--human`` and ``--seed``.
+        steps: Control steps per episode; default ``--steps``.
+    """
+    from robots.mico.config import CanArmConfig, EmulatorConfig
+    from twin.hardware.emulator_process import EmulatedWorld, emulated_bus
+    from twin.camera.calibration import CameraCalibration
+    from twin.hardware.run import HardwareConfig
+
+    check_args(args)
+    world = None
+    interface, channel = args.can_interface, args.can_channel
+    if args.emulate_arm:
+        # The stand-in is hardware the PC does not run: always a process of its own, on a
+        # bus that reaches it (a private udp_multicast one for --can-interface virtual).
+        human, seed = person if person is not None else (args.human, args.seed)
+        world = EmulatedWorld(args.board, human, seed, EmulatorConfig(seed=seed, realtime=args.realtime))
+        interface, channel = emulated_bus(interface, channel)
+    arm = CanArmConfig(interface, channel, args.can_bitrate, control_dt=control_timestep, realtime=args.realtime)
+    return HardwareConfig(
+        board=args.board, arm=arm, camera=args.camera,
+        # A bad calibration file ends the run here, before any bus or process is opened.
+        calibration=CameraCalibration.load(args.calibration) if args.calibration else None,
+        world=world, seed=args.seed, steps=steps if steps is not None else args.steps,
+    )
 
 
 def run_can(args: argparse.Namespace) -> int:
-    import twin
-    from robots.mico.bus import bus_config, favour_io_threads
-    from robots.mico.can_arm import CanMico
-    from twin.camera.calibration import CameraCalibration
-    from twin.camera.sources import open_source, parse_source
-    from twin.camera.tracker import BallTracker
-    from twin.hardware.episode import LatestFrame, Mirror, run_hardware_episode
-    from twin.hardware.world import RemoteWorld, WorldStandIn, world_address
+    from robots.mico.bus import favour_io_threads
+    from twin.hardware.run import hardware_rig, run_episodes
 
-    check_args(args)
-    # A bad calibration file ends the run before any bus is opened (python-can warns of an
-    # open bus at exit, after the error line).
-    calibration = CameraCalibration.load(args.calibration) if args.calibration else None
+    config = hardware_config(args)
     favour_io_threads()  # the CAN I/O thread gets the interpreter within 1 ms
     policy = make_policy(args.robot, args.seed)
     folder = open_recording_folder(args.record)  # a bad --record DIR stops here, before the arm moves
-    can_config = bus_config(args.can_interface, args.can_channel, args.can_bitrate)
-    source = parse_source(args.camera)
-    world = None
-    emulator = None
-    if args.emulate_arm and args.can_interface != "virtual":
-        # The bus crosses processes: the stand-in runs as `twin emulate-arm --world` in a
-        # process (and session) of its own, as in the two-terminal way.
-        emulator = _start_emulator_process(args)
-        world = RemoteWorld(twin.load(args.board), world_address(can_config), args.board)
-    elif args.emulate_arm:
-        human = make_human(args.human, args.seed, args.board)
-        world = WorldStandIn(
-            twin.load(args.board, seed=args.seed, human=human), can_config, args.board,
-            realtime=args.realtime,
-        )
-    elif source == "sim":
-        world = RemoteWorld(twin.load(args.board), world_address(can_config), args.board)
-    mirror = Mirror(twin.load(args.board, seed=args.seed, steps=args.steps))
-    arm = CanMico(
-        args.can_interface, args.can_channel, bitrate=args.can_bitrate,
-        control_dt=mirror.env.control_timestep(), realtime=args.realtime,
-    )
-    # Everything that can fail without the arm fails here, one line each, before it is enabled.
-    if source == "sim":
-        model = world.physics.model.ptr
-        fovy = float(model.cam_fovy[model.camera("overhead").id])
-        calibration = calibration or CameraCalibration.from_fovy(fovy, 640, 480)
-        if isinstance(world, RemoteWorld):
-            try:
-                world.wait_first(WORLD_WAIT)
-            except BaseException:
-                _stop_emulator_process(emulator)
-                raise
-        camera = LatestFrame(world.camera)
-    else:
-        camera = LatestFrame(lambda: open_source(source))
-    tracker = BallTracker.for_board(args.board, calibration)
-    try:
-        if isinstance(world, WorldStandIn):
-            world.start()  # the stand-in renders once it steps
-        camera.wait_ready()
-    except BaseException:
-        camera.close()
-        if world is not None:
-            world.close()
-        _stop_emulator_process(emulator)
-        raise
-    # Ctrl-C must stop the arm at once, whatever the loop is doing; the loop then unwinds.
-    previous = signal.getsignal(signal.SIGINT)
-
-    def on_sigint(signum, frame):
-        arm.stop()
-        raise KeyboardInterrupt
-
-    signal.signal(signal.SIGINT, on_sigint)
-    args.view_speed = 0.0  # the hardware loop keeps wall-clock time itself
-    observers = make_viewer(args, mirror.env)
-    try:
-        with arm:
-            if args.realtime and not arm.is_realtime:
-                print("twin run: note: the CAN I/O thread runs at normal priority (real-time "
-                      "needs root or CAP_SYS_NICE)", file=sys.stderr)
-            for episode in range(args.episodes):
-                summary = run_hardware_episode(
-                    arm, camera, tracker, mirror, policy, args.steps, world=world, record_path=folder,
-                    meta={"seed": args.seed, "robot": args.robot, "human": args.human if args.emulate_arm else "person"},
-                    observers=observers, episode=episode,
-                )
-                print(summary.line())
-    finally:
-        signal.signal(signal.SIGINT, previous)
-        for observer in observers:
-            observer.close()
-        camera.close()
-        if world is not None:
-            world.close()
-        _stop_emulator_process(emulator)
+    meta = {"seed": args.seed, "robot": args.robot, "human": args.human if args.emulate_arm else "person"}
+    with hardware_rig(config) as rig:
+        # The hardware loop keeps wall-clock time itself: the viewer does not pace it.
+        with viewing(args, make_viewer(args, rig.mirror.env, pace=False)) as observers:
+            run_episodes(
+                rig, config, policy, args.episodes, record_path=folder, meta=meta, observers=observers,
+                on_summary=lambda summary: print(summary.line(), flush=True),
+            )
     return 0
-
-
-def _start_emulator_process(args: argparse.Namespace) -> subprocess.Popen:
-    """``twin emulate-arm --world BOARD`` for this run, in a session of its own."""
-    log = tempfile.TemporaryFile(mode="w+")
-    argv = [
-        sys.executable, "-m", "cli.main", "emulate-arm", "--can-interface", args.can_interface,
-        "--can-channel", args.can_channel, "--bitrate", str(args.can_bitrate), "--world", args.board,
-        "--human", args.human, "--seed", str(args.seed), "--realtime" if args.realtime else "--no-realtime",
-    ]
-    process = subprocess.Popen(argv, stdin=subprocess.DEVNULL, stdout=log, stderr=log, start_new_session=True)
-    process.log = log  # type: ignore[attr-defined]
-    return process
-
-
-def _stop_emulator_process(process: subprocess.Popen | None) -> None:
-    """Stops the emulator's process; says on stderr what stopped it if it failed."""
-    if process is None:
-        return
-    if process.poll() is None:
-        process.terminate()
-        try:
-            process.wait(timeout=10)
-        except subprocess.TimeoutExpired:
-            process.kill()
-            process.wait()
-    log = process.log  # type: ignore[attr-defined]
-    log.seek(0)
-    lines = log.read().strip().splitlines()
-    log.close()
-    if process.returncode not in (0, -signal.SIGTERM) and lines:
-        print(f"twin run: the emulator's process: {lines[-1]}", file=sys.stderr)

@@ -85,7 +85,8 @@ class PairedDifference:
 
 
 def load_sessions(paths: Sequence[str | os.PathLike[str]]) -> list[dict[str, Any]]:
-    """The sessions of ``twin experiment`` results files, in order.
+    """The sessions of ``twin experiment`` results files (or ``twin train``'s
+    ``session.json``, one session each), in order.
 
     Raises:
         InvalidParameterError: If a file is missing, not JSON or holds no ``sessions``;
@@ -103,8 +104,11 @@ def load_sessions(paths: Sequence[str | os.PathLike[str]]) -> list[dict[str, Any
         text = read_input_file(path, "Results file", MAX_RESULTS_BYTES, _HINT, InvalidParameterError)
         try:
             data = json.loads(text)
-            _check_format(path, data)
-            runs = data["sessions"]
+            # A session.json of `twin train` (on the twin or the arm) is one session.
+            one_session = isinstance(data, dict) and "sessions" not in data and "config" in data
+            if not one_session:
+                _check_format(path, data)
+            runs = [data] if one_session else data["sessions"]
             keys = [_checked_key(path, s["config"]) + (session_label(s["config"]),) for s in runs]
         except (ValueError, KeyError, TypeError) as exc:
             if isinstance(exc, InvalidParameterError):

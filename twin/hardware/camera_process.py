@@ -1,9 +1,9 @@
 """The ``sim`` camera of a hardware run, in a process of its own.
 
-Rendering a frame holds the interpreter, with software OpenGL for longer than the 50 ms
-feedback timeout (the figures: docs/speed.md). In the run's process that stalls the CAN I/O
-thread (and, with ``--emulate-arm``, the emulated arm itself) past that timeout. So the camera renders in its own process, as a real
-camera's driver works beside the run: it receives the world's state stream
+Rendering a frame with software OpenGL holds the interpreter for longer than the CAN link's
+50 ms feedback timeout (the figures: docs/speed.md). In the run's process that would stall
+the run's loop and its calls to the CAN link, so the camera renders in its own process, as
+a real camera's driver works beside the run: it receives the world's state stream
 (:class:`~twin.hardware.world.WorldStream`), renders each new state once into shared memory,
 and :class:`ProcessCamera` hands the frames to the run.
 """
@@ -46,6 +46,7 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("frame_file")
     parser.add_argument("width", type=int)
     parser.add_argument("height", type=int)
+    parser.add_argument("parent", type=int, help="the run's pid: the camera ends with it")
     args = parser.parse_args(argv)
     import mujoco
 
@@ -59,7 +60,7 @@ def main(argv: list[str] | None = None) -> None:
     world = RemoteWorld(env, (args.host, args.port), args.board)
     camera = SimCamera(env.physics, width=args.width, height=args.height)
     step = -1
-    while True:
+    while os.getppid() == args.parent:
         if world.error is not None:
             raise world.error
         copied = world.copy_state(env.physics.data.ptr, step)
@@ -72,6 +73,8 @@ def main(argv: list[str] | None = None) -> None:
         counter[0] += 1  # odd: being written
         frame[:] = image
         counter[0] += 1  # even: whole
+    # The run is gone (killed: it did not close this camera), and with it the frame's reader.
+    Path(args.frame_file).unlink(missing_ok=True)
 
 
 class ProcessCamera(FrameSource):
@@ -94,7 +97,7 @@ class ProcessCamera(FrameSource):
         self._log = tempfile.TemporaryFile(mode="w+")
         self._process = subprocess.Popen(
             [sys.executable, "-m", "twin.hardware.camera_process", board, address[0],
-             str(address[1]), name, str(width), str(height)],
+             str(address[1]), name, str(width), str(height), str(os.getpid())],
             stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=self._log, text=True,
         )
         self._seen = 0
