@@ -476,8 +476,13 @@ class Session:
 
     def _show_map(self, path: Path) -> None:
         if self.viewer is not None:
-            with np.load(path) as saved:
-                self.viewer.set_reward_map(saved["values"], [saved["x_range"], saved["y_range"]])
+            shown = self.reward_env.reward
+            if isinstance(shown, RewardMap):  # what the policy trains on: the rescaled map
+                label = f"reward the learner sees ({self.config.reward_shape} rescale)"
+                self.viewer.set_reward_map(shown.values, [shown.grid.x_range, shown.grid.y_range], label=label)
+            else:
+                with np.load(path) as saved:
+                    self.viewer.set_reward_map(saved["values"], [saved["x_range"], saved["y_range"]])
             self.viewer.set_policy_goal(self.frame.goal)
 
 

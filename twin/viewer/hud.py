@@ -1,11 +1,15 @@
-"""The heads-up line: one line of text pinned to the top of the page's view.
+"""The heads-up line: a short block of text pinned to the top of the page's view.
 
 The line is a PNG (drawn here with Pillow) on a thin plane that is a child of meshcat's
-camera, so it stays at the top of the view however the user turns it. It reads::
+camera, so it stays at the top of the view however the user turns it. It reads, in three
+lines that fit a narrow window::
 
-    t 12.35 s | episode 3 | ball +0.123 -0.045 m | human +0.50 -1.00 | robot +0.10 +0.00 | reward +12.3 | grip 4.1 N
+    t  12.35 s | episode 3 | ball +0.123 -0.045 m
+    human +0.50 -1.00 | robot +0.10 +0.00
+    reward +0.73 | grip 4.1 N
 
 (commands are the (roll, pitch) rates in [-1, 1]; the reward is the map's at the ball).
+The viewer draws it at most :data:`HUD_HZ`, and always on an episode's last step.
 """
 
 from __future__ import annotations
@@ -18,14 +22,17 @@ import meshcat.geometry as g
 import meshcat.transformations as tf
 import numpy as np
 
-from twin.viewer.scene import HUD_PATH
+from twin.viewer.scene import HUD_PATH, STATUS_PATH
 
-__all__ = ["HUD_PATH", "Status", "draw_hud", "hud_png", "hud_text"]
+__all__ = ["HUD_PATH", "STATUS_PATH", "Status", "draw_hud", "draw_status", "hud_lines", "hud_png", "hud_text", "status_png"]
 HUD_DISTANCE = 0.5  # [m] in front of the camera
-HUD_WIDTH = 0.5  # [m] at that distance: inside a 45 deg view of any aspect from 4:3 to 16:9
-HUD_PIXELS = (1400, 44)  # (width, height) of the text image
-HUD_TOP = 0.17  # [m] above the view's centre at HUD_DISTANCE (the top edge is ~0.21)
+# [m] at that distance: inside a 45 deg view down to an aspect of 0.65 (500 x 770 px, a
+# phone or a narrow window); one 0.5 m line was cut on windows under about 700 px wide.
+HUD_WIDTH = 0.26
+HUD_PIXELS = (720, 112)  # (width, height) of the text image: three lines
+HUD_TOP = 0.165  # [m] above the view's centre at HUD_DISTANCE (the view's top edge is ~0.207)
 HUD_FONT_SIZE = 26  # [px]
+HUD_LINE_PARTS = (3, 2)  # parts on the first and the second line; the rest on the third
 HUD_HZ = 1.0  # most redraws a second [Hz]: each costs the streaming thread a few ms
 
 
@@ -50,8 +57,11 @@ class Status:
     f_world_grip: np.ndarray
 
 
-def hud_text(status: Status, episode: int, reward: float | None) -> str:
-    """The heads-up line of ``status`` in episode ``episode``; ``reward`` None leaves it out."""
+def hud_text(
+    status: Status, episode: int, reward: float | None, reward_range: tuple[float, float] | None = None
+) -> str:
+    """The heads-up line of ``status`` in episode ``episode``; ``reward`` None leaves it out,
+    ``reward_range`` (the map's (min, max)) follows it."""
     x, y = status.p_board_ball[:2]
     h, r = status.human_command, status.robot_command
     parts = [
@@ -62,7 +72,12 @@ def hud_text(status: Status, episode: int, reward: float | None) -> str:
         f"robot {r[0]:+.2f} {r[1]:+.2f}",
     ]
     if reward is not None:
-        parts.append(f"reward {reward:+.1f}")
+        shown = f"reward {reward:+.2f}" if abs(reward) < 10 else f"reward {reward:+.1f}"
+        if reward_range is not None:
+            from twin.viewer.colorbar import range_text
+
+            shown += f" of {range_text(reward_range[0])} to {range_text(reward_range[1])}"
+        parts.append(shown)
     parts.append(f"grip {float(np.linalg.norm(status.f_world_grip)):.1f} N")
     return " | ".join(parts)
 
@@ -74,6 +89,15 @@ def _font():
     return ImageFont.load_default(size=HUD_FONT_SIZE)
 
 
+def hud_lines(text: str) -> list[str]:
+    """The heads-up line's text as the three lines it is drawn in (its parts as
+    :data:`HUD_LINE_PARTS` say): where, then the commands, then reward and grip."""
+    parts = text.split(" | ")
+    first, second = HUD_LINE_PARTS
+    lines = [parts[:first], parts[first : first + second], parts[first + second :]]
+    return [" | ".join(line) for line in lines if line]
+
+
 def hud_png(text: str) -> bytes:
     """``text`` in white on a dark grey strip, as a grayscale PNG of :data:`HUD_PIXELS`
     (grayscale and light compression: a few milliseconds, on the streaming thread)."""
@@ -82,7 +106,12 @@ def hud_png(text: str) -> bytes:
     from PIL import Image, ImageDraw
 
     image = Image.new("L", HUD_PIXELS, 28)
-    ImageDraw.Draw(image).text((12, HUD_PIXELS[1] // 2), text, fill=255, font=_font(), anchor="lm")
+    draw = ImageDraw.Draw(image)
+    lines = hud_lines(text)
+    font = _font()
+    while max(draw.textlength(line, font=font) for line in lines) > HUD_PIXELS[0] - 24 and font.size > 14:
+        font = _font_of(font.size - 2)  # a longer line shrinks rather than run off the strip
+    draw.multiline_text((12, HUD_PIXELS[1] // 2), "\n".join(lines), fill=255, font=font, anchor="lm", spacing=6)
     buffer = io.BytesIO()
     image.save(buffer, format="PNG", compress_level=1)
     return buffer.getvalue()
@@ -97,3 +126,50 @@ def draw_hud(vis: meshcat.Visualizer, text: str) -> None:
     vis.set_object(g.Box([width, height, 1e-5]), material)
     # The camera looks along its -z; the box's +z face (the one the texture reads right on) faces it.
     vis.set_transform(tf.translation_matrix([0.0, HUD_TOP, -HUD_DISTANCE]))
+
+
+STATUS_WIDTH = 0.2  # [m] at HUD_DISTANCE: inside the view of a window down to 1:2 (portrait)
+STATUS_PIXELS = (640, 160)  # (width, height) of the status image
+STATUS_BOTTOM = -0.12  # [m] below the view's centre at HUD_DISTANCE
+STATUS_FONT_SIZE = 40  # [px]
+
+
+@functools.lru_cache(maxsize=4)
+def _font_of(size: int):
+    from PIL import ImageFont
+
+    return ImageFont.load_default(size=size)
+
+
+def status_png(text: str, progress: float | None = None) -> bytes:
+    """``text`` (one or two lines) centred in large white type on a dark strip, with a
+    progress bar under it for ``progress`` in [0, 1]; a grayscale PNG of :data:`STATUS_PIXELS`."""
+    import io
+
+    from PIL import Image, ImageDraw
+
+    w, h = STATUS_PIXELS
+    image = Image.new("L", STATUS_PIXELS, 28)
+    draw = ImageDraw.Draw(image)
+    font = _font_of(STATUS_FONT_SIZE)
+    lines = text.splitlines()[:2] or [""]
+    while len(lines) == 1 and draw.textlength(lines[0], font=font) > w - 24 and font.size > 16:
+        font = _font_of(font.size - 4)  # a long line shrinks to fit rather than run off the strip
+    text_bottom = h - 44 if progress is not None else h - 12
+    draw.multiline_text((w // 2, text_bottom // 2 + 6), "\n".join(lines), fill=255, font=font, anchor="mm", align="center")
+    if progress is not None:
+        x0, x1, y0, y1 = 40, w - 40, h - 36, h - 16
+        draw.rectangle((x0, y0, x1, y1), outline=200, width=2)
+        draw.rectangle((x0 + 3, y0 + 3, x0 + 3 + (x1 - x0 - 6) * progress, y1 - 3), fill=230)
+    buffer = io.BytesIO()
+    image.save(buffer, format="PNG", compress_level=1)
+    return buffer.getvalue()
+
+
+def draw_status(vis: meshcat.Visualizer, text: str, progress: float | None = None) -> None:
+    """Shows the episode's status (``text``, optional ``progress`` bar) at the bottom of the view."""
+    width, height = STATUS_WIDTH, STATUS_WIDTH * STATUS_PIXELS[1] / STATUS_PIXELS[0]
+    texture = g.ImageTexture(g.PngImage(status_png(text, progress)))
+    material = g.MeshBasicMaterial(map=texture, transparent=True, opacity=0.9, depthTest=False, side=0)
+    vis.set_object(g.Box([width, height, 1e-5]), material)
+    vis.set_transform(tf.translation_matrix([0.0, STATUS_BOTTOM, -HUD_DISTANCE]))

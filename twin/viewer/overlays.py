@@ -4,7 +4,7 @@ The board's overlays live in the board body's frame, a little above its top surf
 board frame's z = 0 plane), so they tilt with the board: the reward map, the human's
 intended goal (green disc), the policy's goal (blue ring) and the ball's fading trail.
 The robot's grip force is an arrow in the world frame from the robot's pivot, 1 cm per
-newton.
+newton up to 25 cm (25 N); the heads-up line gives its value.
 """
 
 from __future__ import annotations
@@ -18,8 +18,9 @@ from twin.viewer.errors import ViewerError
 from twin.viewer.scene import R_Y_TO_Z, png_bytes
 
 OVERLAY_HEIGHT = 0.002  # [m] above the board's top, clear of the 0.5 mm ArUco markers
-REWARD_OPACITY = 0.6
-REWARD_COLORMAP = "viridis"
+REWARD_OPACITY = 1.0  # opaque: viridis blended with the tan board gave colours that are on no scale
+REWARD_COLORMAP = "viridis"  # twin evl-plot's too (learning/plot.py)
+REWARD_LABEL = "reward"  # under the colour bar, unless the caller says what the map is
 GOAL_RADIUS = 0.025  # [m]
 GOAL_HEIGHT = 0.004  # [m]
 GOAL_COLOR = 0x1fd655
@@ -29,6 +30,7 @@ TRAIL_POINT_SIZE = 0.012  # [m]
 TRAIL_NEW_RGB = np.array([1.0, 0.35, 0.1])  # the newest point; older ones fade to white
 TRAIL_OLD_RGB = np.array([1.0, 1.0, 1.0])
 FORCE_SCALE = 0.01  # [m/N]: arrow length per newton
+FORCE_MAX_LENGTH = 0.25  # [m]: a larger force (25 N and up) stops here; the heads-up line has its value
 FORCE_COLOR = 0xE8C21B
 FORCE_SHAFT_RADIUS = 0.004  # [m]
 FORCE_HEAD_LENGTH = 0.02  # [m]
@@ -53,13 +55,18 @@ def check_reward_values(values: object) -> np.ndarray:
     return v
 
 
+def value_range(values: np.ndarray) -> tuple[float, float]:
+    """(min, max) of a map's finite values, the range its colours and its bar span; (0, 1) if none."""
+    finite = np.asarray(values, dtype=float)[np.isfinite(values)]
+    return (float(finite.min()), float(finite.max())) if finite.size else (0.0, 1.0)
+
+
 def reward_texture_png(values: np.ndarray, colormap: str = REWARD_COLORMAP) -> bytes:
     """The reward map ``values`` (nx, ny) as a PNG: x to the right, y up, low to high colours."""
     import matplotlib
 
     v = check_reward_values(values)
-    finite = v[np.isfinite(v)]
-    lo, hi = (float(finite.min()), float(finite.max())) if finite.size else (0.0, 1.0)
+    lo, hi = value_range(v)
     normed = (v - lo) / (hi - lo) if hi > lo else np.zeros_like(v)
     rgba = matplotlib.colormaps[colormap](normed, bytes=True)  # (nx, ny, 4)
     # Image row 0 is the top (largest y); column i is x cell i.
@@ -70,7 +77,8 @@ def draw_reward_map(vis: meshcat.Visualizer, values: np.ndarray, extent: np.ndar
     """Draws ``values`` (nx, ny) over ``extent`` [m] as a semi-transparent texture."""
     (x0, x1), (y0, y1) = check_extent(extent)
     texture = g.ImageTexture(g.PngImage(reward_texture_png(values)))
-    material = g.MeshBasicMaterial(color=0xFFFFFF, map=texture, opacity=REWARD_OPACITY, transparent=True)
+    material = g.MeshBasicMaterial(color=0xFFFFFF, map=texture, opacity=REWARD_OPACITY,
+                                   transparent=REWARD_OPACITY < 1.0)
     vis.set_object(g.Box([x1 - x0, y1 - y0, 1e-4]), material)
     vis.set_transform(tf.translation_matrix([(x0 + x1) / 2, (y0 + y1) / 2, OVERLAY_HEIGHT]))
 
@@ -111,10 +119,11 @@ def draw_force_arrow(vis: meshcat.Visualizer) -> None:
 
 def force_arrow_transforms(p_world_pivot: np.ndarray, f_world: np.ndarray) -> dict[str, np.ndarray]:
     """Transforms of the arrow's node, ``shaft`` and ``head`` for a force ``f_world`` [N]
-    at ``p_world_pivot`` [m]: the whole arrow is ``FORCE_SCALE`` per newton long."""
+    at ``p_world_pivot`` [m]: the whole arrow is ``FORCE_SCALE`` per newton long, at most
+    :data:`FORCE_MAX_LENGTH` (a 140 N spike would otherwise run 1.4 m out of the view)."""
     f = np.asarray(f_world, dtype=float)
     magnitude = float(np.linalg.norm(f))
-    shaft = max(FORCE_SCALE * magnitude - FORCE_HEAD_LENGTH, 1e-4)
+    shaft = max(min(FORCE_SCALE * magnitude, FORCE_MAX_LENGTH) - FORCE_HEAD_LENGTH, 1e-4)
     z = f / magnitude if magnitude > 1e-9 else np.array([0.0, 0.0, 1.0])
     helper = np.array([1.0, 0.0, 0.0]) if abs(z[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
     x = np.cross(helper, z)
