@@ -26,7 +26,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "tests"))
 
 import kinova_stub  # noqa: E402
-from robots.mico.kinova import KinovaMico  # noqa: E402
+from robots.mico.kinova import KinovaArmConfig, KinovaMico  # noqa: E402
 
 
 def stream(arm: KinovaMico, seconds: float) -> None:
@@ -64,7 +64,7 @@ def main() -> None:
     with tempfile.TemporaryDirectory() as folder:
         path = kinova_stub.build(Path(folder))
         stub = kinova_stub.Stub(path)
-        with KinovaMico(path, control_dt=0.05) as arm:
+        with KinovaMico(KinovaArmConfig(path, control_dt=0.05)) as arm:
             stream(arm, args.seconds)
             times = stub.point_times()
             lat = np.array(latency(arm, args.steps)) * 1e3

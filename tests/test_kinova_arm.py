@@ -22,7 +22,7 @@ from robots.mico.errors import (
     NoSafeTarget,
     NotConnectedError,
 )
-from robots.mico.kinova import KinovaMico, KinovaSdk, units
+from robots.mico.kinova import KinovaArmConfig, KinovaMico, KinovaSdk, units
 from robots.mico.kinova import types as t
 from robots.mico.kinova.arm import BACKLOG_LIMIT, STREAM_PERIOD
 from robots.mico.kinova.errors import (
@@ -74,7 +74,7 @@ def clock(stub) -> StubClock:
 
 @pytest.fixture
 def connected(stub, clock):
-    arm = KinovaMico(stub.path, clock=clock, control_dt=0.05)
+    arm = KinovaMico(KinovaArmConfig(stub.path, control_dt=0.05), clock=clock)
     arm.connect()
     yield arm
     arm.disconnect()
@@ -119,7 +119,7 @@ def test_every_return_code_is_named_from_the_headers_and_an_unknown_one_says_so(
 
 def test_a_missing_library_is_one_line_saying_where_to_get_it_and_the_udev_rule(tmp_path):
     with pytest.raises(KinovaSdkMissing) as info:
-        KinovaMico(tmp_path / "USBCommandLayerUbuntu.so")
+        KinovaMico(KinovaArmConfig(tmp_path / "USBCommandLayerUbuntu.so"))
     message = str(info.value)
     assert "\n" not in message
     assert "kinova_driver/lib/x86_64-linux-gnu" in message and "Kinova's site" in message
@@ -156,7 +156,7 @@ def test_connect_takes_control_the_way_kinova_ros_does_and_reads_the_home_pose(s
 
 def test_connect_picks_the_arm_by_its_serial_number(stub, clock):
     stub.devices(("PJ-A", 1), ("PJ-B", 5))
-    with KinovaMico(stub.path, serial="PJ-B", clock=clock):
+    with KinovaMico(KinovaArmConfig(stub.path, serial="PJ-B"), clock=clock):
         assert stub.active_serial() == "PJ-B"
 
 
@@ -172,7 +172,7 @@ def test_connect_picks_the_arm_by_its_serial_number(stub, clock):
 )
 def test_a_wrong_arm_is_one_line_and_the_sdk_is_closed_again(stub, clock, devices, serial, message):
     stub.devices(*devices)
-    arm = KinovaMico(stub.path, serial=serial, clock=clock)
+    arm = KinovaMico(KinovaArmConfig(stub.path, serial=serial), clock=clock)
     with pytest.raises(KinovaDeviceNotFound, match=message.replace("(", r"\(").replace(")", r"\)")) as info:
         arm.connect()
     assert "\n" not in str(info.value)
@@ -183,13 +183,13 @@ def test_a_wrong_arm_is_one_line_and_the_sdk_is_closed_again(stub, clock, device
 def test_no_arm_plugged_in_is_init_apis_no_device_found_with_the_udev_rule(stub, clock):
     stub.fail("InitAPI", 1015)
     with pytest.raises(KinovaDeviceNotFound, match=r"ERROR_NO_DEVICE_FOUND \(1015\).*udev rule"):
-        KinovaMico(stub.path, clock=clock).connect()
+        KinovaMico(KinovaArmConfig(stub.path), clock=clock).connect()
 
 
 def test_no_comm_layer_beside_the_command_layer_says_to_put_it_on_the_loaders_path(stub, clock):
     stub.fail("InitAPI", 2002)
     with pytest.raises(KinovaSdkMissing, match=r"ERROR_LOAD_COMM_DLL \(2002\).*LD_LIBRARY_PATH"):
-        KinovaMico(stub.path, clock=clock).connect()
+        KinovaMico(KinovaArmConfig(stub.path), clock=clock).connect()
 
 
 @pytest.mark.parametrize(
@@ -200,7 +200,7 @@ def test_no_comm_layer_beside_the_command_layer_says_to_put_it_on_the_loaders_pa
 )
 def test_each_failing_call_of_connect_is_named_with_its_code_and_the_sdk_is_closed(stub, clock, function):
     stub.fail(function, 2100, times=1)
-    arm = KinovaMico(stub.path, clock=clock)
+    arm = KinovaMico(KinovaArmConfig(stub.path), clock=clock)
     with pytest.raises(KinovaCallFailed) as info:
         arm.connect()
     assert str(info.value).startswith(f"Kinova's {function} returned ERROR_INVALID_PARAM (2100)")
@@ -210,7 +210,7 @@ def test_each_failing_call_of_connect_is_named_with_its_code_and_the_sdk_is_clos
 
 
 def test_calls_before_connect_and_after_disconnect_say_connect_first(stub, clock):
-    arm = KinovaMico(stub.path, clock=clock)
+    arm = KinovaMico(KinovaArmConfig(stub.path), clock=clock)
     with pytest.raises(NotConnectedError, match="connect"):
         arm.read_state()
     arm.connect()
@@ -253,7 +253,7 @@ def test_a_far_target_is_clipped_to_one_speed_step_and_the_stream_to_the_speed_l
 
 def test_the_velocity_reading_is_doubled_into_the_joints_speed(stub, clock):
     # Targets half a second apart: the stream runs joint 1 at its speed limit for most of it.
-    with KinovaMico(stub.path, clock=clock, control_dt=0.5) as arm:
+    with KinovaMico(KinovaArmConfig(stub.path, control_dt=0.5), clock=clock) as arm:
         arm.send_targets(arm.read_state().position + np.r_[1.0, np.zeros(5)])
         run_for(stub, 0.2)
         velocity = arm.read_state().velocity
@@ -263,7 +263,7 @@ def test_the_velocity_reading_is_doubled_into_the_joints_speed(stub, clock):
 
 def test_a_target_outside_a_joint_range_is_clipped_into_it_and_the_joint_stays_in(stub, clock):
     stub.set_angles([275.0, 50.5, 57.4, 240.8, 82.8, 75.8])
-    with KinovaMico(stub.path, clock=clock, control_dt=0.05) as arm:
+    with KinovaMico(KinovaArmConfig(stub.path, control_dt=0.05), clock=clock) as arm:
         for _ in range(10):
             sent = arm.send_targets(arm.read_state().position - np.r_[0.0, 1.0, 0, 0, 0, 0])
             assert sent[1] >= JOINT_LOWER[1]
@@ -284,7 +284,7 @@ def test_invalid_targets_raise_and_change_nothing(stub, connected):
 
 def test_a_joint_measured_far_outside_its_range_has_no_safe_target_and_stops_the_arm(stub, clock):
     stub.set_angles([275.0, 20.0, 57.4, 240.8, 82.8, 75.8])
-    with KinovaMico(stub.path, clock=clock, control_dt=0.05) as arm:
+    with KinovaMico(KinovaArmConfig(stub.path, control_dt=0.05), clock=clock) as arm:
         with pytest.raises(NoSafeTarget, match=r"joint_2 measured at \[20.0\] deg"):
             arm.send_targets(arm.read_state().position)
         wait_for(lambda: "EraseAllTrajectories" in stub.calls()[7:], "the stop")
@@ -314,7 +314,7 @@ def test_stop_erases_the_trajectories_and_sends_zero_velocity_then_nothing(stub,
 
 
 def test_disconnect_stops_then_releases_control_and_closes_the_api(stub, clock):
-    arm = KinovaMico(stub.path, clock=clock)
+    arm = KinovaMico(KinovaArmConfig(stub.path), clock=clock)
     arm.connect()
     run_for(stub, 0.05)
     arm.disconnect()
@@ -365,7 +365,7 @@ def test_the_usb_gone_ends_the_stream_and_disconnect_keeps_the_shutdowns_failure
 
 
 def test_feedback_older_than_the_limit_stops_the_arm(stub):
-    arm = KinovaMico(stub.path, feedback_timeout=0.1)  # the wall clock: the stall is real
+    arm = KinovaMico(KinovaArmConfig(stub.path, feedback_timeout=0.1))  # the wall clock: the stall is real
     with arm:
         arm.read_state()
         stub.stall(0.4)  # every call now takes 0.4 s: the USB hangs
@@ -425,7 +425,7 @@ def test_kinovas_joint_angles_put_the_twins_arm_where_kinovas_dh_table_puts_it(s
     for _ in range(5):
         deg = np.where(np.isfinite(JOINT_LOWER), rng.uniform(60, 300, 6), rng.uniform(-350, 350, 6))
         stub.set_angles(deg)
-        with KinovaMico(stub.path, clock=clock) as arm:
+        with KinovaMico(KinovaArmConfig(stub.path), clock=clock) as arm:
             data.qpos[:] = arm.read_state().position
         mujoco.mj_kinematics(model, data)
         dh = dh_forward_kinematics(np.deg2rad(deg))

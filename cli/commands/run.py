@@ -56,7 +56,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def main(args: argparse.Namespace) -> int:
-    if args.backend == "can":
+    if args.backend != "sim":
         from cli.commands.run_can import run_can
 
         return run_can(args)

@@ -1,5 +1,5 @@
-"""``twin run --backend can``: checks the hardware arguments, builds the run's configuration
-and runs :mod:`twin.hardware.run`."""
+"""``twin run --backend can|kinova``: checks the hardware arguments, builds the run's
+configuration and runs :mod:`twin.hardware.run`."""
 
 from __future__ import annotations
 
@@ -14,13 +14,22 @@ from twin.task import CONTROL_TIMESTEP
 
 
 def add_hardware_arguments(parser: argparse.ArgumentParser) -> None:
-    """The hardware options of ``twin run`` and ``twin train``: ``--backend`` and the CAN
-    bus, the emulated setup, the camera and the I/O's priority."""
-    hw = parser.add_argument_group("hardware (--backend can)")
+    """The hardware options of ``twin run`` and ``twin train``: ``--backend``, the CAN bus,
+    Kinova's SDK, the emulated setup, the camera and the I/O's priority."""
+    from robots.mico.kinova.sdk import DEFAULT_LIBRARY
+
+    hw = parser.add_argument_group("hardware (--backend can|kinova)")
     hw.add_argument(
-        "--backend", choices=("sim", "can"), default="sim",
-        help="sim: the twin alone (default); can: a MICO over CAN, mirrored by the twin",
+        "--backend", choices=BACKENDS, default="sim",
+        help="sim: the twin alone (default); can: a MICO over CAN (robots/mico/PROTOCOL.md); "
+        "kinova: a MICO on USB through Kinova's SDK; the twin mirrors the arm",
     )
+    hw.add_argument(
+        "--kinova-lib", metavar="PATH", default=DEFAULT_LIBRARY,
+        help=f"Kinova's USB command layer (default: {DEFAULT_LIBRARY}, found on the loader's path; "
+        "kinova-ros ships it in kinova_driver/lib/x86_64-linux-gnu/)",
+    )
+    hw.add_argument("--kinova-serial", metavar="SERIAL", help="the serial number of the MICO to drive (default: the only one on USB)")
     hw.add_argument("--can-interface", metavar="NAME", help="python-can interface: socketcan, pcan, kvaser, slcan, udp_multicast (other processes on this machine), virtual (this process)")
     hw.add_argument("--can-channel", metavar="NAME", help="channel on that interface, e.g. can0; udp_multicast: GROUP[:PORT], e.g. 239.74.163.2:43113")
     hw.add_argument("--can-bitrate", type=positive_int, default=1_000_000, help="bit rate [bit/s] (default: 1000000)")
@@ -39,11 +48,30 @@ def add_hardware_arguments(parser: argparse.ArgumentParser) -> None:
     hw.add_argument("--calibration", metavar="FILE", help="camera calibration JSON (twin calibrate-camera); 'sim' knows its own")
 
 
+BACKENDS = ("sim", "can", "kinova")
+
+
 class HardwareArgumentError(TwinError, ValueError):
     """A combination of hardware arguments that cannot work; the message says which."""
 
 
+def _check_kinova_args(args: argparse.Namespace) -> None:
+    if args.emulate_arm or args.camera == "sim" or args.can_interface or args.can_channel:
+        raise HardwareArgumentError(
+            "--backend kinova drives a real MICO on USB: --emulate-arm, --camera sim, "
+            "--can-interface and --can-channel belong to --backend can; give --camera DEVICE|VIDEO "
+            "and --calibration FILE."
+        )
+    if not args.camera or not args.calibration:
+        raise HardwareArgumentError(
+            "--backend kinova needs --camera (a device index or a video file) and --calibration "
+            "FILE (make one with twin calibrate-camera)."
+        )
+
+
 def check_args(args: argparse.Namespace) -> None:
+    if args.backend == "kinova":
+        return _check_kinova_args(args)
     missing = [f"--{n.replace('_', '-')}" for n in ("can_interface", "can_channel", "camera") if not getattr(args, n)]
     if missing:
         raise HardwareArgumentError(
@@ -77,10 +105,16 @@ def hardware_config(
         steps: Control steps per episode; default ``--steps``.
     """
     from robots.mico.config import CanArmConfig, EmulatorConfig
+    from robots.mico.kinova import KinovaArmConfig
     from twin.hardware.emulator_process import EmulatedWorld, emulated_bus
     from twin.hardware.run import HardwareConfig
 
     check_args(args)
+    steps = steps if steps is not None else args.steps
+    calibration = Path(args.calibration) if args.calibration else None
+    if args.backend == "kinova":
+        arm = KinovaArmConfig(args.kinova_lib, args.kinova_serial, control_dt=control_timestep)
+        return HardwareConfig(args.board, arm, args.camera, calibration, seed=args.seed, steps=steps)
     world = None
     interface, channel = args.can_interface, args.can_channel
     if args.emulate_arm:
@@ -92,8 +126,7 @@ def hardware_config(
     arm = CanArmConfig(interface, channel, args.can_bitrate, control_dt=control_timestep, realtime=args.realtime)
     return HardwareConfig(
         board=args.board, arm=arm, camera=args.camera,
-        calibration=Path(args.calibration) if args.calibration else None,
-        world=world, seed=args.seed, steps=steps if steps is not None else args.steps,
+        calibration=calibration, world=world, seed=args.seed, steps=steps,
     )
 
 

@@ -71,13 +71,13 @@ def _config(args: argparse.Namespace):
 
 
 def _hardware(args: argparse.Namespace, config):
-    """With ``--backend can``: the hardware run's configuration, checked; else None."""
-    if args.backend != "can":
+    """With ``--backend can|kinova``: the hardware run's configuration, checked; else None."""
+    if args.backend == "sim":
         return None
     from cli.commands.run_can import HardwareArgumentError, hardware_config
 
     if viewer_requested(args):
-        raise HardwareArgumentError("twin train --backend can has no viewer yet; leave out --meshcat and --meshcat-url.")
+        raise HardwareArgumentError(f"twin train --backend {args.backend} has no viewer yet; leave out --meshcat and --meshcat-url.")
     return hardware_config(args, config.ppo.control_timestep, person=("subject", args.subject), steps=config.steps)
 
 

@@ -18,8 +18,10 @@ from pathlib import Path
 from typing import Callable, Iterator, Sequence
 
 import twin
+from robots.mico.arm import Arm
 from robots.mico.can_arm import CanMico
 from robots.mico.config import CanArmConfig
+from robots.mico.kinova import KinovaArmConfig, KinovaMico
 from twin.camera.calibration import CameraCalibration
 from twin.camera.errors import CameraError
 from twin.camera.latest import LatestFrame
@@ -48,7 +50,8 @@ class HardwareConfig:
 
     Attributes:
         board: The board's name.
-        arm: The CAN arm (its ``control_dt`` is the run's control period).
+        arm: The arm: a MICO over CAN (:class:`CanArmConfig`) or over Kinova's USB command
+            layer (:class:`KinovaArmConfig`); its ``control_dt`` is the run's control period.
         camera: Ball camera: ``"sim"`` (renders the stand-in world), a device index, a video.
         calibration: Camera calibration file; ``sim`` knows its own.
         world: What stands in for the real setup, or None on the real setup (with
@@ -61,7 +64,7 @@ class HardwareConfig:
     """
 
     board: str
-    arm: CanArmConfig
+    arm: CanArmConfig | KinovaArmConfig
     camera: str
     calibration: Path | None = None
     world: EmulatedWorld | None = None
@@ -79,10 +82,16 @@ class HardwareConfig:
 
 def _open_world(config: HardwareConfig, stack: contextlib.ExitStack) -> World | None:
     """The stand-in world: in the emulator's process, or another terminal's."""
-    bus = config.arm.bus
     emulated = config.world
     if emulated is None and config.camera != "sim":
         return None  # the real setup: the camera sees the real ball
+    if not isinstance(config.arm, CanArmConfig):
+        raise HardwareError(
+            "a stand-in world (--emulate-arm, --camera sim) is the CAN emulator's: it needs "
+            "--backend can; with --backend kinova give the real camera (a device index or a "
+            "video file) and its --calibration."
+        )
+    bus = config.arm.bus
     process = stack.enter_context(EmulatorProcess(emulated, bus)) if emulated is not None else None
     world = stack.enter_context(contextlib.closing(RemoteWorld(twin.load(config.board), world_address(bus), config.board)))
     try:
@@ -109,8 +118,15 @@ def _camera_opener(config: HardwareConfig, world: World | None) -> Callable[[], 
     return lambda: open_source(source)
 
 
+def open_arm(config: CanArmConfig | KinovaArmConfig) -> Arm:
+    """The arm of ``config``'s backend, not yet connected."""
+    if isinstance(config, KinovaArmConfig):
+        return KinovaMico(config)
+    return CanMico(config)
+
+
 @contextlib.contextmanager
-def _arm_stops_on_ctrl_c(arm: CanMico) -> Iterator[None]:
+def _arm_stops_on_ctrl_c(arm: Arm) -> Iterator[None]:
     """Ctrl-C stops the arm at once, whatever the loop is doing; the loop then unwinds."""
 
     def on_sigint(signum: int, frame: object) -> None:
@@ -154,10 +170,10 @@ def hardware_rig(config: HardwareConfig) -> Iterator[Rig]:
             camera.wait_ready()
         except CameraError as exc:
             raise HardwareError(f"{exc}; the arm was not enabled") from exc
-        arm = CanMico(config.arm)
+        arm = open_arm(config.arm)
         stack.enter_context(_arm_stops_on_ctrl_c(arm))
         stack.enter_context(arm)
-        if config.arm.realtime and not arm.is_realtime:
+        if isinstance(arm, CanMico) and config.arm.realtime and not arm.is_realtime:
             print("twin: note: the CAN I/O runs at normal priority (real-time needs root or "
                   "CAP_SYS_NICE)", file=sys.stderr)
         yield Rig(arm, camera, tracker, mirror, world, _ball_ready(config, world))

@@ -17,18 +17,13 @@ import meshcat.geometry as g
 import meshcat.transformations as tf
 import numpy as np
 
-from twin.viewer.hud import HUD_DISTANCE, HUD_PIXELS, HUD_TOP, HUD_WIDTH
+from twin.viewer.hud import HUD_DISTANCE, HUD_PIXELS, HUD_TOP, HUD_WIDTH, range_text
 from twin.viewer.scene import COLORBAR_PATH
 
 __all__ = ["COLORBAR_PATH", "colorbar_png", "draw_colorbar", "range_text"]
 COLORBAR_PIXELS = (720, 76)  # (width, height): the heads-up line's width
 COLORBAR_FONT_SIZE = 22  # [px]
 COLORBAR_GAP = 0.004  # [m] between the heads-up line and the bar, at HUD_DISTANCE
-
-
-def range_text(value: float) -> str:
-    """A bound of the bar, short: 0.00, 1.00, -9.9, 902."""
-    return f"{value:.2f}" if abs(value) < 10 else f"{value:.3g}" if abs(value) < 1000 else f"{value:.3e}"
 
 
 @functools.lru_cache(maxsize=1)

@@ -36,6 +36,11 @@ HUD_LINE_PARTS = (3, 2)  # parts on the first and the second line; the rest on t
 HUD_HZ = 1.0  # most redraws a second [Hz]: each costs the streaming thread a few ms
 
 
+def range_text(value: float) -> str:
+    """A bound of a colour bar or range, short: 0.00, 1.00, -9.9, 902."""
+    return f"{value:.2f}" if abs(value) < 10 else f"{value:.3g}" if abs(value) < 1000 else f"{value:.3e}"
+
+
 @dataclasses.dataclass(frozen=True)
 class Status:
     """What the heads-up line and the grip arrow show of one control step.
@@ -74,8 +79,6 @@ def hud_text(
     if reward is not None:
         shown = f"reward {reward:+.2f}" if abs(reward) < 10 else f"reward {reward:+.1f}"
         if reward_range is not None:
-            from twin.viewer.colorbar import range_text
-
             shown += f" of {range_text(reward_range[0])} to {range_text(reward_range[1])}"
         parts.append(shown)
     parts.append(f"grip {float(np.linalg.norm(status.f_world_grip)):.1f} N")

@@ -32,7 +32,6 @@ On stop: ``EraseAllTrajectories`` and one zero-velocity point; on disconnect, af
 
 from __future__ import annotations
 
-import os
 import threading
 
 import numpy as np
@@ -44,7 +43,6 @@ from robots.mico.errors import (
     MicoError,
     NoSafeTarget,
     NotConnectedError,
-    check_positive,
     check_targets,
 )
 import robots.mico.kinova.types as t
@@ -55,7 +53,8 @@ from robots.mico.kinova.errors import (
     KinovaSdkMissing,
     TrajectoryBacklog,
 )
-from robots.mico.kinova.sdk import DEFAULT_LIBRARY, KinovaSdk
+from robots.mico.kinova.config import KinovaArmConfig
+from robots.mico.kinova.sdk import KinovaSdk
 from robots.mico.limits import JOINT_LOWER, JOINT_NAMES, JOINT_UPPER, VELOCITY_LIMIT, clip_targets
 from robots.pacing import Clock, Pacer, WallClock
 
@@ -96,11 +95,8 @@ class KinovaMico(Arm):
     """The real MICO, through Kinova's USB command layer.
 
     Args:
-        library: Path of Kinova's ``USBCommandLayerUbuntu.so``, or a name on the loader's path.
-        serial: Serial number of the arm to drive; None: the only MICO on USB.
-        feedback_timeout: Longest time without a joint reading [s].
-        control_dt: Time between two ``send_targets`` calls [s]; one step of the joint
-            speed limits is allowed per call.
+        config: The library, the arm's serial number, the feedback timeout and the control
+            period (:class:`~robots.mico.kinova.config.KinovaArmConfig`).
         clock: Where the stream's time comes from; the wall clock by default.
 
     Raises:
@@ -111,19 +107,12 @@ class KinovaMico(Arm):
         fifo_count: Points in the base's FIFO at the last look.
     """
 
-    def __init__(
-        self,
-        library: str | os.PathLike = DEFAULT_LIBRARY,
-        serial: str | None = None,
-        feedback_timeout: float = 0.1,
-        control_dt: float = 0.01,
-        clock: Clock | None = None,
-    ) -> None:
-        check_positive(feedback_timeout=feedback_timeout, control_dt=control_dt)
-        self.sdk = KinovaSdk(library)
-        self.serial = serial
-        self.feedback_timeout = feedback_timeout
-        self.control_dt = control_dt
+    def __init__(self, config: KinovaArmConfig = KinovaArmConfig(), clock: Clock | None = None) -> None:
+        self.config = config
+        self.sdk = KinovaSdk(config.library)
+        self.serial = config.serial
+        self.feedback_timeout = config.feedback_timeout
+        self.control_dt = config.control_dt
         self.clock: Clock = clock if clock is not None else WallClock()
         self._connected = False
         self._thread: threading.Thread | None = None

@@ -1,0 +1,105 @@
+"""`twin run --backend kinova`: an episode on the C stand-in of Kinova's command layer, the
+twin mirroring the stand-in's joints, the ball from a video of the rendered board."""
+
+from __future__ import annotations
+
+import io
+import sys
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+
+import twin
+from cli.main import main
+from robots.mico.kinova import units
+from twin.camera.sources import SimCamera
+from twin.recording import read_episode
+
+sys.path.insert(0, str(Path(__file__).parent))
+import kinova_stub  # noqa: E402
+
+STEPS = 20
+
+
+@pytest.fixture(scope="module")
+def stub_path(tmp_path_factory) -> Path:
+    if kinova_stub.compiler() is None:
+        pytest.skip("no C compiler (cc) on PATH to build the Kinova SDK stand-in tests/kinova_stub/kinovastub.c")
+    return kinova_stub.build(tmp_path_factory.mktemp("kinovastub"))
+
+
+@pytest.fixture(scope="module")
+def board_video(tmp_path_factory) -> tuple[Path, Path, np.ndarray]:
+    """(video, calibration, the twin's grip pose [rad]): the open board rendered from the
+    overhead camera with the ball at its start, as a camera over the real board would see it."""
+    folder = tmp_path_factory.mktemp("camera")
+    env = twin.load("open", seed=0)
+    env.reset()
+    camera = SimCamera(env.physics)
+    try:
+        video = folder / "board.avi"
+        frame = camera.read()
+        writer = cv2.VideoWriter(str(video), cv2.VideoWriter_fourcc(*"MJPG"), 30.0, frame.shape[1::-1])
+        for _ in range(2 * STEPS):
+            writer.write(frame)
+        writer.release()
+        calibration = camera.calibration().save(folder / "calibration.json")
+    finally:
+        camera.close()
+    return video, calibration, env.physics.joint_positions().copy()
+
+
+def test_an_episode_on_kinovas_sdk_mirrors_the_arms_joints_and_hands_control_back(
+    stub_path, board_video, tmp_path, monkeypatch, capsys
+):
+    video, calibration, grip = board_video
+    stub = kinova_stub.Stub(stub_path)
+    stub.reset()
+    stub.set_angles(units.angles_to_kinova(grip))
+    monkeypatch.setattr(sys, "stdin", io.StringIO("\n"))  # the person says the ball is placed
+    out = tmp_path / "rec"
+    code = main([
+        "run", "--backend", "kinova", "--kinova-lib", str(stub_path), "--camera", str(video),
+        "--calibration", str(calibration), "--board", "open", "--robot", "level",
+        "--episodes", "1", "--steps", str(STEPS), "--record", str(out),
+    ])
+    assert code == 0, capsys.readouterr().err
+    episode = read_episode(sorted(out.glob("*.npz"))[0])
+    recorded = episode["joint_positions"]
+    assert len(recorded) == STEPS
+    # The twin mirrored what the SDK reported: the first row is the stand-in's pose.
+    np.testing.assert_allclose(recorded[0], grip, atol=np.deg2rad(0.05))
+    np.testing.assert_allclose(recorded[-1], units.angles_from_kinova(stub.angles()), atol=np.deg2rad(2.0))
+    assert stub.points > 0  # velocity points streamed
+    calls = stub.calls()  # the newest calls (the log keeps its last 8 kB)
+    # Control handed back in kinova-ros's order: trajectories erased, then released, closed.
+    tail = [c for c in calls if c in ("EraseAllTrajectories", "StopControlAPI", "CloseAPI")][-3:]
+    assert tail == ["EraseAllTrajectories", "StopControlAPI", "CloseAPI"]
+    assert not any(stub.state.values())  # nothing initialised or held when the run ended
+
+
+@pytest.mark.parametrize(
+    "extra, message",
+    [
+        (["--emulate-arm", "--camera", "sim"], "--backend kinova drives a real MICO on USB"),
+        (["--camera", "0"], "--backend kinova needs --camera (a device index or a video file) and --calibration"),
+    ],
+    ids=["emulated", "no-calibration"],
+)
+def test_kinova_arguments_that_cannot_work_are_one_line(extra, message, capsys):
+    assert main(["run", "--backend", "kinova", *extra]) == 2
+    err = capsys.readouterr().err
+    assert message in err and "Traceback" not in err
+
+
+def test_a_missing_sdk_is_one_line_and_no_arm_is_driven(tmp_path, board_video, capsys):
+    video, calibration, _ = board_video
+    code = main([
+        "run", "--backend", "kinova", "--kinova-lib", str(tmp_path / "USBCommandLayerUbuntu.so"),
+        "--camera", str(video), "--calibration", str(calibration), "--steps", "5",
+    ])
+    err = capsys.readouterr().err
+    assert code == 2 and "Traceback" not in err
+    assert "does not exist" in err and "kinova-ros" in err and "udev rule" in err
