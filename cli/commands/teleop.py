@@ -6,8 +6,8 @@ import argparse
 import sys
 
 from cli.commands.common import add_viewer_arguments, finite_float, make_viewer, non_negative_int, viewing
-from control.errors import InputError
-from control.teleop.inputs import INPUT_FORMS, InputSpec, parse_input
+from cli.commands.live_session import input_name, input_spec
+from control.teleop.inputs import INPUT_FORMS, InputSpec
 from twin.policies import POLICIES
 from twin.scene import BOARDS
 from twin.task import CONTROL_TIMESTEP, EPISODE_STEPS
@@ -16,13 +16,6 @@ from twin.task import CONTROL_TIMESTEP, EPISODE_STEPS
 # A day: longer sessions are a typo (1e308 would overflow the step count).
 MAX_SECONDS = 86_400.0
 session_seconds = finite_float(f"seconds in (0, {MAX_SECONDS:g}]", lambda value: 0 < value <= MAX_SECONDS)
-
-
-def input_spec(text: str) -> InputSpec:
-    try:
-        return parse_input(text)
-    except InputError as exc:
-        raise argparse.ArgumentTypeError(str(exc)) from None
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -62,12 +55,6 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.set_defaults(func=main)
 
 
-def _input_name(spec: InputSpec) -> str:
-    if spec.kind == "udp":
-        return f"udp:{spec.host}:{spec.port}"
-    return f"gamepad:{spec.device}" if spec.device else spec.kind
-
-
 def main(args: argparse.Namespace) -> int:
     import twin
     from control.teleop.inputs import open_input
@@ -85,7 +72,7 @@ def main(args: argparse.Namespace) -> int:
         print(f"teleop on the {args.board} board, robot: {args.robot}, input: {human.source}", flush=True)
         if args.input.kind == "keyboard":
             print(HELP, flush=True)
-        meta = {"seed": args.seed, "human": _input_name(args.input), "robot": args.robot, "teleop": True}
+        meta = {"seed": args.seed, "human": input_name(args.input), "robot": args.robot, "teleop": True}
         with viewing(args, make_viewer(args, env)) as observers:
             summary = run_teleop(
                 env, policy, record_path=folder, meta=meta, status=sys.stdout, observers=observers

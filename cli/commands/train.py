@@ -1,7 +1,12 @@
-"""``twin train``: one cooperation session (Algorithm 1) of one simulated subject.
+"""``twin train``: one cooperation session (Algorithm 1) of a simulated subject or a person.
 
     twin train --board open --method evl --subject 3 --seed 0 --out DIR [--iterations K]
         [--rehearsal-steps N] [--reward-shape log|eq10]
+    twin train --human keyboard|gamepad[:DEVICE]|udp:[HOST:]PORT --out DIR ...
+
+With ``--human`` a person holds the human's edge in real time and the robot learns between
+their episodes (:mod:`learning.live`); q or Ctrl-C pauses, and the same command on the
+same DIR continues.
 
 Writes the policy, the reward maps, the recordings and ``session.json`` to DIR (see
 :mod:`learning.session`). With ``--meshcat`` the session is shown live, with the reward map
@@ -12,6 +17,7 @@ from __future__ import annotations
 
 import argparse
 
+from cli.commands.live_session import add_live_arguments, input_name, live_summary, run_live
 from cli.commands.common import (
     add_learner_arguments,
     add_viewer_arguments,
@@ -34,6 +40,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--subject", type=non_negative_int, default=0, help="subject index (default: 0)")
     p.add_argument("--seed", type=non_negative_int, default=0, help="random seed (default: 0)")
     p.add_argument("--out", required=True, metavar="DIR", help="session folder to write")
+    add_live_arguments(p)
     add_learner_arguments(p)
     # Defaults stay with learning.session.SessionConfig; importing it here would load
     # torch for every twin command.
@@ -45,6 +52,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def main(args: argparse.Namespace) -> int:
+    if args.human is not None:
+        return live_main(args)
     from tqdm import tqdm
 
     from learning.session import SessionConfig, run_session
@@ -73,4 +82,18 @@ def main(args: argparse.Namespace) -> int:
         + (f"{rehearsal_summary([result.to_json()])}; " if config.rehearsal_steps else "")
         + f"wrote {args.out}"
     )
+    return 0
+
+
+def live_main(args: argparse.Namespace) -> int:
+    """``twin train --human``: one live session, paused or finished."""
+    from learning.session import SessionConfig
+
+    lengths = {"iterations": args.iterations, "steps": args.steps, "validation_steps": args.steps}
+    config = SessionConfig(
+        args.board, args.method, args.subject, seed=args.seed, **learner_options(args),
+        **{k: v for k, v in lengths.items() if v is not None},
+    )
+    result = run_live(args, config, args.out, {"input": input_name(args.human)})
+    print(live_summary(result), flush=True)
     return 0

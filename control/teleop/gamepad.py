@@ -3,7 +3,9 @@
 The paper's subjects steered with a controller's analog input; here the left stick sets
 the rate: push it up and the ball rolls away from you toward the robot (roll +), push it
 left and the ball rolls to your left, +x (pitch +), as with the keyboard's arrows. The
-Start button ends the session. A stick held still sends no events, so the input counts as
+buttons (:data:`BUTTON_CODES`): Start says ready (the next episode may begin), South (A
+or cross) says the ball is where you want it, North (Y or triangle) keeps an episode
+whose input was lost, Select (Back) ends the session. A stick held still sends no events, so the input counts as
 live while the device is there; when it goes away (unplugged) the hand holds.
 
 Needs the optional extra: ``pip install 'mico-board-twin[gamepad]'`` (evdev, Linux only).
@@ -20,6 +22,10 @@ from control.errors import InputError
 from control.teleop.live import HOLD_AFTER, LiveHuman
 
 DEADZONE = 0.08  # fraction of the stick's half-range read as centred (stick drift)
+# evdev key names -> the button they press (control.teleop.live.BUTTONS), or "quit".
+BUTTON_CODES: dict[str, str] = {
+    "BTN_START": "ready", "BTN_SOUTH": "done", "BTN_NORTH": "keep", "BTN_SELECT": "quit",
+}
 
 
 def import_evdev() -> Any:
@@ -155,7 +161,7 @@ class GamepadHuman(LiveHuman):
         except InputError:
             super().close()
             raise
-        self._btn_start = evdev.ecodes.BTN_START
+        self._buttons = {getattr(evdev.ecodes, name): button for name, button in BUTTON_CODES.items()}
         self._ev_key = evdev.ecodes.EV_KEY
         self.submit(self._map.command(), time.monotonic_ns())
         self.start_reader(self._device.fd, idle=True)
@@ -173,8 +179,12 @@ class GamepadHuman(LiveHuman):
             return  # woken without an event: nothing to read after all
         for event in events:
             moved = self._map.apply(event) or moved
-            if event.type == self._ev_key and event.code == self._btn_start and event.value == 1:
-                self.request_stop("Start pressed")
+            if event.type == self._ev_key and event.value == 1 and event.code in self._buttons:
+                button = self._buttons[event.code]
+                if button == "quit":
+                    self.request_stop("Select pressed")
+                else:
+                    self.press(button)
         if moved:
             self.submit(self._map.command(), now)
         else:

@@ -12,7 +12,9 @@ Keys, as seen by the person at the human's edge (+y) looking at the robot:
     down / s    ball toward you (+y): roll -
     left / a    ball to your left (+x): pitch +
     right / d   ball to your right (-x): pitch -
-    space       hold: stop moving the hand now
+    space       hold: stop moving the hand now; between episodes: ready
+    g / enter   the ball is where I want it (ends a live session's training)
+    k           keep an episode whose input was lost, for learning
     q           end the session
 
 The terminal is put in cbreak mode (no echo, no line buffering; Ctrl-C still raises
@@ -42,6 +44,10 @@ KEYS: dict[bytes, tuple[float, float]] = {
     b" ": (0.0, 0.0),
 }  # fmt: skip
 QUIT_KEYS = (b"q", b"Q")
+# Key -> button (control.teleop.live.BUTTONS); space both holds and says ready.
+BUTTON_KEYS: dict[bytes, str] = {
+    b" ": "ready", b"g": "done", b"G": "done", b"\n": "done", b"\r": "done", b"k": "keep", b"K": "keep",
+}
 HELP = "arrows/WASD tilt (up: ball toward the robot, left: ball to your left), space holds, q quits"
 
 # One key per match: an escape sequence, or any single byte.
@@ -80,6 +86,8 @@ class KeyboardHuman(LiveHuman):
         tty.setcbreak(fd, termios.TCSANOW)
         self.start_reader(fd)
 
+    reports_liveness = False  # released keys are silence, not a lost input
+
     @property
     def source(self) -> str:
         return "keyboard"
@@ -97,8 +105,11 @@ class KeyboardHuman(LiveHuman):
             self.keys_read += 1
             if key in QUIT_KEYS:
                 self.request_stop("q pressed")
-            elif key in KEYS:
-                self.submit(self.rate * np.array(KEYS[key]), now)
+            else:
+                if key in KEYS:
+                    self.submit(self.rate * np.array(KEYS[key]), now)
+                if key in BUTTON_KEYS:
+                    self.press(BUTTON_KEYS[key])
 
     def close(self) -> None:
         super().close()

@@ -5,6 +5,11 @@ arrival time (``time.monotonic_ns``). The control loop takes the freshest comman
 per step (:meth:`LiveHuman.act`). When the input has been silent for longer than
 ``hold_after`` [s] the hand holds its pose (rate 0) and :attr:`LiveHuman.silent` is set.
 
+Buttons: besides commands an input reports presses of the :data:`BUTTONS` (``ready``:
+start the next episode; ``done``: the ball is where the person wants it; ``keep``: learn
+from an episode whose input was lost). The input only counts them; a live session
+(:mod:`learning.live`) gives them their meaning and takes each with :meth:`take_press`.
+
 Latency: for every command the loop applies, the time from its arrival to its first use
 in a control step (``act`` runs inside the step, just before the hand moves). A command
 that a fresher one replaces before the next step is never applied and not counted; so
@@ -27,6 +32,7 @@ from control.human import Human, Observation
 
 HOLD_AFTER = 0.2  # [s] of silence after which the hand holds its pose.
 _POLL = 0.05  # [s] the reader's idle wake-up, for inputs that report liveness.
+BUTTONS: tuple[str, ...] = ("ready", "done", "keep")
 
 
 class LiveHuman(Human):
@@ -34,7 +40,14 @@ class LiveHuman(Human):
 
     Args:
         hold_after: Silence [s] after which the hand holds its pose.
+
+    Attributes:
+        reports_liveness: Whether the input speaks while the person is there (a UDP
+            sender at its rate, a gamepad's device): then silence means the input was
+            lost. A keyboard falls silent whenever the keys are released.
     """
+
+    reports_liveness: bool = True
 
     def __init__(self, hold_after: float = HOLD_AFTER) -> None:
         if not hold_after > 0:
@@ -53,6 +66,7 @@ class LiveHuman(Human):
         self.error: BaseException | None = None
         self.latencies_ns: list[int] = []
         self.last_latency_ns: int | None = None
+        self._presses: set[str] = set()
 
     # -- what subclasses provide ---------------------------------------------------------
 
@@ -84,6 +98,13 @@ class LiveHuman(Human):
         """Marks the input alive without a new command (a stick held still sends nothing)."""
         with self._lock:
             self._heard_ns = now_ns
+
+    def press(self, button: str) -> None:
+        """Counts a press of ``button`` (one of :data:`BUTTONS`) until it is taken."""
+        if button not in BUTTONS:
+            raise InputError(f"Unknown button {button!r}; buttons: {', '.join(BUTTONS)}.")
+        with self._lock:
+            self._presses.add(button)
 
     def start_reader(self, fd: int, idle: bool = False) -> None:
         """Starts the reader thread: :meth:`on_readable` whenever ``fd`` is readable.
@@ -132,6 +153,31 @@ class LiveHuman(Human):
             self.last_latency_ns = now - arrival
             self.latencies_ns.append(self.last_latency_ns)
         return command.copy()
+
+    def take_press(self, button: str) -> bool:
+        """Whether ``button`` was pressed since it was last taken; takes the press."""
+        with self._lock:
+            pressed = button in self._presses
+            self._presses.discard(button)
+        return pressed
+
+    def clear_presses(self) -> None:
+        """Forgets presses not taken yet (keys typed before a prompt do not answer it)."""
+        with self._lock:
+            self._presses.clear()
+
+    def is_live(self, now_ns: int | None = None) -> bool:
+        """Whether the input spoke within ``hold_after`` of ``now_ns`` (default: now)."""
+        now = time.monotonic_ns() if now_ns is None else now_ns
+        with self._lock:
+            heard = self._heard_ns
+        return self.error is None and heard is not None and now - heard <= self._hold_after_ns
+
+    @property
+    def lost(self) -> bool:
+        """Whether the input went away: its device failed, or (for an input that
+        :attr:`reports_liveness`) it fell silent at the latest step."""
+        return self.error is not None or (self.reports_liveness and self.silent)
 
     @property
     def wants_to_stop(self) -> bool:

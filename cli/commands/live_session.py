@@ -1,0 +1,101 @@
+"""What ``twin train --human`` and ``twin participant`` share: the live input and its session."""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import sys
+from pathlib import Path
+from typing import Any, Iterator
+
+from control.errors import InputError
+from control.teleop.inputs import INPUT_FORMS, InputSpec, parse_input
+
+
+def input_spec(text: str) -> InputSpec:
+    try:
+        return parse_input(text)
+    except InputError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+
+
+def input_name(spec: InputSpec) -> str:
+    """The input as the recordings name it (``udp:127.0.0.1:9000``, ``gamepad``)."""
+    if spec.kind == "udp":
+        return f"udp:{spec.host}:{spec.port}"
+    return f"gamepad:{spec.device}" if spec.device else spec.kind
+
+
+def add_live_arguments(parser: argparse.ArgumentParser, required: bool = False, flag: str = "--human") -> None:
+    """Adds the person's input (``--human`` or ``--input``)."""
+    parser.add_argument(
+        flag, dest="human", type=input_spec, required=required, metavar="|".join(INPUT_FORMS),
+        help="a person holds the human's edge live: keyboard (this terminal), "
+        "gamepad[:/dev/input/eventN] (evdev) or udp:[HOST:]PORT (udp:PORT listens on 127.0.0.1 "
+        "only); SPACE / Start: ready, G / A: the ball is where I want it, q / Ctrl-C: pause",
+    )
+
+
+@contextlib.contextmanager
+def opened_input(spec: InputSpec) -> Iterator[tuple[Any, Any]]:
+    """The person's input and where its buttons come from, closed at the end.
+
+    A UDP sender has no buttons: the terminal's keyboard gives them if there is one
+    (else a live sender counts as ready).
+    """
+    from control.teleop.inputs import open_input
+    from control.teleop.keyboard import KeyboardHuman
+
+    human = open_input(spec)
+    keys = human
+    try:
+        if spec.kind == "udp":
+            keys = KeyboardHuman() if sys.stdin.isatty() else None
+        yield human, keys
+    finally:
+        if keys is not None and keys is not human:
+            keys.close()
+        human.close()
+
+
+def run_live(args: argparse.Namespace, config, out: str | Path, extra: dict[str, Any], screen=None):
+    """Runs (or continues) the live session ``config`` into ``out`` with the person at
+    ``args.human``; returns its :class:`learning.live.LiveResult`."""
+    from cli.commands.common import session_viewer
+    from learning.live import LiveSession
+    from twin.teleop.episode_status import StatusScreen
+    from twin.teleop.realtime import stop_on_signals
+
+    with opened_input(args.human) as (human, keys), session_viewer(args) as viewer_factory:
+        session = LiveSession(
+            config, out, human, keys=keys, screen=screen or StatusScreen(sys.stdout),
+            viewer_factory=viewer_factory, extra=extra,
+        )
+        print(
+            f"live session on the {config.board} board ({config.method}), input: {human.source}"
+            + (" (continuing)" if session.resuming else ""),
+            flush=True,
+        )
+        with stop_on_signals(human):
+            return session.run()
+
+
+def live_summary(result) -> str:
+    """One line: what the session did and where it is."""
+    r = result.record
+    if not result.finished:
+        return (
+            f"paused after {len(r['iterations'])} training episodes "
+            f"({len(r['discarded'])} kept out of learning); run the same command to continue; "
+            f"wrote {result.out_dir}"
+        )
+    v = r["validation"]
+    waits = r["waits_s"]
+    return (
+        f"{len(r['iterations'])} training episodes"
+        + (f" (stopped after episode {r['stopped_at']})" if r["stopped"] else "")
+        + f"; validation: U {v['U']:.1f} m, L {v['L']:.2f} m, delta {v['delta']:.2f}, "
+        f"sigma {v['sigma']:.1f}, phi {v['phi']:.2f}; "
+        + (f"wait between episodes at most {max(waits):.2f} s; " if waits else "")
+        + f"wrote {result.out_dir}"
+    )

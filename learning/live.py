@@ -1,0 +1,448 @@
+"""A live session: Algorithm 1 with a person on the human's edge, in wall-clock time.
+
+The same session as :mod:`learning.session` (the board's pretrained policy, the EVL or
+Bayes reward map after every episode, the goal frame, a validation episode with the
+policy frozen), with what a person needs:
+
+* each episode runs at 20 Hz on the one :class:`robots.pacing.Pacer`, and nothing starts
+  until the person says ready (SPACE or the gamepad's Start; an input without buttons,
+  a UDP sender, is ready while it sends);
+* the PPO update runs between episodes (:mod:`learning.episode_ppo`), never while the
+  person holds the board; the wait (update and save) is recorded per episode
+  (``wait_s``) and shown as "the robot is learning" with a progress bar;
+* the paper's stop rule: "done" (G or the gamepad's A: the ball is where I want it) ends
+  training; the validation follows, and ``stopped_at`` records the episode;
+* q, Ctrl-C or the gamepad's Select pause the session: everything finished is saved
+  (``progress.json``, the policy after the latest update, every recording), and the same
+  command on the same folder continues it;
+* an episode in which the input was lost (UDP silent, gamepad unplugged: the hand holds)
+  is marked ``input_lost`` and kept out of learning unless the person presses "keep".
+
+A simulated subject runs the same path (no pacing, no prompts), so people and simulated
+subjects are compared under one learning schedule. The folder is a session folder of
+:mod:`learning.session` (``session.json`` last, whole) plus ``progress.json``;
+episodes kept out of learning are listed under ``discarded`` and their recordings stay.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import time
+from pathlib import Path
+from typing import Any, Callable
+
+import numpy as np
+import torch
+
+from control.human import Human
+from control.teleop.live import LiveHuman
+from learning.episode_ppo import EpisodeRollout
+from learning.errors import StudyFolderError
+from learning.evl import EvlModel
+from learning.goal_frame import GoalFrame, map_peak
+from learning.grid import StateGrid
+from learning.ppo import load_ppo
+from learning.reward import METHODS as REWARD_METHODS
+from learning.reward_env import RewardMapEnv, shape_reward, start_reward
+from learning.session import (
+    GRID_SHAPE,
+    EpisodeLog,
+    SessionConfig,
+    _save_map,
+    _summary,
+    pretrained_policy_path,
+    save_reward_map,
+)
+from learning.smbi import Smbi
+from learning.study_folder import as_json, check_folder, claim_folder, finished_session
+from robots.pacing import Clock, Pacer, WallClock
+from twin.gym_env import BoardEnv
+from twin.outputs import check_writable_folder, write_json_atomic
+from twin.recording import Episode, read_episode
+from twin.teleop.episode_status import EpisodeStatus, StatusScreen
+
+PROGRESS_FILE = "progress.json"
+PROMPT_POLL = 0.05  # [s] between two looks at the buttons while the session waits
+SCREEN_HZ = 4.0  # [Hz] status redraws during an episode
+
+
+class Partner(Human):
+    """The person as the task sees them: "done" (or a simulated subject's own stop) ends
+    the episode; a quit request ends it too. ``allow_done`` False (the validation) runs
+    the episode to its end unless the person quits.
+    """
+
+    def __init__(self, human: Human, keys: LiveHuman | None, allow_done: bool = True) -> None:
+        self.human, self.keys, self.allow_done = human, keys, allow_done
+        self.done = False
+
+    def reset(self, random: np.random.Generator) -> None:
+        self.done = False
+        self.human.reset(random)
+
+    def act(self, observation) -> np.ndarray:
+        if self.allow_done and self.keys is not None and self.keys.take_press("done"):
+            self.done = True
+        return self.human.act(observation)
+
+    @property
+    def quit(self) -> bool:
+        live = [h for h in (self.human, self.keys) if isinstance(h, LiveHuman)]
+        return any(h.wants_to_stop for h in live)
+
+    @property
+    def wants_to_stop(self) -> bool:
+        simulated_stop = self.allow_done and not isinstance(self.human, LiveHuman) and self.human.wants_to_stop
+        return self.done or self.quit or simulated_stop
+
+    @property
+    def intended_goal(self) -> np.ndarray | None:
+        return self.human.intended_goal
+
+
+class EpisodeWatch:
+    """A step observer of a live episode: the screen's countdown, lost input, step times."""
+
+    def __init__(self, session: LiveSession, phase: str, episode: int, steps: int) -> None:
+        self.session, self.phase, self.episode, self.steps = session, phase, episode, steps
+        self.step = 0
+        self.lost_steps = 0
+        self.times: list[float] = []
+        self._next = -math.inf
+
+    def on_reset(self, physics) -> None:
+        self.step = 0
+        self.times = [self.session.clock.now()]
+
+    def on_step(self, physics) -> None:
+        s = self.session
+        self.step += 1
+        self.times.append(s.clock.now())
+        human = s.human
+        lost = isinstance(human, LiveHuman) and human.lost
+        self.lost_steps += int(lost)
+        if s.screen is None or self.times[-1] < self._next:
+            return
+        self._next = self.times[-1] + 1.0 / SCREEN_HZ
+        left = (self.steps - self.step) * s.dt
+        note = "input lost: the hand holds" if lost else ""
+        tail = ""
+        if isinstance(human, LiveHuman):
+            p50, p99 = human.latency_ms()
+            tail = f"{human.status()} | latency p50/p99 {p50:.1f}/{p99:.1f} ms"
+        s.screen.show(EpisodeStatus(self.phase, self.episode, s.config.iterations, left, note=note), tail)
+
+    def close(self) -> None:
+        pass
+
+    def figures(self) -> dict[str, float]:
+        """Loop period p50/p99 [ms] and the steps the input was lost."""
+        periods = np.diff(self.times) * 1e3 if len(self.times) > 1 else np.array([math.nan])
+        p50, p99 = np.percentile(periods, [50, 99])
+        return {"period_p50_ms": float(p50), "period_p99_ms": float(p99), "input_lost_steps": self.lost_steps}
+
+
+@dataclasses.dataclass
+class LiveResult:
+    """What :meth:`LiveSession.run` did: ``session.json`` if finished, else the progress."""
+
+    finished: bool
+    paused: bool
+    record: dict[str, Any]
+    out_dir: Path
+
+
+class LiveSession:
+    """One live session into ``out_dir``; :meth:`run` plays it (or continues it).
+
+    Args:
+        config: The session (``subject`` is the participant's number for a person).
+        out_dir: The session folder: new, empty, or one this session paused in.
+        human: The person's input (a :class:`LiveHuman`) or a simulated subject.
+        keys: Where the buttons come from: the human if it has buttons (keyboard,
+            gamepad), a keyboard on the terminal for a UDP sender, or None (then a
+            live input is ready while it speaks).
+        clock: The pacer's and the prompts' clock; the wall clock by default.
+        screen: Where the person's status goes; None for none.
+        viewer_factory: Makes the meshcat viewer of a :func:`twin.load` environment.
+        pace: Hold episodes to wall-clock time (default: for a live human only).
+        extra: More top-level entries of ``session.json`` (the participant's pseudonym,
+            the input's name).
+
+    Raises:
+        StudyFolderError: If ``out_dir`` holds another session or a finished one.
+    """
+
+    def __init__(
+        self,
+        config: SessionConfig,
+        out_dir: str | Path,
+        human: Human,
+        keys: LiveHuman | None = None,
+        clock: Clock | None = None,
+        screen: StatusScreen | None = None,
+        viewer_factory: Callable[[Any], Any] | None = None,
+        pace: bool | None = None,
+        extra: dict[str, Any] | None = None,
+    ) -> None:
+        self.config, self.human, self.keys = config, human, keys
+        self.clock = clock if clock is not None else WallClock()
+        self.screen = screen
+        self.pace = isinstance(human, LiveHuman) if pace is None else pace
+        self.extra = dict(extra or {})
+        self.out = Path(out_dir)
+        if finished_session(self.out, config) is not None:
+            raise StudyFolderError(f"{self.out} holds this session finished already; give another folder.")
+        self.resuming = check_folder(self.out, PROGRESS_FILE, config)
+        check_writable_folder(self.out, "Session folder")
+        self.viewer_factory = viewer_factory
+        self.progress: dict[str, Any] = {
+            "config": as_json(config), **self.extra, "iterations": [], "discarded": [],
+            "stopped_at": None, "training_done": False, "wall_seconds": 0.0,
+        }
+        if self.resuming:
+            import json
+
+            saved = json.loads((self.out / PROGRESS_FILE).read_text(encoding="utf-8"))
+            self.progress.update({k: saved[k] for k in self.progress if k in saved and k != "config"})
+
+    # -- set-up ------------------------------------------------------------------------
+
+    def _start(self) -> None:
+        c = self.config
+        torch.set_num_threads(1)
+        self.partner = Partner(self.human, self.keys)
+        self.base = BoardEnv(c.board, human=self.partner, steps=c.steps)
+        info = self.base.task.info
+        self.dt = float(self.base.env.control_timestep())
+        grid = StateGrid.from_extent(info.ball_extent.tolist(), GRID_SHAPE)
+        smbi = Smbi(grid, prior_center=tuple(float(v) for v in info.p_board_ball_start[:2]))
+        self.evl = None
+        maps = self.out / "reward_maps"
+        if c.method in REWARD_METHODS:
+            self.evl = EvlModel(
+                grid, method=c.method, memory=c.memory, posterior_memory=c.posterior_memory, smbi=smbi
+            )
+            _save_map(self.evl.reward, maps / "map_0000.npz")
+            reward = shape_reward(self.evl.reward, c.reward_shape)
+        else:
+            reward = start_reward(self.base)
+            xx, yy = np.meshgrid(grid.x_centers, grid.y_centers, indexing="ij")
+            save_reward_map(
+                maps / "map_0000.npz", grid, reward(np.stack([xx, yy], axis=-1)), "fixed", 0,
+                prior=smbi.prior().distribution,
+            )
+        self.reward_env = RewardMapEnv(self.base, reward)
+        self.start_xy = info.p_board_ball_start[:2]
+        self.frame = GoalFrame(self.reward_env, self.start_xy)
+        self.viewer = self.viewer_factory(self.base.env) if self.viewer_factory is not None else None
+        self.meta = {
+            "seed": c.seed, "method": c.method, "subject": c.subject,
+            "human": self.extra.get("input", type(self.human).__name__), "robot": f"ppo-{c.method}",
+        }
+        self._episode: Episode | None = None
+        self.env = EpisodeLog(self.frame, self.out / "recordings", self.meta, self._ended, ())
+        saved = self.out / "policy.zip"
+        start = saved if self.resuming and saved.is_file() else pretrained_policy_path(c.board, c.policies)
+        self.model = load_ppo(start, None, c.ppo)
+        self.model.set_random_seed(c.seed)
+        if self.resuming:
+            self._replay_learning()
+
+    def _ended(self, episode: Episode) -> None:
+        self._episode = episode
+
+    def _replay_learning(self) -> None:
+        """Brings the reward map and the goal frame to where the paused session left them:
+        the EVL model learns again from each recording it had learned from (in order)."""
+        self.env.episodes = len(self.progress["iterations"]) + len(self.progress["discarded"])
+        if self.evl is None:
+            return
+        for row in self.progress["iterations"]:
+            episode = read_episode(self.out / row["recording"])
+            self._update_reward(episode, save=False)
+
+    def _update_reward(self, episode: Episode, save: bool = True) -> None:
+        new = self.evl.update(episode["ball_position"], float(episode.meta["control_timestep"]))
+        self.reward_env.set_reward(shape_reward(new, self.config.reward_shape))
+        if self.config.goal_frame:
+            self.frame.set_goal(map_peak(new))
+        if save:
+            path = _save_map(new, self.out / "reward_maps" / f"map_{len(self.progress['iterations']):04d}.npz")
+            if self.viewer is not None and getattr(self.viewer, "show_reward", False):
+                with np.load(path) as m:
+                    self.viewer.set_reward_map(m["values"], [m["x_range"], m["y_range"]])
+
+    # -- the person's side -------------------------------------------------------------
+
+    def _show(self, status: EpisodeStatus) -> None:
+        if self.screen is not None:
+            self.screen.show(status)
+
+    def wait_ready(self, phase: str, episode: int, answers: tuple[str, ...] = ("ready", "done")) -> str:
+        """Waits until the person answers; returns "ready", "done", "keep" or "quit".
+
+        Presses typed before the prompt do not count. Without buttons, a live input is
+        ready while it speaks; a simulated subject is always ready.
+        """
+        keys = self.keys
+        if keys is not None:
+            keys.clear_presses()
+        if not isinstance(self.human, LiveHuman) and keys is None:
+            return "ready"
+        while True:
+            if self.partner.quit:
+                return "quit"
+            for answer in answers:
+                if keys is not None and keys.take_press(answer):
+                    return answer
+            if keys is None and isinstance(self.human, LiveHuman) and self.human.is_live():
+                return "ready" if "ready" in answers else answers[0]
+            self._show(EpisodeStatus(phase, episode, self.config.iterations))
+            self.clock.sleep(PROMPT_POLL)
+
+    # -- the steps of Algorithm 1 ------------------------------------------------------
+
+    def play(self, env, phase: str, number: int, steps: int, learn: bool, seed: int) -> tuple[Episode, dict, EpisodeRollout | None]:
+        """One episode on ``env`` (paced for a person); returns it, its live figures and
+        its rollout (if it is to be learned from)."""
+        watch = EpisodeWatch(self, phase, number, steps)
+        observers = [watch]
+        if self.viewer is not None:
+            observers.insert(0, self.viewer)
+        if self.pace:
+            observers.append(Pacer(self.dt, self.clock))  # last: it waits after everything else
+        env.observers = tuple(observers)
+        rollout = EpisodeRollout(self.model) if learn else None
+        self._episode = None
+        obs, _ = env.reset(seed=seed)
+        while True:
+            if rollout is not None:
+                action = rollout.act(obs)
+            else:
+                action, _ = self.model.predict(obs, deterministic=phase == "validation")
+            obs, reward, terminated, truncated, _ = env.step(action)
+            if rollout is not None:
+                rollout.record(reward, obs, terminated, truncated)
+            if terminated or truncated:
+                break
+        live: dict[str, Any] = watch.figures()
+        if isinstance(self.human, LiveHuman):
+            p50, p99 = self.human.latency_ms()
+            live.update(latency_p50_ms=p50, latency_p99_ms=p99)
+        return self._episode, live, rollout
+
+    def learn(self, episode: Episode, rollout: EpisodeRollout | None, update_policy: bool) -> float:
+        """Algorithm 1, lines 5-10, while the person waits: the reward map from the episode,
+        then one PPO update; saves the policy and the progress. Returns the wait [s]."""
+        start = time.perf_counter()
+        steps = 3 if update_policy and rollout is not None else 2
+        self._show(EpisodeStatus("learning", len(self.progress["iterations"]), self.config.iterations, progress=0.0))
+        if self.evl is not None:
+            self._update_reward(episode)
+        self._show(EpisodeStatus("learning", len(self.progress["iterations"]), self.config.iterations, progress=1 / steps))
+        if update_policy and rollout is not None:
+            rollout.learn()
+            self._show(EpisodeStatus("learning", len(self.progress["iterations"]), self.config.iterations, progress=2 / steps))
+        self.model.save(self.out / "policy.zip")
+        self.save_progress()
+        return time.perf_counter() - start
+
+    def save_progress(self) -> None:
+        write_json_atomic(self.out / PROGRESS_FILE, self.progress)
+
+    def _row(self, episode: Episode, live: dict) -> dict[str, Any]:
+        row = _summary(episode, self.human)
+        row["policy_goal"] = self.frame.goal.tolist()
+        row.update(live, input_lost=live["input_lost_steps"] > 0)
+        return row
+
+    def _train(self) -> bool:
+        """The training episodes; False if the person quit (the session is paused)."""
+        c, p = self.config, self.progress
+        learning = c.method in REWARD_METHODS
+        while len(p["iterations"]) < c.iterations and p["stopped_at"] is None:
+            number = len(p["iterations"]) + 1
+            ready_start = time.perf_counter()
+            answer = self.wait_ready("ready", number)
+            if answer == "quit":
+                return False
+            if answer == "done":  # between episodes: the previous one was the last
+                p["stopped_at"] = len(p["iterations"])
+                break
+            seed = c.seed + len(p["iterations"]) + len(p["discarded"])
+            episode, live, rollout = self.play(self.env, "episode", number, c.steps, learning, seed)
+            row = self._row(episode, live)
+            row["ready_wait_s"] = time.perf_counter() - ready_start
+            if self.partner.quit:
+                row["discarded"] = "paused"
+                p["discarded"].append(row)
+                self.save_progress()
+                return False
+            if row["input_lost"] and self.wait_ready("keep", number, ("keep", "ready")) != "keep":
+                row["discarded"] = "input lost"
+                p["discarded"].append(row)
+                self.save_progress()
+                if self.partner.quit:
+                    return False
+                continue
+            p["iterations"].append(row)
+            stopped = bool(episode.meta["stopped"])
+            if stopped:
+                p["stopped_at"] = len(p["iterations"])
+            # Stopped: the ball is where the person wants it, so the policy stays as it played.
+            row["wait_s"] = self.learn(episode, rollout, update_policy=learning and not stopped)
+        p["training_done"] = True
+        self.save_progress()
+        return True
+
+    def validate(self) -> bool:
+        """The validation episode (policy frozen, deterministic); False if the person quit."""
+        c = self.config
+        if self.wait_ready("ready", 0, ("ready",)) == "quit":
+            return False
+        partner = Partner(self.human, self.keys, allow_done=False)
+        self.partner = partner
+        check_env = BoardEnv(c.board, human=partner, steps=c.validation_steps)
+        if self.viewer is not None:
+            self.viewer.watch(check_env.env)
+        env = EpisodeLog(GoalFrame(check_env, self.start_xy, self.frame.goal), self.out / "validation", self.meta, self._ended, ())
+        episode, live, _ = self.play(env, "validation", 0, c.validation_steps, False, c.seed)
+        if partner.quit:
+            return False
+        self.progress["validation"] = self._row(episode, live)
+        return True
+
+    def run(self) -> LiveResult:
+        """Plays the session (or what a paused one has left); writes ``session.json`` at the end."""
+        start = time.perf_counter()
+        claim_folder(self.out, PROGRESS_FILE, self.config)
+        self._start()
+        try:
+            finished = self._train() and self.validate()
+        finally:
+            self.progress["wall_seconds"] += time.perf_counter() - start
+            if self.viewer is not None:
+                self.viewer.close()
+        p = self.progress
+        if not finished:
+            p.pop("validation", None)
+            self.save_progress()
+            self._show(EpisodeStatus("paused", len(p["iterations"]), self.config.iterations))
+            return LiveResult(False, True, p, self.out)
+        record = {
+            **p,
+            "stopped": p["stopped_at"] is not None,
+            "waits_s": [row["wait_s"] for row in p["iterations"] if "wait_s" in row],
+        }
+        self.save_progress()
+        write_json_atomic(self.out / "session.json", record)
+        self._show(EpisodeStatus("finished", len(p["iterations"]), self.config.iterations))
+        return LiveResult(True, False, record, self.out)
+
+
+def update_wait_p95(sessions: list[dict[str, Any]]) -> float:
+    """The 95th percentile [s] of the waits between episodes over ``sessions``."""
+    waits = [w for s in sessions for w in s.get("waits_s", [])]
+    return float(np.percentile(waits, 95)) if waits else math.nan
