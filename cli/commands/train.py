@@ -9,7 +9,7 @@ their episodes (:mod:`learning.live`); q or Ctrl-C pauses, and the same command 
 same DIR continues.
 
 Writes the policy, the reward maps, the recordings and ``session.json`` to DIR (see
-:mod:`learning.session`). With ``--meshcat`` the session is shown live, with the reward map
+:mod:`learning.study.session`). With ``--meshcat`` the session is shown live, with the reward map
 after every episode (docs/viewer.md).
 """
 
@@ -42,7 +42,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--out", required=True, metavar="DIR", help="session folder to write")
     add_live_arguments(p)
     add_learner_arguments(p)
-    # Defaults stay with learning.session.SessionConfig; importing it here would load
+    # Defaults stay with learning.study.session.SessionConfig; importing it here would load
     # torch for every twin command.
     p.add_argument("--iterations", type=positive_int, help="most training episodes (default: 15)")
     p.add_argument("--steps", type=positive_int, help="control steps of 0.05 s per episode (default: 800)")
@@ -56,7 +56,7 @@ def main(args: argparse.Namespace) -> int:
         return live_main(args)
     from tqdm import tqdm
 
-    from learning.session import SessionConfig, run_session
+    from learning.study.session import SessionConfig, run_session
     from twin.outputs import check_writable_folder
 
     lengths = {"iterations": args.iterations, "steps": args.steps, "validation_steps": args.steps}
