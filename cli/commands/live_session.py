@@ -60,9 +60,9 @@ def opened_input(spec: InputSpec) -> Iterator[tuple[Any, Any]]:
 
 def run_live(args: argparse.Namespace, config, out: str | Path, extra: dict[str, Any], screen=None):
     """Runs (or continues) the live session ``config`` into ``out`` with the person at
-    ``args.human``; returns its :class:`learning.live.LiveResult`."""
+    ``args.human``; returns its :class:`learning.study.live.LiveResult`."""
     from cli.commands.common import session_viewer
-    from learning.live import LiveSession
+    from learning.study.live import LiveSession
     from twin.teleop.episode_status import StatusScreen
     from twin.teleop.realtime import stop_on_signals
 

@@ -5,7 +5,7 @@
     twin train --human keyboard|gamepad[:DEVICE]|udp:[HOST:]PORT --out DIR ...
 
 With ``--human`` a person holds the human's edge in real time and the robot learns between
-their episodes (:mod:`learning.live`); q or Ctrl-C pauses, and the same command on the
+their episodes (:mod:`learning.study.live`); q or Ctrl-C pauses, and the same command on the
 same DIR continues.
 
 Writes the policy, the reward maps, the recordings and ``session.json`` to DIR (see
@@ -87,7 +87,7 @@ def main(args: argparse.Namespace) -> int:
 
 def live_main(args: argparse.Namespace) -> int:
     """``twin train --human``: one live session, paused or finished."""
-    from learning.session import SessionConfig
+    from learning.study.session import SessionConfig
 
     lengths = {"iterations": args.iterations, "steps": args.steps, "validation_steps": args.steps}
     config = SessionConfig(

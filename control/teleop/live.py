@@ -8,7 +8,7 @@ per step (:meth:`LiveHuman.act`). When the input has been silent for longer than
 Buttons: besides commands an input reports presses of the :data:`BUTTONS` (``ready``:
 start the next episode; ``done``: the ball is where the person wants it; ``keep``: learn
 from an episode whose input was lost). The input only counts them; a live session
-(:mod:`learning.live`) gives them their meaning and takes each with :meth:`take_press`.
+(:mod:`learning.study.live`) gives them their meaning and takes each with :meth:`take_press`.
 
 Latency: for every command the loop applies, the time from its arrival to its first use
 in a control step (``act`` runs inside the step, just before the hand moves). A command

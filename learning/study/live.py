@@ -1,13 +1,13 @@
 """A live session: Algorithm 1 with a person on the human's edge, in wall-clock time.
 
-The same session as :mod:`learning.session` (the board's pretrained policy, the EVL or
+The same session as :mod:`learning.study.session` (the board's pretrained policy, the EVL or
 Bayes reward map after every episode, the goal frame, a validation episode with the
 policy frozen), with what a person needs:
 
 * each episode runs at 20 Hz on the one :class:`robots.pacing.Pacer`, and nothing starts
   until the person says ready (SPACE or the gamepad's Start; an input without buttons,
   a UDP sender, is ready while it sends);
-* the PPO update runs between episodes (:mod:`learning.episode_ppo`), never while the
+* the PPO update runs between episodes (:mod:`learning.agent.episode_ppo`), never while the
   person holds the board; the wait (update and save) is recorded per episode
   (``wait_s``) and shown as "the robot is learning" with a progress bar;
 * the paper's stop rule: "done" (G or the gamepad's A: the ball is where I want it) ends
@@ -20,7 +20,7 @@ policy frozen), with what a person needs:
 
 A simulated subject runs the same path (no pacing, no prompts), so people and simulated
 subjects are compared under one learning schedule. The folder is a session folder of
-:mod:`learning.session` (``session.json`` last, whole) plus ``progress.json``;
+:mod:`learning.study.session` (``session.json`` last, whole) plus ``progress.json``;
 episodes kept out of learning are listed under ``discarded`` and their recordings stay.
 """
 
@@ -37,15 +37,15 @@ import torch
 
 from control.human import Human
 from control.teleop.live import LiveHuman
-from learning.episode_ppo import EpisodeRollout
+from learning.agent.episode_ppo import EpisodeRollout
 from learning.errors import StudyFolderError
-from learning.evl import EvlModel
-from learning.goal_frame import GoalFrame, map_peak
-from learning.grid import StateGrid
-from learning.ppo import load_ppo
-from learning.reward import METHODS as REWARD_METHODS
-from learning.reward_env import RewardMapEnv, shape_reward, start_reward
-from learning.session import (
+from learning.evl.model import EvlModel
+from learning.agent.goal_frame import GoalFrame, map_peak
+from learning.evl.grid import StateGrid
+from learning.agent.ppo import load_ppo
+from learning.evl.reward import METHODS as REWARD_METHODS
+from learning.agent.reward_env import RewardMapEnv, shape_reward, start_reward
+from learning.study.session import (
     GRID_SHAPE,
     EpisodeLog,
     SessionConfig,
@@ -54,8 +54,8 @@ from learning.session import (
     pretrained_policy_path,
     save_reward_map,
 )
-from learning.smbi import Smbi
-from learning.study_folder import as_json, check_folder, claim_folder, finished_session
+from learning.evl.smbi import Smbi
+from learning.study.folder import as_json, check_folder, claim_folder, finished_session
 from robots.pacing import Clock, Pacer, WallClock
 from twin.gym_env import BoardEnv
 from twin.outputs import check_writable_folder, write_json_atomic
