@@ -27,6 +27,7 @@ COMMAND_MODULES: tuple[str, ...] = (
     "cli.commands.evl_plot",
     "cli.commands.teleop",
     "cli.commands.train",
+    "cli.commands.participant",
     "cli.commands.experiment",
     "cli.commands.compare",
     "cli.commands.calibrate_camera",
