@@ -1,11 +1,14 @@
 """Drives ``twin teleop --input udp:PORT`` from this or another machine.
 
-Sends the datagrams of ``control/teleop/PROTOCOL.md`` at a steady rate, either a sine
-(to try the link) or the left stick of a local gamepad, as ``--input gamepad`` reads it.
-Needs this checkout, Python and numpy (and evdev for ``gamepad``), not MuJoCo.
+Sends the datagrams of ``control/teleop/PROTOCOL.md`` at a steady rate: a sine (to try
+the link), the left stick of a local gamepad (as ``--input gamepad`` reads it), or a
+recorded command pattern played in a loop (``replay``: a ``.npy`` of (roll, pitch) rows,
+or a recording's ``human_action``). Needs this checkout, Python and numpy (and evdev for
+``gamepad``), not MuJoCo.
 
     python scripts/udp_teleop_send.py sine --host TWIN_HOST --port 9000
     python scripts/udp_teleop_send.py gamepad --host TWIN_HOST --port 9000
+    python scripts/udp_teleop_send.py replay --pattern commands.npy --rate 20 --port 9000
 """
 
 from __future__ import annotations
@@ -51,9 +54,27 @@ def gamepad_reader(device: str | None) -> Callable[[], tuple[float, float]]:
     return read
 
 
+def replay_reader(path: str) -> Callable[[], tuple[float, float]]:
+    """A function that returns the pattern's next (roll, pitch) at each call, in a loop."""
+    import numpy as np
+
+    data = np.load(path)
+    rows = np.asarray(data["human_action"] if hasattr(data, "files") else data, dtype=float)
+    if rows.ndim != 2 or rows.shape[1] != 2 or len(rows) == 0:
+        sys.exit(f"{path}: a pattern is an (N, 2) array of (roll, pitch) rates; got shape {rows.shape}")
+    index = [0]
+
+    def read() -> tuple[float, float]:
+        roll, pitch = rows[index[0] % len(rows)]
+        index[0] += 1
+        return float(roll), float(pitch)
+
+    return read
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("source", choices=("sine", "gamepad"), help="what to send")
+    parser.add_argument("source", choices=("sine", "gamepad", "replay"), help="what to send")
     parser.add_argument("--host", default="127.0.0.1", help="the twin's address (default: 127.0.0.1)")
     parser.add_argument("--port", type=int, required=True, help="the twin's UDP port")
     parser.add_argument("--rate", type=float, default=50.0, help="datagrams per second (default: 50)")
@@ -61,9 +82,16 @@ def main() -> None:
     parser.add_argument("--amplitude", type=float, default=0.5, help="sine: rate amplitude in [0, 1]")
     parser.add_argument("--period", type=float, default=8.0, help="sine: period [s]")
     parser.add_argument("--device", help="gamepad: evdev path (default: the first one with axes)")
+    parser.add_argument("--pattern", help="replay: the .npy or recording .npz to play")
     args = parser.parse_args()
 
-    command = gamepad_reader(args.device) if args.source == "gamepad" else None
+    command = None
+    if args.source == "gamepad":
+        command = gamepad_reader(args.device)
+    elif args.source == "replay":
+        if not args.pattern:
+            sys.exit("replay needs --pattern FILE")
+        command = replay_reader(args.pattern)
     sock = socket.socket(socket.AF_INET6 if ":" in args.host else socket.AF_INET, socket.SOCK_DGRAM)
     start = time.monotonic()
     seq = 0

@@ -1,0 +1,251 @@
+"""A person trains the robot: live sessions and a participant study, driven without a person."""
+
+from __future__ import annotations
+
+import json
+import os
+import pty
+import re
+import socket
+import subprocess
+import sys
+import threading
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+from stable_baselines3 import PPO
+
+from control.teleop.keyboard import KeyboardHuman
+from control.teleop.udp import UdpHuman
+from learning.errors import InvalidParameterError
+from learning.study.live import LiveSession
+from learning.study.participants import balanced_latin_square, check_participant_id, method_order
+from learning.study.session import SessionConfig, pretrained_policy_path
+from robots.pacing import FakeClock
+from test_bad_input_cli import assert_one_error_line, twin_cli
+from test_teleop import Sender
+from twin.recording import read_episode
+from twin.teleop.episode_status import StatusScreen
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def policy_parameters(path: Path) -> list[torch.Tensor]:
+    return [p.detach().clone() for p in PPO.load(path, device="cpu").policy.parameters()]
+
+
+class Page:
+    """A participant's page in a test: records each status text, and acts on some."""
+
+    def __init__(self) -> None:
+        self.texts: list[str] = []
+        self.actions: list[tuple[str, callable]] = []
+
+    def when(self, phrase: str, action) -> None:
+        self.actions.append((phrase, action))
+
+    def __call__(self, text: str) -> None:
+        self.texts.append(text)
+        for i, (phrase, action) in enumerate(self.actions):
+            if phrase in text:
+                del self.actions[i]
+                action()
+                return
+
+
+@pytest.mark.timeout(180)
+def test_a_udp_sender_at_20_hz_trains_the_robot_and_the_session_records_what_it_sent(tmp_path):
+    pattern = np.column_stack([np.linspace(-0.9, 0.9, 97), 0.5 * np.sin(np.linspace(0, 6, 97))])
+    np.save(tmp_path / "pattern.npy", pattern)
+    out = tmp_path / "session"
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "cli.main", "train", "--human", "udp:127.0.0.1:0", "--board", "walled",
+         "--iterations", "3", "--steps", "60", "--out", str(out)],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, stdin=subprocess.DEVNULL, text=True, cwd=ROOT,
+    )  # fmt: skip
+    sender = None
+    try:
+        port = int(re.search(r"udp 127\.0\.0\.1:(\d+)", proc.stdout.readline()).group(1))
+        sender = subprocess.Popen(
+            [sys.executable, "scripts/udp_teleop_send.py", "replay", "--pattern", str(tmp_path / "pattern.npy"),
+             "--rate", "20", "--port", str(port)],
+            cwd=ROOT, stderr=subprocess.DEVNULL,
+        )  # fmt: skip
+        stdout, stderr = proc.communicate(timeout=150)
+    finally:
+        proc.kill()
+        if sender is not None:
+            sender.kill()
+            sender.wait()
+    assert proc.returncode == 0, stderr
+    assert "3 training episodes; validation: U" in stdout
+    session = json.loads((out / "session.json").read_text())
+    assert len(session["iterations"]) == 3 and session["validation"]["steps"] == 60
+    assert session["input"] == "udp:127.0.0.1:0" and not session["discarded"]
+    sent = pattern.astype(np.float32).astype(float)  # the datagram carries float32 rates
+    for row in [*session["iterations"], session["validation"]]:
+        episode = read_episode(out / row["recording"])
+        received = episode["human_action"][1:]
+        distance = np.abs(received[:, None, :] - sent[None, :, :]).max(axis=2).min(axis=1)
+        assert np.all(distance < 1e-7), "every command the twin used is one that was sent"
+        assert len({tuple(r) for r in received}) > 0.5 * len(received)  # a fresh command most steps
+        assert row["sigma"] == pytest.approx(np.abs(received).sum() + np.abs(episode["human_action"][0]).sum())
+    waits = session["waits_s"]
+    assert len(waits) == 3 and all(0 < w < 30 for w in waits)
+    assert all(row["ready_wait_s"] >= 0 and row["period_p50_ms"] > 0 for row in session["iterations"])
+    before = policy_parameters(pretrained_policy_path("walled"))
+    after = policy_parameters(out / "policy.zip")
+    assert any(not torch.equal(a, b) for a, b in zip(before, after)), "the learner's policy changed"
+
+
+@pytest.mark.timeout(120)
+def test_space_says_ready_and_g_ends_training_through_a_pseudo_terminal(tmp_path):
+    master, slave = pty.openpty()
+    human = KeyboardHuman(fd=slave)
+    page = Page()
+    press = lambda key: lambda: os.write(master, key)  # noqa: E731
+    page.when("episode 1 of 3: press SPACE", press(b" "))
+    page.when("episode 2 of 3: press SPACE", press(b" "))
+    page.when("episode 2 of 3 |", press(b"g"))  # the ball is where I want it
+    page.when("validation episode: press SPACE", press(b" "))
+    config = SessionConfig("open", "evl", 1, iterations=3, steps=400, validation_steps=40)
+    try:
+        session = LiveSession(config, tmp_path, human, keys=human, clock=FakeClock(), screen=StatusScreen(None, (page,)))
+        result = session.run()
+    finally:
+        human.close()
+        os.close(master)
+        os.close(slave)
+    assert result.finished and not page.actions, page.texts
+    record = json.loads((tmp_path / "session.json").read_text())
+    assert [len(record["iterations"]), record["stopped_at"], record["stopped"]] == [2, 2, True]
+    assert record["iterations"][0]["steps"] == 400 and record["iterations"][1]["steps"] < 400
+    assert record["validation"]["steps"] == 40  # "done" does not cut the validation short
+    assert len(record["waits_s"]) == 2
+    # The stopping episode's policy is the one validated: no update after the stop.
+    assert any("the robot is learning" in t for t in page.texts)
+
+
+@pytest.mark.timeout(240)
+def test_input_lost_then_a_pause_then_continuing_leave_a_consistent_folder(tmp_path):
+    config = SessionConfig("walled", "evl", 2, iterations=3, steps=24, validation_steps=24)
+
+    # 1: the sender falls silent in episode 2 (input lost); at the keep prompt, q.
+    first = Page()
+    human = UdpHuman(0)
+    sender = Sender(human.address, lambda t: (0.3, -0.2), rate_hz=50)
+    first.when("episode 1 of 3", sender.thread.start)
+    first.when("episode 2 of 3 |", sender.stop.set)
+    first.when("the input was lost", lambda: human.request_stop("q pressed"))
+    try:
+        result = LiveSession(config, tmp_path, human, screen=StatusScreen(None, (first,))).run()
+    finally:
+        sender.stop.set()
+        sender.thread.join()
+        human.close()
+    assert result.paused and not (tmp_path / "session.json").exists()
+    progress = json.loads((tmp_path / "progress.json").read_text())
+    assert len(progress["iterations"]) == 1
+    assert [d["discarded"] for d in progress["discarded"]] == ["input lost"]
+    assert progress["discarded"][0]["input_lost"] and progress["discarded"][0]["input_lost_steps"] > 0
+    assert sorted(p.name for p in (tmp_path / "recordings").glob("*.npz")) == ["episode_0000.npz", "episode_0001.npz"]
+    assert sorted(p.name for p in (tmp_path / "reward_maps").glob("*.npz")) == ["map_0000.npz", "map_0001.npz"]
+    assert (tmp_path / "policy.zip").is_file()
+
+    # 2: continuing; q in the middle of episode 3 pauses again, that episode kept out.
+    second = Page()
+    human = UdpHuman(0)
+    sender = Sender(human.address, lambda t: (0.3, -0.2), rate_hz=50)
+    second.when("episode 2 of 3", sender.thread.start)
+    second.when("episode 3 of 3 |", lambda: human.request_stop("Ctrl-C"))
+    try:
+        session = LiveSession(config, tmp_path, human, screen=StatusScreen(None, (second,)))
+        assert session.resuming
+        result = session.run()
+    finally:
+        sender.stop.set()
+        sender.thread.join()
+        human.close()
+    progress = json.loads((tmp_path / "progress.json").read_text())
+    assert result.paused and len(progress["iterations"]) == 2
+    assert [d["discarded"] for d in progress["discarded"]] == ["input lost", "paused"]
+
+    # 3: continuing to the end.
+    third = Page()
+    human = UdpHuman(0)
+    sender = Sender(human.address, lambda t: (0.3, -0.2), rate_hz=50)
+    third.when("episode 3 of 3", sender.thread.start)
+    try:
+        result = LiveSession(config, tmp_path, human, screen=StatusScreen(None, (third,))).run()
+    finally:
+        sender.stop.set()
+        sender.thread.join()
+        human.close()
+    assert result.finished
+    record = json.loads((tmp_path / "session.json").read_text())
+    assert len(record["iterations"]) == 3 and len(record["discarded"]) == 2
+    names = [row["recording"] for row in [*record["iterations"], *record["discarded"]]]
+    assert len(set(names)) == 5 and all((tmp_path / n).is_file() for n in names)
+    assert len(list((tmp_path / "reward_maps").glob("*.npz"))) == 4  # the start and one per learned episode
+    assert not any(row["input_lost"] for row in record["iterations"])
+
+
+def test_the_methods_order_is_a_balanced_latin_square_by_participant_number():
+    rows = balanced_latin_square(("evl", "bayes", "fixed"))
+    assert len(rows) == 6 and len(set(rows)) == 6  # three methods: the square and its mirror
+    for position in range(3):
+        assert sorted(r[position] for r in rows) == sorted(["evl", "bayes", "fixed"] * 2)
+    pairs = [(r[i], r[i + 1]) for r in rows for i in range(2)]
+    assert all(pairs.count(p) == 2 for p in set(pairs))  # each method follows each other equally often
+    four = balanced_latin_square(("a", "b", "c", "d"))
+    assert len(four) == 4 and len({(r[i], r[i + 1]) for r in four for i in range(3)}) == 12
+    assert method_order(7, ("evl", "bayes", "fixed")) == rows[1]
+
+
+@pytest.mark.parametrize("text", ["Jane Doe", "jane@example.org", "Alexandra", "P 07", "07", ""])
+def test_a_participant_id_that_is_not_a_pseudonym_is_refused(text):
+    with pytest.raises(InvalidParameterError, match="pseudonym"):
+        check_participant_id(text)
+
+
+def test_a_pseudonym_gives_the_participants_number():
+    assert check_participant_id("P07") == ("P07", 7) and check_participant_id("s12")[1] == 12
+
+
+@pytest.mark.parametrize(
+    "argv, phrases",
+    [
+        (["train", "--human", "joystick"], ["Unknown input 'joystick'", "udp:PORT"]),
+        (["participant", "--id", "Jane Doe", "--input", "udp:0"], ["looks like a name", "P07"]),
+        (["participant", "--id", "jd@example.org", "--input", "udp:0"], ["e-mail", "pseudonym"]),
+    ],
+)
+def test_bad_live_arguments_end_with_one_line_and_write_nothing(argv, phrases, tmp_path, capsys):
+    out = tmp_path / "out"
+    code, _, err = twin_cli([*argv, "--out", str(out)], capsys)
+    assert_one_error_line(code, err, argv[0], *phrases)
+    assert not out.exists()
+
+
+def test_a_busy_udp_port_ends_with_one_line_and_writes_nothing(tmp_path, capsys):
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as busy:
+        busy.bind(("127.0.0.1", 0))
+        port = busy.getsockname()[1]
+        out = tmp_path / "out"
+        code, _, err = twin_cli(["train", "--human", f"udp:127.0.0.1:{port}", "--out", str(out)], capsys)
+    assert_one_error_line(code, err, "train", f"Cannot listen for UDP on 127.0.0.1:{port}")
+    assert not out.exists()
+
+
+def test_a_study_folder_of_another_board_is_refused_and_left_as_it_was(tmp_path, capsys):
+    from learning.study.participants import ParticipantStudyConfig, open_study
+
+    open_study(tmp_path, ParticipantStudyConfig("walled"))
+    before = {p: p.read_bytes() for p in tmp_path.rglob("*") if p.is_file()}
+    code, _, err = twin_cli(
+        ["participant", "--id", "P01", "--board", "open", "--input", "udp:127.0.0.1:0", "--out", str(tmp_path)], capsys
+    )
+    assert_one_error_line(code, err, "participant", "another configuration", 'board: "open" here, "walled" there')
+    assert {p: p.read_bytes() for p in tmp_path.rglob("*") if p.is_file()} == before
