@@ -17,6 +17,7 @@ FIGURES: tuple[str, ...] = (
     "robots.mico.bench:bench_can_feedback",
     "learning.bench:bench_evl",
     "learning.bench:bench_rehearsal",
+    "learning.bench:bench_live",
     "twin.bench.teleop:bench_teleop",
     "twin.bench.camera:bench_tracker",
     "twin.bench.meshcat:bench_meshcat",

@@ -117,3 +117,23 @@ def partner_episode(board: str = "open", steps: int = 400) -> dict[str, np.ndarr
         if terminated or truncated:
             break
     return {k: np.array([row[k] for row in rows], dtype=float) for k in rows[0]}
+
+
+def bench_live(board: str = "walled", iterations: int = 15, steps: int = EPISODE_STEPS) -> dict[str, float]:
+    """``live_update_wait_s``: the 95th percentile [s] of the waits between the episodes of
+    one live session (:class:`learning.study.live.LiveSession`: the EVL update, the PPO
+    update on the whole episode, saving the policy and the progress), no rehearsal.
+
+    The session's partner is simulated subject 0, unpaced: the wait does not depend on who
+    held the board, and the bench need not take 40 s of wall clock per episode.
+    """
+    import tempfile
+
+    from learning.study.live import LiveSession, update_wait_p95
+    from learning.study.session import SessionConfig
+    from twin.humans import make_subject
+
+    config = SessionConfig(board, "evl", 0, iterations=iterations, steps=steps, validation_steps=steps)
+    with tempfile.TemporaryDirectory() as out:
+        result = LiveSession(config, out, make_subject(0, board), pace=False).run()
+    return {"live_update_wait_s": update_wait_p95([result.record])}

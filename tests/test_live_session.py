@@ -249,3 +249,11 @@ def test_a_study_folder_of_another_board_is_refused_and_left_as_it_was(tmp_path,
     )
     assert_one_error_line(code, err, "participant", "another configuration", 'board: "open" here, "walled" there')
     assert {p: p.read_bytes() for p in tmp_path.rglob("*") if p.is_file()} == before
+
+
+@pytest.mark.timeout(120)
+def test_the_bench_measures_the_wait_between_the_episodes_of_a_live_session():
+    from learning.bench import bench_live
+
+    figures = bench_live(iterations=2, steps=40)
+    assert 0.0 < figures["live_update_wait_s"] < 30.0

@@ -184,6 +184,34 @@ def test_a_remote_server_s_page_is_given_under_the_host_it_was_reached_at():
         server.wait()
 
 
+def reaches(url: str, host: str) -> bool:
+    """Whether a TCP connection to ``url``'s port on ``host`` is accepted."""
+    import urllib.parse
+
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as probe:
+        probe.settimeout(2.0)
+        return probe.connect_ex((host, urllib.parse.urlsplit(url).port)) == 0
+
+
+@pytest.mark.timeout(60)
+def test_a_local_server_s_page_listens_on_127_0_0_1_only_unless_told():
+    # 127.0.0.2 is this machine too, but not the address 127.0.0.1: a page bound to
+    # 127.0.0.1 refuses it, one on every interface accepts it.
+    with MeshcatConnection() as local:
+        assert local.web_url.startswith("http://127.0.0.1:")
+        assert reaches(local.web_url, "127.0.0.1") and not reaches(local.web_url, "127.0.0.2")
+    with MeshcatConnection(web_host="0.0.0.0") as everywhere:
+        assert reaches(everywhere.web_url, "127.0.0.1") and reaches(everywhere.web_url, "127.0.0.2")
+
+
+@pytest.mark.parametrize("addr, phrase", [("localhost", "invalid address"), ("10.255.255.254", "no address of this machine")])
+def test_a_meshcat_host_that_is_not_an_address_here_is_an_argparse_error(addr, phrase, capsys):
+    with pytest.raises(SystemExit) as exit_info:
+        main(["run", "--meshcat", "--meshcat-host", addr])
+    err = capsys.readouterr().err
+    assert exit_info.value.code == 2 and phrase in err and "0.0.0.0 (every interface)" in err
+
+
 @pytest.mark.timeout(20)
 def test_a_server_that_does_not_answer_fails_at_start_with_a_clear_error():
     model, _ = load_model("walled")

@@ -127,6 +127,29 @@ def zmq_url(text: str) -> str:
         raise argparse.ArgumentTypeError(str(exc)) from None
 
 
+def meshcat_host(text: str) -> str:
+    """An address of this machine to serve the meshcat page on (checked by binding to it)."""
+    import ipaddress
+    import socket
+
+    try:
+        family = socket.AF_INET6 if ipaddress.ip_address(text).version == 6 else socket.AF_INET
+    except ValueError:
+        raise argparse.ArgumentTypeError(
+            f"invalid address {text!r}; give an IP address of this machine: 127.0.0.1 (this machine "
+            f"only), 0.0.0.0 (every interface) or one interface's address"
+        ) from None
+    try:
+        with socket.socket(family, socket.SOCK_STREAM) as probe:
+            probe.bind((text, 0))
+    except OSError as exc:
+        raise argparse.ArgumentTypeError(
+            f"{text} is no address of this machine ({exc.strerror}); give 127.0.0.1 (this machine "
+            f"only), 0.0.0.0 (every interface) or one interface's address"
+        ) from None
+    return text
+
+
 def add_viewer_arguments(parser: argparse.ArgumentParser, *, live: bool = True, pace: bool = True) -> None:
     """Adds the meshcat viewer's options: ``--meshcat``, ``--meshcat-url``, ``--keep-open``
     and, for a live run (``live``), the overlay switches and (``pace``, for loops that do not
@@ -136,13 +159,18 @@ def add_viewer_arguments(parser: argparse.ArgumentParser, *, live: bool = True, 
     where.add_argument(
         "--meshcat", action="store_true",
         help="start a local meshcat server, print its URL and show the twin there; its web page "
-        "(port 7000 or the next free one) is served on every network interface, so any machine "
-        "that reaches this one can watch (not steer); its command port stays on 127.0.0.1",
+        "(port 7000 or the next free one) is served on 127.0.0.1 only (this machine) unless "
+        "--meshcat-host opens it; its command port stays on 127.0.0.1",
     )
     where.add_argument(
         "--meshcat-url", metavar="tcp://HOST:PORT", type=zmq_url,
         help="show the twin on a meshcat-server running elsewhere "
         "(start it there with: meshcat-server --zmq-url tcp://0.0.0.0:6000)",
+    )
+    group.add_argument(
+        "--meshcat-host", metavar="ADDR", type=meshcat_host, default="127.0.0.1",
+        help="with --meshcat, the address the page is served on (default: 127.0.0.1, this machine "
+        "only; 0.0.0.0: every interface, so any machine that reaches this one can watch)",
     )
     if not live:
         return
@@ -181,7 +209,7 @@ def session_viewer(args: argparse.Namespace) -> Iterator[Callable | None]:
 
     from twin.viewer import MeshcatConnection, board_viewer
 
-    connection = MeshcatConnection(args.meshcat_url)
+    connection = MeshcatConnection(args.meshcat_url, web_host=args.meshcat_host)
     try:
         print(f"meshcat: open {connection.web_url} (zmq {connection.zmq_url})", flush=True)
         yield functools.partial(board_viewer, zmq_url=connection.zmq_url, **viewer_options(args))
@@ -199,6 +227,7 @@ def viewer_options(args: argparse.Namespace) -> dict:
         "show_hud": not args.no_hud,
         "show_trail": not args.no_trail,
         "show_force": not args.no_force_arrow,
+        "web_host": args.meshcat_host,
     }
 
 

@@ -156,7 +156,7 @@ def main(args: argparse.Namespace) -> int:
         return 0
     from twin.viewer import MeshcatConnection
 
-    connection = MeshcatConnection(args.meshcat_url, timeout=10.0)
+    connection = MeshcatConnection(args.meshcat_url, timeout=10.0, web_host=args.meshcat_host)
     try:
         show(episode, connection)
         print(f"meshcat: open {connection.web_url} (Animations: play, pause, time slider)", flush=True)

@@ -25,9 +25,9 @@ from typing import Iterator
 
 import umsgpack
 import zmq
-from meshcat.servers.zmqserver import start_zmq_server_as_subprocess
 
 from twin.viewer.errors import ViewerError
+from twin.viewer.local_server import LOOPBACK, start_local_server
 
 ZMQ_URL_FORM = "tcp://HOST:PORT"
 _ZMQ_URL = re.compile(r"^tcp://(?P<host>[A-Za-z0-9.\-]+|\[[0-9A-Fa-f:.]+\]):(?P<port>\d{1,5})$")
@@ -62,6 +62,9 @@ class MeshcatConnection:
         zmq_url: ``tcp://HOST:PORT`` of a running ``meshcat-server``; None starts one as
             a subprocess on this machine (closed with :meth:`close`).
         timeout: Longest wait for the server's reply to one command [s].
+        web_host: The address a local server serves its page on: 127.0.0.1 (this machine
+            only) unless told, ``0.0.0.0`` for every interface
+            (:mod:`twin.viewer.local_server`); unused with ``zmq_url``.
 
     Attributes:
         zmq_url: Where commands go.
@@ -71,7 +74,7 @@ class MeshcatConnection:
         ViewerError: If the server does not start or does not answer within ``timeout``.
     """
 
-    def __init__(self, zmq_url: str | None = None, timeout: float = 2.0) -> None:
+    def __init__(self, zmq_url: str | None = None, timeout: float = 2.0, web_host: str = LOOPBACK) -> None:
         if not timeout > 0:
             raise ViewerError(f"timeout must be > 0 [s], got {timeout!r}.")
         self.timeout = float(timeout)
@@ -81,7 +84,7 @@ class MeshcatConnection:
         self.server: subprocess.Popen | None = None
         if zmq_url is None:
             try:
-                self.server, self.zmq_url, self.web_url = start_zmq_server_as_subprocess()
+                self.server, self.zmq_url, self.web_url = start_local_server(web_host)
             except (RuntimeError, OSError) as exc:
                 raise ViewerError(f"The local meshcat-server did not start: {exc}") from exc
             self.reconnect()

@@ -31,6 +31,7 @@ from robots.pacing import Pacer
 from twin.errors import UnknownNameError
 from twin.viewer.connection import MeshcatConnection
 from twin.viewer.errors import ViewerError
+from twin.viewer.local_server import LOOPBACK
 from twin.viewer.hud import HUD_HZ, HUD_PATH, Status, draw_hud, hud_text
 from twin.viewer.overlays import (
     GOAL_HEIGHT,
@@ -117,6 +118,8 @@ class MeshcatViewer:
         target: World point [m] the view looks at; see :class:`twin.viewer.scene.Scene`.
         timeout: Longest wait for the server's answer to one command [s].
         retry_interval: Time between attempts to reach a server that went away [s].
+        web_host: Where a local server (``zmq_url`` None) serves its page: 127.0.0.1
+            unless told (see :class:`twin.viewer.connection.MeshcatConnection`).
 
     Raises:
         ViewerError: If the server cannot be started or reached.
@@ -142,6 +145,7 @@ class MeshcatViewer:
         target: np.ndarray | None = None,
         timeout: float = 1.0,
         retry_interval: float = 1.0,
+        web_host: str = LOOPBACK,
     ) -> None:
         if not rate_hz > 0:
             raise ViewerError(f"rate_hz must be > 0 [Hz], got {rate_hz!r}.")
@@ -171,7 +175,7 @@ class MeshcatViewer:
             if self._ball not in self.scene.body_ids:
                 raise UnknownNameError("ball body", ball_body, drawn)
 
-        self.connection = MeshcatConnection(zmq_url, timeout=timeout)
+        self.connection = MeshcatConnection(zmq_url, timeout=timeout, web_host=web_host)
         self.vis = meshcat.Visualizer(window=self.connection)
         self._pose_messages = [_pose_message_prefix(self.vis[path].path.lower()) for path in self.scene.body_paths]
         board = self.scene.body_path(self._board) if self._board >= 0 else None
