@@ -197,11 +197,16 @@ def viewer_requested(args: argparse.Namespace) -> bool:
 
 
 @contextlib.contextmanager
-def session_viewer(args: argparse.Namespace) -> Iterator[Callable | None]:
+def session_viewer(args: argparse.Namespace, participant: bool = False) -> Iterator[Callable | None]:
     """For ``twin train``/``experiment``: a picklable factory of the viewer a session hands
     its environments to (:func:`twin.viewer.board_viewer` on the server the arguments name),
     or None without a viewer. With ``--meshcat`` the local server is started here, outlives
-    the sessions' viewers, and with ``--keep-open`` the page stays up after the block."""
+    the sessions' viewers, and with ``--keep-open`` the page stays up after the block.
+
+    ``participant``: the page is the one the person at the board sees (a live session),
+    so it shows the board, the ball, the arm, the hand and the session's status, never the
+    robot's reward map, goals or commands: those overlays are off whatever the switches say.
+    """
     if not viewer_requested(args):
         yield None
         return
@@ -212,7 +217,10 @@ def session_viewer(args: argparse.Namespace) -> Iterator[Callable | None]:
     connection = MeshcatConnection(args.meshcat_url, web_host=args.meshcat_host)
     try:
         print(f"meshcat: open {connection.web_url} (zmq {connection.zmq_url})", flush=True)
-        yield functools.partial(board_viewer, zmq_url=connection.zmq_url, **viewer_options(args))
+        options = viewer_options(args)
+        if participant:
+            options.update(show_reward=False, show_goal=False, show_hud=False)
+        yield functools.partial(board_viewer, zmq_url=connection.zmq_url, **options)
         if args.keep_open:
             keep_serving(connection)
     finally:

@@ -66,7 +66,7 @@ def run_live(args: argparse.Namespace, config, out: str | Path, extra: dict[str,
     from twin.teleop.episode_status import StatusScreen
     from twin.teleop.realtime import stop_on_signals
 
-    with opened_input(args.human) as (human, keys), session_viewer(args) as viewer_factory:
+    with opened_input(args.human) as (human, keys), session_viewer(args, participant=True) as viewer_factory:
         session = LiveSession(
             config, out, human, keys=keys, screen=screen or StatusScreen(sys.stdout),
             viewer_factory=viewer_factory, extra=extra,

@@ -79,7 +79,7 @@ def main(args: argparse.Namespace) -> int:
     check_participant_number(known_participants(out), name, number)
     order = method_order(number, config.methods)
     screen = StatusScreen(sys.stdout)
-    with opened_input(args.human) as (human, keys), session_viewer(args) as viewer_factory:
+    with opened_input(args.human) as (human, keys), session_viewer(args, participant=True) as viewer_factory:
         open_study(out, config)
         register_participant(out, name, number, config.methods)
         print(f"participant {name}: {len(order)} parts on the {config.board} board, input: {human.source}", flush=True)

@@ -237,6 +237,9 @@ class LiveSession:
         self.start_xy = info.p_board_ball_start[:2]
         self.frame = GoalFrame(self.reward_env, self.start_xy)
         self.viewer = self.viewer_factory(self.base.env) if self.viewer_factory is not None else None
+        self._page = getattr(self.viewer, "set_notice", None)
+        if self._page is not None and self.screen is not None:
+            self.screen.pages.append(self._page)  # the person's status on the page too
         self.meta = {
             "seed": c.seed, "method": c.method, "subject": c.subject,
             "human": self.extra.get("input", type(self.human).__name__), "robot": f"ppo-{c.method}",
@@ -424,6 +427,8 @@ class LiveSession:
         finally:
             self.progress["wall_seconds"] += time.perf_counter() - start
             if self.viewer is not None:
+                if self._page in getattr(self.screen, "pages", ()):
+                    self.screen.pages.remove(self._page)
                 self.viewer.close()
         p = self.progress
         if not finished:

@@ -18,13 +18,14 @@ import meshcat.geometry as g
 import meshcat.transformations as tf
 import numpy as np
 
-from twin.viewer.scene import HUD_PATH
+from twin.viewer.scene import HUD_PATH, NOTICE_PATH
 
-__all__ = ["HUD_PATH", "Status", "draw_hud", "hud_png", "hud_text"]
+__all__ = ["HUD_PATH", "NOTICE_PATH", "NOTICE_TOP", "Status", "draw_hud", "hud_png", "hud_text"]
 HUD_DISTANCE = 0.5  # [m] in front of the camera
 HUD_WIDTH = 0.5  # [m] at that distance: inside a 45 deg view of any aspect from 4:3 to 16:9
 HUD_PIXELS = (1400, 44)  # (width, height) of the text image
 HUD_TOP = 0.17  # [m] above the view's centre at HUD_DISTANCE (the top edge is ~0.21)
+NOTICE_TOP = HUD_TOP - 0.03  # [m] the notice line, just under the heads-up line
 HUD_FONT_SIZE = 26  # [px]
 HUD_HZ = 1.0  # most redraws a second [Hz]: each costs the streaming thread a few ms
 
@@ -88,12 +89,13 @@ def hud_png(text: str) -> bytes:
     return buffer.getvalue()
 
 
-def draw_hud(vis: meshcat.Visualizer, text: str) -> None:
-    """Shows ``text`` as the heads-up line (replacing the last one)."""
+def draw_hud(vis: meshcat.Visualizer, text: str, top: float = HUD_TOP) -> None:
+    """Shows ``text`` as the heads-up line (replacing the last one), ``top`` [m] above the
+    view's centre."""
     width, height = HUD_WIDTH, HUD_WIDTH * HUD_PIXELS[1] / HUD_PIXELS[0]
     texture = g.ImageTexture(g.PngImage(hud_png(text)))
     # Front faces only: the box's back face would show the text mirrored through it.
     material = g.MeshBasicMaterial(map=texture, transparent=True, opacity=0.85, depthTest=False, side=0)
     vis.set_object(g.Box([width, height, 1e-5]), material)
     # The camera looks along its -z; the box's +z face (the one the texture reads right on) faces it.
-    vis.set_transform(tf.translation_matrix([0.0, HUD_TOP, -HUD_DISTANCE]))
+    vis.set_transform(tf.translation_matrix([0.0, top, -HUD_DISTANCE]))

@@ -35,7 +35,9 @@ WORLD = "world"
 # Everything the twin draws, deleted before each new scene: the scene, its overlays and
 # a replay's animation under ROOT; the heads-up line under the camera (it turns with it).
 HUD_PATH = "/Cameras/default/rotated/<object>/twin_hud"
-OWNED_PATHS: tuple[str, ...] = (ROOT, HUD_PATH)
+# The participant's line (episode, countdown, what to press) under the heads-up line.
+NOTICE_PATH = "/Cameras/default/rotated/<object>/twin_notice"
+OWNED_PATHS: tuple[str, ...] = (ROOT, HUD_PATH, NOTICE_PATH)
 MAX_GROUP = 2
 INFINITE_PLANE_HALF_SIZE = 5.0  # [m]
 PLANE_THICKNESS = 0.001  # [m]

@@ -32,7 +32,7 @@ from twin.errors import UnknownNameError
 from twin.viewer.connection import MeshcatConnection
 from twin.viewer.errors import ViewerError
 from twin.viewer.local_server import LOOPBACK
-from twin.viewer.hud import HUD_HZ, HUD_PATH, Status, draw_hud, hud_text
+from twin.viewer.hud import HUD_HZ, HUD_PATH, NOTICE_PATH, NOTICE_TOP, Status, draw_hud, hud_text
 from twin.viewer.overlays import (
     GOAL_HEIGHT,
     check_extent,
@@ -196,6 +196,7 @@ class MeshcatViewer:
         self._goals: dict[str, np.ndarray | None] = dict.fromkeys(GOALS)
         self._goals_shown: dict[str, bool | None] = dict.fromkeys(GOALS)
         self._status: Status | None = None
+        self._notice: str | None = None
         self._status_wanted = False
         self._next_overlay = self._next_hud = 0.0
         self._episode = 0
@@ -291,6 +292,15 @@ class MeshcatViewer:
             self._dirty.add(which)
             self._cond.notify_all()
 
+    def set_notice(self, text: str) -> None:
+        """Shows ``text`` as a line of its own under the heads-up line (a live session's
+        status for the person at the board: episode, countdown, what to press); drawn
+        whatever the overlay switches say, as it is meant for the participant's page."""
+        with self._cond:
+            self._notice = str(text)
+            self._dirty.add("notice")
+            self._cond.notify_all()
+
     def set_policy_goal(self, p_board_goal: np.ndarray | None) -> None:
         """Shows the policy's goal (x, y) [m] in the board frame (blue), or hides it for None."""
         self.set_goal(p_board_goal, "policy_goal")
@@ -332,12 +342,15 @@ class MeshcatViewer:
                 draw_force_arrow(self._arrow_vis)
                 self._arrow_vis.set_property("visible", False)  # until the first status
                 self._arrow_shown = False
-            self._draw_overlays({"reward", *GOALS, "status"})
+            self._draw_overlays({"reward", *GOALS, "status", "notice"})
         self._T_sent = None
 
     def _draw_overlays(self, names: set[str]) -> None:
         with self._cond:
             reward, goals, status, episode = self._reward, dict(self._goals), self._status, self._episode
+            notice = self._notice
+        if "notice" in names and notice is not None:
+            draw_hud(self.vis[NOTICE_PATH], notice, top=NOTICE_TOP)
         if "reward" in names and reward is not None and self._reward_vis is not None:
             draw_reward_map(self._reward_vis, *reward)
         for which in GOALS:
