@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import math
 import os
 import pty
 import re
@@ -284,3 +285,21 @@ def test_the_participant_s_page_shows_the_session_s_status_and_nothing_of_the_ro
     hidden = [p for p in paths if "reward_map" in p or "goal" in p or p.endswith("twin_hud")]
     assert not hidden, "the participant sees no reward map, no goal, no commands"
     assert any(p.endswith("ball") or "/ball" in p for p in paths), "the board and the ball are drawn"
+
+
+@pytest.mark.timeout(240)
+def test_a_rehearsal_between_episodes_fills_the_progress_bar_and_the_next_wait_has_an_estimate(tmp_path):
+    from learning.agent.ppo import PPOConfig
+    from twin.humans import make_subject
+
+    config = SessionConfig("walled", "evl", 0, iterations=3, steps=200, validation_steps=20, rehearsal_steps=128,
+                           ppo=PPOConfig(n_steps=64, batch_size=32))  # fmt: skip
+    screen = StatusScreen(None)
+    result = LiveSession(config, tmp_path, make_subject(0, "walled"), screen=screen).run()
+    rows = result.record["iterations"]
+    assert result.finished and all(row["rehearsal_steps"] >= 128 for row in rows if not row["stopped"])
+    learning = [s for s in screen.shown if s.phase == "learning"]
+    assert max(s.progress for s in learning) == 1.0
+    estimates = [s.estimate_s for s in learning if math.isfinite(s.estimate_s)]
+    assert estimates and all(e > 0 for e in estimates), "a wait after the first rehearsal says how long"
+    assert all(not math.isfinite(s.estimate_s) for s in learning if s.episode == 1)

@@ -13,10 +13,11 @@ from __future__ import annotations
 import copy
 import dataclasses
 import time
-from typing import Any, Mapping, Sequence
+from typing import Any, Callable, Mapping, Sequence
 
 import numpy as np
 from stable_baselines3 import PPO
+from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.vec_env import DummyVecEnv
 
 from learning.errors import InvalidParameterError, PartnerFitError
@@ -86,10 +87,15 @@ class Rehearsal:
         self.model = model
 
     def __call__(
-        self, episodes: Sequence[Mapping[str, np.ndarray]], reward: StateReward, goal: Sequence[float]
+        self,
+        episodes: Sequence[Mapping[str, np.ndarray]],
+        reward: StateReward,
+        goal: Sequence[float],
+        on_progress: Callable[[int], None] | None = None,
     ) -> dict[str, Any]:
         """Rehearses once on the session's ``episodes`` so far, with ``reward`` and the
-        policy's current ``goal`` (x, y) [m].
+        policy's current ``goal`` (x, y) [m]; ``on_progress`` is told the twin steps run so
+        far after each PPO update (a person waiting sees a progress bar).
 
         Returns:
             ``rehearsal_steps`` (twin steps run; 0 if the episodes are too short to fit a
@@ -111,13 +117,28 @@ class Rehearsal:
             frame.set_goal(goal)
         self.agent.set_random_seed(self.seed + self.count)
         self.count += 1
-        self.agent.learn(total_timesteps=self.steps, reset_num_timesteps=True)
+        callback = _Progress(on_progress) if on_progress is not None else None
+        self.agent.learn(total_timesteps=self.steps, reset_num_timesteps=True, callback=callback)
         self.model.policy.set_training_mode(False)
         return {
             "rehearsal_steps": int(self.agent.num_timesteps),
             "rehearsal_seconds": time.perf_counter() - start,
             "partner_r2": r2,
         }
+
+
+class _Progress(BaseCallback):
+    """Tells ``report`` the twin steps run after each rollout."""
+
+    def __init__(self, report: Callable[[int], None]) -> None:
+        super().__init__()
+        self.report = report
+
+    def _on_step(self) -> bool:
+        return True
+
+    def _on_rollout_end(self) -> None:
+        self.report(int(self.num_timesteps))
 
 
 def _no_reward(states: np.ndarray) -> np.ndarray:

@@ -7,9 +7,10 @@ policy frozen), with what a person needs:
 * each episode runs at 20 Hz on the one :class:`robots.pacing.Pacer`, and nothing starts
   until the person says ready (SPACE or the gamepad's Start; an input without buttons,
   a UDP sender, is ready while it sends);
-* the PPO update runs between episodes (:mod:`learning.agent.episode_ppo`), never while the
-  person holds the board; the wait (update and save) is recorded per episode
-  (``wait_s``) and shown as "the robot is learning" with a progress bar;
+* the PPO update (and with ``rehearsal_steps`` a rehearsal on the twin) runs between
+  episodes (:mod:`learning.agent.episode_ppo`), never while the person holds the board;
+  the wait (update and save) is recorded per episode (``wait_s``) and shown as "the
+  robot is learning" with a progress bar (and, from the second rehearsal on, an estimate);
 * the paper's stop rule: "done" (G or the gamepad's A: the ball is where I want it) ends
   training; the validation follows, and ``stopped_at`` records the episode;
 * q, Ctrl-C or the gamepad's Select pause the session: everything finished is saved
@@ -44,6 +45,7 @@ from learning.agent.goal_frame import GoalFrame, map_peak
 from learning.evl.grid import StateGrid
 from learning.agent.ppo import load_ppo
 from learning.evl.reward import METHODS as REWARD_METHODS
+from learning.agent.rehearsal import Rehearsal
 from learning.agent.reward_env import RewardMapEnv, shape_reward, start_reward
 from learning.study.session import (
     GRID_SHAPE,
@@ -245,11 +247,17 @@ class LiveSession:
             "human": self.extra.get("input", type(self.human).__name__), "robot": f"ppo-{c.method}",
         }
         self._episode: Episode | None = None
+        self._rehearsal_rate = 0.0  # [twin steps / s] of the latest rehearsal
+        self._last_update_s = 0.0  # [s] the reward and PPO updates took last time
         self.env = EpisodeLog(self.frame, self.out / "recordings", self.meta, self._ended, ())
         saved = self.out / "policy.zip"
         start = saved if self.resuming and saved.is_file() else pretrained_policy_path(c.board, c.policies)
         self.model = load_ppo(start, None, c.ppo)
-        self.model.set_random_seed(c.seed)
+        self.rehearse: Rehearsal | None = None
+        self.learned: list[Episode] = []  # what a rehearsal's partner model is fitted on
+        if self.evl is not None and c.rehearsal_steps > 0:
+            self.rehearse = Rehearsal(self.model, c.board, c.rehearsal_steps, c.steps, self.start_xy, c.seed, c.ppo)
+        self.model.set_random_seed(c.seed)  # after the rehearsal's set-up draws its own
         if self.resuming:
             self._replay_learning()
 
@@ -265,6 +273,7 @@ class LiveSession:
         for row in self.progress["iterations"]:
             episode = read_episode(self.out / row["recording"])
             self._update_reward(episode, save=False)
+            self.learned.append(episode)
 
     def _update_reward(self, episode: Episode, save: bool = True) -> None:
         new = self.evl.update(episode["ball_position"], float(episode.meta["control_timestep"]))
@@ -336,21 +345,46 @@ class LiveSession:
             live.update(latency_p50_ms=p50, latency_p99_ms=p99)
         return self._episode, live, rollout
 
-    def learn(self, episode: Episode, rollout: EpisodeRollout | None, update_policy: bool) -> float:
+    def learn(self, episode: Episode, rollout: EpisodeRollout | None, update_policy: bool) -> dict[str, Any]:
         """Algorithm 1, lines 5-10, while the person waits: the reward map from the episode,
-        then one PPO update; saves the policy and the progress. Returns the wait [s]."""
+        one PPO update, and with ``rehearsal_steps`` a rehearsal on the twin; saves the
+        policy. Returns the wait [s] (``wait_s``) and the rehearsal's figures.
+
+        The progress bar counts the reward update and the PPO update as one share each and
+        the rehearsal by its twin steps; its estimate of the whole wait comes from the
+        previous rehearsal's speed (none before the first).
+        """
         start = time.perf_counter()
-        steps = 3 if update_policy and rollout is not None else 2
-        self._show(EpisodeStatus("learning", len(self.progress["iterations"]), self.config.iterations, progress=0.0))
+        number, most = len(self.progress["iterations"]), self.config.iterations
+        rehearse = self.rehearse if update_policy else None
+        budget = rehearse.steps if rehearse is not None else 0
+        shares = 2 + (budget > 0)
+        estimate = math.nan
+        if budget and self._rehearsal_rate > 0:
+            estimate = self._last_update_s + budget / self._rehearsal_rate
+
+        def show(done: float) -> None:
+            self._show(EpisodeStatus("learning", number, most, progress=done / shares, estimate_s=estimate))
+
+        show(0.0)
         if self.evl is not None:
             self._update_reward(episode)
-        self._show(EpisodeStatus("learning", len(self.progress["iterations"]), self.config.iterations, progress=1 / steps))
+        show(1.0)
         if update_policy and rollout is not None:
             rollout.learn()
-            self._show(EpisodeStatus("learning", len(self.progress["iterations"]), self.config.iterations, progress=2 / steps))
+        show(2.0)
+        self._last_update_s = time.perf_counter() - start
+        figures: dict[str, Any] = {}
+        if rehearse is not None:
+            self.learned.append(episode)
+            figures = rehearse(
+                self.learned, self.reward_env.reward, self.frame.goal,
+                on_progress=lambda steps: show(2.0 + min(1.0, steps / budget)),
+            )  # fmt: skip
+            if figures["rehearsal_steps"]:
+                self._rehearsal_rate = figures["rehearsal_steps"] / max(figures["rehearsal_seconds"], 1e-9)
         self.model.save(self.out / "policy.zip")
-        self.save_progress()
-        return time.perf_counter() - start
+        return {"wait_s": time.perf_counter() - start, **figures}
 
     def save_progress(self) -> None:
         write_json_atomic(self.out / PROGRESS_FILE, self.progress)
@@ -395,7 +429,8 @@ class LiveSession:
             if stopped:
                 p["stopped_at"] = len(p["iterations"])
             # Stopped: the ball is where the person wants it, so the policy stays as it played.
-            row["wait_s"] = self.learn(episode, rollout, update_policy=learning and not stopped)
+            row.update(self.learn(episode, rollout, update_policy=learning and not stopped))
+            self.save_progress()
         p["training_done"] = True
         self.save_progress()
         return True
