@@ -96,6 +96,8 @@ def test_a_udp_sender_at_20_hz_trains_the_robot_and_the_session_records_what_it_
     waits = session["waits_s"]
     assert len(waits) == 3 and all(0 < w < 30 for w in waits)
     assert all(row["ready_wait_s"] >= 0 and row["period_p50_ms"] > 0 for row in session["iterations"])
+    # A sender that speaks is ready at once: the wait for ready is not the episode's 3 s.
+    assert all(row["ready_wait_s"] < 1.5 for row in session["iterations"][1:])
     before = policy_parameters(pretrained_policy_path("walled"))
     after = policy_parameters(out / "policy.zip")
     assert any(not torch.equal(a, b) for a, b in zip(before, after)), "the learner's policy changed"

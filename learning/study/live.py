@@ -403,6 +403,7 @@ class LiveSession:
             number = len(p["iterations"]) + 1
             ready_start = time.perf_counter()
             answer = self.wait_ready("ready", number)
+            ready_wait = time.perf_counter() - ready_start  # the person's, not the episode's
             if answer == "quit":
                 return False
             if answer == "done":  # between episodes: the previous one was the last
@@ -411,7 +412,7 @@ class LiveSession:
             seed = c.seed + len(p["iterations"]) + len(p["discarded"])
             episode, live, rollout = self.play(self.env, "episode", number, c.steps, learning, seed)
             row = self._row(episode, live)
-            row["ready_wait_s"] = time.perf_counter() - ready_start
+            row["ready_wait_s"] = ready_wait
             if self.partner.quit:
                 row["discarded"] = "paused"
                 p["discarded"].append(row)

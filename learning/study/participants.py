@@ -105,7 +105,9 @@ class ParticipantStudyConfig:
     def __post_init__(self) -> None:
         check_board(self.board)
         if not self.methods or len(set(self.methods)) != len(self.methods):
-            raise InvalidParameterError(f"A study needs each method once; got {self.methods!r}.")
+            raise InvalidParameterError(
+                f"A study needs each method once; got {' '.join(self.methods) or 'none'}. Valid methods: {', '.join(sorted(METHODS))}."
+            )
         self.session(self.methods[0], 0)  # checks the rest
 
     def session(self, method: str, number: int) -> SessionConfig:
