@@ -29,7 +29,8 @@ from typing import Any
 from learning.errors import InvalidParameterError, StudyFolderError
 from learning.study.experiment import markdown_table, session_dir, summarize
 from learning.study.folder import check_folder, claim_folder, finished_session
-from learning.study.session import METHODS, SessionConfig
+from learning.evl.reward import METHODS
+from learning.study.session import SessionConfig
 from twin.outputs import write_atomic, write_json_atomic
 from twin.scene import check_board
 
