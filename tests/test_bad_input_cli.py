@@ -403,7 +403,16 @@ def test_the_help_says_where_the_udp_input_and_the_meshcat_page_listen(capsys):
         main(["teleop", "--help"])
     text = " ".join(capsys.readouterr().out.split())
     assert "udp:PORT listens on 127.0.0.1 only" in text
-    assert "served on every network interface" in text and "command port stays on 127.0.0.1" in text
+    assert "served on 127.0.0.1 only (this machine) unless --meshcat-host" in text
+    assert "command port stays on 127.0.0.1" in text
+
+
+@pytest.mark.parametrize("command", ["run", "teleop", "train", "experiment", "participant", "replay"])
+def test_every_command_with_a_meshcat_page_keeps_it_on_this_machine_unless_told(command, capsys):
+    with pytest.raises(SystemExit):
+        main([command, "--help"])
+    text = " ".join(capsys.readouterr().out.split())
+    assert "--meshcat-host ADDR" in text and "(default: 127.0.0.1, this machine only;" in text
 
 
 def test_output_path_errors_are_twin_errors_that_name_the_path():

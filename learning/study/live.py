@@ -1,8 +1,8 @@
 """A live session: Algorithm 1 with a person on the human's edge, in wall-clock time.
 
-The same session as :mod:`learning.study.session` (the board's pretrained policy, the EVL or
-Bayes reward map after every episode, the goal frame, a validation episode with the
-policy frozen), with what a person needs:
+A :class:`learning.study.session.Session` (the board's pretrained policy, the EVL or Bayes
+reward map after every episode, the goal frame, a validation episode with the policy
+frozen) driven episode by episode, with what a person needs:
 
 * each episode runs at 20 Hz on the one :class:`robots.pacing.Pacer`, and nothing starts
   until the person says ready (SPACE or the gamepad's Start; an input without buttons,
@@ -34,30 +34,14 @@ from pathlib import Path
 from typing import Any, Callable
 
 import numpy as np
-import torch
 
 from control.human import Human
 from control.teleop.live import LiveHuman
 from learning.agent.episode_ppo import EpisodeRollout
 from learning.errors import StudyFolderError
-from learning.evl.model import EvlModel
-from learning.agent.goal_frame import GoalFrame, map_peak
-from learning.evl.grid import StateGrid
-from learning.agent.ppo import load_ppo
-from learning.evl.reward import METHODS as REWARD_METHODS
-from learning.agent.rehearsal import Rehearsal
-from learning.agent.reward_env import RewardMapEnv, shape_reward, start_reward
-from learning.study.session import (
-    GRID_SHAPE,
-    EpisodeLog,
-    SessionConfig,
-    _save_map,
-    _summary,
-    pretrained_policy_path,
-    save_reward_map,
-)
-from learning.evl.smbi import Smbi
+from learning.evl.reward import learns_reward
 from learning.study.folder import as_json, check_folder, claim_folder, finished_session
+from learning.study.session import Session, SessionConfig, SessionResult
 from robots.pacing import Clock, Pacer, WallClock
 from twin.gym_env import BoardEnv
 from twin.outputs import check_writable_folder, write_json_atomic
@@ -212,52 +196,31 @@ class LiveSession:
     # -- set-up ------------------------------------------------------------------------
 
     def _start(self) -> None:
+        """The :class:`learning.study.session.Session` this live session drives: its start
+        reward (``map_0000``), the starting policy (the saved one when continuing), the
+        viewer; the rehearsal is run here, where the person sees its progress."""
         c = self.config
-        torch.set_num_threads(1)
         self.partner = Partner(self.human, self.keys)
-        self.base = BoardEnv(c.board, human=self.partner, steps=c.steps)
-        info = self.base.task.info
-        self.dt = float(self.base.env.control_timestep())
-        grid = StateGrid.from_extent(info.ball_extent.tolist(), GRID_SHAPE)
-        smbi = Smbi(grid, prior_center=tuple(float(v) for v in info.p_board_ball_start[:2]))
-        self.evl = None
-        maps = self.out / "reward_maps"
-        if c.method in REWARD_METHODS:
-            self.evl = EvlModel(
-                grid, method=c.method, memory=c.memory, posterior_memory=c.posterior_memory, smbi=smbi
-            )
-            _save_map(self.evl.reward, maps / "map_0000.npz")
-            reward = shape_reward(self.evl.reward, c.reward_shape)
-        else:
-            reward = start_reward(self.base)
-            xx, yy = np.meshgrid(grid.x_centers, grid.y_centers, indexing="ij")
-            save_reward_map(
-                maps / "map_0000.npz", grid, reward(np.stack([xx, yy], axis=-1)), "fixed", 0,
-                prior=smbi.prior().distribution,
-            )
-        self.reward_env = RewardMapEnv(self.base, reward)
-        self.start_xy = info.p_board_ball_start[:2]
-        self.frame = GoalFrame(self.reward_env, self.start_xy)
-        self.viewer = self.viewer_factory(self.base.env) if self.viewer_factory is not None else None
+        saved = self.out / "policy.zip"
+        self.session = session = Session(
+            c, self.out, human=self.partner, env=BoardEnv(c.board, human=self.partner, steps=c.steps),
+            policy_path=saved if self.resuming and saved.is_file() else None,
+            viewer_factory=self.viewer_factory,
+            meta={"human": self.extra.get("input", type(self.human).__name__)},
+        )  # fmt: skip
+        # The live session decides which episodes are learned from (input lost, paused).
+        session.env.on_episode_end = self._ended
+        session.iterations = self.progress["iterations"]  # one list: learn_from appends to it
+        self.rehearse, session.rehearsal = session.rehearsal, None
+        self.model, self.viewer = session.model, session.viewer
+        self.dt = float(session.board_env.env.control_timestep())
         self._page = getattr(self.viewer, "set_notice", None)
         if self._page is not None and self.screen is not None:
             self.screen.pages.append(self._page)  # the person's status on the page too
-        self.meta = {
-            "seed": c.seed, "method": c.method, "subject": c.subject,
-            "human": self.extra.get("input", type(self.human).__name__), "robot": f"ppo-{c.method}",
-        }
         self._episode: Episode | None = None
         self._rehearsal_rate = 0.0  # [twin steps / s] of the latest rehearsal
         self._last_update_s = 0.0  # [s] the reward and PPO updates took last time
-        self.env = EpisodeLog(self.frame, self.out / "recordings", self.meta, self._ended, ())
-        saved = self.out / "policy.zip"
-        start = saved if self.resuming and saved.is_file() else pretrained_policy_path(c.board, c.policies)
-        self.model = load_ppo(start, None, c.ppo)
-        self.rehearse: Rehearsal | None = None
         self.learned: list[Episode] = []  # what a rehearsal's partner model is fitted on
-        if self.evl is not None and c.rehearsal_steps > 0:
-            self.rehearse = Rehearsal(self.model, c.board, c.rehearsal_steps, c.steps, self.start_xy, c.seed, c.ppo)
-        self.model.set_random_seed(c.seed)  # after the rehearsal's set-up draws its own
         if self.resuming:
             self._replay_learning()
 
@@ -267,24 +230,13 @@ class LiveSession:
     def _replay_learning(self) -> None:
         """Brings the reward map and the goal frame to where the paused session left them:
         the EVL model learns again from each recording it had learned from (in order)."""
-        self.env.episodes = len(self.progress["iterations"]) + len(self.progress["discarded"])
-        if self.evl is None:
-            return
+        session = self.session
+        session.env.episodes = len(self.progress["iterations"]) + len(self.progress["discarded"])
         for row in self.progress["iterations"]:
             episode = read_episode(self.out / row["recording"])
-            self._update_reward(episode, save=False)
+            if session.evl is not None:
+                session.update_reward(episode)
             self.learned.append(episode)
-
-    def _update_reward(self, episode: Episode, save: bool = True) -> None:
-        new = self.evl.update(episode["ball_position"], float(episode.meta["control_timestep"]))
-        self.reward_env.set_reward(shape_reward(new, self.config.reward_shape))
-        if self.config.goal_frame:
-            self.frame.set_goal(map_peak(new))
-        if save:
-            path = _save_map(new, self.out / "reward_maps" / f"map_{len(self.progress['iterations']):04d}.npz")
-            if self.viewer is not None and getattr(self.viewer, "show_reward", False):
-                with np.load(path) as m:
-                    self.viewer.set_reward_map(m["values"], [m["x_range"], m["y_range"]])
 
     # -- the person's side -------------------------------------------------------------
 
@@ -316,16 +268,17 @@ class LiveSession:
 
     # -- the steps of Algorithm 1 ------------------------------------------------------
 
-    def play(self, env, phase: str, number: int, steps: int, learn: bool, seed: int) -> tuple[Episode, dict, EpisodeRollout | None]:
-        """One episode on ``env`` (paced for a person); returns it, its live figures and
-        its rollout (if it is to be learned from)."""
-        watch = EpisodeWatch(self, phase, number, steps)
-        observers = [watch]
-        if self.viewer is not None:
-            observers.insert(0, self.viewer)
-        if self.pace:
-            observers.append(Pacer(self.dt, self.clock))  # last: it waits after everything else
-        env.observers = tuple(observers)
+    def _observers(self, watch: EpisodeWatch) -> tuple:
+        """An episode's live observers: its status, and last the pacer (it waits after
+        everything else)."""
+        return (watch, Pacer(self.dt, self.clock)) if self.pace else (watch,)
+
+    def play(self, phase: str, number: int, learn: bool, seed: int) -> tuple[Episode, dict, EpisodeRollout | None]:
+        """One training episode on the session's env (paced for a person); returns it, its
+        live figures and its rollout (if it is to be learned from)."""
+        env = self.session.env
+        watch = EpisodeWatch(self, phase, number, self.config.steps)
+        env.observers = (env.recording, *self.session._observers(), *self._observers(watch))
         rollout = EpisodeRollout(self.model) if learn else None
         self._episode = None
         obs, _ = env.reset(seed=seed)
@@ -333,29 +286,34 @@ class LiveSession:
             if rollout is not None:
                 action = rollout.act(obs)
             else:
-                action, _ = self.model.predict(obs, deterministic=phase == "validation")
+                action, _ = self.model.predict(obs, deterministic=False)
             obs, reward, terminated, truncated, _ = env.step(action)
             if rollout is not None:
                 rollout.record(reward, obs, terminated, truncated)
             if terminated or truncated:
                 break
+        return self._episode, self._figures(watch), rollout
+
+    def _figures(self, watch: EpisodeWatch) -> dict[str, Any]:
         live: dict[str, Any] = watch.figures()
         if isinstance(self.human, LiveHuman):
             p50, p99 = self.human.latency_ms()
             live.update(latency_p50_ms=p50, latency_p99_ms=p99)
-        return self._episode, live, rollout
+        live["input_lost"] = live["input_lost_steps"] > 0
+        return live
 
     def learn(self, episode: Episode, rollout: EpisodeRollout | None, update_policy: bool) -> dict[str, Any]:
-        """Algorithm 1, lines 5-10, while the person waits: the reward map from the episode,
-        one PPO update, and with ``rehearsal_steps`` a rehearsal on the twin; saves the
-        policy. Returns the wait [s] (``wait_s``) and the rehearsal's figures.
+        """Algorithm 1, lines 5-10, while the person waits: the session learns from the
+        episode (its row, the reward map, the goal), then one PPO update on it, and with
+        ``rehearsal_steps`` a rehearsal on the twin; saves the policy. Returns the row,
+        with the wait [s] (``wait_s``) and the rehearsal's figures.
 
         The progress bar counts the reward update and the PPO update as one share each and
         the rehearsal by its twin steps; its estimate of the whole wait comes from the
         previous rehearsal's speed (none before the first).
         """
         start = time.perf_counter()
-        number, most = len(self.progress["iterations"]), self.config.iterations
+        number, most = len(self.progress["iterations"]) + 1, self.config.iterations
         rehearse = self.rehearse if update_policy else None
         budget = rehearse.steps if rehearse is not None else 0
         shares = 2 + (budget > 0)
@@ -367,38 +325,37 @@ class LiveSession:
             self._show(EpisodeStatus("learning", number, most, progress=done / shares, estimate_s=estimate))
 
         show(0.0)
-        if self.evl is not None:
-            self._update_reward(episode)
+        row = self.session.learn_from(episode)
         show(1.0)
         if update_policy and rollout is not None:
             rollout.learn()
         show(2.0)
         self._last_update_s = time.perf_counter() - start
-        figures: dict[str, Any] = {}
         if rehearse is not None:
             self.learned.append(episode)
             figures = rehearse(
-                self.learned, self.reward_env.reward, self.frame.goal,
+                self.learned, self.session.reward_env.reward, self.session.frame.goal,
                 on_progress=lambda steps: show(2.0 + min(1.0, steps / budget)),
             )  # fmt: skip
+            row.update(figures)
             if figures["rehearsal_steps"]:
                 self._rehearsal_rate = figures["rehearsal_steps"] / max(figures["rehearsal_seconds"], 1e-9)
         self.model.save(self.out / "policy.zip")
-        return {"wait_s": time.perf_counter() - start, **figures}
+        row["wait_s"] = time.perf_counter() - start
+        return row
 
     def save_progress(self) -> None:
         write_json_atomic(self.out / PROGRESS_FILE, self.progress)
 
-    def _row(self, episode: Episode, live: dict) -> dict[str, Any]:
-        row = _summary(episode, self.human)
-        row["policy_goal"] = self.frame.goal.tolist()
-        row.update(live, input_lost=live["input_lost_steps"] > 0)
-        return row
+    def _discard(self, episode: Episode, live: dict[str, Any], why: str) -> None:
+        """Keeps an episode out of learning: its row under ``discarded``, its recording stays."""
+        self.progress["discarded"].append({**self.session.summary(episode), **live, "discarded": why})
+        self.save_progress()
 
     def _train(self) -> bool:
         """The training episodes; False if the person quit (the session is paused)."""
         c, p = self.config, self.progress
-        learning = c.method in REWARD_METHODS
+        learning = learns_reward(c.method)
         while len(p["iterations"]) < c.iterations and p["stopped_at"] is None:
             number = len(p["iterations"]) + 1
             ready_start = time.perf_counter()
@@ -410,47 +367,40 @@ class LiveSession:
                 p["stopped_at"] = len(p["iterations"])
                 break
             seed = c.seed + len(p["iterations"]) + len(p["discarded"])
-            episode, live, rollout = self.play(self.env, "episode", number, c.steps, learning, seed)
-            row = self._row(episode, live)
-            row["ready_wait_s"] = ready_wait
+            episode, live, rollout = self.play("episode", number, learning, seed)
+            live["ready_wait_s"] = ready_wait
             if self.partner.quit:
-                row["discarded"] = "paused"
-                p["discarded"].append(row)
-                self.save_progress()
+                self._discard(episode, live, "paused")
                 return False
-            if row["input_lost"] and self.wait_ready("keep", number, ("keep", "ready")) != "keep":
-                row["discarded"] = "input lost"
-                p["discarded"].append(row)
-                self.save_progress()
+            if live["input_lost"] and self.wait_ready("keep", number, ("keep", "ready")) != "keep":
+                self._discard(episode, live, "input lost")
                 if self.partner.quit:
                     return False
                 continue
-            p["iterations"].append(row)
             stopped = bool(episode.meta["stopped"])
+            # Stopped: the ball is where the person wants it, so the policy stays as it played.
+            row = self.learn(episode, rollout, update_policy=learning and not stopped)
+            row.update(live)
             if stopped:
                 p["stopped_at"] = len(p["iterations"])
-            # Stopped: the ball is where the person wants it, so the policy stays as it played.
-            row.update(self.learn(episode, rollout, update_policy=learning and not stopped))
             self.save_progress()
         p["training_done"] = True
         self.save_progress()
         return True
 
     def validate(self) -> bool:
-        """The validation episode (policy frozen, deterministic); False if the person quit."""
+        """The session's validation episode (policy frozen, deterministic), paced for a
+        person, who cannot end it with "done"; False if the person quit."""
         c = self.config
         if self.wait_ready("ready", 0, ("ready",)) == "quit":
             return False
-        partner = Partner(self.human, self.keys, allow_done=False)
-        self.partner = partner
-        check_env = BoardEnv(c.board, human=partner, steps=c.validation_steps)
-        if self.viewer is not None:
-            self.viewer.watch(check_env.env)
-        env = EpisodeLog(GoalFrame(check_env, self.start_xy, self.frame.goal), self.out / "validation", self.meta, self._ended, ())
-        episode, live, _ = self.play(env, "validation", 0, c.validation_steps, False, c.seed)
+        self.partner = partner = Partner(self.human, self.keys, allow_done=False)
+        env = BoardEnv(c.board, human=partner, steps=c.validation_steps)
+        watch = EpisodeWatch(self, "validation", 0, c.validation_steps)
+        row = self.session.validate(env, observers=self._observers(watch))
         if partner.quit:
             return False
-        self.progress["validation"] = self._row(episode, live)
+        self.progress["validation"] = {**row, "policy_goal": self.session.frame.goal.tolist(), **self._figures(watch)}
         return True
 
     def run(self) -> LiveResult:
@@ -472,8 +422,11 @@ class LiveSession:
             self.save_progress()
             self._show(EpisodeStatus("paused", len(p["iterations"]), self.config.iterations))
             return LiveResult(False, True, p, self.out)
+        # The layout of every session.json (learning.study.session), then what a live one adds.
+        base = SessionResult(self.config, p["iterations"], p["validation"], p["wall_seconds"], self.out).to_json()
         record = {
-            **p,
+            **base,
+            **{k: v for k, v in p.items() if k not in base},
             "stopped": p["stopped_at"] is not None,
             "waits_s": [row["wait_s"] for row in p["iterations"] if "wait_s" in row],
         }

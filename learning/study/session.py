@@ -319,6 +319,8 @@ class Session:
         on_episode: Called with each episode's summary (training and validation).
         viewer_factory: Makes a viewer of a :func:`twin.load` environment
             (:func:`twin.viewer.board_viewer`); it watches every episode.
+        meta: More meta entries of every recording (a live session names the person's
+            input as ``human``).
     """
 
     def __init__(
@@ -330,6 +332,7 @@ class Session:
         policy_path: str | os.PathLike[str] | None = None,
         on_episode: Callable[[dict[str, Any]], None] | None = None,
         viewer_factory: Callable[[Any], MeshcatViewer] | None = None,
+        meta: dict[str, Any] | None = None,
     ) -> None:
         self.start_time = time.perf_counter()
         torch.set_num_threads(1)
@@ -351,7 +354,7 @@ class Session:
         self.episodes: list[Episode] = []  # what a rehearsal's partner model is fitted on
         self.meta = {
             "seed": config.seed, "method": config.method, "subject": config.subject,
-            "human": type(self.human).__name__, "robot": f"ppo-{config.method}",
+            "human": type(self.human).__name__, "robot": f"ppo-{config.method}", **(meta or {}),
         }
         self.env = EpisodeLog(self.frame, self.out / "recordings", self.meta, self.learn_from, self._observers())
         self.model = load_ppo(
@@ -402,15 +405,10 @@ class Session:
         """Lines 5-10 after a training episode: its summary row, then (``evl``, ``bayes``)
         the EVL update, the env's new reward and the policy's new goal, saved as the
         next ``map_NNNN``, and the rehearsal's PPO steps. Returns the row."""
-        row = _summary(episode, self.human)
-        row["policy_goal"] = self.frame.goal.tolist()  # where the policy held the ball this episode
+        row = self.summary(episode)
         self.iterations.append(row)
         if self.evl is not None:
-            config = self.config
-            new = self.evl.update(episode["ball_position"], float(episode.meta["control_timestep"]))
-            self.reward_env.set_reward(shape_reward(new, config.reward_shape))
-            if config.goal_frame:
-                self.frame.set_goal(map_peak(new))
+            new = self.update_reward(episode)
             self._show_map(_save_map(new, self.out / "reward_maps" / f"map_{len(self.iterations):04d}.npz"))
             if self.rehearsal is not None:
                 self.episodes.append(episode)
@@ -418,6 +416,23 @@ class Session:
         if self.on_episode is not None:
             self.on_episode(row)
         return row
+
+    def summary(self, episode: Episode) -> dict[str, Any]:
+        """An episode's row: its metrics and where the policy held the ball in it."""
+        row = _summary(episode, self.human)
+        row["policy_goal"] = self.frame.goal.tolist()
+        return row
+
+    def update_reward(self, episode: Episode) -> RewardMap:
+        """Lines 5-9 (``evl``, ``bayes``): the EVL model learns from the episode's ball
+        trajectory; the env's reward and the policy's goal become the new map's. Returns
+        the map (not saved: :meth:`learn_from` saves it; a paused session continued
+        relearns its episodes with this alone)."""
+        new = self.evl.update(episode["ball_position"], float(episode.meta["control_timestep"]))
+        self.reward_env.set_reward(shape_reward(new, self.config.reward_shape))
+        if self.config.goal_frame:
+            self.frame.set_goal(map_peak(new))
+        return new
 
     def train(self) -> None:
         """Lines 2-11: training episodes until :attr:`over`; then saves ``policy.zip``."""
@@ -429,13 +444,15 @@ class Session:
                 self.play_episode()
         self.model.save(self.out / "policy.zip")
 
-    def validate(self, env: BoardEnv | None = None) -> dict[str, Any]:
+    def validate(self, env: BoardEnv | None = None, observers: Sequence[StepObserver] = ()) -> dict[str, Any]:
         """The validation episode: the policy frozen and deterministic, held at the last
         goal, with the partner's wish to stop ignored; returns its summary row.
 
         Args:
             env: Its :class:`twin.BoardEnv`; default the twin with the partner,
                 ``config.validation_steps`` long.
+            observers: More step observers after the viewer (a live session's status
+                and its wall-clock pacer).
         """
         config = self.config
         if env is None:
@@ -444,7 +461,7 @@ class Session:
             self.viewer.watch(env.env)
         log = EpisodeLog(
             GoalFrame(env, self.start_xy, self.frame.goal), self.out / "validation", self.meta,
-            self._validated, self._observers(),
+            self._validated, (*self._observers(), *observers),
         )
         play_episode(self.model, log, deterministic=True, seed=config.seed)
         return self.validation
