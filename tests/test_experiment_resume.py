@@ -123,7 +123,7 @@ def test_a_folder_of_another_configuration_is_refused_with_every_differing_field
     assert main(["experiment", "--quick", "--subjects", "3", "--seed", "4", "--out", str(tmp_path)]) == 2
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1
-    assert "subjects: 3 here, 2 there; seed: 4 here, 0 there" in err
+    assert "subjects: 3 here, 2 there" in err and "seed: 4 here, 0 there" in err
     assert list(tmp_path.iterdir()) == [tmp_path / "experiment.json"]
 
 

@@ -42,7 +42,7 @@ from tqdm import tqdm
 
 from learning.errors import InvalidParameterError, StudyEngineError
 from learning.evl.reward import METHODS
-from learning.study.session import SessionConfig
+from learning.study.session import SessionConfig, StudySchedule
 from learning.study.folder import check_folder, claim_folder, finished_session
 from twin.outputs import write_atomic, write_json_atomic
 from twin.scene import BOARDS
@@ -68,7 +68,7 @@ PAPER_FINAL_U: dict[str, dict[str, float]] = {
 
 
 @dataclasses.dataclass(frozen=True)
-class ExperimentConfig:
+class ExperimentConfig(StudySchedule):
     """What the experiment runs.
 
     Attributes:
@@ -80,25 +80,14 @@ class ExperimentConfig:
         steps: Control steps per training episode.
         validation_steps: Control steps of each validation episode.
         seed: Seeds the population and the sessions.
-        goal_frame: See :class:`learning.study.session.SessionConfig`.
-        policies: See :class:`learning.study.session.SessionConfig`.
-        posterior_memory: See :class:`learning.study.session.SessionConfig`.
-        rehearsal_steps: See :class:`learning.study.session.SessionConfig`.
-        reward_shape: See :class:`learning.study.session.SessionConfig`.
+        goal_frame, policies, posterior_memory, rehearsal_steps, reward_shape: As in
+            :class:`learning.study.session.SessionConfig` (the schedule,
+            :class:`learning.study.session.StudySchedule`).
     """
 
     boards: tuple[str, ...] = BOARDS
     methods: tuple[str, ...] = METHODS
     subjects: int = 15
-    iterations: int = 15
-    steps: int = 800
-    validation_steps: int = 800
-    seed: int = 0
-    goal_frame: bool = True
-    policies: str | None = None
-    posterior_memory: int | None = None
-    rehearsal_steps: int = 0
-    reward_shape: str = "log"
 
     def __post_init__(self) -> None:
         if not self.boards or not self.methods or self.subjects < 1:
@@ -124,13 +113,7 @@ class ExperimentConfig:
 
     def sessions(self) -> list[SessionConfig]:
         return [
-            SessionConfig(
-                board, method, subject, seed=self.seed, iterations=self.iterations,
-                steps=self.steps, validation_steps=self.validation_steps,
-                goal_frame=self.goal_frame, policies=self.policies,
-                posterior_memory=self.posterior_memory,
-                rehearsal_steps=self.rehearsal_steps, reward_shape=self.reward_shape,
-            )
+            self.session_config(board, method, subject)
             for board in self.boards
             for method in self.methods
             for subject in range(self.subjects)

@@ -30,7 +30,7 @@ from learning.errors import InvalidParameterError, StudyFolderError
 from learning.study.experiment import markdown_table, session_dir, summarize
 from learning.study.folder import check_folder, claim_folder, finished_session
 from learning.evl.reward import METHODS
-from learning.study.session import SessionConfig
+from learning.study.session import SessionConfig, StudySchedule
 from twin.outputs import write_atomic, write_json_atomic
 from twin.scene import check_board
 
@@ -80,28 +80,19 @@ def method_order(number: int, methods: tuple[str, ...]) -> tuple[str, ...]:
 
 
 @dataclasses.dataclass(frozen=True)
-class ParticipantStudyConfig:
+class ParticipantStudyConfig(StudySchedule):
     """What every participant of a study runs (one board, every method).
 
     Attributes:
         board: The board.
         methods: The methods each participant meets, each of :data:`METHODS`.
         iterations, steps, validation_steps, seed, goal_frame, policies,
-        posterior_memory, rehearsal_steps, reward_shape: As in
-            :class:`learning.study.session.SessionConfig`.
+        posterior_memory, rehearsal_steps, reward_shape: The schedule of every session
+            (:class:`learning.study.session.StudySchedule`).
     """
 
     board: str
     methods: tuple[str, ...] = METHODS
-    iterations: int = 15
-    steps: int = 800
-    validation_steps: int = 800
-    seed: int = 0
-    goal_frame: bool = True
-    policies: str | None = None
-    posterior_memory: int | None = None
-    rehearsal_steps: int = 0
-    reward_shape: str = "log"
 
     def __post_init__(self) -> None:
         check_board(self.board)
@@ -112,9 +103,8 @@ class ParticipantStudyConfig:
         self.session(self.methods[0], 0)  # checks the rest
 
     def session(self, method: str, number: int) -> SessionConfig:
-        fields = {f.name for f in dataclasses.fields(SessionConfig)}
-        given = {k: v for k, v in dataclasses.asdict(self).items() if k in fields and k not in ("board",)}
-        return SessionConfig(self.board, method, number, **given)
+        """Participant ``number``'s session with ``method``."""
+        return self.session_config(self.board, method, number)
 
 
 def open_study(out: str | Path, config: ParticipantStudyConfig) -> bool:

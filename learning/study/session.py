@@ -155,6 +155,32 @@ class SessionConfig:
         check_posterior_memory(self.posterior_memory, self.memory)
 
 
+@dataclasses.dataclass(frozen=True, kw_only=True)
+class StudySchedule:
+    """What every session of a study shares: :class:`SessionConfig`'s options beyond the
+    board, the method and the subject (keyword-only, so a study's own fields come first).
+
+    Attributes:
+        iterations, steps, validation_steps, seed, goal_frame, policies,
+        posterior_memory, rehearsal_steps, reward_shape: As in :class:`SessionConfig`.
+    """
+
+    iterations: int = 15
+    steps: int = 800
+    validation_steps: int = 800
+    seed: int = 0
+    goal_frame: bool = True
+    policies: str | None = None
+    posterior_memory: int | None = None
+    rehearsal_steps: int = 0
+    reward_shape: str = "log"
+
+    def session_config(self, board: str, method: str, subject: int) -> SessionConfig:
+        """The session of ``subject`` with ``method`` on ``board`` under this schedule."""
+        shared = {f.name: getattr(self, f.name) for f in dataclasses.fields(StudySchedule)}
+        return SessionConfig(board, method, subject, **shared)
+
+
 class EpisodeLog(gym.Wrapper):
     """Records every episode of a :class:`twin.BoardEnv` and reports each one as it ends.
 
