@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import json
 import math
 import os
@@ -131,23 +132,31 @@ def test_space_says_ready_and_g_ends_training_through_a_pseudo_terminal(tmp_path
     assert any("the robot is learning" in t for t in page.texts)
 
 
+@contextlib.contextmanager
+def udp_person(page: Page, starts_at: str):
+    """A UDP input whose sender starts when ``page`` shows ``starts_at``; closed at the end."""
+    human = UdpHuman(0)
+    sender = Sender(human.address, lambda t: (0.3, -0.2), rate_hz=50)
+    page.when(starts_at, sender.thread.start)
+    try:
+        yield human, sender
+    finally:
+        sender.stop.set()
+        if sender.thread.ident is not None:
+            sender.thread.join()
+        human.close()
+
+
 @pytest.mark.timeout(240)
 def test_input_lost_then_a_pause_then_continuing_leave_a_consistent_folder(tmp_path):
     config = SessionConfig("walled", "evl", 2, iterations=3, steps=24, validation_steps=24)
 
     # 1: the sender falls silent in episode 2 (input lost); at the keep prompt, q.
     first = Page()
-    human = UdpHuman(0)
-    sender = Sender(human.address, lambda t: (0.3, -0.2), rate_hz=50)
-    first.when("episode 1 of 3", sender.thread.start)
-    first.when("episode 2 of 3 |", sender.stop.set)
-    first.when("the input was lost", lambda: human.request_stop("q pressed"))
-    try:
+    with udp_person(first, "episode 1 of 3") as (human, sender):
+        first.when("episode 2 of 3 |", sender.stop.set)
+        first.when("the input was lost", lambda: human.request_stop("q pressed"))
         result = LiveSession(config, tmp_path, human, screen=StatusScreen(None, (first,))).run()
-    finally:
-        sender.stop.set()
-        sender.thread.join()
-        human.close()
     assert result.paused and not (tmp_path / "session.json").exists()
     progress = json.loads((tmp_path / "progress.json").read_text())
     assert len(progress["iterations"]) == 1
@@ -159,33 +168,19 @@ def test_input_lost_then_a_pause_then_continuing_leave_a_consistent_folder(tmp_p
 
     # 2: continuing; q in the middle of episode 3 pauses again, that episode kept out.
     second = Page()
-    human = UdpHuman(0)
-    sender = Sender(human.address, lambda t: (0.3, -0.2), rate_hz=50)
-    second.when("episode 2 of 3", sender.thread.start)
-    second.when("episode 3 of 3 |", lambda: human.request_stop("Ctrl-C"))
-    try:
+    with udp_person(second, "episode 2 of 3") as (human, _):
+        second.when("episode 3 of 3 |", lambda: human.request_stop("Ctrl-C"))
         session = LiveSession(config, tmp_path, human, screen=StatusScreen(None, (second,)))
         assert session.resuming
         result = session.run()
-    finally:
-        sender.stop.set()
-        sender.thread.join()
-        human.close()
     progress = json.loads((tmp_path / "progress.json").read_text())
     assert result.paused and len(progress["iterations"]) == 2
     assert [d["discarded"] for d in progress["discarded"]] == ["input lost", "paused"]
 
     # 3: continuing to the end.
     third = Page()
-    human = UdpHuman(0)
-    sender = Sender(human.address, lambda t: (0.3, -0.2), rate_hz=50)
-    third.when("episode 3 of 3", sender.thread.start)
-    try:
+    with udp_person(third, "episode 3 of 3") as (human, _):
         result = LiveSession(config, tmp_path, human, screen=StatusScreen(None, (third,))).run()
-    finally:
-        sender.stop.set()
-        sender.thread.join()
-        human.close()
     assert result.finished
     record = json.loads((tmp_path / "session.json").read_text())
     assert len(record["iterations"]) == 3 and len(record["discarded"]) == 2

@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 import contextlib
 import math
-from typing import TYPE_CHECKING, Callable, Iterator
+from typing import TYPE_CHECKING, Any, Callable, Iterator
 
 if TYPE_CHECKING:
     from twin.observers import StepObserver
@@ -117,14 +117,25 @@ def rehearsal_summary(sessions: list[dict]) -> str:
     return f"rehearsal: {steps} twin steps in {seconds:.0f} s"
 
 
-def zmq_url(text: str) -> str:
-    from twin.viewer.connection import check_zmq_url
-    from twin.viewer.errors import ViewerError
+def checked(target: str) -> Callable[[str], Any]:
+    """The check ``"module:function"`` as an argparse type: imported on first use (so
+    building the parser loads nothing heavy), its project error a one-line usage error."""
 
-    try:
-        return check_zmq_url(text)
-    except ViewerError as exc:
-        raise argparse.ArgumentTypeError(str(exc)) from None
+    def convert(text: str) -> Any:
+        import importlib
+
+        from robots.errors import ProjectError
+
+        module, name = target.split(":")
+        try:
+            return getattr(importlib.import_module(module), name)(text)
+        except ProjectError as exc:
+            raise argparse.ArgumentTypeError(str(exc)) from None
+
+    return convert
+
+
+zmq_url = checked("twin.viewer.connection:check_zmq_url")
 
 
 def meshcat_host(text: str) -> str:

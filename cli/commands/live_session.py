@@ -8,15 +8,10 @@ import sys
 from pathlib import Path
 from typing import Any, Iterator
 
-from control.errors import InputError
-from control.teleop.inputs import INPUT_FORMS, InputSpec, parse_input
+from cli.commands.common import checked
+from control.teleop.inputs import INPUT_FORMS, InputSpec
 
-
-def input_spec(text: str) -> InputSpec:
-    try:
-        return parse_input(text)
-    except InputError as exc:
-        raise argparse.ArgumentTypeError(str(exc)) from None
+input_spec = checked("control.teleop.inputs:parse_input")
 
 
 def input_name(spec: InputSpec) -> str:

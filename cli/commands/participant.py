@@ -14,18 +14,18 @@ from __future__ import annotations
 
 import argparse
 
-from cli.commands.common import add_learner_arguments, add_viewer_arguments, learner_options, non_negative_int, positive_int
+from cli.commands.common import (
+    add_learner_arguments,
+    add_viewer_arguments,
+    checked,
+    learner_options,
+    non_negative_int,
+    positive_int,
+)
 from cli.commands.live_session import add_live_arguments, input_name, opened_input
 
 
-def pseudonym(text: str) -> tuple[str, int]:
-    from learning.errors import InvalidParameterError
-    from learning.study.participants import check_participant_id
-
-    try:
-        return check_participant_id(text)
-    except InvalidParameterError as exc:
-        raise argparse.ArgumentTypeError(str(exc)) from None
+pseudonym = checked("learning.study.participants:check_participant_id")
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
