@@ -258,7 +258,7 @@ def test_the_bench_measures_the_wait_between_the_episodes_of_a_live_session():
 
 
 @pytest.mark.timeout(180)
-def test_the_participant_s_page_shows_the_session_s_status_and_nothing_of_the_robot_s_reward_or_goals(tmp_path):
+def test_the_participant_s_page_shows_the_status_and_nothing_of_the_robot_s_reward_the_experimenter_s_everything(tmp_path):
     import argparse
 
     from cli.commands.common import session_viewer
@@ -267,21 +267,27 @@ def test_the_participant_s_page_shows_the_session_s_status_and_nothing_of_the_ro
 
     args = argparse.Namespace(
         meshcat=True, meshcat_url=None, meshcat_host="127.0.0.1", keep_open=False, no_reward_overlay=False,
-        no_goal_overlay=False, no_hud=False, no_trail=False, no_force_arrow=False,
+        no_goal_overlay=False, no_hud=False, no_trail=False, no_force_arrow=False, experimenter_page=True,
     )  # fmt: skip
     config = SessionConfig("walled", "evl", 0, iterations=2, steps=30, validation_steps=30)
     page = Page()
+
+    def drawn(url: str) -> set[str]:
+        with MeshcatConnection(url) as watcher:
+            return {c["path"] for c in watcher.scene_commands() if c["type"] == "set_object"}
+
     with session_viewer(args, participant=True) as factory:
         session = LiveSession(config, tmp_path, make_subject(0, "walled"), screen=StatusScreen(None, (page,)),
                               viewer_factory=factory)  # fmt: skip
         assert session.run().finished
-        with MeshcatConnection(factory.keywords["zmq_url"]) as watcher:
-            paths = {c["path"] for c in watcher.scene_commands() if c["type"] == "set_object"}
+        paths, experimenter = drawn(factory.keywords["zmq_url"]), drawn(factory.keywords["other_url"])
     assert any(p.endswith("twin_notice") for p in paths), "the session's status is on the page"
     assert any("learning" in t for t in page.texts)
     hidden = [p for p in paths if "reward_map" in p or "goal" in p or p.endswith("twin_hud")]
     assert not hidden, "the participant sees no reward map, no goal, no commands"
     assert any(p.endswith("ball") or "/ball" in p for p in paths), "the board and the ball are drawn"
+    shown = [p for p in experimenter if "reward_map" in p or p.endswith("twin_hud")]
+    assert len(shown) == 2, "the experimenter's page shows the reward map and the heads-up line"
 
 
 @pytest.mark.timeout(240)

@@ -217,6 +217,7 @@ def session_viewer(args: argparse.Namespace, participant: bool = False) -> Itera
     ``participant``: the page is the one the person at the board sees (a live session),
     so it shows the board, the ball, the arm, the hand and the session's status, never the
     robot's reward map, goals or commands: those overlays are off whatever the switches say.
+    With ``--experimenter-page`` a second local server shows everything, for the experimenter.
     """
     if not viewer_requested(args):
         yield None
@@ -226,16 +227,29 @@ def session_viewer(args: argparse.Namespace, participant: bool = False) -> Itera
     from twin.viewer import MeshcatConnection, board_viewer
 
     connection = MeshcatConnection(args.meshcat_url, web_host=args.meshcat_host)
+    experimenter = None
     try:
         print(f"meshcat: open {connection.web_url} (zmq {connection.zmq_url})", flush=True)
         options = viewer_options(args)
         if participant:
             options.update(show_reward=False, show_goal=False, show_hud=False)
-        yield functools.partial(board_viewer, zmq_url=connection.zmq_url, **options)
+        if participant and getattr(args, "experimenter_page", False):
+            from twin.viewer.board import paired_viewer
+
+            experimenter = MeshcatConnection(web_host=args.meshcat_host)
+            print(f"meshcat: the experimenter's page (everything; not for the participant): {experimenter.web_url}", flush=True)
+            yield functools.partial(
+                paired_viewer, zmq_url=connection.zmq_url, other_url=experimenter.zmq_url,
+                options=options, other_options=viewer_options(args),
+            )  # fmt: skip
+        else:
+            yield functools.partial(board_viewer, zmq_url=connection.zmq_url, **options)
         if args.keep_open:
             keep_serving(connection)
     finally:
         connection.close()
+        if experimenter is not None:
+            experimenter.close()
 
 
 def viewer_options(args: argparse.Namespace) -> dict:

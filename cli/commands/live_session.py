@@ -29,6 +29,12 @@ def add_live_arguments(parser: argparse.ArgumentParser, required: bool = False, 
         "gamepad[:/dev/input/eventN] (evdev) or udp:[HOST:]PORT (udp:PORT listens on 127.0.0.1 "
         "only); SPACE / Start: ready, G / A: the ball is where I want it, q / Ctrl-C: pause",
     )
+    parser.add_argument(
+        "--experimenter-page", action="store_true",
+        help="with --meshcat or --meshcat-url, a second local meshcat page for the experimenter with "
+        "everything the participant's page leaves out (reward map, goals, heads-up line); "
+        "never show it to the participant",
+    )
 
 
 @contextlib.contextmanager

@@ -49,3 +49,29 @@ def board_viewer(env, zmq_url: str | None = None, **options) -> MeshcatViewer:
     if shown is not None:
         viewer.set_reward_map(*shown)
     return viewer
+
+
+class Viewers:
+    """Several viewers of one run as one viewer: each call goes to every viewer that has
+    that method (a live session's participant page and the experimenter's, which shows
+    what the participant's leaves out)."""
+
+    def __init__(self, *viewers: MeshcatViewer) -> None:
+        self.viewers = viewers
+
+    def __getattr__(self, name: str):
+        targets = [getattr(v, name) for v in self.viewers if hasattr(v, name)]
+        if not targets or not all(callable(t) for t in targets):
+            raise AttributeError(name)
+
+        def call(*args, **kwargs) -> None:
+            for target in targets:
+                target(*args, **kwargs)
+
+        return call
+
+
+def paired_viewer(env, zmq_url: str, other_url: str, options: dict, other_options: dict) -> Viewers:
+    """A :class:`Viewers` of ``env``: a :func:`board_viewer` on ``zmq_url`` with
+    ``options`` and one on ``other_url`` with ``other_options``."""
+    return Viewers(board_viewer(env, zmq_url, **options), board_viewer(env, other_url, **other_options))
