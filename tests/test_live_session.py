@@ -306,3 +306,43 @@ def test_a_rehearsal_between_episodes_fills_the_progress_bar_and_the_next_wait_h
     estimates = [s.estimate_s for s in learning if math.isfinite(s.estimate_s)]
     assert estimates and all(e > 0 for e in estimates), "a wait after the first rehearsal says how long"
     assert all(not math.isfinite(s.estimate_s) for s in learning if s.episode == 1)
+
+
+@pytest.mark.timeout(240)
+def test_a_participant_meets_every_method_in_their_row_and_the_study_reads_as_an_experiment(tmp_path, capsys):
+    np.save(tmp_path / "pattern.npy", np.column_stack([np.linspace(-0.5, 0.5, 40), np.zeros(40)]))
+    out = tmp_path / "study"
+    argv = [sys.executable, "-m", "cli.main", "participant", "--id", "P01", "--board", "walled",
+            "--input", "udp:127.0.0.1:0", "--iterations", "1", "--steps", "20", "--out", str(out)]  # fmt: skip
+    proc = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, stdin=subprocess.DEVNULL,
+                            text=True, cwd=ROOT)  # fmt: skip
+    sender = None
+    try:
+        port = int(re.search(r"udp 127\.0\.0\.1:(\d+)", proc.stdout.readline()).group(1))
+        sender = subprocess.Popen(
+            [sys.executable, "scripts/udp_teleop_send.py", "replay", "--pattern", str(tmp_path / "pattern.npy"),
+             "--rate", "20", "--port", str(port)],
+            cwd=ROOT, stderr=subprocess.DEVNULL,
+        )  # fmt: skip
+        stdout, stderr = proc.communicate(timeout=200)
+    finally:
+        proc.kill()
+        if sender is not None:
+            sender.kill()
+            sender.wait()
+    assert proc.returncode == 0, stderr
+    assert "participant P01 finished all 3 parts; 3 sessions" in stdout
+    order = list(method_order(1, ("evl", "bayes", "fixed")))
+    assert json.loads((out / "participants.json").read_text()) == {"P01": {"number": 1, "order": order}}
+    results = json.loads((out / "results.json").read_text())
+    sessions = {s["config"]["method"]: s for s in results["sessions"]}
+    assert sorted(sessions) == ["bayes", "evl", "fixed"]
+    assert [sessions[m]["part"] for m in order] == [1, 2, 3] and all(s["participant"] == "P01" for s in sessions.values())
+    assert all(s["config"]["subject"] == 1 and s["validation"]["steps"] == 20 for s in sessions.values())
+    assert (out / "table.md").is_file()
+    code, table, err = twin_cli(["compare", str(out / "results.json")], capsys)
+    assert code == 0 and "evl" in table, err
+    # The same command on a finished participant runs nothing again.
+    again = subprocess.run(argv, capture_output=True, text=True, stdin=subprocess.DEVNULL, cwd=ROOT, timeout=120)
+    assert again.returncode == 0 and "finished all 3 parts" in again.stdout, again.stderr
+    assert json.loads((out / "results.json").read_text())["sessions"] == results["sessions"]
