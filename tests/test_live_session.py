@@ -57,31 +57,39 @@ class Page:
                 return
 
 
-@pytest.mark.timeout(180)
-def test_a_udp_sender_at_20_hz_trains_the_robot_and_the_session_records_what_it_sent(tmp_path):
-    pattern = np.column_stack([np.linspace(-0.9, 0.9, 97), 0.5 * np.sin(np.linspace(0, 6, 97))])
-    np.save(tmp_path / "pattern.npy", pattern)
-    out = tmp_path / "session"
+def driven_by_udp(argv: list[str], pattern: Path, timeout: float) -> tuple[int, str, str]:
+    """Runs ``twin ARGV`` (a live command on ``udp:127.0.0.1:0``) with the UDP helper
+    replaying ``pattern`` at 20 Hz to the port it prints first; (exit code, stdout, stderr)."""
     proc = subprocess.Popen(
-        [sys.executable, "-m", "cli.main", "train", "--human", "udp:127.0.0.1:0", "--board", "walled",
-         "--iterations", "3", "--steps", "60", "--out", str(out)],
+        [sys.executable, "-m", "cli.main", *argv],
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, stdin=subprocess.DEVNULL, text=True, cwd=ROOT,
     )  # fmt: skip
     sender = None
     try:
         port = int(re.search(r"udp 127\.0\.0\.1:(\d+)", proc.stdout.readline()).group(1))
         sender = subprocess.Popen(
-            [sys.executable, "scripts/udp_teleop_send.py", "replay", "--pattern", str(tmp_path / "pattern.npy"),
+            [sys.executable, "scripts/udp_teleop_send.py", "replay", "--pattern", str(pattern),
              "--rate", "20", "--port", str(port)],
             cwd=ROOT, stderr=subprocess.DEVNULL,
         )  # fmt: skip
-        stdout, stderr = proc.communicate(timeout=150)
+        stdout, stderr = proc.communicate(timeout=timeout)
     finally:
         proc.kill()
         if sender is not None:
             sender.kill()
             sender.wait()
-    assert proc.returncode == 0, stderr
+    return proc.returncode, stdout, stderr
+
+
+@pytest.mark.timeout(180)
+def test_a_udp_sender_at_20_hz_trains_the_robot_and_the_session_records_what_it_sent(tmp_path):
+    pattern = np.column_stack([np.linspace(-0.9, 0.9, 97), 0.5 * np.sin(np.linspace(0, 6, 97))])
+    np.save(tmp_path / "pattern.npy", pattern)
+    out = tmp_path / "session"
+    argv = ["train", "--human", "udp:127.0.0.1:0", "--board", "walled", "--iterations", "3", "--steps", "60",
+            "--out", str(out)]  # fmt: skip
+    code, stdout, stderr = driven_by_udp(argv, tmp_path / "pattern.npy", timeout=150)
+    assert code == 0, stderr
     assert "3 training episodes; validation: U" in stdout
     session = json.loads((out / "session.json").read_text())
     assert len(session["iterations"]) == 3 and session["validation"]["steps"] == 60
@@ -312,25 +320,10 @@ def test_a_rehearsal_between_episodes_fills_the_progress_bar_and_the_next_wait_h
 def test_a_participant_meets_every_method_in_their_row_and_the_study_reads_as_an_experiment(tmp_path, capsys):
     np.save(tmp_path / "pattern.npy", np.column_stack([np.linspace(-0.5, 0.5, 40), np.zeros(40)]))
     out = tmp_path / "study"
-    argv = [sys.executable, "-m", "cli.main", "participant", "--id", "P01", "--board", "walled",
-            "--input", "udp:127.0.0.1:0", "--iterations", "1", "--steps", "20", "--out", str(out)]  # fmt: skip
-    proc = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, stdin=subprocess.DEVNULL,
-                            text=True, cwd=ROOT)  # fmt: skip
-    sender = None
-    try:
-        port = int(re.search(r"udp 127\.0\.0\.1:(\d+)", proc.stdout.readline()).group(1))
-        sender = subprocess.Popen(
-            [sys.executable, "scripts/udp_teleop_send.py", "replay", "--pattern", str(tmp_path / "pattern.npy"),
-             "--rate", "20", "--port", str(port)],
-            cwd=ROOT, stderr=subprocess.DEVNULL,
-        )  # fmt: skip
-        stdout, stderr = proc.communicate(timeout=200)
-    finally:
-        proc.kill()
-        if sender is not None:
-            sender.kill()
-            sender.wait()
-    assert proc.returncode == 0, stderr
+    argv = ["participant", "--id", "P01", "--board", "walled", "--input", "udp:127.0.0.1:0", "--iterations", "1",
+            "--steps", "20", "--out", str(out)]  # fmt: skip
+    code, stdout, stderr = driven_by_udp(argv, tmp_path / "pattern.npy", timeout=200)
+    assert code == 0, stderr
     assert "participant P01 finished all 3 parts; 3 sessions" in stdout
     order = list(method_order(1, ("evl", "bayes", "fixed")))
     assert json.loads((out / "participants.json").read_text()) == {"P01": {"number": 1, "order": order}}
@@ -343,6 +336,7 @@ def test_a_participant_meets_every_method_in_their_row_and_the_study_reads_as_an
     code, table, err = twin_cli(["compare", str(out / "results.json")], capsys)
     assert code == 0 and "evl" in table, err
     # The same command on a finished participant runs nothing again.
-    again = subprocess.run(argv, capture_output=True, text=True, stdin=subprocess.DEVNULL, cwd=ROOT, timeout=120)
+    again = subprocess.run([sys.executable, "-m", "cli.main", *argv], capture_output=True, text=True,
+                           stdin=subprocess.DEVNULL, cwd=ROOT, timeout=120)  # fmt: skip
     assert again.returncode == 0 and "finished all 3 parts" in again.stdout, again.stderr
     assert json.loads((out / "results.json").read_text())["sessions"] == results["sessions"]
