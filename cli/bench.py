@@ -18,6 +18,7 @@ FIGURES: tuple[str, ...] = (
     "learning.bench:bench_can_learning",
     "learning.bench:bench_evl",
     "learning.bench:bench_rehearsal",
+    "learning.bench:bench_live",
     "twin.bench.teleop:bench_teleop",
     "twin.bench.camera:bench_tracker",
     "twin.bench.meshcat:bench_meshcat",

@@ -6,7 +6,7 @@ import argparse
 import contextlib
 import math
 import re
-from typing import TYPE_CHECKING, Callable, Iterator
+from typing import TYPE_CHECKING, Any, Callable, Iterator
 
 if TYPE_CHECKING:
     from twin.observers import StepObserver
@@ -136,24 +136,48 @@ def rehearsal_summary(sessions: list[dict]) -> str:
     return f"rehearsal: {steps} twin steps in {seconds:.0f} s"
 
 
-def zmq_url(text: str) -> str:
-    from twin.viewer.connection import check_zmq_url
-    from twin.viewer.errors import ViewerError
+def checked(target: str) -> Callable[[str], Any]:
+    """The check ``"module:function"`` as an argparse type: imported on first use (so
+    building the parser loads nothing heavy), its project error a one-line usage error."""
 
-    try:
-        return check_zmq_url(text)
-    except ViewerError as exc:
-        raise argparse.ArgumentTypeError(str(exc)) from None
+    def convert(text: str) -> Any:
+        import importlib
+
+        from robots.errors import ProjectError
+
+        module, name = target.split(":")
+        try:
+            return getattr(importlib.import_module(module), name)(text)
+        except ProjectError as exc:
+            raise argparse.ArgumentTypeError(str(exc)) from None
+
+    return convert
+
+
+zmq_url = checked("twin.viewer.connection:check_zmq_url")
 
 
 def meshcat_host(text: str) -> str:
-    from twin.viewer.errors import ViewerError
-    from twin.viewer.options import check_host
+    """An address of this machine to serve the meshcat page on (checked by binding to it)."""
+    import ipaddress
+    import socket
 
     try:
-        return check_host(text)
-    except ViewerError as exc:
-        raise argparse.ArgumentTypeError(str(exc)) from None
+        family = socket.AF_INET6 if ipaddress.ip_address(text).version == 6 else socket.AF_INET
+    except ValueError:
+        raise argparse.ArgumentTypeError(
+            f"invalid address {text!r}; give an IP address of this machine: 127.0.0.1 (this machine "
+            f"only), 0.0.0.0 (every interface) or one interface's address"
+        ) from None
+    try:
+        with socket.socket(family, socket.SOCK_STREAM) as probe:
+            probe.bind((text, 0))
+    except OSError as exc:
+        raise argparse.ArgumentTypeError(
+            f"{text} is no address of this machine ({exc.strerror}); give 127.0.0.1 (this machine "
+            f"only), 0.0.0.0 (every interface) or one interface's address"
+        ) from None
+    return text
 
 
 def add_viewer_arguments(parser: argparse.ArgumentParser, *, live: bool = True, pace: bool = True) -> None:
@@ -245,27 +269,48 @@ def viewer_options(args: argparse.Namespace):
 
 
 @contextlib.contextmanager
-def session_viewer(args: argparse.Namespace) -> Iterator[Callable | None]:
+def session_viewer(args: argparse.Namespace, participant: bool = False) -> Iterator[Callable | None]:
     """For ``twin train``/``experiment``: a picklable factory of the viewer a session hands
     its environments to (:func:`twin.viewer.board_viewer` on the server the arguments name),
     or None without a viewer. With ``--meshcat`` the local server is started here, outlives
-    the sessions' viewers, and with ``--keep-open`` the page stays up after the block."""
+    the sessions' viewers, and with ``--keep-open`` the page stays up after the block.
+
+    ``participant``: the page is the one the person at the board sees (a live session),
+    so it shows the board, the ball, the arm, the hand and the session's status, never the
+    robot's reward map, goals or commands: those overlays are off whatever the switches say.
+    With ``--experimenter-page`` a second local server shows everything, for the experimenter.
+    """
     if not viewer_requested(args):
         yield None
         return
     import functools
 
     from twin.viewer import MeshcatConnection, board_viewer
+    from twin.viewer.options import ViewerOptions
 
     options = viewer_options(args)
+    if participant:  # the person's page: the participant preset, whatever the switches say
+        options = ViewerOptions.participant(**{f: getattr(options, f) for f in ("zmq_url", "host", "keep_open", "view")})
     connection = MeshcatConnection(options.zmq_url, host=options.host)
+    experimenter = None
     try:
         print(f"meshcat: open {connection.web_url} (zmq {connection.zmq_url})", flush=True)
-        yield functools.partial(board_viewer, options=options.replace(zmq_url=connection.zmq_url))
+        shown = options.replace(zmq_url=connection.zmq_url)
+        if participant and getattr(args, "experimenter_page", False):
+            from twin.viewer.board import paired_viewer
+
+            experimenter = MeshcatConnection(host=options.host)
+            print(f"meshcat: the experimenter's page (everything; not for the participant): {experimenter.web_url}", flush=True)
+            everything = viewer_options(args).replace(zmq_url=experimenter.zmq_url, keep_open=False)
+            yield functools.partial(paired_viewer, options=shown, other_options=everything)
+        else:
+            yield functools.partial(board_viewer, options=shown)
         if options.keep_open:
             keep_serving(connection)
     finally:
         connection.close()
+        if experimenter is not None:
+            experimenter.close()
 
 
 def make_viewer(args: argparse.Namespace, env, pace: bool = True) -> list[StepObserver]:

@@ -220,7 +220,7 @@ def main(args: argparse.Namespace) -> int:
         return 0
     from twin.viewer import MeshcatConnection
 
-    connection = MeshcatConnection(args.meshcat_url, timeout=10.0)
+    connection = MeshcatConnection(args.meshcat_url, timeout=10.0, host=args.meshcat_host)
     try:
         show(episode, connection)
         print(f"meshcat: open {connection.web_url} (Animations: play, pause, time slider)", flush=True)

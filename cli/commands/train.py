@@ -1,8 +1,13 @@
-"""``twin train``: one cooperation session (Algorithm 1) of one simulated subject.
+"""``twin train``: one cooperation session (Algorithm 1) of a simulated subject or a person.
 
     twin train --board open --method evl --subject 3 --seed 0 --out DIR [--iterations K]
         [--rehearsal-steps N] [--reward-shape log|eq10] [--profile simulation|physical]
-    twin train --backend can --can-interface ... --camera ... [--emulate-arm] ...
+    twin train --backend can|kinova ... --camera ... [--emulate-arm] ...
+    twin train --human keyboard|gamepad[:DEVICE]|udp:[HOST:]PORT --out DIR ...
+
+With ``--human`` a person holds the human's edge in real time and the robot learns between
+their episodes (:mod:`learning.study.live`); q or Ctrl-C pauses, and the same command on the
+same DIR continues.
 
 Writes the policy, the reward maps, the recordings and ``session.json`` to DIR (see
 :mod:`learning.study.session`). With ``--meshcat`` the session is shown live, with the reward map
@@ -16,6 +21,7 @@ from __future__ import annotations
 
 import argparse
 
+from cli.commands.live_session import add_live_arguments, input_name, live_summary, run_live
 from cli.commands.common import (
     add_learner_arguments,
     add_viewer_arguments,
@@ -42,6 +48,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--subject", type=int_in_range(0, 10_000), default=0, help="subject index (default: 0)")
     p.add_argument("--seed", type=seed_int, default=0, help="random seed (default: 0)")
     p.add_argument("--out", required=True, metavar="DIR", help="session folder to write")
+    add_live_arguments(p)
     add_learner_arguments(p)
     # Defaults stay with learning.study.session.SessionConfig; importing it here would load
     # torch for every twin command.
@@ -99,6 +106,8 @@ def _run(args: argparse.Namespace, config, hardware, on_episode):
 
 
 def main(args: argparse.Namespace) -> int:
+    if args.human is not None:
+        return live_main(args)
     from tqdm import tqdm
 
     from twin.outputs import lock_folder
@@ -123,4 +132,20 @@ def main(args: argparse.Namespace) -> int:
         + (f"{rehearsal_summary([result.to_json()])}; " if config.rehearsal_steps else "")
         + f"wrote {args.out}"
     )
+    return 0
+
+
+def live_main(args: argparse.Namespace) -> int:
+    """``twin train --human``: one live session, paused or finished."""
+    if args.backend != "sim":
+        from cli.commands.run_can import HardwareArgumentError
+
+        raise HardwareArgumentError(
+            f"twin train --human runs the live session on the twin; with --backend {args.backend} "
+            "the person's edge is the real board's, which this version does not read: leave out "
+            "--human to train on the arm with a simulated subject, or --backend to train live."
+        )
+    config = _config(args)
+    result = run_live(args, config, args.out, {"input": input_name(args.human)})
+    print(live_summary(result), flush=True)
     return 0

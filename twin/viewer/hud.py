@@ -120,8 +120,9 @@ def hud_png(text: str) -> bytes:
     return buffer.getvalue()
 
 
-def draw_hud(vis: meshcat.Visualizer, text: str) -> None:
-    """Shows ``text`` as the heads-up line (replacing the last one)."""
+def draw_hud(vis: meshcat.Visualizer, text: str, top: float = HUD_TOP) -> None:
+    """Shows ``text`` as the heads-up line (replacing the last one), ``top`` [m] above the
+    view's centre."""
     width, height = HUD_WIDTH, HUD_WIDTH * HUD_PIXELS[1] / HUD_PIXELS[0]
     texture = g.ImageTexture(g.PngImage(hud_png(text)))
     # Front faces only: the box's back face would show the text mirrored through it.

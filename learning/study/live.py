@@ -1,0 +1,442 @@
+"""A live session: Algorithm 1 with a person on the human's edge, in wall-clock time.
+
+A :class:`learning.study.session.Session` (the board's pretrained policy, the EVL or Bayes
+reward map after every episode, the goal frame, a validation episode with the policy
+frozen) driven episode by episode, with what a person needs:
+
+* each episode runs at 20 Hz on the one :class:`robots.pacing.Pacer`, and nothing starts
+  until the person says ready (SPACE or the gamepad's Start; an input without buttons,
+  a UDP sender, is ready while it sends);
+* the PPO update (and with ``rehearsal_steps`` a rehearsal on the twin) runs between
+  episodes (:mod:`learning.agent.episode_ppo`), never while the person holds the board;
+  the wait (update and save) is recorded per episode (``wait_s``) and shown as "the
+  robot is learning" with a progress bar (and, from the second rehearsal on, an estimate);
+* the paper's stop rule: "done" (G or the gamepad's A: the ball is where I want it) ends
+  training; the validation follows, and ``stopped_at`` records the episode;
+* q, Ctrl-C or the gamepad's Select pause the session: everything finished is saved
+  (``progress.json``, the policy after the latest update, every recording), and the same
+  command on the same folder continues it;
+* an episode in which the input was lost (UDP silent, gamepad unplugged: the hand holds)
+  is marked ``input_lost`` and kept out of learning unless the person presses "keep".
+
+A simulated subject runs the same path (no pacing, no prompts), so people and simulated
+subjects are compared under one learning schedule. The folder is a session folder of
+:mod:`learning.study.session` (``session.json`` last, whole) plus ``progress.json``;
+episodes kept out of learning are listed under ``discarded`` and their recordings stay.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import time
+from pathlib import Path
+from typing import Any, Callable
+
+import numpy as np
+
+from control.human import Human
+from control.teleop.live import LiveHuman
+from learning.agent.episode_ppo import EpisodeRollout
+from learning.errors import StudyFolderError
+from learning.evl.reward import learns_reward
+from learning.study.folder import as_json, check_folder, claim_folder, finished_session
+from learning.study.session import Session, SessionConfig, SessionResult
+from robots.pacing import Clock, Pacer, WallClock
+from twin.gym_env import BoardEnv
+from twin.outputs import check_writable_folder, write_json_atomic
+from twin.recording import Episode, read_episode
+from twin.teleop.episode_status import EpisodeStatus, StatusScreen
+
+PROGRESS_FILE = "progress.json"
+PROMPT_POLL = 0.05  # [s] between two looks at the buttons while the session waits
+SCREEN_HZ = 4.0  # [Hz] status redraws during an episode
+
+
+class Partner(Human):
+    """The person as the task sees them: "done" (or a simulated subject's own stop) ends
+    the episode; a quit request ends it too. ``allow_done`` False (the validation) runs
+    the episode to its end unless the person quits.
+    """
+
+    def __init__(self, human: Human, keys: LiveHuman | None, allow_done: bool = True) -> None:
+        self.human, self.keys, self.allow_done = human, keys, allow_done
+        self.done = False
+
+    def reset(self, random: np.random.Generator) -> None:
+        self.done = False
+        self.human.reset(random)
+
+    def act(self, observation) -> np.ndarray:
+        if self.allow_done and self.keys is not None and self.keys.take_press("done"):
+            self.done = True
+        return self.human.act(observation)
+
+    @property
+    def quit(self) -> bool:
+        live = [h for h in (self.human, self.keys) if isinstance(h, LiveHuman)]
+        return any(h.wants_to_stop for h in live)
+
+    @property
+    def wants_to_stop(self) -> bool:
+        simulated_stop = self.allow_done and not isinstance(self.human, LiveHuman) and self.human.wants_to_stop
+        return self.done or self.quit or simulated_stop
+
+    @property
+    def intended_goal(self) -> np.ndarray | None:
+        return self.human.intended_goal
+
+
+class EpisodeWatch:
+    """A step observer of a live episode: the screen's countdown, lost input, step times."""
+
+    def __init__(self, session: LiveSession, phase: str, episode: int, steps: int) -> None:
+        self.session, self.phase, self.episode, self.steps = session, phase, episode, steps
+        self.step = 0
+        self.lost_steps = 0
+        self.times: list[float] = []
+        self._next = -math.inf
+
+    def on_reset(self, physics) -> None:
+        self.step = 0
+        self.times = [self.session.clock.now()]
+
+    def on_step(self, physics) -> None:
+        s = self.session
+        self.step += 1
+        self.times.append(s.clock.now())
+        human = s.human
+        lost = isinstance(human, LiveHuman) and human.lost
+        self.lost_steps += int(lost)
+        if s.screen is None or self.times[-1] < self._next:
+            return
+        self._next = self.times[-1] + 1.0 / SCREEN_HZ
+        left = (self.steps - self.step) * s.dt
+        note = "input lost: the hand holds" if lost else ""
+        tail = ""
+        if isinstance(human, LiveHuman):
+            p50, p99 = human.latency_ms()
+            tail = f"{human.status()} | latency p50/p99 {p50:.1f}/{p99:.1f} ms"
+        s.screen.show(EpisodeStatus(self.phase, self.episode, s.config.iterations, left, note=note), tail)
+
+    def close(self) -> None:
+        pass
+
+    def figures(self) -> dict[str, float]:
+        """Loop period p50/p99 [ms] and the steps the input was lost."""
+        periods = np.diff(self.times) * 1e3 if len(self.times) > 1 else np.array([math.nan])
+        p50, p99 = np.percentile(periods, [50, 99])
+        return {"period_p50_ms": float(p50), "period_p99_ms": float(p99), "input_lost_steps": self.lost_steps}
+
+
+@dataclasses.dataclass
+class LiveResult:
+    """What :meth:`LiveSession.run` did: ``session.json`` if finished, else the progress."""
+
+    finished: bool
+    paused: bool
+    record: dict[str, Any]
+    out_dir: Path
+
+
+class LiveSession:
+    """One live session into ``out_dir``; :meth:`run` plays it (or continues it).
+
+    Args:
+        config: The session (``subject`` is the participant's number for a person).
+        out_dir: The session folder: new, empty, or one this session paused in.
+        human: The person's input (a :class:`LiveHuman`) or a simulated subject.
+        keys: Where the buttons come from: the human if it has buttons (keyboard,
+            gamepad), a keyboard on the terminal for a UDP sender, or None (then a
+            live input is ready while it speaks).
+        clock: The pacer's and the prompts' clock; the wall clock by default.
+        screen: Where the person's status goes; None for none.
+        viewer_factory: Makes the meshcat viewer of a :func:`twin.load` environment.
+        pace: Hold episodes to wall-clock time (default: for a live human only).
+        extra: More top-level entries of ``session.json`` (the participant's pseudonym,
+            the input's name).
+
+    Raises:
+        StudyFolderError: If ``out_dir`` holds another session or a finished one.
+    """
+
+    def __init__(
+        self,
+        config: SessionConfig,
+        out_dir: str | Path,
+        human: Human,
+        keys: LiveHuman | None = None,
+        clock: Clock | None = None,
+        screen: StatusScreen | None = None,
+        viewer_factory: Callable[[Any], Any] | None = None,
+        pace: bool | None = None,
+        extra: dict[str, Any] | None = None,
+    ) -> None:
+        self.config, self.human, self.keys = config, human, keys
+        self.clock = clock if clock is not None else WallClock()
+        self.screen = screen
+        self.pace = isinstance(human, LiveHuman) if pace is None else pace
+        self.extra = dict(extra or {})
+        self.out = Path(out_dir)
+        if finished_session(self.out, config) is not None:
+            raise StudyFolderError(f"{self.out} holds this session finished already; give another folder.")
+        self.resuming = check_folder(self.out, PROGRESS_FILE, config)
+        check_writable_folder(self.out, "Session folder")
+        self.viewer_factory = viewer_factory
+        self.progress: dict[str, Any] = {
+            "config": as_json(config), **self.extra, "iterations": [], "discarded": [],
+            "stopped_at": None, "training_done": False, "wall_seconds": 0.0,
+        }
+        if self.resuming:
+            import json
+
+            saved = json.loads((self.out / PROGRESS_FILE).read_text(encoding="utf-8"))
+            self.progress.update({k: saved[k] for k in self.progress if k in saved and k != "config"})
+
+    # -- set-up ------------------------------------------------------------------------
+
+    def _start(self) -> None:
+        """The :class:`learning.study.session.Session` this live session drives: its start
+        reward (``map_0000``), the starting policy (the saved one when continuing), the
+        viewer; the rehearsal is run here, where the person sees its progress."""
+        c = self.config
+        self.partner = Partner(self.human, self.keys)
+        saved = self.out / "policy.zip"
+        self.session = session = Session(
+            c, self.out, human=self.partner, env=BoardEnv(c.board, human=self.partner, steps=c.steps),
+            policy_path=saved if self.resuming and saved.is_file() else None,
+            viewer_factory=self.viewer_factory,
+            meta={"human": self.extra.get("input", type(self.human).__name__)},
+        )  # fmt: skip
+        # The live session decides which episodes are learned from (input lost, paused).
+        session.env.on_episode_end = self._ended
+        session.iterations = self.progress["iterations"]  # one list: learn_from appends to it
+        self.rehearse, session.rehearsal = session.rehearsal, None
+        self.model, self.viewer = session.model, session.viewer
+        self.dt = float(session.board_env.env.control_timestep())
+        self._page = self.viewer.show_status if self.viewer is not None else None
+        if self._page is not None and self.screen is not None:
+            self.screen.pages.append(self._page)  # the person's status on the page too
+        self._episode: Episode | None = None
+        self._rehearsal_rate = 0.0  # [twin steps / s] of the latest rehearsal
+        self._last_update_s = 0.0  # [s] the reward and PPO updates took last time
+        self.learned: list[Episode] = []  # what a rehearsal's partner model is fitted on
+        if self.resuming:
+            self._replay_learning()
+
+    def _ended(self, episode: Episode) -> None:
+        self._episode = episode
+
+    def _replay_learning(self) -> None:
+        """Brings the reward map and the goal frame to where the paused session left them:
+        the EVL model learns again from each recording it had learned from (in order)."""
+        session = self.session
+        session.env.episodes = len(self.progress["iterations"]) + len(self.progress["discarded"])
+        for row in self.progress["iterations"]:
+            episode = read_episode(self.out / row["recording"])
+            if session.evl is not None:
+                session.update_reward(episode)
+            self.learned.append(episode)
+
+    # -- the person's side -------------------------------------------------------------
+
+    def _show(self, status: EpisodeStatus) -> None:
+        if self.screen is not None:
+            self.screen.show(status)
+
+    def wait_ready(self, phase: str, episode: int, answers: tuple[str, ...] = ("ready", "done")) -> str:
+        """Waits until the person answers; returns "ready", "done", "keep" or "quit".
+
+        Presses typed before the prompt do not count. Without buttons, a live input is
+        ready while it speaks; a simulated subject is always ready.
+        """
+        keys = self.keys
+        if keys is not None:
+            keys.clear_presses()
+        if not isinstance(self.human, LiveHuman) and keys is None:
+            return "ready"
+        while True:
+            if self.partner.quit:
+                return "quit"
+            for answer in answers:
+                if keys is not None and keys.take_press(answer):
+                    return answer
+            if keys is None and isinstance(self.human, LiveHuman) and self.human.is_live():
+                return "ready" if "ready" in answers else answers[0]
+            self._show(EpisodeStatus(phase, episode, self.config.iterations))
+            self.clock.sleep(PROMPT_POLL)
+
+    # -- the steps of Algorithm 1 ------------------------------------------------------
+
+    def _observers(self, watch: EpisodeWatch) -> tuple:
+        """An episode's live observers: its status, and last the pacer (it waits after
+        everything else)."""
+        return (watch, Pacer(self.dt, self.clock)) if self.pace else (watch,)
+
+    def play(self, phase: str, number: int, learn: bool, seed: int) -> tuple[Episode, dict, EpisodeRollout | None]:
+        """One training episode on the session's env (paced for a person); returns it, its
+        live figures and its rollout (if it is to be learned from)."""
+        env = self.session.env
+        watch = EpisodeWatch(self, phase, number, self.config.steps)
+        env.observers = (env.recording, *self.session._observers(), *self._observers(watch))
+        rollout = EpisodeRollout(self.model) if learn else None
+        self._episode = None
+        obs, _ = env.reset(seed=seed)
+        while True:
+            if rollout is not None:
+                action = rollout.act(obs)
+            else:
+                action, _ = self.model.predict(obs, deterministic=False)
+            obs, reward, terminated, truncated, _ = env.step(action)
+            if rollout is not None:
+                rollout.record(reward, obs, terminated, truncated)
+            if terminated or truncated:
+                break
+        return self._episode, self._figures(watch), rollout
+
+    def _figures(self, watch: EpisodeWatch) -> dict[str, Any]:
+        live: dict[str, Any] = watch.figures()
+        if isinstance(self.human, LiveHuman):
+            p50, p99 = self.human.latency_ms()
+            live.update(latency_p50_ms=p50, latency_p99_ms=p99)
+        live["input_lost"] = live["input_lost_steps"] > 0
+        return live
+
+    def learn(self, episode: Episode, rollout: EpisodeRollout | None, update_policy: bool) -> dict[str, Any]:
+        """Algorithm 1, lines 5-10, while the person waits: the session learns from the
+        episode (its row, the reward map, the goal), then one PPO update on it, and with
+        ``rehearsal_steps`` a rehearsal on the twin; saves the policy. Returns the row,
+        with the wait [s] (``wait_s``) and the rehearsal's figures.
+
+        The progress bar counts the reward update and the PPO update as one share each and
+        the rehearsal by its twin steps; its estimate of the whole wait comes from the
+        previous rehearsal's speed (none before the first).
+        """
+        start = time.perf_counter()
+        number, most = len(self.progress["iterations"]) + 1, self.config.iterations
+        rehearse = self.rehearse if update_policy else None
+        budget = rehearse.steps if rehearse is not None else 0
+        shares = 2 + (budget > 0)
+        estimate = math.nan
+        if budget and self._rehearsal_rate > 0:
+            estimate = self._last_update_s + budget / self._rehearsal_rate
+
+        def show(done: float) -> None:
+            self._show(EpisodeStatus("learning", number, most, progress=done / shares, estimate_s=estimate))
+
+        show(0.0)
+        row = self.session.learn_from(episode)
+        show(1.0)
+        if update_policy and rollout is not None:
+            rollout.learn()
+        show(2.0)
+        self._last_update_s = time.perf_counter() - start
+        if rehearse is not None:
+            self.learned.append(episode)
+            figures = rehearse(
+                self.learned, self.session.reward_env.reward, self.session.frame.goal,
+                on_progress=lambda steps: show(2.0 + min(1.0, steps / budget)),
+            )  # fmt: skip
+            row.update(figures)
+            if figures["rehearsal_steps"]:
+                self._rehearsal_rate = figures["rehearsal_steps"] / max(figures["rehearsal_seconds"], 1e-9)
+        self.model.save(self.out / "policy.zip")
+        row["wait_s"] = time.perf_counter() - start
+        return row
+
+    def save_progress(self) -> None:
+        write_json_atomic(self.out / PROGRESS_FILE, self.progress)
+
+    def _discard(self, episode: Episode, live: dict[str, Any], why: str) -> None:
+        """Keeps an episode out of learning: its row under ``discarded``, its recording stays."""
+        self.progress["discarded"].append({**self.session.summary(episode), **live, "discarded": why})
+        self.save_progress()
+
+    def _train(self) -> bool:
+        """The training episodes; False if the person quit (the session is paused)."""
+        c, p = self.config, self.progress
+        learning = learns_reward(c.method)
+        while len(p["iterations"]) < c.iterations and p["stopped_at"] is None:
+            number = len(p["iterations"]) + 1
+            ready_start = time.perf_counter()
+            answer = self.wait_ready("ready", number)
+            ready_wait = time.perf_counter() - ready_start  # the person's, not the episode's
+            if answer == "quit":
+                return False
+            if answer == "done":  # between episodes: the previous one was the last
+                p["stopped_at"] = len(p["iterations"])
+                break
+            seed = c.seed + len(p["iterations"]) + len(p["discarded"])
+            episode, live, rollout = self.play("episode", number, learning, seed)
+            live["ready_wait_s"] = ready_wait
+            if self.partner.quit:
+                self._discard(episode, live, "paused")
+                return False
+            if live["input_lost"] and self.wait_ready("keep", number, ("keep", "ready")) != "keep":
+                self._discard(episode, live, "input lost")
+                if self.partner.quit:
+                    return False
+                continue
+            stopped = bool(episode.meta["stopped"])
+            # Stopped: the ball is where the person wants it, so the policy stays as it played.
+            row = self.learn(episode, rollout, update_policy=learning and not stopped)
+            row.update(live)
+            if stopped:
+                p["stopped_at"] = len(p["iterations"])
+            self.save_progress()
+        p["training_done"] = True
+        self.save_progress()
+        return True
+
+    def validate(self) -> bool:
+        """The session's validation episode (policy frozen, deterministic), paced for a
+        person, who cannot end it with "done"; False if the person quit."""
+        c = self.config
+        if self.wait_ready("ready", 0, ("ready",)) == "quit":
+            return False
+        self.partner = partner = Partner(self.human, self.keys, allow_done=False)
+        env = BoardEnv(c.board, human=partner, steps=c.validation_steps)
+        watch = EpisodeWatch(self, "validation", 0, c.validation_steps)
+        row = self.session.validate(env, observers=self._observers(watch))
+        if partner.quit:
+            return False
+        self.progress["validation"] = {**row, "policy_goal": self.session.frame.goal.tolist(), **self._figures(watch)}
+        return True
+
+    def run(self) -> LiveResult:
+        """Plays the session (or what a paused one has left); writes ``session.json`` at the end."""
+        start = time.perf_counter()
+        claim_folder(self.out, PROGRESS_FILE, self.config)
+        self._start()
+        try:
+            finished = self._train() and self.validate()
+        finally:
+            self.progress["wall_seconds"] += time.perf_counter() - start
+            if self.viewer is not None:
+                if self._page in getattr(self.screen, "pages", ()):
+                    self.screen.pages.remove(self._page)
+                self.viewer.close()
+        p = self.progress
+        if not finished:
+            p.pop("validation", None)
+            self.save_progress()
+            self._show(EpisodeStatus("paused", len(p["iterations"]), self.config.iterations))
+            return LiveResult(False, True, p, self.out)
+        # The layout of every session.json (learning.study.session), then what a live one adds.
+        base = SessionResult(self.config, p["iterations"], p["validation"], p["wall_seconds"], self.out).to_json()
+        record = {
+            **base,
+            **{k: v for k, v in p.items() if k not in base},
+            "stopped": p["stopped_at"] is not None,
+            "waits_s": [row["wait_s"] for row in p["iterations"] if "wait_s" in row],
+        }
+        self.save_progress()
+        write_json_atomic(self.out / "session.json", record)
+        self._show(EpisodeStatus("finished", len(p["iterations"]), self.config.iterations))
+        return LiveResult(True, False, record, self.out)
+
+
+def update_wait_p95(sessions: list[dict[str, Any]]) -> float:
+    """The 95th percentile [s] of the waits between episodes over ``sessions``."""
+    waits = [w for s in sessions for w in s.get("waits_s", [])]
+    return float(np.percentile(waits, 95)) if waits else math.nan
