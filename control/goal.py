@@ -135,39 +135,76 @@ class GoalRegion:
         return 0.0625 * m[..., 0] * m[..., 1]
 
 
+# Candidate places keep to the inner part of the region (as fractions of its size): at its
+# boundary a wall or the region's own edge would take their comfort away.
+CANDIDATE_INNER = (0.2, 0.8)
+CANDIDATE_SEPARATION = 0.06  # [m] two candidate places of one subject are at least this far apart
+_CANDIDATE_TRIES = 200
+
+
+def candidate_places(
+    region: GoalRegion, favourite: np.ndarray, count: int, random: np.random.Generator
+) -> np.ndarray:
+    """The general goal's candidate places, (K, 2) [m]: ``favourite`` first, then up to
+    ``count - 1`` rivals drawn uniformly over the region's inner part, each at least
+    :data:`CANDIDATE_SEPARATION` from the others (fewer if the region has no room)."""
+    lower, upper = np.asarray(region.lower), np.asarray(region.upper)
+    lo = lower + CANDIDATE_INNER[0] * (upper - lower)
+    hi = lower + CANDIDATE_INNER[1] * (upper - lower)
+    places = [np.asarray(favourite, dtype=float)]
+    for _ in range(_CANDIDATE_TRIES):
+        if len(places) >= count:
+            break
+        p = random.uniform(lo, hi)
+        if min(np.hypot(*(p - q)) for q in places) >= CANDIDATE_SEPARATION:
+            places.append(p)
+    return np.array(places)
+
+
 @dataclasses.dataclass(frozen=True)
 class Comfort:
     """A subject's private comfort over the board, in [0, 1].
 
     ``comfort(p) = region(p) * safe_wall(p) * safe_edge(p) * preference(p)`` with
     ``safe = 1 - exp(-distance / margin)`` for walls and for open edges, and
-    ``preference = floor + (1 - floor) * exp(-|p - preferred|^2 / (2 width^2))``.
+    ``preference = floor + (1 - floor) * max_k appeal_k exp(-|p - place_k|^2 / (2 width^2))``
+    over the general goal's candidate places (the paper's "general goal": two or three
+    places the person could settle at, not one point).
 
     Attributes:
         region: The general goal; comfort fades to 0 outside it.
         sides: Walls and open edges of the board.
-        preferred: The personal favourite place (x, y) [m].
-        preference_width: How far the preference reaches [m].
+        places: The candidate places (K, 2) [m]; the first is the favourite.
+        appeal: How much each place appeals (K,), 1 for the favourite.
+        preference_width: How far a place's appeal reaches [m].
         wall_margin: Distance from a wall at which 63 % of the comfort is back [m].
         edge_margin: The same for an open edge [m]; people fear edges more than walls.
     """
 
     region: GoalRegion
     sides: BoardSides
-    preferred: np.ndarray
+    places: np.ndarray
+    appeal: np.ndarray
     preference_width: float
     wall_margin: float
     edge_margin: float
 
-    def __call__(self, p: np.ndarray) -> np.ndarray:
-        p = np.asarray(p, dtype=float)
-        wall, edge = self.sides.distances(p)
-        safe = (1.0 - np.exp(-np.maximum(wall, 0.0) / self.wall_margin)) * (
+    @property
+    def preferred(self) -> np.ndarray:
+        """The favourite place (x, y) [m]."""
+        return np.asarray(self.places)[0]
+
+    def safety(self, p: np.ndarray) -> np.ndarray:
+        """How safe positions ``p`` (..., 2) [m] feel, in [0, 1]: away from walls and edges."""
+        wall, edge = self.sides.distances(np.asarray(p, dtype=float))
+        return (1.0 - np.exp(-np.maximum(wall, 0.0) / self.wall_margin)) * (
             1.0 - np.exp(-np.maximum(edge, 0.0) / self.edge_margin)
         )
-        d = p - self.preferred
+
+    def __call__(self, p: np.ndarray) -> np.ndarray:
+        p = np.asarray(p, dtype=float)
+        d = p[..., None, :] - np.asarray(self.places)
         d2 = d[..., 0] ** 2 + d[..., 1] ** 2
-        preference = PREFERENCE_FLOOR + (1.0 - PREFERENCE_FLOOR) * np.exp(
-            -d2 / (2.0 * self.preference_width**2)
-        )
-        return self.region.membership(p) * safe * preference
+        bump = np.max(np.asarray(self.appeal) * np.exp(-d2 / (2.0 * self.preference_width**2)), axis=-1)
+        preference = PREFERENCE_FLOOR + (1.0 - PREFERENCE_FLOOR) * bump
+        return self.region.membership(p) * self.safety(p) * preference

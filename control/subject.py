@@ -13,7 +13,14 @@ subject
   gain, motor noise, saturation, fast strong corrections near walls and open edges, and
   yielding when the partner persistently disagrees;
 * stops the cooperation when the ball has stayed near an acceptable place for a few
-  seconds and it is sure of its goal.
+  seconds and it is sure of its goal;
+* hovers between the general goal's two or three candidate places: some episodes start by
+  trying a place its belief does not point at, and a scare at a wall or an open edge can
+  send it to a safe but unpreferred place for a while (:attr:`SimulatedHuman.detour`), so
+  an episode's trajectory can mislead about where it will settle, and a place tried early,
+  left and chosen again later is a recall;
+* yields for a while only: holding the ball where it does not want it keeps costing it
+  effort, and it pushes for its own goal again (:attr:`SimulatedHuman.reasserts`).
 
 One object is one session: :meth:`SimulatedHuman.reset` starts a new episode and keeps
 the belief; a new object is a new session. A subject is deterministic given (seed,
@@ -31,7 +38,7 @@ import numpy as np
 from control.belief import BeliefParameters, GoalBelief
 from control.board import CONTROL_TIMESTEP, MAX_TILT, RATE_LIMIT, BoardInfo
 from control.errors import ParameterError
-from control.goal import BoardSides, Comfort, GoalRegion
+from control.goal import BoardSides, Comfort, GoalRegion, candidate_places
 from control.human import Human, Observation
 from control.motor import DelayLine, MotorNoise
 from control.traits import Traits
@@ -52,6 +59,8 @@ STOP_CHECK = 5  # [steps] how often the subject asks itself whether to stop
 SETTLED_RADIUS = 0.04  # [m] the ball is at a target when this near it
 ALARM_SPEED = 0.01  # [m/s] slower than this the ball is not heading anywhere
 NOISE_TAU = 0.3  # [s] correlation time of the motor noise
+SCARE_AFTER = 1.0  # [s] the episode's first moments (the ball set down) scare nobody
+AIMED_RADIUS = 0.05  # [m] a candidate place this near the belief's mean is the one aimed at
 
 
 @dataclasses.dataclass(frozen=True)
@@ -109,10 +118,17 @@ class SimulatedHuman(Human):
         self.sides = BoardSides.from_info(info)
         self.region = GoalRegion.for_board(info)
         fraction = np.array([traits.preference_x, traits.preference_y])
+        favourite = self.region.lower + fraction * (self.region.upper - self.region.lower)
+        # The rivals come from the subject's own seed, a child apart from the episodes'.
+        places = candidate_places(
+            self.region, favourite, int(traits.candidate_count),
+            np.random.default_rng(np.random.SeedSequence(self.entropy, spawn_key=(2**31,))),
+        )
         self.comfort = Comfort(
             region=self.region,
             sides=self.sides,
-            preferred=self.region.lower + fraction * (self.region.upper - self.region.lower),
+            places=places,
+            appeal=np.r_[1.0, np.full(len(places) - 1, traits.rival_appeal)],
             preference_width=traits.preference_width,
             wall_margin=traits.wall_margin,
             edge_margin=traits.edge_margin,
@@ -136,6 +152,9 @@ class SimulatedHuman(Human):
         self._recent = np.zeros((max(1, round(traits.stop_dwell / self.dt)), 2))
         self._resets = 0
         self.yields = 0
+        self.reasserts = 0
+        # (episode, "trial" or "retreat", place) of every detour of the session.
+        self.detours: list[tuple[int, str, np.ndarray]] = []
         self.action = np.zeros(2)
         self.yielding = False
         self.correcting = np.zeros(2, dtype=bool)
@@ -173,6 +192,17 @@ class SimulatedHuman(Human):
         return self._hand.copy()
 
     @property
+    def places(self) -> np.ndarray:
+        """The general goal's candidate places (K, 2) [m], the favourite first."""
+        return np.asarray(self.comfort.places).copy()
+
+    @property
+    def detour(self) -> str | None:
+        """"trial" or "retreat" while the subject keeps the ball at a place its belief does
+        not point at, else None."""
+        return self._detour
+
+    @property
     def target(self) -> np.ndarray:
         """The place the subject is steering the ball to now, (x, y) [m]: a draw from its
         belief, so it roams the region while the goal is general."""
@@ -198,7 +228,10 @@ class SimulatedHuman(Human):
         self._update_stop(seen.p)
         self._update_target(seen.p)
 
+        was_correcting = bool(self.correcting.any())
         tilt, fast = self._wanted_tilt(seen, quick)
+        if self.correcting.any() and not was_correcting:
+            self._scared()
         t = self.traits
         if self.yielding:
             # Easing off: stop insisting and let the hand go with the board.
@@ -235,11 +268,45 @@ class SimulatedHuman(Human):
         self._push = np.zeros(2)
         self._pushed_for = 0.0
         self.yielding = False
+        self._yielded_for = 0.0
         self._stop = False
         self.action = np.zeros(2)
+        self.correcting = np.zeros(2, dtype=bool)
+        self._detour: str | None = None
+        self._detour_until = 0.0
         self._target = self._draw_target()
+        if self._random.uniform() < self.traits.trial_share:
+            self._start_detour("trial", self.traits.trial_time)
         self._targeted_for = 0.0
         self._settled_for = 0.0
+
+    def _unaimed_places(self) -> np.ndarray:
+        """The candidate places the belief does not point at now, (J, 2) [m]."""
+        places = np.asarray(self.comfort.places)
+        return places[np.linalg.norm(places - self.belief.mean(), axis=-1) > AIMED_RADIUS]
+
+    def _start_detour(self, reason: str, duration: float, place: np.ndarray | None = None) -> None:
+        if place is None:
+            others = self._unaimed_places()
+            if len(others) == 0:
+                return
+            place = others[self._random.integers(len(others))]
+        self._detour = reason
+        self._detour_until = self._time + duration
+        self._target = np.asarray(place, dtype=float).copy()
+        self.detours.append((self._resets, reason, self._target.copy()))
+
+    def _scared(self) -> None:
+        """A fast correction began: perhaps retreat to the refuge, the safest candidate
+        place the belief does not point at; at most one detour per episode."""
+        if self._time < SCARE_AFTER or any(e == self._resets for e, _, _ in self.detours):
+            return
+        if self._random.uniform() >= self.traits.retreat_share:
+            return
+        others = self._unaimed_places()
+        if len(others):
+            refuge = others[int(np.argmax(self.comfort.safety(others)))]
+            self._start_detour("retreat", self.traits.retreat_time, refuge)
 
     def _draw_target(self) -> np.ndarray:
         return np.clip(self.belief.sample(self._random), self.sides.lower, self.sides.upper)
@@ -249,6 +316,13 @@ class SimulatedHuman(Human):
         when this one has taken too long: a general goal makes the subject roam its region,
         a specific one keeps it in place (every draw then lands near the same spot)."""
         t = self.traits
+        if self._detour is not None:
+            if self._time < self._detour_until:
+                return
+            self._detour = None
+            self._target = self._draw_target()
+            self._targeted_for = 0.0
+            self._settled_for = 0.0
         self._targeted_for += self.dt
         near = math.dist(p, self._target) <= SETTLED_RADIUS
         self._settled_for = self._settled_for + self.dt if near else 0.0
@@ -270,15 +344,24 @@ class SimulatedHuman(Human):
         if not self.yielding and self._pushed_for >= t.patience:
             self.yielding = True
             self.yields += 1
+            self._yielded_for = 0.0
         elif self.yielding and strain < RELEASE_SHARE * t.yield_strain:
             self.yielding = False
+        elif self.yielding:
+            self._yielded_for += self.dt
+            if self._yielded_for >= t.yield_hold:
+                # Not giving in for good: it pushes for its own goal again.
+                self.yielding = False
+                self.reasserts += 1
+                self._pushed_for = 0.0
 
     def _update_stop(self, p: np.ndarray) -> None:
         n = len(self._recent)
         self._recent[self._recent_count % n] = p
         self._recent_count += 1
         # A person judges this now and then, not at every step.
-        if self._stop or self._time < STOP_AFTER or self._recent_count < n:
+        # Nobody stops while trying a place or recovering from a scare.
+        if self._stop or self._detour is not None or self._time < STOP_AFTER or self._recent_count < n:
             return
         if self._recent_count % STOP_CHECK:
             return

@@ -39,6 +39,14 @@ TRAIT_RANGES: dict[str, tuple[float, float]] = {
     "edge_margin": (0.05, 0.09),
     "familiarity_weight": (0.1, 0.2),
     "temperature_half": (20.0, 40.0),
+    # The general goal's candidate places, the detours that can mislead, costly yielding.
+    "candidate_count": (2.0, 4.0),
+    "rival_appeal": (0.6, 0.85),
+    "trial_share": (0.2, 0.4),
+    "trial_time": (12.0, 24.0),
+    "retreat_share": (0.3, 0.7),
+    "retreat_time": (8.0, 16.0),
+    "yield_hold": (2.0, 4.0),
 }
 
 
@@ -77,6 +85,18 @@ class Traits:
         edge_margin: Comfort margin from open edges [m].
         familiarity_weight: See :class:`control.belief.BeliefParameters`.
         temperature_half: See :class:`control.belief.BeliefParameters` [s].
+        candidate_count: The general goal holds ``int(candidate_count)`` (2 or 3)
+            candidate places: the favourite and the rivals (see
+            :class:`control.goal.Comfort`).
+        rival_appeal: How much a rival place appeals, a share of the favourite's.
+        trial_share: Chance that an episode starts by trying a candidate place the
+            subject's belief does not point at.
+        trial_time: How long such a trial keeps the subject at that place [s].
+        retreat_share: Chance that a scare (a fast correction at a wall or an open edge)
+            sends the subject to its refuge, a safe but unpreferred candidate place.
+        retreat_time: How long it stays there after the scare [s].
+        yield_hold: How long a yield lasts before the subject pushes for its own goal
+            again [s]: holding the ball where it does not want it keeps costing effort.
     """
 
     reaction_delay: float
@@ -103,6 +123,13 @@ class Traits:
     edge_margin: float
     familiarity_weight: float
     temperature_half: float
+    candidate_count: float
+    rival_appeal: float
+    trial_share: float
+    trial_time: float
+    retreat_share: float
+    retreat_time: float
+    yield_hold: float
 
     @classmethod
     def draw(cls, random: np.random.Generator) -> Traits:

@@ -15,6 +15,11 @@ Parts (``--only``, default all):
   reach their region, how fast (median / max [s]), falls, yields;
 * ``yield``: one episode with ``hold``, ``level`` and ``mirror``: how often subjects yield,
   and the hand-board mismatch [deg] each partner causes (what a subject's tolerance is set by);
+* ``detours``: sessions like the experiment's (``--steps 800``; they end when the subject
+  stops, after at most ``--episodes``) with ``level`` and ``mirror`` on both boards: the
+  share of episodes whose dwell peak lies > 5 cm from the session's final goal, sessions
+  with a recall (``control.dwell``), trials and retreats, falls, stops;
+* ``yield`` also counts the re-asserts after a yield and the effort (Eq. 15) with each partner;
 * ``session``: ``--episodes``-episode sessions with ``level`` and ``mirror`` on both boards:
   ``U`` (Eq. 12, ``learning.metrics.goal_specificity``) of the first two over the last
   two episodes, the belief's spread after the first and the last episode, sessions that
@@ -22,6 +27,7 @@ Parts (``--only``, default all):
 
     python scripts/calibrate_subject.py                      # everything, ~6 min on 2 cores
     python scripts/calibrate_subject.py --only yield --subjects 8
+    python scripts/calibrate_subject.py --only detours --steps 800 --episodes 8
 """
 
 from __future__ import annotations
@@ -34,6 +40,7 @@ from typing import Callable
 import numpy as np
 
 import twin
+from control.dwell import PLACE_RADIUS, dwell_peak, dwell_place, recalls
 from control.subject import G_BALL
 from learning.metrics import goal_specificity
 from twin.humans import make_subject
@@ -79,18 +86,26 @@ class Episode:
     yields: int  # the session's yields so far
     max_tilt: float  # largest |board angle| [deg]
     strain: np.ndarray  # (steps,) the subject's hand-board mismatch [deg]
+    peak: np.ndarray  # the episode's dwell peak [m]
+    goal: np.ndarray  # the subject's intended goal after the episode [m]
+    effort: float  # Eq. 15 of the subject's commands
+    reasserts: int  # the session's re-asserts after a yield so far
 
 
-def session(board: str, partner_name: str, index: int, episodes: int, steps: int) -> list[Episode]:
-    """One session of subject ``index`` (seed 0) with the named partner."""
+def session(
+    board: str, partner_name: str, index: int, episodes: int, steps: int, until_stop: bool = False
+) -> list[Episode]:
+    """One session of subject ``index`` (seed 0) with the named partner; with
+    ``until_stop`` it ends after the first episode the subject stops, as the experiment's."""
     subject = make_subject(index, board, 0)
     policy = partner(partner_name, board)
     env = twin.load(board, seed=0, human=subject, steps=steps)
     out = []
     for _ in range(episodes):
-        ts, ball, tilt, strain = env.reset(), [], 0.0, []
+        ts, ball, tilt, strain, effort = env.reset(), [], 0.0, [], 0.0
         while not ts.last():
             ts = env.step(policy(ts.observation))
+            effort += float(np.abs(subject.action).sum())
             ball.append(ts.observation["ball_position"].copy())
             strain.append(np.linalg.norm(subject.hand - ts.observation["board_angles"]))
             tilt = max(tilt, float(np.abs(ts.observation["board_angles"]).max()))
@@ -101,9 +116,47 @@ def session(board: str, partner_name: str, index: int, episodes: int, steps: int
                 len(ball), goal_specificity(ball), subject.goal_spread, bool(env.task.fell),
                 subject.wants_to_stop, int(np.argmax(inside)) if inside.any() else None,
                 subject.yields, np.rad2deg(tilt), np.rad2deg(strain),
+                dwell_peak(ball), subject.intended_goal, effort, subject.reasserts,
             )
         )
+        if until_stop and subject.wants_to_stop:
+            break
     return out
+
+
+def _detour_session(job: tuple[str, str, int, int, int]) -> dict:
+    board, name, index, episodes, steps = job
+    runs = session(board, name, index, episodes, steps, until_stop=True)
+    subject = make_subject(index, board, 0)
+    final = runs[-1].goal
+    places = [dwell_place(e.peak, subject.places) for e in runs]
+    return {
+        "away": [bool(np.hypot(*(e.peak - final)) > PLACE_RADIUS) for e in runs],
+        "recall": recalls(places), "places": places, "fell": sum(e.fell for e in runs),
+        "stopped": runs[-1].stopped, "reached": all(e.first_in is not None for e in runs),
+        "candidates": len(subject.places),
+    }
+
+
+def detours(n: int, episodes: int, steps: int, workers: int) -> None:
+    import multiprocessing
+
+    jobs = [(b, name, i, episodes, steps) for b in BOARDS for name in ("level", "mirror") for i in range(n)]
+    with multiprocessing.Pool(workers) as pool:
+        results = pool.map(_detour_session, jobs, chunksize=1)
+    for b in BOARDS:
+        for name in ("level", "mirror"):
+            rows = [r for j, r in zip(jobs, results) if j[:2] == (b, name)]
+            away = [a for r in rows for a in r["away"]]
+            print(
+                f"detours {b:6s} {name:6s}: dwell peak > 5 cm from the final goal in "
+                f"{sum(away)}/{len(away)} episodes ({100 * np.mean(away):.0f} %); recall in "
+                f"{sum(r['recall'] for r in rows)}/{n} sessions; falls {sum(r['fell'] for r in rows)}; "
+                f"stops {sum(r['stopped'] for r in rows)}/{n}; every episode reaches the region in "
+                f"{sum(r['reached'] for r in rows)}/{n}; candidates {[r['candidates'] for r in rows]}; "
+                f"dwell places {[r['places'] for r in rows]}",
+                flush=True,
+            )
 
 
 def reach(n: int, steps: int) -> None:
@@ -124,6 +177,15 @@ def yields(n: int, steps: int) -> None:
     for board in BOARDS:
         runs = {name: [session(board, name, i, 1, steps)[0] for i in range(n)] for name in ("hold", "level", "mirror")}
         held = [r.yields for r in runs["hold"]]
+        yielded = [i for i, y in enumerate(held) if y > 0]
+        print(
+            f"yield {board:6s}: re-asserts with the holder {[r.reasserts for r in runs['hold']]}, "
+            f"{sum(runs['hold'][i].reasserts > 0 for i in yielded)}/{len(yielded)} of those that "
+            f"yield; effort of those with the holder / level partner, median "
+            f"{np.median([runs['hold'][i].effort for i in yielded]) if yielded else float('nan'):.0f} / "
+            f"{np.median([runs['level'][i].effort for i in yielded]) if yielded else float('nan'):.0f}",
+            flush=True,
+        )
         print(
             f"yield {board:6s}: holder at the start {held}, {sum(y > 0 for y in held)}/{n} "
             f"subjects yield; with level {sum(r.yields for r in runs['level'])} yields, with "
@@ -154,12 +216,13 @@ def sessions(n: int, episodes: int, steps: int) -> None:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--only", choices=("reach", "yield", "session"), action="append")
+    parser.add_argument("--only", choices=("reach", "yield", "session", "detours"), action="append")
+    parser.add_argument("--workers", type=int, default=2, help="processes for the detours part")
     parser.add_argument("--subjects", type=int, default=15, help="population size (the paper's 15)")
     parser.add_argument("--episodes", type=int, default=6, help="episodes per session")
     parser.add_argument("--steps", type=int, default=400, help="steps per episode (0.05 s each)")
     args = parser.parse_args()
-    parts = args.only or ["reach", "yield", "session"]
+    parts = args.only or ["reach", "yield", "session", "detours"]
     start = time.perf_counter()
     if "reach" in parts:
         reach(args.subjects, args.steps)
@@ -167,6 +230,8 @@ def main() -> None:
         yields(args.subjects, args.steps)
     if "session" in parts:
         sessions(args.subjects, args.episodes, args.steps)
+    if "detours" in parts:
+        detours(args.subjects, args.episodes, args.steps, args.workers)
     print(f"took {time.perf_counter() - start:.0f} s")
 
 
