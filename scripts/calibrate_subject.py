@@ -21,7 +21,7 @@ Parts (``--only``, default all):
   with a recall (``control.dwell``), trials and retreats, falls, stops;
 * ``yield`` also counts the re-asserts after a yield and the effort (Eq. 15) with each partner;
 * ``session``: ``--episodes``-episode sessions with ``level`` and ``mirror`` on both boards:
-  ``U`` (Eq. 12, ``learning.metrics.goal_specificity``) of the first two over the last
+  ``U`` (Eq. 12, ``learning.study.metrics.goal_specificity``) of the first two over the last
   two episodes, the belief's spread after the first and the last episode, sessions that
   reach a stop, falls, the largest board tilt.
 
@@ -42,7 +42,7 @@ import numpy as np
 import twin
 from control.dwell import PLACE_RADIUS, dwell_peak, dwell_place, recalls
 from control.subject import G_BALL
-from learning.metrics import goal_specificity
+from learning.study.metrics import goal_specificity
 from twin.humans import make_subject
 from twin.policies import level_command
 from twin.scene import BOARDS, load_model
