@@ -349,8 +349,11 @@ def test_compare_leaves_out_nan_metrics_and_says_how_many(tmp_path, capsys):
     results = write_results(tmp_path / "results.json", spoil)
     code, out, _ = twin_cli(["compare", str(results), "--methods", "bayes", "fixed"], capsys)
     assert code == 0
-    assert "| open | U |" in out and "| 4/12 |" in out.split("| open | U |")[1].splitlines()[0]
-    assert "Left out, subjects with a NaN or infinite value: open U 3." in out
+    # Subject 1's fixed validation fell, so the fall decides that pair without its U (the
+    # fall rule); subjects 0 and 2 are left out: 13 of 15 pairs judged, falls beside them.
+    row = out.split("| open | U |")[1].splitlines()[0]
+    assert "| 7/13 |" in row and "| 1 / 3 / 0 |" in row
+    assert "Left out, subjects with a NaN or infinite value: open U 2." in out
     assert "nan" not in out.replace("NaN", "")
 
 

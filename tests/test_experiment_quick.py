@@ -101,7 +101,7 @@ def test_paired_wins_count_per_subject_which_method_did_better_on_each_metric():
         validation = {"U": U, "L": U / 10, "delta": delta, "sigma": 50.0, "phi": 0.5,
                       "mu_x": 0.0, "mu_y": 0.0, "fell": False}
         return {"config": {"board": "walled", "method": method, "subject": subject},
-                "validation": validation, "iterations": [], "stopped": True}
+                "validation": validation, "iterations": [{"U": U, "fell": False}], "stopped": True}
 
     sessions = [
         session("evl", 0, U=10.0, delta=0.9), session("bayes", 0, U=20.0, delta=0.5),

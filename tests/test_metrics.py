@@ -112,3 +112,34 @@ def test_bad_actions_and_parameters_raise_learning_errors():
         density_ratio(TWO_STEPS, rho_max=0.0)
     with pytest.raises(LearningError, match="board extent"):
         board_rho_max([[0.3, -0.3], [-0.2, 0.2]])
+
+
+def test_the_fall_rule_fails_a_fallen_episodes_sums_and_keeps_what_ran_for_the_record():
+    from learning.study.metrics import FAILED_IF_FELL, goal_jump, with_fall_rule
+
+    metrics = {"mu_x": 0.1, "mu_y": 0.0, "U": 3.0, "L": 0.5, "delta": 0.2, "sigma": 9.0, "phi": 0.4}
+    fallen = with_fall_rule(metrics, fell=True)
+    assert all(fallen[name] is None for name in FAILED_IF_FELL)
+    assert fallen["ran"]["U"] == 3.0 and fallen["mu_x"] == 0.1
+    assert with_fall_rule(metrics, fell=False) == metrics
+    assert goal_jump([{"mu_x": 0.0, "mu_y": 0.0}, {"mu_x": 0.03, "mu_y": 0.04}, {"mu_x": 0.03, "mu_y": 0.04}]) == pytest.approx(0.025)
+
+
+def test_a_fallen_validation_loses_every_metric_of_its_pair_in_the_experiments_table():
+    from learning.study.experiment import paired_wins, summarize
+
+    def session(method, subject, U, fell):
+        v = {"U": U, "L": 1.0, "delta": 0.5, "sigma": 10.0, "phi": 0.5, "mu_x": 0.0, "mu_y": 0.0,
+             "fell": fell, "intended_goal": [0.0, 0.0]}
+        if fell:
+            v.update(U=None, L=None, delta=None, sigma=None, phi=None)
+        return {"config": {"board": "open", "method": method, "subject": subject}, "validation": v,
+                "iterations": [{"U": 5.0, "fell": False}], "stopped": False}
+
+    sessions = [session("evl", 0, None, True), session("bayes", 0, 40.0, False),
+                session("evl", 1, 10.0, False), session("bayes", 1, 20.0, False)]
+    wins = paired_wins(sessions)["open"]["evl>bayes"]
+    assert wins["U"] == [1, 2] and wins["phi"] == [0, 2]  # the fall lost subject 0's every metric
+    table = summarize(sessions)["table"]["open"]
+    assert table["evl"]["U"] == (10.0, 0.0) and table["evl"]["validation_fell"] == 1
+    assert table["evl"]["goal_error"] == (0.0, 0.0)  # subject 0 fell: its goal error is failed

@@ -11,11 +11,14 @@ from learning.errors import InvalidParameterError
 from learning.study.pooling import load_sessions, paired_differences
 
 
-def _session(method, seed, subject, U, iterations=3, goal=(0.0, 0.0), **options):
-    validation = {"U": U, "L": U / 10, "delta": 0.5, "sigma": 50.0, "phi": 0.5,
-                  "mu_x": 0.0, "mu_y": 0.0, "intended_goal": list(goal), "fell": False}
+def _session(method, seed, subject, U, iterations=3, goal=(0.0, 0.0), fell=False, **options):
+    validation = {"U": U, "L": None if U is None else U / 10, "delta": 0.5, "sigma": 50.0, "phi": 0.5,
+                  "mu_x": 0.0, "mu_y": 0.0, "intended_goal": list(goal), "fell": fell}
+    if fell:
+        validation.update(U=None, L=None, delta=None, sigma=None, phi=None)
+    trained = [{"U": 5.0 if U is None else U, "mu_x": 0.01 * k, "mu_y": 0.0, "fell": False} for k in range(iterations)]
     return {"config": {"board": "walled", "method": method, "seed": seed, "subject": subject, **options},
-            "validation": validation, "iterations": [{}] * iterations, "stopped": True}
+            "validation": validation, "iterations": trained, "stopped": True}
 
 
 def _write(path, sessions):
@@ -71,11 +74,39 @@ def test_methods_no_subject_ran_both_of_name_the_methods_there_are(two_runs):
 def test_a_learner_variant_from_a_run_of_its_own_pools_against_the_main_runs(two_runs, tmp_path):
     from learning.study.pooling import session_label
 
-    assert session_label({"method": "bayes", "posterior_memory": None, "goal_frame": True}) == "bayes"
-    assert session_label({"method": "bayes", "posterior_memory": 0}) == "bayes[posterior_memory=0]"
+    # The paper's methods (the latest episode's posterior) are the default; full memory is named.
+    assert session_label({"method": "bayes", "posterior_memory": 0, "goal_frame": True}) == "bayes"
+    assert session_label({"method": "bayes", "posterior_memory": None}) == "bayes[posterior_memory=None]"
     variant = _write(tmp_path / "variant.json", [
-        _session("bayes", 0, 0, 30.0, posterior_memory=0), _session("bayes", 0, 1, 20.0, posterior_memory=0),
+        _session("bayes", 0, 0, 30.0, posterior_memory=None), _session("bayes", 0, 1, 20.0, posterior_memory=None),
     ])
-    rows = paired_differences(load_sessions([*two_runs, variant]), "evl", "bayes[posterior_memory=0]")
+    rows = paired_differences(load_sessions([*two_runs, variant]), "evl", "bayes[posterior_memory=None]")
     u = next(r for r in rows if r.metric == "U")
     assert (u.subjects, u.difference, u.a_better) == (2, pytest.approx(-10.0), 1)
+
+
+def test_a_fallen_validation_loses_its_pair_and_stays_out_of_the_mean_and_two_fallen_ones_count_for_neither(tmp_path):
+    run = _write(tmp_path / "falls.json", [
+        _session("evl", 0, 0, 10.0), _session("bayes", 0, 0, 14.0),             # evl better
+        _session("evl", 0, 1, None, fell=True), _session("bayes", 0, 1, 30.0),  # evl fell: a loss
+        _session("evl", 0, 2, None, fell=True), _session("bayes", 0, 2, None, fell=True),  # neither
+        _session("evl", 0, 3, 12.0), _session("bayes", 0, 3, 11.0),             # bayes better
+    ])
+    rows = {r.metric: r for r in paired_differences(load_sessions([run]), "evl", "bayes")}
+    u = rows["U"]
+    assert (u.subjects, u.a_better, u.a_fell, u.b_fell, u.both_fell) == (3, 1, 1, 0, 1)
+    assert (u.mean_a, u.mean_b, u.difference) == pytest.approx((11.0, 12.5, -1.5))
+    assert 0 < u.sign_p <= 1
+    assert rows["goal_error"].subjects == 3  # a fallen validation's goal error is failed too
+    # The last training episodes did not fall: all four pairs count there.
+    assert rows["U_last"].subjects == 4 and rows["U_last"].a_fell == 0
+    assert rows["goal_jump"].difference == pytest.approx(0.0)
+
+
+def test_the_sign_test_of_ten_wins_and_no_loss_is_two_halves_to_the_tenth():
+    from learning.study.pooling import PairedDifference  # noqa: F401 (the row type)
+    sessions = []
+    for k in range(10):
+        sessions += [_session("evl", 0, k, 1.0), _session("bayes", 0, k, 2.0)]
+    u = {r.metric: r for r in paired_differences(sessions, "evl", "bayes")}["U"]
+    assert u.sign_p == pytest.approx(2 * 0.5**10)

@@ -130,20 +130,49 @@ def test_memory_keeps_the_newest_episodes_only():
     assert model.reward.episodes == 5
 
 
-def test_a_posterior_memory_of_zero_reads_the_latest_episode_only_while_the_features_keep_the_history():
-    rng = np.random.default_rng(5)
-    episodes = [dwelling_episode(rng, place) for place in [(-0.15, 0.05)] * 3 + [(0.15, -0.05)]]
-    latest_only, remembering, fresh = (
-        EvlModel(WALLED, posterior_memory=0), EvlModel(WALLED), EvlModel(WALLED)
-    )
+def _four_episodes(seed: int) -> list[np.ndarray]:
+    """Three episodes at one place, then one at another: the latest misleads."""
+    rng = np.random.default_rng(seed)
+    return [dwelling_episode(rng, place) for place in [(-0.15, 0.05)] * 3 + [(0.15, -0.05)]]
+
+
+def test_bayes_by_default_is_the_latest_episodes_posterior_alone():
+    episodes = _four_episodes(5)
+    bayes, fresh = EvlModel(WALLED, "bayes"), EvlModel(WALLED, "bayes")
     for episode in episodes:
-        latest_only.update(episode, DT)
-        remembering.update(episode, DT)
+        bayes.update(episode, DT)
     fresh.update(episodes[-1], DT)
-    np.testing.assert_allclose(latest_only.posterior.mode, fresh.posterior.mode, atol=1e-3)
-    assert not np.allclose(latest_only.posterior.mode, remembering.posterior.mode, atol=1e-2)
-    for name in FEATURE_NAMES:
-        np.testing.assert_allclose(latest_only.reward.features[name], remembering.reward.features[name])
+    np.testing.assert_allclose(bayes.posterior.mode, fresh.posterior.mode, atol=1e-3)
+    np.testing.assert_allclose(bayes.reward.values, fresh.reward.values, rtol=1e-3, atol=1e-3)
+    assert bayes.reward.features == {}
+
+
+def test_evl_by_default_is_that_same_posterior_plus_h1_to_h4_over_the_remembered_history():
+    episodes = _four_episodes(5)
+    evl, bayes, latest_only = EvlModel(WALLED, "evl"), EvlModel(WALLED, "bayes"), EvlModel(WALLED, "evl", memory=0)
+    for episode in episodes:
+        for model in (evl, bayes, latest_only):
+            model.update(episode, DT)
+    np.testing.assert_allclose(evl.posterior.mode, bayes.posterior.mode, atol=1e-3)
+    # The features remember: their mass sits mostly where three of the four episodes dwelt.
+    x = WALLED.x_centers
+    assert evl.reward.features["H2"][x < 0].sum() > 0.6
+    # The latest-only ablation's features see the last episode alone.
+    assert latest_only.reward.features["H2"][x < 0].sum() < 0.1
+    assert not np.allclose(evl.reward.values, bayes.reward.values)
+
+
+def test_the_full_memory_ablation_learns_the_posterior_from_every_remembered_episode():
+    episodes = _four_episodes(5)
+    full, latest = EvlModel(WALLED, "bayes", posterior_memory=None), EvlModel(WALLED, "bayes")
+    for episode in episodes:
+        full.update(episode, DT)
+        latest.update(episode, DT)
+    # Three episodes at x = -0.15 outweigh the latest at +0.15 in the full-memory posterior.
+    def peak_x(model: EvlModel) -> float:
+        return float(WALLED.x_centers[np.unravel_index(np.argmax(model.posterior.distribution), WALLED.shape)[0]])
+
+    assert peak_x(full) < 0 < peak_x(latest)
 
 
 @pytest.mark.parametrize("posterior_memory", [-1, 51])

@@ -47,6 +47,19 @@ positive_int = _int_at_least(1, "a positive integer")
 non_negative_int = _int_at_least(0, "an integer >= 0")
 
 
+_UNSET = object()  # an option not given on the command line, where None has a meaning
+
+
+def posterior_memory(text: str) -> int | None:
+    """An argument type: an integer >= 0, or ``all`` (None: every remembered episode)."""
+    if text == "all":
+        return None
+    try:
+        return non_negative_int(text)
+    except argparse.ArgumentTypeError:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 0 or 'all', got {text!r}") from None
+
+
 def finite_float(name: str, valid: Callable[[float], bool]):
     """An argument type: a finite float for which ``valid`` holds; ``name`` describes the
     valid values in the error (e.g. "a finite number > 0")."""
@@ -71,7 +84,7 @@ share = finite_float("a share in [0, 1]", lambda value: 0 <= value <= 1)
 
 def add_learner_arguments(parser: argparse.ArgumentParser) -> None:
     """Adds the learner's options of a session: ``--no-goal-frame``, ``--policies``,
-    ``--posterior-memory``, ``--rehearsal-steps`` and ``--reward-shape``."""
+    ``--memory``, ``--posterior-memory``, ``--rehearsal-steps`` and ``--reward-shape``."""
     parser.add_argument(
         "--no-goal-frame", dest="goal_frame", action="store_false",
         help="show evl/bayes policies the plain observation, not the ball relative "
@@ -83,9 +96,15 @@ def add_learner_arguments(parser: argparse.ArgumentParser) -> None:
         "scripts/pretrain_fixed.py --out writes them (default: assets/policies)",
     )
     parser.add_argument(
-        "--posterior-memory", type=non_negative_int, metavar="K",
-        help="earlier episodes the SMBI posterior learns from, of the 50 remembered "
-        "(default: all; 0: the latest episode's posterior only, the features keep the history)",
+        "--memory", type=non_negative_int, metavar="K",
+        help="earlier episodes the EVL model remembers besides the latest (default: 50; "
+        "0: the latest-only ablation, posterior and features from the latest episode alone)",
+    )
+    parser.add_argument(
+        "--posterior-memory", type=posterior_memory, metavar="K|all",
+        help="earlier episodes the SMBI posterior learns from, of those remembered (default: "
+        "0, the paper's methods: bayes is the latest episode's posterior, evl adds H1-H4 over "
+        "the history; all: the full-memory ablation)", default=_UNSET,
     )
     parser.add_argument(
         "--rehearsal-steps", type=non_negative_int, metavar="N",
@@ -103,10 +122,13 @@ def learner_options(args: argparse.Namespace) -> dict:
     """The learner's options given on the command line, by their config field names."""
     given = {
         "goal_frame": args.goal_frame, "policies": args.policies,
-        "posterior_memory": args.posterior_memory, "rehearsal_steps": args.rehearsal_steps,
+        "memory": args.memory, "rehearsal_steps": args.rehearsal_steps,
         "reward_shape": args.reward_shape,
     }
-    return {k: v for k, v in given.items() if v is not None}
+    options = {k: v for k, v in given.items() if v is not None}
+    if args.posterior_memory is not _UNSET:
+        options["posterior_memory"] = args.posterior_memory  # None is "all"
+    return options
 
 
 def rehearsal_summary(sessions: list[dict]) -> str:

@@ -2,7 +2,8 @@
 
     twin experiment --boards walled open --methods evl bayes fixed --subjects 15 --out DIR
         [--workers W] [--ray ADDRESS] [--quick] [--iterations K] [--seed S | --seeds S ...]
-        [--no-goal-frame] [--policies DIR] [--posterior-memory K] [--rehearsal-steps N]
+        [--no-goal-frame] [--policies DIR] [--memory K] [--posterior-memory K|all]
+        [--rehearsal-steps N]
         [--reward-shape log|eq10] [--meshcat [--view-session BOARD/METHOD/SUBJECT]]
 
 Writes Table II (``table.md``, ``results.json``), the figures and every session's files

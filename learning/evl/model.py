@@ -2,9 +2,10 @@
 
 After each episode the model remembers the episode's ball trajectory (with at most
 ``memory`` earlier ones, the oldest forgotten first), updates the SMBI posterior from
-the remembered episodes (line 5, warm-started from the previous posterior; only the
-newest ``posterior_memory`` + 1 if that is given), the guidance
-features H1-H4 (line 8, "evl" only) and the evolving reward (line 9)::
+the newest ``posterior_memory`` + 1 remembered episodes (line 5, warm-started from the
+previous posterior; by default the latest episode alone, the paper's Bayes), the guidance
+features H1-H4 over all remembered episodes (line 8, "evl" only) and the evolving reward
+(line 9)::
 
     model = EvlModel(StateGrid.from_extent(meta["board_extent"]))
     reward = model.reward                 # before any episode: the prior
@@ -55,9 +56,10 @@ class EvlModel:
         method: "evl" (posterior and guidance features) or "bayes" (posterior only).
         memory: Number of earlier episodes remembered besides the newest one.
         posterior_memory: Number of those earlier episodes the SMBI posterior learns from
-            (the newest ones); None: all ``memory``. 0 reads the paper's remark that a pure
-            Bayesian method "is highly dependent on the online sample" literally: the
-            posterior of the latest episode alone, while the features keep the history.
+            (the newest ones); None: all ``memory`` (the full-memory ablation). The default
+            0 is the paper's pure Bayesian method, "highly depended on the online sample":
+            the posterior of the latest episode alone, while the features ("evl") keep the
+            history. docs/model.md quotes the paper for each reading.
         smbi: The goal model; default ``Smbi(grid)``.
         features: The guidance features; default ``GuidanceFeatures(grid)``.
         weights: The weights of Eq. 10; default the paper's Table I.
@@ -68,7 +70,7 @@ class EvlModel:
         grid: StateGrid,
         method: str = "evl",
         memory: int = 50,
-        posterior_memory: int | None = None,
+        posterior_memory: int | None = 0,
         smbi: Smbi | None = None,
         features: GuidanceFeatures | None = None,
         weights: RewardWeights | None = None,

@@ -22,7 +22,10 @@ Outputs in the experiment folder::
 
 Table II and the final ``U`` come from the validation episodes (one per subject), as
 mean +- standard deviation over the subjects, next to :func:`goal_error` (how far the
-validation's goal position is from where the subject meant the ball to go).
+validation's goal position is from where the subject meant the ball to go) and the final
+U of the last training episode. The fall rule (docs/experiment.md) holds throughout: a
+fallen episode's U, L, delta, sigma, phi and goal error are failed, left out of the means
+and counted beside them, and in a pair of methods the one whose episode fell loses.
 """
 
 from __future__ import annotations
@@ -81,6 +84,7 @@ class ExperimentConfig:
         seed: Seeds the population and the sessions.
         goal_frame: See :class:`learning.study.session.SessionConfig`.
         policies: See :class:`learning.study.session.SessionConfig`.
+        memory: See :class:`learning.study.session.SessionConfig`.
         posterior_memory: See :class:`learning.study.session.SessionConfig`.
         rehearsal_steps: See :class:`learning.study.session.SessionConfig`.
         reward_shape: See :class:`learning.study.session.SessionConfig`.
@@ -95,7 +99,8 @@ class ExperimentConfig:
     seed: int = 0
     goal_frame: bool = True
     policies: str | None = None
-    posterior_memory: int | None = None
+    memory: int = 50
+    posterior_memory: int | None = 0
     rehearsal_steps: int = 0
     reward_shape: str = "log"
 
@@ -127,7 +132,7 @@ class ExperimentConfig:
                 board, method, subject, seed=self.seed, iterations=self.iterations,
                 steps=self.steps, validation_steps=self.validation_steps,
                 goal_frame=self.goal_frame, policies=self.policies,
-                posterior_memory=self.posterior_memory,
+                memory=self.memory, posterior_memory=self.posterior_memory,
                 rehearsal_steps=self.rehearsal_steps, reward_shape=self.reward_shape,
             )
             for board in self.boards
@@ -159,11 +164,13 @@ def session_key(config: SessionConfig) -> str:
     return f"{config.board}/{config.method}/{config.subject}"
 
 
-def mean_std(values: Sequence[float]) -> tuple[float, float]:
-    """Mean and (population) standard deviation; NaN for no values."""
-    if len(values) == 0:
+def mean_std(values: Sequence[float | None]) -> tuple[float, float]:
+    """Mean and (population) standard deviation of the values that are not failed (None,
+    NaN); NaN for none."""
+    a = np.array([np.nan if v is None else v for v in values], dtype=float)
+    a = a[np.isfinite(a)]
+    if a.size == 0:
         return float("nan"), float("nan")
-    a = np.asarray(values, dtype=float)
     return float(a.mean()), float(a.std())
 
 
@@ -173,8 +180,8 @@ def goal_error(row: dict[str, Any]) -> float:
     Not one of the paper's metrics (its subjects could not say where they aimed); a
     simulated subject can, so this says whether the cooperation went where the human meant.
     """
-    if row.get("intended_goal") is None:
-        return float("nan")
+    if row.get("intended_goal") is None or row.get("fell"):
+        return float("nan")  # a fallen episode's goal error is failed (the fall rule)
     return float(np.hypot(row["mu_x"] - row["intended_goal"][0], row["mu_y"] - row["intended_goal"][1]))
 
 
@@ -189,6 +196,8 @@ def summarize(sessions: Sequence[dict[str, Any]]) -> dict[str, Any]:
             rows = cell.pop("_rows")
             for name in (*TABLE_METRICS, "U"):
                 cell[name] = mean_std([r["validation"][name] for r in rows])
+            cell["U_last"] = mean_std([r["iterations"][-1]["U"] for r in rows])
+            cell["last_fell"] = sum(bool(r["iterations"][-1]["fell"]) for r in rows)
             cell["goal_error"] = mean_std([goal_error(r["validation"]) for r in rows])
             cell["subjects"] = len(rows)
             cell["iterations"] = mean_std([len(r["iterations"]) for r in rows])
@@ -207,13 +216,26 @@ def summarize(sessions: Sequence[dict[str, Any]]) -> dict[str, Any]:
 
 # Which way is better for each metric: -1 lower (U, L, sigma), +1 higher (delta, phi).
 BETTER: dict[str, int] = {"U": -1, "L": -1, "delta": 1, "sigma": -1, "phi": 1}
+
+
+def paired_outcome(a: float | None, b: float | None, a_fell: bool, b_fell: bool, sign: int) -> int | None:
+    """One subject's pair under the fall rule: +1 if ``a`` is better, -1 if ``b`` is, 0 a
+    tie, None if neither can be judged (both fell, or a value is missing). The method whose
+    episode fell loses; ``sign`` is :data:`BETTER`'s (-1: lower is better)."""
+    if a_fell or b_fell:
+        return None if a_fell and b_fell else (-1 if a_fell else 1)
+    if a is None or b is None or not (np.isfinite(a) and np.isfinite(b)):
+        return None
+    return int(np.sign(sign * (a - b)))
 PAIRS: tuple[tuple[str, str], ...] = (("evl", "bayes"), ("bayes", "fixed"), ("evl", "fixed"))
 
 
 def paired_wins(sessions: Sequence[dict[str, Any]]) -> dict[str, dict[str, dict[str, list[int]]]]:
     """Per board and method pair ``a>b``: for each metric, [subjects where a's validation
-    is better than b's, subjects both ran]. Subject k is the same person for every method,
-    so this reads the ordering subject by subject, where the means mix people.
+    is better than b's, subjects judged] under the fall rule (:func:`paired_outcome`: a
+    fallen validation loses, two fallen ones are not judged). Subject k is the same person
+    for every method, so this reads the ordering subject by subject, where the means mix
+    people.
     """
     validation = {
         (s["config"]["board"], s["config"]["method"], s["config"]["subject"]): s["validation"]
@@ -229,11 +251,15 @@ def paired_wins(sessions: Sequence[dict[str, Any]]) -> dict[str, dict[str, dict[
                 continue
             cell = wins.setdefault(board, {})[f"{a}>{b}"] = {}
             for name, sign in BETTER.items():
-                better = sum(
-                    sign * (validation[(board, a, k)][name] - validation[(board, b, k)][name]) > 0
+                outcomes = [
+                    paired_outcome(
+                        validation[(board, a, k)][name], validation[(board, b, k)][name],
+                        bool(validation[(board, a, k)]["fell"]), bool(validation[(board, b, k)]["fell"]), sign,
+                    )
                     for k in subjects
-                )
-                cell[name] = [int(better), len(subjects)]
+                ]
+                judged = [o for o in outcomes if o is not None]
+                cell[name] = [sum(o > 0 for o in judged), len(judged)]
     return wins
 
 
@@ -241,23 +267,32 @@ def markdown_table(summary: dict[str, Any], paper: bool = True) -> str:
     """Table II and the final U as Markdown, with the paper's values beside ours if asked."""
     table = summary["table"]
     lines = [
-        "| Board | Method | L [m] | delta | sigma [deg] | phi | final U [m] | goal error [m] | iterations | stopped | fell (validation) |",
-        "|---|---|---|---|---|---|---|---|---|---|---|",
+        "| Board | Method | final U, last training [m] | fell | final U, validation [m] | fell | "
+        "goal error [m] | L [m] | delta | sigma [deg] | phi | iterations | stopped |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for board in table:
         for method, cell in table[board].items():
             fmt = lambda name, d=2: f"{cell[name][0]:.{d}f} ± {cell[name][1]:.{d}f}"  # noqa: E731
+            n = cell["subjects"]
+            last = f"{fmt('U_last', 1)} | {cell['last_fell']}/{n}" if "U_last" in cell else "- | -"
             lines.append(
-                f"| {board} | {method} | {fmt('L')} | {fmt('delta')} | {fmt('sigma', 1)} | "
-                f"{fmt('phi')} | {fmt('U', 1)} | {fmt('goal_error', 3)} | {fmt('iterations', 1)} | "
-                f"{cell['stopped']}/{cell['subjects']} | {cell['validation_fell']}/{cell['subjects']} |"
+                f"| {board} | {method} | {last} | {fmt('U', 1)} | {cell['validation_fell']}/{n} | "
+                f"{fmt('goal_error', 3)} | {fmt('L')} | {fmt('delta')} | {fmt('sigma', 1)} | "
+                f"{fmt('phi')} | {fmt('iterations', 1)} | {cell['stopped']}/{n} |"
             )
+    lines += [
+        "",
+        "Means and standard deviations over the subjects whose episode did not fall; a fallen "
+        "episode's U, L, delta, sigma, phi and goal error are failed (the fall rule, "
+        "docs/experiment.md), counted in the fell columns.",
+    ]
     wins = summary.get("paired_wins", {})
     if wins:
         lines += [
             "",
             "Subjects for whom the first method's validation is better (lower U, L, sigma; "
-            "higher delta, phi):",
+            "higher delta, phi; a fallen validation loses, two fallen ones are not counted):",
             "",
             "| Board | Methods | U | L | delta | sigma | phi |",
             "|---|---|---|---|---|---|---|",

@@ -7,6 +7,8 @@ folders' reward maps and validation recordings.
 
 from __future__ import annotations
 
+import warnings
+
 from pathlib import Path
 from typing import Any
 
@@ -96,8 +98,10 @@ def specificity(report: dict[str, Any], path: Path) -> Path:
             u = np.array([
                 [s["iterations"][min(k, len(s["iterations"]) - 1)]["U"] for k in range(n)]
                 for s in sessions
-            ])
-            mean, std = u.mean(axis=0), u.std(axis=0)
+            ], dtype=float)  # a fallen episode's U is failed (None -> NaN), left out
+            with np.errstate(invalid="ignore"), warnings.catch_warnings():
+                warnings.simplefilter("ignore", RuntimeWarning)  # an iteration where all fell
+                mean, std = np.nanmean(u, axis=0), np.nanstd(u, axis=0)
             x = np.arange(1, n + 1)
             color = METHOD_COLORS.get(method, "black")
             ax.plot(x, mean, color=color, label=method)

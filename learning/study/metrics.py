@@ -142,3 +142,29 @@ def episode_metrics(episode: Any, rho_max: float | None = None) -> dict[str, flo
         "sigma": human_effort(episode["human_action"]),
         "phi": agreement(episode["human_action"], episode["action"]),
     }
+
+
+# The fall rule (docs/experiment.md, declared before the runs): these metrics of an
+# episode in which the ball fell are failed, never the sums over the steps that ran
+# (those shrink with an early fall, so a fall would score well).
+FAILED_IF_FELL: tuple[str, ...] = ("U", "L", "delta", "sigma", "phi")
+
+
+def with_fall_rule(metrics: Mapping[str, float], fell: bool) -> dict[str, Any]:
+    """``metrics`` (of :func:`episode_metrics`) under the fall rule: for a fallen episode
+    each of :data:`FAILED_IF_FELL` is None (failed), and the values over the steps that ran
+    are kept under ``"ran"`` for the record; the goal position ``mu`` stays."""
+    out: dict[str, Any] = dict(metrics)
+    if fell:
+        out["ran"] = {name: metrics[name] for name in FAILED_IF_FELL}
+        out.update({name: None for name in FAILED_IF_FELL})
+    return out
+
+
+def goal_jump(iterations: Sequence[Mapping[str, Any]]) -> float:
+    """The goal's mean jump [m] between successive training episodes of a session: the
+    distance between their goal positions (Eq. 11), averaged; NaN for one episode."""
+    mu = np.array([[row["mu_x"], row["mu_y"]] for row in iterations], dtype=float)
+    if len(mu) < 2:
+        return float("nan")
+    return float(np.linalg.norm(np.diff(mu, axis=0), axis=1).mean())

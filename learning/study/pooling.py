@@ -10,7 +10,11 @@ their validation metrics, ``a - b`` per (seed, subject), here pooled over the
 
 Each row gives both means, the mean difference and its standard error (the standard
 deviation of the differences over the square root of their number), so whether a gap
-as large as the paper's is within the noise can be read off.
+as large as the paper's is within the noise can be read off, and a two-sided sign test.
+
+The fall rule (docs/experiment.md) holds: a pair in which one method's episode fell is a
+loss of that method (in the "better" count and the sign test) and is left out of the mean
+difference; a pair in which both fell is left out of both. Falls are counted per method.
 
 A session is named by its method and any learner option of its run that is not the
 default (:func:`session_label`), e.g. ``bayes[posterior_memory=0]``, so a variant from a
@@ -27,14 +31,25 @@ from typing import Any, Sequence
 
 import numpy as np
 
+from scipy import stats
+
 from learning.errors import InvalidParameterError
-from learning.study.experiment import BETTER, goal_error
+from learning.study.experiment import BETTER, goal_error, paired_outcome
+from learning.study.metrics import goal_jump
 from learning.study.session import SessionConfig
 
-# Metrics compared: the validation's Table II metrics, its final U and goal error, and
-# the number of training episodes before the subject stopped.
-POOLED_METRICS: tuple[str, ...] = ("U", "L", "delta", "sigma", "phi", "goal_error", "iterations")
-_LOWER_IS_BETTER = {name for name, sign in BETTER.items() if sign < 0} | {"goal_error", "iterations"}
+# Metrics compared (docs/experiment.md's endpoints): the final U of the last training
+# episode and of the validation, the validation's goal error, its Table II metrics, the
+# training episodes before the subject stopped and the goal's jump between them.
+POOLED_METRICS: tuple[str, ...] = (
+    "U_last", "U", "goal_error", "L", "delta", "sigma", "phi", "iterations", "goal_jump",
+)
+_LOWER_IS_BETTER = {name for name, sign in BETTER.items() if sign < 0} | {
+    "U_last", "goal_error", "iterations", "goal_jump",
+}
+# Which episode's fall fails a metric: the last training episode's, the validation's, or
+# none (the session's own measures).
+_FELL_KEY = {"U_last": "last_fell", **{name: "fell" for name in (*BETTER, "goal_error")}}
 # The options of a session that change the learner (not who or where it cooperates).
 LEARNER_OPTIONS: tuple[str, ...] = (
     "goal_frame", "policies", "memory", "posterior_memory", "rehearsal_steps", "reward_shape",
@@ -64,9 +79,13 @@ class PairedDifference:
         mean_b: Mean of ``b``.
         difference: Mean of ``a - b``.
         standard_error: Standard error of ``difference`` (NaN for one subject).
-        a_better: Subjects for whom ``a`` is strictly better.
-        subjects: Subjects both methods ran with a finite value of the metric.
+        a_better: Subjects for whom ``a`` is strictly better (a fall of ``b``'s counts).
+        subjects: Subjects judged: both with a finite value, or exactly one fallen.
         skipped: Subjects both ran whose value (of ``a`` or ``b``) is NaN or infinite, left out.
+        a_fell: Pairs decided by a fall of ``a``'s episode alone (a loss of ``a``).
+        b_fell: Pairs decided by a fall of ``b``'s alone.
+        both_fell: Pairs in which both fell, left out.
+        sign_p: Two-sided sign test of ``a`` better against ``b`` better (ties left out).
     """
 
     board: str
@@ -78,6 +97,10 @@ class PairedDifference:
     a_better: int
     subjects: int
     skipped: int = 0
+    a_fell: int = 0
+    b_fell: int = 0
+    both_fell: int = 0
+    sign_p: float = float("nan")
 
 
 def load_sessions(paths: Sequence[str | os.PathLike[str]]) -> list[dict[str, Any]]:
@@ -111,7 +134,7 @@ def load_sessions(paths: Sequence[str | os.PathLike[str]]) -> list[dict[str, Any
                 missing = [f"validation {m}" for m in _VALIDATION_KEYS if m not in validation]
             else:
                 missing = ["validation"]
-            missing += [] if isinstance(session.get("iterations"), list) else ["iterations"]
+            missing += [] if isinstance(session.get("iterations"), list) and session["iterations"] else ["iterations"]
             if missing:
                 raise InvalidParameterError(
                     f"{path}: the session of board {key[0]!r}, seed {key[1]}, subject {key[2]}, method "
@@ -150,20 +173,31 @@ def paired_differences(
         if not common:
             continue
         for metric in POOLED_METRICS:
+            fell_key = _FELL_KEY.get(metric)
+            fa = np.array([bool(fell_key and first[k][fell_key]) for k in common])
+            fb = np.array([bool(fell_key and second[k][fell_key]) for k in common])
             x = np.array([first[k][metric] for k in common])
             y = np.array([second[k][metric] for k in common])
-            finite = np.isfinite(x) & np.isfinite(y)
-            skipped = int(np.sum(~finite))
-            if not finite.any():
+            finite = np.isfinite(x) & np.isfinite(y) & ~fa & ~fb
+            skipped = int(np.sum(~finite & ~fa & ~fb))
+            sign = -1 if metric in _LOWER_IS_BETTER else 1
+            outcomes = [
+                o for o in (paired_outcome(x[i], y[i], fa[i], fb[i], sign) for i in range(len(common)))
+                if o is not None
+            ]
+            if not outcomes:
                 continue
-            x, y = x[finite], y[finite]
-            d = x - y
-            sign = -1.0 if metric in _LOWER_IS_BETTER else 1.0
+            wins, losses = sum(o > 0 for o in outcomes), sum(o < 0 for o in outcomes)
+            d = x[finite] - y[finite]
             rows.append(PairedDifference(
-                board=board, metric=metric, mean_a=float(x.mean()), mean_b=float(y.mean()),
-                difference=float(d.mean()),
+                board=board, metric=metric,
+                mean_a=float(x[finite].mean()) if d.size else float("nan"),
+                mean_b=float(y[finite].mean()) if d.size else float("nan"),
+                difference=float(d.mean()) if d.size else float("nan"),
                 standard_error=float(d.std(ddof=1) / np.sqrt(d.size)) if d.size > 1 else float("nan"),
-                a_better=int(np.sum(sign * d > 0)), subjects=int(d.size), skipped=skipped,
+                a_better=int(wins), subjects=len(outcomes), skipped=skipped,
+                a_fell=int(np.sum(fa & ~fb)), b_fell=int(np.sum(fb & ~fa)), both_fell=int(np.sum(fa & fb)),
+                sign_p=float(stats.binomtest(wins, wins + losses).pvalue) if wins + losses else float("nan"),
             ))
     if not rows:
         methods = sorted({m for _, m in values})
@@ -174,17 +208,33 @@ def paired_differences(
     return rows
 
 
+def _number(value: float, spec: str) -> str:
+    """``value`` formatted by ``spec``; "-" where there is none (NaN: one pair for a
+    standard error, every pair decided by a fall for a mean, every pair a tie for the sign
+    test)."""
+    return format(value, spec) if np.isfinite(value) else "-"
+
+
 def markdown(rows: Sequence[PairedDifference], a: str, b: str) -> str:
     """The rows as a Markdown table."""
     lines = [
-        f"| Board | Metric | {a} | {b} | {a} - {b} (± standard error) | {a} better |",
-        "|---|---|---|---|---|---|",
+        f"| Board | Metric | {a} | {b} | {a} - {b} (± standard error) | {a} better | sign test p "
+        f"| fell: {a} only / {b} only / both |",
+        "|---|---|---|---|---|---|---|---|",
     ]
     for r in rows:
+        falls = f"{r.a_fell} / {r.b_fell} / {r.both_fell}" if r.metric in _FELL_KEY else "-"
         lines.append(
-            f"| {r.board} | {r.metric} | {r.mean_a:.3g} | {r.mean_b:.3g} | "
-            f"{r.difference:+.3g} ± {r.standard_error:.2g} | {r.a_better}/{r.subjects} |"
+            f"| {r.board} | {r.metric} | {_number(r.mean_a, '.3g')} | {_number(r.mean_b, '.3g')} | "
+            f"{_number(r.difference, '+.3g')} ± {_number(r.standard_error, '.2g')} | "
+            f"{r.a_better}/{r.subjects} | {_number(r.sign_p, '.2g')} | {falls} |"
         )
+    lines += [
+        "",
+        "Means and differences over the pairs in which neither episode fell; a pair in which "
+        "one fell is a loss of that method (the fall rule, docs/experiment.md). U_last: the "
+        "last training episode's final U; U: the validation's.",
+    ]
     skipped = [f"{r.board} {r.metric} {r.skipped}" for r in rows if r.skipped]
     if skipped:
         lines.append("")
@@ -198,9 +248,14 @@ def _key(session: dict[str, Any]) -> tuple:
 
 
 def _metrics(session: dict[str, Any]) -> dict[str, float]:
-    validation = session["validation"]
-    # JSON null (a metric that could not be computed) counts as NaN, left out with a count.
-    row = {name: float("nan") if validation[name] is None else float(validation[name]) for name in BETTER}
+    validation, last = session["validation"], session["iterations"][-1]
+    # JSON null (failed by a fall, or not computable) counts as NaN; falls are flagged.
+    row: dict[str, Any] = {
+        name: float("nan") if validation[name] is None else float(validation[name]) for name in BETTER
+    }
+    row["U_last"] = float("nan") if last["U"] is None else float(last["U"])
     row["goal_error"] = goal_error(validation)
     row["iterations"] = float(len(session["iterations"]))
+    row["goal_jump"] = goal_jump(session["iterations"])
+    row["fell"], row["last_fell"] = bool(validation.get("fell")), bool(last.get("fell"))
     return row

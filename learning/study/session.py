@@ -51,7 +51,7 @@ from learning.errors import InvalidParameterError
 from learning.evl.model import EvlModel, check_posterior_memory
 from learning.agent.goal_frame import GoalFrame, map_peak
 from learning.evl.grid import StateGrid
-from learning.study.metrics import episode_metrics
+from learning.study.metrics import episode_metrics, with_fall_rule
 from learning.agent.ppo import PPOConfig, check_ppo_file, load_ppo
 from learning.agent.rehearsal import Rehearsal, check_rehearsal_steps
 from learning.evl.reward import METHODS as REWARD_METHODS
@@ -122,8 +122,10 @@ class SessionConfig:
         steps: Control steps per training episode.
         validation_steps: Control steps of the validation episode.
         memory: Earlier episodes the EVL model remembers.
-        posterior_memory: Of those, how many the SMBI posterior learns from; None: all
-            (see :class:`learning.evl.model.EvlModel`).
+        posterior_memory: Of those, how many the SMBI posterior learns from; 0 (the
+            default, the paper's methods): the latest episode's posterior, for ``bayes``
+            alone and for ``evl`` with H1-H4 over all remembered episodes; None: all of
+            them (the full-memory ablation; see :class:`learning.evl.model.EvlModel`).
         goal_frame: ``evl`` and ``bayes`` show the policy the ball relative to the peak of
             the latest reward map (:mod:`learning.agent.goal_frame`); False shows it the twin's
             observation as is, so only PPO's updates can move the goal.
@@ -145,7 +147,7 @@ class SessionConfig:
     steps: int = 800
     validation_steps: int = 800
     memory: int = 50
-    posterior_memory: int | None = None
+    posterior_memory: int | None = 0
     goal_frame: bool = True
     policies: str | None = None
     ppo: PPOConfig = PPOConfig()
@@ -300,7 +302,7 @@ def _summary(episode: Episode, human: Human) -> dict[str, Any]:
     goal = human.intended_goal
     return {
         "iteration": int(episode.meta["episode"]),
-        **episode_metrics(episode),
+        **with_fall_rule(episode_metrics(episode), bool(episode.meta["fell"])),
         "steps": int(episode.meta["steps_run"]),
         "fell": bool(episode.meta["fell"]),
         "stopped": bool(episode.meta["stopped"]),
