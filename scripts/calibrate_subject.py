@@ -41,28 +41,13 @@ import numpy as np
 
 import twin
 from control.dwell import PLACE_RADIUS, dwell_peak, dwell_place, recalls
-from control.subject import G_BALL
 from learning.study.metrics import goal_specificity
 from twin.humans import make_subject
-from twin.policies import level_command
+from twin.policies import hold_ball_at, level_command
 from twin.scene import BOARDS, load_model
 
 DT = 0.05
 Policy = Callable[[dict], np.ndarray]
-
-
-def hold_at(place: np.ndarray) -> Policy:
-    """A partner that steers the ball to ``place`` [m] (PD on the ball through the tilt);
-    the same as ``tests/test_subject.py``'s."""
-    q = np.asarray(place, dtype=float)
-
-    def act(observation: dict) -> np.ndarray:
-        p, v = observation["ball_position"], observation["ball_velocity"]
-        accel = np.clip(2.25 * (q - p) - 3.0 * v, -1.2, 1.2)
-        tilt = np.array([-np.arcsin(accel[1] / G_BALL), np.arcsin(accel[0] / G_BALL)])
-        return np.clip(5.0 * (tilt - observation["board_angles"]), -1.0, 1.0)
-
-    return act
 
 
 def partner(name: str, board: str) -> Policy:
@@ -71,7 +56,7 @@ def partner(name: str, board: str) -> Policy:
     if name == "mirror":
         return lambda observation: np.asarray(observation["human_action"])
     if name == "hold":
-        return hold_at(load_model(board)[1].p_board_ball_start[:2])
+        return hold_ball_at(load_model(board)[1].p_board_ball_start[:2])
     raise ValueError(f"Unknown partner {name!r}; valid: level, mirror, hold.")
 
 

@@ -2,7 +2,8 @@
 
 Partners used here (robot policies): ``level`` holds the board level (passive),
 ``mirror`` copies the subject's last command (helpful: the board goes where the subject's
-hand goes), and :func:`hold_at` steers the ball to one place of its own choosing.
+hand goes), and :func:`twin.policies.hold_ball_at` steers the ball to one place of its own
+choosing.
 """
 
 from __future__ import annotations
@@ -18,27 +19,14 @@ from cli.main import main
 from control.belief import BeliefParameters, GoalBelief
 from control.errors import InputError
 from control.goal import BoardSides, GoalRegion
-from control.subject import ACCEPT_COMFORT, G_BALL, STOP_AFTER, SimulatedHuman
+from control.subject import ACCEPT_COMFORT, STOP_AFTER, SimulatedHuman
 from learning.study.metrics import goal_specificity
 from twin.humans import make_human, make_subject, population
-from twin.policies import level_command
+from twin.policies import hold_ball_at, level_command
 from twin.scene import load_model
 
 DT = 0.05
 pytestmark = pytest.mark.timeout(120)
-
-
-def hold_at(place: tuple[float, float]):
-    """A partner that steers the ball to ``place`` [m] (PD on the ball through the tilt)."""
-    q = np.asarray(place)
-
-    def act(observation) -> np.ndarray:
-        p, v = observation["ball_position"], observation["ball_velocity"]
-        accel = np.clip(2.25 * (q - p) - 3.0 * v, -1.2, 1.2)
-        tilt = np.array([-np.arcsin(accel[1] / G_BALL), np.arcsin(accel[0] / G_BALL)])
-        return np.clip(5.0 * (tilt - observation["board_angles"]), -1.0, 1.0)
-
-    return act
 
 
 PARTNERS = {
@@ -64,7 +52,7 @@ def session(
 ) -> tuple[SimulatedHuman, tuple[EpisodeLog, ...]]:
     """One session of subject ``index`` with ``partner``; shared by the tests that read it."""
     subject = make_subject(index, board, seed=0)
-    policy = hold_at(partner) if isinstance(partner, tuple) else PARTNERS[partner]()
+    policy = hold_ball_at(partner) if isinstance(partner, tuple) else PARTNERS[partner]()
     env = twin.load(board, seed=0, human=subject, steps=steps)
     logs = []
     for _ in range(episodes):

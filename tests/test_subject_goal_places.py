@@ -3,7 +3,7 @@ candidate places, episodes spent trying or retreating to one it does not aim at,
 left and chosen again later, and yields that do not last.
 
 Partners here never learn: ``mirror`` copies the subject's last command (helpful),
-``level`` holds the board level, :func:`hold_at` keeps the ball at one place.
+``level`` holds the board level, :func:`twin.policies.hold_ball_at` keeps the ball at one place.
 """
 
 from __future__ import annotations
@@ -17,24 +17,11 @@ import pytest
 import twin
 from control.dwell import PLACE_RADIUS, dwell_peak, dwell_place, recalls
 from control.goal import CANDIDATE_SEPARATION, PREFERENCE_FLOOR
-from control.subject import G_BALL, SimulatedHuman
+from control.subject import SimulatedHuman
 from twin.humans import make_subject, population
-from twin.policies import level_command
+from twin.policies import hold_ball_at, level_command
 
 pytestmark = pytest.mark.timeout(180)
-
-
-def hold_at(place) -> callable:
-    """A partner that steers the ball to ``place`` [m] (PD on the ball through the tilt)."""
-    q = np.asarray(place, dtype=float)
-
-    def act(observation) -> np.ndarray:
-        p, v = observation["ball_position"], observation["ball_velocity"]
-        accel = np.clip(2.25 * (q - p) - 3.0 * v, -1.2, 1.2)
-        tilt = np.array([-np.arcsin(accel[1] / G_BALL), np.arcsin(accel[0] / G_BALL)])
-        return np.clip(5.0 * (tilt - observation["board_angles"]), -1.0, 1.0)
-
-    return act
 
 
 def mirror(observation) -> np.ndarray:
@@ -97,7 +84,7 @@ def test_a_scare_at_a_wall_sends_the_subject_to_its_safest_unaimed_place_for_its
     env = twin.load("walled", seed=0, human=subject, steps=300)
     # A partner that throws the ball at the far wall scares it.
     ts = env.reset()
-    thrower = hold_at((0.3, 0.0))
+    thrower = hold_ball_at((0.3, 0.0))
     retreat_started = None
     while not ts.last():
         ts = env.step(thrower(ts.observation))
@@ -142,11 +129,11 @@ def test_a_subject_held_where_it_does_not_want_the_ball_pushes_again_after_yield
     subject = make_subject(0, "open")
     start = subject.info.p_board_ball_start[:2]
     env = twin.load("open", seed=0, human=subject, steps=800)
-    _, effort = episode(env, subject, hold_at(start))
+    _, effort = episode(env, subject, hold_ball_at(start))
     assert subject.yields >= 1 and subject.reasserts >= 1
     gives_in = with_traits(make_subject(0, "open"), yield_hold=np.inf)
     env = twin.load("open", seed=0, human=gives_in, steps=800)
-    _, effort_giving_in = episode(env, gives_in, hold_at(start))
+    _, effort_giving_in = episode(env, gives_in, hold_ball_at(start))
     assert gives_in.reasserts == 0
     assert effort > effort_giving_in
     level = make_subject(0, "open")

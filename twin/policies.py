@@ -1,4 +1,5 @@
-"""Robot policies the run loop can drive without learning: level-holding and random.
+"""Robot policies the run loop can drive without learning: level-holding, holding the ball
+at a place, and random.
 
 A policy maps the task's observation to the robot's (roll, pitch) rate command in [-1, 1].
 Learned policies plug in through the same callable form: :func:`make_policy` also takes
@@ -8,11 +9,12 @@ the path of a stable-baselines3 PPO ``.zip`` trained on :class:`twin.BoardEnv`.
 from __future__ import annotations
 
 import os
-from typing import Callable, Mapping
+from typing import Callable, Mapping, Sequence
 
 import numpy as np
 
 from control.board import CONTROL_TIMESTEP, RATE_LIMIT
+from control.subject import G_BALL
 from twin.errors import AssetError, UnknownNameError
 
 Policy = Callable[[Mapping[str, np.ndarray]], np.ndarray]
@@ -21,6 +23,22 @@ Policy = Callable[[Mapping[str, np.ndarray]], np.ndarray]
 def level_command(observation: Mapping[str, np.ndarray], gain: float = 5.0) -> np.ndarray:
     """Rate command that brings the board's measured angles back to level [1/rad gain]."""
     return np.clip(-gain * np.asarray(observation["board_angles"], dtype=float), -1.0, 1.0)
+
+
+def hold_ball_at(place: Sequence[float]) -> Policy:
+    """A partner that steers the ball to ``place`` (x, y) [m] on the board: a PD law on the
+    ball (2.25 [1/s^2], 3 [1/s]) turned into a board tilt, and the tilt error into a rate
+    command. The subjects' calibration and tests use it as a partner that does not learn
+    and holds the ball where the subject may not want it."""
+    q = np.asarray(place, dtype=float)
+
+    def act(observation: Mapping[str, np.ndarray]) -> np.ndarray:
+        p, v = observation["ball_position"], observation["ball_velocity"]
+        accel = np.clip(2.25 * (q - p) - 3.0 * v, -1.2, 1.2)
+        tilt = np.array([-np.arcsin(accel[1] / G_BALL), np.arcsin(accel[0] / G_BALL)])
+        return np.clip(5.0 * (tilt - observation["board_angles"]), -1.0, 1.0)
+
+    return act
 
 
 def random_policy(seed: int | None = None) -> Policy:
