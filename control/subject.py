@@ -20,7 +20,8 @@ subject
   an episode's trajectory can mislead about where it will settle, and a place tried early,
   left and chosen again later is a recall;
 * yields for a while only: holding the ball where it does not want it keeps costing it
-  effort, and it pushes for its own goal again (:attr:`SimulatedHuman.reasserts`).
+  effort, and it pushes for its own goal again once the strain has eased or after
+  ``yield_hold`` at the latest (:attr:`SimulatedHuman.reasserts` counts both).
 
 One object is one session: :meth:`SimulatedHuman.reset` starts a new episode and keeps
 the belief; a new object is a new session. A subject is deterministic given (seed,
@@ -346,7 +347,10 @@ class SimulatedHuman(Human):
             self.yields += 1
             self._yielded_for = 0.0
         elif self.yielding and strain < RELEASE_SHARE * t.yield_strain:
+            # The strain eased (the hand went with the board): it pushes for its own goal
+            # again, so this end of a yield is a re-assert as well.
             self.yielding = False
+            self.reasserts += 1
         elif self.yielding:
             self._yielded_for += self.dt
             if self._yielded_for >= t.yield_hold:
