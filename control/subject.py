@@ -55,7 +55,10 @@ DISAGREEMENT_WEIGHT = 0.1  # goodness lost at DISAGREEMENT_STRAIN of hand-board 
 DISAGREEMENT_STRAIN = np.deg2rad(15.0)  # [rad]
 ACCEPT_COMFORT = 0.6  # comfort from which a place is acceptable to stop at
 STOP_AFTER = 8.0  # [s] no subject stops before this much of an episode
-STOP_SPREAD = 0.03  # [m] the subject stops only once its belief is this specific
+# The subject stops only once its belief has narrowed to this share of its spread at the
+# session's start (3 cm of the walled region's 11 cm): how sure is sure goes with how
+# general the goal was, so a small region does not end its sessions sooner.
+STOP_SPREAD_SHARE = 0.27
 STOP_CHECK = 5  # [steps] how often the subject asks itself whether to stop
 SETTLED_RADIUS = 0.04  # [m] the ball is at a target when this near it
 ALARM_SPEED = 0.01  # [m/s] slower than this the ball is not heading anywhere
@@ -143,6 +146,7 @@ class SimulatedHuman(Human):
                 temperature_half=traits.temperature_half,
             ),
         )
+        self._stop_spread = STOP_SPREAD_SHARE * self.belief.spread()  # [m]
         self.delay_steps = max(1, round(traits.reaction_delay / self.dt))
         self.reflex_steps = max(1, self.delay_steps // 2)
         self._kp = traits.natural_frequency**2
@@ -374,7 +378,7 @@ class SimulatedHuman(Human):
         self._stop = bool(
             np.max(np.linalg.norm(points - centre, axis=-1)) <= self.traits.stop_radius
             and self.comfort(centre) >= ACCEPT_COMFORT
-            and self.belief.spread() <= STOP_SPREAD
+            and self.belief.spread() <= self._stop_spread
         )
 
     def _wanted_tilt(self, seen: _Percept, quick: _Percept) -> tuple[np.ndarray, np.ndarray]:

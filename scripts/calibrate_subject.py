@@ -123,15 +123,17 @@ def _detour_session(job: tuple[str, str, int, int, int]) -> dict:
     }
 
 
-def detours(n: int, episodes: int, steps: int, workers: int) -> None:
+def detours(n: int, episodes: int, steps: int, workers: int, boards: tuple[str, ...] = BOARDS) -> None:
     import multiprocessing
 
-    jobs = [(b, name, i, episodes, steps) for b in BOARDS for name in ("level", "mirror") for i in range(n)]
+    jobs = [(b, name, i, episodes, steps) for b in boards for name in ("level", "mirror") for i in range(n)]
     with multiprocessing.Pool(workers) as pool:
         results = pool.map(_detour_session, jobs, chunksize=1)
     for b in BOARDS:
         for name in ("level", "mirror"):
             rows = [r for j, r in zip(jobs, results) if j[:2] == (b, name)]
+            if not rows:
+                continue
             away = [a for r in rows for a in r["away"]]
             print(
                 f"detours {b:6s} {name:6s}: dwell peak > 5 cm from the final goal in "
@@ -203,6 +205,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--only", choices=("reach", "yield", "session", "detours"), action="append")
     parser.add_argument("--workers", type=int, default=2, help="processes for the detours part")
+    parser.add_argument("--boards", nargs="+", choices=BOARDS, default=list(BOARDS), help="boards of the detours part")
     parser.add_argument("--subjects", type=int, default=15, help="population size (the paper's 15)")
     parser.add_argument("--episodes", type=int, default=6, help="episodes per session")
     parser.add_argument("--steps", type=int, default=400, help="steps per episode (0.05 s each)")
@@ -216,7 +219,7 @@ def main() -> None:
     if "session" in parts:
         sessions(args.subjects, args.episodes, args.steps)
     if "detours" in parts:
-        detours(args.subjects, args.episodes, args.steps, args.workers)
+        detours(args.subjects, args.episodes, args.steps, args.workers, tuple(args.boards))
     print(f"took {time.perf_counter() - start:.0f} s")
 
 
