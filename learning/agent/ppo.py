@@ -14,6 +14,7 @@ answer to a human's push it never saw in pretraining is not an extrapolation.
 from __future__ import annotations
 
 import dataclasses
+import json
 import os
 import zipfile
 from pathlib import Path
@@ -165,12 +166,39 @@ def load_ppo(path: str | os.PathLike[str], env: gym.Env | None = None, config: P
     """
     check_ppo_file(path)
     try:
-        model = PPO.load(path, env=env, device="cpu", **learning_kwargs(config))
+        model = PPO.load(
+            path, env=env, device="cpu", custom_objects=_moved_classes(path), **learning_kwargs(config)
+        )
     except Exception as exc:  # SB3 reports a bad file as ValueError, KeyError, RuntimeError...
         raise InvalidParameterError(
             f"Policy {str(path)!r} is not a loadable stable-baselines3 PPO for this board: {exc!r}"
         ) from exc
     return _quiet(model)
+
+
+def _moved_classes(path: str | os.PathLike[str]) -> dict[str, object]:
+    """SB3's ``custom_objects`` for a save whose ``policy_kwargs`` pickled this module's
+    :class:`BoardState` under a module path it no longer has (``learning.ppo`` before
+    learning/ had rooms); empty for a save that unpickles as it is.
+
+    The save's ``data`` keeps the keyword arguments readable beside their pickle, so they
+    are rebuilt from there with the class named by its current path.
+    """
+    with zipfile.ZipFile(path) as archive:
+        try:
+            kwargs = json.loads(archive.read("data")).get("policy_kwargs", {})
+        except (KeyError, ValueError):
+            return {}  # SB3's own load reports what is wrong with the file
+    if not isinstance(kwargs, dict):
+        return {}
+    extractor = kwargs.get("features_extractor_class", "")
+    if not (isinstance(extractor, str) and extractor.endswith(".BoardState'>")) or BoardState.__module__ in extractor:
+        return {}
+    rebuilt = {k: v for k, v in kwargs.items() if not k.startswith(":")}
+    rebuilt["features_extractor_class"] = BoardState
+    if any(isinstance(v, str) and v.startswith("<") for v in rebuilt.values()):
+        return {}  # another pickled object: not ours to rebuild
+    return {"policy_kwargs": rebuilt}
 
 
 def check_ppo_file(path: str | os.PathLike[str]) -> Path:
