@@ -42,6 +42,19 @@ def int_in_range(low: int, high: int):
 seed_int = int_in_range(0, SEED_MAX)
 
 
+_UNSET = object()  # an option not given on the command line, where None has a meaning
+
+
+def posterior_memory(text: str) -> int | None:
+    """An argument type: an integer >= 0, or ``all`` (None: every remembered episode)."""
+    if text == "all":
+        return None
+    try:
+        return int_in_range(0, 10**6)(text)
+    except argparse.ArgumentTypeError:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 0 or 'all', got {text!r}") from None
+
+
 def finite_float(name: str, valid: Callable[[float], bool]):
     """An argument type: a finite float for which ``valid`` holds; ``name`` describes the
     valid values in the error (e.g. "a finite number > 0")."""
@@ -76,7 +89,7 @@ def description(doc: str) -> str:
 
 def add_learner_arguments(parser: argparse.ArgumentParser) -> None:
     """Adds the learner's options of a session: ``--no-goal-frame``, ``--policies``,
-    ``--posterior-memory``, ``--rehearsal-steps`` and ``--reward-shape``."""
+    ``--memory``, ``--posterior-memory``, ``--rehearsal-steps`` and ``--reward-shape``."""
     parser.add_argument(
         "--no-goal-frame", dest="goal_frame", action="store_false",
         help="show evl/bayes policies the plain observation, not the ball relative "
@@ -88,9 +101,15 @@ def add_learner_arguments(parser: argparse.ArgumentParser) -> None:
         "scripts/pretrain_fixed.py --out writes them (default: assets/policies)",
     )
     parser.add_argument(
-        "--posterior-memory", type=int_in_range(0, 10**6), metavar="K",  # the session checks it against memory
-        help="earlier episodes the SMBI posterior learns from, of the 50 remembered "
-        "(default: all; 0: the latest episode's posterior only, the features keep the history)",
+        "--memory", type=int_in_range(0, 10**6), metavar="K",  # the session checks it against the grid's budget
+        help="earlier episodes the EVL model remembers besides the latest (default: 50; "
+        "0: the latest-only ablation, posterior and features from the latest episode alone)",
+    )
+    parser.add_argument(
+        "--posterior-memory", type=posterior_memory, metavar="K|all",
+        help="earlier episodes the SMBI posterior learns from, of those remembered (default: "
+        "0, the paper's methods: bayes is the latest episode's posterior, evl adds H1-H4 over "
+        "the history; all: the full-memory ablation)", default=_UNSET,
     )
     parser.add_argument(
         "--rehearsal-steps", type=int_in_range(0, 10**9), metavar="N",
@@ -108,10 +127,13 @@ def learner_options(args: argparse.Namespace) -> dict:
     """The learner's options given on the command line, by their config field names."""
     given = {
         "goal_frame": args.goal_frame, "policies": _given_policies(args.policies),
-        "posterior_memory": args.posterior_memory, "rehearsal_steps": args.rehearsal_steps,
+        "memory": args.memory, "rehearsal_steps": args.rehearsal_steps,
         "reward_shape": args.reward_shape,
     }
-    return {k: v for k, v in given.items() if v is not None}
+    options = {k: v for k, v in given.items() if v is not None}
+    if args.posterior_memory is not _UNSET:
+        options["posterior_memory"] = args.posterior_memory  # None is "all"
+    return options
 
 
 def _given_policies(folder: str | None) -> str | None:

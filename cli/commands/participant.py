@@ -18,10 +18,11 @@ from cli.commands.common import (
     add_learner_arguments,
     add_viewer_arguments,
     checked,
+    int_in_range,
     learner_options,
-    non_negative_int,
-    positive_int,
+    seed_int,
 )
+from twin.task import MAX_EPISODE_STEPS
 from cli.commands.live_session import add_live_arguments, input_name, opened_input
 
 
@@ -40,9 +41,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--methods", nargs="+", metavar="METHOD", help="methods (default: evl bayes fixed)")
     add_live_arguments(p, required=True, flag="--input")
     p.add_argument("--out", required=True, metavar="STUDY", help="the study folder (new, or this study's)")
-    p.add_argument("--iterations", type=positive_int, help="most training episodes per method (default: 15)")
-    p.add_argument("--steps", type=positive_int, help="control steps of 0.05 s per episode (default: 800)")
-    p.add_argument("--seed", type=non_negative_int, default=0, help="random seed (default: 0)")
+    p.add_argument("--iterations", type=int_in_range(1, 1000), help="most training episodes per method (default: 15)")
+    p.add_argument("--steps", type=int_in_range(1, MAX_EPISODE_STEPS), help="control steps of 0.05 s per episode (default: 800)")
+    p.add_argument("--seed", type=seed_int, default=0, help="random seed (default: 0)")
     add_learner_arguments(p)
     add_viewer_arguments(p, pace=False)
     p.set_defaults(func=main)
