@@ -180,8 +180,10 @@ def test_compare_notes_a_metric_null_for_every_subject_and_the_methods_it_did_no
 
     code, out, _ = twin_cli(["compare", str(results_file(tmp_path, change))], capsys)
     assert code == 0
-    assert "| open | U |" not in out and "| walled | U |" in out
-    assert "Left out, subjects with a NaN or infinite value: open U 15 (all)." in out
+    # Only the pairs a fall decided are judged (the fall rule); the null ones are counted out.
+    assert "| open | U | - | - | - ± - |" in out and "| walled | U |" in out
+    fell_decided = int(out.split("| open | U | - | - | - ± - | ")[1].split("/")[1].split(" ")[0])
+    assert f"Left out, subjects with a NaN or infinite value: open U {15 - fell_decided}." in out
     assert "Not compared: bayes[rehearsal_steps=1000] (1 session), fixed (30 sessions); name two" in out
 
 

@@ -311,7 +311,7 @@ def test_an_emulator_alone_on_its_channel_hears_no_other_arm(pc: Pc, emulator: A
 
 def test_an_emulator_started_next_to_another_hears_the_other_arm(channel: str, emulator: ArmEmulator) -> None:
     assert _wait_until(lambda: emulator.cycles > 20)
-    with ArmEmulator({"interface": "virtual", "channel": channel}, seed=1) as second:
+    with ArmEmulator({"interface": "virtual", "channel": channel}, EmulatorConfig(seed=1)) as second:
         assert _wait_until(lambda: second.foreign_frames > 70)
 
 
@@ -330,8 +330,8 @@ def test_on_udp_multicast_its_own_looped_back_frames_are_not_another_arm() -> No
     from robots.mico.bus import bus_config
 
     channel = f"239.74.163.2:{random.Random(uuid.uuid4().int).randrange(40000, 60000, 2)}"
-    with ArmEmulator(bus_config("udp_multicast", channel), seed=0) as first:
+    with ArmEmulator(bus_config("udp_multicast", channel), EmulatorConfig(seed=0)) as first:
         assert _wait_until(lambda: first.frames_sent > 200)
         assert first.foreign_frames == 0
-        with ArmEmulator(bus_config("udp_multicast", channel), seed=1) as second:
+        with ArmEmulator(bus_config("udp_multicast", channel), EmulatorConfig(seed=1)) as second:
             assert _wait_until(lambda: second.foreign_frames > 70 and first.foreign_frames > 70)

@@ -94,7 +94,10 @@ def test_a_seed_sweep_runs_every_seed_and_pools_twin_compares_tables(tmp_path, c
     assert {s["config"]["seed"] for r in seeds for s in r["sessions"]} == {0, 1}
     pooled = json.loads((tmp_path / "pooled.json").read_text())
     assert pooled["seeds"] == [0, 1] and list(pooled["pairs"]) == ["evl-fixed"]
-    assert all(row["subjects"] == 2 for row in pooled["pairs"]["evl-fixed"])
+    # Every subject is judged or, where both episodes fell, left out (the fall rule); goal_jump
+    # needs two training episodes, so with one it is left out for every subject.
+    judged = [row for row in pooled["pairs"]["evl-fixed"] if row["metric"] != "goal_jump"]
+    assert judged and all(row["subjects"] + row["both_fell"] == 2 for row in judged)
     files = [str(tmp_path / f"seed_{s}" / "results.json") for s in (0, 1)]
     assert main(["compare", *files, "--methods", "evl", "fixed"]) == 0
     assert capsys.readouterr().out in (tmp_path / "pooled.md").read_text()
@@ -104,4 +107,4 @@ def test_a_seed_sweep_runs_every_seed_and_pools_twin_compares_tables(tmp_path, c
     assert "resuming: 4 of 6 sessions finished in an earlier run, 2 to run" in capsys.readouterr().err
     assert (tmp_path / "seed_0" / "sessions/open/evl/subject_00/session.json").stat().st_mtime_ns == before
     pooled = json.loads((tmp_path / "pooled.json").read_text())
-    assert all(row["subjects"] == 3 for row in pooled["pairs"]["evl-fixed"])
+    assert all(row["subjects"] + row["both_fell"] == 3 for row in pooled["pairs"]["evl-fixed"] if row["metric"] != "goal_jump")

@@ -154,15 +154,18 @@ print(e.error, flush=True)
 
 
 def _hold_the_gil(seconds: float) -> float:
-    """Holds this process's interpreter for about ``seconds`` in one C call (``sum`` over a
-    ``range`` runs no bytecode, so no other thread of this process runs meanwhile);
-    returns how long it held it [s]."""
-    start = time.perf_counter()
-    sum(range(200_000))
-    rate = 200_000 / max(time.perf_counter() - start, 1e-6)
-    start = time.perf_counter()
-    sum(range(int(rate * seconds)))
-    return time.perf_counter() - start
+    """Holds this process's interpreter for at least ``seconds`` in one C call (``sum`` over a
+    ``range`` runs no bytecode, so no other thread of this process runs meanwhile); returns
+    how long that call held it [s]. The call grows until it lasts long enough: its speed
+    depends on what else the cores run."""
+    n = 1_000_000
+    while True:
+        start = time.perf_counter()
+        sum(range(n))
+        took = time.perf_counter() - start
+        if took >= seconds:
+            return took
+        n = int(n * min(max(1.5, 1.2 * seconds / max(took, 1e-6)), 50))
 
 
 def test_a_main_thread_holding_the_gil_for_a_second_does_not_starve_the_feedback(channel: str) -> None:
@@ -180,7 +183,7 @@ def test_a_main_thread_holding_the_gil_for_a_second_does_not_starve_the_feedback
             gaps = arm.feedback_gaps()[before:]
     finally:
         out, _ = emulator.communicate(timeout=10)
-    assert held > 0.5, "the premise: this process was busy for most of a second"
+    assert held >= 1.0, "the premise: this process was busy for a second"
     assert age < arm.feedback_timeout
     assert gaps.size >= 6 * 50, "the I/O process took in the states while this one was busy"
     assert gaps.max() < arm.feedback_timeout

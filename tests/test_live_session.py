@@ -288,7 +288,8 @@ def test_the_participant_s_page_shows_the_status_and_nothing_of_the_robot_s_rewa
         session = LiveSession(config, tmp_path, make_subject(0, "walled"), screen=StatusScreen(None, (page,)),
                               viewer_factory=factory)  # fmt: skip
         assert session.run().finished
-        paths, experimenter = drawn(factory.keywords["zmq_url"]), drawn(factory.keywords["other_url"])
+        pages = factory.keywords["options"].zmq_url, factory.keywords["other_options"].zmq_url
+        paths, experimenter = drawn(pages[0]), drawn(pages[1])
     assert any(p.endswith("twin_status") for p in paths), "the session's status is on the page"
     assert any("learning" in t for t in page.texts)
     hidden = [p for p in paths if "reward_map" in p or "goal" in p or p.endswith("twin_hud")]

@@ -20,7 +20,10 @@ from twin.gym_env import BoardEnv
 from twin.recording import episode_paths, read_episode
 
 TINY = PPOConfig(n_steps=64, batch_size=32)
-REFERENCE = Path(__file__).parent / "data" / "session_reference_d16f2d6.json"
+# Recorded by `python tests/test_rehearsal.py` (only when the sessions are meant to change).
+REFERENCE = Path(__file__).parent / "data" / "session_reference.json"
+REFERENCE_CASES = ("open_evl", "walled_bayes", "open_fixed")
+REFERENCE_KEYS = ("U", "L", "delta", "sigma", "phi", "mu_x", "mu_y")
 
 
 @pytest.fixture(scope="module")
@@ -112,6 +115,10 @@ def _within_the_kernels_spread(got: dict, expected: dict, steps: int) -> list[st
                "delta": ("abs", 3.5 / steps), "phi": ("abs", 3.5 / steps)}
     off = []
     for key, want in expected.items():
+        if want is None or got[key] is None:  # a fallen episode's metric (the fall rule)
+            if got[key] is not want:
+                off.append(f"{key}: {got[key]!r} vs {want!r}")
+            continue
         kind, margin = margins[key]
         scale = abs(want) if kind == "rel" else 1.0
         if not abs(got[key] - want) <= margin * scale:
@@ -119,13 +126,16 @@ def _within_the_kernels_spread(got: dict, expected: dict, steps: int) -> list[st
     return off
 
 
+def _reference_config(name: str) -> SessionConfig:
+    board, method = name.split("_")
+    return SessionConfig(board, method, 1, iterations=3, steps=300, validation_steps=300, rehearsal_steps=0)
+
+
 @pytest.mark.timeout(240)
-@pytest.mark.parametrize("name", ["open_evl", "walled_bayes", "open_fixed"])
+@pytest.mark.parametrize("name", REFERENCE_CASES)
 def test_no_rehearsal_reproduces_the_sessions_of_the_base_commit_within_the_kernels_spread(name, tmp_path):
     reference = json.loads(REFERENCE.read_text())["sessions"][name]
-    board, method = name.split("_")
-    config = SessionConfig(board, method, 1, iterations=3, steps=300, validation_steps=300, rehearsal_steps=0)
-    result = run_session(config, tmp_path)
+    result = run_session(_reference_config(name), tmp_path)
     rows = [*zip(result.iterations, reference["iterations"], strict=True), (result.validation, reference["validation"])]
     assert [_within_the_kernels_spread(got, want, config.steps + 1) for got, want in rows] == [[]] * len(rows)
 
@@ -200,3 +210,27 @@ def test_the_eq10_shape_is_the_map_rescaled_linearly_where_the_log_one_bends_it(
     # The log rescale lifts the middle of the range; the linear one keeps Eq. 10's proportions.
     middle = (v > v.min() + 0.01 * np.ptp(v)) & (v < v.max() - 0.01 * np.ptp(v))
     assert np.all(unit_range(reward).values[middle] > linear[middle])
+
+
+def _record_reference() -> None:
+    """Writes REFERENCE anew from this tree's sessions."""
+    import subprocess
+    import tempfile
+
+    commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True).stdout.strip()
+    sessions = {}
+    for name in REFERENCE_CASES:
+        with tempfile.TemporaryDirectory() as out:
+            result = run_session(_reference_config(name), out)
+        rows = [{k: row[k] for k in REFERENCE_KEYS} for row in result.iterations]
+        sessions[name] = {"iterations": rows, "validation": {k: result.validation[k] for k in REFERENCE_KEYS}}
+    made_with = (
+        "twin train --board BOARD --method METHOD --subject 1 --seed 0 --iterations 3 --steps 300 "
+        f"at commit {commit} (python tests/test_rehearsal.py)"
+    )
+    REFERENCE.write_text(json.dumps({"made_with": made_with, "sessions": sessions}, indent=1) + "\n")
+    print(f"wrote {REFERENCE}")
+
+
+if __name__ == "__main__":
+    _record_reference()
