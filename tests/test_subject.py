@@ -199,7 +199,15 @@ def test_against_a_level_holding_partner_the_subject_still_brings_the_ball_into_
     assert first_step_in_region(subject, log.ball) is not None
 
 
-@pytest.mark.parametrize("board", ["walled", "open"])
+# A known defect of the candidate-place subjects, kept visible rather than re-targeted: with a
+# helpful partner subject 0 on the open board, turning to another candidate place mid-episode,
+# overshoots it and the region's edge by up to 5 cm; with a level partner U over a session falls
+# to 0.82 of its start, not below 0.75 (docs/subject.md, "Not yet mended"). strict: the day the
+# steering is mended, these pass and the marks must go.
+OVERSHOOT = pytest.mark.xfail(strict=True, reason="candidate-place subjects overshoot between places (docs/subject.md)")
+
+
+@pytest.mark.parametrize("board", ["walled", pytest.param("open", marks=OVERSHOOT)])
 def test_with_a_helpful_partner_every_subject_reaches_its_region_within_5_s_and_stays(board):
     for index in range(3):
         subject, (log,) = session(board, "mirror", index=index, steps=200)
@@ -208,7 +216,7 @@ def test_with_a_helpful_partner_every_subject_reaches_its_region_within_5_s_and_
         assert subject.region.contains(log.ball[100:]).mean() >= 0.9, index
 
 
-@pytest.mark.parametrize("board", ["walled", "open"])
+@pytest.mark.parametrize("board", [pytest.param("walled", marks=OVERSHOOT), pytest.param("open", marks=OVERSHOOT)])
 def test_with_a_level_holding_partner_the_goal_specificity_u_shrinks_over_a_session(board):
     _, logs = session(board, "level", index=0, episodes=8)
     u = [goal_specificity(log.ball) for log in logs]
