@@ -135,7 +135,8 @@ def _reference_config(name: str) -> SessionConfig:
 @pytest.mark.parametrize("name", REFERENCE_CASES)
 def test_no_rehearsal_reproduces_the_sessions_of_the_base_commit_within_the_kernels_spread(name, tmp_path):
     reference = json.loads(REFERENCE.read_text())["sessions"][name]
-    result = run_session(_reference_config(name), tmp_path)
+    config = _reference_config(name)
+    result = run_session(config, tmp_path)
     rows = [*zip(result.iterations, reference["iterations"], strict=True), (result.validation, reference["validation"])]
     assert [_within_the_kernels_spread(got, want, config.steps + 1) for got, want in rows] == [[]] * len(rows)
 
