@@ -7,9 +7,10 @@ resolves the redundancy of the wrist), :class:`mink.ConfigurationLimit` and
 subclasses of :mod:`control.mink_cached`, which keep their constant parts), solved by daqp.
 mink computes every task residual and limit; :meth:`GripIK._qp` stacks them into the QP as
 :func:`mink.build_ik` does (``tests/test_mink_cached.py`` holds it to build_ik's numbers), and
-daqp solves it directly: :func:`mink.solve_ik` would go through qpsolvers, whose dense
-re-packing of this 6-variable problem cost as much as the solve itself (a third of the IK
-step at 20 Hz, see ``twin bench``). The IK integrates its own commanded configuration (not
+daqp solves it directly: :func:`mink.solve_ik` goes through qpsolvers, whose dense
+re-packing of this 6-variable problem costs about half again the stacked QP's whole step, far
+more than the 10 us a step that would have bought mink's own call; both give the same joint
+step to the last bits (``scripts/ik_solve_ik_cost.py``; the figures in docs/speed.md). The IK integrates its own commanded configuration (not
 the measured one), as a position-controlled arm does, so gravity sag of the real or
 simulated joints does not feed back into the command; that configuration never leaves the
 joint ranges, because ConfigurationLimit holds every step.

@@ -30,7 +30,28 @@ def flatten(observation: dict[str, np.ndarray]) -> np.ndarray:
     return np.concatenate([np.asarray(observation[k], dtype=np.float32).ravel() for k in OBS_KEYS])
 
 
-class BoardEnv(gym.Env):
+class DmControlGym(gym.Env):
+    """A gymnasium face on a :func:`twin.load` environment ``env`` (set by the subclass
+    before :meth:`_spaces`): the flattened observation's and the robot's action's spaces, and
+    the environment's task and physics."""
+
+    env: Any
+
+    def _spaces(self) -> None:
+        size = sum(int(np.prod(s.shape)) for s in self.env.observation_spec().values())
+        self.observation_space = gym.spaces.Box(-np.inf, np.inf, shape=(size,), dtype=np.float32)
+        self.action_space = gym.spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
+
+    @property
+    def task(self):
+        return self.env.task
+
+    @property
+    def physics(self):
+        return self.env.physics
+
+
+class BoardEnv(DmControlGym):
     """The cooperation task as a gymnasium environment.
 
     Args:
@@ -55,17 +76,7 @@ class BoardEnv(gym.Env):
         self.board = board
         self.env = load(board, human=human, reward=reward, steps=steps, control_timestep=control_timestep)
         self.render_mode = render_mode
-        size = sum(int(np.prod(s.shape)) for s in self.env.observation_spec().values())
-        self.observation_space = gym.spaces.Box(-np.inf, np.inf, shape=(size,), dtype=np.float32)
-        self.action_space = gym.spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
-
-    @property
-    def task(self):
-        return self.env.task
-
-    @property
-    def physics(self):
-        return self.env.physics
+        self._spaces()
 
     def reset(
         self, *, seed: int | None = None, options: dict[str, Any] | None = None

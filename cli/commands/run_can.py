@@ -107,7 +107,7 @@ def hardware_config(
     """
     from robots.mico.config import CanArmConfig, EmulatorConfig
     from robots.mico.kinova import KinovaArmConfig
-    from twin.hardware.emulator_process import EmulatedWorld, emulated_bus
+    from twin.hardware.emulator_process import STAND_IN_FEEDBACK_TIMEOUT, EmulatedWorld, emulated_bus
     from twin.camera.calibration import CameraCalibration
     from twin.hardware.run import HardwareConfig
 
@@ -126,7 +126,10 @@ def hardware_config(
         human, seed = person if person is not None else (args.human, args.seed)
         world = EmulatedWorld(args.board, human, seed, EmulatorConfig(seed=seed, realtime=args.realtime))
         interface, channel = emulated_bus(interface, channel)
-    arm = CanArmConfig(interface, channel, args.can_bitrate, control_dt=control_timestep, realtime=args.realtime)
+    timeout = {"feedback_timeout": STAND_IN_FEEDBACK_TIMEOUT} if args.emulate_arm else {}
+    arm = CanArmConfig(
+        interface, channel, args.can_bitrate, control_dt=control_timestep, realtime=args.realtime, **timeout
+    )
     return HardwareConfig(
         board=args.board, arm=arm, camera=args.camera,
         calibration=calibration, world=world, seed=args.seed, steps=steps,

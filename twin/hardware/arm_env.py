@@ -19,15 +19,14 @@ from __future__ import annotations
 
 from typing import Any
 
-import gymnasium as gym
 import numpy as np
 
 from robots.pacing import Pacer
-from twin.gym_env import flatten
+from twin.gym_env import DmControlGym, flatten
 from twin.hardware.episode import Rig, act, level_board, measure
 
 
-class ArmBoardEnv(gym.Env):
+class ArmBoardEnv(DmControlGym):
     """The cooperation task on the rig's arm, as a gymnasium environment.
 
     Args:
@@ -55,17 +54,7 @@ class ArmBoardEnv(gym.Env):
         self._level_next = level_first
         self._step = 0
         self._pacer = Pacer(rig.dt, rig.clock)
-        size = sum(int(np.prod(s.shape)) for s in self.env.observation_spec().values())
-        self.observation_space = gym.spaces.Box(-np.inf, np.inf, shape=(size,), dtype=np.float32)
-        self.action_space = gym.spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
-
-    @property
-    def task(self):
-        return self.env.task
-
-    @property
-    def physics(self):
-        return self.env.physics
+        self._spaces()
 
     def reset(
         self, *, seed: int | None = None, options: dict[str, Any] | None = None

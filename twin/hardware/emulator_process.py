@@ -40,6 +40,11 @@ PRIVATE_GROUP = "239.74.163.2"
 PRIVATE_PORTS = range(40000, 60000, 2)
 # The interface whose bus reaches only the process that opened it.
 ONE_PROCESS_INTERFACE = "virtual"
+# The feedback timeout a run gives the stand-in world [s], twice the real arm's 50 ms: the
+# stand-in steps a whole twin (arm, board, ball, person) in each 10 ms cycle on the same cores
+# as the learner and the camera's renderer, and a cycle of it that slips past 50 ms is the
+# stand-in's lateness, not the link's (docs/hardware.md measures both).
+STAND_IN_FEEDBACK_TIMEOUT = 0.1
 
 
 def emulated_bus(interface: str, channel: str) -> tuple[str, str]:
