@@ -169,6 +169,44 @@ def load_sessions(paths: Sequence[str | os.PathLike[str]]) -> list[dict[str, Any
     return sessions
 
 
+def _paired_row(
+    board: str, metric: str, first: dict[tuple, dict[str, float]], second: dict[tuple, dict[str, float]],
+    common: list[tuple],
+) -> PairedDifference | None:
+    """``first - second`` on ``metric`` over the ``common`` subjects of ``board``, the fall
+    rule applied; None where no pair is judged and none left out."""
+    fell_key = _FELL_KEY.get(metric)
+    fa = np.array([bool(fell_key and first[k][fell_key]) for k in common])
+    fb = np.array([bool(fell_key and second[k][fell_key]) for k in common])
+    x = np.array([first[k][metric] for k in common])
+    y = np.array([second[k][metric] for k in common])
+    finite = np.isfinite(x) & np.isfinite(y) & ~fa & ~fb
+    skipped = int(np.sum(~finite & ~fa & ~fb))
+    sign = -1 if metric in _LOWER_IS_BETTER else 1
+    outcomes = [
+        o for o in (paired_outcome(x[i], y[i], fa[i], fb[i], sign) for i in range(len(common)))
+        if o is not None
+    ]
+    nan = float("nan")
+    if not outcomes:  # a row only for the note of left-out subjects, not drawn in the table
+        return PairedDifference(
+            board=board, metric=metric, mean_a=nan, mean_b=nan, difference=nan, standard_error=nan,
+            a_better=0, subjects=0, skipped=skipped, a_fell=0, b_fell=0, both_fell=0, sign_p=nan,
+        ) if skipped else None
+    wins, losses = sum(o > 0 for o in outcomes), sum(o < 0 for o in outcomes)
+    d = x[finite] - y[finite]
+    return PairedDifference(
+        board=board, metric=metric,
+        mean_a=float(x[finite].mean()) if d.size else nan,
+        mean_b=float(y[finite].mean()) if d.size else nan,
+        difference=float(d.mean()) if d.size else nan,
+        standard_error=float(d.std(ddof=1) / np.sqrt(d.size)) if d.size > 1 else nan,
+        a_better=int(wins), subjects=len(outcomes), skipped=skipped,
+        a_fell=int(np.sum(fa & ~fb)), b_fell=int(np.sum(fb & ~fa)), both_fell=int(np.sum(fa & fb)),
+        sign_p=float(stats.binomtest(wins, wins + losses).pvalue) if wins + losses else nan,
+    )
+
+
 def paired_differences(
     sessions: Sequence[dict[str, Any]], a: str, b: str
 ) -> list[PairedDifference]:
@@ -193,39 +231,9 @@ def paired_differences(
         if not common:
             continue
         for metric in POOLED_METRICS:
-            fell_key = _FELL_KEY.get(metric)
-            fa = np.array([bool(fell_key and first[k][fell_key]) for k in common])
-            fb = np.array([bool(fell_key and second[k][fell_key]) for k in common])
-            x = np.array([first[k][metric] for k in common])
-            y = np.array([second[k][metric] for k in common])
-            finite = np.isfinite(x) & np.isfinite(y) & ~fa & ~fb
-            skipped = int(np.sum(~finite & ~fa & ~fb))
-            sign = -1 if metric in _LOWER_IS_BETTER else 1
-            outcomes = [
-                o for o in (paired_outcome(x[i], y[i], fa[i], fb[i], sign) for i in range(len(common)))
-                if o is not None
-            ]
-            if not outcomes:
-                if skipped:  # kept for the note of left-out subjects, not drawn in the table
-                    nan = float("nan")
-                    rows.append(PairedDifference(
-                        board=board, metric=metric, mean_a=nan, mean_b=nan, difference=nan,
-                        standard_error=nan, a_better=0, subjects=0, skipped=skipped,
-                        a_fell=0, b_fell=0, both_fell=0, sign_p=nan,
-                    ))
-                continue
-            wins, losses = sum(o > 0 for o in outcomes), sum(o < 0 for o in outcomes)
-            d = x[finite] - y[finite]
-            rows.append(PairedDifference(
-                board=board, metric=metric,
-                mean_a=float(x[finite].mean()) if d.size else float("nan"),
-                mean_b=float(y[finite].mean()) if d.size else float("nan"),
-                difference=float(d.mean()) if d.size else float("nan"),
-                standard_error=float(d.std(ddof=1) / np.sqrt(d.size)) if d.size > 1 else float("nan"),
-                a_better=int(wins), subjects=len(outcomes), skipped=skipped,
-                a_fell=int(np.sum(fa & ~fb)), b_fell=int(np.sum(fb & ~fa)), both_fell=int(np.sum(fa & fb)),
-                sign_p=float(stats.binomtest(wins, wins + losses).pvalue) if wins + losses else float("nan"),
-            ))
+            row = _paired_row(board, metric, first, second, common)
+            if row is not None:
+                rows.append(row)
     if not any(r.subjects for r in rows):
         methods = sorted({m for _, m in values})
         raise InvalidParameterError(
