@@ -12,13 +12,7 @@ from dm_control.rl import control
 
 from twin.observers import StepObserver
 from twin.policies import Policy
-from twin.recording import (  # noqa: F401 (new_recorder, record_row: also twin.run's)
-    EpisodeRecording,
-    RecordingFolder,
-    new_recorder,
-    open_recording_folder,
-    record_row,
-)
+from twin.recording import EpisodeRecording, RecordingFolder, open_recording_folder
 
 
 @dataclasses.dataclass(frozen=True)

@@ -47,14 +47,9 @@ class CanMico(Arm):
 
     def __init__(self, config: CanArmConfig) -> None:
         self.config = config
-        self.interface = config.interface
-        self.channel = config.channel
-        self.bitrate = config.bitrate
+        # The Arm's timing, as every arm names it (the link reads the rest from the config).
         self.feedback_timeout = config.feedback_timeout
         self.control_dt = config.control_dt
-        self.connect_timeout = config.connect_timeout
-        self.realtime = config.realtime
-        self.bus_config = config.bus
         # The virtual bus reaches only this process: its link is a thread here.
         self._link: CanLink | None = CanLink(config) if config.interface == ONE_PROCESS_INTERFACE else None
         self._process: LinkProcess | None = None
@@ -110,7 +105,7 @@ class CanMico(Arm):
         process.start()
         self._process, self._stopped = process, False
         try:
-            process.call("connect", timeout=self.connect_timeout)
+            process.call("connect", timeout=self.config.connect_timeout)
         except BaseException:
             self.disconnect()
             raise

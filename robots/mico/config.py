@@ -10,7 +10,6 @@ checked when the config is made, before any bus opens.
 from __future__ import annotations
 
 import dataclasses
-import math
 from typing import Any, Sequence
 
 from robots.mico import protocol as p

@@ -40,8 +40,8 @@ from twin.hardware.summary import EpisodeStats, HardwareSummary
 from twin.hardware.world import World
 from twin.observers import StepObserver
 from twin.policies import Policy, level_command
-from twin.recording import EpisodeRecorder, RecordingFolder, save_recording
-from twin.run import EpisodeSummary, new_recorder, record_row
+from twin.recording import EpisodeRecorder, RecordingFolder, new_recorder, record_row, save_recording
+from twin.run import EpisodeSummary
 
 # The extra series of a hardware recording: (name, unit).
 _GAP_SERIES = (("ball_gap", "m"), ("joint_gap", "rad"), ("ball_seen", "1"))

@@ -14,7 +14,6 @@ import contextlib
 import dataclasses
 import signal
 import sys
-from pathlib import Path
 from typing import Callable, Iterator, Sequence
 
 import twin
