@@ -20,6 +20,7 @@ import pytest
 
 from cli.main import main
 from tests.test_bad_input_cli import RESULTS, assert_one_error_line, leftovers, twin_cli
+from tests.test_hardware_run import free_udp_channel
 from twin.errors import FolderInUseError
 from twin.outputs import LOCK_NAME, lock_folder
 
@@ -113,6 +114,17 @@ def test_a_full_disk_ends_twin_run_before_the_episode_with_one_line(tmp_path):
 def test_a_full_disk_ends_twin_teleop_before_the_person_starts(tmp_path):
     result = twin_with_file_limit(20_000, ["teleop", "--input", "udp:127.0.0.1:0", "--record", str(tmp_path), "--seconds", "5"])
     assert_one_error_line(result.returncode, result.stderr, "teleop", "has no room for the next episode", "nothing was recorded")
+    assert list(tmp_path.iterdir()) == []
+
+
+@pytest.mark.timeout(200)
+def test_a_full_disk_ends_the_hardware_run_before_its_episode_with_one_line(tmp_path):
+    # Room for the camera's 0.9 MB frame file, not for an episode of 100 000 steps (48 MB).
+    result = twin_with_file_limit(2_000_000, [
+        "run", "--backend", "can", "--can-interface", "udp_multicast", "--can-channel", free_udp_channel(),
+        "--emulate-arm", "--camera", "sim", "--board", "walled", "--steps", "100000", "--record", str(tmp_path),
+    ])
+    assert_one_error_line(result.returncode, result.stderr, "run", "has no room for the next episode", "nothing was recorded")
     assert list(tmp_path.iterdir()) == []
 
 

@@ -57,7 +57,7 @@ def test_the_mirror_predicts_an_identical_twin_to_within_millimetres():
 def test_twin_run_on_can_with_the_emulated_arm_and_the_rendered_camera_completes_an_episode(tmp_path):
     argv = [
         sys.executable, "-m", "cli.main", "run", "--backend", "can", "--can-interface", "udp_multicast",
-        "--can-channel", _free_udp_channel(), "--emulate-arm", "--camera", "sim", "--board", "walled",
+        "--can-channel", free_udp_channel(), "--emulate-arm", "--camera", "sim", "--board", "walled",
         "--human", "sine", "--steps", "80", "--record", str(tmp_path),
     ]
     out = subprocess.run(argv, capture_output=True, text=True, timeout=170)
@@ -101,7 +101,7 @@ def test_incomplete_hardware_arguments_end_with_one_clear_line(extra, message, c
     assert len(err) == 1 and message in err[0]
 
 
-def _free_udp_channel() -> str:
+def free_udp_channel() -> str:
     """A udp_multicast channel of its own: the port keeps buses apart (helpers share the machine)."""
     return f"239.74.163.2:{random.Random(uuid.uuid4().int).randrange(40000, 60000, 2)}"
 
@@ -109,7 +109,7 @@ def _free_udp_channel() -> str:
 @pytest.mark.slow
 @pytest.mark.timeout(240)
 def test_twin_run_against_twin_emulate_arm_in_another_process_completes_an_episode(tmp_path):
-    channel = _free_udp_channel()
+    channel = free_udp_channel()
     can = ["--can-interface", "udp_multicast", "--can-channel", channel]
     emulator = subprocess.Popen(
         [sys.executable, "-m", "cli.main", "emulate-arm", *can, "--world", "walled", "--human", "sine", "--duration", "200"],
@@ -142,7 +142,7 @@ def test_a_sim_camera_without_an_emulated_world_says_what_to_start():
     from twin.hardware.errors import HardwareError
     from twin.hardware.run import HardwareConfig, hardware_rig
 
-    config = HardwareConfig("walled", CanArmConfig("udp_multicast", _free_udp_channel()), "sim", world_wait=0.3)
+    config = HardwareConfig("walled", CanArmConfig("udp_multicast", free_udp_channel()), "sim", world_wait=0.3)
     with pytest.raises(HardwareError, match="no world heard from an emulator.*twin emulate-arm --world walled"):
         with hardware_rig(config):
             pass
@@ -220,7 +220,7 @@ def test_a_run_killed_mid_episode_has_the_arm_stopped_and_leaves_no_process_behi
     from twin.hardware.world import WorldStandIn, WorldStream, world_address
     from twin.humans import make_human
 
-    channel = _free_udp_channel()
+    channel = free_udp_channel()
     bus = bus_config("udp_multicast", channel)
     # The arm and its world in this process, as twin emulate-arm --world in another terminal;
     # the gateway's own heartbeat watch is off, so servos that go off were stopped by a frame.

@@ -3,12 +3,10 @@
 from __future__ import annotations
 
 import os
-import random
 import signal
 import subprocess
 import sys
 import time
-import uuid
 from pathlib import Path
 from typing import Iterator
 
@@ -23,6 +21,7 @@ from robots.mico.config import CanArmConfig, EmulatorConfig
 from robots.mico.emulator import ArmEmulator
 from robots.mico.errors import ArmStopped, IOProcessLost, MicoError
 from twin.hardware.world import RemoteWorld, world_address
+from tests.test_hardware_run import free_udp_channel
 from twin.recording import read_episode
 
 pytestmark = pytest.mark.timeout(60)
@@ -33,14 +32,9 @@ DT = 0.01
 NO_HEARTBEAT_STOP = 60.0
 
 
-def _free_udp_channel() -> str:
-    """A udp_multicast channel of its own: the port keeps buses apart (others share the machine)."""
-    return f"239.74.163.2:{random.Random(uuid.uuid4().int).randrange(40000, 60000, 2)}"
-
-
 @pytest.fixture
 def channel() -> str:
-    return _free_udp_channel()
+    return free_udp_channel()
 
 
 @pytest.fixture
@@ -193,7 +187,7 @@ def test_a_main_thread_holding_the_gil_for_a_second_does_not_starve_the_feedback
 @pytest.mark.slow
 @pytest.mark.timeout(240)
 def test_twin_run_whose_io_process_is_killed_mid_episode_says_one_line_and_keeps_the_recording(tmp_path) -> None:
-    channel = _free_udp_channel()
+    channel = free_udp_channel()
     argv = [
         sys.executable, "-m", "cli.main", "run", "--backend", "can", "--can-interface", "udp_multicast",
         "--can-channel", channel, "--emulate-arm", "--camera", "sim", "--board", "walled", "--human", "sine",

@@ -102,3 +102,27 @@ def test_a_recording_without_a_target_keeps_the_episode_and_stamps_how_it_ended(
     meta = recording.recorder.meta
     assert meta["robot"] == "level" and meta["episode"] == 4 and meta["steps_run"] == 20
     assert meta["fell"] is False and len(recording.recorder) == 21
+
+
+def test_an_empty_recording_knows_the_size_of_its_rows_before_the_first():
+    env = twin.load("walled", seed=0, steps=20)
+    recording = EpisodeRecording(env, series={"ball_gap": "m"})
+    env.reset()
+    recording.start()
+    described = recording.recorder.row_bytes()
+    recording.append(ball_gap=0.0)
+    assert described == recording.recorder.row_bytes() > 0
+
+
+def test_a_loop_that_measures_its_own_rows_records_one_row_per_step_and_no_reset_row():
+    env = twin.load("walled", seed=0, steps=20)
+    recording = EpisodeRecording(env, series={"ball_gap": "m"})
+    env.reset()
+    recording.start()
+    observation = env.task.latest_observation(env.physics)
+    for step in range(3):
+        recording.record_step(observation, t=step * 0.05, ball_gap=0.001 * step)
+    recording.end(episode=2, fell=True)
+    meta = recording.recorder.meta
+    assert len(recording.recorder) == 3 and meta["steps_run"] == 3 and meta["fell"] is True
+    assert recording.recorder.fields["ball_gap"] == ("m", "-", ("ball_gap",))

@@ -86,8 +86,11 @@ class EpisodeRecorder:
             self._rows.setdefault(name, []).append(np.array(value, dtype=float))
 
     def row_bytes(self) -> int:
-        """The size of the latest row of all series [bytes], uncompressed."""
-        return sum(rows[-1].nbytes for rows in self._rows.values() if rows)
+        """The size of one row of all series [bytes], uncompressed: the latest row's, or
+        before the first row the described columns' as float64."""
+        if any(self._rows.values()):
+            return sum(rows[-1].nbytes for rows in self._rows.values() if rows)
+        return 8 * sum(len(columns) for _, _, columns in self.fields.values())
 
     def describe(self, name: str, unit: str, frame: str, columns: tuple[str, ...]) -> None:
         """Declares an extra series, so the file stays self-describing."""
@@ -388,16 +391,20 @@ class EpisodeRecording:
     """A step observer that records an episode of ``env`` and saves it when it ends.
 
     Every recording loop uses it: :func:`twin.run.run_episode`, the sessions' gym
-    episodes (:class:`learning.study.session.EpisodeLog`). Its :meth:`on_reset` starts
-    a new recording (:func:`new_recorder`), each :meth:`on_step` adds the step's row
-    (:func:`record_row`, the observation the policy saw), and :meth:`end` stamps how
-    the episode ended and saves it, also when the loop was interrupted.
+    episodes (:class:`learning.study.session.EpisodeLog`), realtime teleoperation and the
+    hardware episode (:func:`twin.hardware.episode.run_hardware_episode`). Its
+    :meth:`on_reset` starts a new recording (:meth:`start`) with the state at reset as
+    its first row, each :meth:`on_step` adds the step's row (:func:`record_row`, the
+    observation the policy saw), and :meth:`end` stamps how the episode ended and saves
+    it, also when the loop was interrupted. A loop that measures its rows itself (the
+    hardware episode) calls :meth:`start` and :meth:`record_step` instead.
 
     Args:
         env: An environment from :func:`twin.load`.
         target: Where :meth:`end` saves: the next episode of a :class:`RecordingFolder`,
             a file path, or None to keep the episode in memory only (:attr:`recorder`).
         meta: Extra meta entries of every recording.
+        series: Extra scalar series of every row, name to unit (the hardware run's gaps).
     """
 
     def __init__(
@@ -405,18 +412,34 @@ class EpisodeRecording:
         env: control.Environment,
         target: RecordingFolder | str | os.PathLike[str] | None = None,
         meta: Mapping[str, Any] | None = None,
+        series: Mapping[str, str] | None = None,
     ) -> None:
         self.env = env
         self.target = target
         self.meta = dict(meta or {})
+        self.series = dict(series or {})
         self.recorder: EpisodeRecorder | None = None
+        self.steps_run = 0
+
+    def start(self) -> None:
+        """Begins a new, empty recording."""
+        self.recorder = new_recorder(self.env, dict(self.meta))
+        for name, unit in self.series.items():
+            self.recorder.describe(name, unit, "-", (name,))
+        self.steps_run = 0
 
     def on_reset(self, physics: Any) -> None:
-        self.recorder = new_recorder(self.env, dict(self.meta))
+        self.start()
         self.append()
 
     def on_step(self, physics: Any) -> None:
+        self.steps_run += 1
         self.append()
+
+    def record_step(self, observation: Mapping[str, Any], **measured: Any) -> None:
+        """Adds one step's row from an observation the loop measured itself."""
+        self.steps_run += 1
+        record_row(self.recorder, self.env, observation, **measured)
 
     def reserve(self) -> None:
         """Sets aside the disk space of a whole episode in the target folder, so that a full
@@ -426,19 +449,20 @@ class EpisodeRecording:
             self.target.reserve_episode(self.recorder, 1 + getattr(self.env, "_step_limit", float("inf")))
 
     def append(self, **measured: Any) -> None:
-        """Adds the environment's current step; ``measured`` as in :func:`record_row`."""
+        """Adds the environment's current state; ``measured`` as in :func:`record_row`."""
         record_row(self.recorder, self.env, self.env.task.latest_observation(self.env.physics), **measured)
 
-    def end(self, episode: int) -> Path | None:
+    def end(self, episode: int, fell: bool | None = None) -> Path | None:
         """Stamps the episode's end (fell, stopped, steps run, its index) into the meta and
         saves it to :attr:`target`; returns the file's path (None without a target, or if
-        the episode was interrupted before its reset recorded a first row)."""
+        the episode was interrupted before it started). ``fell`` overrides the task's own
+        (the hardware run knows the fall from the world, not from its twin)."""
         if self.recorder is None:
             return None
         task = self.env.task
         self.recorder.meta.update(
-            fell=bool(task.fell), stopped=bool(task.human.wants_to_stop),
-            steps_run=len(self.recorder) - 1, episode=episode,
+            fell=bool(task.fell if fell is None else fell), stopped=bool(task.human.wants_to_stop),
+            steps_run=self.steps_run, episode=episode,
         )
         return None if self.target is None else save_recording(self.recorder, self.target)
 

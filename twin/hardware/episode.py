@@ -40,11 +40,11 @@ from twin.hardware.summary import EpisodeStats, HardwareSummary
 from twin.hardware.world import World
 from twin.observers import StepObserver
 from twin.policies import Policy, level_command
-from twin.recording import EpisodeRecorder, RecordingFolder, new_recorder, record_row, save_recording
+from twin.recording import EpisodeRecording, RecordingFolder
 from twin.run import EpisodeSummary
 
-# The extra series of a hardware recording: (name, unit).
-_GAP_SERIES = (("ball_gap", "m"), ("joint_gap", "rad"), ("ball_seen", "1"))
+# The extra series of a hardware recording: name to unit.
+_GAP_SERIES = {"ball_gap": "m", "joint_gap": "rad", "ball_seen": "1"}
 
 
 def _no_wait() -> None:
@@ -138,13 +138,6 @@ def control_step(rig: Rig, policy: Policy, stats: EpisodeStats | None = None) ->
     return StepResult(measured.observation, measured.joint_positions, sent, measured.extra)
 
 
-def _new_recorder(rig: Rig, meta: dict | None) -> EpisodeRecorder:
-    recorder = new_recorder(rig.mirror.env, {"backend": "can", **(meta or {})})
-    for name, unit in _GAP_SERIES:
-        recorder.describe(name, unit, "-", (name,))
-    return recorder
-
-
 def run_hardware_episode(
     rig: Rig,
     policy: Policy,
@@ -158,21 +151,28 @@ def run_hardware_episode(
 ) -> HardwareSummary:
     """One episode on the rig's arm, once a ball rests at its start; the recording goes to
     a file or the next episode of a :class:`twin.recording.RecordingFolder` (also when the
-    episode ends in an error). ``on_step`` sees each step (a learner's rollout)."""
+    episode ends in an error), one row per step as measured before acting, with the
+    targets sent. ``on_step`` sees each step (a learner's rollout)."""
     rig.ball_ready()
-    recorder = _new_recorder(rig, meta) if record_path is not None else None
+    recording = None
+    if record_path is not None:
+        recording = EpisodeRecording(rig.mirror.env, record_path, {"backend": "can", **(meta or {})}, _GAP_SERIES)
     rig.mirror.reset(rig.arm.read_state().position)
+    if recording is not None:
+        recording.start()
+        recording.reserve()
     for obs in observers:
         obs.on_reset(rig.mirror.physics)
-    stats, pacer, done, fell = EpisodeStats(), Pacer(rig.dt, rig.clock), 0, False
+    stats, pacer, fell = EpisodeStats(), Pacer(rig.dt, rig.clock), False
     start = time.perf_counter()
+    done = 0  # counted once the step went out: a step that raised is not run
     try:
         while done < steps:
             step = control_step(rig, policy, stats)
-            done += 1  # counted once the step went out: a step that raised is not run
-            if recorder is not None:
-                record_row(recorder, rig.mirror.env, step.observation, t=done * rig.dt,
-                           joint_positions=step.joint_positions, joint_targets=step.joint_targets, **step.extra)
+            done += 1
+            if recording is not None:
+                recording.record_step(step.observation, t=done * rig.dt, joint_positions=step.joint_positions,
+                                      joint_targets=step.joint_targets, **step.extra)
             if on_step is not None:
                 on_step(step)
             for obs in observers:
@@ -183,10 +183,7 @@ def run_hardware_episode(
             pacer.wait()
     finally:
         wall = time.perf_counter() - start
-        saved = None
-        if recorder is not None and record_path is not None:
-            recorder.meta.update(fell=fell, stopped=False, steps_run=done, episode=episode)
-            saved = save_recording(recorder, record_path)
+        saved = recording.end(episode, fell=fell) if recording is not None else None
     summary = EpisodeSummary(episode, done, done * rig.dt, wall, fell, False, saved)
     return stats.summary(summary, rig.arm.link_report(), ground_truth=rig.world is not None)
 
