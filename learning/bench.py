@@ -129,10 +129,16 @@ def bench_can_learning(seconds: float = 10.0) -> dict[str, float]:
     Between two episodes of a session on the arm the run's main thread learns (PPO on the
     twin: rollouts in MuJoCo and gradient updates, Table I's physical column) while the arm
     holds the board, its heartbeat and feedback kept by the CAN I/O process. The emulator
-    (the arm alone) runs in its own process on ``udp_multicast``; everything at normal
-    priority (``--no-realtime``). ``_loaded``: with two busy processes (``nice -n 10``) on the
-    cores. The feedback timeout is 50 ms; the state period 10 ms. Also the largest gap
-    (``_max``) and the learner's steps per second (the premise: it did work).
+    (the arm alone) runs in its own process on ``udp_multicast``; the run, its I/O process
+    included, at normal priority (``--no-realtime``). ``_loaded``: with two busy processes
+    (``nice -n 10``) on the cores. The feedback timeout is 50 ms; the state period 10 ms.
+
+    The emulator stands in for the gateway, a microcontroller that no PC process delays:
+    its loop runs real-time where allowed, so the figure is the PC side's. The
+    ``_normal_gateway`` figures keep it at normal priority too, on the same two cores
+    (the stand-in's own lateness then counts); ``can_gateway_gap_max_ms_*`` are the
+    emulator's own longest gaps between its cycles. Also the largest gap (``_max``) and the
+    learner's steps per second (the premise: it did work).
     """
     from learning.agent.ppo import PPOConfig, make_ppo
     from robots.mico.bench import feedback_gaps_ms
@@ -149,18 +155,18 @@ def bench_can_learning(seconds: float = 10.0) -> dict[str, float]:
         learned.append(model.num_timesteps / (time.monotonic() - start))
 
     learn(None, 0.0)  # the first update builds torch's kernels: not part of the figure
-    model.num_timesteps, learned[:] = 0, []
-    idle = feedback_gaps_ms(seconds, busy=0, realtime=False, main_thread=learn)
-    model.num_timesteps = 0
-    loaded = feedback_gaps_ms(seconds, busy=2, realtime=False, main_thread=learn)
-    return {
-        "can_feedback_gap_p99_ms_learning": float(np.percentile(idle, 99)),
-        "can_feedback_gap_max_ms_learning": float(idle.max()),
-        "can_feedback_gap_p99_ms_learning_loaded": float(np.percentile(loaded, 99)),
-        "can_feedback_gap_max_ms_learning_loaded": float(loaded.max()),
-        "can_learning_steps_per_s": learned[0],
-        "can_learning_steps_per_s_loaded": learned[1],
-    }
+    figures: dict[str, float] = {}
+    for suffix, busy, gateway in (("", 0, True), ("_loaded", 2, True),
+                                  ("_normal_gateway", 0, False), ("_loaded_normal_gateway", 2, False)):
+        model.num_timesteps, learned[:] = 0, []
+        run = feedback_gaps_ms(seconds, busy=busy, realtime=False, main_thread=learn, gateway_realtime=gateway)
+        figures[f"can_feedback_gap_p99_ms_learning{suffix}"] = float(np.percentile(run.gaps_ms, 99))
+        figures[f"can_feedback_gap_max_ms_learning{suffix}"] = float(run.gaps_ms.max())
+        figures[f"can_gateway_gap_max_ms_learning{suffix}"] = run.gateway_gap_max_ms
+        figures[f"can_learning_steps_per_s{suffix}"] = learned[0]
+        if gateway:
+            figures["can_gateway_realtime"] = float(run.gateway_realtime)
+    return figures
 
 
 def bench_live(board: str = "walled", iterations: int = 15, steps: int = EPISODE_STEPS) -> dict[str, float]:

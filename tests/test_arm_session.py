@@ -75,7 +75,10 @@ def test_the_learning_bench_takes_the_feedback_gaps_while_ppo_learns():
     from learning.bench import bench_can_learning
 
     figures = bench_can_learning(seconds=1.0)
-    assert figures["can_learning_steps_per_s"] > 0 and figures["can_learning_steps_per_s_loaded"] > 0
-    for name in ("learning", "learning_loaded"):
-        p99, worst = figures[f"can_feedback_gap_p99_ms_{name}"], figures[f"can_feedback_gap_max_ms_{name}"]
+    for run in ("", "_loaded", "_normal_gateway", "_loaded_normal_gateway"):
+        assert figures[f"can_learning_steps_per_s{run}"] > 0
+        p99, worst = figures[f"can_feedback_gap_p99_ms_learning{run}"], figures[f"can_feedback_gap_max_ms_learning{run}"]
         assert 0 < p99 <= worst < 1000, "gaps of 10 ms state frames were taken in while PPO ran"
+        # The emulated gateway's own cycles are due every 10 ms: its longest gap is at least that.
+        assert 9 < figures[f"can_gateway_gap_max_ms_learning{run}"] < 1000
+    assert figures["can_gateway_realtime"] in (0.0, 1.0)

@@ -3,6 +3,7 @@ bus, and the client's feedback gaps against an emulator in another process."""
 
 from __future__ import annotations
 
+import dataclasses
 import random
 import subprocess
 import sys
@@ -59,17 +60,18 @@ def bench_can(round_trips: int = 200) -> dict[str, float]:
     return {"can_command_to_state_ms": float(np.median(times) * 1e3)}
 
 
-# The emulator's process of the feedback figures: the arm alone, answering until its stdin closes.
+# The emulator's process of the feedback figures: the arm alone, answering until its stdin
+# closes; then it prints its longest gap between cycles [s] and whether it ran real-time.
 _EMULATOR = """
 import sys
 from robots.mico.bus import bus_config, favour_io_threads
 from robots.mico.config import EmulatorConfig
 from robots.mico.emulator import ArmEmulator
-from robots.mico.errors import MicoError
 favour_io_threads()
-with ArmEmulator(bus_config("udp_multicast", sys.argv[1]), EmulatorConfig(realtime=sys.argv[2] == "1")):
+with ArmEmulator(bus_config("udp_multicast", sys.argv[1]), EmulatorConfig(realtime=sys.argv[2] == "1")) as emulator:
     print("ready", flush=True)
     sys.stdin.read()
+print(emulator.longest_cycle_gap, int(emulator.is_realtime), flush=True)
 """
 # A busy process of the loaded figure: the target load of docs/hardware.md (two of these).
 _BUSY = ["nice", "-n", "10", sys.executable, "-c", "while True: pass"]
@@ -89,29 +91,49 @@ def _busy_main_thread(arm: CanMico, seconds: float, work: float) -> None:
         pacer.wait()
 
 
+@dataclasses.dataclass(frozen=True)
+class FeedbackRun:
+    """What one feedback measurement saw.
+
+    Attributes:
+        gaps_ms: Time between two state frames of a joint as the client took them in [ms].
+        gateway_gap_max_ms: The emulated gateway's own longest gap between its cycles [ms]
+            (10 ms due): how late the frames left, before any client could take them.
+        gateway_realtime: The gateway's loop ran at real-time priority.
+    """
+
+    gaps_ms: np.ndarray
+    gateway_gap_max_ms: float
+    gateway_realtime: bool
+
+
 def feedback_gaps_ms(
     seconds: float,
     busy: int,
     realtime: bool = False,
     main_thread: Callable[[CanMico, float], None] | None = None,
-) -> np.ndarray:
+    gateway_realtime: bool | None = None,
+) -> FeedbackRun:
     """Feedback gaps of CanMico [ms] against an emulator in another process over UDP
     multicast, with ``busy`` busy processes (nice 10) on the cores; ``realtime``: the
-    emulator's loop and the client's I/O at real-time priority.
+    client's I/O at real-time priority, and the emulator's loop too unless
+    ``gateway_realtime`` says otherwise (real-time needs root or CAP_SYS_NICE).
 
     Args:
         main_thread: What the client's main thread does for ``seconds`` [s] with the arm
             connected; by default a run's control loop (:func:`_busy_main_thread`).
     """
     work = main_thread if main_thread is not None else lambda arm, s: _busy_main_thread(arm, s, work=0.6)
+    gateway = realtime if gateway_realtime is None else gateway_realtime
     channel = f"239.74.163.2:{random.Random(uuid.uuid4().int).randrange(40000, 60000, 2)}"
     # Each in a session of its own, as from a terminal of its own: Linux's autogroup
     # scheduler shares the cores between sessions first, then within one.
     load = [subprocess.Popen(_BUSY, start_new_session=True) for _ in range(busy)]
     emulator = subprocess.Popen(
-        [sys.executable, "-c", _EMULATOR, channel, str(int(realtime))], stdin=subprocess.PIPE, stdout=subprocess.PIPE,
+        [sys.executable, "-c", _EMULATOR, channel, str(int(gateway))], stdin=subprocess.PIPE, stdout=subprocess.PIPE,
         text=True, start_new_session=True,
     )
+    gaps = np.zeros(0)
     try:
         assert emulator.stdout is not None and emulator.stdout.readline().strip() == "ready"
         favour_io_threads()
@@ -121,12 +143,17 @@ def feedback_gaps_ms(
                 arm.read_state()  # a link that tripped meanwhile says so here
             except MicoError as exc:  # a tripped link is a figure too: its gaps are kept
                 print(f"bench: the CAN link tripped: {exc}", file=sys.stderr)
-            return arm.feedback_gaps() * 1e3
+            gaps = arm.feedback_gaps() * 1e3
     finally:
         for process in load:
             process.kill()
             process.wait()
-        emulator.communicate(timeout=10)
+        out, _ = emulator.communicate(timeout=10)
+    figures = out.split()
+    if len(figures) != 2:
+        raise MicoError(f"the bench's emulator ended without its figures (exit code {emulator.returncode}): {out!r}")
+    longest, is_realtime = figures
+    return FeedbackRun(gaps, float(longest) * 1e3, is_realtime == "1")
 
 
 def bench_can_feedback(seconds: float = 10.0) -> dict[str, float]:
@@ -139,9 +166,9 @@ def bench_can_feedback(seconds: float = 10.0) -> dict[str, float]:
     each in a session of its own (as from another terminal). ``_loaded_normal_priority``:
     loaded, ``--no-realtime``. The feedback timeout is 50 ms; the state period 10 ms.
     """
-    idle = feedback_gaps_ms(seconds, busy=0, realtime=True)
-    loaded = feedback_gaps_ms(seconds, busy=2, realtime=True)
-    normal = feedback_gaps_ms(seconds, busy=2, realtime=False)
+    idle = feedback_gaps_ms(seconds, busy=0, realtime=True).gaps_ms
+    loaded = feedback_gaps_ms(seconds, busy=2, realtime=True).gaps_ms
+    normal = feedback_gaps_ms(seconds, busy=2, realtime=False).gaps_ms
     return {
         "can_feedback_gap_p99_ms": float(np.percentile(idle, 99)),
         "can_feedback_gap_p99_ms_loaded": float(np.percentile(loaded, 99)),
