@@ -31,12 +31,16 @@ def main() -> None:
     groups: dict[tuple[str, str], list[dict]] = defaultdict(list)
     for s in sessions:
         groups[(s["config"]["board"], session_label(s["config"]))].append(s)
-    print("| board | learner | sessions | final U (mean ± se) | goal error median [cm] | U last/first (median) | falls train / validation | rehearsal [s/session] |")
+    print("| board | learner | sessions | final U (mean ± se, episodes that did not fall) | goal error median [cm] | U last/first (median) | falls train / validation | rehearsal [s/session] |")
     print("|---|---|---|---|---|---|---|---|")
     for (board, label), rows in sorted(groups.items()):
-        u = np.array([r["validation"]["U"] for r in rows])
+        # The fall rule (docs/experiment.md): a fallen episode has no U; falls are counted.
+        u = np.array([r["validation"]["U"] for r in rows if r["validation"]["U"] is not None])
         errors = np.array([goal_error(r["validation"]) for r in rows])
-        ratios = [r["iterations"][-1]["U"] / r["iterations"][0]["U"] for r in rows if len(r["iterations"]) > 1]
+        ratios = [
+            r["iterations"][-1]["U"] / r["iterations"][0]["U"] for r in rows
+            if len(r["iterations"]) > 1 and None not in (r["iterations"][0]["U"], r["iterations"][-1]["U"])
+        ]
         falls = sum(sum(bool(i["fell"]) for i in r["iterations"]) for r in rows)
         validation_falls = sum(bool(r["validation"]["fell"]) for r in rows)
         rehearsal = np.mean([sum(i.get("rehearsal_seconds", 0.0) for i in r["iterations"]) for r in rows])
@@ -51,7 +55,8 @@ def main() -> None:
     for s in sessions:
         c = s["config"]
         options = re.sub(r"^\w+", "", session_label(c)) or "(defaults)"
-        by_key[(c["board"], options, c["method"])][(c["seed"], c["subject"])] = s["validation"]["U"]
+        if s["validation"]["U"] is not None:  # twin compare applies the whole fall rule
+            by_key[(c["board"], options, c["method"])][(c["seed"], c["subject"])] = s["validation"]["U"]
     for (board, options, method), evl in sorted(by_key.items()):
         if method != "evl" or (board, options, "bayes") not in by_key:
             continue
