@@ -147,3 +147,23 @@ def test_the_map_peaks_script_measures_every_evl_map_of_the_experiment(quick, ca
     with pytest.raises(SystemExit) as exit_:
         script.main([str(quick / "figures")])
     assert exit_.value.code == 2 and "no sessions/BOARD/evl/" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize(
+    "argv, posterior_memory",
+    [([], 0), (["--posterior-memory", "all"], None), (["--posterior-memory", "3"], 3)],
+)
+def test_the_posterior_memory_of_the_command_line_reaches_the_experiment_and_the_participant_study(
+    argv, posterior_memory
+):
+    from cli.commands.experiment import experiment_config
+    from cli.commands.participant import participant_config
+    from cli.main import build_parser
+
+    parser = build_parser()
+    experiment = experiment_config(parser.parse_args(["experiment", *argv, "--out", "x"]))
+    participant = participant_config(
+        parser.parse_args(["participant", "--id", "P07", "--board", "walled", "--input", "udp:9999", *argv, "--out", "x"])
+    )
+    assert experiment.posterior_memory == participant.posterior_memory == posterior_memory
+    assert experiment.sessions()[0].posterior_memory == posterior_memory

@@ -68,22 +68,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def main(args: argparse.Namespace) -> int:
-    import dataclasses
     from pathlib import Path
 
-    from learning.study.experiment import ExperimentConfig, check_view_session, session_key
+    from learning.study.experiment import check_view_session, session_key
     from twin.outputs import lock_folder
 
-    config = ExperimentConfig.quick() if args.quick else ExperimentConfig()
-    given = {
-        "boards": args.boards and tuple(args.boards),
-        "methods": args.methods and tuple(args.methods),
-        "subjects": args.subjects,
-        "iterations": args.iterations,
-        "seed": args.seed,
-        **learner_options(args),
-    }
-    config = dataclasses.replace(config, **{k: v for k, v in given.items() if v is not None})
+    config = experiment_config(args)
     key = check_view_session(config, args.view_session) if args.view_session else session_key(config.sessions()[0])
     new_folder = not Path(args.out).exists()
     lock = lock_folder(args.out, "Experiment folder")  # before the sessions start
@@ -98,6 +88,25 @@ def main(args: argparse.Namespace) -> int:
     rehearsal = f"{rehearsal_summary(sessions)}; " if config.rehearsal_steps else ""
     print(f"experiment_minutes: {minutes:.1f}; {rehearsal}wrote {args.out}")
     return 0
+
+
+def experiment_config(args: argparse.Namespace):
+    """The :class:`~learning.study.experiment.ExperimentConfig` the arguments ask for."""
+    import dataclasses
+
+    from learning.study.experiment import ExperimentConfig
+
+    config = ExperimentConfig.quick() if args.quick else ExperimentConfig()
+    given = {
+        "boards": args.boards and tuple(args.boards),
+        "methods": args.methods and tuple(args.methods),
+        "subjects": args.subjects,
+        "iterations": args.iterations,
+        "seed": args.seed,
+    }
+    # The learner's options keep their None ("--posterior-memory all"): learner_options
+    # leaves out only those not given.
+    return dataclasses.replace(config, **{k: v for k, v in given.items() if v is not None}, **learner_options(args))
 
 
 def _run(args: argparse.Namespace, config, key: str) -> tuple[float, list[dict]]:

@@ -49,6 +49,17 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.set_defaults(func=main)
 
 
+def participant_config(args: argparse.Namespace):
+    """The :class:`~learning.study.participants.ParticipantStudyConfig` the arguments ask for."""
+    from learning.study.participants import ParticipantStudyConfig
+
+    lengths = {"iterations": args.iterations, "steps": args.steps, "validation_steps": args.steps}
+    given = {"methods": args.methods and tuple(args.methods), "seed": args.seed, **lengths}
+    # The learner's options keep their None ("--posterior-memory all"): learner_options
+    # leaves out only those not given.
+    return ParticipantStudyConfig(args.board, **{k: v for k, v in given.items() if v is not None}, **learner_options(args))
+
+
 def main(args: argparse.Namespace) -> int:
     import sys
     from pathlib import Path
@@ -58,7 +69,6 @@ def main(args: argparse.Namespace) -> int:
     from learning.study.folder import finished_session
     from learning.study.live import LiveSession
     from learning.study.participants import (
-        ParticipantStudyConfig,
         check_participant_number,
         check_study,
         known_participants,
@@ -71,9 +81,7 @@ def main(args: argparse.Namespace) -> int:
     from twin.teleop.realtime import stop_on_signals
 
     name, number = args.id
-    lengths = {"iterations": args.iterations, "steps": args.steps, "validation_steps": args.steps}
-    given = {"methods": args.methods and tuple(args.methods), "seed": args.seed, **lengths, **learner_options(args)}
-    config = ParticipantStudyConfig(args.board, **{k: v for k, v in given.items() if v is not None})
+    config = participant_config(args)
     out = Path(args.out)
     # Every check before anything is written: a refused run leaves no trace.
     check_study(out, config)
