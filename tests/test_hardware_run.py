@@ -268,3 +268,21 @@ def test_a_run_with_an_emulated_arm_killed_mid_episode_takes_its_emulator_along(
     finally:
         run.kill()
         run.wait()
+
+
+def test_emulate_arm_on_a_channel_where_another_arm_answers_is_refused_before_anything_starts(tmp_path, capsys):
+    from robots.mico.bus import bus_config
+    from robots.mico.config import EmulatorConfig
+    from robots.mico.emulator import ArmEmulator
+
+    channel = free_udp_channel()
+    with ArmEmulator(bus_config("udp_multicast", channel), EmulatorConfig(seed=0)) as other:
+        argv = ["run", "--backend", "can", "--can-interface", "udp_multicast", "--can-channel", channel,
+                "--emulate-arm", "--camera", "sim", "--board", "walled", "--steps", "20", "--record", str(tmp_path)]
+        assert main(argv) == 2
+        assert other.commands == 0, "the run commanded the other arm"
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1, err
+    assert f"frames of another arm or PC heard on udp_multicast:{channel}" in err[0]
+    assert "give --emulate-arm a --can-channel of its own" in err[0]
+    assert not list(tmp_path.glob("episode_*"))

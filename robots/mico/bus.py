@@ -14,6 +14,7 @@ same words. Two interfaces get help:
 from __future__ import annotations
 
 import ipaddress
+import time
 from typing import Any
 
 import can
@@ -99,6 +100,18 @@ def open_bus(config: dict[str, Any]) -> can.BusABC:
             channel_name(config),
             int(config.get("bitrate", 1_000_000)),
         ) from exc
+
+
+def frames_heard(config: dict[str, Any], seconds: float) -> int:
+    """The frames others send on the bus of ``config`` within ``seconds`` [s], while this
+    process sends nothing: more than none means another arm or PC is on the channel."""
+    heard = 0
+    with open_bus(config) as bus:
+        end = time.monotonic() + seconds
+        while (left := end - time.monotonic()) > 0:
+            if bus.recv(timeout=left) is not None:
+                heard += 1
+    return heard
 
 
 # The interpreter's thread switch interval for a process that talks CAN [s]: a thread that

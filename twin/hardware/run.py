@@ -18,6 +18,7 @@ from typing import Callable, Iterator, Sequence
 
 import twin
 from robots.mico.arm import Arm
+from robots.mico.bus import channel_name, frames_heard
 from robots.mico.can_arm import CanMico
 from robots.mico.config import CanArmConfig
 from robots.mico.kinova import KinovaArmConfig, KinovaMico
@@ -38,6 +39,9 @@ from twin.policies import Policy
 from twin.recording import RecordingFolder
 from twin.task import EPISODE_STEPS
 
+# How long a run with --emulate-arm listens on its channel before its emulator starts [s]:
+# an arm answers every 10 ms, so a channel in use is heard many times over.
+CHANNEL_LISTEN = 0.25
 # The sim camera's frame [px] and the camera of the scene it renders.
 SIM_FRAME = (640, 480)
 SIM_CAMERA = "overhead"
@@ -92,6 +96,8 @@ def _open_world(config: HardwareConfig, stack: contextlib.ExitStack) -> World | 
             "video file) and its --calibration."
         )
     bus = config.arm.bus
+    if emulated is not None:
+        _refuse_a_used_channel(bus)
     process = stack.enter_context(EmulatorProcess(emulated, bus)) if emulated is not None else None
     world = stack.enter_context(contextlib.closing(RemoteWorld(twin.load(config.board), world_address(bus), config.board)))
     try:
@@ -101,6 +107,19 @@ def _open_world(config: HardwareConfig, stack: contextlib.ExitStack) -> World | 
             process.check()  # the process's own words say more than "nothing heard"
         raise
     return world
+
+
+def _refuse_a_used_channel(bus: dict) -> None:
+    """The run's own emulated arm needs a channel of its own: on one where another arm or PC
+    already talks, the run would command both arms and read both arms' states."""
+    heard = frames_heard(bus, CHANNEL_LISTEN)
+    if heard:
+        raise HardwareError(
+            f"--emulate-arm: {heard} frames of another arm or PC heard on {bus['interface']}:"
+            f"{channel_name(bus)} in {CHANNEL_LISTEN:g} s, before this run's emulated arm started; "
+            "give --emulate-arm a --can-channel of its own, or leave out --emulate-arm to run on "
+            "the arm already there"
+        )
 
 
 def _calibration(config: HardwareConfig, world: World | None) -> CameraCalibration:
