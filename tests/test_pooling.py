@@ -110,3 +110,21 @@ def test_the_sign_test_of_ten_wins_and_no_loss_is_two_halves_to_the_tenth():
         sessions += [_session("evl", 0, k, 1.0), _session("bayes", 0, k, 2.0)]
     u = {r.metric: r for r in paired_differences(sessions, "evl", "bayes")}["U"]
     assert u.sign_p == pytest.approx(2 * 0.5**10)
+
+
+def test_a_sweep_of_an_ablation_pools_its_methods_under_their_variant_names(tmp_path):
+    from learning.study.sweep import pool_seeds, pooled_markdown
+
+    for seed in (0, 1):
+        (tmp_path / f"seed_{seed}").mkdir()
+        _write(tmp_path / f"seed_{seed}" / "results.json", [
+            _session("evl", seed, 0, 10.0 + seed, posterior_memory=None),
+            _session("bayes", seed, 0, 14.0, posterior_memory=None),
+        ])
+    pooled = pool_seeds(tmp_path, [0, 1], ["evl", "bayes"])
+    assert pooled["labels"] == {"evl": "evl[posterior_memory=None]", "bayes": "bayes[posterior_memory=None]"}
+    u = next(r for r in pooled["pairs"]["evl-bayes"] if r["metric"] == "U")
+    assert (u["subjects"], u["a_better"], u["difference"]) == (2, 2, pytest.approx(-3.5))
+    table = pooled_markdown(pooled)
+    assert "## evl[posterior_memory=None] - bayes[posterior_memory=None]" in table
+    assert "| walled | U | 10.5 | 14 | -3.5 ± 0.5 | 2/2 |" in table

@@ -26,6 +26,7 @@ from learning.study.pooling import (
     load_sessions,
     markdown,
     paired_differences,
+    session_label,
 )
 from learning.study.folder import as_json, check_folder, claim_folder
 from twin.outputs import write_atomic, write_json_atomic
@@ -76,13 +77,19 @@ def run_sweep(
 
 
 def pool_seeds(out: Path, seeds: Sequence[int], methods: Sequence[str]) -> dict[str, Any]:
-    """The paired differences of each method pair of :data:`PAIRS` that ``methods`` has."""
+    """The paired differences of each method pair of :data:`PAIRS` that ``methods`` has.
+
+    A sweep with learner options of its own (an ablation) names its sessions by them,
+    ``evl[memory=0]`` (:func:`~learning.study.pooling.session_label`); ``labels`` maps each
+    method to that name, and the tables use it.
+    """
     sessions = load_sessions([seed_dir(out, s) / "results.json" for s in seeds])
+    labels = {s["config"]["method"]: session_label(s["config"]) for s in sessions}
     pairs = {
-        f"{a}-{b}": [dataclasses.asdict(row) for row in paired_differences(sessions, a, b)]
+        f"{a}-{b}": [dataclasses.asdict(row) for row in paired_differences(sessions, labels[a], labels[b])]
         for a, b in PAIRS if a in methods and b in methods
     }
-    return {"seeds": list(seeds), "pairs": pairs}
+    return {"seeds": list(seeds), "labels": labels, "pairs": pairs}
 
 
 def pooled_markdown(pooled: dict[str, Any]) -> str:
@@ -91,8 +98,9 @@ def pooled_markdown(pooled: dict[str, Any]) -> str:
     lines = [f"# Paired comparison pooled over seeds {seeds}", ""]
     if not pooled["pairs"]:
         lines.append("No two of the methods form a pair of evl, bayes, fixed.")
+    labels = pooled.get("labels", {})  # absent from the sweeps before ablations were named
     for pair, rows in pooled["pairs"].items():
-        a, b = pair.split("-")
+        a, b = (labels.get(method, method) for method in pair.split("-"))
         lines += [f"## {a} - {b}", "", markdown([PairedDifference(**r) for r in rows], a, b)]
     return "\n".join(lines).rstrip("\n") + "\n"
 
