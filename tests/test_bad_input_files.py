@@ -60,8 +60,11 @@ def held_folder(tmp_path):
     [
         (["train", "--iterations", "1", "--steps", "5", "--out"], "Session folder"),
         (["experiment", "--quick", "--subjects", "1", "--iterations", "1", "--out"], "Experiment folder"),
+        # A person's commands: refused before their input opens (the UDP port stays free).
+        (["train", "--human", "udp:127.0.0.1:0", "--out"], "Session folder"),
+        (["participant", "--id", "P01", "--input", "udp:127.0.0.1:0", "--out"], "Study folder"),
     ],
-    ids=["train", "experiment"],
+    ids=["train", "experiment", "train-live", "participant"],
 )
 def test_a_second_writer_of_a_folder_is_refused_naming_the_owner(held_folder, argv, what, capsys):
     folder, pid = held_folder

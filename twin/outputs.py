@@ -218,3 +218,20 @@ def lock_folder(directory: str | os.PathLike[str], what: str = "Output folder") 
     os.ftruncate(fd, 0)
     os.pwrite(fd, f"{os.getpid()}\n".encode("ascii"), 0)
     return FolderLock(path, fd)
+
+
+@contextlib.contextmanager
+def holding_folder(directory: str | os.PathLike[str], what: str = "Output folder") -> Iterator[FolderLock]:
+    """:func:`lock_folder` for the life of a ``with`` block. A folder the block made and
+    left empty when it fails is removed: a command refused or stopped before its first
+    write leaves no trace."""
+    new_folder = not Path(directory).exists()
+    lock = lock_folder(directory, what)
+    try:
+        yield lock
+    except BaseException:
+        if new_folder:
+            lock.remove_folder_if_unused()
+        raise
+    finally:
+        lock.release()  # a no-op after remove_folder_if_unused

@@ -61,31 +61,34 @@ def participant_config(args: argparse.Namespace):
 
 
 def main(args: argparse.Namespace) -> int:
-    import sys
     from pathlib import Path
+
+    from learning.study.participants import check_participant_number, check_study, known_participants
+    from twin.outputs import holding_folder
+
+    name, number = args.id
+    config = participant_config(args)
+    out = Path(args.out)
+    # The study is held by one participant's command at a time (its results.json is over
+    # all of them); every check before anything is written: a refused run leaves no trace.
+    with holding_folder(out, "Study folder"):
+        check_study(out, config)
+        check_participant_number(known_participants(out), name, number)
+        return _run_parts(args, config, out, name, number)
+
+
+def _run_parts(args: argparse.Namespace, config, out: Path, name: str, number: int) -> int:
+    """Runs the participant's parts not yet finished, in their order; 0 when paused or done."""
+    import sys
 
     from cli.commands.common import session_viewer
     from learning.study.experiment import session_dir
     from learning.study.folder import finished_session
     from learning.study.live import LiveSession
-    from learning.study.participants import (
-        check_participant_number,
-        check_study,
-        known_participants,
-        method_order,
-        open_study,
-        register_participant,
-        write_study_results,
-    )
+    from learning.study.participants import method_order, open_study, register_participant, write_study_results
     from twin.teleop.episode_status import StatusScreen
     from twin.teleop.realtime import stop_on_signals
 
-    name, number = args.id
-    config = participant_config(args)
-    out = Path(args.out)
-    # Every check before anything is written: a refused run leaves no trace.
-    check_study(out, config)
-    check_participant_number(known_participants(out), name, number)
     order = method_order(number, config.methods)
     screen = StatusScreen(sys.stdout)
     with opened_input(args.human) as (human, keys), session_viewer(args, participant=True) as viewer_factory:

@@ -110,12 +110,12 @@ def main(args: argparse.Namespace) -> int:
         return live_main(args)
     from tqdm import tqdm
 
-    from twin.outputs import lock_folder
+    from twin.outputs import holding_folder
 
     config = _config(args)
     hardware = _hardware(args, config)  # a bad hardware option ends here, one line
     # Checked and held before the progress bar starts: a second train into it is refused.
-    with lock_folder(args.out, "Session folder"), tqdm(total=config.iterations + 1, unit="episode") as bar:
+    with holding_folder(args.out, "Session folder"), tqdm(total=config.iterations + 1, unit="episode") as bar:
         def report(row: dict) -> None:
             bar.set_postfix(U=f"{row['U']:.1f}", stopped=row["stopped"])
             bar.update(1)
@@ -145,7 +145,11 @@ def live_main(args: argparse.Namespace) -> int:
             "the person's edge is the real board's, which this version does not read: leave out "
             "--human to train on the arm with a simulated subject, or --backend to train live."
         )
+    from twin.outputs import holding_folder
+
     config = _config(args)
-    result = run_live(args, config, args.out, {"input": input_name(args.human)})
+    # Held from before the person's first episode: a second session into it is refused.
+    with holding_folder(args.out, "Session folder"):
+        result = run_live(args, config, args.out, {"input": input_name(args.human)})
     print(live_summary(result), flush=True)
     return 0
