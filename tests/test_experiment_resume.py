@@ -74,6 +74,15 @@ def metrics(out: Path) -> list[dict]:
     return [{k: v for k, v in s.items() if k != "wall_seconds"} for s in results["sessions"]]
 
 
+def test_the_engine_options_refuse_no_workers_before_any_session_runs():
+    from learning.errors import InvalidParameterError
+    from learning.study.experiment import EngineOptions
+
+    with pytest.raises(InvalidParameterError, match="workers must be >= 1; got 0"):
+        EngineOptions(workers=0)
+    assert EngineOptions().workers is None  # the default: every core
+
+
 @pytest.mark.slow
 @pytest.mark.timeout(300)
 def test_a_study_killed_mid_run_finishes_on_the_same_command_without_rerunning_its_finished_sessions(tmp_path):

@@ -68,23 +68,13 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def main(args: argparse.Namespace) -> int:
-    from pathlib import Path
-
     from learning.study.experiment import check_view_session, session_key
-    from twin.outputs import lock_folder
+    from twin.outputs import holding_folder
 
     config = experiment_config(args)
     key = check_view_session(config, args.view_session) if args.view_session else session_key(config.sessions()[0])
-    new_folder = not Path(args.out).exists()
-    lock = lock_folder(args.out, "Experiment folder")  # before the sessions start
-    try:
+    with holding_folder(args.out, "Experiment folder"):  # before the sessions start
         minutes, sessions = _run(args, config, key)
-    except BaseException:
-        if new_folder:
-            lock.remove_folder_if_unused()  # a run that never started leaves no folder
-        raise
-    finally:
-        lock.release()  # a no-op after remove_folder_if_unused
     rehearsal = f"{rehearsal_summary(sessions)}; " if config.rehearsal_steps else ""
     print(f"experiment_minutes: {minutes:.1f}; {rehearsal}wrote {args.out}")
     return 0
@@ -115,15 +105,15 @@ def _run(args: argparse.Namespace, config, key: str) -> tuple[float, list[dict]]
     import time
     from pathlib import Path
 
-    from learning.study.experiment import run_experiment
+    from learning.study.experiment import EngineOptions, run_experiment
 
-    engine = {"workers": args.workers, "ray": args.ray, "note": _note}
+    engine = EngineOptions(workers=args.workers, ray=args.ray, note=_note)
     with session_viewer(args) as viewer_factory:
         if viewer_factory is None and args.view_session:
             print("--view-session is shown by the viewer; add --meshcat or --meshcat-url to see it")
         if args.seeds is None:
             view = None if viewer_factory is None else (key, viewer_factory)
-            report = run_experiment(config, args.out, view=view, **engine)
+            report = run_experiment(config, args.out, engine, view=view)
             print((Path(args.out) / "table.md").read_text(), end="")
             return report["experiment_minutes"], report["sessions"]
         from learning.study.sweep import run_sweep, seed_dir
@@ -131,7 +121,7 @@ def _run(args: argparse.Namespace, config, key: str) -> tuple[float, list[dict]]
         if viewer_factory is not None:
             _note("the viewer shows one session of one experiment; a sweep runs without it")
         start = time.perf_counter()
-        run_sweep(config, args.seeds, args.out, **engine)
+        run_sweep(config, args.seeds, args.out, engine)
         print((Path(args.out) / "pooled.md").read_text(), end="")
         sessions = [
             s for seed in args.seeds

@@ -301,13 +301,37 @@ RESULTS_FORMAT = "twin-experiment-results"
 RESULTS_VERSION = 1
 
 
+def _say(line: str) -> None:
+    print(line, file=sys.stderr)
+
+
+@dataclasses.dataclass(frozen=True)
+class EngineOptions:
+    """Where and how a study's sessions run (not what they are: that is the study's config).
+
+    Attributes:
+        workers: Sessions at a time; None: the cores (the cluster's CPUs on Ray). Always
+            at most the sessions to run.
+        ray: None runs the sessions in a process pool here; else the Ray address
+            (:mod:`learning.study.cluster`: ``local``, ``auto``, ``ray://HOST:10001``).
+        progress: Whether to show the progress bar.
+        note: Told each remark worth a line (workers capped, a study resumed).
+    """
+
+    workers: int | None = None
+    ray: str | None = None
+    progress: bool = True
+    note: Callable[[str], None] = _say
+
+    def __post_init__(self) -> None:
+        if self.workers is not None and self.workers < 1:
+            raise InvalidParameterError(f"workers must be >= 1; got {self.workers!r}.")
+
+
 def run_experiment(
     config: ExperimentConfig,
     out_dir: str | os.PathLike[str],
-    workers: int | None = None,
-    progress: bool = True,
-    ray: str | None = None,
-    note: Callable[[str], None] | None = None,
+    engine: EngineOptions = EngineOptions(),
     view: tuple[str, Callable[[Any], Any]] | None = None,
 ) -> dict[str, Any]:
     """Runs every session, then writes the table, the JSON and the figures.
@@ -318,13 +342,7 @@ def run_experiment(
     Args:
         config: The experiment.
         out_dir: The experiment folder: new, empty, or an earlier run of ``config``.
-        workers: Sessions at a time; default and at most the cores (the cluster's CPUs
-            on Ray) and the sessions to run.
-        progress: Whether to show the progress bar.
-        ray: None runs the sessions in a process pool here; else the Ray address
-            (:mod:`learning.study.cluster`: ``local``, ``auto``, ``ray://HOST:10001``).
-        note: Told each remark worth a line (workers capped, a study resumed); default
-            printed on stderr.
+        engine: Where the sessions run, how many at a time.
         view: (:func:`session_key` of one session, a picklable viewer factory as
             :func:`learning.study.session.run_session` takes): that session is watched.
 
@@ -339,15 +357,12 @@ def run_experiment(
     """
     if view is not None:
         check_view_session(config, view[0])
-    return run_studies([(config, Path(out_dir))], workers, progress, ray, note, view=view)[0]
+    return run_studies([(config, Path(out_dir))], engine, view=view)[0]
 
 
 def run_studies(
     studies: Sequence[tuple[ExperimentConfig, Path]],
-    workers: int | None = None,
-    progress: bool = True,
-    ray: str | None = None,
-    note: Callable[[str], None] | None = None,
+    engine: EngineOptions = EngineOptions(),
     ready: Callable[[], None] = lambda: None,
     view: tuple[str, Callable[[Any], Any]] | None = None,
 ) -> list[dict[str, Any]]:
@@ -356,13 +371,12 @@ def run_studies(
 
     ``ready`` is called once the engine is up, before the folders are claimed.
     """
-    note = note or _say
     start = time.perf_counter()
     resumed = [check_folder(out, EXPERIMENT_FILE, config) for config, out in studies]
     planned = [(s, session_dir(out, s)) for config, out in studies for s in config.sessions()]
     jobs = [(s, folder) for s, folder in planned if finished_session(folder, s) is None]
     if any(resumed):
-        note(
+        engine.note(
             f"resuming: {len(planned) - len(jobs)} of {len(planned)} sessions finished in "
             f"an earlier run, {len(jobs)} to run"
         )
@@ -372,20 +386,17 @@ def run_studies(
         for config, out in studies:
             claim_folder(out, EXPERIMENT_FILE, config)
 
-    engine = run_sessions(jobs, workers, progress, ray, note, ready=claim, view=view)
+    used = run_sessions(jobs, engine, ready=claim, view=view)
     minutes = (time.perf_counter() - start) / 60.0
     return [
-        _write_results(config, out, {**engine, "sessions_run": sum(f.is_relative_to(out) for _, f in jobs)}, minutes)
+        _write_results(config, out, {**used, "sessions_run": sum(f.is_relative_to(out) for _, f in jobs)}, minutes)
         for config, out in studies
     ]
 
 
 def run_sessions(
     jobs: Sequence[tuple[SessionConfig, Path]],
-    workers: int | None,
-    progress: bool,
-    ray: str | None,
-    note: Callable[[str], None],
+    engine: EngineOptions,
     ready: Callable[[], None] = lambda: None,
     view: tuple[str, Callable[[Any], Any]] | None = None,
 ) -> dict[str, Any]:
@@ -398,21 +409,19 @@ def run_sessions(
     def viewer_for(config: SessionConfig) -> Callable[[Any], Any] | None:
         return view[1] if view is not None and session_key(config) == view[0] else None
 
-    engine = {"engine": "pool" if ray is None else f"ray:{ray}", "workers": 0}
+    report = {"engine": "pool" if engine.ray is None else f"ray:{engine.ray}", "workers": 0}
     if not jobs:
         ready()
-        return engine
-    if workers is not None and workers < 1:
-        raise InvalidParameterError(f"workers must be >= 1; got {workers!r}.")
+        return report
     expected = sum(config.iterations + 1 for config, _ in jobs)  # if no subject stops early
-    with _engine(ray, workers, len(jobs), note) as (run, used):
-        engine["workers"] = used
+    with _engine(engine, len(jobs)) as (run, used):
+        report["workers"] = used
         ready()
         for _, folder in jobs:
             aside = set_aside(folder)  # an unfinished session, run again from the start
             if aside is not None:
-                note(f"kept the files of the unfinished session {folder} in {aside.name}")
-        with tqdm(total=expected, unit="episode", disable=not progress, smoothing=0.05) as bar:
+                engine.note(f"kept the files of the unfinished session {folder} in {aside.name}")
+        with tqdm(total=expected, unit="episode", disable=not engine.progress, smoothing=0.05) as bar:
 
             def finished(i: int) -> None:
                 config, folder = jobs[i]
@@ -421,22 +430,23 @@ def run_sessions(
                 bar.update(config.iterations - len(session["iterations"]))
 
             run(jobs, used, bar.update, finished, viewer_for)
-    return engine
+    return report
 
 
 @contextlib.contextmanager
-def _engine(ray: str | None, workers: int | None, sessions: int, note: Callable[[str], None]):
+def _engine(engine: EngineOptions, sessions: int):
     """The engine, up: yields its ``run`` function and the workers; disconnects Ray at the end."""
     cores = os.cpu_count() or 1
-    if ray is None:
+    workers, note = engine.workers, engine.note
+    if engine.ray is None:
         from learning.study.processes import run_in_pool
 
         yield run_in_pool, cap_workers(workers, sessions, cores, "cores", note)
         return
     from learning.study import cluster
 
-    local = cap_workers(workers, sessions, cores, "cores", note) if ray == "local" else None
-    cpus = cluster.connect(ray, local)
+    local = cap_workers(workers, sessions, cores, "cores", note) if engine.ray == "local" else None
+    cpus = cluster.connect(engine.ray, local)
     try:
         yield cluster.run_on_ray, local or cap_workers(workers, sessions, cpus, "CPUs in the Ray cluster", note)
     finally:
@@ -487,6 +497,3 @@ def _write_results(
     draw_figures(report, out, out / "figures")
     return report
 
-
-def _say(line: str) -> None:
-    print(line, file=sys.stderr)

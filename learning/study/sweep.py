@@ -17,10 +17,10 @@ from __future__ import annotations
 import dataclasses
 import os
 from pathlib import Path
-from typing import Any, Callable, Sequence
+from typing import Any, Sequence
 
 from learning.errors import InvalidParameterError
-from learning.study.experiment import PAIRS, ExperimentConfig, run_studies
+from learning.study.experiment import PAIRS, EngineOptions, ExperimentConfig, run_studies
 from learning.study.pooling import (
     PairedDifference,
     load_sessions,
@@ -42,10 +42,7 @@ def run_sweep(
     config: ExperimentConfig,
     seeds: Sequence[int],
     out_dir: str | os.PathLike[str],
-    workers: int | None = None,
-    progress: bool = True,
-    ray: str | None = None,
-    note: Callable[[str], None] | None = None,
+    engine: EngineOptions = EngineOptions(),
 ) -> dict[str, Any]:
     """Runs ``config`` once per seed into ``out_dir/seed_S``, then pools the comparison.
 
@@ -53,7 +50,7 @@ def run_sweep(
         config: The experiment (its ``seed`` is ignored).
         seeds: Distinct seeds.
         out_dir: The sweep folder: new, empty, or an earlier sweep of ``config``.
-        workers, progress, ray, note: See :func:`learning.study.experiment.run_experiment`.
+        engine: Where the sessions run, how many at a time (one engine for every seed).
 
     Returns:
         The contents of ``pooled.json``.
@@ -69,7 +66,7 @@ def run_sweep(
     shared = _without_seed(config)
     check_folder(out, SWEEP_FILE, shared)
     studies = [(dataclasses.replace(config, seed=s), seed_dir(out, s)) for s in seeds]
-    run_studies(studies, workers, progress, ray, note, ready=lambda: claim_folder(out, SWEEP_FILE, shared))
+    run_studies(studies, engine, ready=lambda: claim_folder(out, SWEEP_FILE, shared))
     pooled = pool_seeds(out, seeds, config.methods)
     write_json_atomic(out / "pooled.json", pooled)
     write_atomic(out / "pooled.md", pooled_markdown(pooled).encode("utf-8"))
