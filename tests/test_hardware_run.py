@@ -66,6 +66,8 @@ def test_twin_run_on_can_with_the_emulated_arm_and_the_rendered_camera_completes
     assert "80 steps" in line and "twin-vs-measured gap" in line
     episode = read_episode(tmp_path / "episode_0000.npz")
     assert episode.meta["backend"] == "can" and episode.meta["steps_run"] == 80
+    # The CAN frames carry no current: the series is there, NaN; the torques are measured.
+    assert np.all(np.isnan(episode["joint_currents"])) and np.all(np.isfinite(episode["joint_torques"]))
     # The camera's rate is the renderer's on a shared machine: the ball is counted, not timed.
     seen = episode["ball_seen"] > 0
     assert seen.sum() >= 4

@@ -150,7 +150,7 @@ def test_connect_takes_control_the_way_kinova_ros_does_and_reads_the_home_pose(s
     np.testing.assert_allclose(state.position, HOME, atol=1e-6)
     np.testing.assert_allclose(state.velocity, 0.0)
     assert np.all(np.isfinite(state.torque)) and abs(state.torque[1]) > 0.1  # gravity on the shoulder
-    assert np.all(connected.read_currents() > 0)
+    assert np.all(state.current > 0)
     assert connected.device.SerialNumber == b"PJ00000001030706"
 
 

@@ -72,6 +72,10 @@ def test_an_episode_on_kinovas_sdk_mirrors_the_arms_joints_and_hands_control_bac
     # The twin mirrored what the SDK reported: the first row is the stand-in's pose.
     np.testing.assert_allclose(recorded[0], grip, atol=np.deg2rad(0.05))
     np.testing.assert_allclose(recorded[-1], units.angles_from_kinova(stub.angles()), atol=np.deg2rad(2.0))
+    # What the SDK reports beside the angles is recorded each step: torques and currents.
+    assert episode.meta["backend"] == "kinova"
+    assert episode["joint_currents"].shape == (STEPS, 6) and np.all(episode["joint_currents"] > 0)
+    assert np.all(np.isfinite(episode["joint_torques"])) and np.any(episode["joint_torques"] != 0)
     assert stub.points > 0  # velocity points streamed
     calls = stub.calls()  # the newest calls (the log keeps its last 8 kB)
     # Control handed back in kinova-ros's order: trajectories erased, then released, closed.

@@ -9,6 +9,7 @@ from __future__ import annotations
 import abc
 import dataclasses
 from types import TracebackType
+from typing import ClassVar
 
 import numpy as np
 
@@ -23,12 +24,15 @@ class JointState:
         torque: Joint torques [Nm], shape (6,).
         timestamp: Time of the reading [s] (simulated time for the twin, monotonic
             clock for hardware).
+        current: Motor currents [A], shape (6,); None for an arm that does not report
+            them (the twin has no motor model, the CAN frames no room for it).
     """
 
     position: np.ndarray
     velocity: np.ndarray
     torque: np.ndarray
     timestamp: float
+    current: np.ndarray | None = None
 
 
 @dataclasses.dataclass(frozen=True)
@@ -45,7 +49,14 @@ class LinkReport:
 
 
 class Arm(abc.ABC):
-    """A MICO arm, simulated or real."""
+    """A MICO arm, simulated or real.
+
+    Attributes:
+        backend: How the arm is reached, as the CLI's ``--backend`` names it (``sim``,
+            ``can``, ``kinova``); recordings carry it.
+    """
+
+    backend: ClassVar[str]
 
     def link_report(self) -> LinkReport | None:
         """What the link to the arm saw so far; None for an arm without one."""

@@ -45,6 +45,8 @@ class CanMico(Arm):
         io_pid: The I/O process's pid while connected (None on the virtual bus).
     """
 
+    backend = "can"
+
     def __init__(self, config: CanArmConfig) -> None:
         self.config = config
         # The Arm's timing, as every arm names it (the link reads the rest from the config).

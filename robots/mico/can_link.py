@@ -93,6 +93,8 @@ class CanLink(Arm):
         is_realtime: The I/O thread got real-time priority.
     """
 
+    backend = "can"
+
     def __init__(self, config: CanArmConfig) -> None:
         self.config = config
         self.interface = config.interface

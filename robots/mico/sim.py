@@ -43,6 +43,8 @@ class SimMico(Arm):
             speed limits is allowed per call.
     """
 
+    backend = "sim"
+
     def __init__(
         self, physics: dm_mujoco.Physics, prefix: str = "", control_dt: float = 0.01
     ) -> None:

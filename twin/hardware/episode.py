@@ -45,6 +45,10 @@ from twin.run import EpisodeSummary
 
 # The extra series of a hardware recording: name to unit.
 _GAP_SERIES = {"ball_gap": "m", "joint_gap": "rad", "ball_seen": "1"}
+# The arm's own readings beside them, per joint: name to unit. Currents are NaN for an
+# arm that reports none (the CAN bus), so every hardware recording has the same series.
+_JOINT_SERIES = {"joint_torques": "Nm", "joint_currents": "A"}
+_JOINT_COLUMNS = tuple(f"joint_{i}" for i in range(1, 7))
 
 
 def _no_wait() -> None:
@@ -91,7 +95,7 @@ class StepResult:
     observation: dict
     joint_positions: np.ndarray
     joint_targets: np.ndarray
-    extra: dict[str, float]
+    extra: dict[str, float | np.ndarray]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -100,7 +104,7 @@ class Measurement:
 
     observation: dict
     joint_positions: np.ndarray
-    extra: dict[str, float]
+    extra: dict[str, float | np.ndarray]
 
 
 def measure(rig: Rig, stats: EpisodeStats | None = None) -> Measurement:
@@ -119,7 +123,11 @@ def measure(rig: Rig, stats: EpisodeStats | None = None) -> Measurement:
         stats.seen.append(ball is not None)
         if rig.world is not None and ball is not None:
             stats.tracking_errors.append(float(np.linalg.norm(ball - rig.world.ball_position())))
-    extra = {"ball_gap": gap.ball, "joint_gap": gap.joints, "ball_seen": float(ball is not None)}
+    extra = {
+        "ball_gap": gap.ball, "joint_gap": gap.joints, "ball_seen": float(ball is not None),
+        "joint_torques": state.torque,
+        "joint_currents": state.current if state.current is not None else np.full(6, np.nan),
+    }
     return Measurement(rig.mirror.observation, state.position, extra)
 
 
@@ -156,10 +164,12 @@ def run_hardware_episode(
     rig.ball_ready()
     recording = None
     if record_path is not None:
-        recording = EpisodeRecording(rig.mirror.env, record_path, {"backend": "can", **(meta or {})}, _GAP_SERIES)
+        recording = EpisodeRecording(rig.mirror.env, record_path, {"backend": rig.arm.backend, **(meta or {})}, _GAP_SERIES)
     rig.mirror.reset(rig.arm.read_state().position)
     if recording is not None:
         recording.start()
+        for name, unit in _JOINT_SERIES.items():
+            recording.recorder.describe(name, unit, "joint", _JOINT_COLUMNS)
         recording.reserve()
     for obs in observers:
         obs.on_reset(rig.mirror.physics)

@@ -107,6 +107,8 @@ class KinovaMico(Arm):
         fifo_count: Points in the base's FIFO at the last look.
     """
 
+    backend = "kinova"
+
     def __init__(self, config: KinovaArmConfig = KinovaArmConfig(), clock: Clock | None = None) -> None:
         self.config = config
         self.sdk = KinovaSdk(config.library)
@@ -250,13 +252,8 @@ class KinovaMico(Arm):
                 velocity=units.velocities_from_kinova(self._velocity_reading),
                 torque=self._torque_nm.copy(),
                 timestamp=float(self._read_at.min()),
+                current=self._current_a.copy(),
             )
-
-    def read_currents(self) -> np.ndarray:
-        """The joints' motor currents at the last reading [A], shape (6,)."""
-        self._check()
-        with self._lock:
-            return self._current_a.copy()
 
     def send_targets(self, q_target: np.ndarray) -> np.ndarray:
         """Sets the joint targets [rad] the stream drives to, clipped into the ranges and
