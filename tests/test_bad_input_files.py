@@ -530,3 +530,37 @@ def test_a_full_disk_under_evl_plot_names_the_figure_and_leaves_no_file(recordin
     result = twin_with_file_limit(5_000, ["evl-plot", str(tmp_path / "rec"), "--out", str(out / "f.png"), "--grid", "24"])
     assert_one_error_line(result.returncode, result.stderr, "evl-plot", f"Figure '{out / 'f.png'}' could not be written: File too large")
     assert list(out.iterdir()) == []
+
+
+@pytest.mark.timeout(300)
+def test_a_full_disk_under_twin_experiment_is_one_line_and_the_same_command_with_room_finishes_it(tmp_path):
+    out = tmp_path / "study"
+    argv = ["experiment", "--quick", "--boards", "walled", "--methods", "evl", "--subjects", "1",
+            "--iterations", "1", "--workers", "1", "--out", str(out)]
+    # The first reward map (about 64 kB) fits; the episode's recording does not.
+    result = twin_with_file_limit(72_000, argv)
+    assert_one_error_line(result.returncode, result.stderr, "experiment", "episode_0000.npz' could not be written: File too large")
+    session = out / "sessions" / "walled" / "evl" / "subject_00"
+    assert (session / "reward_maps" / "map_0000.npz").is_file() and not (session / "session.json").exists()
+    assert leftovers(out) == [] and not (out / LOCK_NAME).exists()
+    # With room, the same command resumes the folder: the cut-off session is set aside, kept.
+    assert subprocess.run([sys.executable, "-m", "cli.main", *argv], cwd=REPO, capture_output=True,
+                          env={**os.environ, "PYTHONPATH": str(REPO)}, timeout=240).returncode == 0
+    assert json.loads((session / "session.json").read_text())["validation"]["steps"] == 400
+    assert (out / "results.json").is_file()
+    [aside] = session.parent.glob("subject_00.unfinished-*")
+    assert (aside / "reward_maps" / "map_0000.npz").is_file()
+
+
+@pytest.mark.parametrize(
+    "make, phrase",
+    [(flipped, "is not a readable .npz file"),
+     (lambda r, o: rewritten(r, o, ball_position=np.array([["a", "b", "c"]] * 4)), "has series that are not numbers: ball_position")],
+    ids=["a flipped byte", "ball_position of strings"],
+)
+def test_evl_plot_of_a_broken_recording_names_it_and_draws_nothing(make, phrase, recording, tmp_path, capsys):
+    (tmp_path / "rec").mkdir()
+    bad = make(recording, tmp_path / "rec" / "episode_0000.npz")
+    code, _, err = twin_cli(["evl-plot", str(tmp_path / "rec"), "--out", str(tmp_path / "f.png"), "--grid", "24"], capsys)
+    assert_one_error_line(code, err, "evl-plot", f"{bad}", phrase)
+    assert not (tmp_path / "f.png").exists()
