@@ -263,7 +263,14 @@ def test_keyboard_input_refuses_a_file_that_is_not_a_terminal():
 
 
 @pytest.mark.timeout(60)
-def test_ctrl_c_ends_the_session_with_a_complete_recording_and_exit_130(tmp_path):
+@pytest.mark.parametrize(
+    "signum, code, last_line, reason",
+    [(signal.SIGINT, 130, "interrupted", "Ctrl-C"), (signal.SIGTERM, 143, "terminated", "SIGTERM")],
+    ids=["ctrl-c", "sigterm"],
+)
+def test_ctrl_c_or_sigterm_ends_the_session_with_a_complete_recording_and_its_exit_code(
+    tmp_path, signum, code, last_line, reason
+):
     proc = subprocess.Popen(
         [sys.executable, "-m", "cli.main", "teleop", "--input", "udp:127.0.0.1:0",
          "--record", str(tmp_path), "--seconds", "30"],
@@ -275,18 +282,18 @@ def test_ctrl_c_ends_the_session_with_a_complete_recording_and_exit_130(tmp_path
         with Sender(("127.0.0.1", port), lambda t: (0.5, 0.0), rate_hz=50):
             status = [proc.stdout.readline() for _ in range(2)]  # one status line per second
             assert "input live" in status[-1]
-            proc.send_signal(signal.SIGINT)
+            proc.send_signal(signum)
             out, err = proc.communicate(timeout=20)
     finally:
         proc.kill()
-    assert proc.returncode == 130, err  # as twin run's: the session was interrupted
-    assert err.strip().splitlines()[-1] == "twin teleop: interrupted"
-    assert "stopped: Ctrl-C" in out and "latency p50" in out
+    assert proc.returncode == code, err  # as twin run's: the session was interrupted
+    assert err.strip().splitlines()[-1] == f"twin teleop: {last_line}"
+    assert f"stopped: {reason}" in out and "latency p50" in out
     episode = read_episode(tmp_path / "episode_0000.npz")
     n = len(episode["t"])
     assert n > 10 and all(len(a) == n for a in episode.arrays.values())
     assert episode.meta["stopped"] and episode.meta["steps_run"] == n - 1
-    assert episode.meta["human"] == "udp:127.0.0.1:0" and episode.meta["stop_reason"] == "Ctrl-C"
+    assert episode.meta["human"] == "udp:127.0.0.1:0" and episode.meta["stop_reason"] == reason
 
 
 def test_a_bad_input_argument_lists_the_valid_forms(capsys):
