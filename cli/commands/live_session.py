@@ -6,10 +6,13 @@ import argparse
 import contextlib
 import sys
 from pathlib import Path
-from typing import Any, Iterator
+from typing import TYPE_CHECKING, Any, Iterator
 
 from cli.commands.common import checked
 from control.teleop.inputs import INPUT_FORMS, InputSpec
+
+if TYPE_CHECKING:  # the hardware modules load only for a session on the arm
+    from twin.hardware.run import HardwareConfig
 
 input_spec = checked("control.teleop.inputs:parse_input")
 
@@ -59,24 +62,55 @@ def opened_input(spec: InputSpec) -> Iterator[tuple[Any, Any]]:
         human.close()
 
 
-def run_live(args: argparse.Namespace, config, out: str | Path, extra: dict[str, Any], screen=None):
+@contextlib.contextmanager
+def live_place(args: argparse.Namespace, config, hardware: HardwareConfig | None = None) -> Iterator[dict[str, Any]]:
+    """Where the live session runs, as :class:`learning.study.live.LiveSession`'s keyword
+    arguments: the twin with its viewer, or with a hardware configuration the arm
+    (:func:`learning.study.arm_session.live_on_arm`), open until the end."""
+    if hardware is None:
+        from cli.commands.common import session_viewer
+
+        with session_viewer(args, participant=True) as viewer_factory:
+            yield {"viewer_factory": viewer_factory}
+        return
+    from learning.study.arm_session import live_on_arm
+    from robots.mico.bus import favour_io_threads
+
+    favour_io_threads()  # the CAN I/O thread gets the interpreter within 1 ms
+    with live_on_arm(config, hardware) as place:
+        yield place
+
+
+def run_live(
+    args: argparse.Namespace, config, out: str | Path, extra: dict[str, Any], screen=None,
+    hardware: HardwareConfig | None = None,
+):
     """Runs (or continues) the live session ``config`` into ``out`` with the person at
-    ``args.human``; returns its :class:`learning.study.live.LiveResult`."""
-    from cli.commands.common import session_viewer
+    ``args.human``, on the twin or with a hardware configuration
+    (:class:`twin.hardware.run.HardwareConfig`) on the arm; returns its
+    :class:`learning.study.live.LiveResult`.
+
+    On the arm the person's hand holds the board's edge: their input gives its buttons
+    only, its commands are sent nowhere.
+    """
     from learning.study.live import LiveSession
     from twin.teleop.episode_status import StatusScreen
     from twin.teleop.realtime import stop_on_signals
 
-    with opened_input(args.human) as (human, keys), session_viewer(args, participant=True) as viewer_factory:
+    # The input first: a port in use ends the run before the arm is enabled.
+    with opened_input(args.human) as (human, keys), live_place(args, config, hardware) as place:
         session = LiveSession(
-            config, out, human, keys=keys, screen=screen or StatusScreen(sys.stdout),
-            viewer_factory=viewer_factory, extra=extra,
+            config, out, human, keys=keys, screen=screen or StatusScreen(sys.stdout), extra=extra, **place
         )
+        where = "" if hardware is None else f" on the arm (--backend {args.backend})"
+        buttons = "" if hardware is None else ", its buttons only (the hand holds the board; its commands go nowhere)"
         print(
-            f"live session on the {config.board} board ({config.method}), input: {human.source}"
+            f"live session on the {config.board} board ({config.method}){where}, input: {human.source}{buttons}"
             + (" (continuing)" if session.resuming else ""),
             flush=True,
         )
+        # Ctrl-C pauses (the episode ends at its next step; on the arm the run then stops
+        # the arm as it closes); a second Ctrl-C interrupts (the arm stops at once).
         with stop_on_signals(human):
             return session.run()
 

@@ -7,7 +7,10 @@
 
 With ``--human`` a person holds the human's edge in real time and the robot learns between
 their episodes (:mod:`learning.study.live`); q or Ctrl-C pauses, and the same command on the
-same DIR continues.
+same DIR continues. With ``--human`` and ``--backend can|kinova`` the person holds the arm's
+board with their own hand: the input gives its buttons only (ready, done, pause, keep), its
+commands are sent nowhere (with ``--emulate-arm`` the emulated person, simulated subject
+``--subject``, holds the board).
 
 Writes the policy, the reward maps, the recordings and ``session.json`` to DIR (see
 :mod:`learning.study.session`). With ``--meshcat`` the session is shown live, with the reward map
@@ -136,20 +139,14 @@ def main(args: argparse.Namespace) -> int:
 
 
 def live_main(args: argparse.Namespace) -> int:
-    """``twin train --human``: one live session, paused or finished."""
-    if args.backend != "sim":
-        from cli.commands.run_can import HardwareArgumentError
-
-        raise HardwareArgumentError(
-            f"twin train --human runs the live session on the twin; with --backend {args.backend} "
-            "the person's edge is the real board's, which this version does not read: leave out "
-            "--human to train on the arm with a simulated subject, or --backend to train live."
-        )
+    """``twin train --human``: one live session, paused or finished; with ``--backend
+    can|kinova`` on the arm, the person's input giving its buttons only."""
     from twin.outputs import holding_folder
 
     config = _config(args)
+    hardware = _hardware(args, config)  # a bad hardware option ends here, one line
     # Held from before the person's first episode: a second session into it is refused.
     with holding_folder(args.out, "Session folder"):
-        result = run_live(args, config, args.out, {"input": input_name(args.human)})
+        result = run_live(args, config, args.out, {"input": input_name(args.human)}, hardware=hardware)
     print(live_summary(result), flush=True)
     return 0

@@ -4,7 +4,8 @@ A :class:`learning.study.session.Session` (the board's pretrained policy, the EV
 reward map after every episode, the goal frame, a validation episode with the policy
 frozen) driven episode by episode, with what a person needs:
 
-* each episode runs at 20 Hz on the one :class:`robots.pacing.Pacer`, and nothing starts
+* each episode runs in wall-clock time, on the twin at 20 Hz on the one
+  :class:`robots.pacing.Pacer` (the arm paces itself at its control period), and nothing starts
   until the person says ready (SPACE or the gamepad's Start; an input without buttons,
   a UDP sender, is ready while it sends);
 * the PPO update (and with ``rehearsal_steps`` a rehearsal on the twin) runs between
@@ -20,9 +21,11 @@ frozen) driven episode by episode, with what a person needs:
   is marked ``input_lost`` and kept out of learning unless the person presses "keep".
 
 A simulated subject runs the same path (no pacing, no prompts), so people and simulated
-subjects are compared under one learning schedule. The folder is a session folder of
-:mod:`learning.study.session` (``session.json`` last, whole) plus ``progress.json``;
-episodes kept out of learning are listed under ``discarded`` and their recordings stay.
+subjects are compared under one learning schedule. The episodes run on the twin by default;
+``make_env`` puts them elsewhere (the arm: :func:`learning.study.arm_session.live_on_arm`).
+The folder is a session folder of :mod:`learning.study.session` (``session.json`` last,
+whole) plus ``progress.json``; episodes kept out of learning are listed under
+``discarded`` and their recordings stay.
 """
 
 from __future__ import annotations
@@ -33,6 +36,7 @@ import time
 from pathlib import Path
 from typing import Any, Callable
 
+import gymnasium as gym
 import numpy as np
 
 from control.human import Human
@@ -51,6 +55,15 @@ from twin.teleop.episode_status import EpisodeStatus, StatusScreen
 PROGRESS_FILE = "progress.json"
 PROMPT_POLL = 0.05  # [s] between two looks at the buttons while the session waits
 SCREEN_HZ = 4.0  # [Hz] status redraws during an episode
+
+# Makes a live session's environment: (steps, partner, validation) to a twin.BoardEnv or
+# an environment of its face (twin.hardware.arm_env.ArmBoardEnv).
+EnvFactory = Callable[[int, Human, bool], gym.Env]
+
+
+def twin_envs(board: str) -> EnvFactory:
+    """The twin's environments on ``board``, the partner on the human's edge."""
+    return lambda steps, partner, validation: BoardEnv(board, human=partner, steps=steps)
 
 
 class Partner(Human):
@@ -152,9 +165,14 @@ class LiveSession:
         clock: The pacer's and the prompts' clock; the wall clock by default.
         screen: Where the person's status goes; None for none.
         viewer_factory: Makes the meshcat viewer of a :func:`twin.load` environment.
-        pace: Hold episodes to wall-clock time (default: for a live human only).
+        pace: Hold episodes to wall-clock time (default: for a live human only; an
+            environment that paces itself, the arm's, needs none).
         extra: More top-level entries of ``session.json`` (the participant's pseudonym,
             the input's name).
+        make_env: Makes the training and the validation environments (default
+            :func:`twin_envs` of the board).
+        meta: More meta entries of every recording (the arm's backend).
+        ready_note: What the ready prompt adds (on the real arm: place the ball).
 
     Raises:
         StudyFolderError: If ``out_dir`` holds another session or a finished one.
@@ -171,8 +189,13 @@ class LiveSession:
         viewer_factory: Callable[[Any], Any] | None = None,
         pace: bool | None = None,
         extra: dict[str, Any] | None = None,
+        make_env: EnvFactory | None = None,
+        meta: dict[str, Any] | None = None,
+        ready_note: str = "",
     ) -> None:
         self.config, self.human, self.keys = config, human, keys
+        self.make_env = make_env if make_env is not None else twin_envs(config.board)
+        self.meta, self.ready_note = dict(meta or {}), ready_note
         self.clock = clock if clock is not None else WallClock()
         self.screen = screen
         self.pace = isinstance(human, LiveHuman) if pace is None else pace
@@ -203,10 +226,10 @@ class LiveSession:
         self.partner = Partner(self.human, self.keys)
         saved = self.out / "policy.zip"
         self.session = session = Session(
-            c, self.out, human=self.partner, env=BoardEnv(c.board, human=self.partner, steps=c.steps),
+            c, self.out, human=self.partner, env=self.make_env(c.steps, self.partner, False),
             policy_path=saved if self.resuming and saved.is_file() else None,
             viewer_factory=self.viewer_factory,
-            meta={"human": self.extra.get("input", type(self.human).__name__)},
+            meta={"human": self.extra.get("input", type(self.human).__name__), **self.meta},
         )  # fmt: skip
         # The live session decides which episodes are learned from (input lost, paused).
         session.env.on_episode_end = self._ended
@@ -263,7 +286,8 @@ class LiveSession:
                     return answer
             if keys is None and isinstance(self.human, LiveHuman) and self.human.is_live():
                 return "ready" if "ready" in answers else answers[0]
-            self._show(EpisodeStatus(phase, episode, self.config.iterations))
+            note = self.ready_note if phase == "ready" else ""
+            self._show(EpisodeStatus(phase, episode, self.config.iterations, note=note))
             self.clock.sleep(PROMPT_POLL)
 
     # -- the steps of Algorithm 1 ------------------------------------------------------
@@ -395,7 +419,7 @@ class LiveSession:
         if self.wait_ready("ready", 0, ("ready",)) == "quit":
             return False
         self.partner = partner = Partner(self.human, self.keys, allow_done=False)
-        env = BoardEnv(c.board, human=partner, steps=c.validation_steps)
+        env = self.make_env(c.validation_steps, partner, True)
         watch = EpisodeWatch(self, "validation", 0, c.validation_steps)
         row = self.session.validate(env, observers=self._observers(watch))
         if partner.quit:

@@ -13,6 +13,10 @@ the heartbeat and the feedback, so a learner that holds the interpreter for seco
 reward update, a rehearsal) cannot move it. :meth:`ArmBoardEnv.reset` then levels the
 board and starts the next episode once a ball rests at its start (the emulated person
 puts a new one there; on the real setup the person places it and presses Enter).
+
+A person in a live session (:mod:`learning.study.live`) is the environment's partner: their
+hand holds the board's edge itself, so their input is asked each step only for its buttons
+("done" ends the episode as on the twin) and its commands go nowhere.
 """
 
 from __future__ import annotations
@@ -21,6 +25,7 @@ from typing import Any
 
 import numpy as np
 
+from control.human import Human
 from robots.pacing import Pacer
 from twin.gym_env import DmControlGym, flatten
 from twin.hardware.episode import Rig, act, level_board, measure
@@ -35,6 +40,9 @@ class ArmBoardEnv(DmControlGym):
         level_seconds: Time :meth:`reset` levels the board before an episode [s].
         level_first: Level the board before the first episode too (the arm played an
             episode of another environment before).
+        partner: The person at the board's edge, asked each step (its command ignored: the
+            hand is the person's own); their wish to stop ends the episode and is the
+            recording's ``stopped``. Default the mirror's own human, who never stops.
 
     Attributes:
         episodes: Episodes begun.
@@ -44,9 +52,12 @@ class ArmBoardEnv(DmControlGym):
     # Longest wait at reset for camera frames taken after the ball was placed [s].
     FRESH_FRAME_WAIT = 2.0
 
-    def __init__(self, rig: Rig, steps: int, level_seconds: float = 1.0, level_first: bool = False) -> None:
+    def __init__(
+        self, rig: Rig, steps: int, level_seconds: float = 1.0, level_first: bool = False, partner: Human | None = None
+    ) -> None:
         self.rig = rig
         self.env = rig.mirror.env
+        self.partner = partner if partner is not None else self.env.task.human
         self.board = self.env.task.info.name
         self.steps = steps
         self.level_seconds = level_seconds
@@ -67,6 +78,9 @@ class ArmBoardEnv(DmControlGym):
         self.rig.ball_ready()
         # The first observation shows the ball at its start: a frame taken after it was placed.
         self.rig.camera.wait_new(frames=2, timeout=self.FRESH_FRAME_WAIT)
+        # The mirror's task is where the recording asks whether the partner stopped; the
+        # reset resets the partner too. Set each episode: the rig's envs share one mirror.
+        self.task.human = self.partner
         self.rig.mirror.reset(self.rig.arm.read_state().position)
         self.episodes += 1
         self._step = 0
@@ -77,10 +91,12 @@ class ArmBoardEnv(DmControlGym):
         act(self.rig, np.asarray(action, dtype=np.float64))
         self._pacer.wait()
         observation = measure(self.rig).observation
+        self.partner.act(observation)  # its buttons only ("done"); the hand moves itself
         self._step += 1
         fell = self.rig.world is not None and self.rig.world.fell
         self.task.fell = fell  # the recording and the metrics read the fall from the task
-        terminated = fell
+        # As on the twin (twin.task, twin.gym_env): a stop ends the episode as terminated.
+        terminated = fell or self.partner.wants_to_stop
         truncated = not terminated and self._step >= self.steps
         reward = 0.0 if fell else 1.0
         return flatten(observation), reward, terminated, truncated, {"fell": fell}

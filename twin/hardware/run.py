@@ -165,15 +165,22 @@ def _person_places_ball() -> None:
     sys.stdin.readline()
 
 
-def _ball_ready(config: HardwareConfig, world: World | None) -> Callable[[], None]:
+def _ball_ready(config: HardwareConfig, world: World | None, person_ready: Callable[[], None]) -> Callable[[], None]:
     if world is None:
-        return _person_places_ball
+        return person_ready
     return lambda: world.wait_ball_at_start(config.ball_wait)
 
 
 @contextlib.contextmanager
-def hardware_rig(config: HardwareConfig) -> Iterator[Rig]:
+def hardware_rig(config: HardwareConfig, person_ready: Callable[[], None] = _person_places_ball) -> Iterator[Rig]:
     """Opens the run's parts in order (world, camera, arm) and closes them in reverse.
+
+    Args:
+        config: The run.
+        person_ready: On the real setup (no stand-in world), returns once the person has
+            placed the ball on its start mark: by default they press Enter; a live session
+            asks for its own ready press before each episode instead. A stand-in world's
+            ball is waited for at its start.
 
     Raises:
         HardwareError: A part that did not start (the world, the camera); the arm was not
@@ -195,7 +202,7 @@ def hardware_rig(config: HardwareConfig) -> Iterator[Rig]:
         if isinstance(arm, CanMico) and config.arm.realtime and not arm.is_realtime:
             print("twin: note: the CAN I/O runs at normal priority (real-time needs root or "
                   "CAP_SYS_NICE)", file=sys.stderr)
-        yield Rig(arm, camera, tracker, mirror, world, _ball_ready(config, world))
+        yield Rig(arm, camera, tracker, mirror, world, _ball_ready(config, world, person_ready))
 
 
 def run_episodes(
