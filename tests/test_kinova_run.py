@@ -51,20 +51,32 @@ def board_video(tmp_path_factory) -> tuple[Path, Path, np.ndarray]:
     return video, calibration, env.physics.joint_positions().copy()
 
 
-def test_an_episode_on_kinovas_sdk_mirrors_the_arms_joints_and_hands_control_back(
-    stub_path, board_video, tmp_path, monkeypatch, capsys
-):
-    video, calibration, grip = board_video
+@pytest.fixture
+def arm_at_grip(stub_path, board_video, monkeypatch) -> kinova_stub.Stub:
+    """The stand-in arm reset and holding the twin's grip pose; every "place the ball,
+    then press Enter" of the run is answered."""
     stub = kinova_stub.Stub(stub_path)
     stub.reset()
-    stub.set_angles(units.angles_to_kinova(grip))
-    monkeypatch.setattr(sys, "stdin", io.StringIO("\n"))  # the person says the ball is placed
-    out = tmp_path / "rec"
-    code = main([
-        "run", "--backend", "kinova", "--kinova-lib", str(stub_path), "--camera", str(video),
-        "--calibration", str(calibration), "--board", "open", "--robot", "level",
-        "--episodes", "1", "--steps", str(STEPS), "--record", str(out),
-    ])
+    stub.set_angles(units.angles_to_kinova(board_video[2]))
+    monkeypatch.setattr(sys, "stdin", io.StringIO("\n" * 8))  # the person places each ball
+    return stub
+
+
+def on_kinova(command: str, stub_path: Path, board_video, *options: str) -> list[str]:
+    """``twin COMMAND`` on the stand-in SDK, the ball from the board's video."""
+    video, calibration, _ = board_video
+    return [
+        command, "--backend", "kinova", "--kinova-lib", str(stub_path), "--camera", str(video),
+        "--calibration", str(calibration), "--board", "open", *options,
+    ]
+
+
+def test_an_episode_on_kinovas_sdk_mirrors_the_arms_joints_and_hands_control_back(
+    stub_path, board_video, arm_at_grip, tmp_path, capsys
+):
+    grip, stub, out = board_video[2], arm_at_grip, tmp_path / "rec"
+    code = main(on_kinova("run", stub_path, board_video, "--robot", "level", "--episodes", "1",
+                          "--steps", str(STEPS), "--record", str(out)))
     assert code == 0, capsys.readouterr().err
     episode = read_episode(sorted(out.glob("*.npz"))[0])
     recorded = episode["joint_positions"]
@@ -107,3 +119,23 @@ def test_a_missing_sdk_is_one_line_and_no_arm_is_driven(tmp_path, board_video, c
     err = capsys.readouterr().err
     assert code == 2 and "Traceback" not in err
     assert "does not exist" in err and "kinova-ros" in err and "udev rule" in err
+
+
+@pytest.mark.timeout(240)
+def test_a_session_on_kinovas_sdk_learns_between_its_episodes_and_hands_control_back(
+    stub_path, board_video, arm_at_grip, tmp_path, capsys
+):
+    grip, stub, out = board_video[2], arm_at_grip, tmp_path / "session"
+    code = main(on_kinova("train", stub_path, board_video, "--method", "evl", "--profile", "physical",
+                          "--iterations", "1", "--steps", "8", "--out", str(out)))
+    assert code == 0, capsys.readouterr().err
+    from learning.study.pooling import load_sessions
+
+    [session] = load_sessions([out / "session.json"])
+    assert [row["steps"] for row in session["iterations"]] == [8] and session["validation"]["steps"] == 8
+    assert len(list((out / "reward_maps").glob("map_*.npz"))) == 2  # the start and after the episode
+    episode = read_episode(out / session["iterations"][0]["recording"])
+    assert episode.meta["backend"] == "kinova" and episode.meta["control_timestep"] == 0.1
+    # The twin mirrored the SDK's joints: the first row is the stand-in's pose.
+    np.testing.assert_allclose(episode["joint_positions"][0], grip, atol=np.deg2rad(0.05))
+    assert stub.points > 0 and not any(stub.state.values())  # streamed, then handed back
