@@ -32,6 +32,7 @@ from learning.agent.reward_env import unit_range
 from learning.evl.features import FEATURE_LABELS, FEATURE_NAMES
 from learning.evl.reward import RewardMap
 from twin.outputs import atomic_path, check_output_file, write_failures
+from twin.viewer.overlays import REWARD_COLORMAP  # one map for the live view and the figures
 
 # The image formats matplotlib writes, as file suffixes (.png, .pdf, .svg, ...).
 FIGURE_SUFFIXES: tuple[str, ...] = tuple(f".{s}" for s in sorted(FigureCanvasBase.get_supported_filetypes()))
@@ -62,7 +63,6 @@ def save_figure(fig: Figure, path: str | os.PathLike[str], dpi: int = 110) -> Pa
 PROBABILITY_LABEL = "probability per cell [-]"
 REWARD_LABEL = "reward V [-] (Eq. 10)"
 LEARNER_LABEL = "reward the learner sees [-]"
-REWARD_COLORMAP = "viridis"  # the live view's too (twin.viewer.overlays)
 TITLE_WIDTH = 34  # [characters] a panel's title wraps at: clear of its colour bar
 
 

@@ -19,7 +19,7 @@ from twin.viewer.scene import R_Y_TO_Z, png_bytes
 
 OVERLAY_HEIGHT = 0.002  # [m] above the board's top, clear of the 0.5 mm ArUco markers
 REWARD_OPACITY = 1.0  # opaque: viridis blended with the tan board gave colours that are on no scale
-REWARD_COLORMAP = "viridis"  # twin evl-plot's too (learning.study.update_figure)
+REWARD_COLORMAP = "viridis"  # the live view's, the replays' and twin evl-plot's
 REWARD_LABEL = "reward"  # under the colour bar, unless the caller says what the map is
 GOAL_RADIUS = 0.025  # [m]
 GOAL_HEIGHT = 0.004  # [m]
