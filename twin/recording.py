@@ -33,6 +33,7 @@ from typing import TYPE_CHECKING, Any, Mapping, Sequence
 
 import numpy as np
 
+from robots.mico.limits import JOINT_NAMES
 from twin.errors import OutputWriteError, RecordingError
 from twin.inputs import MiB, check_input_file
 from twin.outputs import check_writable_folder, write_failures
@@ -57,7 +58,7 @@ STANDARD_FIELDS: dict[str, tuple[str, str, tuple[str, ...]]] = {
     "ball_position": ("m", "board", ("x", "y")),
     "ball_velocity": ("m/s", "board", ("vx", "vy")),
     "board_angles": ("rad", "world", ("roll", "pitch")),
-    "joint_positions": ("rad", "joint", tuple(f"joint_{i}" for i in range(1, 7))),
+    "joint_positions": ("rad", "joint", JOINT_NAMES),
     "action": ("1", "-", ("roll_rate", "pitch_rate")),
     "human_action": ("1", "-", ("roll_rate", "pitch_rate")),
     "grip_force": ("N", "robot_grip_site", ("fx", "fy", "fz")),
@@ -380,7 +381,7 @@ def new_recorder(env: control.Environment, meta: dict) -> EpisodeRecorder:
     )
     recorder.describe("robot_target", "rad", "world", ("roll", "pitch"))
     recorder.describe("human_target", "rad", "world", ("roll", "pitch"))
-    recorder.describe("joint_targets", "rad", "joint", tuple(f"joint_{i}" for i in range(1, 7)))
+    recorder.describe("joint_targets", "rad", "joint", JOINT_NAMES)
     model = env.physics.model.ptr
     recorder.describe("qpos", "mixed", "mujoco", tuple(f"qpos_{i}" for i in range(model.nq)))
     recorder.describe("mocap_pose", "m, quat", "world", ("x", "y", "z", "qw", "qx", "qy", "qz"))
@@ -404,7 +405,8 @@ class EpisodeRecording:
         target: Where :meth:`end` saves: the next episode of a :class:`RecordingFolder`,
             a file path, or None to keep the episode in memory only (:attr:`recorder`).
         meta: Extra meta entries of every recording.
-        series: Extra scalar series of every row, name to unit (the hardware run's gaps).
+        series: Extra series of every row: name to unit for a scalar (the hardware run's
+            gaps), or to (unit, frame, column names) for a vector (the arm's torques).
     """
 
     def __init__(
@@ -412,7 +414,7 @@ class EpisodeRecording:
         env: control.Environment,
         target: RecordingFolder | str | os.PathLike[str] | None = None,
         meta: Mapping[str, Any] | None = None,
-        series: Mapping[str, str] | None = None,
+        series: Mapping[str, str | tuple[str, str, tuple[str, ...]]] | None = None,
     ) -> None:
         self.env = env
         self.target = target
@@ -424,8 +426,8 @@ class EpisodeRecording:
     def start(self) -> None:
         """Begins a new, empty recording."""
         self.recorder = new_recorder(self.env, dict(self.meta))
-        for name, unit in self.series.items():
-            self.recorder.describe(name, unit, "-", (name,))
+        for name, spec in self.series.items():
+            self.recorder.describe(name, *((spec, "-", (name,)) if isinstance(spec, str) else spec))
         self.steps_run = 0
 
     def on_reset(self, physics: Any) -> None:

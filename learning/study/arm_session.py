@@ -23,7 +23,7 @@ from typing import Any, Callable, Iterator
 from control.human import Human
 from learning.study.session import Session, SessionConfig, SessionResult
 from twin.hardware.arm_env import ArmBoardEnv
-from twin.hardware.episode import Rig
+from twin.hardware.episode import Rig, no_wait
 from twin.hardware.run import HardwareConfig, hardware_rig
 
 # The ready prompt's addition on the real setup, where the person places each ball.
@@ -77,10 +77,6 @@ def run_arm_session(
     return session.finish()
 
 
-def _pressed_ready() -> None:
-    """The person's ready press, which the live session asks for before each episode."""
-
-
 @contextlib.contextmanager
 def live_on_arm(config: SessionConfig, hardware: HardwareConfig) -> Iterator[dict[str, Any]]:
     """Opens the hardware run for a live session; yields the session's keyword arguments
@@ -95,7 +91,8 @@ def live_on_arm(config: SessionConfig, hardware: HardwareConfig) -> Iterator[dic
         InvalidParameterError: The session's sample time is not the arm's control period.
     """
     check_sample_time(config, hardware)
-    with hardware_rig(hardware, person_ready=_pressed_ready) as rig:
+    # The session's own ready press says the ball is placed: the rig waits for nothing more.
+    with hardware_rig(hardware, person_ready=no_wait) as rig:
         yield {
             "make_env": arm_envs(rig, hardware.level_seconds),
             "pace": False,

@@ -31,6 +31,7 @@ from typing import Callable, Sequence
 import numpy as np
 
 from robots.mico.arm import Arm
+from robots.mico.limits import JOINT_NAMES
 from robots.pacing import Clock, Pacer
 from twin.camera.latest import LatestFrame
 from twin.camera.tracker import BallTracker
@@ -43,16 +44,19 @@ from twin.policies import Policy, level_command
 from twin.recording import EpisodeRecording, RecordingFolder
 from twin.run import EpisodeSummary
 
-# The extra series of a hardware recording: name to unit.
-_GAP_SERIES = {"ball_gap": "m", "joint_gap": "rad", "ball_seen": "1"}
-# The arm's own readings beside them, per joint: name to unit. Currents are NaN for an
-# arm that reports none (the CAN bus), so every hardware recording has the same series.
-_JOINT_SERIES = {"joint_torques": "Nm", "joint_currents": "A"}
-_JOINT_COLUMNS = tuple(f"joint_{i}" for i in range(1, 7))
+# The extra series of a hardware recording: the twin-vs-measured gaps, and the arm's own
+# readings per joint. Currents are NaN for an arm that reports none (the CAN bus), so every
+# hardware recording has the same series.
+_SERIES = {
+    "ball_gap": "m", "joint_gap": "rad", "ball_seen": "1",
+    "joint_torques": ("Nm", "joint", JOINT_NAMES), "joint_currents": ("A", "joint", JOINT_NAMES),
+}
+_NO_CURRENTS = np.full(6, np.nan)
 
 
-def _no_wait() -> None:
-    """A ball that needs no placing (a run with one episode and the ball already set)."""
+def no_wait() -> None:
+    """A ball that needs no waiting for: already set (a run of one episode), or placed
+    before a ready press the caller asks for itself (a live session)."""
 
 
 @dataclasses.dataclass
@@ -74,7 +78,7 @@ class Rig:
     tracker: BallTracker
     mirror: Mirror
     world: World | None = None
-    ball_ready: Callable[[], None] = _no_wait
+    ball_ready: Callable[[], None] = no_wait
     clock: Clock | None = None
 
     @property
@@ -126,7 +130,7 @@ def measure(rig: Rig, stats: EpisodeStats | None = None) -> Measurement:
     extra = {
         "ball_gap": gap.ball, "joint_gap": gap.joints, "ball_seen": float(ball is not None),
         "joint_torques": state.torque,
-        "joint_currents": state.current if state.current is not None else np.full(6, np.nan),
+        "joint_currents": state.current if state.current is not None else _NO_CURRENTS,
     }
     return Measurement(rig.mirror.observation, state.position, extra)
 
@@ -164,12 +168,10 @@ def run_hardware_episode(
     rig.ball_ready()
     recording = None
     if record_path is not None:
-        recording = EpisodeRecording(rig.mirror.env, record_path, {"backend": rig.arm.backend, **(meta or {})}, _GAP_SERIES)
+        recording = EpisodeRecording(rig.mirror.env, record_path, {"backend": rig.arm.backend, **(meta or {})}, _SERIES)
     rig.mirror.reset(rig.arm.read_state().position)
     if recording is not None:
         recording.start()
-        for name, unit in _JOINT_SERIES.items():
-            recording.recorder.describe(name, unit, "joint", _JOINT_COLUMNS)
         recording.reserve()
     for obs in observers:
         obs.on_reset(rig.mirror.physics)
