@@ -504,7 +504,7 @@ def test_stopping_the_pool_after_an_interrupt_broke_its_pipe_still_ends_the_work
     import multiprocessing
     import time
 
-    from learning.study.processes import _stop
+    from learning.study.processes import _ended, _stop
 
     pool = concurrent.futures.ProcessPoolExecutor(1, mp_context=multiprocessing.get_context("spawn"))
     try:
@@ -518,7 +518,7 @@ def test_stopping_the_pool_after_an_interrupt_broke_its_pipe_still_ends_the_work
 
         monkeypatch.setattr(pool, "shutdown", broken)
         _stop(pool)  # does not raise: the caller's interrupt is the one that counts
-        assert not any(p.is_alive() for p in processes)
+        assert all(_ended(p, timeout=0) for p in processes)
     finally:
         type(pool).shutdown(pool, wait=False, cancel_futures=True)
 

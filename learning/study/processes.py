@@ -14,6 +14,7 @@ import concurrent.futures
 import contextlib
 import ctypes
 import multiprocessing
+import multiprocessing.connection
 import os
 import queue
 import signal
@@ -101,10 +102,18 @@ def _stop(pool: concurrent.futures.ProcessPoolExecutor) -> None:
         pool.shutdown(wait=False, cancel_futures=True)
     for process in processes:
         process.terminate()
+    # The pool's own manager thread may reap a terminated worker concurrently, and
+    # until it stores the exit code is_alive() still says True: a worker's sentinel
+    # is ready once it has exited, whoever reaps it.
     for process in processes:
-        process.join(timeout=10)
-        if process.is_alive():
+        if not _ended(process, timeout=10):
             process.kill()
+            _ended(process, timeout=10)
+
+
+def _ended(process: multiprocessing.process.BaseProcess, timeout: float) -> bool:
+    """Whether the process has exited, waiting at most ``timeout`` [s]."""
+    return bool(multiprocessing.connection.wait([process.sentinel], timeout))
 
 
 def _drain(ticks) -> int:
