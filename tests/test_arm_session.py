@@ -63,6 +63,9 @@ def test_a_session_on_the_emulated_arm_learns_over_its_episodes_each_with_a_new_
         assert np.linalg.norm(episode["ball_position"][0] - start) < 0.02
         # The policy drove the arm: its measured joints moved during the episode.
         assert np.ptp(episode["joint_positions"], axis=0).max() > np.deg2rad(0.5)
+        # Beside the mirror's series, what the arm measured: torques each row, no currents on CAN.
+        assert episode["joint_torques"].shape == episode["joint_positions"].shape and np.all(np.isfinite(episode["joint_torques"]))
+        assert np.all(np.isnan(episode["joint_currents"])) and episode["ball_seen"].mean() > 0.5
 
 
 def test_train_on_the_arm_without_its_camera_is_one_clear_line(tmp_path, capsys):

@@ -138,4 +138,8 @@ def test_a_session_on_kinovas_sdk_learns_between_its_episodes_and_hands_control_
     assert episode.meta["backend"] == "kinova" and episode.meta["control_timestep"] == 0.1
     # The twin mirrored the SDK's joints: the first row is the stand-in's pose.
     np.testing.assert_allclose(episode["joint_positions"][0], grip, atol=np.deg2rad(0.05))
+    # Each row holds what the SDK reported beside the angles, as a run's recording does.
+    for recording in (episode, read_episode(out / session["validation"]["recording"])):
+        assert recording["joint_currents"].shape == recording["joint_positions"].shape and np.all(recording["joint_currents"] > 0)
+        assert np.all(np.isfinite(recording["joint_torques"])) and np.any(recording["joint_torques"] != 0)
     assert stub.points > 0 and not any(stub.state.values())  # streamed, then handed back

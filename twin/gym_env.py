@@ -7,13 +7,14 @@ the action is the robot's (roll, pitch) rate command in [-1, 1].
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, ClassVar, Mapping
 
 import gymnasium as gym
 import numpy as np
 
 from control.human import Human
 from twin.env import load
+from twin.recording import SeriesSpec
 from twin.task import CONTROL_TIMESTEP, EPISODE_STEPS, RewardFn
 
 OBS_KEYS: tuple[str, ...] = (
@@ -33,9 +34,16 @@ def flatten(observation: dict[str, np.ndarray]) -> np.ndarray:
 class DmControlGym(gym.Env):
     """A gymnasium face on a :func:`twin.load` environment ``env`` (set by the subclass
     before :meth:`_spaces`): the flattened observation's and the robot's action's spaces, and
-    the environment's task and physics."""
+    the environment's task and physics, and what its recordings add to the twin's series."""
 
     env: Any
+    # Extra series of every recorded row, as twin.recording.EpisodeRecording's ``series``:
+    # none on the twin; the arm's readings on the arm.
+    recorded_series: ClassVar[Mapping[str, SeriesSpec]] = {}
+
+    def measured(self) -> dict[str, Any]:
+        """The latest step's values of :attr:`recorded_series` (at reset: the reset's)."""
+        return {}
 
     def _spaces(self) -> None:
         size = sum(int(np.prod(s.shape)) for s in self.env.observation_spec().values())

@@ -29,7 +29,7 @@ import time
 import zipfile
 import zlib
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, Mapping, Sequence
+from typing import TYPE_CHECKING, Any, Callable, Mapping, Sequence
 
 import numpy as np
 
@@ -40,6 +40,9 @@ from twin.outputs import check_writable_folder, write_failures
 
 if TYPE_CHECKING:
     from dm_control.rl import control
+
+# An extra series' description: its unit (a scalar), or (unit, frame, column names).
+SeriesSpec = str | tuple[str, str, tuple[str, ...]]
 
 FORMAT = "mico-board-twin/episode"
 VERSION = 1
@@ -407,6 +410,8 @@ class EpisodeRecording:
         meta: Extra meta entries of every recording.
         series: Extra series of every row: name to unit for a scalar (the hardware run's
             gaps), or to (unit, frame, column names) for a vector (the arm's torques).
+        measured: Returns the latest step's values of ``series`` for :meth:`on_reset` and
+            :meth:`on_step` (a session's environment on the arm measures them).
     """
 
     def __init__(
@@ -414,12 +419,14 @@ class EpisodeRecording:
         env: control.Environment,
         target: RecordingFolder | str | os.PathLike[str] | None = None,
         meta: Mapping[str, Any] | None = None,
-        series: Mapping[str, str | tuple[str, str, tuple[str, ...]]] | None = None,
+        series: Mapping[str, SeriesSpec] | None = None,
+        measured: Callable[[], Mapping[str, Any]] | None = None,
     ) -> None:
         self.env = env
         self.target = target
         self.meta = dict(meta or {})
         self.series = dict(series or {})
+        self.measured = measured
         self.recorder: EpisodeRecorder | None = None
         self.steps_run = 0
 
@@ -432,11 +439,11 @@ class EpisodeRecording:
 
     def on_reset(self, physics: Any) -> None:
         self.start()
-        self.append()
+        self.append(**(self.measured() if self.measured is not None else {}))
 
     def on_step(self, physics: Any) -> None:
         self.steps_run += 1
-        self.append()
+        self.append(**(self.measured() if self.measured is not None else {}))
 
     def record_step(self, observation: Mapping[str, Any], **measured: Any) -> None:
         """Adds one step's row from an observation the loop measured itself."""

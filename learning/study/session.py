@@ -206,7 +206,10 @@ class EpisodeLog(gym.Wrapper):
         observers: Sequence[StepObserver] = (),
     ) -> None:
         super().__init__(env)
-        self.recording = EpisodeRecording(env.unwrapped.env, open_recording_folder(record_dir), meta)
+        base = env.unwrapped  # a twin.gym_env.DmControlGym: the twin's or the arm's
+        self.recording = EpisodeRecording(
+            base.env, open_recording_folder(record_dir), meta, base.recorded_series, base.measured
+        )
         self.on_episode_end = on_episode_end
         self.observers = (self.recording, *observers)
         self.episodes = 0

@@ -5,7 +5,8 @@ It has :class:`twin.BoardEnv`'s face (the same flat observation, the same action
 and PPO drive the arm as they drive the twin. Each step sends the action through the
 twin's IK to the arm, waits for the next control period and measures
 (:func:`~twin.hardware.episode.act`, :func:`~twin.hardware.episode.measure`); the
-observation is the mirror's.
+observation is the mirror's, and each recorded row adds what the arm measured beside it
+(:data:`~twin.hardware.episode.HARDWARE_SERIES`: the gaps, torques and currents).
 
 Between episodes the arm is not commanded: it holds its last targets, which were checked
 and clipped when sent, by the arm's own command watchdog, and the CAN I/O process keeps
@@ -28,7 +29,7 @@ import numpy as np
 from control.human import Human
 from robots.pacing import Pacer
 from twin.gym_env import DmControlGym, flatten
-from twin.hardware.episode import Rig, act, level_board, measure
+from twin.hardware.episode import HARDWARE_SERIES, Measurement, Rig, act, level_board, measure
 
 
 class ArmBoardEnv(DmControlGym):
@@ -49,6 +50,7 @@ class ArmBoardEnv(DmControlGym):
     """
 
     metadata = {"render_modes": []}
+    recorded_series = HARDWARE_SERIES
     # Longest wait at reset for camera frames taken after the ball was placed [s].
     FRESH_FRAME_WAIT = 2.0
 
@@ -65,7 +67,12 @@ class ArmBoardEnv(DmControlGym):
         self._level_next = level_first
         self._step = 0
         self._pacer = Pacer(rig.dt, rig.clock)
+        self._measurement: Measurement | None = None
         self._spaces()
+
+    def measured(self) -> dict[str, Any]:
+        """The latest measurement's gaps, torques and currents (before the first reset: none)."""
+        return dict(self._measurement.extra) if self._measurement is not None else {}
 
     def reset(
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
@@ -85,12 +92,14 @@ class ArmBoardEnv(DmControlGym):
         self.episodes += 1
         self._step = 0
         self._pacer = Pacer(self.rig.dt, self.rig.clock)
-        return flatten(measure(self.rig).observation), {}
+        self._measurement = measure(self.rig)
+        return flatten(self._measurement.observation), {}
 
     def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
         act(self.rig, np.asarray(action, dtype=np.float64))
         self._pacer.wait()
-        observation = measure(self.rig).observation
+        self._measurement = measure(self.rig)
+        observation = self._measurement.observation
         self.partner.act(observation)  # its buttons only ("done"); the hand moves itself
         self._step += 1
         fell = self.rig.world is not None and self.rig.world.fell

@@ -44,10 +44,10 @@ from twin.policies import Policy, level_command
 from twin.recording import EpisodeRecording, RecordingFolder
 from twin.run import EpisodeSummary
 
-# The extra series of a hardware recording: the twin-vs-measured gaps, and the arm's own
-# readings per joint. Currents are NaN for an arm that reports none (the CAN bus), so every
-# hardware recording has the same series.
-_SERIES = {
+# The extra series of a hardware recording (a run's and a session's): the twin-vs-measured
+# gaps, and the arm's own readings per joint. Currents are NaN for an arm that reports none
+# (the CAN bus), so every hardware recording has the same series.
+HARDWARE_SERIES = {
     "ball_gap": "m", "joint_gap": "rad", "ball_seen": "1",
     "joint_torques": ("Nm", "joint", JOINT_NAMES), "joint_currents": ("A", "joint", JOINT_NAMES),
 }
@@ -168,7 +168,7 @@ def run_hardware_episode(
     rig.ball_ready()
     recording = None
     if record_path is not None:
-        recording = EpisodeRecording(rig.mirror.env, record_path, {"backend": rig.arm.backend, **(meta or {})}, _SERIES)
+        recording = EpisodeRecording(rig.mirror.env, record_path, {"backend": rig.arm.backend, **(meta or {})}, HARDWARE_SERIES)
     rig.mirror.reset(rig.arm.read_state().position)
     if recording is not None:
         recording.start()
