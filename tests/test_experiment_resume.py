@@ -127,6 +127,37 @@ def test_ctrl_c_stops_a_pool_of_too_many_workers_at_once_and_leaves_the_folder_r
     assert not list(out.rglob("*.tmp"))
 
 
+# A worker's session whose first write is cut by a SIGTERM, as the driver's stop sends it
+# (tests/test_bad_input_files.py stops a real pool; here the signal lands mid-write for sure).
+TERMINATED_WHILE_WRITING = """
+import os, queue, signal, sys
+from learning.study import processes
+from learning.study.session import SessionConfig
+
+fsync = os.fsync
+def terminated_while_writing(fd):
+    os.kill(os.getpid(), signal.SIGTERM)
+    fsync(fd)
+os.fsync = terminated_while_writing
+processes._start_worker(queue.SimpleQueue(), os.getppid())
+processes._run(SessionConfig("open", "fixed", 0, iterations=1, steps=10, validation_steps=10), sys.argv[1])
+sys.exit("the session ran to its end")
+"""
+
+
+@pytest.mark.timeout(120)
+def test_a_worker_terminated_while_it_writes_exits_and_leaves_no_temporary_file(tmp_path):
+    folder = tmp_path / "subject_00"
+    run = subprocess.run(
+        [sys.executable, "-c", TERMINATED_WHILE_WRITING, str(folder)], cwd=ROOT,
+        env={**os.environ, "PYTHONPATH": str(ROOT)}, capture_output=True, text=True, timeout=100,
+    )
+    assert run.returncode == 128 + signal.SIGTERM, run.stderr[-2000:]
+    assert "Traceback" not in run.stderr
+    assert folder.is_dir() and not (folder / "session.json").exists()  # unfinished: a resume redoes it
+    assert not list(tmp_path.rglob("*.tmp")) and not list(tmp_path.rglob(".*.npz*"))
+
+
 def test_a_folder_of_another_configuration_is_refused_with_every_differing_field(tmp_path, capsys):
     claim_folder(tmp_path, "experiment.json", ExperimentConfig.quick())
     assert main(["experiment", "--quick", "--subjects", "3", "--seed", "4", "--out", str(tmp_path)]) == 2

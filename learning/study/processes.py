@@ -4,8 +4,10 @@ Workers are spawned (torch and MuJoCo do not survive a fork well), each runs one
 session at a time on one torch thread straight into its session folder, and reports
 each finished episode on a queue. The driver alone answers Ctrl-C: workers ignore
 SIGINT, and on an interrupt (or any error) the driver terminates them, so a session in
-flight leaves a folder without ``session.json``, which a resumed study redoes. On Linux
-a worker dies with the driver (SIGKILL of the driver kills the workers too).
+flight leaves a folder without ``session.json``, which a resumed study redoes. A worker's
+SIGTERM unwinds its session before it exits, so a file it was writing leaves no
+temporary file behind. On Linux a worker dies with the driver (SIGKILL of the driver
+kills the workers too).
 """
 
 from __future__ import annotations
@@ -27,6 +29,18 @@ from learning.study.session import SessionConfig, run_session
 
 _PR_SET_PDEATHSIG = 1  # prctl(2)
 _ticks = None  # the worker's episode queue (set by _start_worker)
+_in_session = False  # the worker is inside _run's session
+
+
+class _Terminated(BaseException):
+    """SIGTERM in a worker's session: unwinds it, so every write in flight removes its
+    temporary file (a BaseException: no ``except Exception`` of a session catches it)."""
+
+
+def _on_sigterm(signum: int, frame: Any) -> None:
+    if _in_session:
+        raise _Terminated
+    os._exit(128 + signum)
 
 
 def run_in_pool(
@@ -81,6 +95,7 @@ def _start_worker(ticks, parent_pid: int) -> None:
     global _ticks
     _ticks = ticks
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # the driver stops the pool
+    signal.signal(signal.SIGTERM, _on_sigterm)
     if sys.platform.startswith("linux"):
         ctypes.CDLL(None).prctl(_PR_SET_PDEATHSIG, signal.SIGKILL)
     if os.getppid() != parent_pid:  # the driver died before prctl
@@ -88,7 +103,16 @@ def _start_worker(ticks, parent_pid: int) -> None:
 
 
 def _run(config: SessionConfig, folder: str, viewer_factory=None) -> None:
-    run_session(config, folder, on_episode=lambda row: _ticks.put(1), viewer_factory=viewer_factory)
+    global _in_session
+    try:
+        _in_session = True
+        run_session(config, folder, on_episode=lambda row: _ticks.put(1), viewer_factory=viewer_factory)
+    except _Terminated:
+        # Exits here, not through the pool's worker loop, which would report the exception
+        # as the session's result and take the next one.
+        os._exit(128 + signal.SIGTERM)
+    finally:
+        _in_session = False
 
 
 def _stop(pool: concurrent.futures.ProcessPoolExecutor) -> None:
