@@ -20,7 +20,7 @@ import sys
 import threading
 from typing import Sequence
 
-from cli.commands.common import Terminated
+from twin.errors import Terminated, raise_terminated
 from robots.errors import ProjectError
 
 # Modules that register subcommands, in the order `twin --help` lists them.
@@ -62,16 +62,12 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-def _terminate(signum, frame) -> None:
-    raise Terminated
-
-
 @contextlib.contextmanager
 def _sigterm_unwinds():
     if threading.current_thread() is not threading.main_thread():
         yield
         return
-    previous = signal.signal(signal.SIGTERM, _terminate)
+    previous = signal.signal(signal.SIGTERM, raise_terminated)
     try:
         yield
     finally:

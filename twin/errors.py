@@ -3,7 +3,8 @@
 Every error of the twin derives from :class:`TwinError` (and so from the project's root,
 :class:`robots.errors.ProjectError`), except the two every area shares and re-exports:
 :class:`~robots.errors.ParameterError` and :class:`~robots.errors.UnknownNameError`. Each
-message says what was wrong and lists what is valid.
+message says what was wrong and lists what is valid. :class:`Terminated` is the one
+interrupt: SIGTERM, unwinding as Ctrl-C does, wherever a process answers it.
 """
 
 from __future__ import annotations
@@ -14,6 +15,16 @@ from robots.errors import ParameterError, UnknownNameError  # noqa: F401 (re-exp
 
 class TwinError(ProjectError):
     """Base class for errors raised by the twin."""
+
+
+class Terminated(KeyboardInterrupt):
+    """SIGTERM as an interrupt, not an error: raised in the main thread
+    (:func:`raise_terminated`) so that what runs unwinds as after Ctrl-C."""
+
+
+def raise_terminated(signum: int, frame: object) -> None:
+    """A SIGTERM handler: raises :class:`Terminated`."""
+    raise Terminated
 
 
 class InvalidActionError(TwinError, ValueError):

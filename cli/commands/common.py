@@ -8,12 +8,10 @@ import math
 import re
 from typing import TYPE_CHECKING, Any, Callable, Iterator
 
+from twin.errors import Terminated
+
 if TYPE_CHECKING:
     from twin.observers import StepObserver
-
-
-class Terminated(KeyboardInterrupt):
-    """SIGTERM, raised in the main thread (cli.main) so that a command unwinds as after Ctrl-C."""
 
 
 # Seeds go to numpy's legacy RandomState too, which takes 0..2**32 - 1.

@@ -5,10 +5,11 @@ from __future__ import annotations
 import argparse
 import sys
 
-from cli.commands.common import Terminated, add_viewer_arguments, finite_float, make_viewer, seed_int, viewing
+from cli.commands.common import add_viewer_arguments, finite_float, make_viewer, seed_int, viewing
 from cli.commands.live_session import input_name, input_spec
 from control.teleop.inputs import INPUT_FORMS, InputSpec
 from control.teleop.keyboard import HELP as KEYBOARD_HELP
+from twin.errors import Terminated
 from twin.policies import POLICIES
 from twin.scene import BOARDS
 from twin.task import CONTROL_TIMESTEP, EPISODE_STEPS

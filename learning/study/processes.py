@@ -26,20 +26,17 @@ from typing import Any, Callable, Sequence
 
 from learning.errors import StudyEngineError
 from learning.study.session import SessionConfig, run_session
+from twin.errors import Terminated, raise_terminated
 
 _PR_SET_PDEATHSIG = 1  # prctl(2)
 _ticks = None  # the worker's episode queue (set by _start_worker)
 _in_session = False  # the worker is inside _run's session
 
 
-class _Terminated(BaseException):
-    """SIGTERM in a worker's session: unwinds it, so every write in flight removes its
-    temporary file (a BaseException: no ``except Exception`` of a session catches it)."""
-
-
 def _on_sigterm(signum: int, frame: Any) -> None:
+    # In a session: unwound, so every write in flight removes its temporary file.
     if _in_session:
-        raise _Terminated
+        raise_terminated(signum, frame)
     os._exit(128 + signum)
 
 
@@ -107,7 +104,7 @@ def _run(config: SessionConfig, folder: str, viewer_factory=None) -> None:
     try:
         _in_session = True
         run_session(config, folder, on_episode=lambda row: _ticks.put(1), viewer_factory=viewer_factory)
-    except _Terminated:
+    except Terminated:
         # Exits here, not through the pool's worker loop, which would report the exception
         # as the session's result and take the next one.
         os._exit(128 + signal.SIGTERM)

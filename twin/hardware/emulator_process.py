@@ -28,6 +28,7 @@ from typing import Any
 
 from robots.mico.bus import UDP_MULTICAST
 from robots.mico.config import EmulatorConfig
+from twin.errors import Terminated, raise_terminated
 from twin.hardware.errors import HardwareError
 
 # How long the emulator's process has to end after SIGTERM before it is killed [s].
@@ -72,19 +73,11 @@ class EmulatedWorld:
     emulation: EmulatorConfig = dataclasses.field(default_factory=EmulatorConfig)
 
 
-class _Stop(KeyboardInterrupt):
-    """SIGTERM in the emulator's process: an interrupt, as Ctrl-C is."""
-
-
-def _on_sigterm(signum: int, frame: object) -> None:
-    raise _Stop
-
-
 def serve_world(world: EmulatedWorld, can_bus: dict[str, Any], report: Connection, parent: int) -> None:
     """The emulator's process: the world on ``can_bus`` until SIGTERM or until its run
     (pid ``parent``) is gone; what stopped it goes to ``report`` as one line."""
     os.setsid()  # a session of its own: Linux's autogroup shares the cores by session
-    signal.signal(signal.SIGTERM, _on_sigterm)
+    signal.signal(signal.SIGTERM, raise_terminated)  # an interrupt, as Ctrl-C is
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # the run stops it, after stopping the arm
     try:
         import twin
@@ -102,7 +95,7 @@ def serve_world(world: EmulatedWorld, can_bus: dict[str, Any], report: Connectio
                 time.sleep(POLL)
         if stand_in.error is not None:
             report.send(f"{type(stand_in.error).__name__}: {stand_in.error}")
-    except _Stop:
+    except Terminated:
         pass
     except BaseException as exc:  # any: its one line reaches the run
         report.send(f"{type(exc).__name__}: {exc}")
