@@ -41,7 +41,7 @@ class DmControlGym(gym.Env):
     # none on the twin; the arm's readings on the arm.
     recorded_series: ClassVar[Mapping[str, SeriesSpec]] = {}
 
-    def measured(self) -> dict[str, Any]:
+    def measured(self) -> Mapping[str, Any]:
         """The latest step's values of :attr:`recorded_series` (at reset: the reset's)."""
         return {}
 

@@ -426,7 +426,7 @@ class EpisodeRecording:
         self.target = target
         self.meta = dict(meta or {})
         self.series = dict(series or {})
-        self.measured = measured
+        self.measured = measured or dict
         self.recorder: EpisodeRecorder | None = None
         self.steps_run = 0
 
@@ -439,11 +439,11 @@ class EpisodeRecording:
 
     def on_reset(self, physics: Any) -> None:
         self.start()
-        self.append(**(self.measured() if self.measured is not None else {}))
+        self.append(**self.measured())
 
     def on_step(self, physics: Any) -> None:
         self.steps_run += 1
-        self.append(**(self.measured() if self.measured is not None else {}))
+        self.append(**self.measured())
 
     def record_step(self, observation: Mapping[str, Any], **measured: Any) -> None:
         """Adds one step's row from an observation the loop measured itself."""

@@ -26,7 +26,7 @@ from typing import Any, Callable, Sequence
 
 from learning.errors import StudyEngineError
 from learning.study.session import SessionConfig, run_session
-from twin.errors import Terminated, raise_terminated
+from twin.errors import Terminated
 
 _PR_SET_PDEATHSIG = 1  # prctl(2)
 _ticks = None  # the worker's episode queue (set by _start_worker)
@@ -36,7 +36,7 @@ _in_session = False  # the worker is inside _run's session
 def _on_sigterm(signum: int, frame: Any) -> None:
     # In a session: unwound, so every write in flight removes its temporary file.
     if _in_session:
-        raise_terminated(signum, frame)
+        raise Terminated
     os._exit(128 + signum)
 
 

@@ -22,7 +22,7 @@ hand holds the board's edge itself, so their input is asked each step only for i
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, Mapping
 
 import numpy as np
 
@@ -70,9 +70,9 @@ class ArmBoardEnv(DmControlGym):
         self._measurement: Measurement | None = None
         self._spaces()
 
-    def measured(self) -> dict[str, Any]:
+    def measured(self) -> Mapping[str, Any]:
         """The latest measurement's gaps, torques and currents (before the first reset: none)."""
-        return dict(self._measurement.extra) if self._measurement is not None else {}
+        return self._measurement.extra if self._measurement is not None else {}
 
     def reset(
         self, *, seed: int | None = None, options: dict[str, Any] | None = None

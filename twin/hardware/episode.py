@@ -51,7 +51,7 @@ HARDWARE_SERIES = {
     "ball_gap": "m", "joint_gap": "rad", "ball_seen": "1",
     "joint_torques": ("Nm", "joint", JOINT_NAMES), "joint_currents": ("A", "joint", JOINT_NAMES),
 }
-_NO_CURRENTS = np.full(6, np.nan)
+_NO_CURRENTS = np.full(len(JOINT_NAMES), np.nan)
 
 
 def no_wait() -> None:
