@@ -17,7 +17,7 @@ $(STAMP): pyproject.toml $(LOCK)
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/pip install --quiet --upgrade pip
 	$(BIN)/pip install --quiet -c $(LOCK) torch==2.13.0
-	$(BIN)/pip install --quiet -c $(LOCK) -e '.[dev,cluster]'
+	$(BIN)/pip install --quiet -c $(LOCK) -e '.[dev,cluster,export]'
 	touch $(STAMP)
 
 install: $(STAMP)
@@ -52,7 +52,7 @@ lock:
 	$(PYTHON) -m venv .venv-lock
 	.venv-lock/bin/pip install --quiet --upgrade pip
 	.venv-lock/bin/pip install --quiet torch==2.13.0
-	.venv-lock/bin/pip install --quiet -e '.[dev,cluster]'
+	.venv-lock/bin/pip install --quiet -e '.[dev,cluster,export]'
 	{ sed -n '1,2p' $(LOCK); .venv-lock/bin/pip freeze --exclude-editable | sed 's/+cpu$$//'; } > $(LOCK).new
 	mv $(LOCK).new $(LOCK)
 	rm -rf .venv-lock

@@ -36,6 +36,7 @@ COMMAND_MODULES: tuple[str, ...] = (
     "cli.commands.compare",
     "cli.commands.calibrate_camera",
     "cli.commands.replay",
+    "cli.commands.export",
 )
 
 

@@ -27,7 +27,7 @@ def _lock() -> dict[str, str]:
 def _declared() -> list[Requirement]:
     project = tomllib.loads((REPO / "pyproject.toml").read_text())["project"]
     extras = project["optional-dependencies"]
-    return [Requirement(r) for r in [*project["dependencies"], *extras["dev"], *extras["cluster"]]]
+    return [Requirement(r) for r in [*project["dependencies"], *extras["dev"], *extras["cluster"], *extras["export"]]]
 
 
 def test_every_declared_dependency_is_locked_at_a_version_its_range_admits():

@@ -1,0 +1,151 @@
+"""The recordings an export takes: episode files, recording folders and session folders.
+
+Every path on the command line is one of
+
+- an ``episode_NNNN.npz`` file (any recording: ``twin run``, ``twin teleop``, the
+  hardware run);
+- a recording folder (``twin run --record DIR``): its episodes in order;
+- a session folder (``twin train --out DIR``): its ``recordings/`` (split ``train``) then
+  its ``validation/`` (split ``validation``).
+
+Each is read with :func:`twin.recording.read_episode`, so a recording of another version,
+a corrupt one or a ragged one is refused with its own line before anything is written.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+from pathlib import Path
+from typing import Any, Sequence
+
+import numpy as np
+
+from twin.errors import RecordingError
+from twin.recording import Episode, episode_paths, read_episode
+
+# A session folder's recordings, by split, in the order a dataset lists them.
+SESSION_SPLITS: tuple[tuple[str, str], ...] = (("recordings", "train"), ("validation", "validation"))
+
+
+@dataclasses.dataclass(frozen=True)
+class Source:
+    """One recording to export.
+
+    Attributes:
+        episode: The recording, read back and checked.
+        split: ``train`` or ``validation`` (a session's validation episodes), else ``train``.
+        session: The session folder it came from, or None.
+    """
+
+    episode: Episode
+    split: str = "train"
+    session: Path | None = None
+
+    @property
+    def meta(self) -> dict[str, Any]:
+        return self.episode.meta
+
+    @property
+    def method(self) -> str:
+        """How the robot acted: a session's learning method, else the run's robot policy."""
+        return str(self.meta.get("method", self.meta.get("robot", "unknown")))
+
+    @property
+    def backend(self) -> str:
+        """``sim``, or the arm the hardware run drove (``can``, ``kinova``)."""
+        return str(self.meta.get("backend", "sim"))
+
+    def task(self) -> str:
+        """The task in words, as LeRobot keeps it: the board and how the robot acted."""
+        teleop = ", the person teleoperating" if self.meta.get("teleop") else ""
+        return (
+            f"Keep the ball on the {self.meta.get('board', 'unknown')} board together with a person"
+            f"{teleop}; robot {self.method}"
+        )
+
+
+def _folder_sources(folder: Path) -> list[Source]:
+    splits = [(folder / sub, split) for sub, split in SESSION_SPLITS if (folder / sub).is_dir()]
+    if splits:
+        return [
+            Source(read_episode(path), split, folder)
+            for sub, split in splits
+            for path in episode_paths(sub)
+        ]
+    return [Source(read_episode(path)) for path in episode_paths(folder)]
+
+
+def collect_sources(paths: Sequence[str | os.PathLike[str]]) -> list[Source]:
+    """The recordings ``paths`` name, in the order given (see the module's docstring).
+
+    Raises:
+        RecordingError: If a path is missing, an empty folder, or a recording that
+            :func:`~twin.recording.read_episode` refuses; if the recordings are of several
+            boards (one export is one board's task) or several control rates.
+    """
+    if not paths:
+        raise RecordingError("No recordings to export; give episode_NNNN.npz files, recording folders or session folders.")
+    sources: list[Source] = []
+    for path in map(Path, paths):
+        if path.is_dir():
+            sources += _folder_sources(path)
+        elif path.exists():
+            sources.append(Source(read_episode(path)))
+        else:
+            raise RecordingError(
+                f"Recording {str(path)!r} does not exist; give episode_NNNN.npz files, recording folders or session folders."
+            )
+    _check_one_value(sources, "board", "one export is one board's task: export each board on its own")
+    _check_one_value(sources, "control_timestep", "one export has one frame rate: export each rate on its own")
+    return sources
+
+
+def _check_one_value(sources: Sequence[Source], key: str, why: str) -> None:
+    found: dict[str, list[str]] = {}
+    for source in sources:
+        found.setdefault(repr(source.meta.get(key)), []).append(source.episode.path.name)
+    if len(found) > 1:
+        listed = "; ".join(f"{value} ({len(names)} episodes, e.g. {names[0]})" for value, names in found.items())
+        raise RecordingError(f"The recordings are of {len(found)} values of {key}: {listed}; {why}.")
+
+
+def columns(episode: Episode, name: str) -> tuple[str, ...]:
+    """The column names of series ``name`` as the recording's meta gives them."""
+    described = episode.meta.get("fields", {}).get(name, {}).get("columns")
+    width = int(np.prod(episode[name].shape[1:], dtype=int))
+    if described and len(described) == width:
+        return tuple(str(c) for c in described)
+    return (name,) if width == 1 and episode[name].ndim == 1 else tuple(f"{name}_{i}" for i in range(width))
+
+
+def unit_and_frame(episode: Episode, name: str) -> tuple[str, str]:
+    """The unit and frame of series ``name`` as the recording's meta gives them (``-`` if none)."""
+    field = episode.meta.get("fields", {}).get(name, {})
+    return str(field.get("unit", "-")), str(field.get("frame", "-"))
+
+
+def rewards(source: Source) -> tuple[np.ndarray, str]:
+    """The reward of each row [1] and where it comes from.
+
+    A session's episode learned from a reward map: training episode ``i`` from
+    ``reward_maps/map_i``, the validation from the last map; the reward is that map's
+    value at the ball. Any other recording has the twin's own reward, 1 while the ball is
+    on the board and 0 on the row it fell.
+    """
+    episode = source.episode
+    ball_xy = episode["ball_position"]
+    if source.session is not None:
+        maps = sorted((source.session / "reward_maps").glob("map_*.npz"))
+        index = int(episode.meta.get("episode", 0))
+        chosen = maps[-1] if source.split == "validation" and maps else source.session / "reward_maps" / f"map_{index:04d}.npz"
+        if chosen.is_file():
+            from twin.viewer.overlays import load_reward_map, reward_at
+
+            values, extent = load_reward_map(str(chosen))
+            reward = np.array([reward_at(values, extent, p) for p in ball_xy])
+            return reward, f"reward map {chosen.relative_to(source.session)}"
+    reward = np.ones(len(ball_xy))
+    if episode.meta.get("fell") and len(reward):
+        reward[-1] = 0.0
+    return reward, "the twin's own: 1 while the ball is on the board, 0 on the row it fell"
