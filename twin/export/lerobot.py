@@ -93,7 +93,7 @@ def check_same_series(sources: Sequence[Source]) -> None:
             odd = sorted(set(shapes) ^ set(other)) or sorted(n for n in shapes if shapes[n] != other[n])
             raise RecordingError(
                 f"Recordings {first.path.name} and {str(source.episode.path)!r} differ in series {', '.join(odd)}; "
-                "one dataset has one set of features: export the hardware and the simulated episodes apart."
+                "one dataset has one set of features: export each kind of recording (run, teleop, hardware) on its own."
             )
 
 
