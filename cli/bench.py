@@ -22,6 +22,7 @@ FIGURES: tuple[str, ...] = (
     "twin.bench.teleop:bench_teleop",
     "twin.bench.camera:bench_tracker",
     "twin.bench.meshcat:bench_meshcat",
+    "twin.bench.export:bench_export",
 )
 
 

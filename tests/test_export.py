@@ -333,3 +333,12 @@ def test_the_hardware_episode_exports_its_torques_currents_and_gaps_in_both_form
         assert np.array_equal(back[name].reshape(values.shape), values, equal_nan=True), name
     assert np.all(np.isnan(frames["observation.joint_currents"]))  # the CAN frames carry no current
     assert _episodes_table(tmp_path / "dataset")["twin/backend"] == ["can"]
+
+
+def test_the_export_benchmark_reports_both_formats_frames_per_second():
+    from cli.bench import parts
+    from twin.bench.export import bench_export
+
+    figures = bench_export(episodes=1, steps=10)
+    assert set(figures) == {"export_frames_per_s_lerobot", "export_frames_per_s_mcap"}
+    assert all(value > 0 for value in figures.values()) and "export" in parts()

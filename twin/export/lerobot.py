@@ -166,8 +166,9 @@ def feature_stats(values: np.ndarray) -> dict[str, np.ndarray]:
             "mean": np.nanmean(x, axis=0), "std": np.nanstd(x, axis=0),
             "count": np.array([len(x)]),
         }
-        for q in QUANTILES:
-            stats[f"q{int(q * 100):02d}"] = np.nanquantile(x, q, axis=0)
+        quantile = np.nanquantile if np.isnan(x).any() else np.quantile  # the first is slow
+        for q, value in zip(QUANTILES, quantile(x, QUANTILES, axis=0)):
+            stats[f"q{int(q * 100):02d}"] = value
     return stats
 
 

@@ -15,6 +15,7 @@ a corrupt one or a ragged one is refused with its own line before anything is wr
 from __future__ import annotations
 
 import dataclasses
+import functools
 import os
 from pathlib import Path
 from typing import Any, Sequence
@@ -55,6 +56,11 @@ class Source:
     def backend(self) -> str:
         """``sim``, or the arm the hardware run drove (``can``, ``kinova``)."""
         return str(self.meta.get("backend", "sim"))
+
+    @functools.cached_property
+    def reward(self) -> tuple[np.ndarray, str]:
+        """The reward of each row [1] and where it comes from, worked out once (:func:`_rewards`)."""
+        return _rewards(self)
 
     def task(self) -> str:
         """The task in words, as LeRobot keeps it: the board and how the robot acted."""
@@ -126,6 +132,11 @@ def unit_and_frame(episode: Episode, name: str) -> tuple[str, str]:
 
 
 def rewards(source: Source) -> tuple[np.ndarray, str]:
+    """The reward of each row [1] and where it comes from (:attr:`Source.reward`)."""
+    return source.reward
+
+
+def _rewards(source: Source) -> tuple[np.ndarray, str]:
     """The reward of each row [1] and where it comes from.
 
     A session's episode learned from a reward map: training episode ``i`` from
