@@ -110,9 +110,11 @@ def collect_sources(paths: Sequence[str | os.PathLike[str]]) -> list[Source]:
 def _check_one_value(sources: Sequence[Source], key: str, why: str) -> None:
     found: dict[str, list[str]] = {}
     for source in sources:
-        found.setdefault(repr(source.meta.get(key)), []).append(source.episode.path.name)
+        found.setdefault(repr(source.meta.get(key)), []).append(str(source.episode.path))
     if len(found) > 1:
-        listed = "; ".join(f"{value} ({len(names)} episodes, e.g. {names[0]})" for value, names in found.items())
+        listed = "; ".join(
+            f"{value} ({len(names)} episode{'s' * (len(names) != 1)}, e.g. {names[0]!r})" for value, names in found.items()
+        )
         raise RecordingError(f"The recordings are of {len(found)} values of {key}: {listed}; {why}.")
 
 
