@@ -248,6 +248,22 @@ def test_an_mcap_log_has_schemas_on_its_topics_and_the_episodes_meta(recordings,
     assert summary.statistics.message_count == len(topics) * meta["steps"]
 
 
+def test_every_mcap_message_is_valid_under_its_channels_json_schema(logs):
+    import jsonschema
+
+    schemas = {}
+    with open(logs / "episode_0002.mcap", "rb") as fh:  # the teleop episode: its input series too
+        messages = list(make_reader(fh).iter_messages())
+    for schema, channel, message in messages:
+        schemas[channel.topic] = json.loads(schema.data)
+        jsonschema.validate(json.loads(message.data), schemas[channel.topic])
+    assert len(schemas) == 11 and len(messages) == 11 * 21  # one message per topic and row
+    ball = next(json.loads(m.data) for _, c, m in messages if c.topic == "/ball")
+    del ball["ball_velocity"]["vy"]
+    with pytest.raises(jsonschema.ValidationError, match="'vy' is a required property"):
+        jsonschema.validate(ball, schemas["/ball"])
+
+
 def test_a_sessions_reward_is_its_reward_map_at_the_ball_and_a_runs_the_twins_own(recordings, logs):
     session = recordings / "session"
     episode = read_episode(session / "recordings" / "episode_0001.npz")

@@ -45,16 +45,9 @@ _TIME_SCHEMA = {
     "type": "object", "title": "time",
     "properties": {"sec": {"type": "integer", "minimum": 0}, "nsec": {"type": "integer", "minimum": 0, "maximum": 999999999}},
 }
-_VECTOR = {"type": "object", "properties": {k: {"type": "number"} for k in ("x", "y", "z")}}
-_QUATERNION = {"type": "object", "properties": {k: {"type": "number"} for k in ("x", "y", "z", "w")}}
-# foxglove.PoseInFrame, as in foxglove/schemas (schemas/jsonschema/PoseInFrame.json).
-POSE_IN_FRAME = {
-    "title": "foxglove.PoseInFrame", "type": "object",
-    "properties": {
-        "timestamp": _TIME_SCHEMA, "frame_id": {"type": "string"},
-        "pose": {"type": "object", "properties": {"position": _VECTOR, "orientation": _QUATERNION}},
-    },
-}
+# foxglove.PoseInFrame, the file schemas/jsonschema/PoseInFrame.json of foxglove/schemas at
+# dd8b4f38df88908e05f3ddee18ffddfa5ef7a4cd, as Foxglove's 3D panel reads it.
+POSE_IN_FRAME: dict[str, Any] = json.loads((Path(__file__).parent / "foxglove_PoseInFrame.json").read_text())
 
 
 def topic_series(source: Source) -> dict[str, tuple[str, ...]]:
@@ -74,8 +67,9 @@ def _schema(title: str, source: Source, names: Sequence[str]) -> dict[str, Any]:
         properties[name] = {
             "type": "object", "description": f"[{unit}] in frame {frame}",
             "properties": {c: {"type": ["number", "null"]} for c in columns(episode, name)},
+            "required": list(columns(episode, name)), "additionalProperties": False,
         }
-    return {"title": title, "type": "object", "properties": properties}
+    return {"title": title, "type": "object", "properties": properties, "required": list(properties)}
 
 
 def _number(value: float) -> float | None:
@@ -129,7 +123,8 @@ def write_mcap(source: Source, path: Path) -> int:
             publish(channel(topic, _schema(f"mico_board_twin{topic.replace('/', '.')}", source, names), units), _messages(source, names))
         reward, origin = rewards(source)
         reward_schema = {"title": "mico_board_twin.reward", "type": "object", "properties": {
-            "timestamp": _TIME_SCHEMA, "t": {"type": "number"}, "reward": {"type": ["number", "null"], "description": "[1]"}}}
+            "timestamp": _TIME_SCHEMA, "t": {"type": "number"}, "reward": {"type": ["number", "null"], "description": "[1]"}},
+            "required": ["timestamp", "t", "reward"]}
         publish(
             channel(REWARD_TOPIC, reward_schema, {"source": origin}),
             ({"timestamp": _stamp(ti), "t": ti, "reward": _number(r)} for ti, r in zip(t, reward.tolist())),
