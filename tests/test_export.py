@@ -271,6 +271,16 @@ def test_a_sessions_reward_is_its_reward_map_at_the_ball_and_a_runs_the_twins_ow
     expected = [reward_at(values, extent, p) for p in episode["ball_position"]]
     assert np.array_equal(read_series(logs / "episode_0004.mcap")["reward"].ravel(), expected)
     assert np.all(read_series(logs / "episode_0000.mcap")["reward"] == 1.0)  # the ball stayed on the board
+    # The validation is played in the twin without a map: the twin's own reward.
+    assert np.all(read_series(logs / "episode_0005.mcap")["reward"] == 1.0)
+
+
+def test_an_episode_of_a_session_given_on_its_own_still_finds_its_reward_map(recordings, logs, tmp_path):
+    alone = recordings / "session" / "recordings" / "episode_0001.npz"
+    assert main(["export", str(alone), "--format", "mcap", "--out", str(tmp_path / "one")]) == 0
+    assert np.array_equal(read_series(tmp_path / "one" / "episode_0000.mcap")["reward"],
+                          read_series(logs / "episode_0004.mcap")["reward"])
+    assert not np.all(read_series(logs / "episode_0004.mcap")["reward"] == 1.0)  # a map's values, not the twin's
 
 
 def _refused(argv, capsys) -> str:
@@ -296,6 +306,14 @@ def test_a_recording_of_another_version_is_refused_and_nothing_is_written(record
     line = _refused(["export", str(tmp_path / "rec"), "--format", "lerobot", "--out", str(tmp_path / "out")], capsys)
     assert "meta version 99 (written by a newer twin)" in line
     assert sorted(p.name for p in tmp_path.iterdir()) == ["rec"]
+
+
+def test_a_recording_without_rows_is_refused_naming_it(recordings, tmp_path, capsys):
+    episode = read_episode(episode_paths(recordings / "run")[0])
+    meta = {k: v for k, v in episode.meta.items() if k != "fields"} | {"steps_run": 0, "steps": 0}
+    write_episode(tmp_path / "rec" / "episode_0000.npz", {k: v[:0] for k, v in episode.arrays.items()}, meta, {})
+    line = _refused(["export", str(tmp_path / "rec"), "--format", "mcap", "--out", str(tmp_path / "out")], capsys)
+    assert "episode_0000.npz' has no rows" in line and not (tmp_path / "out").exists()
 
 
 def test_recordings_of_mixed_boards_are_refused_naming_both(recordings, tmp_path, capsys):

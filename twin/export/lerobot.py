@@ -134,8 +134,7 @@ def frame_columns(source: Source, feats: dict[str, dict[str, Any]], episode_inde
     out["episode_index"] = np.full(n, episode_index, dtype=np.int64)
     out["index"] = start + frames
     out["task_index"] = np.full(n, task_index, dtype=np.int64)
-    assert list(out) == list(feats), (list(out), list(feats))
-    return out
+    return {name: out[name] for name in feats}
 
 
 _ARROW = {"float32": pa.float32(), "float64": pa.float64(), "int64": pa.int64(), "bool": pa.bool_()}

@@ -6,7 +6,8 @@ Every path on the command line is one of
   hardware run);
 - a recording folder (``twin run --record DIR``): its episodes in order;
 - a session folder (``twin train --out DIR``): its ``recordings/`` (split ``train``) then
-  its ``validation/`` (split ``validation``).
+  its ``validation/`` (split ``validation``). Those two folders, or an episode in them,
+  given on their own are known as the session's too (their split, its reward maps).
 
 Each is read with :func:`twin.recording.read_episode`, so a recording of another version,
 a corrupt one or a ragged one is refused with its own line before anything is written.
@@ -71,15 +72,25 @@ class Source:
         )
 
 
+def _of_session(folder: Path) -> tuple[str, Path | None]:
+    """(split, session folder) of a folder of episodes: a session's ``recordings/`` or
+    ``validation/`` (beside its ``reward_maps/``), else ("train", None)."""
+    for sub, split in SESSION_SPLITS:
+        if folder.name == sub and (folder.parent / "reward_maps").is_dir():
+            return split, folder.parent
+    return "train", None
+
+
+def _read(path: Path) -> Source:
+    episode = read_episode(path)
+    if len(episode["t"]) == 0:
+        raise RecordingError(f"Recording {str(path)!r} has no rows (an episode stopped before its reset); leave it out.")
+    return Source(episode, *_of_session(path.resolve().parent))
+
+
 def _folder_sources(folder: Path) -> list[Source]:
-    splits = [(folder / sub, split) for sub, split in SESSION_SPLITS if (folder / sub).is_dir()]
-    if splits:
-        return [
-            Source(read_episode(path), split, folder)
-            for sub, split in splits
-            for path in episode_paths(sub)
-        ]
-    return [Source(read_episode(path)) for path in episode_paths(folder)]
+    subs = [folder / sub for sub, _ in SESSION_SPLITS if (folder / sub).is_dir()]
+    return [_read(path) for sub in (subs or [folder]) for path in episode_paths(sub)]
 
 
 def collect_sources(paths: Sequence[str | os.PathLike[str]]) -> list[Source]:
@@ -97,7 +108,7 @@ def collect_sources(paths: Sequence[str | os.PathLike[str]]) -> list[Source]:
         if path.is_dir():
             sources += _folder_sources(path)
         elif path.exists():
-            sources.append(Source(read_episode(path)))
+            sources.append(_read(path))
         else:
             raise RecordingError(
                 f"Recording {str(path)!r} does not exist; give episode_NNNN.npz files, recording folders or session folders."
@@ -141,24 +152,27 @@ def rewards(source: Source) -> tuple[np.ndarray, str]:
 def _rewards(source: Source) -> tuple[np.ndarray, str]:
     """The reward of each row [1] and where it comes from.
 
-    A session's episode learned from a reward map: training episode ``i`` from
-    ``reward_maps/map_i``, the validation from the last map; the reward is that map's
-    value at the ball. Any other recording has the twin's own reward, 1 while the ball is
-    on the board and 0 on the row it fell.
+    A session's training episode ``i`` learned from the latest reward map saved before it
+    (``reward_maps/map_i``; the ``fixed`` method's one map, ``map_0000``): its reward is
+    that map's value at the ball. Any other recording, a session's validation episode too
+    (played in the twin without a map), has the twin's own reward, 1 while the ball is on
+    the board and 0 on the row it fell.
     """
     episode = source.episode
-    ball_xy = episode["ball_position"]
-    if source.session is not None:
-        maps = sorted((source.session / "reward_maps").glob("map_*.npz"))
+    if source.session is not None and source.split == "train":
         index = int(episode.meta.get("episode", 0))
-        chosen = maps[-1] if source.split == "validation" and maps else source.session / "reward_maps" / f"map_{index:04d}.npz"
-        if chosen.is_file():
+        maps = sorted(
+            (int(p.stem.split("_")[1]), p) for p in (source.session / "reward_maps").glob("map_*.npz")
+            if p.stem.split("_")[1].isdigit() and int(p.stem.split("_")[1]) <= index
+        )
+        if maps:
             from twin.viewer.overlays import load_reward_map, reward_at
 
+            chosen = maps[-1][1]
             values, extent = load_reward_map(str(chosen))
-            reward = np.array([reward_at(values, extent, p) for p in ball_xy])
-            return reward, f"reward map {chosen.relative_to(source.session)}"
-    reward = np.ones(len(ball_xy))
-    if episode.meta.get("fell") and len(reward):
+            reward = np.array([reward_at(values, extent, p) for p in episode["ball_position"]])
+            return reward, f"reward map {chosen.relative_to(source.session)} at the ball"
+    reward = np.ones(len(episode["t"]))
+    if episode.meta.get("fell"):
         reward[-1] = 0.0
     return reward, "the twin's own: 1 while the ball is on the board, 0 on the row it fell"
