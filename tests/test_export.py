@@ -206,6 +206,21 @@ def test_each_episodes_meta_is_carried_into_the_dataset(dataset):
     assert twin_json["units"]["observation.joint_targets"] == {"unit": "rad", "frame": "joint"}
 
 
+def test_a_dataset_larger_than_a_data_file_goes_on_in_the_next_file_with_whole_episodes(recordings, tmp_path):
+    from twin.export.lerobot import write_lerobot
+    from twin.export.source import collect_sources
+
+    sources = collect_sources([recordings / "run", recordings / "session"])
+    info = write_lerobot(sources, tmp_path, file_rows=90)  # two 41-row episodes a file
+    episodes = pq.read_table(tmp_path / "meta/episodes/chunk-000/file-000.parquet").to_pydict()
+    assert list(zip(episodes["data/chunk_index"], episodes["data/file_index"])) == [(0, 0), (0, 0), (0, 1), (0, 1), (0, 2)]
+    for k in range(info["total_episodes"]):
+        path = tmp_path / info["data_path"].format(chunk_index=0, file_index=episodes["data/file_index"][k])
+        data = pq.read_table(path).to_pydict()
+        rows = [i for i, e in enumerate(data["episode_index"]) if e == k]
+        assert [data["index"][i] for i in rows] == list(range(episodes["dataset_from_index"][k], episodes["dataset_to_index"][k]))
+
+
 def test_a_teleop_session_is_a_dataset_of_its_own_with_its_input_series(recordings, tmp_path, capsys):
     out = tmp_path / "teleop"
     assert main(["export", str(recordings / "teleop"), "--format", "lerobot", "--out", str(out)]) == 0

@@ -32,7 +32,7 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 
 from twin.errors import RecordingError
-from twin.export.source import Source, columns, rewards, unit_and_frame
+from twin.export.source import Source, columns, unit_and_frame
 
 CODEBASE_VERSION = "v3.0"
 ROBOT_TYPE = "kinova_mico"
@@ -83,7 +83,7 @@ def check_same_series(sources: Sequence[Source]) -> None:
         RecordingError: If a recording lacks a series the first has, or has another.
     """
     first = sources[0].episode
-    missing = [name for name in (*STATE_SERIES, ACTION_SERIES, "ball_position") if name not in first.arrays]
+    missing = [name for name in (*STATE_SERIES, ACTION_SERIES) if name not in first.arrays]
     if missing:
         raise RecordingError(f"Recording {str(first.path)!r} lacks {', '.join(missing)}; a dataset needs the ball, board, joints and action.")
     shapes = {name: a.shape[1:] for name, a in first.arrays.items()}
@@ -92,7 +92,7 @@ def check_same_series(sources: Sequence[Source]) -> None:
         if other != shapes:
             odd = sorted(set(shapes) ^ set(other)) or sorted(n for n in shapes if shapes[n] != other[n])
             raise RecordingError(
-                f"Recordings {first.path.name} and {str(source.episode.path)!r} differ in series {', '.join(odd)}; "
+                f"Recordings {str(first.path)!r} and {str(source.episode.path)!r} differ in series {', '.join(odd)}; "
                 "one dataset has one set of features: export each kind of recording (run, teleop, hardware) on its own."
             )
 
@@ -113,8 +113,11 @@ def fps_of(source: Source) -> int:
     return fps
 
 
-def frame_columns(source: Source, feats: dict[str, dict[str, Any]], episode_index: int, start: int, task_index: int, fps: int) -> dict[str, np.ndarray]:
-    """One episode's frames, feature name -> array (N, width) or (N,)."""
+def frame_columns(
+    source: Source, feats: dict[str, dict[str, Any]], episode_index: int, start: int, task_index: int, fps: int
+) -> dict[str, np.ndarray]:
+    """One episode's frames, feature name -> array (N, width) or (N,): its first frame is
+    the dataset's frame ``start``, its frame rate ``fps`` [Hz]."""
     episode = source.episode
     n = len(episode["ball_position"])
     frames = np.arange(n, dtype=np.int64)
@@ -126,7 +129,7 @@ def frame_columns(source: Source, feats: dict[str, dict[str, Any]], episode_inde
     }
     for name in _extra_series(source):
         out[f"observation.{name}"] = episode[name].reshape(n, -1).astype(np.float64)
-    out["next.reward"] = rewards(source)[0].astype(np.float32)
+    out["next.reward"] = source.reward[0].astype(np.float32)
     out["next.done"] = frames == n - 1
     # LeRobot's own writer stamps frame i at i / fps (dataset_writer.add_frame).
     out["timestamp"] = (frames / fps).astype(np.float32)
@@ -213,15 +216,21 @@ def _meta_columns(source: Source) -> dict[str, Any]:
         "twin/split": source.split,
         "twin/run": str(meta.get("run", "none")),
         "twin/recording": str(source.episode.path),
-        "twin/reward": rewards(source)[1],
+        "twin/reward": source.reward[1],
         "twin/meta": json.dumps({k: v for k, v in meta.items() if k != "fields"}),
     }
 
 
-def write_lerobot(sources: Sequence[Source], root: Path) -> dict[str, Any]:
+def write_lerobot(sources: Sequence[Source], root: Path, file_rows: int | None = None) -> dict[str, Any]:
     """Writes ``sources`` as a LeRobot v3.0 dataset into the (new, empty) folder ``root``;
     returns its info.json. The training episodes come first, then a session's validation
     ones (``splits`` in info.json).
+
+    Args:
+        sources: The recordings (:func:`twin.export.source.collect_sources`).
+        root: The dataset's folder.
+        file_rows: Most frames per data file, whole episodes each (an episode longer
+            than that has a file of its own); default those of ``data_files_size_in_mb``.
 
     Raises:
         RecordingError: If the recordings differ in their series or their rate is not an
@@ -233,7 +242,7 @@ def write_lerobot(sources: Sequence[Source], root: Path) -> dict[str, Any]:
     feats = features(sources[0])
     tasks = list(dict.fromkeys(s.task() for s in sources))
     row_bytes = sum(np.dtype(ft["dtype"]).itemsize * ft["shape"][0] for ft in feats.values())
-    rows_per_file = max(1, DATA_FILE_SIZE_IN_MB * 2**20 // row_bytes)
+    rows_per_file = file_rows or max(1, DATA_FILE_SIZE_IN_MB * 2**20 // row_bytes)
 
     episode_rows: list[dict[str, Any]] = []
     all_stats: dict[str, list[np.ndarray]] = {name: [] for name in feats}

@@ -25,7 +25,7 @@ from typing import Any, Iterator, Sequence
 import numpy as np
 from mcap.writer import CompressionType, Writer
 
-from twin.export.source import Source, columns, rewards, unit_and_frame
+from twin.export.source import Source, columns, unit_and_frame
 
 # topic -> the recording's series it carries (those the recording has).
 TOPICS: dict[str, tuple[str, ...]] = {
@@ -121,7 +121,7 @@ def write_mcap(source: Source, path: Path) -> int:
         for topic, names in topic_series(source).items():
             units = {name: "[{}] {}".format(*unit_and_frame(episode, name)) for name in names}
             publish(channel(topic, _schema(f"mico_board_twin{topic.replace('/', '.')}", source, names), units), _messages(source, names))
-        reward, origin = rewards(source)
+        reward, origin = source.reward
         reward_schema = {"title": "mico_board_twin.reward", "type": "object", "properties": {
             "timestamp": _TIME_SCHEMA, "t": {"type": "number"}, "reward": {"type": ["number", "null"], "description": "[1]"}},
             "required": ["timestamp", "t", "reward"]}

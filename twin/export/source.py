@@ -144,11 +144,6 @@ def unit_and_frame(episode: Episode, name: str) -> tuple[str, str]:
     return str(field.get("unit", "-")), str(field.get("frame", "-"))
 
 
-def rewards(source: Source) -> tuple[np.ndarray, str]:
-    """The reward of each row [1] and where it comes from (:attr:`Source.reward`)."""
-    return source.reward
-
-
 def _rewards(source: Source) -> tuple[np.ndarray, str]:
     """The reward of each row [1] and where it comes from.
 
