@@ -340,18 +340,24 @@ def test_recordings_of_mixed_boards_are_refused_naming_both(recordings, tmp_path
     assert not (tmp_path / "out").exists()
 
 
-def test_an_export_that_fails_part_way_leaves_no_output_and_no_temporary_folder(recordings, tmp_path, capsys, monkeypatch):
+@pytest.mark.parametrize("stop, code, last_line", [
+    (OSError(28, "No space left on device"), 2, "nothing half written"),
+    (KeyboardInterrupt(), 130, "twin export: interrupted"),
+])
+def test_an_export_stopped_part_way_leaves_no_output_and_no_temporary_folder(
+    recordings, tmp_path, capsys, monkeypatch, stop, code, last_line
+):
     write = twin.export.mcap_log.write_mcap
     written = []
 
-    def full_disk_after_one(source, path):
+    def stopped_after_one(source, path):
         if written:
-            raise OSError(28, "No space left on device")
+            raise stop
         written.append(write(source, path))
 
-    monkeypatch.setattr(twin.export.mcap_log, "write_mcap", full_disk_after_one)
-    line = _refused(["export", str(recordings / "run"), "--format", "mcap", "--out", str(tmp_path / "out")], capsys)
-    assert "No space left on device" in line and "nothing half written" in line
+    monkeypatch.setattr(twin.export.mcap_log, "write_mcap", stopped_after_one)
+    assert main(["export", str(recordings / "run"), "--format", "mcap", "--out", str(tmp_path / "out")]) == code
+    assert last_line in capsys.readouterr().err
     assert written and list(tmp_path.iterdir()) == []
 
 

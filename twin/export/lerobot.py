@@ -1,6 +1,6 @@
 """Recordings as a LeRobot v3.0 dataset, written with pyarrow alone (no lerobot, no torch).
 
-The layout follows lerobot's own source at huggingface/lerobot@7427f31 (2026):
+The layout follows lerobot's own source at huggingface/lerobot@7427f31:
 ``src/lerobot/datasets/utils.py`` (path templates, chunk and file sizes, ``DatasetInfo``),
 ``src/lerobot/datasets/dataset_metadata.py`` (the episode rows: ``dataset_from_index``,
 ``data/chunk_index``, ``meta/episodes/...``; the tasks table indexed by the task string),
