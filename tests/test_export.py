@@ -11,6 +11,7 @@ episode's row: its frames' index range and where its data lies).
 from __future__ import annotations
 
 import json
+import shutil
 import subprocess
 import sys
 import uuid
@@ -219,6 +220,21 @@ def test_a_dataset_larger_than_a_data_file_goes_on_in_the_next_file_with_whole_e
         data = pq.read_table(path).to_pydict()
         rows = [i for i, e in enumerate(data["episode_index"]) if e == k]
         assert [data["index"][i] for i in rows] == list(range(episodes["dataset_from_index"][k], episodes["dataset_to_index"][k]))
+
+
+def test_a_study_folder_exports_every_session_below_it_but_those_set_aside(recordings, tmp_path):
+    sessions = tmp_path / "study" / "sessions" / "walled"
+    for name in ("evl/subject_00", "evl/subject_01", "evl/subject_02.unfinished-1"):
+        shutil.copytree(recordings / "session", sessions / name)
+    assert main(["export", str(tmp_path / "study"), "--format", "lerobot", "--out", str(tmp_path / "dataset")]) == 0
+    episodes = _episodes_table(tmp_path / "dataset")
+    names = [str(Path(p).relative_to(sessions)) for p in episodes["twin/recording"]]
+    assert names == [
+        "evl/subject_00/recordings/episode_0000.npz", "evl/subject_00/recordings/episode_0001.npz",
+        "evl/subject_01/recordings/episode_0000.npz", "evl/subject_01/recordings/episode_0001.npz",
+        "evl/subject_00/validation/episode_0000.npz", "evl/subject_01/validation/episode_0000.npz",
+    ]
+    assert episodes["twin/reward"][2] == "reward map reward_maps/map_0000.npz at the ball"
 
 
 def test_a_teleop_session_is_a_dataset_of_its_own_with_its_input_series(recordings, tmp_path, capsys):

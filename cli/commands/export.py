@@ -3,9 +3,9 @@
     twin export runs/today --format lerobot --out datasets/today
     twin export SESSION --format mcap --out logs/session
 
-RECORDINGS are episode_NNNN.npz files, recording folders (``--record DIR``) and session
-folders (``twin train --out DIR``: its training then its validation episodes), all of one
-board. OUT must not exist: it is written whole or not at all (docs/recordings.md, Export).
+RECORDINGS are episode_NNNN.npz files, recording folders (``--record DIR``), session
+folders (``twin train --out DIR``: its training then its validation episodes) and study
+folders (``twin experiment --out DIR``: every session below), all of one board. OUT must not exist: it is written whole or not at all (docs/recordings.md, Export).
 """
 
 from __future__ import annotations
@@ -24,7 +24,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         description=description(__doc__),
     )
     p.add_argument("recordings", nargs="+", metavar="RECORDINGS",
-                   help="episode_NNNN.npz files, recording folders or session folders")
+                   help="episode_NNNN.npz files, recording, session or study folders")
     p.add_argument("--format", required=True, choices=FORMATS, dest="fmt",
                    help="lerobot: a LeRobot v3.0 dataset folder; mcap: a folder of episode_NNNN.mcap logs")
     p.add_argument("--out", required=True, metavar="PATH", help="the new folder to write (must not exist)")

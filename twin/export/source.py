@@ -7,7 +7,9 @@ Every path on the command line is one of
 - a recording folder (``twin run --record DIR``): its episodes in order;
 - a session folder (``twin train --out DIR``): its ``recordings/`` (split ``train``) then
   its ``validation/`` (split ``validation``). Those two folders, or an episode in them,
-  given on their own are known as the session's too (their split, its reward maps).
+  given on their own are known as the session's too (their split, its reward maps);
+- a study folder (``twin experiment --out DIR``) or a part of it (``DIR/sessions/open``):
+  every session below it, in path order, the set-aside ``subject_NN.unfinished-N`` left out.
 
 Each is read with :func:`twin.recording.read_episode`, so a recording of another version,
 a corrupt one or a ragged one is refused with its own line before anything is written.
@@ -88,9 +90,22 @@ def _read(path: Path) -> Source:
     return Source(episode, *_of_session(path.resolve().parent))
 
 
+def _session_folders(folder: Path) -> list[Path]:
+    """The finished-or-running session folders below ``folder`` (a study's
+    ``sessions/BOARD/METHOD/subject_NN``), in path order; the copies a resumed study set
+    aside (``subject_NN.unfinished-N``) are left out, as the study's results leave them out."""
+    return sorted(
+        maps.parent for maps in folder.rglob("reward_maps")
+        if (maps.parent / "recordings").is_dir() and ".unfinished-" not in str(maps.parent.relative_to(folder))
+    )
+
+
 def _folder_sources(folder: Path) -> list[Source]:
     subs = [folder / sub for sub, _ in SESSION_SPLITS if (folder / sub).is_dir()]
-    return [_read(path) for sub in (subs or [folder]) for path in episode_paths(sub)]
+    if not subs and not any(folder.glob("episode_*.npz")):
+        subs = [s / sub for s in _session_folders(folder) for sub, _ in SESSION_SPLITS if (s / sub).is_dir()]
+    subs = [sub for sub in subs if any(sub.glob("episode_*.npz"))] or subs or [folder]
+    return [_read(path) for sub in subs for path in episode_paths(sub)]
 
 
 def collect_sources(paths: Sequence[str | os.PathLike[str]]) -> list[Source]:
