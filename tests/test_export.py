@@ -330,6 +330,18 @@ def test_an_existing_output_is_refused_in_one_line_and_left_as_it_was(recordings
     assert [p.name for p in (tmp_path / "taken").iterdir()] == ["keep.txt"]
 
 
+@pytest.mark.parametrize("out, message", [
+    ("/proc/nope/ds", "its folder '/proc/nope' cannot be created"),
+    ("", "the path is empty"),
+    ("notes.txt/ds", "is a file, not a folder"),
+])
+def test_an_output_that_cannot_be_made_is_one_line_before_a_recording_is_read(tmp_path, capsys, monkeypatch, out, message):
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "notes.txt").write_text("x")
+    line = _refused(["export", "no-such-recordings", "--format", "lerobot", "--out", out], capsys)
+    assert line.startswith("twin export: error: Export output") and message in line
+
+
 def test_a_recording_of_another_version_is_refused_and_nothing_is_written(recordings, tmp_path, capsys):
     episode = read_episode(episode_paths(recordings / "run")[0])
     newer = {k: v for k, v in episode.meta.items() if k != "fields"} | {"version": 99}
