@@ -111,6 +111,35 @@ class NoSafeTarget(MicoError, RuntimeError):
     the range and one speed step from it; nothing was sent and the arm was stopped."""
 
 
+class UntrustedReading(MicoError, RuntimeError):
+    """A joint reading that cannot be true: not finite, outside the joint's range after
+    normalising, or a jump farther than the joint's speed allows in the time since the last
+    one. It never reaches the arm as a command; the arm was stopped.
+
+    Attributes:
+        joint: Name of the joint, e.g. ``"joint_4"``.
+        value: The reading [rad] (after normalising).
+    """
+
+    def __init__(self, message: str, joint: str = "", value: float = float("nan")) -> None:
+        self.joint = joint
+        self.value = value
+        super().__init__(message)
+
+
+class TrackingError(MicoError, RuntimeError):
+    """The measured motion disagreed with the commanded one beyond a bound for longer than
+    a time (a frozen reading, a joint held back, a firmware speed cap); the arm was stopped.
+
+    Attributes:
+        joint: Name of the joint, e.g. ``"joint_4"``.
+    """
+
+    def __init__(self, message: str, joint: str = "") -> None:
+        self.joint = joint
+        super().__init__(message)
+
+
 class IOProcessLost(MicoError, RuntimeError):
     """The CAN I/O process of :class:`~robots.mico.can_arm.CanMico` died or stopped
     answering; the run stopped the arm from its own process (or the gateway's watchdog did)."""

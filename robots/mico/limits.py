@@ -22,6 +22,10 @@ CONTINUOUS_SPAN = 4.0 * np.pi
 
 # Max joint velocity [rad/s]: 36 deg/s on the large actuators, 48 deg/s on the small ones.
 VELOCITY_LIMIT = np.array([0.628, 0.628, 0.628, 0.838, 0.838, 0.838])
+# Max joint acceleration [rad/s^2]: 200 deg/s^2 on every joint. The one published figure is
+# the base's, about 200 deg/s^2 (Jaco2 firmware, FACTS.md); none is published for the small
+# actuators, so they get the same bound rather than a guessed higher one.
+ACCELERATION_LIMIT = np.full(6, np.deg2rad(200.0))
 # Effort limits [Nm].
 EFFORT_LIMIT = np.array([40.0, 80.0, 40.0, 20.0, 20.0, 20.0])
 
