@@ -4,6 +4,7 @@ with the system's compiler and loaded with ctypes exactly as Kinova's library wo
 from __future__ import annotations
 
 import ctypes
+import ctypes.util
 import time
 from pathlib import Path
 
@@ -21,6 +22,7 @@ from robots.mico.errors import (
     MicoError,
     NoSafeTarget,
     NotConnectedError,
+    UntrustedReading,
 )
 from robots.mico.kinova import KinovaArmConfig, KinovaMico, KinovaSdk, units
 from robots.mico.kinova import types as t
@@ -88,6 +90,11 @@ def wait_for(condition, what: str, timeout: float = 5.0) -> None:
         time.sleep(0.001)
 
 
+def wait_stopped(arm: KinovaMico) -> None:
+    """Waits until the stream has ramped down and erased the trajectories."""
+    wait_for(lambda: arm._stops_done == arm._stop_requests, "the stop")
+
+
 def run_for(stub: kinova_stub.Stub, seconds: float) -> None:
     """Lets the stream run for ``seconds`` of stub time."""
     start = stub.time()
@@ -127,7 +134,15 @@ def test_a_missing_library_is_one_line_saying_where_to_get_it_and_the_udev_rule(
 
 
 def test_a_library_that_is_not_kinovas_names_the_functions_it_lacks():
+    libm = ctypes.util.find_library("m")
+    path = next(p for p in (Path("/lib/x86_64-linux-gnu") / libm, Path("/usr/lib64") / libm, Path("/lib64") / libm) if p.exists())
     with pytest.raises(KinovaSdkMissing, match="lacks GetAPIVersion, InitAPI, CloseAPI"):
+        KinovaSdk(path)
+
+
+def test_a_bare_library_name_is_not_searched_on_the_loaders_path(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    with pytest.raises(KinovaSdkMissing, match="'libm.so.6' does not exist"):
         KinovaSdk("libm.so.6")
 
 
@@ -141,9 +156,10 @@ def test_the_api_version_is_read_before_init(stub):
 
 def test_connect_takes_control_the_way_kinova_ros_does_and_reads_the_home_pose(stub, connected):
     calls = stub.calls()
-    assert calls[:7] == [
+    assert calls[:9] == [
         "InitAPI", "RefresDevicesList", "GetDevices", "SetActiveDevice",
-        "StartControlAPI", "SetAngularControl", "EraseAllTrajectories",
+        "StartControlAPI", "StopControlAPI", "StartControlAPI",  # the kick-start
+        "SetAngularControl", "EraseAllTrajectories",
     ]
     assert stub.state == {"initialized": True, "active": True, "control": True, "angular": True}
     state = connected.read_state()
@@ -282,14 +298,23 @@ def test_invalid_targets_raise_and_change_nothing(stub, connected):
     np.testing.assert_allclose(connected.read_state().position, q, atol=1e-6)
 
 
-def test_a_joint_measured_far_outside_its_range_has_no_safe_target_and_stops_the_arm(stub, clock):
-    stub.set_angles([275.0, 20.0, 57.4, 240.8, 82.8, 75.8])
-    with KinovaMico(KinovaArmConfig(stub.path, control_dt=0.05), clock=clock) as arm:
-        with pytest.raises(NoSafeTarget, match=r"joint_2 measured at \[20.0\] deg"):
+def test_a_joint_measured_just_outside_its_range_has_no_safe_target_and_stops_the_arm(stub, clock):
+    stub.set_angles([275.0, 49.0, 57.4, 240.8, 82.8, 75.8])  # within the readings' 2 deg margin
+    with KinovaMico(KinovaArmConfig(stub.path, control_dt=0.01), clock=clock) as arm:
+        with pytest.raises(NoSafeTarget, match=r"joint_2 measured at \[49.0\] deg"):
             arm.send_targets(arm.read_state().position)
-        wait_for(lambda: "EraseAllTrajectories" in stub.calls()[7:], "the stop")
+        wait_stopped(arm)
         with pytest.raises(NoSafeTarget):
             arm.read_state()
+
+
+def test_a_joint_read_far_outside_its_range_is_an_untrusted_reading_and_nothing_is_streamed(stub, clock):
+    stub.set_angles([275.0, 20.0, 57.4, 240.8, 82.8, 75.8])
+    arm = KinovaMico(KinovaArmConfig(stub.path, control_dt=0.05), clock=clock)
+    with pytest.raises(UntrustedReading, match=r"Kinova's GetAngularPosition: joint_2 read 20.00 deg: outside its range 50 to 310 deg"):
+        arm.connect()
+    assert not arm.is_connected and stub.calls()[-2:] == ["StopControlAPI", "CloseAPI"]
+    np.testing.assert_allclose(stub.last_point(), 0.0)  # at most the stop's zero point
 
 
 # Stop and disconnect.
@@ -299,7 +324,7 @@ def test_stop_erases_the_trajectories_and_sends_zero_velocity_then_nothing(stub,
     connected.send_targets(connected.read_state().position + 0.02)
     run_for(stub, 0.05)
     connected.stop()
-    wait_for(lambda: "EraseAllTrajectories" in stub.calls()[7:], "the stop")
+    wait_stopped(connected)
     calls = stub.calls()
     after = calls[len(calls) - 1 - calls[::-1].index("EraseAllTrajectories"):]
     assert after[1] == "SendBasicTrajectory"
@@ -320,7 +345,7 @@ def test_disconnect_stops_then_releases_control_and_closes_the_api(stub, clock):
     arm.disconnect()
     calls = stub.calls()
     assert calls[-2:] == ["StopControlAPI", "CloseAPI"]
-    assert "EraseAllTrajectories" in calls[7:]
+    assert "EraseAllTrajectories" in calls[9:]
     assert stub.state == {"initialized": False, "active": False, "control": False, "angular": False}
     assert arm.shutdown_errors == []
 
@@ -344,7 +369,7 @@ def test_a_call_failing_while_streaming_stops_the_arm_and_is_raised_until_discon
             f"Kinova's {function} returned ERROR_INVALID_PARAM (2100): the arm's SDK refused "
             "the call; the arm was stopped."
         )
-    wait_for(lambda: "EraseAllTrajectories" in stub.calls()[7:], "the stop")
+    wait_stopped(connected)
     np.testing.assert_allclose(stub.last_point(), 0.0)
     with pytest.raises(KinovaCallFailed):
         connected.send_targets(HOME)
@@ -369,7 +394,7 @@ def test_feedback_older_than_the_limit_stops_the_arm(stub):
     with arm:
         arm.read_state()
         stub.stall(0.4)  # every call now takes 0.4 s: the USB hangs
-        with pytest.raises(FeedbackTimeout, match=r"no joint reading from Kinova's SDK for \d+ ms \([^;]+; feedback timeout 100 ms\)"):
+        with pytest.raises(FeedbackTimeout, match=r"no joint reading from Kinova's SDK for \d+ ms \([^;]+; feedback timeout 100 ms\)|Kinova's \w+ has not returned for \d+ ms \(at most 100 ms\)"):
             deadline = time.monotonic() + 3.0
             while time.monotonic() < deadline:
                 arm.read_state()
@@ -377,7 +402,7 @@ def test_feedback_older_than_the_limit_stops_the_arm(stub):
         stub.stall(0.0)
         with pytest.raises(FeedbackTimeout):
             arm.send_targets(HOME)
-        wait_for(lambda: "EraseAllTrajectories" in stub.calls()[7:], "the stop")
+        wait_stopped(arm)
         points = stub.points
         time.sleep(0.1)
         assert stub.points == points

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from robots.mico.errors import MicoError
+from robots.mico.errors import FeedbackTimeout, MicoError
 from robots.mico.kinova.types import LINK_ERRORS, error_name
 
 
@@ -41,3 +41,16 @@ class KinovaDeviceNotFound(MicoError, ConnectionError):
 class TrajectoryBacklog(MicoError, RuntimeError):
     """The base's trajectory FIFO holds more points than it should: points come faster than
     the base's 100 Hz takes them, and every command would arrive late; the arm was stopped."""
+
+
+class KinovaCallHung(FeedbackTimeout):
+    """A call of Kinova's SDK has not returned within its limit: the USB link or the
+    library hangs; the stream was stopped (the base stops the arm once its points run out).
+
+    Attributes:
+        function: The SDK function that hangs.
+    """
+
+    def __init__(self, message: str, function: str = "") -> None:
+        self.function = function
+        super().__init__(message)

@@ -5,20 +5,36 @@ which loads ``USBCommLayerUbuntu.so`` and libusb-1.0 itself). Its functions take
 references, which are pointers in the ABI, and some structures by value; both are
 declared here. A call that returns anything but ``NO_ERROR_KINOVA`` raises
 :class:`~robots.mico.errors.KinovaCallFailed`, naming the code from the headers.
+
+Every call holds one mutex, as kinova-ros's ``KinovaComm`` holds its ``api_mutex_`` around
+each API call: the library is not documented as thread-safe, and a shutdown call must never
+run while the stream is inside another. The call in progress and when it began are kept
+(:attr:`KinovaSdk.in_call`), so a watchdog can see a call that hangs.
+
+The library is named by a path and checked as every other input before it is loaded: a
+regular, readable file that is an ELF shared object, loaded by that path (never searched on
+the loader's path: a bare name would run whatever library of that name comes first).
 """
 
 from __future__ import annotations
 
 import ctypes
+import math
 import os
+import stat
+import threading
+import time
 from pathlib import Path
 
-from robots.mico.kinova.errors import KinovaCallFailed, KinovaSdkMissing
+from robots.mico.kinova.errors import KinovaCallFailed, KinovaCallHung, KinovaSdkMissing
 import robots.mico.kinova.types as t
 
-# The name kinova-ros gives the command layer; found on the loader's path (LD_LIBRARY_PATH,
-# ldconfig's cache), as kinova-ros finds it.
+# The name kinova-ros gives the command layer; a bare name is looked for in the current
+# folder only (a path is still a path: nothing is searched on the loader's path).
 DEFAULT_LIBRARY = "USBCommandLayerUbuntu.so"
+# An ELF file starts with these bytes; e_type 3 (ET_DYN) is a shared object.
+ELF_MAGIC = b"\x7fELF"
+ET_DYN = 3
 
 # Where to get the library and what the USB device needs, said whenever it cannot be loaded.
 SDK_HINT = (
@@ -50,21 +66,57 @@ _PROTOTYPES: dict[str, tuple] = {
 }
 
 
+def check_library(library: str | os.PathLike) -> Path:
+    """The command layer's path, checked before anything loads it.
+
+    Raises:
+        KinovaSdkMissing: One line saying what the path is and why it is refused.
+    """
+    text = os.fspath(library)
+    if not text:
+        raise KinovaSdkMissing(f"--kinova-lib is empty: give the path of Kinova's USBCommandLayerUbuntu.so; {SDK_HINT}.")
+    path = Path(text).absolute()
+    try:
+        info = path.stat()
+    except FileNotFoundError:
+        raise KinovaSdkMissing(f"Kinova's USB command layer {text!r} does not exist; {SDK_HINT}.") from None
+    except OSError as exc:  # a symlink loop, a name too long, a folder not searchable
+        raise KinovaSdkMissing(f"Kinova's USB command layer {text!r} cannot be reached ({exc.strerror}); {SDK_HINT}.") from None
+    if not stat.S_ISREG(info.st_mode):
+        kind = "a folder" if stat.S_ISDIR(info.st_mode) else "a FIFO" if stat.S_ISFIFO(info.st_mode) else "not a regular file"
+        raise KinovaSdkMissing(f"Kinova's USB command layer {text!r} is {kind}, not a library file; {SDK_HINT}.")
+    try:
+        with open(path, "rb") as f:
+            head = f.read(18)
+    except OSError as exc:
+        raise KinovaSdkMissing(f"Kinova's USB command layer {text!r} cannot be read ({exc.strerror}); {SDK_HINT}.") from None
+    if len(head) < 18 or head[:4] != ELF_MAGIC:
+        raise KinovaSdkMissing(f"{text!r} is not a shared library (no ELF header): not Kinova's USB command layer; {SDK_HINT}.")
+    e_type = int.from_bytes(head[16:18], "little" if head[5] == 1 else "big")
+    if e_type != ET_DYN:
+        raise KinovaSdkMissing(f"{text!r} is an ELF file but not a shared object (e_type {e_type}); {SDK_HINT}.")
+    return path
+
+
 class KinovaSdk:
     """The command layer's functions that the MICO backend uses.
 
     Args:
-        library: Path of the command layer, or a bare name for the loader's path.
+        library: Path of the command layer (checked by :func:`check_library`).
 
     Raises:
-        KinovaSdkMissing: The library cannot be loaded or lacks one of the functions.
+        KinovaSdkMissing: The library is refused, cannot be loaded or lacks one of the functions.
+
+    Attributes:
+        lock: The mutex every call holds.
+        in_call: (function, start time [s] on ``time.monotonic``) of the call in progress, or None.
     """
 
     def __init__(self, library: str | os.PathLike = DEFAULT_LIBRARY) -> None:
         self.library = str(library)
-        name = self.library
-        if os.sep in name and not Path(name).exists():
-            raise KinovaSdkMissing(f"Kinova's USB command layer {name!r} does not exist; {SDK_HINT}.")
+        self.lock = threading.Lock()
+        self.in_call: tuple[str, float] | None = None
+        name = str(check_library(library))
         try:
             # RTLD_GLOBAL, as kinova-ros loads it: the command layer opens the comm layer
             # itself, by name, and they share symbols.
@@ -83,9 +135,31 @@ class KinovaSdk:
             fn.argtypes = argtypes
             fn.restype = ctypes.c_int
 
-    def call(self, name: str, *args) -> None:
-        """Calls ``name``; raises :class:`KinovaCallFailed` unless it returns NO_ERROR_KINOVA."""
-        code = getattr(self._lib, name)(*args)
+    def _raw(self, name: str, *args, wait: float | None = None) -> int:
+        """Calls ``name`` holding the mutex, with the call in progress kept in :attr:`in_call`.
+
+        Raises:
+            KinovaCallHung: ``wait`` [s] passed and another call still holds the mutex.
+        """
+        if not self.lock.acquire(timeout=-1 if wait is None else wait):
+            busy = self.in_call[0] if self.in_call else "another call"
+            raise KinovaCallHung(
+                f"Kinova's {name} was not called: the SDK is still inside {busy} after {wait * 1e3:.0f} ms.", busy
+            )
+        try:
+            self.in_call = (name, time.monotonic())
+            return getattr(self._lib, name)(*args)
+        finally:
+            self.in_call = None
+            self.lock.release()
+
+    def call(self, name: str, *args, wait: float | None = None) -> None:
+        """Calls ``name``; raises :class:`KinovaCallFailed` unless it returns NO_ERROR_KINOVA.
+
+        Args:
+            wait: Longest wait for the mutex [s] (None: as long as it takes).
+        """
+        code = self._raw(name, *args, wait=wait)
         if code != t.NO_ERROR_KINOVA:
             raise KinovaCallFailed(name, code)
 
@@ -100,7 +174,7 @@ class KinovaSdk:
         self.call("RefresDevicesList")
         found = (t.KinovaDevice * t.MAX_KINOVA_DEVICE)()
         result = ctypes.c_int(t.NO_ERROR_KINOVA)
-        count = self._lib.GetDevices(ctypes.byref(found), ctypes.byref(result))
+        count = self._raw("GetDevices", ctypes.byref(found), ctypes.byref(result))
         if result.value != t.NO_ERROR_KINOVA:
             raise KinovaCallFailed("GetDevices", result.value)
         return [found[i] for i in range(max(0, min(count, t.MAX_KINOVA_DEVICE)))]
@@ -117,7 +191,12 @@ class KinovaSdk:
         return answer
 
     def send_velocity(self, deg_s: "list[float]") -> None:
-        """One angular-velocity trajectory point [deg/s] (held by the base for 10 ms)."""
+        """One angular-velocity trajectory point [deg/s] (held by the base for 10 ms).
+
+        The one place points are built: a non-finite velocity is never handed to the library.
+        """
+        if not all(map(math.isfinite, deg_s)):
+            raise AssertionError(f"a non-finite velocity point reached the SDK's point builder: {list(deg_s)}")
         point = t.TrajectoryPoint()  # zeroed: no delay, no limitations, fingers still
         point.Position.Type = t.ANGULAR_VELOCITY
         point.Position.HandMode = t.HAND_NOMOVEMENT
