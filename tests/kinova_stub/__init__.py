@@ -23,14 +23,15 @@ def compiler() -> str | None:
     return shutil.which("cc") or shutil.which("gcc")
 
 
-def build(folder: Path) -> Path:
-    """Compiles the stub into ``folder``; returns the library's path."""
+def build(folder: Path, *defines: str) -> Path:
+    """Compiles the stub into ``folder`` (with ``-D`` each of ``defines``); returns the library's path."""
     cc = compiler()
     if cc is None:
         raise RuntimeError("no C compiler (cc) on PATH")
     out = Path(folder) / "libkinovastub.so"
     subprocess.run(
-        [cc, "-shared", "-fPIC", "-O2", "-Wall", "-Werror", "-o", str(out), str(SOURCE), "-lm", "-lpthread"],
+        [cc, "-shared", "-fPIC", "-O2", "-Wall", "-Werror", *(f"-D{d}" for d in defines),
+         "-o", str(out), str(SOURCE), "-lm", "-lpthread"],
         check=True, capture_output=True, text=True,
     )
     return out
@@ -50,9 +51,11 @@ class Stub:
         lib.StubConsumeHz.argtypes = [ctypes.c_double]
         lib.StubAddDevice.argtypes = [ctypes.c_char_p, ctypes.c_int]
         lib.StubSizeof.argtypes = [ctypes.c_char_p]
-        for name in ("StubPoints", "StubRefused", "StubPointTimes"):
+        for name in ("StubPoints", "StubRefused", "StubPointTimes", "StubFaultPoint", "StubPointValues"):
             getattr(lib, name).restype = ctypes.c_long
         lib.StubPointTimes.argtypes = [ctypes.POINTER(ctypes.c_double), ctypes.c_long]
+        lib.StubPointValues.argtypes = [ctypes.POINTER(ctypes.c_float), ctypes.c_long]
+        lib.StubFault.argtypes = [ctypes.c_char_p, ctypes.c_int, ctypes.c_long, ctypes.c_double]
 
     def reset(self) -> None:
         self.lib.StubReset()
@@ -92,6 +95,29 @@ class Stub:
         out = (ctypes.c_double * 7)()
         self.lib.StubLastPoint(out)
         return np.array(out)
+
+    def fault(self, kind: str, joint: int, after: int, value: float = 30.0) -> None:
+        """From the ``after``-th angle reading on, ``joint`` (0-5) reads wrong: one of
+        nan, inf, huge, frozen, jump (by ``value`` deg), block (that call blocks 2 s)."""
+        if self.lib.StubFault(kind.encode(), joint, after, value) != 0:
+            raise ValueError(f"unknown stub fault {kind!r}")
+
+    @property
+    def most_inside(self) -> int:
+        """The most calls that were inside the library at once."""
+        return int(self.lib.StubMostInside())
+
+    @property
+    def fault_point(self) -> int:
+        """Points accepted before the fault started (-1: not yet)."""
+        return int(self.lib.StubFaultPoint())
+
+    def point_values(self) -> np.ndarray:
+        """Every point accepted [deg/s], shape (n, 6)."""
+        n = self.points
+        out = (ctypes.c_float * (6 * max(1, n)))()
+        got = self.lib.StubPointValues(out, n)
+        return np.array(out[: 6 * got], dtype=float).reshape(got, 6)
 
     def point_times(self) -> np.ndarray:
         n = self.points

@@ -16,10 +16,20 @@
  *
  * The Stub* functions steer it: failures on demand (one function or "*" for all: the USB
  * gone), calls that stall, a base that takes points slower, other devices, and counters.
+ * Faults of the angle reading (StubFault, or KINOVASTUB_FAULT=kind:joint:after[:value] in
+ * the environment, read at each reset) start at the after-th GetAngularPosition: nan, inf,
+ * huge (1e30), frozen (the joint's reading stops changing while the joint moves), jump (the
+ * reading jumps by value deg, 30 by default), block (that call blocks 2 s). Every point
+ * accepted is kept with its time (StubPointValues), and written to the file named by
+ * KINOVASTUB_POINTS if set, one line "t v1 .. v6" each, "fault t" where a fault starts;
+ * KINOVASTUB_ANGLES="a1 .. a6" [deg] is the arm's pose at reset (home otherwise).
+ * Built with -DSTUB_WITHOUT_GETANGULARCURRENT it lacks that function (a partial library).
  * Which code the real base returns for a full FIFO is not documented; this one is the stub's.
  */
 #include <math.h>
 #include <pthread.h>
+#include <stdio.h>
+#include <stdlib.h>
 #include <string.h>
 #include <time.h>
 
@@ -90,7 +100,18 @@ static struct {
     float last_point[7];
     char log[CALL_LOG];
     char active_serial[20];
+    int fault;           /* FAULT_* below */
+    int fault_joint;     /* 0..5 */
+    long fault_after, reads;
+    double fault_value, frozen_at;
+    long fault_point;    /* points accepted when the fault started; -1: none yet */
+    float point_v[POINTS_KEPT][6];
+    int inside, most_inside;  /* calls under way at once (a stalled call lets others in) */
 } s;
+
+enum { FAULT_NONE, FAULT_NAN, FAULT_INF, FAULT_HUGE, FAULT_FROZEN, FAULT_JUMP, FAULT_BLOCK };
+static const char *FAULTS[] = {"none", "nan", "inf", "huge", "frozen", "jump", "block"};
+static FILE *points_file;
 
 static double raw_now(void) {
     if (s.manual_time >= 0) return s.manual_time;
@@ -109,14 +130,34 @@ static void add_device(const char *serial, int type) {
     d->DeviceType = type; d->DeviceID = s.device_count;
 }
 
+static int set_fault(const char *kind, int joint, long after, double value) {
+    for (int k = 0; k < (int)(sizeof FAULTS / sizeof *FAULTS); k++)
+        if (!strcmp(kind, FAULTS[k])) {
+            s.fault = k; s.fault_joint = joint < 0 || joint > 5 ? 0 : joint;
+            s.fault_after = after; s.fault_value = value; s.fault_point = -1;
+            return 0;
+        }
+    return -1;
+}
+
 void StubReset(void) {
     pthread_mutex_lock(&lock);
     memset(&s, 0, sizeof s);
     s.manual_time = -1.0;
     s.consume_hz = 100.0;
+    s.fault_point = -1;
     memcpy(s.q, HOME, sizeof s.q);
     add_device("PJ00000001030706", 1);
     s.next_cycle = raw_now() + CYCLE;
+    const char *fault = getenv("KINOVASTUB_FAULT");
+    if (fault && *fault) {  /* kind:joint:after[:value] */
+        char kind[16] = {0}; int joint = 0; long after = 0; double value = 30.0;
+        if (sscanf(fault, "%15[a-z]:%d:%ld:%lf", kind, &joint, &after, &value) >= 3) set_fault(kind, joint, after, value);
+    }
+    const char *angles = getenv("KINOVASTUB_ANGLES");  /* the arm's pose at power-on [deg] */
+    if (angles && *angles) sscanf(angles, "%lf %lf %lf %lf %lf %lf", &s.q[0], &s.q[1], &s.q[2], &s.q[3], &s.q[4], &s.q[5]);
+    const char *path = getenv("KINOVASTUB_POINTS");
+    if (path && *path && !points_file) points_file = fopen(path, "w");
     pthread_mutex_unlock(&lock);
 }
 
@@ -167,6 +208,7 @@ static int enter(const char *name, int needs_init, int needs_device) {
         memmove(s.log, keep ? keep + 1 : s.log, used + 1);
     }
     memcpy(s.log + used, name, len); s.log[used + len] = ','; s.log[used + len + 1] = 0;
+    if (++s.inside > s.most_inside) s.most_inside = s.inside;
     stall(s.stall);
     run_base();
     if (s.fail_times != 0 && (!strcmp(s.fail_name, "*") || !strcmp(s.fail_name, name))) {
@@ -179,8 +221,8 @@ static int enter(const char *name, int needs_init, int needs_device) {
 }
 
 #define ENTER(name, init, device) pthread_mutex_lock(&lock); int rc = enter(name, init, device); \
-    if (rc != NO_ERROR_KINOVA) { pthread_mutex_unlock(&lock); return rc; }
-#define LEAVE(code) pthread_mutex_unlock(&lock); return code;
+    if (rc != NO_ERROR_KINOVA) { s.inside--; pthread_mutex_unlock(&lock); return rc; }
+#define LEAVE(code) s.inside--; pthread_mutex_unlock(&lock); return code;
 
 int GetAPIVersion(int v[3]) { ENTER("GetAPIVersion", 0, 0) v[0] = 5; v[1] = 2; v[2] = 0; LEAVE(NO_ERROR_KINOVA) }
 int InitAPI(void) { ENTER("InitAPI", 0, 0) s.initialized = 1; LEAVE(NO_ERROR_KINOVA) }
@@ -191,7 +233,7 @@ int GetDevices(KinovaDevice list[MAX_KINOVA_DEVICE], int *result) {
     pthread_mutex_lock(&lock);
     int rc = enter("GetDevices", 1, 0);
     *result = rc;
-    if (rc != NO_ERROR_KINOVA) { pthread_mutex_unlock(&lock); return 0; }
+    if (rc != NO_ERROR_KINOVA) { s.inside--; pthread_mutex_unlock(&lock); return 0; }
     memcpy(list, s.devices, s.device_count * sizeof(KinovaDevice));
     LEAVE(s.device_count)
 }
@@ -225,12 +267,36 @@ static double torque(int i) {
     double rad = s.q[i] * M_PI / 180.0;
     return gravity[i] * sin(rad) + 0.02 * s.v[i];
 }
+#ifndef STUB_WITHOUT_GETANGULARCURRENT
 static double current(int i) { return 0.1 + 0.08 * fabs(torque(i)) + 0.005 * fabs(s.v[i]); }
+int GetAngularCurrent(AngularPosition *r) { ENTER("GetAngularCurrent", 1, 1) fill(r, current); LEAVE(NO_ERROR_KINOVA) }
+#endif
 
-int GetAngularPosition(AngularPosition *r) { ENTER("GetAngularPosition", 1, 1) fill(r, angle); LEAVE(NO_ERROR_KINOVA) }
+/* The angle reading, with the fault injected from the after-th read on. */
+static void faulty_angles(AngularPosition *r) {
+    fill(r, angle);
+    s.reads++;
+    if (s.fault == FAULT_NONE || s.reads < s.fault_after) return;
+    float *a = &r->Actuators.Actuator1;
+    int j = s.fault_joint;
+    if (s.fault_point < 0) {
+        s.fault_point = s.points;
+        s.frozen_at = a[j];
+        if (points_file) { fprintf(points_file, "fault %.6f\n", raw_now()); fflush(points_file); }
+        if (s.fault == FAULT_BLOCK) stall(2.0);
+    }
+    switch (s.fault) {
+    case FAULT_NAN: a[j] = NAN; break;
+    case FAULT_INF: a[j] = INFINITY; break;
+    case FAULT_HUGE: a[j] = 1e30f; break;
+    case FAULT_FROZEN: a[j] = (float)s.frozen_at; break;
+    case FAULT_JUMP: a[j] += (float)s.fault_value; break;
+    }
+}
+
+int GetAngularPosition(AngularPosition *r) { ENTER("GetAngularPosition", 1, 1) faulty_angles(r); LEAVE(NO_ERROR_KINOVA) }
 int GetAngularVelocity(AngularPosition *r) { ENTER("GetAngularVelocity", 1, 1) fill(r, half_velocity); LEAVE(NO_ERROR_KINOVA) }
 int GetAngularForce(AngularPosition *r) { ENTER("GetAngularForce", 1, 1) fill(r, torque); LEAVE(NO_ERROR_KINOVA) }
-int GetAngularCurrent(AngularPosition *r) { ENTER("GetAngularCurrent", 1, 1) fill(r, current); LEAVE(NO_ERROR_KINOVA) }
 
 int GetGlobalTrajectoryInfo(TrajectoryFIFO *r) {
     ENTER("GetGlobalTrajectoryInfo", 1, 1)
@@ -255,7 +321,14 @@ int SendBasicTrajectory(TrajectoryPoint point) {
     }
     for (int i = 0; i < 7; i++) s.last_point[i] = a[i];
     s.fifo_count++;
-    if (s.points < POINTS_KEPT) s.point_times[s.points] = raw_now();
+    if (s.points < POINTS_KEPT) {
+        s.point_times[s.points] = raw_now();
+        for (int i = 0; i < 6; i++) s.point_v[s.points][i] = a[i];
+    }
+    if (points_file) {
+        fprintf(points_file, "%.6f %g %g %g %g %g %g\n", raw_now(), a[0], a[1], a[2], a[3], a[4], a[5]);
+        fflush(points_file);
+    }
     s.points++;
     LEAVE(NO_ERROR_KINOVA)
 }
@@ -294,3 +367,16 @@ void StubCallLog(char *out, int size) {
 }
 void StubClearLog(void) { pthread_mutex_lock(&lock); s.log[0] = 0; pthread_mutex_unlock(&lock); }
 void StubActiveSerial(char out[21]) { pthread_mutex_lock(&lock); memcpy(out, s.active_serial, 20); out[20] = 0; pthread_mutex_unlock(&lock); }
+int StubFault(const char *kind, int joint, long after, double value) {
+    pthread_mutex_lock(&lock); int rc = set_fault(kind, joint, after, value); pthread_mutex_unlock(&lock); return rc;
+}
+long StubFaultPoint(void) { return s.fault_point; }
+long StubPointValues(float *out, long max) {
+    pthread_mutex_lock(&lock);
+    long n = s.points < POINTS_KEPT ? s.points : POINTS_KEPT;
+    if (n > max) n = max;
+    memcpy(out, s.point_v, n * 6 * sizeof(float));
+    pthread_mutex_unlock(&lock);
+    return n;
+}
+int StubMostInside(void) { return s.most_inside; }

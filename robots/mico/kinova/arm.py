@@ -381,11 +381,14 @@ class KinovaMico(Arm):
 
     # Stopping.
 
+    def _drained(self) -> bool:
+        """The FIFO ran dry since the last point (a gap in the stream): the base stands."""
+        return self.clock.now() - self._last_point > (self.fifo_count + 2) * STREAM_PERIOD
+
     def _ramp_from(self) -> list[np.ndarray]:
         """The stopping ramp from the velocity the base is running at: the last point sent,
         unless the FIFO ran dry since (then the base already stands: one zero point)."""
-        drained = self.clock.now() - self._last_point > (self.fifo_count + 2) * STREAM_PERIOD
-        v0 = np.zeros(6) if drained else self._v_sent
+        v0 = np.zeros(6) if self._drained() else self._v_sent
         return list(stopping_ramp(v0, ACCELERATION_LIMIT, STREAM_PERIOD))
 
     def _finish_stop(self, requests: int) -> None:
@@ -414,9 +417,11 @@ class KinovaMico(Arm):
         self._finish_stop(requests)
 
     def _fail(self, error: MicoError) -> None:
-        """Records the first error of the connection and stops the arm."""
-        if self._error is None:
-            self._error = error
+        """Records the first error of the connection and stops the arm; later errors (the
+        same fault read again) change nothing."""
+        if self._error is not None:
+            return
+        self._error = error
         self._stop_requests += 1
         if self._thread is None and self._active:
             self._halt()
@@ -496,7 +501,7 @@ class KinovaMico(Arm):
                 q = self.guard.check(units.angles_from_kinova(values), now)
             except UntrustedReading as exc:
                 raise UntrustedReading(
-                    f"Kinova's GetAngularPosition: {exc}; the arm was stopped.", exc.joint, exc.value
+                    f"Kinova's GetAngularPosition: {str(exc).rstrip('.')}; the arm was stopped.", exc.joint, exc.value
                 ) from None
             with self._lock:
                 self._position, self._read_at[0] = q, now
@@ -516,6 +521,8 @@ class KinovaMico(Arm):
         with self._lock:
             q = self._position.copy()
             q_target = self._q_target
+        if self._drained():
+            self.limiter.reset()  # the base stands: accelerate again from rest, not from the last point
         v = np.clip((q_target - q) / RESPONSE_TIME, -VELOCITY_LIMIT, VELOCITY_LIMIT)
         v = np.clip(v, *braking_limit(q, q_target, q_target, ACCELERATION_LIMIT, STREAM_PERIOD))
         v = np.clip(v, *braking_limit(q, JOINT_LOWER, JOINT_UPPER, ACCELERATION_LIMIT, STREAM_PERIOD))
@@ -551,6 +558,8 @@ class KinovaMico(Arm):
             else:
                 self._finish_stop(requests)
             return
+        if self._error is not None:
+            return  # stopped after an error: nothing more goes through the library
         self._take("GetAngularPosition")
         if self._stops_done != self._stop_requests or not self._running:
             return

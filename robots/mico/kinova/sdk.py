@@ -66,6 +66,40 @@ _PROTOTYPES: dict[str, tuple] = {
 }
 
 
+def _elf_problem(f, head: bytes, size: int) -> str:
+    """Why the open file is not a whole ELF shared object, or '' if it is one.
+
+    A file cut short must be refused before the loader maps it: touching a mapped page past
+    the end of a file is SIGBUS, which kills the process instead of raising.
+    """
+    if len(head) < 52 or head[:4] != ELF_MAGIC or head[4] not in (1, 2):
+        return "not a shared library (no ELF header)"
+    wide, order = head[4] == 2, "little" if head[5] == 1 else "big"
+
+    def number(data: bytes, at: int, n: int) -> int:
+        return int.from_bytes(data[at:at + n], order)
+
+    e_type = number(head, 16, 2)
+    if e_type != ET_DYN:
+        return f"an ELF file but not a shared object (e_type {e_type})"
+    if wide:
+        phoff, shoff = number(head, 32, 8), number(head, 40, 8)
+        phentsize, phnum, shentsize, shnum = (number(head, at, 2) for at in (54, 56, 58, 60))
+    else:
+        phoff, shoff = number(head, 28, 4), number(head, 32, 4)
+        phentsize, phnum, shentsize, shnum = (number(head, at, 2) for at in (42, 44, 46, 48))
+    ends = [phoff + phentsize * phnum, shoff + shentsize * shnum]
+    f.seek(phoff)
+    table = f.read(phentsize * phnum)
+    for k in range(phnum if len(table) == phentsize * phnum else 0):
+        entry = table[k * phentsize:(k + 1) * phentsize]
+        offset, filesz = (number(entry, 8, 8), number(entry, 32, 8)) if wide else (number(entry, 4, 4), number(entry, 16, 4))
+        ends.append(offset + filesz)
+    if max(ends) > size:
+        return f"a shared library cut short ({size} bytes of at least {max(ends)})"
+    return ""
+
+
 def check_library(library: str | os.PathLike) -> Path:
     """The command layer's path, checked before anything loads it.
 
@@ -87,14 +121,13 @@ def check_library(library: str | os.PathLike) -> Path:
         raise KinovaSdkMissing(f"Kinova's USB command layer {text!r} is {kind}, not a library file; {SDK_HINT}.")
     try:
         with open(path, "rb") as f:
-            head = f.read(18)
+            head = f.read(64)
+            size = os.fstat(f.fileno()).st_size
+            reason = _elf_problem(f, head, size)
     except OSError as exc:
         raise KinovaSdkMissing(f"Kinova's USB command layer {text!r} cannot be read ({exc.strerror}); {SDK_HINT}.") from None
-    if len(head) < 18 or head[:4] != ELF_MAGIC:
-        raise KinovaSdkMissing(f"{text!r} is not a shared library (no ELF header): not Kinova's USB command layer; {SDK_HINT}.")
-    e_type = int.from_bytes(head[16:18], "little" if head[5] == 1 else "big")
-    if e_type != ET_DYN:
-        raise KinovaSdkMissing(f"{text!r} is an ELF file but not a shared object (e_type {e_type}); {SDK_HINT}.")
+    if reason:
+        raise KinovaSdkMissing(f"{text!r} is {reason}: not Kinova's USB command layer; {SDK_HINT}.")
     return path
 
 
