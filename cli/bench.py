@@ -15,6 +15,7 @@ FIGURES: tuple[str, ...] = (
     "twin.bench.loop:bench_loop",
     "robots.mico.bench:bench_can",
     "robots.mico.bench:bench_can_feedback",
+    "robots.mico.kinova.bench:bench_kinova",
     "learning.bench:bench_can_learning",
     "learning.bench:bench_evl",
     "learning.bench:bench_rehearsal",

@@ -27,18 +27,7 @@ sys.path.insert(0, str(ROOT / "tests"))
 
 import kinova_stub  # noqa: E402
 from robots.mico.kinova import KinovaArmConfig, KinovaMico  # noqa: E402
-
-
-def stream(arm: KinovaMico, seconds: float) -> None:
-    """A 20 Hz target loop that sweeps joint 1 back and forth."""
-    q0 = arm.read_state().position
-    start = time.monotonic()
-    k = 0
-    while time.monotonic() - start < seconds:
-        arm.read_state()
-        arm.send_targets(q0 + np.r_[0.3 * np.sin(0.5 * k * 0.05), np.zeros(5)])
-        k += 1
-        time.sleep(max(0.0, start + k * 0.05 - time.monotonic()))
+from robots.mico.kinova.bench import sweep  # noqa: E402
 
 
 def latency(arm: KinovaMico, steps: int) -> list[float]:
@@ -65,7 +54,7 @@ def main() -> None:
         path = kinova_stub.build(Path(folder))
         stub = kinova_stub.Stub(path)
         with KinovaMico(KinovaArmConfig(path, control_dt=0.05)) as arm:
-            stream(arm, args.seconds)
+            sweep(arm, args.seconds)
             times = stub.point_times()
             lat = np.array(latency(arm, args.steps)) * 1e3
     times = times[times >= times[0] + 0.5]
