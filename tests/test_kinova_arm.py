@@ -414,7 +414,9 @@ def test_a_base_taking_points_slower_than_100_hz_is_a_backlog_that_stops_the_arm
     error = raised(connected)
     assert isinstance(error, TrajectoryBacklog)
     assert f"(at most {BACKLOG_LIMIT}): points arrive faster than its 100 Hz" in str(error)
-    wait_for(lambda: stub.fifo_count == 0, "the FIFO erased")
+    wait_stopped(connected)
+    assert stub.fifo_count <= 1  # erased: at most the stop's zero point is left
+    np.testing.assert_allclose(stub.last_point(), 0.0)
 
 
 def test_points_fed_faster_than_100_hz_fill_the_fifo_and_the_code_is_named(stub):

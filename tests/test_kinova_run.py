@@ -86,6 +86,8 @@ def test_an_episode_on_kinovas_sdk_mirrors_the_arms_joints_and_hands_control_bac
     np.testing.assert_allclose(recorded[-1], units.angles_from_kinova(stub.angles()), atol=np.deg2rad(2.0))
     # What the SDK reports beside the angles is recorded each step: torques and currents.
     assert episode.meta["backend"] == "kinova"
+    # The arm's firmware and serial, as GetDevices lists them, and the command layer's version.
+    assert (episode.meta["kinova_firmware"], episode.meta["kinova_serial"], episode.meta["kinova_api"]) == ("6.2.5", "PJ00000001030706", "5.2.0")
     assert episode["joint_currents"].shape == (STEPS, 6) and np.all(episode["joint_currents"] > 0)
     assert np.all(np.isfinite(episode["joint_torques"])) and np.any(episode["joint_torques"] != 0)
     assert stub.points > 0  # velocity points streamed

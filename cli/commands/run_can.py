@@ -26,7 +26,7 @@ def add_hardware_arguments(parser: argparse.ArgumentParser) -> None:
     )
     hw.add_argument(
         "--kinova-lib", metavar="PATH", default=DEFAULT_LIBRARY,
-        help=f"Kinova's USB command layer (default: {DEFAULT_LIBRARY}, found on the loader's path; "
+        help=f"the path of Kinova's USB command layer, loaded by that path only (default: ./{DEFAULT_LIBRARY}; "
         "kinova-ros ships it in kinova_driver/lib/x86_64-linux-gnu/)",
     )
     hw.add_argument("--kinova-serial", metavar="SERIAL", help="the serial number of the MICO to drive (default: the only one on USB)")

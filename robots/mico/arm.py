@@ -62,6 +62,11 @@ class Arm(abc.ABC):
         """What the link to the arm saw so far; None for an arm without one."""
         return None
 
+    def recording_meta(self) -> dict[str, str]:
+        """What a recording keeps about the arm: its backend, and what the arm reported of
+        itself once connected (a real arm's firmware)."""
+        return {"backend": self.backend}
+
     @abc.abstractmethod
     def connect(self) -> None:
         """Opens the connection; idempotent."""

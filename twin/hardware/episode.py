@@ -168,7 +168,7 @@ def run_hardware_episode(
     rig.ball_ready()
     recording = None
     if record_path is not None:
-        recording = EpisodeRecording(rig.mirror.env, record_path, {"backend": rig.arm.backend, **(meta or {})}, HARDWARE_SERIES)
+        recording = EpisodeRecording(rig.mirror.env, record_path, {**rig.arm.recording_meta(), **(meta or {})}, HARDWARE_SERIES)
     rig.mirror.reset(rig.arm.read_state().position)
     if recording is not None:
         recording.start()

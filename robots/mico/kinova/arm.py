@@ -136,7 +136,8 @@ class KinovaMico(Arm):
     Attributes:
         points_sent: Velocity points sent since ``connect()``.
         fifo_count: Points in the base's FIFO at the last look.
-        firmware: The arm's firmware version as ``GetDevices`` lists it, e.g. ``"6.2.5"``.
+        firmware: The arm's firmware version as ``GetDevices`` lists it, e.g. ``"6.2.5"``
+            (the version GetGeneralInformations reports, without its 200-byte structure).
     """
 
     backend = "kinova"
@@ -301,6 +302,14 @@ class KinovaMico(Arm):
         self._connected = False
 
     # The arm interface.
+
+    def recording_meta(self) -> dict[str, str]:
+        """The backend, the arm's serial, its firmware and the command layer's version."""
+        meta = super().recording_meta()
+        if self.device is not None:
+            api = ".".join(map(str, self.sdk.api_version()))
+            meta.update(kinova_serial=_serial(self.device), kinova_firmware=self.firmware, kinova_api=api)
+        return meta
 
     def read_state(self) -> JointState:
         """Returns the latest joint state [rad, rad/s, Nm].
