@@ -218,61 +218,67 @@ def run_command(stub_path: Path, video: Path, calibration: Path, *extra: str) ->
     ]
 
 
-def started(tmp_path: Path, stub_path: Path, board_video, fault: str, *extra: str) -> tuple[subprocess.Popen, Path]:
+def started(tmp_path: Path, stub_path: Path, board_video, fault: str, *extra: str) -> tuple[subprocess.Popen, kinova_stub.StubFiles]:
+    """``twin run`` on the stand-in in a process of its own, the stand-in starting at the
+    twin's grip pose (as the run's own test does) with ``fault``."""
     from robots.mico.kinova import units
 
     video, calibration, grip = board_video
-    points = tmp_path / "points.txt"
-    env = dict(os.environ, KINOVASTUB_FAULT=fault, KINOVASTUB_POINTS=str(points), MUJOCO_GL="egl",
+    files = kinova_stub.StubFiles(tmp_path)
+    env = dict(os.environ, MUJOCO_GL="egl", **files.env(units.angles_to_kinova(grip), fault),
                PYTHONPATH=os.pathsep.join([str(Path(__file__).parents[1]), str(Path(__file__).parent)]))
-    # The stand-in starts at the twin's grip pose, as the run's own test does.
-    env["KINOVASTUB_ANGLES"] = " ".join(f"{a:.6f}" for a in units.angles_to_kinova(grip))
     process = subprocess.Popen(
         run_command(stub_path, video, calibration, *extra), env=env, stdin=subprocess.PIPE,
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
     )
     process.stdin.write("\n" * 8)
     process.stdin.flush()
-    return process, points
-
-
-def logged(points: Path) -> tuple[np.ndarray, np.ndarray, int]:
-    """The points the stand-in logged [deg/s], their times [s] and how many came before the
-    fault (-1: none)."""
-    rows, fault = [], -1
-    for line in points.read_text().splitlines():
-        if line.startswith("fault"):
-            fault = len(rows)
-        else:
-            rows.append([float(x) for x in line.split()])
-    table = np.array(rows).reshape(-1, 7)
-    return table[:, 1:], table[:, 0], fault
+    return process, files
 
 
 @pytest.mark.timeout(180)
-@pytest.mark.parametrize("kind, message", [("nan", "joint_4 read nan"), ("huge", "joint_4 read 1e+30 deg")])
+@pytest.mark.parametrize(
+    "kind, message",
+    [("nan", "joint_4 read nan"), ("inf", "joint_4 read inf"), ("huge", "joint_4 read 1e+30 deg"),
+     ("jump", "30.00 deg from its reading"), ("block", "not returned")],
+)
 def test_a_run_whose_reading_goes_wrong_ends_in_one_line_and_exit_2(tmp_path, stub_path, board_video, kind, message):
-    process, points = started(tmp_path, stub_path, board_video, f"{kind}:3:60", "--episodes", "1", "--steps", "200")
+    process, files = started(tmp_path, stub_path, board_video, f"{kind}:3:60", "--episodes", "1", "--steps", "200")
     out, err = process.communicate(timeout=170)
     assert process.returncode == 2, err
     lines = [line for line in err.splitlines() if line.strip()]
-    assert "Traceback" not in err and any(message in line for line in lines), err
-    assert lines[-1].startswith("twin run: error:") and message in lines[-1]
-    values, times, fault = logged(points)
+    assert "Traceback" not in err
+    assert lines[-1].startswith("twin run: error:") and message in lines[-1], err
+    values, times, fault = files.points()
     assert_only_a_ramp_after(values, times, fault, 0)
+    assert files.calls()[-2:] == ["StopControlAPI", "CloseAPI"]
 
 
 @pytest.mark.timeout(180)
-def test_a_run_killed_with_sigkill_exits_137_and_no_point_follows(tmp_path, stub_path, board_video):
-    process, points = started(tmp_path, stub_path, board_video, "", "--episodes", "1", "--steps", "2000")
+@pytest.mark.parametrize(
+    "extra, message",
+    [(["--kinova-serial", "PJ-C"], "no Kinova arm with serial 'PJ-C' on USB; arms found: PJ00000001030706")],
+)
+def test_a_run_on_the_wrong_arm_ends_in_one_line_and_exit_2_having_sent_nothing(tmp_path, stub_path, board_video, extra, message):
+    process, files = started(tmp_path, stub_path, board_video, "", "--episodes", "1", "--steps", "20", *extra)
+    out, err = process.communicate(timeout=170)
+    assert process.returncode == 2 and "Traceback" not in err, err
+    assert err.strip().splitlines()[-1].startswith("twin run: error:") and message in err
+    assert files.calls() == ["InitAPI", "RefresDevicesList", "GetDevices", "CloseAPI"]
+
+
+@pytest.mark.timeout(180)
+def test_a_run_killed_with_sigkill_exits_137_and_its_stream_ramps_the_arm_to_rest(tmp_path, stub_path, board_video):
+    process, files = started(tmp_path, stub_path, board_video, "", "--episodes", "1", "--steps", "2000")
     try:
-        wait_for(lambda: points.exists() and len(points.read_text().splitlines()) > 50, "the stream", timeout=150)
+        wait_for(lambda: len(files.points()[0]) > 100, "the stream", timeout=150)
     finally:
         process.send_signal(signal.SIGKILL)
         process.communicate(timeout=30)
+    killed_at = len(files.points()[0])
     assert process.returncode == -signal.SIGKILL  # a shell reports it as 137
-    count = len(points.read_text().splitlines())
-    time.sleep(0.2)
-    assert len(points.read_text().splitlines()) == count
-    values, _, fault = logged(points)
-    assert fault == -1 and np.isfinite(values).all() and len(values) > 50
+    # The stream's process sees its parent gone, ramps the arm to rest and hands control back.
+    wait_for(lambda: files.calls()[-1:] == ["CloseAPI"], "the stream's process to hand control back", timeout=10)
+    values, times, _ = files.points()
+    assert_only_a_ramp_after(values, times, killed_at, delay=15)
+    assert files.calls()[-2:] == ["StopControlAPI", "CloseAPI"]

@@ -52,14 +52,21 @@ def board_video(tmp_path_factory) -> tuple[Path, Path, np.ndarray]:
 
 
 @pytest.fixture
-def arm_at_grip(stub_path, board_video, monkeypatch) -> kinova_stub.Stub:
-    """The stand-in arm reset and holding the twin's grip pose; every "place the ball,
-    then press Enter" of the run is answered."""
-    stub = kinova_stub.Stub(stub_path)
-    stub.reset()
-    stub.set_angles(units.angles_to_kinova(board_video[2]))
+def arm_at_grip(stub_path, board_video, monkeypatch, tmp_path) -> kinova_stub.StubFiles:
+    """The stand-in arm (in the run's stream process) holding the twin's grip pose at power-on,
+    writing its points and calls to files; every "place the ball, then press Enter" of the
+    run is answered."""
+    files = kinova_stub.StubFiles(tmp_path)
+    for name, value in files.env(units.angles_to_kinova(board_video[2])).items():
+        monkeypatch.setenv(name, value)
     monkeypatch.setattr(sys, "stdin", io.StringIO("\n" * 8))  # the person places each ball
-    return stub
+    return files
+
+
+def handed_back(files: kinova_stub.StubFiles) -> bool:
+    """Control handed back in kinova-ros's order: trajectories erased, then released, closed."""
+    tail = [c for c in files.calls() if c in ("EraseAllTrajectories", "StopControlAPI", "CloseAPI")][-3:]
+    return tail == ["EraseAllTrajectories", "StopControlAPI", "CloseAPI"] and files.calls()[-1] == "CloseAPI"
 
 
 def on_kinova(command: str, stub_path: Path, board_video, *options: str) -> list[str]:
@@ -83,19 +90,15 @@ def test_an_episode_on_kinovas_sdk_mirrors_the_arms_joints_and_hands_control_bac
     assert len(recorded) == STEPS
     # The twin mirrored what the SDK reported: the first row is the stand-in's pose.
     np.testing.assert_allclose(recorded[0], grip, atol=np.deg2rad(0.05))
-    np.testing.assert_allclose(recorded[-1], units.angles_from_kinova(stub.angles()), atol=np.deg2rad(2.0))
+    np.testing.assert_allclose(recorded[-1], units.angles_from_kinova(stub.final_angles()), atol=np.deg2rad(2.0))
     # What the SDK reports beside the angles is recorded each step: torques and currents.
     assert episode.meta["backend"] == "kinova"
     # The arm's firmware and serial, as GetDevices lists them, and the command layer's version.
     assert (episode.meta["kinova_firmware"], episode.meta["kinova_serial"], episode.meta["kinova_api"]) == ("6.2.5", "PJ00000001030706", "5.2.0")
     assert episode["joint_currents"].shape == (STEPS, 6) and np.all(episode["joint_currents"] > 0)
     assert np.all(np.isfinite(episode["joint_torques"])) and np.any(episode["joint_torques"] != 0)
-    assert stub.points > 0  # velocity points streamed
-    calls = stub.calls()  # the newest calls (the log keeps its last 8 kB)
-    # Control handed back in kinova-ros's order: trajectories erased, then released, closed.
-    tail = [c for c in calls if c in ("EraseAllTrajectories", "StopControlAPI", "CloseAPI")][-3:]
-    assert tail == ["EraseAllTrajectories", "StopControlAPI", "CloseAPI"]
-    assert not any(stub.state.values())  # nothing initialised or held when the run ended
+    assert len(stub.points()[0]) > 0  # velocity points streamed
+    assert handed_back(stub)  # and nothing initialised or held when the run ended
 
 
 @pytest.mark.parametrize(
@@ -144,4 +147,4 @@ def test_a_session_on_kinovas_sdk_learns_between_its_episodes_and_hands_control_
     for recording in (episode, read_episode(out / session["validation"]["recording"])):
         assert recording["joint_currents"].shape == recording["joint_positions"].shape and np.all(recording["joint_currents"] > 0)
         assert np.all(np.isfinite(recording["joint_torques"])) and np.any(recording["joint_torques"] != 0)
-    assert stub.points > 0 and not any(stub.state.values())  # streamed, then handed back
+    assert len(stub.points()[0]) > 0 and handed_back(stub)  # streamed, then handed back

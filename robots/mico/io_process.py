@@ -84,6 +84,9 @@ class LinkProcess:
         answer_wait: Longest wait for an answer beyond a call's own timeout [s].
     """
 
+    # The module the I/O process runs (``python -m``); a subclass serves another link.
+    module = "robots.mico.io_process"
+
     def __init__(
         self, config: CanArmConfig, answer_wait: float = ANSWER_WAIT
     ) -> None:
@@ -111,7 +114,7 @@ class LinkProcess:
         # The child imports this very package (a checkout run from its root, or installed).
         env["PYTHONPATH"] = os.pathsep.join(filter(None, (str(_ROOT), env.get("PYTHONPATH"))))
         self.process = subprocess.Popen(
-            [sys.executable, "-m", "robots.mico.io_process", str(theirs.fileno()), str(os.getpid())],
+            [sys.executable, "-m", self.module, str(theirs.fileno()), str(os.getpid())],
             pass_fds=(theirs.fileno(),), stdin=subprocess.DEVNULL, env=env,
             # A session of its own: Linux's autogroup shares the cores between sessions
             # first, so a learner busy in the run's session does not take the I/O's share.
@@ -172,13 +175,18 @@ class LinkProcess:
             how = f"died (killed by {signal.Signals(-code).name})"
         else:
             how = f"ended (exit code {code})"
+        self._lost = self._lost_error(how, what)
+        raise self._lost
+
+    def _lost_error(self, how: str, what: str) -> IOProcessLost:
+        """The error of a lost I/O process, after stopping the arm from here if this can."""
+        assert self.process is not None
         sent = self._stop_from_here()
-        self._lost = IOProcessLost(
+        return IOProcessLost(
             f"the CAN I/O process (pid {self.process.pid}) {how} ({what}); "
             + ("StopServo was sent from the run's process" if sent else "StopServo could not be sent from the run's process")
             + ", and the gateway stops the servos without the PC heartbeat."
         )
-        raise self._lost
 
     def _stop_from_here(self) -> bool:
         """Puts StopServo to all joints on a bus of this process's own; best effort."""
@@ -230,6 +238,12 @@ def serve(conn: Connection, parent_pid: int) -> None:
     link = CanLink(conn.recv())
     signal.signal(signal.SIGUSR1, lambda signum, frame: link.stop())
     conn.send(("ok", None, _status(link)))
+    answer_requests(conn, parent_pid, link, _status)
+
+
+def answer_requests(conn: Connection, parent_pid: int, link: Any, status: Any) -> None:
+    """Calls ``link``'s methods as the pipe asks, each answer with ``status(link)``, until the
+    parent says exit or is gone; then disconnects ``link``."""
     try:
         while True:
             if not conn.poll(PARENT_POLL):
@@ -243,7 +257,7 @@ def serve(conn: Connection, parent_pid: int) -> None:
                 answer = ("ok", getattr(link, method)(*args))
             except Exception as exc:  # any: the caller's to raise, never lost here
                 answer = ("error", _pack_error(exc))
-            conn.send((*answer, _status(link)))
+            conn.send((*answer, status(link)))
     except (EOFError, OSError):
         return  # the parent died: its end of the pipe closed
     finally:

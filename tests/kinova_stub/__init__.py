@@ -157,3 +157,41 @@ class Stub:
 
     def sizeof(self, name: str) -> int:
         return self.lib.StubSizeof(name.encode())
+
+
+class StubFiles:
+    """What a stand-in in another process (the run's stream process) wrote: its points and
+    its calls, in the files of the environment it is given (:meth:`env`)."""
+
+    def __init__(self, folder: Path) -> None:
+        self.points_path = Path(folder) / "points.txt"
+        self.calls_path = Path(folder) / "calls.txt"
+
+    def env(self, angles_deg=None, fault: str = "") -> dict[str, str]:
+        """The environment variables that make a stand-in write here (and start at
+        ``angles_deg``, with ``fault``)."""
+        env = {"KINOVASTUB_POINTS": str(self.points_path), "KINOVASTUB_CALLS": str(self.calls_path), "KINOVASTUB_FAULT": fault}
+        if angles_deg is not None:
+            env["KINOVASTUB_ANGLES"] = " ".join(f"{a:.6f}" for a in angles_deg)
+        return env
+
+    def points(self) -> tuple[np.ndarray, np.ndarray, int]:
+        """The points [deg/s], their times [s], and how many came before the fault (-1: none)."""
+        rows, fault = [], -1
+        text = self.points_path.read_text() if self.points_path.exists() else ""
+        for line in text.splitlines():
+            if line.startswith("fault"):
+                fault = len(rows)
+            else:
+                rows.append([float(x) for x in line.split()])
+        table = np.array(rows).reshape(-1, 7)
+        return table[:, 1:], table[:, 0], fault
+
+    def calls(self) -> list[str]:
+        text = self.calls_path.read_text() if self.calls_path.exists() else ""
+        return [line for line in text.splitlines() if not line.startswith("angles")]
+
+    def final_angles(self) -> np.ndarray:
+        """Where the arm was left at CloseAPI [deg]."""
+        lines = [line for line in self.calls_path.read_text().splitlines() if line.startswith("angles")]
+        return np.array([float(x) for x in lines[-1].split()[1:]])

@@ -22,7 +22,9 @@
  * reading jumps by value deg, 30 by default), block (that call blocks 2 s). Every point
  * accepted is kept with its time (StubPointValues), and written to the file named by
  * KINOVASTUB_POINTS if set, one line "t v1 .. v6" each, "fault t" where a fault starts;
- * KINOVASTUB_ANGLES="a1 .. a6" [deg] is the arm's pose at reset (home otherwise).
+ * KINOVASTUB_ANGLES="a1 .. a6" [deg] is the arm's pose at reset (home otherwise);
+ * KINOVASTUB_CALLS names a file that gets each call's name, a line each, and at CloseAPI
+ * "angles a1 .. a6", where the arm was left: a run in another process is checked from these.
  * Built with -DSTUB_WITHOUT_GETANGULARCURRENT it lacks that function (a partial library).
  * Which code the real base returns for a full FIFO is not documented; this one is the stub's.
  */
@@ -111,7 +113,7 @@ static struct {
 
 enum { FAULT_NONE, FAULT_NAN, FAULT_INF, FAULT_HUGE, FAULT_FROZEN, FAULT_JUMP, FAULT_BLOCK };
 static const char *FAULTS[] = {"none", "nan", "inf", "huge", "frozen", "jump", "block"};
-static FILE *points_file;
+static FILE *points_file, *calls_file;
 
 static double raw_now(void) {
     if (s.manual_time >= 0) return s.manual_time;
@@ -158,6 +160,8 @@ void StubReset(void) {
     if (angles && *angles) sscanf(angles, "%lf %lf %lf %lf %lf %lf", &s.q[0], &s.q[1], &s.q[2], &s.q[3], &s.q[4], &s.q[5]);
     const char *path = getenv("KINOVASTUB_POINTS");
     if (path && *path && !points_file) points_file = fopen(path, "w");
+    const char *calls = getenv("KINOVASTUB_CALLS");
+    if (calls && *calls && !calls_file) calls_file = fopen(calls, "w");
     pthread_mutex_unlock(&lock);
 }
 
@@ -209,6 +213,7 @@ static int enter(const char *name, int needs_init, int needs_device) {
     }
     memcpy(s.log + used, name, len); s.log[used + len] = ','; s.log[used + len + 1] = 0;
     if (++s.inside > s.most_inside) s.most_inside = s.inside;
+    if (calls_file) { fprintf(calls_file, "%s\n", name); fflush(calls_file); }
     stall(s.stall);
     run_base();
     if (s.fail_times != 0 && (!strcmp(s.fail_name, "*") || !strcmp(s.fail_name, name))) {
@@ -226,7 +231,15 @@ static int enter(const char *name, int needs_init, int needs_device) {
 
 int GetAPIVersion(int v[3]) { ENTER("GetAPIVersion", 0, 0) v[0] = 5; v[1] = 2; v[2] = 0; LEAVE(NO_ERROR_KINOVA) }
 int InitAPI(void) { ENTER("InitAPI", 0, 0) s.initialized = 1; LEAVE(NO_ERROR_KINOVA) }
-int CloseAPI(void) { ENTER("CloseAPI", 1, 0) s.initialized = s.active = s.control = s.angular = 0; LEAVE(NO_ERROR_KINOVA) }
+int CloseAPI(void) {
+    ENTER("CloseAPI", 1, 0)
+    s.initialized = s.active = s.control = s.angular = 0;
+    if (calls_file) {  /* where the arm was left [deg] */
+        fprintf(calls_file, "angles %.6f %.6f %.6f %.6f %.6f %.6f\n", s.q[0], s.q[1], s.q[2], s.q[3], s.q[4], s.q[5]);
+        fflush(calls_file);
+    }
+    LEAVE(NO_ERROR_KINOVA)
+}
 int RefresDevicesList(void) { ENTER("RefresDevicesList", 1, 0) LEAVE(NO_ERROR_KINOVA) }
 
 int GetDevices(KinovaDevice list[MAX_KINOVA_DEVICE], int *result) {

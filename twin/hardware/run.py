@@ -21,7 +21,8 @@ from robots.mico.arm import Arm
 from robots.mico.bus import channel_name, frames_heard
 from robots.mico.can_arm import CanMico
 from robots.mico.config import CanArmConfig
-from robots.mico.kinova import KinovaArmConfig, KinovaMico
+from robots.mico.kinova import KinovaArmConfig
+from robots.mico.kinova.process import KinovaProcess
 from twin.camera.calibration import CameraCalibration
 from twin.camera.errors import CameraError
 from twin.camera.latest import LatestFrame
@@ -140,7 +141,7 @@ def _camera_opener(config: HardwareConfig, world: World | None) -> Callable[[], 
 def open_arm(config: CanArmConfig | KinovaArmConfig) -> Arm:
     """The arm of ``config``'s backend, not yet connected."""
     if isinstance(config, KinovaArmConfig):
-        return KinovaMico(config)
+        return KinovaProcess(config)  # the stream, its checks and its hold in a process of their own
     return CanMico(config)
 
 

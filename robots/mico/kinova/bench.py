@@ -1,9 +1,12 @@
 """Speed figures of the Kinova stream: the gaps between its velocity points, against the
-project's C stand-in of Kinova's command layer (tests/kinova_stub), on the wall clock."""
+project's C stand-in of Kinova's command layer (tests/kinova_stub), on the wall clock; the
+stream in its own process (:class:`~robots.mico.kinova.process.KinovaProcess`), as the
+hardware run streams it."""
 
 from __future__ import annotations
 
 import importlib.util
+import os
 import subprocess
 import sys
 import tempfile
@@ -13,8 +16,9 @@ from pathlib import Path
 import numpy as np
 
 from robots.mico.errors import MicoError
-from robots.mico.kinova.arm import KinovaMico
+from robots.mico.arm import Arm
 from robots.mico.kinova.config import KinovaArmConfig
+from robots.mico.kinova.process import KinovaProcess
 
 # The stand-in's folder in a checkout (the bench builds it with the system's compiler).
 STUB_FOLDER = Path(__file__).resolve().parents[3] / "tests" / "kinova_stub"
@@ -37,7 +41,7 @@ def _stub_module():
     return module
 
 
-def sweep(arm: KinovaMico, seconds: float, control_dt: float = 0.05) -> None:
+def sweep(arm: Arm, seconds: float, control_dt: float = 0.05) -> None:
     """A target loop at the twin's control rate that sweeps joint 1 back and forth."""
     q0 = arm.read_state().position
     start = time.monotonic()
@@ -58,11 +62,16 @@ def stream_gaps_ms(seconds: float, busy: int = 0) -> np.ndarray:
     try:
         with tempfile.TemporaryDirectory() as folder:
             path = stub_module.build(Path(folder))
-            stub = stub_module.Stub(path)
-            stub.reset()
-            with KinovaMico(KinovaArmConfig(path, control_dt=0.05)) as arm:
-                sweep(arm, seconds)
-            times = stub.point_times()
+            files = stub_module.StubFiles(Path(folder))
+            saved = dict(os.environ)
+            os.environ.update(files.env())  # the stream's process inherits them
+            try:
+                with KinovaProcess(KinovaArmConfig(path, control_dt=0.05)) as arm:
+                    sweep(arm, seconds)
+            finally:
+                os.environ.clear()
+                os.environ.update(saved)
+            _, times, _ = files.points()
     finally:
         for process in load:
             process.kill()
