@@ -256,15 +256,96 @@ def test_a_run_whose_reading_goes_wrong_ends_in_one_line_and_exit_2(tmp_path, st
 
 @pytest.mark.timeout(180)
 @pytest.mark.parametrize(
-    "extra, message",
-    [(["--kinova-serial", "PJ-C"], "no Kinova arm with serial 'PJ-C' on USB; arms found: PJ00000001030706")],
+    "extra, env, message, calls",
+    [
+        (["--kinova-serial", "PJ-C"], {}, "no Kinova arm with serial 'PJ-C' on USB; arms found: PJ00000001030706",
+         ["InitAPI", "RefresDevicesList", "GetDevices", "CloseAPI"]),
+        ([], {"KINOVASTUB_FAIL": "InitAPI:1015"}, "ERROR_NO_DEVICE_FOUND (1015) 3 times", ["InitAPI"] * 3 + ["CloseAPI"]),
+        ([], {"KINOVASTUB_FAIL": "InitAPI:2002"}, "ERROR_LOAD_COMM_DLL (2002)", ["InitAPI", "CloseAPI"]),
+    ],
+    ids=["wrong-serial", "no-device", "no-comm-layer"],
 )
-def test_a_run_on_the_wrong_arm_ends_in_one_line_and_exit_2_having_sent_nothing(tmp_path, stub_path, board_video, extra, message):
+def test_a_run_that_cannot_reach_its_arm_ends_in_one_line_and_exit_2_having_sent_nothing(
+    tmp_path, stub_path, board_video, monkeypatch, extra, env, message, calls
+):
+    for name, value in env.items():
+        monkeypatch.setenv(name, value)
     process, files = started(tmp_path, stub_path, board_video, "", "--episodes", "1", "--steps", "20", *extra)
     out, err = process.communicate(timeout=170)
     assert process.returncode == 2 and "Traceback" not in err, err
     assert err.strip().splitlines()[-1].startswith("twin run: error:") and message in err
-    assert files.calls() == ["InitAPI", "RefresDevicesList", "GetDevices", "CloseAPI"]
+    assert files.calls() == calls
+    assert not files.points_path.exists() or files.points_path.read_text() == ""
+
+
+@pytest.mark.timeout(180)
+def test_a_run_on_a_library_missing_a_function_ends_in_one_line_and_exit_2(tmp_path, board_video, tmp_path_factory):
+    if kinova_stub.compiler() is None:
+        pytest.skip("no C compiler (cc) on PATH")
+    partial = kinova_stub.build(tmp_path_factory.mktemp("partial"), "STUB_WITHOUT_GETANGULARCURRENT")
+    process, files = started(tmp_path, partial, board_video, "", "--episodes", "1", "--steps", "20")
+    out, err = process.communicate(timeout=170)
+    assert process.returncode == 2 and "Traceback" not in err, err
+    assert "twin run: error:" in err and "it lacks GetAngularCurrent" in err.strip().splitlines()[-1]
+    assert files.calls() == []
+
+
+# KinovaProcess: the stream in a process of its own.
+
+
+def test_the_stream_process_answers_as_kinovamico_does_and_stop_is_a_signal(stub_path, tmp_path, monkeypatch):
+    from robots.mico.errors import ArmStopped
+    from robots.mico.kinova.process import KinovaProcess
+
+    files = kinova_stub.StubFiles(tmp_path)
+    for name, value in files.env().items():
+        monkeypatch.setenv(name, value)
+    with KinovaProcess(KinovaArmConfig(stub_path, control_dt=0.05)) as arm:
+        assert arm.pid is not None and arm.firmware == "6.2.5"
+        q = arm.read_state().position
+        sent = arm.send_targets(q + 0.01)
+        np.testing.assert_allclose(sent, q + 0.01)
+        arm.stop()  # SIGUSR1: the stream's process ramps to rest
+        with pytest.raises(ArmStopped):
+            for _ in range(50):
+                arm.send_targets(q)
+                time.sleep(0.01)
+        assert arm.points_sent > 0
+    assert files.calls()[-2:] == ["StopControlAPI", "CloseAPI"]
+    values, times, _ = files.points()
+    np.testing.assert_array_equal(values[-1], 0.0)
+
+
+def test_an_untrusted_reading_in_the_stream_process_is_raised_here_as_itself(stub_path, tmp_path, monkeypatch):
+    from robots.mico.kinova.process import KinovaProcess
+
+    files = kinova_stub.StubFiles(tmp_path)
+    for name, value in files.env(fault="nan:3:20").items():
+        monkeypatch.setenv(name, value)
+    with KinovaProcess(KinovaArmConfig(stub_path)) as arm:
+        with pytest.raises(UntrustedReading, match="joint_4 read nan") as info:
+            deadline = time.monotonic() + 10
+            while time.monotonic() < deadline:
+                arm.read_state()
+                time.sleep(0.01)
+        assert info.value.joint == "joint_4"
+
+
+def test_a_stream_process_that_dies_is_an_io_process_lost_naming_it(stub_path, tmp_path, monkeypatch):
+    from robots.mico.errors import IOProcessLost
+    from robots.mico.kinova.process import KinovaProcess
+
+    for name, value in kinova_stub.StubFiles(tmp_path).env().items():
+        monkeypatch.setenv(name, value)
+    arm = KinovaProcess(KinovaArmConfig(stub_path))
+    arm.connect()
+    os.kill(arm.pid, signal.SIGKILL)
+    with pytest.raises(IOProcessLost, match=r"the Kinova stream's process \(pid \d+\) died \(killed by SIGKILL\)"):
+        for _ in range(100):
+            arm.read_state()
+            time.sleep(0.01)
+    arm.disconnect()
+    assert not arm.is_connected
 
 
 @pytest.mark.timeout(180)

@@ -23,6 +23,7 @@
  * accepted is kept with its time (StubPointValues), and written to the file named by
  * KINOVASTUB_POINTS if set, one line "t v1 .. v6" each, "fault t" where a fault starts;
  * KINOVASTUB_ANGLES="a1 .. a6" [deg] is the arm's pose at reset (home otherwise);
+ * KINOVASTUB_FAIL=name:code makes that function return code, every time;
  * KINOVASTUB_CALLS names a file that gets each call's name, a line each, and at CloseAPI
  * "angles a1 .. a6", where the arm was left: a run in another process is checked from these.
  * Built with -DSTUB_WITHOUT_GETANGULARCURRENT it lacks that function (a partial library).
@@ -156,6 +157,8 @@ void StubReset(void) {
         char kind[16] = {0}; int joint = 0; long after = 0; double value = 30.0;
         if (sscanf(fault, "%15[a-z]:%d:%ld:%lf", kind, &joint, &after, &value) >= 3) set_fault(kind, joint, after, value);
     }
+    const char *fail = getenv("KINOVASTUB_FAIL");  /* name:code, from the start on */
+    if (fail && *fail) sscanf(fail, "%63[A-Za-z*]:%d", s.fail_name, &s.fail_code), s.fail_times = -1;
     const char *angles = getenv("KINOVASTUB_ANGLES");  /* the arm's pose at power-on [deg] */
     if (angles && *angles) sscanf(angles, "%lf %lf %lf %lf %lf %lf", &s.q[0], &s.q[1], &s.q[2], &s.q[3], &s.q[4], &s.q[5]);
     const char *path = getenv("KINOVASTUB_POINTS");
