@@ -238,19 +238,23 @@ def started(tmp_path: Path, stub_path: Path, board_video, fault: str, *extra: st
 
 @pytest.mark.timeout(180)
 @pytest.mark.parametrize(
-    "kind, message",
-    [("nan", "joint_4 read nan"), ("inf", "joint_4 read inf"), ("huge", "joint_4 read 1e+30 deg"),
-     ("jump", "30.00 deg from its reading"), ("block", "not returned")],
+    "kind, message, delay",
+    [("nan", "joint_4 read nan", 0), ("inf", "joint_4 read inf", 0), ("huge", "joint_4 read 1e+30 deg", 0),
+     ("jump", "deg from its reading", 0), ("block", "not returned", 0),
+     # A frozen reading is detectable only once the joint has been driven past the bound:
+     # within a second of the random policy's commands.
+     ("frozen", "joint_4's reading is", 100)],
 )
-def test_a_run_whose_reading_goes_wrong_ends_in_one_line_and_exit_2(tmp_path, stub_path, board_video, kind, message):
-    process, files = started(tmp_path, stub_path, board_video, f"{kind}:3:60", "--episodes", "1", "--steps", "200")
+def test_a_run_whose_reading_goes_wrong_ends_in_one_line_and_exit_2(tmp_path, stub_path, board_video, kind, message, delay):
+    process, files = started(tmp_path, stub_path, board_video, f"{kind}:3:60", "--episodes", "1", "--steps", "200",
+                             "--robot", "random")
     out, err = process.communicate(timeout=170)
     assert process.returncode == 2, err
     lines = [line for line in err.splitlines() if line.strip()]
     assert "Traceback" not in err
     assert lines[-1].startswith("twin run: error:") and message in lines[-1], err
     values, times, fault = files.points()
-    assert_only_a_ramp_after(values, times, fault, 0)
+    assert_only_a_ramp_after(values, times, fault, delay)
     assert files.calls()[-2:] == ["StopControlAPI", "CloseAPI"]
 
 
