@@ -367,3 +367,19 @@ def test_a_run_killed_with_sigkill_exits_137_and_its_stream_ramps_the_arm_to_res
     values, times, _ = files.points()
     assert_only_a_ramp_after(values, times, killed_at, delay=15)
     assert files.calls()[-2:] == ["StopControlAPI", "CloseAPI"]
+
+
+def test_a_library_that_never_returns_does_not_hang_the_shutdown_and_says_what_was_skipped(stub):
+    """On the wall clock: every call of the stand-in now takes 8 s, longer than the shutdown
+    waits for the library's mutex."""
+    arm = KinovaMico(KinovaArmConfig(stub.path))
+    arm.connect()
+    stub.stall(8.0)
+    wait_for(lambda: arm._error is not None, "the watchdog")
+    assert isinstance(raised(arm), KinovaCallHung)
+    arm.disconnect()
+    assert not arm.is_connected
+    [skipped] = arm.shutdown_errors
+    assert "was not called: the SDK is still inside" in skipped and "The shutdown was skipped" in skipped
+    assert stub.most_inside == 1  # nothing entered the library beside the hung call
+    stub.stall(0.0)

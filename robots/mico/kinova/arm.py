@@ -178,6 +178,7 @@ class KinovaMico(Arm):
         self._intervals = np.zeros(INTERVALS_KEPT)
         self._last_point = -np.inf
         self._call_started = np.inf  # when the stream's SDK call in progress began [s]
+        self._call_wait: float | None = None  # longest wait for the SDK's mutex [s]; None: no limit
         self.guard = ReadingGuard()
         self.tracking = TrackingMonitor()
         self.limiter = AccelerationLimiter()
@@ -289,9 +290,11 @@ class KinovaMico(Arm):
         self._thread = self._watchdog = None
         self.shutdown_errors = []
         names = ("StopControlAPI", "CloseAPI") if self._active else ("CloseAPI",)
+        # A stream stuck inside a hung call holds the mutex: wait for it a bounded time only.
+        self._call_wait = SHUTDOWN_WAIT
         try:
             if self._active and self._stops_done < self._stop_requests:
-                self._halt()  # the stream never ran, or ended before it could
+                self._halt()  # the stream never ran, ended before it could, or is stuck
             for name in names:
                 try:
                     self.sdk.call(name, wait=SHUTDOWN_WAIT)
@@ -403,10 +406,10 @@ class KinovaMico(Arm):
     def _finish_stop(self, requests: int) -> None:
         """After the ramp: EraseAllTrajectories, one zero point; after an error, StopControlAPI."""
         try:
-            self.sdk.call("EraseAllTrajectories")
+            self.sdk.call("EraseAllTrajectories", wait=self._call_wait)
             self._send(np.zeros(6))
             if self._error is not None:
-                self.sdk.call("StopControlAPI")
+                self.sdk.call("StopControlAPI", wait=self._call_wait)
         except KinovaCallFailed as exc:
             if self._error is None:
                 self._error = exc
@@ -544,7 +547,7 @@ class KinovaMico(Arm):
         return inside
 
     def _send(self, v: np.ndarray) -> None:
-        self.sdk.send_velocity([*units.velocities_to_kinova(v), 0.0])
+        self.sdk.send_velocity([*units.velocities_to_kinova(v), 0.0], wait=self._call_wait)
         self._v_sent = np.asarray(v, dtype=float)
         now = self.clock.now()
         if self.points_sent:

@@ -223,7 +223,7 @@ class KinovaSdk:
         self.call("GetGlobalTrajectoryInfo", ctypes.byref(answer))
         return answer
 
-    def send_velocity(self, deg_s: "list[float]") -> None:
+    def send_velocity(self, deg_s: "list[float]", wait: float | None = None) -> None:
         """One angular-velocity trajectory point [deg/s] (held by the base for 10 ms).
 
         The one place points are built: a non-finite velocity is never handed to the library.
@@ -235,4 +235,4 @@ class KinovaSdk:
         point.Position.HandMode = t.HAND_NOMOVEMENT
         for i, value in enumerate(deg_s):
             setattr(point.Position.Actuators, f"Actuator{i + 1}", value)
-        self.call("SendBasicTrajectory", point)
+        self.call("SendBasicTrajectory", point, wait=wait)
