@@ -34,21 +34,23 @@ RAMP_POINTS = 24 + 2
 # The streamed velocity's direction per joint, away from joint 2 and 3's range ends at home.
 DRIVE = np.array([1.0, 1.0, 1.0, -1.0, 1.0, -1.0])
 JOINT_4 = 3
-# A gap between points [s] after which the FIFO (at most a few points) ran dry: the base stands.
-GAP = 0.05
+# A gap between points [s] after which the FIFO may have run dry (the stream takes the base
+# for standing once the gap exceeds the points the FIFO held, plus two cycles).
+GAP = 0.015
 
 
 def assert_only_a_ramp_after(points: np.ndarray, times: np.ndarray, fault: int, delay: int = 0) -> None:
     """The points [deg/s] sent at ``times`` [s]: all finite, each within the acceleration
-    limit of the one before (of rest after a gap in which the FIFO ran dry and the base
-    stopped), and from at most ``delay`` points after ``fault`` on, every joint's speed only
+    limit of the one before (or of rest after a gap, in which the FIFO may have run dry and
+    the base stopped), and from at most ``delay`` points after ``fault`` on, every joint's speed only
     falls, to zero, within one ramp."""
     assert fault >= 0, "the fault never started"
     assert np.isfinite(points).all()
     before = np.vstack([np.zeros(6), points[:-1]])
-    gaps = np.diff(np.r_[-np.inf, times]) > GAP
-    before[gaps] = 0.0
     steps = np.abs(points - before)
+    # After a gap the base may have run its FIFO dry and stand: a point may start from rest.
+    gaps = np.diff(np.r_[-np.inf, times]) > GAP
+    steps[gaps] = np.minimum(steps[gaps], np.abs(points[gaps]))
     assert steps.max() <= STEP_DEG_S, f"a velocity step of {steps.max():.2f} deg/s between two points"
     after = np.abs(points[fault:])
     grows = np.flatnonzero((after[1:] > after[:-1] + 1e-4).any(axis=1))
