@@ -394,8 +394,19 @@ class KinovaMico(Arm):
     # Stopping.
 
     def _drained(self) -> bool:
-        """The FIFO ran dry since the last point (a gap in the stream): the base stands."""
-        return self.clock.now() - self._last_point > (self.fifo_count + 2) * STREAM_PERIOD
+        """The FIFO ran dry since the last point (a gap in the stream): the base stands.
+
+        After a gap of more than two cycles the FIFO's fill is read afresh (the one read in
+        turn may be three cycles old), except in the shutdown, which must not wait for the
+        library's mutex without bound.
+        """
+        gap = self.clock.now() - self._last_point
+        if gap <= 2 * STREAM_PERIOD:
+            return False
+        if self._call_wait is None:
+            self._take("GetGlobalTrajectoryInfo")
+            return self.fifo_count == 0
+        return gap > (self.fifo_count + 2) * STREAM_PERIOD
 
     def _ramp_from(self) -> list[np.ndarray]:
         """The stopping ramp from the velocity the base is running at: the last point sent,
