@@ -385,3 +385,16 @@ def test_a_library_that_never_returns_does_not_hang_the_shutdown_and_says_what_w
     assert "was not called: the SDK is still inside" in skipped and "The shutdown was skipped" in skipped
     assert stub.most_inside == 1  # nothing entered the library beside the hung call
     stub.stall(0.0)
+
+
+@pytest.mark.parametrize("case", ["fifo", "folder", "truncated", "empty", "loop", "notlib"])
+def test_twin_run_refuses_a_kinova_lib_that_is_not_a_library_in_one_line(tmp_path, stub_path, board_video, capsys, case):
+    from cli.main import main
+
+    path, message = refused_paths(tmp_path, stub_path)[case]
+    video, calibration, _ = board_video
+    code = main(["run", "--backend", "kinova", "--kinova-lib", path, "--camera", str(video),
+                 "--calibration", str(calibration), "--steps", "5"])
+    err = capsys.readouterr().err
+    assert code == 2 and "Traceback" not in err
+    assert err.strip().splitlines()[-1].startswith("twin run: error:") and message in err
