@@ -41,3 +41,7 @@ class StudyFolderError(LearningError, ValueError):
 
 class StudyEngineError(LearningError, RuntimeError):
     """The engine that runs a study's sessions (process pool or Ray) could not run them."""
+
+
+class BallUnseenError(LearningError, RuntimeError):
+    """Episodes in a row on the arm in which the camera measured the ball in no step."""

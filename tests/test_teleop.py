@@ -255,7 +255,7 @@ def test_an_escape_sequence_split_across_two_reads_is_one_key():
 def test_keyboard_input_refuses_a_file_that_is_not_a_terminal():
     r, w = os.pipe()
     try:
-        with pytest.raises(InputError, match="needs a terminal.*--input udp:PORT"):
+        with pytest.raises(InputError, match="needs a terminal.*input as udp:PORT"):
             KeyboardHuman(fd=r)
     finally:
         os.close(r)
@@ -391,7 +391,7 @@ def test_gamepad_input_with_no_gamepad_says_where_it_looked(monkeypatch):
     from control.teleop.gamepad import GamepadHuman
 
     monkeypatch.setattr(evdev, "list_devices", lambda *a: [])
-    with pytest.raises(InputError, match=r"No gamepad found.*--input gamepad:/dev/input/eventN"):
+    with pytest.raises(InputError, match=r"No gamepad found.*input: gamepad:/dev/input/eventN"):
         GamepadHuman()
 
 

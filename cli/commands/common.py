@@ -110,7 +110,7 @@ def add_learner_arguments(parser: argparse.ArgumentParser) -> None:
         "the history; all: the full-memory ablation)", default=_UNSET,
     )
     parser.add_argument(
-        "--rehearsal-steps", type=int_in_range(0, 10**9), metavar="N",
+        "--rehearsal-steps", type=rehearsal_steps, metavar="N",
         help="after each evl/bayes episode, N twin steps of PPO with a partner model fitted "
         "on the episodes so far (default: 0, off; at most 200000)",
     )
@@ -175,6 +175,13 @@ def checked(target: str) -> Callable[[str], Any]:
 
 
 zmq_url = checked("twin.viewer.connection:check_zmq_url")
+_check_rehearsal_steps = checked("learning.agent.rehearsal:check_rehearsal_steps")
+
+
+def rehearsal_steps(text: str) -> int:
+    """An argument type: ``--rehearsal-steps``, checked against the rehearsal's one bound."""
+    # Text that is no decimal integer goes to the check as it is, so its message is the same.
+    return _check_rehearsal_steps(int(text) if _DECIMAL_INT.fullmatch(text.strip()) else text)
 
 
 def meshcat_host(text: str) -> str:

@@ -121,16 +121,30 @@ def live_summary(result) -> str:
     if not result.finished:
         return (
             f"paused after {len(r['iterations'])} training episodes "
-            f"({len(r['discarded'])} kept out of learning); run the same command to continue; "
-            f"wrote {result.out_dir}"
+            f"({len(r['discarded'])} kept out of learning)"
+            + (f": {result.reason}" if result.reason else "; run the same command to continue")
+            + f"; wrote {result.out_dir}"
         )
-    v = r["validation"]
+    from learning.study.metrics import episode_text
+
     waits = r["waits_s"]
     return (
         f"{len(r['iterations'])} training episodes"
         + (f" (stopped after episode {r['stopped_at']})" if r["stopped"] else "")
-        + f"; validation: U {v['U']:.1f} m, L {v['L']:.2f} m, delta {v['delta']:.2f}, "
-        f"sigma {v['sigma']:.1f}, phi {v['phi']:.2f}; "
+        + f"; validation: {episode_text(r['validation'])}; "
         + (f"wait between episodes at most {max(waits):.2f} s; " if waits else "")
         + f"wrote {result.out_dir}"
     )
+
+
+def exit_as_signalled(result) -> None:
+    """A session paused by Ctrl-C or SIGTERM ends as ``twin run`` and ``teleop`` do (exit 130,
+    143), its folder saved whole; one paused by q (or by itself) ends normally."""
+    if not result.paused:
+        return
+    if result.stopped_by == "Ctrl-C":
+        raise KeyboardInterrupt
+    if result.stopped_by == "SIGTERM":
+        from twin.errors import Terminated
+
+        raise Terminated

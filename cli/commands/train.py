@@ -24,7 +24,7 @@ from __future__ import annotations
 
 import argparse
 
-from cli.commands.live_session import add_live_arguments, input_name, live_summary, run_live
+from cli.commands.live_session import add_live_arguments, exit_as_signalled, input_name, live_summary, run_live
 from cli.commands.common import (
     add_learner_arguments,
     add_viewer_arguments,
@@ -113,25 +113,26 @@ def main(args: argparse.Namespace) -> int:
         return live_main(args)
     from tqdm import tqdm
 
+    from learning.study.folder import check_session_folder
+    from learning.study.metrics import episode_text, metric_text
     from twin.outputs import holding_folder
 
     config = _config(args)
     hardware = _hardware(args, config)  # a bad hardware option ends here, one line
+    check_session_folder(args.out, config, live=False)
     # Checked and held before the progress bar starts: a second train into it is refused.
     with holding_folder(args.out, "Session folder"), tqdm(total=config.iterations + 1, unit="episode") as bar:
         def report(row: dict) -> None:
-            bar.set_postfix(U=f"{row['U']:.1f}", stopped=row["stopped"])
+            bar.set_postfix(U=metric_text(row), stopped=row["stopped"])
             bar.update(1)
 
         result = _run(args, config, hardware, report)
         bar.total = bar.n  # a subject who stopped early ends the bar there
         bar.refresh()
-    v = result.validation
     print(
         f"{len(result.iterations)} training episodes"
         + (" (the subject stopped)" if result.to_json()["stopped"] else "")
-        + f", {result.wall_seconds:.0f} s; validation: U {v['U']:.1f} m, L {v['L']:.2f} m, "
-        f"delta {v['delta']:.2f}, sigma {v['sigma']:.1f}, phi {v['phi']:.2f}; "
+        + f", {result.wall_seconds:.0f} s; validation: {episode_text(result.validation)}; "
         + (f"{rehearsal_summary([result.to_json()])}; " if config.rehearsal_steps else "")
         + f"wrote {args.out}"
     )
@@ -141,12 +142,15 @@ def main(args: argparse.Namespace) -> int:
 def live_main(args: argparse.Namespace) -> int:
     """``twin train --human``: one live session, paused or finished; with ``--backend
     can|kinova`` on the arm, the person's input giving its buttons only."""
+    from learning.study.folder import check_session_folder
     from twin.outputs import holding_folder
 
     config = _config(args)
     hardware = _hardware(args, config)  # a bad hardware option ends here, one line
+    check_session_folder(args.out, config, live=True)
     # Held from before the person's first episode: a second session into it is refused.
     with holding_folder(args.out, "Session folder"):
         result = run_live(args, config, args.out, {"input": input_name(args.human)}, hardware=hardware)
     print(live_summary(result), flush=True)
+    exit_as_signalled(result)
     return 0

@@ -152,7 +152,7 @@ class GamepadHuman(LiveHuman):
                 raise InputError(
                     f"No gamepad found among {len(evdev.list_devices())} readable input devices. "
                     "Plug one in, check read access to /dev/input/event* (the 'input' group), "
-                    "or name one: --input gamepad:/dev/input/eventN."
+                    "or name one as the input: gamepad:/dev/input/eventN."
                 )
             device = pads[0]
         super().__init__(hold_after)

@@ -72,7 +72,7 @@ class KeyboardHuman(LiveHuman):
         if not os.isatty(fd):
             raise InputError(
                 f"Keyboard input needs a terminal, but file descriptor {fd} is not one "
-                "(input redirected, or ssh without -t). Run it in a terminal, or use --input udp:PORT."
+                "(input redirected, or ssh without -t). Run it in a terminal, or give the input as udp:PORT."
             )
         if not 0.0 < rate <= 1.0:
             raise InputError(f"Key rate must lie in (0, 1], got {rate!r}.")

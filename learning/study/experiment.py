@@ -33,6 +33,7 @@ from __future__ import annotations
 import contextlib
 import dataclasses
 import json
+import math
 import os
 import sys
 import time
@@ -254,7 +255,11 @@ def markdown_table(summary: dict[str, Any], paper: bool = True) -> str:
     ]
     for board in table:
         for method, cell in table[board].items():
-            fmt = lambda name, d=2: f"{cell[name][0]:.{d}f} ± {cell[name][1]:.{d}f}"  # noqa: E731
+            def fmt(name: str, d: int = 2) -> str:
+                mean, std = cell[name]
+                # No value left under the fall rule: every subject's episode fell.
+                return "fell" if math.isnan(mean) else f"{mean:.{d}f} ± {std:.{d}f}"
+
             n = cell["subjects"]
             last = f"{fmt('U_last', 1)} | {cell['last_fell']}/{n}" if "U_last" in cell else "- | -"
             lines.append(

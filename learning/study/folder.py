@@ -30,6 +30,8 @@ from twin.inputs import MiB, read_input_file
 from twin.outputs import LOCK_NAME, write_json_atomic
 
 MARKERS: tuple[str, ...] = ("experiment.json", "sweep.json")
+STUDY_FILE = "study.json"  # a participant study's marker (learning.study.participants)
+PROGRESS_FILE = "progress.json"  # a live session's, beside its recordings (learning.study.live)
 # A marker holds one configuration (a few kB); a session.json a few kB per episode.
 MAX_MARKER_BYTES = MiB
 MAX_SESSION_BYTES = 64 * MiB
@@ -133,3 +135,46 @@ def finished_session(folder: str | os.PathLike[str], config: Any) -> dict[str, A
     if not isinstance(session, dict) or "validation" not in session or "iterations" not in session:
         return None
     return session if session.get("config") == as_json(config) else None
+
+
+def check_session_folder(out: str | os.PathLike[str], config: Any, live: bool) -> None:
+    """Refuses ``out`` for one session (``twin train``) unless it is new, or holds this same
+    session (``config``, simulated or ``live``) to run again or continue.
+
+    Raises:
+        StudyFolderError: If ``out`` is a file, lies in a study's folder (an experiment, a
+            sweep, a participant study: their sessions are the study's), or holds a session of
+            another configuration or of the other kind (live or simulated).
+    """
+    out = Path(out).absolute()
+    if out.exists() and not out.is_dir():
+        raise StudyFolderError(f"{out} is a file; give a new folder or this session's folder.")
+    for folder in (out, *out.parents):
+        marker = next((m for m in (*MARKERS, STUDY_FILE) if (folder / m).is_file()), None)
+        if marker is not None:
+            owner = "twin participant" if marker == STUDY_FILE else "twin experiment"
+            raise StudyFolderError(
+                f"{out} is in the study at {folder} ({marker}): its sessions are written by "
+                f"{owner} alone; give a folder outside it."
+            )
+    kind = "a live session" if live else "a simulated session"
+    if not live and (out / PROGRESS_FILE).is_file():
+        raise StudyFolderError(f"{out} holds a live session (twin train --human), not {kind}; give another folder.")
+    try:
+        text = read_input_file(out / "session.json", "Session file", MAX_SESSION_BYTES)
+    except InputFileError:
+        return  # none yet (or unreadable: a run into it writes a new one)
+    try:
+        session = json.loads(text)
+        theirs = session["config"]
+    except (ValueError, KeyError, TypeError) as exc:
+        raise StudyFolderError(f"{out / 'session.json'} is not a session.json this project wrote: {exc!r}; give another folder.") from exc
+    changed = differences(as_json(config), theirs) if isinstance(theirs, dict) else ["config: not a mapping"]
+    if changed:
+        raise StudyFolderError(
+            f"{out} holds a session of another configuration ({'; '.join(changed)}): give the "
+            f"same options to run it again, or another folder."
+        )
+    if ("discarded" in session) != live:
+        other = "a simulated session" if live else "a live session (twin train --human)"
+        raise StudyFolderError(f"{out} holds {other}, not {kind}; give another folder.")

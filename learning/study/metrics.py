@@ -161,6 +161,26 @@ def with_fall_rule(metrics: Mapping[str, float], fell: bool) -> dict[str, Any]:
     return out
 
 
+def metric_text(row: Mapping[str, Any], name: str = "U", digits: int = 1) -> str:
+    """An episode's metric as printed: ``"fell"`` (or ``"ball unseen"``) for one the fall rule
+    failed (None), else its value."""
+    value = row.get(name)
+    if value is None:
+        return "ball unseen" if row.get("ball_unseen") else "fell"
+    return f"{value:.{digits}f}"
+
+
+def episode_text(row: Mapping[str, Any]) -> str:
+    """An episode's figures as one phrase (``"U 1.2 m, L 0.30 m, ..."``), or ``"fell"`` (or
+    ``"ball unseen"``): such an episode has none (the fall rule)."""
+    if any(row.get(name) is None for name in FAILED_IF_FELL):
+        return metric_text(row)
+    return (
+        f"U {row['U']:.1f} m, L {row['L']:.2f} m, delta {row['delta']:.2f}, "
+        f"sigma {row['sigma']:.1f}, phi {row['phi']:.2f}"
+    )
+
+
 def goal_jump(iterations: Sequence[Mapping[str, Any]]) -> float:
     """The goal's mean jump [m] between successive training episodes of a session: the
     distance between their goal positions (Eq. 11), averaged; NaN for one episode."""

@@ -28,15 +28,14 @@ from typing import Any
 
 from learning.errors import InvalidParameterError, StudyFolderError
 from learning.study.experiment import markdown_table, session_dir, summarize
-from learning.study.folder import check_folder, claim_folder, finished_session
+from learning.study.folder import STUDY_FILE, check_folder, claim_folder, finished_session
 from learning.evl.reward import METHODS
 from learning.study.session import SessionConfig, StudySchedule
 from twin.outputs import write_atomic, write_json_atomic
 from twin.scene import check_board
 
-STUDY_FILE = "study.json"
 PARTICIPANTS_FILE = "participants.json"
-PSEUDONYM = re.compile(r"[A-Za-z]{1,4}(\d{1,4})")
+PSEUDONYM = re.compile(r"[A-Za-z]{1,4}([0-9]{1,4})")  # ASCII: "P٠٧" is no participant 7
 
 
 def check_participant_id(text: str) -> tuple[str, int]:

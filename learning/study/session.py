@@ -48,7 +48,7 @@ import torch
 from stable_baselines3.common.callbacks import BaseCallback
 
 from control.human import Human
-from learning.errors import InvalidParameterError
+from learning.errors import BallUnseenError, InvalidParameterError
 from learning.evl.model import EvlModel, check_posterior_memory
 from learning.agent.goal_frame import GoalFrame, map_peak
 from learning.evl.grid import StateGrid
@@ -74,6 +74,9 @@ if TYPE_CHECKING:
     from twin.viewer import MeshcatViewer
 
 GRID_SHAPE = (64, 64)
+# Training episodes in a row whose ball the camera saw in no step before an arm session
+# stops: each would teach the reward map the twin's guess, not the ball.
+MAX_UNSEEN_EPISODES = 3
 
 
 def pretrained_policy_path(board: str, folder: str | os.PathLike[str] | None = None) -> Path:
@@ -260,6 +263,14 @@ def save_reward_map(
     return write_atomic(path, buffer.getvalue(), "Reward map")
 
 
+def save_policy(model, out: Path) -> Path:
+    """Writes ``model`` as ``out/policy.zip``, whole or not at all (a full disk leaves the
+    previous one)."""
+    buffer = io.BytesIO()
+    model.save(buffer)
+    return write_atomic(out / "policy.zip", buffer.getvalue(), "Policy")
+
+
 def _save_map(reward: RewardMap, path: Path) -> Path:
     features = {f"feature_{k}": v for k, v in reward.features.items()}
     return save_reward_map(
@@ -306,11 +317,21 @@ class SessionResult:
         }
 
 
+def ball_unseen(episode: Episode) -> bool:
+    """Whether the camera measured the episode's ball in none of its steps (a recording of
+    the arm; the twin's measure nothing and are never unseen)."""
+    seen = episode.arrays.get("ball_seen")
+    return seen is not None and not np.any(np.asarray(seen) > 0)
+
+
 def _summary(episode: Episode, human: Human) -> dict[str, Any]:
     goal = human.intended_goal
+    unseen = ball_unseen(episode)
     return {
         "iteration": int(episode.meta["episode"]),
-        **with_fall_rule(episode_metrics(episode), bool(episode.meta["fell"])),
+        # Unmeasured, the ball's path is the twin's guess: its metrics are failed as a fall's.
+        **with_fall_rule(episode_metrics(episode), bool(episode.meta["fell"]) or unseen),
+        **({"ball_unseen": True} if unseen else {}),
         "steps": int(episode.meta["steps_run"]),
         "fell": bool(episode.meta["fell"]),
         "stopped": bool(episode.meta["stopped"]),
@@ -441,7 +462,10 @@ class Session:
         next ``map_NNNN``, and the rehearsal's PPO steps. Returns the row."""
         row = self.summary(episode)
         self.iterations.append(row)
-        if self.evl is not None:
+        check_ball_seen(self.iterations)
+        if self.evl is not None and row.get("ball_unseen"):
+            self._show_map(_save_map(self.evl.reward, self.out / "reward_maps" / f"map_{len(self.iterations):04d}.npz"))
+        elif self.evl is not None:
             new = self.update_reward(episode)
             self._show_map(_save_map(new, self.out / "reward_maps" / f"map_{len(self.iterations):04d}.npz"))
             if self.rehearsal is not None:
@@ -476,9 +500,7 @@ class Session:
         else:
             while not self.over:
                 self.play_episode()
-        buffer = io.BytesIO()
-        self.model.save(buffer)
-        write_atomic(self.out / "policy.zip", buffer.getvalue(), "Policy")
+        save_policy(self.model, self.out)
 
     def validate(self, env: BoardEnv | None = None, observers: Sequence[StepObserver] = ()) -> dict[str, Any]:
         """The validation episode: the policy frozen and deterministic, held at the last
@@ -537,6 +559,18 @@ class Session:
                 with np.load(path) as saved:
                     self.viewer.set_reward_map(saved["values"], [saved["x_range"], saved["y_range"]])
             self.viewer.set_policy_goal(self.frame.goal)
+
+
+def check_ball_seen(rows: Sequence[dict[str, Any]]) -> None:
+    """Raises BallUnseenError if the camera saw the ball in none of the last
+    :data:`MAX_UNSEEN_EPISODES` episodes' steps (``rows``: the session's rows so far)."""
+    last = rows[-MAX_UNSEEN_EPISODES:]
+    if len(last) == MAX_UNSEEN_EPISODES and all(row.get("ball_unseen") for row in last):
+        raise BallUnseenError(
+            f"the camera saw the ball in no step of the last {MAX_UNSEEN_EPISODES} episodes "
+            f"({', '.join(row['recording'] for row in last)}; kept): check the camera, its "
+            f"calibration (twin calibrate-camera) and the light, then start the session again."
+        )
 
 
 def _partner_and_env(config: SessionConfig, human: Human | None, env: BoardEnv | None) -> tuple[Human, BoardEnv]:
