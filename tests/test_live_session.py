@@ -8,10 +8,12 @@ import math
 import os
 import pty
 import re
+import signal
 import socket
 import subprocess
 import sys
 import threading
+import time
 from pathlib import Path
 
 import numpy as np
@@ -22,12 +24,14 @@ from stable_baselines3 import PPO
 from control.teleop.keyboard import KeyboardHuman
 from control.teleop.udp import UdpHuman
 from learning.errors import InvalidParameterError
-from learning.study.live import LiveSession
+from cli.commands.live_session import live_summary
+from learning.study.live import MAX_LOST_IN_A_ROW, LiveSession
 from learning.study.participants import balanced_latin_square, check_participant_id, method_order
 from learning.study.session import SessionConfig, pretrained_policy_path
 from robots.pacing import FakeClock
 from test_bad_input_cli import assert_one_error_line, twin_cli
 from test_teleop import Sender
+from twin.humans import make_subject
 from twin.recording import read_episode
 from twin.teleop.episode_status import StatusScreen
 
@@ -112,24 +116,32 @@ def test_a_udp_sender_at_20_hz_trains_the_robot_and_the_session_records_what_it_
     assert any(not torch.equal(a, b) for a, b in zip(before, after)), "the learner's policy changed"
 
 
-@pytest.mark.timeout(120)
-def test_space_says_ready_and_g_ends_training_through_a_pseudo_terminal(tmp_path):
+def keyboard_session(tmp_path: Path, keys: list[tuple[str, bytes]]):
+    """A live session of 3 episodes on the open board with a keyboard on a pseudo terminal,
+    each key typed when the page shows its phrase; (its result, the page)."""
     master, slave = pty.openpty()
     human = KeyboardHuman(fd=slave)
     page = Page()
-    press = lambda key: lambda: os.write(master, key)  # noqa: E731
-    page.when("episode 1 of 3: press SPACE", press(b" "))
-    page.when("episode 2 of 3: press SPACE", press(b" "))
-    page.when("episode 2 of 3 |", press(b"g"))  # the ball is where I want it
-    page.when("validation episode: press SPACE", press(b" "))
+    for phrase, key in keys:
+        page.when(phrase, lambda key=key: os.write(master, key))
     config = SessionConfig("open", "evl", 1, iterations=3, steps=400, validation_steps=40)
     try:
         session = LiveSession(config, tmp_path, human, keys=human, clock=FakeClock(), screen=StatusScreen(None, (page,)))
-        result = session.run()
+        return session.run(), page
     finally:
         human.close()
         os.close(master)
         os.close(slave)
+
+
+@pytest.mark.timeout(120)
+def test_space_says_ready_and_g_ends_training_through_a_pseudo_terminal(tmp_path):
+    result, page = keyboard_session(tmp_path, [
+        ("episode 1 of 3: press SPACE", b" "),
+        ("episode 2 of 3: press SPACE", b" "),
+        ("episode 2 of 3 |", b"g"),  # the ball is where I want it
+        ("validation episode: press SPACE", b" "),
+    ])  # fmt: skip
     assert result.finished and not page.actions, page.texts
     record = json.loads((tmp_path / "session.json").read_text())
     assert [len(record["iterations"]), record["stopped_at"], record["stopped"]] == [2, 2, True]
@@ -341,3 +353,101 @@ def test_a_participant_meets_every_method_in_their_row_and_the_study_reads_as_an
                            stdin=subprocess.DEVNULL, cwd=ROOT, timeout=120)  # fmt: skip
     assert again.returncode == 0 and "finished all 3 parts" in again.stdout, again.stderr
     assert json.loads((out / "results.json").read_text())["sessions"] == results["sessions"]
+
+
+class FlakySender(Sender):
+    """A UDP sender that speaks for ``on`` seconds, then is silent for ``off``, again and again."""
+
+    def __init__(self, address, on: float = 0.3, off: float = 0.4) -> None:
+        super().__init__(address, lambda t: (0.3, -0.2), rate_hz=50)
+        self.on, self.off = on, off
+
+    def _run(self) -> None:
+        from control.teleop import encode_command
+
+        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as sock:
+            start, seq = time.monotonic(), 0
+            while not self.stop.is_set():
+                if (time.monotonic() - start) % (self.on + self.off) < self.on:
+                    sock.sendto(encode_command(seq, 0.3, -0.2), self.address)
+                    seq += 1
+                self.stop.wait(1.0 / self.rate_hz)
+
+
+@pytest.mark.timeout(120)
+def test_a_flaky_sender_pauses_the_session_after_three_lost_episodes_in_a_row_saying_why(tmp_path):
+    config = SessionConfig("walled", "evl", 2, iterations=5, steps=24, validation_steps=24)
+    page = Page()
+    human = UdpHuman(0)
+    try:
+        with FlakySender(human.address):
+            result = LiveSession(config, tmp_path, human, screen=StatusScreen(None, (page,))).run()
+    finally:
+        human.close()
+    assert result.paused and not result.finished and not (tmp_path / "session.json").exists()
+    assert f"in {MAX_LOST_IN_A_ROW} episodes in a row" in result.reason
+    progress = json.loads((tmp_path / "progress.json").read_text())
+    assert not progress["iterations"] and len(progress["discarded"]) == MAX_LOST_IN_A_ROW
+    for row in progress["discarded"]:
+        assert row["discarded"] == "input lost"
+        assert f"{row['input_lost_steps']} of 24 steps without input" in row["why"] and "no buttons" in row["why"]
+    assert result.reason in page.texts[-1] and "paused at episode 1 of 5" in page.texts[-1]
+    assert result.reason in live_summary(result)
+
+
+def test_pausing_in_the_first_training_episode_says_so_not_the_validation(tmp_path):
+    result, page = keyboard_session(tmp_path, [("episode 1 of 3: press SPACE", b" "), ("episode 1 of 3 |", b"q")])
+    assert result.paused and result.stopped_by == "q pressed"
+    assert page.texts[-1].startswith("paused at episode 1 of 3") and "validation" not in page.texts[-1]
+
+
+@pytest.mark.timeout(120)
+def test_ctrl_c_pausing_a_live_train_exits_130_as_twin_run_does_and_keeps_the_folder(tmp_path):
+    out = tmp_path / "session"
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "cli.main", "train", "--human", "udp:127.0.0.1:0", "--board", "walled",
+         "--iterations", "3", "--steps", "400", "--out", str(out)],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, stdin=subprocess.DEVNULL, text=True, cwd=ROOT,
+    )  # fmt: skip
+    try:
+        port = int(re.search(r"udp 127\.0\.0\.1:(\d+)", proc.stdout.readline()).group(1))
+        with Sender(("127.0.0.1", port), lambda t: (0.3, -0.2), rate_hz=50):
+            deadline = time.monotonic() + 60
+            while not list(out.glob("reward_maps/map_0000.npz")) and time.monotonic() < deadline:
+                time.sleep(0.1)
+            time.sleep(1.0)
+            proc.send_signal(signal.SIGINT)
+            stdout, stderr = proc.communicate(timeout=60)
+    finally:
+        proc.kill()
+    assert proc.returncode == 130, stderr
+    assert "paused after 0 training episodes" in stdout and stderr.strip().splitlines()[-1] == "twin train: interrupted"
+    progress = json.loads((out / "progress.json").read_text())  # the same command continues
+    assert progress["iterations"] == [] and not progress["training_done"]
+
+
+def test_a_write_refused_after_an_episode_then_a_resume_lists_every_finished_episode(tmp_path, monkeypatch):
+    import learning.study.session as session_module
+    from twin.errors import OutputWriteError
+
+    config = SessionConfig("walled", "evl", 2, iterations=3, steps=24, validation_steps=24)
+    save = session_module.save_reward_map
+
+    def disk_full_at_the_second_episode_s_map(path, *args, **kwargs):
+        if Path(path).name == "map_0002.npz":
+            raise OutputWriteError(f"Reward map {path}: no space left on device")
+        return save(path, *args, **kwargs)
+
+    monkeypatch.setattr(session_module, "save_reward_map", disk_full_at_the_second_episode_s_map)
+    with pytest.raises(OutputWriteError):
+        LiveSession(config, tmp_path, make_subject(2, "walled", 0)).run()
+    monkeypatch.setattr(session_module, "save_reward_map", save)  # space freed
+    result = LiveSession(config, tmp_path, make_subject(2, "walled", 0)).run()
+    assert result.finished
+    record = json.loads((tmp_path / "session.json").read_text())
+    listed = sorted(row["recording"] for row in (*record["iterations"], *record["discarded"]))
+    recorded = sorted(f"recordings/{p.name}" for p in (tmp_path / "recordings").glob("*.npz"))
+    assert listed == recorded and len(record["iterations"]) == 3
+    [lost] = record["discarded"]
+    assert lost["recording"] == "recordings/episode_0001.npz" and lost["discarded"] == "interrupted"
+    assert "a write failed" in lost["why"]

@@ -23,7 +23,7 @@ from cli.commands.common import (
     seed_int,
 )
 from twin.task import MAX_EPISODE_STEPS
-from cli.commands.live_session import add_live_arguments, input_name, opened_input
+from cli.commands.live_session import add_live_arguments, exit_as_signalled, input_name, opened_input
 
 
 pseudonym = checked("learning.study.participants:check_participant_id")
@@ -109,7 +109,9 @@ def _run_parts(args: argparse.Namespace, config, out: Path, name: str, number: i
                 result = live.run()
                 if not result.finished:
                     write_study_results(out, config)
-                    screen.say(f"paused in part {part} of {len(order)}; the same command continues; wrote {out}")
+                    why = f": {result.reason}" if result.reason else ""
+                    screen.say(f"paused in part {part} of {len(order)}{why}; the same command continues; wrote {out}")
+                    exit_as_signalled(result)
                     return 0
     report = write_study_results(out, config)
     print((out / "table.md").read_text(), end="")

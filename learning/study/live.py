@@ -43,16 +43,19 @@ from control.human import Human
 from control.teleop.live import LiveHuman
 from learning.agent.episode_ppo import EpisodeRollout
 from learning.errors import StudyFolderError
+from robots.errors import ProjectError
 from learning.evl.reward import learns_reward
-from learning.study.folder import as_json, check_folder, claim_folder, finished_session
-from learning.study.session import Session, SessionConfig, SessionResult
+from learning.study.folder import PROGRESS_FILE, as_json, check_folder, claim_folder, finished_session
+from learning.study.session import Session, SessionConfig, SessionResult, save_policy
 from robots.pacing import Clock, Pacer, WallClock
 from twin.gym_env import BoardEnv
 from twin.outputs import check_writable_folder, write_json_atomic
 from twin.recording import Episode, read_episode
 from twin.teleop.episode_status import EpisodeStatus, StatusScreen
 
-PROGRESS_FILE = "progress.json"
+# Episodes in a row kept out of learning for lost input before the session pauses: a
+# sender that keeps failing would otherwise pile up recordings and never reach the end.
+MAX_LOST_IN_A_ROW = 3
 PROMPT_POLL = 0.05  # [s] between two looks at the buttons while the session waits
 SCREEN_HZ = 4.0  # [Hz] status redraws during an episode
 
@@ -150,6 +153,8 @@ class LiveResult:
     paused: bool
     record: dict[str, Any]
     out_dir: Path
+    reason: str = ""  # why it paused, when the session paused itself (input lost again and again)
+    stopped_by: str | None = None  # what paused it: "q pressed", "Ctrl-C", "SIGTERM"
 
 
 class LiveSession:
@@ -206,6 +211,7 @@ class LiveSession:
         self.resuming = check_folder(self.out, PROGRESS_FILE, config)
         check_writable_folder(self.out, "Session folder")
         self.viewer_factory = viewer_factory
+        self.reason = ""  # why the session paused itself, if it did
         self.progress: dict[str, Any] = {
             "config": as_json(config), **self.extra, "iterations": [], "discarded": [],
             "stopped_at": None, "training_done": False, "wall_seconds": 0.0,
@@ -254,12 +260,30 @@ class LiveSession:
         """Brings the reward map and the goal frame to where the paused session left them:
         the EVL model learns again from each recording it had learned from (in order)."""
         session = self.session
+        self._list_unlisted()
         session.env.episodes = len(self.progress["iterations"]) + len(self.progress["discarded"])
         for row in self.progress["iterations"]:
             episode = read_episode(self.out / row["recording"])
-            if session.evl is not None:
+            if session.evl is not None and not row.get("ball_unseen"):
                 session.update_reward(episode)
             self.learned.append(episode)
+
+    def _list_unlisted(self) -> None:
+        """Lists under ``discarded`` each recording the paused session finished but did not
+        save a row of (a write refused after it, a full disk): every finished episode is
+        listed, and it is not learned from (its policy update was lost with the run)."""
+        p = self.progress
+        listed = {row["recording"] for row in (*p["iterations"], *p["discarded"])}
+        for path in sorted((self.out / "recordings").glob("episode_*.npz")):
+            name = f"{path.parent.name}/{path.name}"
+            if name in listed:
+                continue
+            try:
+                row = self.session.summary(read_episode(path))
+            except ProjectError as exc:
+                row = {"recording": name, "unreadable": str(exc)}
+            why = "the session stopped before this episode's learning was saved (a write failed)"
+            p["discarded"].append({**row, "discarded": "interrupted", "why": why})
 
     # -- the person's side -------------------------------------------------------------
 
@@ -364,22 +388,34 @@ class LiveSession:
             row.update(figures)
             if figures["rehearsal_steps"]:
                 self._rehearsal_rate = figures["rehearsal_steps"] / max(figures["rehearsal_seconds"], 1e-9)
-        self.model.save(self.out / "policy.zip")
+        save_policy(self.model, self.out)
         row["wait_s"] = time.perf_counter() - start
         return row
+
+    def _stopped_by(self) -> str | None:
+        live = [h for h in (self.human, self.keys) if isinstance(h, LiveHuman)]
+        return next((h.stop_reason for h in live if h.stop_reason is not None), None)
 
     def save_progress(self) -> None:
         write_json_atomic(self.out / PROGRESS_FILE, self.progress)
 
-    def _discard(self, episode: Episode, live: dict[str, Any], why: str) -> None:
-        """Keeps an episode out of learning: its row under ``discarded``, its recording stays."""
-        self.progress["discarded"].append({**self.session.summary(episode), **live, "discarded": why})
+    def _discard(self, episode: Episode, live: dict[str, Any], kind: str, why: str) -> None:
+        """Keeps an episode out of learning: its row under ``discarded`` (``kind`` and the
+        sentence ``why``), its recording stays."""
+        self.progress["discarded"].append({**self.session.summary(episode), **live, "discarded": kind, "why": why})
         self.save_progress()
+
+    def _lost_why(self, live: dict[str, Any]) -> str:
+        lost = f"{live['input_lost_steps']} of {self.config.steps} steps without input (the hand held)"
+        if self.keys is None:
+            return f"{lost}; kept out at once: no buttons to keep it (stdin is not a terminal)"
+        return f"{lost}; the person did not keep it"
 
     def _train(self) -> bool:
         """The training episodes; False if the person quit (the session is paused)."""
         c, p = self.config, self.progress
         learning = learns_reward(c.method)
+        lost_in_a_row = 0
         while len(p["iterations"]) < c.iterations and p["stopped_at"] is None:
             number = len(p["iterations"]) + 1
             ready_start = time.perf_counter()
@@ -394,13 +430,21 @@ class LiveSession:
             episode, live, rollout = self.play("episode", number, learning, seed)
             live["ready_wait_s"] = ready_wait
             if self.partner.quit:
-                self._discard(episode, live, "paused")
+                self._discard(episode, live, "paused", "paused during the episode")
                 return False
             if live["input_lost"] and self.wait_ready("keep", number, ("keep", "ready")) != "keep":
-                self._discard(episode, live, "input lost")
+                self._discard(episode, live, "input lost", self._lost_why(live))
+                lost_in_a_row += 1
+                if lost_in_a_row >= MAX_LOST_IN_A_ROW:
+                    self.reason = (
+                        f"the input was lost in {lost_in_a_row} episodes in a row, each kept out of "
+                        f"learning: check the input (a UDP sender's datagrams), then run the same command"
+                    )
+                    return False
                 if self.partner.quit:
                     return False
                 continue
+            lost_in_a_row = 0
             stopped = bool(episode.meta["stopped"])
             # Stopped: the ball is where the person wants it, so the policy stays as it played.
             row = self.learn(episode, rollout, update_policy=learning and not stopped)
@@ -444,8 +488,10 @@ class LiveSession:
         if not finished:
             p.pop("validation", None)
             self.save_progress()
-            self._show(EpisodeStatus("paused", len(p["iterations"]), self.config.iterations))
-            return LiveResult(False, True, p, self.out)
+            # Where it paused: the episode in play or waited for (0: the validation).
+            at = 0 if p["training_done"] else len(p["iterations"]) + 1
+            self._show(EpisodeStatus("paused", at, self.config.iterations, note=self.reason))
+            return LiveResult(False, True, p, self.out, self.reason, self._stopped_by())
         # The layout of every session.json (learning.study.session), then what a live one adds.
         base = SessionResult(self.config, p["iterations"], p["validation"], p["wall_seconds"], self.out).to_json()
         record = {

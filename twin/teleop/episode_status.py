@@ -66,7 +66,7 @@ class EpisodeStatus:
         elif self.phase == "keep":
             line = f"the input was lost in {where}: {KEEP_KEYS}"
         elif self.phase == "paused":
-            line = f"paused after {where}; the session continues from its folder"
+            line = f"paused at {where}; the session continues from its folder"
         else:
             line = "the session is finished: thank you"
         return f"{line} | {self.note}" if self.note else line
