@@ -179,11 +179,11 @@ def bench_live(board: str = "walled", iterations: int = 15, steps: int = EPISODE
     """
     import tempfile
 
-    from learning.study.live import LiveSession, update_wait_p95
+    from learning.study.live import LiveOptions, LiveSession, update_wait_p95
     from learning.study.session import SessionConfig
     from twin.humans import make_subject
 
     config = SessionConfig(board, "evl", 0, iterations=iterations, steps=steps, validation_steps=steps)
     with tempfile.TemporaryDirectory() as out:
-        result = LiveSession(config, out, make_subject(0, board), pace=False).run()
+        result = LiveSession(config, out, make_subject(0, board), LiveOptions(pace=False)).run()
     return {"live_update_wait_s": update_wait_p95([result.record])}

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import subprocess
 import sys
@@ -143,7 +144,7 @@ def test_done_on_the_arm_ends_the_episode_and_training_and_its_recording_says_st
     page.when("validation episode: press SPACE", press(b" "))
     try:
         with live_on_arm(config, hardware) as place:
-            result = LiveSession(config, tmp_path, human, keys=human, screen=StatusScreen(None, (page,)), **place).run()
+            result = LiveSession(config, tmp_path, human, dataclasses.replace(place, keys=human, screen=StatusScreen(None, (page,)))).run()
     finally:
         human.close()
         os.close(master)

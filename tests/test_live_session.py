@@ -25,7 +25,7 @@ from control.teleop.keyboard import KeyboardHuman
 from control.teleop.udp import UdpHuman
 from learning.errors import InvalidParameterError
 from cli.commands.live_session import live_summary
-from learning.study.live import MAX_LOST_IN_A_ROW, LiveSession
+from learning.study.live import MAX_LOST_IN_A_ROW, LiveOptions, LiveSession
 from learning.study.participants import balanced_latin_square, check_participant_id, method_order
 from learning.study.session import SessionConfig, pretrained_policy_path
 from robots.pacing import FakeClock
@@ -126,7 +126,7 @@ def keyboard_session(tmp_path: Path, keys: list[tuple[str, bytes]]):
         page.when(phrase, lambda key=key: os.write(master, key))
     config = SessionConfig("open", "evl", 1, iterations=3, steps=400, validation_steps=40)
     try:
-        session = LiveSession(config, tmp_path, human, keys=human, clock=FakeClock(), screen=StatusScreen(None, (page,)))
+        session = LiveSession(config, tmp_path, human, LiveOptions(keys=human, clock=FakeClock(), screen=StatusScreen(None, (page,))))
         return session.run(), page
     finally:
         human.close()
@@ -176,7 +176,7 @@ def test_input_lost_then_a_pause_then_continuing_leave_a_consistent_folder(tmp_p
     with udp_person(first, "episode 1 of 3") as (human, sender):
         first.when("episode 2 of 3 |", sender.stop.set)
         first.when("the input was lost", lambda: human.request_stop("q pressed"))
-        result = LiveSession(config, tmp_path, human, screen=StatusScreen(None, (first,))).run()
+        result = LiveSession(config, tmp_path, human, LiveOptions(screen=StatusScreen(None, (first,)))).run()
     assert result.paused and not (tmp_path / "session.json").exists()
     progress = json.loads((tmp_path / "progress.json").read_text())
     assert len(progress["iterations"]) == 1
@@ -190,7 +190,7 @@ def test_input_lost_then_a_pause_then_continuing_leave_a_consistent_folder(tmp_p
     second = Page()
     with udp_person(second, "episode 2 of 3") as (human, _):
         second.when("episode 3 of 3 |", lambda: human.request_stop("Ctrl-C"))
-        session = LiveSession(config, tmp_path, human, screen=StatusScreen(None, (second,)))
+        session = LiveSession(config, tmp_path, human, LiveOptions(screen=StatusScreen(None, (second,))))
         assert session.resuming
         result = session.run()
     progress = json.loads((tmp_path / "progress.json").read_text())
@@ -200,7 +200,7 @@ def test_input_lost_then_a_pause_then_continuing_leave_a_consistent_folder(tmp_p
     # 3: continuing to the end.
     third = Page()
     with udp_person(third, "episode 3 of 3") as (human, _):
-        result = LiveSession(config, tmp_path, human, screen=StatusScreen(None, (third,))).run()
+        result = LiveSession(config, tmp_path, human, LiveOptions(screen=StatusScreen(None, (third,)))).run()
     assert result.finished
     record = json.loads((tmp_path / "session.json").read_text())
     assert len(record["iterations"]) == 3 and len(record["discarded"]) == 2
@@ -297,8 +297,8 @@ def test_the_participant_s_page_shows_the_status_and_nothing_of_the_robot_s_rewa
             return {c["path"] for c in watcher.scene_commands() if c["type"] == "set_object"}
 
     with session_viewer(args, participant=True) as factory:
-        session = LiveSession(config, tmp_path, make_subject(0, "walled"), screen=StatusScreen(None, (page,)),
-                              viewer_factory=factory)  # fmt: skip
+        session = LiveSession(config, tmp_path, make_subject(0, "walled"),
+                              LiveOptions(screen=StatusScreen(None, (page,)), viewer_factory=factory))  # fmt: skip
         assert session.run().finished
         pages = factory.keywords["options"].zmq_url, factory.keywords["other_options"].zmq_url
         paths, experimenter = drawn(pages[0]), drawn(pages[1])
@@ -319,7 +319,7 @@ def test_a_rehearsal_between_episodes_fills_the_progress_bar_and_the_next_wait_h
     config = SessionConfig("walled", "evl", 0, iterations=3, steps=200, validation_steps=20, rehearsal_steps=128,
                            ppo=PPOConfig(n_steps=64, batch_size=32))  # fmt: skip
     screen = StatusScreen(None)
-    result = LiveSession(config, tmp_path, make_subject(0, "walled"), screen=screen).run()
+    result = LiveSession(config, tmp_path, make_subject(0, "walled"), LiveOptions(screen=screen)).run()
     rows = result.record["iterations"]
     assert result.finished and all(row["rehearsal_steps"] >= 128 for row in rows if not row["stopped"])
     learning = [s for s in screen.shown if s.phase == "learning"]
@@ -381,7 +381,7 @@ def test_a_flaky_sender_pauses_the_session_after_three_lost_episodes_in_a_row_sa
     human = UdpHuman(0)
     try:
         with FlakySender(human.address):
-            result = LiveSession(config, tmp_path, human, screen=StatusScreen(None, (page,))).run()
+            result = LiveSession(config, tmp_path, human, LiveOptions(screen=StatusScreen(None, (page,)))).run()
     finally:
         human.close()
     assert result.paused and not result.finished and not (tmp_path / "session.json").exists()
@@ -427,7 +427,7 @@ def test_ctrl_c_pausing_a_live_train_exits_130_as_twin_run_does_and_keeps_the_fo
 
 
 def test_a_write_refused_after_an_episode_then_a_resume_lists_every_finished_episode(tmp_path, monkeypatch):
-    import learning.study.session as session_module
+    import learning.study.session_folder as session_module
     from twin.errors import OutputWriteError
 
     config = SessionConfig("walled", "evl", 2, iterations=3, steps=24, validation_steps=24)

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import dataclasses
 import sys
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Iterator
@@ -63,15 +64,16 @@ def opened_input(spec: InputSpec) -> Iterator[tuple[Any, Any]]:
 
 
 @contextlib.contextmanager
-def live_place(args: argparse.Namespace, config, hardware: HardwareConfig | None = None) -> Iterator[dict[str, Any]]:
-    """Where the live session runs, as :class:`learning.study.live.LiveSession`'s keyword
-    arguments: the twin with its viewer, or with a hardware configuration the arm
+def live_place(args: argparse.Namespace, config, hardware: HardwareConfig | None = None) -> Iterator[Any]:
+    """Where the live session runs, as :class:`learning.study.live.LiveOptions`: the twin
+    with its viewer, or with a hardware configuration the arm
     (:func:`learning.study.arm_session.live_on_arm`), open until the end."""
     if hardware is None:
         from cli.commands.common import session_viewer
+        from learning.study.live import LiveOptions
 
         with session_viewer(args, participant=True) as viewer_factory:
-            yield {"viewer_factory": viewer_factory}
+            yield LiveOptions(viewer_factory=viewer_factory)
         return
     from learning.study.arm_session import live_on_arm
     from robots.mico.bus import favour_io_threads
@@ -99,9 +101,8 @@ def run_live(
 
     # The input first: a port in use ends the run before the arm is enabled.
     with opened_input(args.human) as (human, keys), live_place(args, config, hardware) as place:
-        session = LiveSession(
-            config, out, human, keys=keys, screen=screen or StatusScreen(sys.stdout), extra=extra, **place
-        )
+        options = dataclasses.replace(place, keys=keys, screen=screen or StatusScreen(sys.stdout), extra=extra)
+        session = LiveSession(config, out, human, options)
         where = "" if hardware is None else f" on the arm (--backend {args.backend})"
         buttons = "" if hardware is None else ", its buttons only (the hand holds the board; its commands go nowhere)"
         print(

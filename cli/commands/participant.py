@@ -84,7 +84,7 @@ def _run_parts(args: argparse.Namespace, config, out: Path, name: str, number: i
     from cli.commands.common import session_viewer
     from learning.study.experiment import session_dir
     from learning.study.folder import finished_session
-    from learning.study.live import LiveSession
+    from learning.study.live import LiveOptions, LiveSession
     from learning.study.participants import method_order, open_study, register_participant, write_study_results
     from twin.teleop.episode_status import StatusScreen
     from twin.teleop.realtime import stop_on_signals
@@ -102,10 +102,9 @@ def _run_parts(args: argparse.Namespace, config, out: Path, name: str, number: i
                 if finished_session(folder, session) is not None:
                     continue
                 screen.say(f"part {part} of {len(order)}: take a break if you like; the next part starts when you are ready")
-                live = LiveSession(
-                    session, folder, human, keys=keys, screen=screen, viewer_factory=viewer_factory,
-                    extra={"participant": name, "input": input_name(args.human), "order": list(order), "part": part},
-                )
+                extra = {"participant": name, "input": input_name(args.human), "order": list(order), "part": part}
+                options = LiveOptions(keys=keys, screen=screen, viewer_factory=viewer_factory, extra=extra)
+                live = LiveSession(session, folder, human, options)
                 result = live.run()
                 if not result.finished:
                     write_study_results(out, config)

@@ -21,6 +21,7 @@ import os
 from typing import Any, Callable, Iterator
 
 from control.human import Human
+from learning.study.live import LiveOptions
 from learning.study.session import Session, SessionConfig, SessionResult
 from twin.hardware.arm_env import ArmBoardEnv
 from twin.hardware.episode import Rig, no_wait
@@ -78,9 +79,9 @@ def run_arm_session(
 
 
 @contextlib.contextmanager
-def live_on_arm(config: SessionConfig, hardware: HardwareConfig) -> Iterator[dict[str, Any]]:
-    """Opens the hardware run for a live session; yields the session's keyword arguments
-    on it (:class:`~learning.study.live.LiveSession`).
+def live_on_arm(config: SessionConfig, hardware: HardwareConfig) -> Iterator[LiveOptions]:
+    """Opens the hardware run for a live session; yields the session's options on it
+    (:class:`~learning.study.live.LiveOptions`, the person's side left to the caller).
 
     Its environments are the arm's, which paces itself (no pacer of the session's); the
     recordings name the arm's backend. On the real setup the person's ready press says
@@ -93,9 +94,7 @@ def live_on_arm(config: SessionConfig, hardware: HardwareConfig) -> Iterator[dic
     check_sample_time(config, hardware)
     # The session's own ready press says the ball is placed: the rig waits for nothing more.
     with hardware_rig(hardware, person_ready=no_wait) as rig:
-        yield {
-            "make_env": arm_envs(rig, hardware.level_seconds),
-            "pace": False,
-            "meta": {"backend": rig.arm.backend},
-            "ready_note": PLACE_BALL if rig.world is None else "",
-        }
+        yield LiveOptions(
+            make_env=arm_envs(rig, hardware.level_seconds), pace=False, meta={"backend": rig.arm.backend},
+            ready_note=PLACE_BALL if rig.world is None else "",
+        )

@@ -115,12 +115,10 @@ class ExperimentConfig(StudySchedule):
         return cls(subjects=2, iterations=3, steps=400, validation_steps=400)
 
     def sessions(self) -> list[SessionConfig]:
-        return [
-            self.session_config(board, method, subject)
-            for board in self.boards
-            for method in self.methods
-            for subject in range(self.subjects)
-        ]
+        """Every session, board by board and method by method: one template each, whose
+        subjects differ in their index alone."""
+        templates = [self.template(board, method) for board in self.boards for method in self.methods]
+        return [dataclasses.replace(t, subject=subject) for t in templates for subject in range(self.subjects)]
 
 
 def session_dir(out: Path, config: SessionConfig) -> Path:

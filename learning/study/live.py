@@ -34,7 +34,7 @@ import dataclasses
 import math
 import time
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any, Callable, Mapping
 
 import gymnasium as gym
 import numpy as np
@@ -43,13 +43,25 @@ from control.human import Human
 from control.teleop.live import LiveHuman
 from learning.agent.episode_ppo import EpisodeRollout
 from learning.errors import StudyFolderError
-from robots.errors import ProjectError
 from learning.evl.reward import learns_reward
 from learning.study.folder import PROGRESS_FILE, as_json, check_folder, claim_folder, finished_session
-from learning.study.session import Session, SessionConfig, SessionResult, save_policy
+from learning.study.learner import Learner
+from learning.study.session import (
+    EpisodeLog,
+    SessionConfig,
+    SessionResult,
+    episode_row,
+    learn_episode,
+    play_episode,
+    recording_meta,
+    show_learning,
+    validation_episode,
+)
+from learning.study.session_folder import SessionFolder
+from robots.errors import ProjectError
 from robots.pacing import Clock, Pacer, WallClock
 from twin.gym_env import BoardEnv
-from twin.outputs import check_writable_folder, write_json_atomic
+from twin.outputs import check_writable_folder
 from twin.recording import Episode, read_episode
 from twin.teleop.episode_status import EpisodeStatus, StatusScreen
 
@@ -157,99 +169,106 @@ class LiveResult:
     stopped_by: str | None = None  # what paused it: "q pressed", "Ctrl-C", "SIGTERM"
 
 
+@dataclasses.dataclass(frozen=True)
+class LiveOptions:
+    """How a live session meets its person and where it runs; built once at the edge
+    (``twin train --human``, ``twin participant``, :func:`learning.study.arm_session.live_on_arm`).
+
+    Attributes:
+        keys: Where the buttons come from: the human if it has buttons (keyboard,
+            gamepad), a keyboard on the terminal for a UDP sender, or None (then a
+            live input is ready while it speaks).
+        clock: The pacer's and the prompts' clock; None: the wall clock.
+        screen: Where the person's status goes; None for none.
+        viewer_factory: Makes the meshcat viewer of a :func:`twin.load` environment.
+        pace: Hold episodes to wall-clock time (None: for a live human only; an
+            environment that paces itself, the arm's, needs none).
+        extra: More top-level entries of ``session.json`` (the participant's pseudonym,
+            the input's name).
+        make_env: Makes the training and the validation environments (None:
+            :func:`twin_envs` of the board).
+        meta: More meta entries of every recording (the arm's backend).
+        ready_note: What the ready prompt adds (on the real arm: place the ball).
+    """
+
+    keys: LiveHuman | None = None
+    clock: Clock | None = None
+    screen: StatusScreen | None = None
+    viewer_factory: Callable[[Any], Any] | None = None
+    pace: bool | None = None
+    extra: Mapping[str, Any] = dataclasses.field(default_factory=dict)
+    make_env: EnvFactory | None = None
+    meta: Mapping[str, Any] = dataclasses.field(default_factory=dict)
+    ready_note: str = ""
+
+
 class LiveSession:
     """One live session into ``out_dir``; :meth:`run` plays it (or continues it).
+
+    It composes a :class:`learning.study.learner.Learner` (what is learned), a
+    :class:`learning.study.session_folder.SessionFolder` (what is written, with
+    ``progress.json``), the environments of ``options.make_env`` and a viewer; each
+    episode is :func:`learning.study.session.play_episode`, as a study's.
 
     Args:
         config: The session (``subject`` is the participant's number for a person).
         out_dir: The session folder: new, empty, or one this session paused in.
         human: The person's input (a :class:`LiveHuman`) or a simulated subject.
-        keys: Where the buttons come from: the human if it has buttons (keyboard,
-            gamepad), a keyboard on the terminal for a UDP sender, or None (then a
-            live input is ready while it speaks).
-        clock: The pacer's and the prompts' clock; the wall clock by default.
-        screen: Where the person's status goes; None for none.
-        viewer_factory: Makes the meshcat viewer of a :func:`twin.load` environment.
-        pace: Hold episodes to wall-clock time (default: for a live human only; an
-            environment that paces itself, the arm's, needs none).
-        extra: More top-level entries of ``session.json`` (the participant's pseudonym,
-            the input's name).
-        make_env: Makes the training and the validation environments (default
-            :func:`twin_envs` of the board).
-        meta: More meta entries of every recording (the arm's backend).
-        ready_note: What the ready prompt adds (on the real arm: place the ball).
+        options: The person's buttons, the clock, the screen, the viewer, where it runs.
 
     Raises:
         StudyFolderError: If ``out_dir`` holds another session or a finished one.
     """
 
-    def __init__(
-        self,
-        config: SessionConfig,
-        out_dir: str | Path,
-        human: Human,
-        keys: LiveHuman | None = None,
-        clock: Clock | None = None,
-        screen: StatusScreen | None = None,
-        viewer_factory: Callable[[Any], Any] | None = None,
-        pace: bool | None = None,
-        extra: dict[str, Any] | None = None,
-        make_env: EnvFactory | None = None,
-        meta: dict[str, Any] | None = None,
-        ready_note: str = "",
-    ) -> None:
-        self.config, self.human, self.keys = config, human, keys
-        self.make_env = make_env if make_env is not None else twin_envs(config.board)
-        self.meta, self.ready_note = dict(meta or {}), ready_note
-        self.clock = clock if clock is not None else WallClock()
-        self.screen = screen
-        self.pace = isinstance(human, LiveHuman) if pace is None else pace
-        self.extra = dict(extra or {})
+    def __init__(self, config: SessionConfig, out_dir: str | Path, human: Human, options: LiveOptions = LiveOptions()) -> None:
+        self.config, self.human, self.options = config, human, options
+        self.keys, self.screen = options.keys, options.screen
+        self.make_env = options.make_env if options.make_env is not None else twin_envs(config.board)
+        self.clock = options.clock if options.clock is not None else WallClock()
+        self.pace = isinstance(human, LiveHuman) if options.pace is None else options.pace
         self.out = Path(out_dir)
         if finished_session(self.out, config) is not None:
             raise StudyFolderError(f"{self.out} holds this session finished already; give another folder.")
         self.resuming = check_folder(self.out, PROGRESS_FILE, config)
         check_writable_folder(self.out, "Session folder")
-        self.viewer_factory = viewer_factory
         self.reason = ""  # why the session paused itself, if it did
         self.progress: dict[str, Any] = {
-            "config": as_json(config), **self.extra, "iterations": [], "discarded": [],
+            "config": as_json(config), **options.extra, "iterations": [], "discarded": [],
             "stopped_at": None, "training_done": False, "wall_seconds": 0.0,
         }
         if self.resuming:
-            import json
-
-            saved = json.loads((self.out / PROGRESS_FILE).read_text(encoding="utf-8"))
+            saved = SessionFolder(self.out).read_progress()
             self.progress.update({k: saved[k] for k in self.progress if k in saved and k != "config"})
 
     # -- set-up ------------------------------------------------------------------------
 
     def _start(self) -> None:
-        """The :class:`learning.study.session.Session` this live session drives: its start
-        reward (``map_0000``), the starting policy (the saved one when continuing), the
-        viewer; the rehearsal is run here, where the person sees its progress."""
-        c = self.config
+        """The session's folder, environment, viewer and learner: its start reward
+        (``map_0000``), the starting policy (the saved one when continuing), the viewer;
+        the rehearsal is run between episodes, where the person sees its progress."""
+        c, options = self.config, self.options
         self.partner = Partner(self.human, self.keys)
+        self.folder = SessionFolder(self.out)
+        if self.resuming:
+            self._list_unlisted()
+        board_env = self.make_env(c.steps, self.partner, False)
+        self.viewer = options.viewer_factory(board_env.env) if options.viewer_factory is not None else None
+        self.meta = recording_meta(c, options.extra.get("input", type(self.human).__name__), dict(options.meta))
+        first = len(self.progress["iterations"]) + len(self.progress["discarded"])
         saved = self.out / "policy.zip"
-        self.session = session = Session(
-            c, self.out, human=self.partner, env=self.make_env(c.steps, self.partner, False),
-            policy_path=saved if self.resuming and saved.is_file() else None,
-            viewer_factory=self.viewer_factory,
-            meta={"human": self.extra.get("input", type(self.human).__name__), **self.meta},
+        self.learner = Learner(
+            c, board_env, policy_path=saved if self.resuming and saved.is_file() else None,
+            record=lambda env: EpisodeLog(env, self.folder.recordings, self.meta, self._ended, first=first),
         )  # fmt: skip
-        # The live session decides which episodes are learned from (input lost, paused).
-        session.env.on_episode_end = self._ended
-        session.iterations = self.progress["iterations"]  # one list: learn_from appends to it
-        self.rehearse, session.rehearsal = session.rehearsal, None
-        self.model, self.viewer = session.model, session.viewer
-        self.dt = float(session.board_env.env.control_timestep())
+        self.env, self.model = self.learner.env, self.learner.policy
+        show_learning(self.viewer, self.learner, self.folder.save_map(0, self.learner.start_map))
+        self.dt = float(board_env.env.control_timestep())
         self._page = self.viewer.show_status if self.viewer is not None else None
         if self._page is not None and self.screen is not None:
             self.screen.pages.append(self._page)  # the person's status on the page too
         self._episode: Episode | None = None
         self._rehearsal_rate = 0.0  # [twin steps / s] of the latest rehearsal
         self._last_update_s = 0.0  # [s] the reward and PPO updates took last time
-        self.learned: list[Episode] = []  # what a rehearsal's partner model is fitted on
         if self.resuming:
             self._replay_learning()
 
@@ -258,15 +277,9 @@ class LiveSession:
 
     def _replay_learning(self) -> None:
         """Brings the reward map and the goal frame to where the paused session left them:
-        the EVL model learns again from each recording it had learned from (in order)."""
-        session = self.session
-        self._list_unlisted()
-        session.env.episodes = len(self.progress["iterations"]) + len(self.progress["discarded"])
+        the learner learns again from each recording it had learned from (in order)."""
         for row in self.progress["iterations"]:
-            episode = read_episode(self.out / row["recording"])
-            if session.evl is not None and not row.get("ball_unseen"):
-                session.update_reward(episode)
-            self.learned.append(episode)
+            self.learner.learn_from(read_episode(self.out / row["recording"]))
 
     def _list_unlisted(self) -> None:
         """Lists under ``discarded`` each recording the paused session finished but did not
@@ -274,12 +287,12 @@ class LiveSession:
         listed, and it is not learned from (its policy update was lost with the run)."""
         p = self.progress
         listed = {row["recording"] for row in (*p["iterations"], *p["discarded"])}
-        for path in sorted((self.out / "recordings").glob("episode_*.npz")):
+        for path in sorted(self.folder.recordings.glob("episode_*.npz")):
             name = f"{path.parent.name}/{path.name}"
             if name in listed:
                 continue
             try:
-                row = self.session.summary(read_episode(path))
+                row = episode_row(read_episode(path), self.partner)
             except ProjectError as exc:
                 row = {"recording": name, "unreadable": str(exc)}
             why = "the session stopped before this episode's learning was saved (a write failed)"
@@ -310,11 +323,14 @@ class LiveSession:
                     return answer
             if keys is None and isinstance(self.human, LiveHuman) and self.human.is_live():
                 return "ready" if "ready" in answers else answers[0]
-            note = self.ready_note if phase == "ready" else ""
+            note = self.options.ready_note if phase == "ready" else ""
             self._show(EpisodeStatus(phase, episode, self.config.iterations, note=note))
             self.clock.sleep(PROMPT_POLL)
 
     # -- the steps of Algorithm 1 ------------------------------------------------------
+
+    def _viewers(self) -> tuple:
+        return (self.viewer,) if self.viewer is not None else ()
 
     def _observers(self, watch: EpisodeWatch) -> tuple:
         """An episode's live observers: its status, and last the pacer (it waits after
@@ -324,22 +340,11 @@ class LiveSession:
     def play(self, phase: str, number: int, learn: bool, seed: int) -> tuple[Episode, dict, EpisodeRollout | None]:
         """One training episode on the session's env (paced for a person); returns it, its
         live figures and its rollout (if it is to be learned from)."""
-        env = self.session.env
         watch = EpisodeWatch(self, phase, number, self.config.steps)
-        env.observers = (env.recording, *self.session._observers(), *self._observers(watch))
+        self.env.watch((*self._viewers(), *self._observers(watch)))
         rollout = EpisodeRollout(self.model) if learn else None
         self._episode = None
-        obs, _ = env.reset(seed=seed)
-        while True:
-            if rollout is not None:
-                action = rollout.act(obs)
-            else:
-                action, _ = self.model.predict(obs, deterministic=False)
-            obs, reward, terminated, truncated, _ = env.step(action)
-            if rollout is not None:
-                rollout.record(reward, obs, terminated, truncated)
-            if terminated or truncated:
-                break
+        play_episode(self.model, self.env, deterministic=False, seed=seed, rollout=rollout)
         return self._episode, self._figures(watch), rollout
 
     def _figures(self, watch: EpisodeWatch) -> dict[str, Any]:
@@ -362,7 +367,7 @@ class LiveSession:
         """
         start = time.perf_counter()
         number, most = len(self.progress["iterations"]) + 1, self.config.iterations
-        rehearse = self.rehearse if update_policy else None
+        rehearse = self.learner.rehearsal if update_policy else None
         budget = rehearse.steps if rehearse is not None else 0
         shares = 2 + (budget > 0)
         estimate = math.nan
@@ -373,22 +378,18 @@ class LiveSession:
             self._show(EpisodeStatus("learning", number, most, progress=done / shares, estimate_s=estimate))
 
         show(0.0)
-        row = self.session.learn_from(episode)
+        row, _ = learn_episode(self.learner, self.folder, self.progress["iterations"], episode, self.partner, self.viewer)
         show(1.0)
         if update_policy and rollout is not None:
             rollout.learn()
         show(2.0)
         self._last_update_s = time.perf_counter() - start
         if rehearse is not None:
-            self.learned.append(episode)
-            figures = rehearse(
-                self.learned, self.session.reward_env.reward, self.session.frame.goal,
-                on_progress=lambda steps: show(2.0 + min(1.0, steps / budget)),
-            )  # fmt: skip
+            figures = self.learner.rehearse(on_progress=lambda steps: show(2.0 + min(1.0, steps / budget)))
             row.update(figures)
             if figures["rehearsal_steps"]:
                 self._rehearsal_rate = figures["rehearsal_steps"] / max(figures["rehearsal_seconds"], 1e-9)
-        save_policy(self.model, self.out)
+        self.folder.save_policy(self.model)
         row["wait_s"] = time.perf_counter() - start
         return row
 
@@ -397,12 +398,12 @@ class LiveSession:
         return next((h.stop_reason for h in live if h.stop_reason is not None), None)
 
     def save_progress(self) -> None:
-        write_json_atomic(self.out / PROGRESS_FILE, self.progress)
+        self.folder.write_progress(self.progress)
 
     def _discard(self, episode: Episode, live: dict[str, Any], kind: str, why: str) -> None:
         """Keeps an episode out of learning: its row under ``discarded`` (``kind`` and the
         sentence ``why``), its recording stays."""
-        self.progress["discarded"].append({**self.session.summary(episode), **live, "discarded": kind, "why": why})
+        self.progress["discarded"].append({**episode_row(episode, self.partner, self.learner.goal), **live, "discarded": kind, "why": why})
         self.save_progress()
 
     def _lost_why(self, live: dict[str, Any]) -> str:
@@ -465,10 +466,11 @@ class LiveSession:
         self.partner = partner = Partner(self.human, self.keys, allow_done=False)
         env = self.make_env(c.validation_steps, partner, True)
         watch = EpisodeWatch(self, "validation", 0, c.validation_steps)
-        row = self.session.validate(env, observers=self._observers(watch))
+        observers = (*self._viewers(), *self._observers(watch))
+        episode = validation_episode(self.learner, env, self.folder, self.meta, observers, self.viewer)
         if partner.quit:
             return False
-        self.progress["validation"] = {**row, "policy_goal": self.session.frame.goal.tolist(), **self._figures(watch)}
+        self.progress["validation"] = {**episode_row(episode, partner, self.learner.goal), **self._figures(watch)}
         return True
 
     def run(self) -> LiveResult:
@@ -501,7 +503,7 @@ class LiveSession:
             "waits_s": [row["wait_s"] for row in p["iterations"] if "wait_s" in row],
         }
         self.save_progress()
-        write_json_atomic(self.out / "session.json", record)
+        self.folder.write_session(record)
         self._show(EpisodeStatus("finished", len(p["iterations"]), self.config.iterations))
         return LiveResult(True, False, record, self.out)
 
