@@ -1,6 +1,13 @@
-"""Evolutionary Value Learning (EVL): the robot's evolving reward over the board.
+"""The robot's learning: what it learns, how it acts, and the study that measures it.
 
-The pieces, one per module: :class:`StateGrid` (the grid over the ball's state space),
+* :mod:`learning.evl`: Evolutionary Value Learning, the robot's evolving reward over the board;
+* :mod:`learning.agent`: the policy (PPO, Table I's profiles), the goal frame, the reward
+  map as an environment wrapper, the rehearsal with a partner model;
+* :mod:`learning.study`: Algorithm 1 (:class:`learning.study.learner.Learner`, the session
+  folder, the drivers: a study's session, a live one, the arm's), the experiment, sweeps,
+  participant studies, metrics and figures.
+
+This package re-exports EVL's pieces, one per module: :class:`StateGrid` (the grid over the ball's state space),
 :class:`KroneckerKernel` (the prior covariance, Eq. 3), :class:`Smbi` (the goal
 posterior, Eq. 1-5), :class:`GuidanceFeatures` (H1-H4, Eq. 6-9), :class:`RewardMap` and
 :func:`evolving_reward` (Eq. 10) and :class:`EvlModel` (the per-episode update of
