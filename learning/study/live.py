@@ -1,8 +1,9 @@
 """A live session: Algorithm 1 with a person on the human's edge, in wall-clock time.
 
-A :class:`learning.study.session.Session` (the board's pretrained policy, the EVL or Bayes
-reward map after every episode, the goal frame, a validation episode with the policy
-frozen) driven episode by episode, with what a person needs:
+A driver of Algorithm 1 as a study's session is (:class:`learning.study.learner.Learner`: the
+board's pretrained policy, the EVL or Bayes reward map after every episode, the goal frame;
+:class:`learning.study.session_folder.SessionFolder`: every write; a validation episode with
+the policy frozen), episode by episode, with what a person needs:
 
 * each episode runs in wall-clock time, on the twin at 20 Hz on the one
   :class:`robots.pacing.Pacer` (the arm paces itself at its control period), and nothing starts
@@ -23,7 +24,7 @@ frozen) driven episode by episode, with what a person needs:
 A simulated subject runs the same path (no pacing, no prompts), so people and simulated
 subjects are compared under one learning schedule. The episodes run on the twin by default;
 ``make_env`` puts them elsewhere (the arm: :func:`learning.study.arm_session.live_on_arm`).
-The folder is a session folder of :mod:`learning.study.session` (``session.json`` last,
+The folder is a :mod:`learning.study.session_folder` (``session.json`` last,
 whole) plus ``progress.json``; episodes kept out of learning are listed under
 ``discarded`` and their recordings stay.
 """
@@ -265,7 +266,7 @@ class LiveSession:
         self.dt = float(board_env.env.control_timestep())
         self._page = self.viewer.show_status if self.viewer is not None else None
         if self._page is not None and self.screen is not None:
-            self.screen.pages.append(self._page)  # the person's status on the page too
+            self.screen.add_page(self._page)  # the person's status on the page too
         self._episode: Episode | None = None
         self._rehearsal_rate = 0.0  # [twin steps / s] of the latest rehearsal
         self._last_update_s = 0.0  # [s] the reward and PPO updates took last time
@@ -483,8 +484,8 @@ class LiveSession:
         finally:
             self.progress["wall_seconds"] += time.perf_counter() - start
             if self.viewer is not None:
-                if self._page in getattr(self.screen, "pages", ()):
-                    self.screen.pages.remove(self._page)
+                if self.screen is not None:
+                    self.screen.remove_page(self._page)
                 self.viewer.close()
         p = self.progress
         if not finished:

@@ -114,6 +114,15 @@ class StatusScreen:
                 self.stream.flush()
         self.last = text
 
+    def add_page(self, page: Callable[[str], None]) -> None:
+        """One more place the status goes from now on (a viewer's page)."""
+        self.pages.append(page)
+
+    def remove_page(self, page: Callable[[str], None]) -> None:
+        """Stops showing the status on ``page`` (one added, or given at the start)."""
+        if page in self.pages:
+            self.pages.remove(page)
+
     def say(self, line: str) -> None:
         """A line of its own (not redrawn over), e.g. what an episode did."""
         if self.stream is None:
