@@ -62,7 +62,6 @@ from learning.study.session_folder import SessionFolder
 from robots.errors import ProjectError
 from robots.pacing import Clock, Pacer, WallClock
 from twin.gym_env import BoardEnv
-from twin.outputs import check_writable_folder
 from twin.recording import Episode, read_episode
 from twin.teleop.episode_status import EpisodeStatus, StatusScreen
 
@@ -231,14 +230,14 @@ class LiveSession:
         if finished_session(self.out, config) is not None:
             raise StudyFolderError(f"{self.out} holds this session finished already; give another folder.")
         self.resuming = check_folder(self.out, PROGRESS_FILE, config)
-        check_writable_folder(self.out, "Session folder")
+        self.folder = SessionFolder(self.out)
         self.reason = ""  # why the session paused itself, if it did
         self.progress: dict[str, Any] = {
             "config": as_json(config), **options.extra, "iterations": [], "discarded": [],
             "stopped_at": None, "training_done": False, "wall_seconds": 0.0,
         }
         if self.resuming:
-            saved = SessionFolder(self.out).read_progress()
+            saved = self.folder.read_progress()
             self.progress.update({k: saved[k] for k in self.progress if k in saved and k != "config"})
 
     # -- set-up ------------------------------------------------------------------------
@@ -249,7 +248,6 @@ class LiveSession:
         the rehearsal is run between episodes, where the person sees its progress."""
         c, options = self.config, self.options
         self.partner = Partner(self.human, self.keys)
-        self.folder = SessionFolder(self.out)
         if self.resuming:
             self._list_unlisted()
         board_env = self.make_env(c.steps, self.partner, False)

@@ -48,7 +48,7 @@ from learning.evl.reward import RewardMap
 from learning.study.config import SessionConfig, StudySchedule, pretrained_policy_path  # noqa: F401 (their callers import them from here)
 from learning.study.learner import Learner, ball_unseen
 from learning.study.metrics import episode_metrics, with_fall_rule
-from learning.study.session_folder import SessionFolder, save_reward_map  # noqa: F401 (save_reward_map: its callers')
+from learning.study.session_folder import SessionFolder, save_reward_map  # noqa: F401 (its callers import it from here)
 from twin.gym_env import BoardEnv
 from twin.observers import StepObserver
 from twin.recording import Episode, EpisodeRecording, open_recording_folder
