@@ -402,7 +402,8 @@ def test_pausing_in_the_first_training_episode_says_so_not_the_validation(tmp_pa
 
 
 @pytest.mark.timeout(120)
-def test_ctrl_c_pausing_a_live_train_exits_130_as_twin_run_does_and_keeps_the_folder(tmp_path):
+@pytest.mark.parametrize("sig, code, last", [(signal.SIGINT, 130, "interrupted"), (signal.SIGTERM, 143, "terminated")])
+def test_a_signal_pausing_a_live_train_exits_as_twin_run_does_and_keeps_the_folder(sig, code, last, tmp_path):
     out = tmp_path / "session"
     proc = subprocess.Popen(
         [sys.executable, "-m", "cli.main", "train", "--human", "udp:127.0.0.1:0", "--board", "walled",
@@ -416,12 +417,12 @@ def test_ctrl_c_pausing_a_live_train_exits_130_as_twin_run_does_and_keeps_the_fo
             while not list(out.glob("reward_maps/map_0000.npz")) and time.monotonic() < deadline:
                 time.sleep(0.1)
             time.sleep(1.0)
-            proc.send_signal(signal.SIGINT)
+            proc.send_signal(sig)
             stdout, stderr = proc.communicate(timeout=60)
     finally:
         proc.kill()
-    assert proc.returncode == 130, stderr
-    assert "paused after 0 training episodes" in stdout and stderr.strip().splitlines()[-1] == "twin train: interrupted"
+    assert proc.returncode == code, stderr
+    assert "paused after 0 training episodes" in stdout and stderr.strip().splitlines()[-1] == f"twin train: {last}"
     progress = json.loads((out / "progress.json").read_text())  # the same command continues
     assert progress["iterations"] == [] and not progress["training_done"]
 
