@@ -177,8 +177,8 @@ def test_a_bad_rehearsal_budget_names_the_valid_range(steps):
 @pytest.mark.parametrize(
     "argv, message",
     [
-        (["train", "--out", "X", "--rehearsal-steps", "-5"], "expected an integer in 0..1000000000, got -5"),
-        (["train", "--out", "X", "--rehearsal-steps", "1e3"], "expected an integer in 0..1000000000, got '1e3'"),
+        (["train", "--out", "X", "--rehearsal-steps", "-5"], "from 0 (off) to 200000; got -5"),
+        (["train", "--out", "X", "--rehearsal-steps", "1e3"], "from 0 (off) to 200000; got '1e3'"),
         (["train", "--out", "X", "--rehearsal-steps", "999999"], "to 200000; got 999999"),
         (["experiment", "--out", "X", "--rehearsal-steps", "999999"], "to 200000; got 999999"),
         (["train", "--out", "X", "--reward-shape", "flat"], "Valid reward shapes: eq10, log"),
