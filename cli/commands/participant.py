@@ -23,7 +23,7 @@ from cli.commands.common import (
     seed_int,
 )
 from twin.task import MAX_EPISODE_STEPS
-from cli.commands.live_session import add_live_arguments, input_name, opened_input
+from cli.commands.live_session import add_live_arguments, exit_as_signalled, input_name, opened_input
 
 
 pseudonym = checked("learning.study.participants:check_participant_id")
@@ -84,7 +84,7 @@ def _run_parts(args: argparse.Namespace, config, out: Path, name: str, number: i
     from cli.commands.common import session_viewer
     from learning.study.experiment import session_dir
     from learning.study.folder import finished_session
-    from learning.study.live import LiveSession
+    from learning.study.live import LiveOptions, LiveSession
     from learning.study.participants import method_order, open_study, register_participant, write_study_results
     from twin.teleop.episode_status import StatusScreen
     from twin.teleop.realtime import stop_on_signals
@@ -102,14 +102,15 @@ def _run_parts(args: argparse.Namespace, config, out: Path, name: str, number: i
                 if finished_session(folder, session) is not None:
                     continue
                 screen.say(f"part {part} of {len(order)}: take a break if you like; the next part starts when you are ready")
-                live = LiveSession(
-                    session, folder, human, keys=keys, screen=screen, viewer_factory=viewer_factory,
-                    extra={"participant": name, "input": input_name(args.human), "order": list(order), "part": part},
-                )
+                extra = {"participant": name, "input": input_name(args.human), "order": list(order), "part": part}
+                options = LiveOptions(keys=keys, screen=screen, viewer_factory=viewer_factory, extra=extra)
+                live = LiveSession(session, folder, human, options)
                 result = live.run()
                 if not result.finished:
                     write_study_results(out, config)
-                    screen.say(f"paused in part {part} of {len(order)}; the same command continues; wrote {out}")
+                    why = f": {result.reason}" if result.reason else ""
+                    screen.say(f"paused in part {part} of {len(order)}{why}; the same command continues; wrote {out}")
+                    exit_as_signalled(result)
                     return 0
     report = write_study_results(out, config)
     print((out / "table.md").read_text(), end="")

@@ -66,7 +66,7 @@ class EpisodeStatus:
         elif self.phase == "keep":
             line = f"the input was lost in {where}: {KEEP_KEYS}"
         elif self.phase == "paused":
-            line = f"paused after {where}; the session continues from its folder"
+            line = f"paused at {where}; the session continues from its folder"
         else:
             line = "the session is finished: thank you"
         return f"{line} | {self.note}" if self.note else line
@@ -113,6 +113,15 @@ class StatusScreen:
                     self.stream.write(f"{line}\n")
                 self.stream.flush()
         self.last = text
+
+    def add_page(self, page: Callable[[str], None]) -> None:
+        """One more place the status goes from now on (a viewer's page)."""
+        self.pages.append(page)
+
+    def remove_page(self, page: Callable[[str], None]) -> None:
+        """Stops showing the status on ``page`` (one added, or given at the start)."""
+        if page in self.pages:
+            self.pages.remove(page)
 
     def say(self, line: str) -> None:
         """A line of its own (not redrawn over), e.g. what an episode did."""
