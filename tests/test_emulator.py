@@ -207,6 +207,91 @@ def test_fault_plans_parse_from_the_command_line_form() -> None:
         FaultPlan.parse(["drop=2"])
 
 
+def test_reading_faults_parse_from_the_command_line_form() -> None:
+    plan = FaultPlan.parse(["stuck=4", "jump=2:-12.5", "nan=1"])
+    assert (plan.stuck_joint, plan.jump_joint, plan.jump_deg, plan.nan_joint) == (4, 2, -12.5, 1)
+    assert FaultPlan.parse(["jump=3"]).jump_deg == 30.0
+    with pytest.raises(ConfigError, match="stuck_joint must be a joint 1-6 or None, got 7"):
+        FaultPlan.parse(["stuck=7"])
+    with pytest.raises(ConfigError, match="Fault 'nan=x'"):
+        FaultPlan.parse(["nan=x"])
+    with pytest.raises(ConfigError, match="jump_deg must be a finite nonzero angle"):
+        FaultPlan.parse(["jump=2:inf"])
+
+
+def _states_of(pc: Pc, joint: int, seconds: float) -> list[p.JointStateReply]:
+    return [f for f in pc.collect(seconds) if isinstance(f, p.JointStateReply) and f.joint == joint]
+
+
+def _drive_joint_1(pc: Pc, emulator: ArmEmulator, seconds: float) -> None:
+    """Commands joint 1 half a radian away, with the PC heartbeat, for ``seconds`` [s]."""
+    target = round(float(np.rad2deg(emulator.arm.read_state().position[0] + 0.5)), 3)
+    end = time.monotonic() + seconds
+    seq = 0
+    while time.monotonic() < end:
+        seq = (seq + 1) & 0xFF
+        pc.send(p.PcHeartbeat(seq))
+        pc.send(p.PositionCommand(1, target, seq))
+        time.sleep(0.01)
+
+
+def test_a_stuck_reading_freezes_while_the_joint_moves(pc: Pc, emulator: ArmEmulator) -> None:
+    pc.start_servo()
+    emulator.inject(stuck_joint=1)
+    _drive_joint_1(pc, emulator, 0.3)
+    frozen = {f.position_deg for f in _states_of(pc, 1, 0.05)}
+    moved = np.rad2deg(emulator.arm.read_state().position[0])
+    assert len(frozen) == 1 and abs(moved - frozen.pop()) > 1.0
+
+
+def test_a_jump_offsets_the_reading_from_the_fault_on(pc: Pc, emulator: ArmEmulator) -> None:
+    before = _states_of(pc, 2, 0.05)[-1].position_deg
+    emulator.inject(jump_joint=2, jump_deg=-20.0)
+    pc.collect(0.02)
+    after = _states_of(pc, 2, 0.05)[-1].position_deg
+    assert after == pytest.approx(before - 20.0, abs=0.01)
+
+
+def test_a_nan_reading_goes_out_saturated_and_the_emulator_keeps_running(pc: Pc, emulator: ArmEmulator) -> None:
+    emulator.inject(nan_joint=3)
+    pc.collect(0.02)
+    states = _states_of(pc, 3, 0.05)
+    assert states and all(f.saturated and f.position_deg == 4194.303 for f in states)
+    assert emulator.is_running and emulator.error is None
+
+
+def _first_state_after_first_heartbeat(pc: Pc, timeout: float = 10.0) -> float:
+    """Time from the gateway's first heartbeat to the first joint state heard [s]."""
+    first_beat, end = None, time.monotonic() + timeout
+    while time.monotonic() < end:
+        message = pc.bus.recv(timeout=0.5)
+        now = time.monotonic()
+        frame = p.decode(message) if message is not None else None
+        if isinstance(frame, p.ArmHeartbeat) and first_beat is None:
+            first_beat = now
+        elif isinstance(frame, p.JointStateReply) and first_beat is not None:
+            return now - first_beat
+    raise AssertionError("no heartbeat and state heard")
+
+
+def test_a_delay_given_from_the_start_delays_even_the_first_frame(channel: str, pc: Pc) -> None:
+    config = EmulatorConfig(faults=FaultPlan(delay=0.15))
+    with ArmEmulator({"interface": "virtual", "channel": channel}, config):
+        assert _first_state_after_first_heartbeat(pc) >= 0.13
+    with ArmEmulator({"interface": "virtual", "channel": channel}):
+        assert _first_state_after_first_heartbeat(pc) < 0.05
+
+
+def test_twin_emulate_arm_delays_from_the_first_frame(channel: str, pc: Pc) -> None:
+    import concurrent.futures
+
+    argv = ("--can-interface", "virtual", "--can-channel", channel, "--duration", "0.6", "--fault", "delay=0.2")
+    with concurrent.futures.ThreadPoolExecutor(1) as pool:
+        late = pool.submit(_first_state_after_first_heartbeat, pc)
+        assert _twin_emulate_arm(*argv) == 0
+        assert late.result() >= 0.18
+
+
 def _twin_emulate_arm(*argv: str) -> int:
     """Runs ``twin emulate-arm ARGV`` as the console script does."""
     return cli.main(["emulate-arm", *argv])

@@ -61,7 +61,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--fault", action="append", default=[], metavar="KEY=VALUE",
         help=f"inject a fault (each key once): drop=RATE (0..1), delay=SECONDS (0..{MAX_FAULT_DELAY:g}), "
-        "corrupt=RATE (0..1), actuator=JOINT[:CODE] (joint 1-6, CODE the error bits of robots/mico/PROTOCOL.md), bus-gone[=yes|no]",
+        "corrupt=RATE (0..1), actuator=JOINT[:CODE] (joint 1-6, CODE the error bits of robots/mico/PROTOCOL.md), bus-gone[=yes|no], "
+        "stuck=JOINT (its reading freezes), jump=JOINT[:DEG] (its reading jumps, default 30 deg), nan=JOINT (its reading is NaN)",
     )
     p.add_argument(
         "--fault-after", type=non_negative_float, default=0.0,
@@ -93,7 +94,10 @@ def main(args: argparse.Namespace) -> int:
     from robots.mico.emulator import ArmEmulator
 
     faults = FaultPlan.parse(args.fault)
-    emulation = EmulatorConfig(seed=args.seed, realtime=args.realtime)
+    # Faults from the start are the emulator's from its first frame on (a delay included);
+    # injected after the loop started, the first cycle's frames would go out untouched.
+    from_start = args.fault_after == 0
+    emulation = EmulatorConfig(seed=args.seed, realtime=args.realtime, faults=faults if from_start else FaultPlan())
     favour_io_threads()  # the CAN I/O thread gets the interpreter within 1 ms
     config = bus_config(args.can_interface, args.can_channel, args.bitrate)
     if args.world is not None:
@@ -114,7 +118,7 @@ def main(args: argparse.Namespace) -> int:
         what = "the arm alone"
     start = time.monotonic()
     parent = os.getppid()
-    injected = warned = False
+    injected, warned = from_start, False
     running = world if world is not None else emulator
     signal.signal(signal.SIGTERM, _interrupt)  # `kill` stops it as Ctrl-C does
     try:

@@ -12,6 +12,8 @@ from __future__ import annotations
 import dataclasses
 from typing import Any, Sequence
 
+import numpy as np
+
 from robots.mico import protocol as p
 from robots.mico.bus import bus_config
 from robots.mico.errors import ConfigError, UnknownNameError, check_positive
@@ -61,10 +63,18 @@ class CanArmConfig:
         return bus_config(self.interface, self.channel, self.bitrate, **self.bus_kwargs)
 
 
-FAULT_KEYS: tuple[str, ...] = ("drop", "delay", "corrupt", "actuator", "bus-gone")
+FAULT_KEYS: tuple[str, ...] = ("drop", "delay", "corrupt", "actuator", "bus-gone", "stuck", "jump", "nan")
 _YES, _NO = ("", "1", "true", "yes"), ("0", "false", "no")
 # The longest injected delay [s]: a minute is far past every timeout of PROTOCOL.md.
 MAX_FAULT_DELAY = 60.0
+# A reading's default jump [deg]: far more than one 10 ms cycle of the 48 deg/s limit allows.
+DEFAULT_JUMP_DEG = 30.0
+
+
+def _joint_and_rest(value: str) -> tuple[int, str]:
+    """``JOINT[:REST]`` as the joint number and the text after the colon ('' if none)."""
+    joint, _, rest = value.partition(":")
+    return int(joint), rest
 
 
 @dataclasses.dataclass(frozen=True)
@@ -79,6 +89,13 @@ class FaultPlan:
             or None. Cleared by a ClearFault frame.
         fault_code: :class:`~robots.mico.protocol.ErrorCode` bits of that fault.
         bus_gone: The gateway leaves the bus for good.
+        stuck_joint: Joint number 1-6 whose readings freeze where they are when the fault
+            begins (the joint itself still moves), or None.
+        jump_joint: Joint number 1-6 whose position reading is off by ``jump_deg`` from
+            the fault on, or None.
+        jump_deg: The jump of ``jump_joint``'s reading [deg].
+        nan_joint: Joint number 1-6 whose position reading is NaN (the gateway sends it as
+            a saturated reading: the wire has no NaN), or None.
     """
 
     drop_rate: float = 0.0
@@ -87,6 +104,10 @@ class FaultPlan:
     actuator_fault: int | None = None
     fault_code: int = p.ErrorCode.OVERCURRENT
     bus_gone: bool = False
+    stuck_joint: int | None = None
+    jump_joint: int | None = None
+    jump_deg: float = DEFAULT_JUMP_DEG
+    nan_joint: int | None = None
 
     def __post_init__(self) -> None:
         for name in ("drop_rate", "corrupt_rate"):
@@ -94,10 +115,12 @@ class FaultPlan:
                 raise ConfigError(f"{name} must be in [0, 1], got {getattr(self, name)}.")
         if not 0.0 <= self.delay <= MAX_FAULT_DELAY:
             raise ConfigError(f"delay must be a number in 0..{MAX_FAULT_DELAY:g} [s], got {self.delay}.")
-        if self.actuator_fault is not None and self.actuator_fault not in range(1, 7):
-            raise ConfigError(
-                f"actuator_fault must be a joint 1-6 or None, got {self.actuator_fault}."
-            )
+        for name in ("actuator_fault", "stuck_joint", "jump_joint", "nan_joint"):
+            joint = getattr(self, name)
+            if joint is not None and joint not in range(1, 7):
+                raise ConfigError(f"{name} must be a joint 1-6 or None, got {joint}.")
+        if not (np.isfinite(self.jump_deg) and self.jump_deg != 0.0):
+            raise ConfigError(f"jump_deg must be a finite nonzero angle [deg], got {self.jump_deg}.")
         known = sum(p.ErrorCode)
         if not (isinstance(self.fault_code, int) and 0 < self.fault_code and not self.fault_code & ~known):
             valid = ", ".join(f"{code.value:#06x} {code.name.lower()}" for code in p.ErrorCode)
@@ -110,8 +133,8 @@ class FaultPlan:
     def parse(cls, specs: Sequence[str]) -> "FaultPlan":
         """Builds a plan from ``KEY=VALUE`` strings, as ``twin emulate-arm --fault`` takes.
 
-        Keys: ``drop=RATE``, ``delay=SECONDS``, ``corrupt=RATE``, ``actuator=JOINT[:CODE]``
-        and ``bus-gone``.
+        Keys: ``drop=RATE``, ``delay=SECONDS``, ``corrupt=RATE``, ``actuator=JOINT[:CODE]``,
+        ``bus-gone``, ``stuck=JOINT``, ``jump=JOINT[:DEG]`` and ``nan=JOINT``.
 
         Raises:
             UnknownNameError: For a key not in :data:`FAULT_KEYS`.
@@ -132,8 +155,7 @@ class FaultPlan:
                 elif key == "corrupt":
                     fields["corrupt_rate"] = float(value)
                 elif key == "actuator":
-                    joint, _, code = value.partition(":")
-                    fields["actuator_fault"] = int(joint)
+                    fields["actuator_fault"], code = _joint_and_rest(value)
                     if code:
                         fields["fault_code"] = int(code, 0)
                 elif key == "bus-gone":
@@ -142,6 +164,14 @@ class FaultPlan:
                             f"Fault {spec!r}: bus-gone takes no value or one of {', '.join(_YES[1:] + _NO)}."
                         )
                     fields["bus_gone"] = value.lower() in _YES
+                elif key == "stuck":
+                    fields["stuck_joint"] = int(value)
+                elif key == "jump":
+                    fields["jump_joint"], jump = _joint_and_rest(value)
+                    if jump:
+                        fields["jump_deg"] = float(jump)
+                elif key == "nan":
+                    fields["nan_joint"] = int(value)
                 else:
                     raise UnknownNameError("fault", key, FAULT_KEYS)
             except ValueError as exc:

@@ -11,8 +11,8 @@ holds where it is (watchdog); without a PC heartbeat for 0.5 s it stops the serv
 exception stops the loop with the servos off; it is kept in :attr:`ArmEmulator.error`.
 
 Faults are injected with :class:`FaultPlan` between the gateway and the actuators: frames
-from the joints are dropped, delayed or corrupted, a joint reports an error; the gateway's
-own heartbeat is untouched. ``bus_gone`` takes the gateway off the bus (its ``can.Bus`` is
+from the joints are dropped, delayed or corrupted, a joint reports an error, a joint's
+reading freezes, jumps or is NaN; the gateway's own heartbeat is untouched. ``bus_gone`` takes the gateway off the bus (its ``can.Bus`` is
 shut down; nothing is sent or answered any more) and the servos stop.
 """
 
@@ -107,6 +107,7 @@ class ArmEmulator:
         self._thread: threading.Thread | None = None
         self._running = False
         self._delayed: list[tuple[float, int, can.Message]] = []
+        self._stuck: dict[int, tuple[float, float]] = {}  # frozen readings [deg, deg/s]
         self._order = itertools.count()
         # Arm state; written by the emulator's thread only.
         self.servo_on = False
@@ -237,14 +238,32 @@ class ArmEmulator:
         """Joint ``joint``'s state frame, its readings saturated to the wire's ranges."""
         state = state if state is not None else self.arm.read_state()
         i = joint - 1
-        frame = p.JointStateReply(
-            joint,
-            float(np.rad2deg(state.position[i])),
-            float(np.rad2deg(state.velocity[i])),
-            float(state.torque[i]),
-        ).clamped()
+        position_deg, velocity_deg_s = self._reading(
+            joint, float(np.rad2deg(state.position[i])), float(np.rad2deg(state.velocity[i]))
+        )
+        frame = p.JointStateReply(joint, position_deg, velocity_deg_s, float(state.torque[i])).clamped()
         self.saturated_frames += frame.saturated
         return frame
+
+    def _reading(self, joint: int, position_deg: float, velocity_deg_s: float) -> tuple[float, float]:
+        """Joint ``joint``'s position [deg] and velocity [deg/s] as its faulty sensor gives them.
+
+        A frozen reading keeps the values of the first cycle the fault is on. The wire has
+        no NaN: a NaN position is sent as the range's end, saturated, as a gateway that
+        cannot encode its actuator's reading would.
+        """
+        faults = self.faults
+        if faults.stuck_joint != joint:
+            self._stuck.pop(joint, None)
+        elif joint in self._stuck:
+            return self._stuck[joint]
+        else:
+            self._stuck[joint] = (position_deg, velocity_deg_s)
+        if faults.jump_joint == joint:
+            position_deg += faults.jump_deg
+        if faults.nan_joint == joint:
+            position_deg = np.inf
+        return position_deg, velocity_deg_s
 
     def _servo_off(self) -> None:
         self.servo_on = False
