@@ -5,6 +5,7 @@ from __future__ import annotations
 import collections
 import dataclasses
 import os
+import re
 import signal
 import threading
 import time
@@ -31,9 +32,15 @@ from robots.mico.errors import (
     MicoError,
     NoSafeTarget,
     NotConnectedError,
+    LinkTooSlow,
     ProtocolError,
     ReadingSaturated,
+    TrackingError,
+    UntrustedReading,
 )
+from robots.mico.can_checks import JointReadingGuard, LatencyWatch, braking_target, ramp_targets
+from robots.mico.config import FaultPlan
+from robots.mico.limits import ACCELERATION_LIMIT
 
 pytestmark = pytest.mark.timeout(15)
 
@@ -46,7 +53,25 @@ class Spy:
     def __init__(self, channel: str) -> None:
         self.bus = can.Bus(interface="virtual", channel=channel)
         self.messages: list[can.Message] = []
-        self.notifier = can.Notifier(self.bus, [self.messages.append], timeout=0.01)
+        self.heard_at: list[float] = []  # monotonic time each message was heard [s]
+        self.notifier = can.Notifier(self.bus, [self._hear], timeout=0.01)
+
+    def _hear(self, message: can.Message) -> None:
+        self.heard_at.append(time.monotonic())
+        self.messages.append(message)
+
+    def commands_after(self, t: float) -> list[p.PositionCommand]:
+        """The position commands heard after ``t`` [s] (monotonic)."""
+        pairs = list(zip(list(self.heard_at), list(self.messages)))
+        frames = [_decode_or_none(m) for heard, m in pairs if heard > t]
+        return [f for f in frames if isinstance(f, p.PositionCommand)]
+
+    def wait_for_stop(self, seconds: float = 0.6) -> bool:
+        """Whether StopServo is heard within ``seconds`` (the end of a stop's ramp)."""
+        end = time.monotonic() + seconds
+        while not self.frames(p.StopServo) and time.monotonic() < end:
+            time.sleep(0.005)
+        return bool(self.frames(p.StopServo))
 
     def frames(self, frame_type: type[p.Frame]) -> list[p.Frame]:
         frames = [_decode_or_none(m) for m in list(self.messages)]
@@ -110,12 +135,14 @@ def _drive_until_error(arm: CanMico, seconds: float = 1.0) -> MicoError:
     return info.value
 
 
-def _assert_safe(spy: Spy) -> int:
-    """Every position command on the bus is inside the ranges and one speed step from a
-    position the arm reported just before it. Returns how many were checked."""
+def _assert_safe(spy: Spy, until: float | None = None) -> int:
+    """Every position command on the bus (heard before ``until`` [s], monotonic: a stop's
+    ramp after it is judged by :func:`_assert_a_ramp`) is inside the ranges and one speed
+    step from a position the arm reported just before it. Returns how many were checked."""
     recent = [collections.deque(maxlen=10) for _ in range(6)]
     checked = 0
-    for message in list(spy.messages):
+    pairs = list(zip(list(spy.heard_at), list(spy.messages)))
+    for message in [m for heard, m in pairs if until is None or heard <= until]:
         frame = _decode_or_none(message)
         if isinstance(frame, p.JointStateReply):
             recent[frame.joint - 1].append(np.deg2rad(frame.position_deg))
@@ -126,6 +153,13 @@ def _assert_safe(spy: Spy) -> int:
             assert any(abs(q - reported) <= step for reported in recent[i]), (frame, recent[i])
             checked += 1
     return checked
+
+
+def _assert_a_ramp(commands: list[p.PositionCommand]) -> None:
+    """The commands heard, one row per cycle of six, are a stop's ramp and nothing beyond."""
+    rows = [np.deg2rad([c.position_deg for c in commands if c.joint == joint]) for joint in range(1, 7)]
+    n = min(len(r) for r in rows)
+    assert_only_a_ramp(np.array([r[:n] for r in rows]).T.reshape(n, 6), DT)
 
 
 def test_connect_starts_the_servos_and_reads_the_first_state(
@@ -194,10 +228,11 @@ def test_every_fault_raises_its_error_and_stops_the_arm(
     assert type(raised) is error, raised
     with pytest.raises(error):  # it stays raised
         arm.read_state()
-    time.sleep(0.02)
-    assert spy.frames(p.StopServo), "no stop frame was sent"
-    assert not emulator.servo_on
-    assert _assert_safe(spy) > 0
+    assert spy.wait_for_stop(), "no stop frame was sent"
+    assert _within(0.05, lambda: not emulator.servo_on)
+    stopped = arm._link.stopped_at
+    assert _assert_safe(spy, until=stopped) > 0
+    _assert_a_ramp(spy.commands_after(stopped + 0.002))
 
 
 def _reading(field: str, joint: int, value: float):
@@ -219,7 +254,7 @@ def _reading(field: str, joint: int, value: float):
         (_reading("torque", 2, 3691.27), None),
         (_reading("position", 6, np.deg2rad(9000.0)), ReadingSaturated),
         (_reading("position", 1, -np.inf), ReadingSaturated),
-        (_reading("position", 2, np.deg2rad(400.0)), NoSafeTarget),  # in the wire, out of the range
+        (_reading("position", 2, np.deg2rad(400.0)), UntrustedReading),  # in the wire, out of the range
     ],
     ids=["velocity", "velocity-inf", "torque", "position", "position-inf", "position-out-of-range"],
 )
@@ -234,9 +269,8 @@ def test_readings_beyond_every_range_are_counted_or_stop_the_arm_and_nothing_uns
         assert arm.saturated_readings.sum() >= 20
     else:
         assert type(_drive_until_error(arm)) is error
-        time.sleep(0.02)
-        assert spy.frames(p.StopServo), "no stop frame was sent"
-        assert not emulator.servo_on
+        assert spy.wait_for_stop(), "no stop frame was sent"
+        assert _within(0.05, lambda: not emulator.servo_on)
     assert emulator.is_running and emulator.error is None
     assert _assert_safe(spy) > 0
 
@@ -356,9 +390,11 @@ def test_stop_from_a_signal_handler_ends_a_send_loop(
     finally:
         signal.signal(signal.SIGUSR1, previous)
     assert handler_seconds and handler_seconds[0] < 0.05
+    stopped = time.monotonic()
+    assert spy.wait_for_stop() and _within(0.05, lambda: not emulator.servo_on)
+    _assert_a_ramp(spy.commands_after(stopped))
     sent = len(spy.frames(p.PositionCommand))
     time.sleep(0.03)
-    assert spy.frames(p.StopServo) and not emulator.servo_on
     assert len(spy.frames(p.PositionCommand)) == sent
     assert arm.read_state().position.shape == (6,)  # feedback still flows
 
@@ -409,3 +445,125 @@ def test_the_pc_heartbeat_keeps_the_servos_on_while_idle(channel: str) -> None:
             time.sleep(0.4)
             arm.read_state()
             assert emulator.servo_on and not emulator.pc_lost
+
+
+# The emulator's reading faults and a slow link: each stops the arm with its error, and what
+# the arm receives after the fault is detected is the stopping ramp and nothing else.
+
+
+def _received_after(emulator: ArmEmulator, t: float) -> np.ndarray:
+    """The targets [rad] the emulator took after ``t`` [s], one row per cycle of six."""
+    rows: dict[int, list[float]] = {joint: [] for joint in range(1, 7)}
+    for arrival, joint, target_deg in list(emulator.received):
+        if arrival > t:
+            rows[joint].append(np.deg2rad(target_deg))
+    n = min(len(r) for r in rows.values())
+    return np.array([rows[joint][:n] for joint in range(1, 7)]).T.reshape(n, 6)
+
+
+def assert_only_a_ramp(targets: np.ndarray, dt: float) -> None:
+    """Per joint: never faster than the last step, slowing at most at the acceleration
+    limit, never turning back, and no farther than a stop from full speed goes."""
+    steps = np.diff(targets, axis=0)
+    slack = 2e-5  # the wire's 0.001 deg grid
+    assert np.all(np.abs(steps[1:]) <= np.abs(steps[:-1]) + slack), steps
+    assert np.all(np.abs(np.diff(np.abs(steps), axis=0)) <= ACCELERATION_LIMIT * dt**2 + slack), steps
+    assert np.all(steps * steps[:1] >= -slack**2), "a joint turned back"
+    travel = VELOCITY_LIMIT**2 / (2 * ACCELERATION_LIMIT) + 2 * VELOCITY_LIMIT * dt
+    assert np.all(np.ptp(targets, axis=0) <= travel) if len(targets) else True
+
+
+def _drive_to_until_error(arm: CanMico, goal: np.ndarray, seconds: float = 3.0) -> MicoError:
+    end = time.monotonic() + seconds
+    with pytest.raises(MicoError) as info:
+        while time.monotonic() < end:
+            arm.send_targets(goal)
+            time.sleep(DT)
+    return info.value
+
+
+@pytest.mark.parametrize(
+    "fault, error, message",
+    [
+        ({"stuck_joint": 1}, TrackingError, "joint_1's reading has not changed for .* a frozen reading"),
+        ({"jump_joint": 2, "jump_deg": 25.0}, UntrustedReading, "joint_2 read .* from its reading"),
+        ({"jump_joint": 5, "jump_deg": -25.0}, UntrustedReading, "joint_5 read .* from its reading"),
+        ({"nan_joint": 3}, ReadingSaturated, "joint_3's position reading saturated"),
+    ],
+    ids=["stuck", "jump", "jump-continuous", "nan"],
+)
+def test_a_reading_fault_in_motion_stops_the_arm_with_only_a_ramp_after_it(
+    arm: CanMico, emulator: ArmEmulator, fault: dict, error: type[MicoError], message: str
+) -> None:
+    goal = arm.read_state().position + np.array([0.6, -0.3, 0.3, 0.4, -0.4, 0.4])
+    end = time.monotonic() + 0.4
+    while time.monotonic() < end:  # under way, at speed
+        arm.send_targets(goal)
+        time.sleep(DT)
+    emulator.inject(**fault)
+    raised = _drive_to_until_error(arm, goal)
+    assert type(raised) is error and len(str(raised).splitlines()) == 1
+    assert re.search(message, str(raised)), raised
+    link = arm._link
+    assert link.stopped_at is not None
+    assert _within(0.6, lambda: not emulator.servo_on), "the ramp ends in StopServo"
+    # The cycle under way when the fault was found may still arrive; after it, the ramp.
+    after = _received_after(emulator, link.stopped_at + 0.002)
+    assert_only_a_ramp(after, DT)
+
+
+def test_a_delay_from_the_first_frame_is_refused_at_connect_before_any_command(channel: str) -> None:
+    config = EmulatorConfig(faults=FaultPlan(delay=0.2))
+    with ArmEmulator({"interface": "virtual", "channel": channel}, config) as emulator:
+        arm = CanMico(CanArmConfig("virtual", channel, control_dt=DT))
+        with pytest.raises(LinkTooSlow, match=r"the ACKs of StartServo took 2\d\d ms"):
+            arm.connect()
+        assert not arm.is_connected and emulator.commands == 0
+        assert _within(0.5, lambda: not emulator.servo_on)
+
+
+def test_the_latency_is_the_quickest_of_a_window_of_round_trips() -> None:
+    watch = LatencyWatch(bound=0.05)
+    for seq in range(4):
+        watch.sent(seq, seq * 0.01)
+        assert watch.replied(seq, seq * 0.01 + 0.2) is None  # the window is not full yet
+    watch.sent(4, 0.04)
+    assert watch.replied(4, 0.04 + 0.2) == pytest.approx(0.2)
+    watch = LatencyWatch(bound=0.05)
+    for seq in range(10):
+        watch.sent(seq, seq * 0.01)
+        # one late reply among quick ones is not a slow link
+        assert watch.replied(seq, seq * 0.01 + (0.3 if seq == 7 else 0.004)) is None
+    assert watch.replied(3, 1.0) is None, "a second reply of a cycle is not counted"
+    assert watch.latencies().size == 10
+
+
+def test_each_joint_is_judged_against_its_own_last_reading() -> None:
+    guard = JointReadingGuard()
+    assert guard.check(0, 1.0, 0.0) == 1.0
+    assert guard.check(1, np.deg2rad(100.0), 0.001) == pytest.approx(np.deg2rad(100.0))
+    # joint 1 moved 0.03 rad in 50 ms: possible at 0.628 rad/s, though joint 2 was read between
+    assert guard.check(0, 1.03, 0.05) == 1.03
+    with pytest.raises(UntrustedReading, match="joint_1 read"):
+        guard.check(0, 1.03 + np.deg2rad(10.0), 0.06)
+    assert guard.check(1, np.deg2rad(100.0 + 360.0), 0.06) == pytest.approx(np.deg2rad(100.0))
+
+
+def test_a_braking_target_stops_at_the_goal_under_the_acceleration_limit() -> None:
+    q, v, goal = np.zeros(6), np.zeros(6), np.full(6, 0.3)
+    path = []
+    for _ in range(400):
+        nxt = braking_target(goal, q, DT)
+        v_new = np.clip((nxt - q) / DT, v - ACCELERATION_LIMIT * DT, v + ACCELERATION_LIMIT * DT)
+        q, v = q + v_new * DT, v_new
+        path.append(q)
+    path = np.array(path)
+    assert np.all(path <= goal + 1e-4), "no overshoot beyond a few of the wire's 0.001 deg counts"
+    np.testing.assert_allclose(path[-1], goal, atol=1e-6)
+
+
+def test_a_ramp_brings_full_speed_to_rest_within_the_limits() -> None:
+    ramp = ramp_targets(np.full(6, 3.0), VELOCITY_LIMIT, DT)
+    steps = np.diff(np.vstack([np.full(6, 3.0) - VELOCITY_LIMIT * DT, np.full(6, 3.0), ramp]), axis=0) / DT
+    assert np.all(np.diff(steps, axis=0) <= 1e-9) and np.allclose(steps[-1], 0.0)
+    assert np.all(-np.diff(steps, axis=0) <= ACCELERATION_LIMIT * DT + 1e-9)

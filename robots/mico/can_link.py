@@ -20,12 +20,26 @@ Safety rules, all before a frame leaves:
 * every target is clipped with :func:`~robots.mico.limits.clip_targets` against the last
   measured position, and rounded to the wire's 0.001 deg grid towards the allowed interval,
   so what is sent is inside the joint ranges and one ``control_dt`` step of the speed limits;
+* every target is acceleration-limited first
+  (:class:`~robots.mico.safety.AccelerationLimiter`, per joint, from a motion at rest after
+  the arm's hold);
+* every position reading is checked where it is read, in the reader thread, frame by frame
+  (:class:`~robots.mico.can_checks.JointReadingGuard`: finite, in range, no jump beyond the
+  speed limit for the time since the joint's last reading), and the commanded motion is
+  compared with the measured one at each command
+  (:class:`~robots.mico.safety.TrackingMonitor`: a frozen reading under a commanded motion);
+* the round trip of each command cycle to its reply is the link's latency
+  (:class:`~robots.mico.can_checks.LatencyWatch`): steadily beyond the feedback timeout,
+  the frames are old however regular they come, and the arm is stopped;
 * a measured position that saturated the wire's range (the joint's angle is unknown), or
   one so far out of a joint's range that no target is both in the range and one step
   away, stops the arm and raises; saturated velocity or torque readings are counted
   (:attr:`CanLink.saturated_readings`);
-* any error (feedback timeout, NACK, actuator fault, corrupt frame, bus failure) stops the
-  arm and is raised by the next call; it is raised again until ``disconnect()``.
+* any error (feedback timeout, NACK, actuator fault, corrupt frame, bus failure, an
+  untrusted reading, a tracking error, a slow link) stops the arm and is raised by the next
+  call; it is raised again until ``disconnect()``. A stop is a ramp: the reader thread sends
+  the bounded-deceleration targets of :func:`~robots.mico.can_checks.ramp_targets` from the
+  last commanded motion, one per control period, then StopServo.
 """
 
 from __future__ import annotations
@@ -41,6 +55,13 @@ from robots.mico import local_emulators
 from robots.mico import protocol as p
 from robots.mico.arm import Arm, JointState
 from robots.mico.bus import make_this_thread_realtime, open_bus
+from robots.mico.can_checks import (
+    FrozenReadingWatch,
+    JointReadingGuard,
+    LatencyWatch,
+    braking_target,
+    ramp_targets,
+)
 from robots.mico.config import CanArmConfig
 from robots.mico.errors import (
     ActuatorFault,
@@ -50,11 +71,14 @@ from robots.mico.errors import (
     EmulatorStopped,
     FeedbackTimeout,
     GatewayLost,
+    LinkTooSlow,
     MicoError,
     NoSafeTarget,
     NotConnectedError,
     ProtocolError,
     ReadingSaturated,
+    TrackingError,
+    UntrustedReading,
     check_targets,
 )
 from robots.mico.limits import (
@@ -64,6 +88,7 @@ from robots.mico.limits import (
     VELOCITY_LIMIT,
     clip_targets,
 )
+from robots.mico.safety import AccelerationLimiter, TrackingMonitor
 
 # How long stop() waits for the reader thread to put the stop frame on the bus [s].
 STOP_WAIT = 0.02
@@ -73,6 +98,12 @@ READER_POLL = 0.005
 READER_WAIT = 1.0
 # Feedback gaps kept for the statistics (the last 10 minutes of one joint at 100 Hz).
 GAPS_KEPT = 60_000
+# Time without a command after which the arm's watchdog holds it (PROTOCOL.md) [s]: the
+# next command starts a motion from rest, for the acceleration limit and the tracking.
+ARM_WATCHDOG = 0.1
+# Longest wait of disconnect() for a stop's ramp to go out [s]: the longest ramp, from the
+# 48 deg/s limit at 200 deg/s^2, is 0.24 s.
+RAMP_WAIT = 0.5
 
 
 def _names(joints: np.ndarray) -> str:
@@ -129,6 +160,7 @@ class CanLink(Arm):
         self._error: MicoError | None = None
         self._stop_requests = 0
         self._stops_sent = 0
+        self.stopped_at: float | None = None  # when the first stop or error came [s]
         self._seq = 0
         self.arm_holding = False
         self.replies = 0
@@ -136,6 +168,20 @@ class CanLink(Arm):
         self._gaps = np.zeros(GAPS_KEPT)
         self._gap_count = 0
         self._reader_beat = -np.inf  # when the reader last took in the bus and watched [s]
+        self._guard = JointReadingGuard()
+        self._tracking = TrackingMonitor()
+        self._limiter = AccelerationLimiter()
+        self._latency = LatencyWatch(self.feedback_timeout)
+        self._last_sent: np.ndarray | None = None  # the last targets sent [rad]
+        self._last_limited = np.zeros(6)  # the last point of the commanded path [rad]
+        self._travel_origin = np.zeros(6)  # where the arm was at the hold [rad]
+        self._tracked_target = np.zeros(6)  # the last target sent, or that position [rad]
+        self._frozen = FrozenReadingWatch()
+        self._changed_at = np.full(6, -np.inf)  # when each joint's reading last changed [s]
+        self._last_velocity = np.zeros(6)  # the motion they asked for [rad/s]
+        self._last_send = -np.inf  # when they left [s]
+        self._ramp: list[np.ndarray] = []  # a stop's targets still to send [rad]
+        self._next_ramp = -np.inf  # when the next of them is due [s]
 
     # Connection.
 
@@ -159,6 +205,10 @@ class CanLink(Arm):
         """Time between two state frames of a joint, as the reader took them in [s]
         (the last ``GAPS_KEPT``, all joints)."""
         return self._gaps[: min(self._gap_count, GAPS_KEPT)].copy()
+
+    def latencies(self) -> np.ndarray:
+        """Round trips of command cycles to their first reply [s] (the link's latency)."""
+        return self._latency.latencies()
 
     def connect(self) -> None:
         """Opens the bus, starts the servos and waits for the first complete state.
@@ -205,8 +255,21 @@ class CanLink(Arm):
         seq = self._next_seq()
         key = (frame_type.COMMAND, seq)
         self._acks[key] = set()
+        asked = time.monotonic()
         self._send(frame_type(None, seq), f"sending {frame_type.__name__}")
         self._wait(lambda: len(self._acks[key]) == 6, f"the ACKs of {frame_type.__name__}", start)
+        took = time.monotonic() - asked
+        if took > self.feedback_timeout:
+            raise self._too_slow(f"the ACKs of {frame_type.__name__} took {took * 1e3:.0f} ms")
+
+    def _too_slow(self, what: str) -> LinkTooSlow:
+        error = LinkTooSlow(
+            f"{what}: the arm's answers come {self.feedback_timeout * 1e3:.0f} ms late or later "
+            "(a delay on the link or in the gateway; each frame is old when it arrives); the arm "
+            "was stopped."
+        )
+        self._fail(error)
+        return error
 
     def _wait(self, done: Callable[[], bool], what: str, start: float) -> None:
         """Polls until ``done()``, an error, or ``connect_timeout`` after ``start``."""
@@ -228,6 +291,9 @@ class CanLink(Arm):
         if self._bus is None:
             return
         self.stop()
+        deadline = time.monotonic() + RAMP_WAIT
+        while (self._ramp or self._stops_sent < self._stop_requests) and self._reader_alive() and time.monotonic() < deadline:
+            time.sleep(0.001)
         self._running = False
         if self._reader is not None and self._reader is not threading.current_thread():
             self._reader.join(timeout=1.0)
@@ -278,17 +344,53 @@ class CanLink(Arm):
             raise ArmStopped(
                 "CanMico was stopped; disconnect() and connect() again to send targets."
             )
+        now = time.monotonic()
         with self._lock:
             q_measured = np.deg2rad(self._position_deg)
-        q_clipped = clip_targets(q_target, q_measured, self.control_dt)
+        if now - self._last_send > ARM_WATCHDOG:  # the arm holds: a motion from rest
+            self._limiter.reset()
+            self._tracking.reset()
+            self._frozen.reset()
+            self._last_limited = self._travel_origin = self._tracked_target = q_measured
+        # The acceleration-limited path towards the goal, in the ranges; the clip to one
+        # speed step of the reading comes after it, so a reading that stops moving (frozen)
+        # leaves the path running ahead of it.
+        q_goal = q_target.clip(JOINT_LOWER, JOINT_UPPER)
+        q_braking = braking_target(q_goal, self._last_limited, self.control_dt)
+        q_limited = self._limiter.limit_target(q_braking, q_measured, self.control_dt)
+        try:
+            self._track(q_measured, now)
+            self._frozen.check(q_limited - q_measured, self._changed_at.copy(), now)
+        except TrackingError as exc:
+            self._fail(exc)
+            raise
+        self._last_limited = q_limited
+        q_clipped = clip_targets(q_limited, q_measured, self.control_dt)
         counts = self._wire_counts(q_clipped, q_measured)
+        q_sent = np.deg2rad(counts / p.POSITION_PER_DEG)
+        self._tracked_target = q_sent
         seq = self._next_seq()
+        self._latency.sent(seq, now)
         for i, count in enumerate(counts):
             if self._stop_requests:  # an error of the reader, or stop() from a signal handler
                 raise self._error or ArmStopped("CanMico was stopped while sending targets.")
             frame = p.PositionCommand(i + 1, count / p.POSITION_PER_DEG, seq)
             self._send(frame, "sending a position command")
-        return np.deg2rad(counts / p.POSITION_PER_DEG)
+        held = self._last_sent is None or now - self._last_send > ARM_WATCHDOG
+        self._last_velocity = np.zeros(6) if held else (q_sent - self._last_sent) / self.control_dt
+        self._last_sent, self._last_send = q_sent, now
+        return q_sent
+
+    def _track(self, q_measured: np.ndarray, now: float) -> None:
+        """Compares the measured motion since the hold with the motion the targets sent
+        asked for: the arm should be at the last target by now, give or take its lag.
+
+        The monitor is shown the reading less the targets' travel, with no motion of its
+        own: its error is then the targets' travel minus the measured one, however unevenly
+        this process calls (a busy learner), so lag stays lag and is never counted twice.
+        """
+        travel = self._tracked_target - self._travel_origin
+        self._tracking.update(np.zeros(6), q_measured - travel, now)
 
     def _wire_counts(self, q_clipped: np.ndarray, q_measured: np.ndarray) -> np.ndarray:
         """Rounds clipped targets to the wire's counts, never outside the allowed interval.
@@ -316,21 +418,65 @@ class CanLink(Arm):
         """Stops the servos: the arm holds where it is. Works in any state.
 
         Safe in a signal handler: it takes no lock. It raises a flag that
-        :meth:`send_targets` honours at once, and the reader thread sends StopServo to all
-        joints; it waits at most 20 ms for that frame to leave.
+        :meth:`send_targets` honours at once, and the reader thread starts the stop: the
+        ramp of the last commanded motion to rest, then StopServo to all joints (at once
+        when the arm is at rest); it waits at most 20 ms for the stop to begin. Without a
+        reader thread StopServo goes out at once.
         """
+        self._note_stop()
         self._stop_requests += 1
         reader = self._reader
-        if reader is None or not reader.is_alive() or reader is threading.current_thread():
+        if reader is threading.current_thread():
+            self._begin_stop()
+            return
+        if reader is None or not reader.is_alive():
             self._send_stop()
             return
         deadline = time.monotonic() + STOP_WAIT
         while self._stops_sent < self._stop_requests and time.monotonic() < deadline:
             time.sleep(0.0005)
 
+    def _note_stop(self) -> None:
+        if self.stopped_at is None:
+            self.stopped_at = time.monotonic()
+
+    def _begin_stop(self) -> None:
+        """In the reader thread: starts the stop's ramp from the last commanded motion, or,
+        with the arm at rest (or held by its watchdog), sends StopServo at once."""
+        requests = self._stop_requests
+        if self._ramp:  # a stop under way goes on
+            self._stops_sent = requests
+            return
+        moving = self._last_sent is not None and time.monotonic() - self._last_send <= ARM_WATCHDOG
+        if moving and np.any(self._last_velocity):
+            self._ramp = list(ramp_targets(self._last_sent, self._last_velocity, self.control_dt))
+            self._next_ramp = -np.inf
+            self._stops_sent = requests
+            self._send_ramp_point(time.monotonic())
+        else:
+            self._send_stop()
+
+    def _send_ramp_point(self, now: float) -> None:
+        """Sends the ramp's next targets once due; after its last, StopServo."""
+        if now < self._next_ramp:
+            return
+        bus, q = self._bus, self._ramp.pop(0)
+        self._next_ramp = now + self.control_dt
+        per_rad = np.rad2deg(1.0) * p.POSITION_PER_DEG
+        counts = np.clip(np.round(q * per_rad), np.ceil(JOINT_LOWER * per_rad), np.floor(JOINT_UPPER * per_rad))
+        seq = self._next_seq()
+        try:
+            for i, count in enumerate(counts):
+                bus.send(p.encode(p.PositionCommand(i + 1, count / p.POSITION_PER_DEG, seq)), timeout=self.feedback_timeout)
+        except (can.CanError, OSError):
+            self._ramp = []  # the bus is failing: no ramp can reach the arm
+        if not self._ramp:
+            self._send_stop()
+
     def _send_stop(self) -> None:
         """Puts StopServo to all joints on the bus, best effort."""
         requests, bus = self._stop_requests, self._bus
+        self._ramp = []
         if bus is None:
             return
         try:
@@ -384,9 +530,10 @@ class CanLink(Arm):
         """Records the first error of the connection and stops the arm."""
         if self._error is None:
             self._error = error
+        self._note_stop()
         self._stop_requests += 1
         if self._reader is threading.current_thread():
-            self._send_stop()
+            self._begin_stop()
 
     def _watch(self, now: float) -> None:
         """Fails if a joint's state is older than the feedback timeout."""
@@ -413,6 +560,13 @@ class CanLink(Arm):
     # The reader thread.
 
     def _read(self) -> None:
+        try:
+            self._read_loop()
+        finally:
+            if self._ramp:  # the loop ended inside a stop: its end goes out now
+                self._send_stop()
+
+    def _read_loop(self) -> None:
         bus = self._bus
         assert bus is not None
         if self.realtime:
@@ -421,8 +575,10 @@ class CanLink(Arm):
         counter = 1
         while self._running:
             if self._stops_sent != self._stop_requests:
-                self._send_stop()
+                self._begin_stop()
             now = time.monotonic()
+            if self._ramp:
+                self._send_ramp_point(now)
             if now >= next_heartbeat:
                 next_heartbeat = now + self.heartbeat_period
                 try:
@@ -476,8 +632,15 @@ class CanLink(Arm):
                 self._gap_count += 1
             if frame.saturated:
                 self._saturated(frame)
+            try:
+                position_deg = np.rad2deg(self._guard.check(i, np.deg2rad(frame.position_deg), now))
+            except UntrustedReading as exc:
+                self._fail(exc)
+                return
+            if position_deg != self._position_deg[i]:
+                self._changed_at[i] = now
             with self._lock:
-                self._position_deg[i] = frame.position_deg
+                self._position_deg[i] = position_deg
                 self._velocity_deg_s[i] = frame.velocity_deg_s
                 self._torque_nm[i] = frame.torque_nm
                 self._rx_time[i] = now
@@ -502,6 +665,9 @@ class CanLink(Arm):
             self._nack(frame)
         elif isinstance(frame, p.PositionCommandReply):
             self.replies += 1
+            late = self._latency.replied(frame.seq, now)
+            if late is not None:
+                self._too_slow(f"the quickest of the last position commands' replies took {late * 1e3:.0f} ms")
 
     def _saturated(self, frame: p.JointStateReply) -> None:
         """Counts a saturated reading; a saturated position (the angle is unknown) fails."""

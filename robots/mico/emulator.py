@@ -42,6 +42,8 @@ from robots.pacing import Clock, Pacer
 
 # Own frames remembered to tell their loopback from another arm's: a second of frames.
 _OWN_FRAMES_KEPT = 1000
+# Position commands remembered (ten minutes of six joints at 100 Hz).
+RECEIVED_KEPT = 360_000
 
 
 def load_arm_physics() -> dm_mujoco.Physics:
@@ -74,6 +76,9 @@ class ArmEmulator:
             servos go off); it is kept here, never lost.
         saturated_frames: State frames sent with a reading clamped to the wire's range.
         longest_cycle_gap: Longest time between two cycles' state frames [s] (10 ms due).
+        received: The position commands taken while the servos were on, oldest first:
+            (arrival [s] on the emulator's clock, joint 1-6, target [deg]); what the arm was
+            asked to do, for a test to judge.
     """
 
     def __init__(
@@ -120,6 +125,7 @@ class ArmEmulator:
         self.rejected_frames = 0
         self.saturated_frames = 0
         self.longest_cycle_gap = 0.0
+        self.received: collections.deque[tuple[float, int, float]] = collections.deque(maxlen=RECEIVED_KEPT)
         # Arm frames heard that this emulator did not send (UDP multicast loops its own
         # back; the virtual bus does not): another arm answers on the channel.
         self.frames_sent = 0
@@ -325,6 +331,7 @@ class ArmEmulator:
         clipped = target != np.deg2rad(frame.position_deg)
         self.q_target[i] = target
         self.commands += 1
+        self.received.append((now, frame.joint, frame.position_deg))
         self._last_command = now
         if self.holding:
             self.holding = False

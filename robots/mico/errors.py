@@ -59,6 +59,11 @@ class FeedbackTimeout(MicoError, TimeoutError):
     """No complete joint state within the feedback timeout; the arm was stopped."""
 
 
+class LinkTooSlow(MicoError, TimeoutError):
+    """The arm's answers come back later than the bound: each frame arrives, but old (a
+    steady delay the feedback gaps do not show); the arm was stopped."""
+
+
 def connection_hint(interface: str, channel: str, bitrate: int) -> str:
     """What to check when the bus on ``interface`` fails; the wiring only for real buses."""
     if interface == "virtual":
