@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import argparse
 
-from cli.commands.common import int_in_range, make_viewer, viewing
+from cli.commands.common import finite_float, int_in_range, make_viewer, viewing
 from robots.mico.bus import MAX_BITRATE, MIN_BITRATE
 from twin.errors import TwinError
 from twin.policies import make_policy
@@ -13,10 +13,15 @@ from twin.recording import open_recording_folder
 from twin.task import CONTROL_TIMESTEP
 
 
+# The start move's share of the joints' limits: more than none, at most all of them.
+approach_share = finite_float("a share in (0, 1]", lambda value: 0 < value <= 1)
+
+
 def add_hardware_arguments(parser: argparse.ArgumentParser) -> None:
     """The hardware options of ``twin run`` and ``twin train``: ``--backend``, the CAN bus,
     Kinova's SDK, the emulated setup, the camera and the I/O's priority."""
     from robots.mico.kinova.sdk import DEFAULT_LIBRARY
+    from twin.hardware.approach import DEFAULT_SPEED_FRACTION
 
     hw = parser.add_argument_group("hardware (--backend can|kinova)")
     hw.add_argument(
@@ -47,6 +52,14 @@ def add_hardware_arguments(parser: argparse.ArgumentParser) -> None:
         help="also run the CAN I/O (only it) at real-time priority (SCHED_FIFO 10) where allowed (root or CAP_SYS_NICE; default: on); the I/O runs in a process of its own either way",
     )
     hw.add_argument("--calibration", metavar="FILE", help="camera calibration JSON (twin calibrate-camera); 'sim' knows its own")
+    hw.add_argument(
+        "--approach", action="store_true",
+        help="move the arm to the grip pose at the start without asking (default: print each joint's travel and wait for Enter)",
+    )
+    hw.add_argument(
+        "--approach-speed", type=approach_share, default=DEFAULT_SPEED_FRACTION, metavar="FRACTION",
+        help=f"share of the joints' speed and acceleration limits for that move, in (0, 1] (default: {DEFAULT_SPEED_FRACTION:g})",
+    )
 
 
 BACKENDS = ("sim", "can", "kinova")
@@ -109,15 +122,17 @@ def hardware_config(
     from robots.mico.kinova import KinovaArmConfig
     from twin.hardware.emulator_process import STAND_IN_FEEDBACK_TIMEOUT, EmulatedWorld, emulated_bus
     from twin.camera.calibration import CameraCalibration
+    from twin.hardware.approach import StartConfig
     from twin.hardware.run import HardwareConfig
 
     check_args(args)
+    start = StartConfig(ask=not args.approach, speed_fraction=args.approach_speed)
     steps = steps if steps is not None else args.steps
     # A bad calibration file ends the run here, before any bus, process or arm is opened.
     calibration = CameraCalibration.load(args.calibration) if args.calibration else None
     if args.backend == "kinova":
         arm = KinovaArmConfig(args.kinova_lib, args.kinova_serial, control_dt=control_timestep)
-        return HardwareConfig(args.board, arm, args.camera, calibration, seed=args.seed, steps=steps)
+        return HardwareConfig(args.board, arm, args.camera, calibration, seed=args.seed, steps=steps, start=start)
     world = None
     interface, channel = args.can_interface, args.can_channel
     if args.emulate_arm:
@@ -132,7 +147,7 @@ def hardware_config(
     )
     return HardwareConfig(
         board=args.board, arm=arm, camera=args.camera,
-        calibration=calibration, world=world, seed=args.seed, steps=steps,
+        calibration=calibration, world=world, seed=args.seed, steps=steps, start=start,
     )
 
 

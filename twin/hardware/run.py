@@ -27,6 +27,7 @@ from twin.camera.errors import CameraError
 from twin.camera.latest import LatestFrame
 from twin.camera.sources import FrameSource, open_source, parse_source
 from twin.camera.tracker import BallTracker
+from twin.hardware.approach import Approach, StartConfig, approach_grip_pose, confirm_approach
 from twin.hardware.camera_process import ProcessCamera
 from twin.hardware.emulator_process import EmulatedWorld, EmulatorProcess
 from twin.hardware.episode import Rig, level_board, run_hardware_episode
@@ -65,6 +66,7 @@ class HardwareConfig:
         world_wait: Longest wait for the stand-in world's first state [s].
         ball_wait: Longest wait for the emulated person's ball at its start [s].
         level_seconds: Time the run levels the board after an episode [s].
+        start: How the arm is brought to the grip pose before the first episode.
     """
 
     board: str
@@ -77,6 +79,7 @@ class HardwareConfig:
     world_wait: float = 15.0
     ball_wait: float = 60.0
     level_seconds: float = 1.0
+    start: StartConfig = dataclasses.field(default_factory=StartConfig)
 
     @property
     def control_timestep(self) -> float:
@@ -172,8 +175,13 @@ def _ball_ready(config: HardwareConfig, world: World | None, person_ready: Calla
 
 
 @contextlib.contextmanager
-def hardware_rig(config: HardwareConfig, person_ready: Callable[[], None] = _person_places_ball) -> Iterator[Rig]:
-    """Opens the run's parts in order (world, camera, arm) and closes them in reverse.
+def hardware_rig(
+    config: HardwareConfig,
+    person_ready: Callable[[], None] = _person_places_ball,
+    confirm: Callable[[Approach, StartConfig], None] = confirm_approach,
+) -> Iterator[Rig]:
+    """Opens the run's parts in order (world, camera, arm) and closes them in reverse; the
+    arm, once connected, is brought to the twin's grip pose (:mod:`twin.hardware.approach`).
 
     Args:
         config: The run.
@@ -181,6 +189,8 @@ def hardware_rig(config: HardwareConfig, person_ready: Callable[[], None] = _per
             placed the ball on its start mark: by default they press Enter; a live session
             asks for its own ready press before each episode instead. A stand-in world's
             ball is waited for at its start.
+        confirm: Announces the start move and returns once the person confirmed it (by
+            default Enter on the terminal, unless ``config.start.ask`` is off).
 
     Raises:
         HardwareError: A part that did not start (the world, the camera); the arm was not
@@ -202,6 +212,8 @@ def hardware_rig(config: HardwareConfig, person_ready: Callable[[], None] = _per
         if isinstance(arm, CanMico) and config.arm.realtime and not arm.is_realtime:
             print("twin: note: the CAN I/O runs at normal priority (real-time needs root or "
                   "CAP_SYS_NICE)", file=sys.stderr)
+        mirror.env.reset()  # the twin at its grip pose: where the first episode starts
+        approach_grip_pose(arm, mirror.physics.joint_positions(), config.start, config.control_timestep, confirm)
         yield Rig(arm, camera, tracker, mirror, world, _ball_ready(config, world, person_ready))
 
 
