@@ -288,3 +288,84 @@ def test_emulate_arm_on_a_channel_where_another_arm_answers_is_refused_before_an
     assert f"frames of another arm or PC heard on udp_multicast:{channel}" in err[0]
     assert "give --emulate-arm a --can-channel of its own" in err[0]
     assert not list(tmp_path.glob("episode_*"))
+
+
+@pytest.mark.slow
+@pytest.mark.timeout(240)
+def test_twin_run_against_twin_emulate_arm_with_every_frame_200_ms_late_stops_in_one_line(tmp_path):
+    channel = free_udp_channel()
+    can = ["--can-interface", "udp_multicast", "--can-channel", channel]
+    emulator = subprocess.Popen(
+        [sys.executable, "-m", "cli.main", "emulate-arm", *can, "--world", "walled", "--human", "sine",
+         "--duration", "200", "--fault", "delay=0.2"],
+        stderr=subprocess.PIPE, text=True,
+    )
+    try:
+        run = subprocess.run(
+            [sys.executable, "-m", "cli.main", "run", "--backend", "can", *can, "--camera", "sim",
+             "--board", "walled", "--steps", "60", "--record", str(tmp_path)],
+            capture_output=True, text=True, timeout=200,
+        )
+    finally:
+        emulator.send_signal(signal.SIGINT)
+        emulator_err = emulator.communicate(timeout=20)[1]
+    err = run.stderr.strip().splitlines()
+    assert run.returncode == 2 and len(err) == 1, run.stderr[-2000:]
+    assert err[0].startswith("twin run: error: ") and "ms late or later" in err[0], err[0]
+    commands = int(emulator_err.strip().splitlines()[-1].split(" cycles, ")[1].split()[0])
+    assert commands == 0, "no target reached the arm over a link 200 ms late"
+
+
+def _run_until_commanded(channel: str, tmp_path: Path, world, commands: int) -> subprocess.Popen:
+    argv = [sys.executable, "-m", "cli.main", "run", "--backend", "can", "--can-interface", "udp_multicast",
+            "--can-channel", channel, "--camera", "sim", "--board", "walled", "--steps", "2000",
+            "--record", str(tmp_path)]
+    run = subprocess.Popen(argv, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    assert _within(150.0, lambda: world.emulator.commands > commands or run.poll() is not None)
+    assert run.poll() is None, run.communicate()[1][-2000:]
+    return run
+
+
+@pytest.mark.slow
+@pytest.mark.timeout(300)
+@pytest.mark.parametrize(
+    "fault, message",
+    [
+        ({"stuck_joint": 1}, "joint_1's reading has not changed for"),
+        ({"jump_joint": 4}, "joint_4 read"),
+        ({"nan_joint": 2}, "joint_2's position reading saturated"),
+    ],
+    ids=["stuck", "jump", "nan"],
+)
+def test_a_reading_fault_mid_episode_ends_the_run_in_one_line_with_only_the_ramp_after_it(tmp_path, fault, message):
+    from robots.mico.bus import bus_config
+    from robots.mico.config import EmulatorConfig
+    from robots.mico.safety import stopping_ramp
+    from twin.hardware.world import WorldStandIn, WorldStream, world_address
+    from twin.humans import make_human
+    from twin.task import CONTROL_TIMESTEP
+
+    channel = free_udp_channel()
+    bus = bus_config("udp_multicast", channel)
+    env = twin.load("walled", seed=0, human=make_human("sine", 0, "walled"))
+    world = WorldStandIn(env, bus, "walled", EmulatorConfig(pc_timeout=600.0), stream=WorldStream(world_address(bus), "walled"))
+    world.start()
+    try:
+        run = _run_until_commanded(channel, tmp_path, world, 6 * 40)
+        world.emulator.inject(**fault)
+        injected = time.monotonic()
+        _, stderr = run.communicate(timeout=60)
+        assert run.returncode == 2, stderr[-2000:]
+        err = stderr.strip().splitlines()
+        assert len(err) == 1 and err[0].startswith("twin run: error: ") and message in err[0], err
+        assert _within(2.0, lambda: not world.emulator.servo_on), "the stop ended in StopServo"
+        # What the arm took after the fault: at most the detection time's commands, then
+        # the ramp: never more than the ramp from full speed adds to the travel.
+        late = [(t, j, q) for t, j, q in list(world.emulator.received) if t > injected]
+        allowed = {"stuck_joint": 0.2 + 0.35, "jump_joint": 0.1, "nan_joint": 0.1}[next(iter(fault))]
+        ramp_points = len(stopping_ramp(np.full(6, 0.838), dt=CONTROL_TIMESTEP))
+        cycles = len(late) / 6
+        assert cycles <= allowed / CONTROL_TIMESTEP + ramp_points + 2, (cycles, late[-12:])
+        assert read_episode(sorted(tmp_path.glob("episode_*.npz"))[0]).meta["steps_run"] > 0, "the episode is kept"
+    finally:
+        world.close()

@@ -120,7 +120,8 @@ def main(args: argparse.Namespace) -> int:
     # Checked and held before the progress bar starts: a second train into it is refused.
     with holding_folder(args.out, "Session folder"), tqdm(total=config.iterations + 1, unit="episode") as bar:
         def report(row: dict) -> None:
-            bar.set_postfix(U=f"{row['U']:.1f}", stopped=row["stopped"])
+            # An episode whose ball fell has no metrics (None): the bar says so, not a traceback.
+            bar.set_postfix(U="fell" if row["U"] is None else f"{row['U']:.1f}", stopped=row["stopped"])
             bar.update(1)
 
         result = _run(args, config, hardware, report)
@@ -130,8 +131,9 @@ def main(args: argparse.Namespace) -> int:
     print(
         f"{len(result.iterations)} training episodes"
         + (" (the subject stopped)" if result.to_json()["stopped"] else "")
-        + f", {result.wall_seconds:.0f} s; validation: U {v['U']:.1f} m, L {v['L']:.2f} m, "
-        f"delta {v['delta']:.2f}, sigma {v['sigma']:.1f}, phi {v['phi']:.2f}; "
+        + f", {result.wall_seconds:.0f} s; validation: "
+        + ("the ball fell (no metrics); " if v["U"] is None else
+           f"U {v['U']:.1f} m, L {v['L']:.2f} m, delta {v['delta']:.2f}, sigma {v['sigma']:.1f}, phi {v['phi']:.2f}; ")
         + (f"{rehearsal_summary([result.to_json()])}; " if config.rehearsal_steps else "")
         + f"wrote {args.out}"
     )
