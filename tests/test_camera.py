@@ -309,9 +309,61 @@ def test_tracking_a_frame_takes_under_3_ms(scene):
 
 @pytest.mark.timeout(120)
 def test_the_bench_reports_tracker_time_and_error():
-    figures = bench_tracker(frames_per_board=2, shadows=False)
-    assert set(figures) == {"tracker_frame_ms", "tracker_error_mm"}
+    figures = bench_tracker(frames_per_board=2, shadows=False, loaded_seconds=1.0)
+    assert set(figures) == {"tracker_frame_ms", "tracker_error_mm", "tracker_hz_loaded"}
     assert 0 < figures["tracker_frame_ms"] < 50 and figures["tracker_error_mm"] <= 3.0, figures
+    assert figures["tracker_hz_loaded"] > 0, figures
+
+
+# -- the tracker's process ----------------------------------------------------------------
+
+
+def _rendered_views(board: str, n: int) -> tuple[list[np.ndarray], list[np.ndarray], CameraCalibration]:
+    frames, truths, camera = [], [], None
+    for env, xy in random_views(board, n, seed=2):
+        camera = camera or SimCamera(env.physics)
+        frames.append(camera.read())
+        truths.append(xy)
+    calibration = camera.calibration()
+    camera.close()
+    return frames, truths, calibration
+
+
+@pytest.mark.timeout(120)
+def test_the_tracker_process_hands_the_newest_frames_ball_once():
+    import functools
+
+    from twin.bench.camera import PacedFrames
+    from twin.camera.tracker_process import TrackerProcess
+
+    frames, truths, calibration = _rendered_views("walled", 1)
+    with TrackerProcess(functools.partial(PacedFrames, frames, 30.0), "walled", calibration) as tracker:
+        tracker.wait_ready()
+        assert tracker.wait_new(frames=3)
+        result = tracker.take()
+        assert result.seen and np.linalg.norm(result.position_board - truths[0]) < 0.003
+        assert tracker.take() is None, "a result is handed once; none is new yet"
+        assert tracker.wait_new() and tracker.take() is not None
+
+
+class _Broken:
+    """A frame source that fails to open, as a camera that is not there."""
+
+    def __call__(self):
+        raise CameraError("Cannot open camera device 7; is it connected?")
+
+
+@pytest.mark.timeout(60)
+def test_a_tracker_process_whose_camera_does_not_open_says_why_in_one_line():
+    from twin.camera.tracker_process import TrackerProcess
+
+    calibration = CameraCalibration.from_fovy(45.0, 640, 480)
+    with TrackerProcess(_Broken(), "walled", calibration) as tracker:
+        with pytest.raises(CameraError) as info:
+            tracker.wait_ready(timeout=30.0)
+    message = str(info.value)
+    assert len(message.splitlines()) == 1
+    assert message == "the camera did not open: CameraError: Cannot open camera device 7; is it connected?"
 
 
 # -- calibration ------------------------------------------------------------------------

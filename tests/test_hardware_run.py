@@ -369,3 +369,58 @@ def test_a_reading_fault_mid_episode_ends_the_run_in_one_line_with_only_the_ramp
         assert read_episode(sorted(tmp_path.glob("episode_*.npz"))[0]).meta["steps_run"] > 0, "the episode is kept"
     finally:
         world.close()
+
+
+class _RunningEmulator:
+    """The run's emulator process as _said_of_the_emulated_arm asks it: alive, no last words."""
+
+    def check(self) -> None:
+        pass
+
+
+def test_a_silent_emulated_arm_is_said_to_be_the_busy_machines_not_a_missing_emulator():
+    from robots.mico.errors import GatewayLost
+    from twin.hardware.errors import HardwareError
+    from twin.hardware.run import _said_of_the_emulated_arm
+
+    lost = GatewayLost("nothing heard from the gateway for 104 ms (no state, no heartbeat; feedback timeout 100 ms); "
+                       "the arm was stopped", "udp_multicast", "239.74.163.2:40000", 1_000_000)
+    with pytest.raises(HardwareError) as info:
+        with _said_of_the_emulated_arm(_RunningEmulator()):
+            raise lost
+    message = str(info.value)
+    assert message.startswith("the emulated arm (a process this run started, still running) fell silent: nothing heard")
+    assert "too busy" in message and "is the emulator running" not in message and len(message.splitlines()) == 1
+    with pytest.raises(GatewayLost, match="is the emulator running"):  # another terminal's emulator: the hint holds
+        with _said_of_the_emulated_arm(None):
+            raise lost
+
+
+class _ArmLostAt(__import__("gymnasium").Wrapper):
+    """The board's env whose ``n``-th step raises as an arm that fell silent would."""
+
+    def __init__(self, env, n: int) -> None:
+        super().__init__(env)
+        self.n, self.steps = n, 0
+
+    def step(self, action):
+        self.steps += 1
+        if self.steps == self.n:
+            from robots.mico.errors import GatewayLost
+
+            raise GatewayLost("nothing heard from the gateway for 104 ms", "udp_multicast", "239.74.163.2:40000", 1_000_000)
+        return self.env.step(action)
+
+
+def test_a_session_episode_cut_off_by_the_arm_keeps_its_recording(tmp_path):
+    from learning.study.session import EpisodeLog
+    from robots.mico.errors import GatewayLost
+    from twin.gym_env import BoardEnv
+
+    log = EpisodeLog(_ArmLostAt(BoardEnv("walled", steps=50), 8), tmp_path, {"backend": "can"}, lambda episode: None)
+    log.reset(seed=0)
+    with pytest.raises(GatewayLost):
+        for _ in range(50):
+            log.step(np.zeros(2))
+    episode = read_episode(tmp_path / "episode_0000.npz")
+    assert episode.meta["steps_run"] == 7 and episode.meta["backend"] == "can"

@@ -221,7 +221,11 @@ class EpisodeLog(gym.Wrapper):
         return obs, info
 
     def step(self, action):
-        obs, reward, terminated, truncated, info = self.env.step(action)
+        try:
+            obs, reward, terminated, truncated, info = self.env.step(action)
+        except BaseException:  # an arm's error, Ctrl-C: the episode's rows so far are kept
+            self.recording.end(self.episodes)
+            raise
         for observer in self.observers:
             observer.on_step(self.env.unwrapped.physics)
         if terminated or truncated:

@@ -23,8 +23,6 @@ import numpy as np
 from twin.camera.sources import FrameSource
 from twin.hardware.errors import HardwareError
 
-# The camera process yields the cores to the CAN processes (rendering is best effort).
-CAMERA_NICENESS = 10
 # Sleep of the camera process between looks at the stream [s].
 POLL = 0.002
 # Where the shared frame lives: memory, where the machine has it.
@@ -54,7 +52,6 @@ def main(argv: list[str] | None = None) -> None:
     from twin.camera.sources import SimCamera
     from twin.hardware.world import RemoteWorld
 
-    os.nice(CAMERA_NICENESS)
     counter, frame = _frame_file(args.frame_file, args.width, args.height, "r+")
     env = twin.load(args.board)
     world = RemoteWorld(env, (args.host, args.port), args.board)
@@ -95,10 +92,15 @@ class ProcessCamera(FrameSource):
         self._counter, self._frame = _frame_file(self._path, width, height, "r+")
         # Its words go to a file, not a pipe: a pipe nobody reads fills and stops the process.
         self._log = tempfile.TemporaryFile(mode="w+")
+        # At normal priority, in a session of its own (Linux's autogroup shares the cores
+        # between sessions first): the renderer stands in for a camera, which a busy PC
+        # does not slow down; a lowered priority starved it beside busy processes
+        # (docs/hardware.md).
         self._process = subprocess.Popen(
             [sys.executable, "-m", "twin.hardware.camera_process", board, address[0],
              str(address[1]), name, str(width), str(height), str(os.getpid())],
             stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=self._log, text=True,
+            start_new_session=True,
         )
         self._seen = 0
 

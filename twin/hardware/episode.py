@@ -2,8 +2,9 @@
 
 Each control step (wall-clock):
 
-1. read the arm's joint state and a camera frame (:class:`~robots.mico.arm.Arm`,
-   :class:`~twin.camera.latest.LatestFrame`), track the ball on the board;
+1. read the arm's joint state and the ball on the board in the newest camera frame
+   (:class:`~robots.mico.arm.Arm`; :class:`~twin.camera.tracker_process.TrackerProcess`
+   reads and tracks the camera in a process of its own);
 2. :class:`~twin.hardware.mirror.Mirror`: the twin takes the measurement as its state and
    is compared with the prediction it made one step earlier;
 3. the robot's policy sees the mirrored observation; its command goes through the same
@@ -33,8 +34,7 @@ import numpy as np
 from robots.mico.arm import Arm
 from robots.mico.limits import JOINT_NAMES
 from robots.pacing import Clock, Pacer
-from twin.camera.latest import LatestFrame
-from twin.camera.tracker import BallTracker
+from twin.camera.tracker_process import TrackerProcess
 from twin.hardware.errors import HardwareError
 from twin.hardware.mirror import Mirror
 from twin.hardware.summary import EpisodeStats, HardwareSummary
@@ -65,8 +65,7 @@ class Rig:
 
     Attributes:
         arm: The arm, connected.
-        camera: The ball camera, delivering frames.
-        tracker: Finds the ball in the camera's frames.
+        camera: The ball camera and its tracker, delivering the newest frame's ball.
         mirror: The twin following the arm.
         world: The stand-in world without hardware (ground truth, the fall), or None.
         ball_ready: Returns once a ball rests at its start (the person placed it).
@@ -74,8 +73,7 @@ class Rig:
     """
 
     arm: Arm
-    camera: LatestFrame
-    tracker: BallTracker
+    camera: TrackerProcess
     mirror: Mirror
     world: World | None = None
     ball_ready: Callable[[], None] = no_wait
@@ -112,18 +110,17 @@ class Measurement:
 
 
 def measure(rig: Rig, stats: EpisodeStats | None = None) -> Measurement:
-    """Steps 1-2: reads the arm and a camera frame, tracks the ball, mirrors both into the
+    """Steps 1-2: reads the arm and the newest frame's ball, mirrors both into the
     twin; the twin's observation is the policy's."""
     rig.check_world()
     state = rig.arm.read_state()
-    frame = rig.camera.take()
-    result = rig.tracker.track(frame) if frame is not None else None
+    result = rig.camera.take()
     ball = result.position_board if result is not None and result.seen else None
     gap = rig.mirror.update(state.position, state.velocity, ball, rig.dt)
     if stats is not None:
         stats.ball_gaps.append(gap.ball)
         stats.joint_gaps.append(gap.joints)
-        stats.frames += frame is not None
+        stats.frames += result is not None
         stats.seen.append(ball is not None)
         if rig.world is not None and ball is not None:
             stats.tracking_errors.append(float(np.linalg.norm(ball - rig.world.ball_position())))

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
+import functools
 import signal
 import sys
 from typing import Callable, Iterator, Sequence
@@ -21,12 +22,12 @@ from robots.mico.arm import Arm
 from robots.mico.bus import channel_name, frames_heard
 from robots.mico.can_arm import CanMico
 from robots.mico.config import CanArmConfig
+from robots.mico.errors import GatewayLost
 from robots.mico.kinova import KinovaArmConfig, KinovaMico
 from twin.camera.calibration import CameraCalibration
 from twin.camera.errors import CameraError
-from twin.camera.latest import LatestFrame
 from twin.camera.sources import FrameSource, open_source, parse_source
-from twin.camera.tracker import BallTracker
+from twin.camera.tracker_process import TrackerProcess
 from twin.hardware.approach import Approach, StartConfig, approach_grip_pose, confirm_approach
 from twin.hardware.camera_process import ProcessCamera
 from twin.hardware.emulator_process import EmulatedWorld, EmulatorProcess
@@ -87,11 +88,12 @@ class HardwareConfig:
         return self.arm.control_dt
 
 
-def _open_world(config: HardwareConfig, stack: contextlib.ExitStack) -> World | None:
-    """The stand-in world: in the emulator's process, or another terminal's."""
+def _open_world(config: HardwareConfig, stack: contextlib.ExitStack) -> tuple[World | None, EmulatorProcess | None]:
+    """The stand-in world (in the emulator's process, or another terminal's) and the
+    emulator's process if this run started it."""
     emulated = config.world
     if emulated is None and config.camera != "sim":
-        return None  # the real setup: the camera sees the real ball
+        return None, None  # the real setup: the camera sees the real ball
     if not isinstance(config.arm, CanArmConfig):
         raise HardwareError(
             "a stand-in world (--emulate-arm, --camera sim) is the CAN emulator's: it needs "
@@ -109,7 +111,25 @@ def _open_world(config: HardwareConfig, stack: contextlib.ExitStack) -> World | 
         if process is not None:
             process.check()  # the process's own words say more than "nothing heard"
         raise
-    return world
+    return world, process
+
+
+@contextlib.contextmanager
+def _said_of_the_emulated_arm(process: EmulatorProcess | None) -> Iterator[None]:
+    """A silent gateway of the run's own emulated arm, said as it is: not "is the emulator
+    running" (the run started it), but its last words if it stopped, or a busy machine."""
+    try:
+        yield
+    except GatewayLost as exc:
+        if process is None:
+            raise
+        process.check()
+        silence = str(exc).split(" on interface=")[0]
+        raise HardwareError(
+            f"the emulated arm (a process this run started, still running) fell silent: {silence}; "
+            "this machine was too busy for its 10 ms cycle: stop other busy processes, or give it "
+            "real-time priority (--realtime, as root or with CAP_SYS_NICE)"
+        ) from exc
 
 
 def _refuse_a_used_channel(bus: dict) -> None:
@@ -134,10 +154,10 @@ def _calibration(config: HardwareConfig, world: World | None) -> CameraCalibrati
 
 
 def _camera_opener(config: HardwareConfig, world: World | None) -> Callable[[], FrameSource]:
+    """Opens the camera in the tracker's process (picklable: no lambda)."""
     if config.camera == "sim":
-        return lambda: ProcessCamera(world.board, world.stream_address, *SIM_FRAME)
-    source = parse_source(config.camera)
-    return lambda: open_source(source)
+        return functools.partial(ProcessCamera, world.board, world.stream_address, *SIM_FRAME)
+    return functools.partial(open_source, parse_source(config.camera))
 
 
 def open_arm(config: CanArmConfig | KinovaArmConfig) -> Arm:
@@ -197,11 +217,13 @@ def hardware_rig(
             enabled. The arm's own errors are :class:`~robots.mico.errors.MicoError`.
     """
     with contextlib.ExitStack() as stack:
-        world = _open_world(config, stack)
+        world, process = _open_world(config, stack)
+        stack.enter_context(_said_of_the_emulated_arm(process))
         mirror = Mirror(twin.load(config.board, seed=config.seed, steps=config.steps,
                                   control_timestep=config.control_timestep))
-        tracker = BallTracker.for_board(config.board, _calibration(config, world))
-        camera = stack.enter_context(LatestFrame(_camera_opener(config, world)))
+        camera = stack.enter_context(
+            TrackerProcess(_camera_opener(config, world), config.board, _calibration(config, world))
+        )
         try:
             camera.wait_ready()
         except CameraError as exc:
@@ -214,7 +236,7 @@ def hardware_rig(
                   "CAP_SYS_NICE)", file=sys.stderr)
         mirror.env.reset()  # the twin at its grip pose: where the first episode starts
         approach_grip_pose(arm, mirror.physics.joint_positions(), config.start, config.control_timestep, confirm)
-        yield Rig(arm, camera, tracker, mirror, world, _ball_ready(config, world, person_ready))
+        yield Rig(arm, camera, mirror, world, _ball_ready(config, world, person_ready))
 
 
 def run_episodes(
