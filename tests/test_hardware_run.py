@@ -348,7 +348,10 @@ def test_a_reading_fault_mid_episode_ends_the_run_in_one_line_with_only_the_ramp
     channel = free_udp_channel()
     bus = bus_config("udp_multicast", channel)
     env = twin.load("walled", seed=0, human=make_human("sine", 0, "walled"))
-    world = WorldStandIn(env, bus, "walled", EmulatorConfig(pc_timeout=600.0), stream=WorldStream(world_address(bus), "walled"))
+    # Real-time where allowed, as twin emulate-arm runs it: the gateway's own microcontroller,
+    # which this test process's other threads must not delay past the 50 ms feedback timeout.
+    emulation = EmulatorConfig(pc_timeout=600.0, realtime=True)
+    world = WorldStandIn(env, bus, "walled", emulation, stream=WorldStream(world_address(bus), "walled"))
     world.start()
     try:
         run = _run_until_commanded(channel, tmp_path, world, 6 * 40)
