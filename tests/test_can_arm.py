@@ -174,7 +174,9 @@ def test_connect_starts_the_servos_and_reads_the_first_state(
 def test_the_arm_follows_the_targets_sent(arm: CanMico, emulator: ArmEmulator) -> None:
     start = arm.read_state().position
     goal = start + np.array([0.05, -0.05, 0.05, 0.1, -0.1, 0.1])
-    _drive(arm, goal, 0.5)
+    # 0.1 rad at 200 deg/s^2 from rest to rest takes 0.34 s of commands; a loaded machine's
+    # loop sends them more slowly than every 10 ms.
+    _drive(arm, goal, 1.0)
     np.testing.assert_allclose(arm.read_state().position, goal, atol=0.01)
 
 
