@@ -35,7 +35,7 @@ import numpy as np
 
 from robots.mico.limits import JOINT_NAMES
 from twin.errors import OutputWriteError, RecordingError
-from twin.inputs import MiB, check_input_file
+from twin.inputs import MiB, check_input_file, check_input_folder, check_npz_members
 from twin.outputs import check_writable_folder, write_failures
 
 if TYPE_CHECKING:
@@ -49,6 +49,21 @@ VERSION = 1
 TEMP_SUFFIX = ".npz.tmp"
 # Larger files are refused before reading: a 24 h teleop session is about 0.5 GiB.
 MAX_RECORDING_BYTES = 2048 * MiB
+# What a recording's members may inflate to together, checked from the zip directory
+# before any is read (a zip bomb is small on disk): 24 h at 25 Hz inflate to about 1 GiB.
+MAX_INFLATED_BYTES = 2048 * MiB
+# Rows of a series (about 110 h at 25 Hz) and columns (qpos has 20).
+MAX_ROWS = 10_000_000
+MAX_COLUMNS = 1024
+# Members: the meta header and the series (13 of a twin run, 19 of a hardware run).
+MAX_MEMBERS = 64
+# The meta header's text (numpy stores 4 bytes a character).
+MAX_META_BYTES = 16 * MiB
+# No quantity a recording holds (positions [m], angles [rad], times [s]) is this large:
+# a larger value is a damaged or tampered file, not a measurement.
+MAX_MAGNITUDE = 1e6
+# Series the twin computes itself: finite in every row, or the file is damaged.
+FINITE_SERIES = ("t", "ball_position", "ball_velocity", "board_angles", "joint_positions", "qpos", "mocap_pose")
 # Zip headers and the JSON meta on top of the rows, in a reservation (RecordingFolder.reserve).
 _RESERVE_SLACK = 256 * 1024
 _EPISODE_NAME = re.compile(r"episode_(\d{4,})\.npz")
@@ -496,13 +511,33 @@ class Episode:
             ) from None
 
 
-def read_episode(path: str | os.PathLike[str]) -> Episode:
-    """Reads a recording written by :func:`write_episode`, checking its format and that
-    every series has one row per step."""
+def read_episode(path: str | os.PathLike[str], required: Sequence[str] = ()) -> Episode:
+    """Reads a recording written by :func:`write_episode`: the one reader of recordings,
+    which every command goes through (replay, evl-plot, the viewer's HUD, the sessions).
+
+    Before anything is inflated, the file and each member's declared shape, dtype and size
+    are checked against :data:`MAX_RECORDING_BYTES`, :data:`MAX_MEMBERS`,
+    :data:`MAX_ROWS`, :data:`MAX_COLUMNS` and :data:`MAX_INFLATED_BYTES`; then the format,
+    one row per step in every series, the columns the header (and
+    :data:`STANDARD_FIELDS`) names, finite values of :data:`FINITE_SERIES` within
+    :data:`MAX_MAGNITUDE`, a time that never runs backwards and a known board.
+
+    Args:
+        required: Series the caller reads (``("t", "ball_position")``); a recording without
+            one is refused.
+
+    Raises:
+        RecordingError: Naming the file and what is wrong with it.
+    """
     path = Path(path)
     if path.is_dir():
         raise RecordingError(f"Recording {str(path)!r} is a folder; give an episode_NNNN.npz file in it.")
-    check_input_file(path, "Recording", MAX_RECORDING_BYTES, "give an episode_NNNN.npz file", RecordingError)
+    hint = "give an episode_NNNN.npz file"
+    check_input_file(path, "Recording", MAX_RECORDING_BYTES, hint, RecordingError)
+    check_npz_members(
+        path, "Recording", max_members=MAX_MEMBERS, max_inflated=MAX_INFLATED_BYTES, max_rows=MAX_ROWS,
+        max_columns=MAX_COLUMNS, text_members={"meta": MAX_META_BYTES}, hint=hint, error=RecordingError,
+    )
     try:
         with np.load(path, allow_pickle=False) as data:
             arrays = {k: data[k] for k in data.files}
@@ -513,18 +548,12 @@ def read_episode(path: str | os.PathLike[str]) -> Episode:
         raise RecordingError(f"Recording {str(path)!r} has no 'meta' entry; not a {FORMAT} file.")
     try:
         meta = json.loads(str(arrays.pop("meta")))
-    except json.JSONDecodeError as exc:
+    except (json.JSONDecodeError, RecursionError) as exc:
         raise RecordingError(f"Recording {str(path)!r} has a corrupt 'meta' header ({exc}).") from exc
     if not isinstance(meta, dict) or meta.get("format") != FORMAT:
         found = meta.get("format") if isinstance(meta, dict) else type(meta).__name__
         raise RecordingError(f"Recording {str(path)!r} has format {found!r}; expected {FORMAT!r}.")
     _check_version(path, meta)
-    odd_types = [f"{name} ({a.dtype})" for name, a in arrays.items() if a.dtype.kind not in "biuf"]
-    if odd_types:
-        raise RecordingError(
-            f"Recording {str(path)!r} has series that are not numbers: {', '.join(odd_types)}; "
-            "every series holds numbers."
-        )
     lengths = {name: len(a) if a.ndim else 0 for name, a in arrays.items()}
     if len(set(lengths.values())) > 1:
         common = max(set(lengths.values()), key=list(lengths.values()).count)
@@ -534,7 +563,71 @@ def read_episode(path: str | os.PathLike[str]) -> Episode:
             "every series must have one row per step."
         )
     _check_counts(path, meta, next(iter(lengths.values()), 0))
+    _check_series(path, meta, arrays, required)
     return Episode(path=path, meta=meta, arrays=arrays)
+
+
+def _declared_columns(path: Path, meta: Mapping[str, Any]) -> dict[str, int]:
+    """Columns per series as the header's ``fields`` names them, :data:`STANDARD_FIELDS`
+    taking precedence (a header can be edited, the format cannot)."""
+    fields = meta.get("fields", {})
+    if not isinstance(fields, dict):
+        raise RecordingError(
+            f"Recording {str(path)!r} has fields {type(fields).__name__} in its meta; expected an object "
+            "naming each series' unit, frame and columns."
+        )
+    columns = {
+        name: len(entry["columns"]) for name, entry in fields.items()
+        if isinstance(entry, dict) and isinstance(entry.get("columns"), list)
+    }
+    columns.update({name: len(c) for name, (_, _, c) in STANDARD_FIELDS.items()})
+    return columns
+
+
+def _check_series(path: Path, meta: Mapping[str, Any], arrays: Mapping[str, np.ndarray], required: Sequence[str]) -> None:
+    """The series' columns, values and time, and the board, as every reader expects them."""
+    where = f"Recording {str(path)!r}"
+    missing = [name for name in required if name not in arrays]
+    if missing:
+        raise RecordingError(
+            f"{where} has no series {', '.join(missing)}; this needs {', '.join(required)}. "
+            f"It holds: {', '.join(sorted(arrays)) or 'none'}."
+        )
+    declared = _declared_columns(path, meta)
+    for name, a in arrays.items():
+        found = 1 if a.ndim == 1 else a.shape[1]
+        if name in declared and found != declared[name]:
+            raise RecordingError(
+                f"{where} has {name} of shape {a.shape}; its {declared[name]} columns need "
+                f"(N, {declared[name]})."
+            )
+    for name in FINITE_SERIES:
+        a = arrays.get(name)
+        if a is None or not a.size:
+            continue
+        flat = a.reshape(len(a), -1)
+        bad = ~np.isfinite(flat) | (np.abs(flat) > MAX_MAGNITUDE)
+        rows = np.flatnonzero(bad.any(axis=1))
+        if rows.size:
+            value = float(flat[rows[0]][bad[rows[0]]][0])
+            raise RecordingError(
+                f"{where} has {name} {value!r} in row {rows[0]} ({rows.size} of {len(a)} rows like it); "
+                f"every value of {name} is finite and at most {MAX_MAGNITUDE:g} in size."
+            )
+    t = arrays.get("t")
+    if t is not None and t.size > 1:
+        back = np.flatnonzero(np.diff(t.reshape(len(t), -1)[:, 0]) < 0)
+        if back.size:
+            raise RecordingError(
+                f"{where} has t running backwards at row {int(back[0]) + 1} ({back.size} times); "
+                "each row is a later step."
+            )
+    board = meta.get("board")
+    if board is not None:
+        from twin.scene import BOARDS
+
+        if board not in BOARDS:
+            raise RecordingError(f"{where} has board {board!r} in its meta; valid boards: {', '.join(BOARDS)}.")
 
 
 def _is_int(value: Any) -> bool:
@@ -597,8 +690,7 @@ def episode_paths(directory: str | os.PathLike[str]) -> list[Path]:
     directory = Path(directory)
     if directory.is_file():
         raise RecordingError(f"Recording folder {str(directory)!r} is a file; give the folder of episode_*.npz files.")
-    if not directory.is_dir():
-        raise RecordingError(f"Recording folder {str(directory)!r} does not exist.")
+    check_input_folder(directory, "Recording folder", "give the folder of episode_*.npz files", RecordingError)
     paths = sorted(
         (p for p in directory.glob("episode_*.npz") if _EPISODE_NAME.fullmatch(p.name)),
         key=lambda p: int(_EPISODE_NAME.fullmatch(p.name).group(1)),

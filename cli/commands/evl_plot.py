@@ -95,7 +95,7 @@ def reward_from_recordings(
 
     model: EvlModel | None = None
     trajectories: list[np.ndarray] = []
-    for episode in one_run([read_episode(p) for p in episode_paths(directory)], run):
+    for episode in one_run([read_episode(p, required=("ball_position",)) for p in episode_paths(directory)], run):
         path = episode.path
         extent = episode.meta.get("board_extent")
         if extent is None:

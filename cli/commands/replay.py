@@ -211,7 +211,7 @@ def main(args: argparse.Namespace) -> int:
     from twin.errors import RecordingError
     from twin.recording import read_episode
 
-    episode = read_episode(args.recording)
+    episode = read_episode(args.recording, required=("t", "ball_position"))
     if not len(episode["t"]):
         raise RecordingError(f"Recording {str(episode.path)!r} holds no rows (it ended before its first step); nothing to replay.")
     print(describe(episode))
