@@ -414,7 +414,7 @@ def test_evl_plot_names_the_one_bad_episode_of_a_folder(recording, tmp_path, cap
     ball[1] = np.nan
     bad = rewritten(recording, tmp_path / "rec" / "episode_0001.npz", ball_position=ball)
     code, _, err = twin_cli(["evl-plot", str(tmp_path / "rec"), "--out", str(tmp_path / "f.png"), "--grid", "24"], capsys)
-    assert_one_error_line(code, err, "evl-plot", f"{bad}: ")
+    assert_one_error_line(code, err, "evl-plot", f"Recording '{bad}' has ball_position nan in row 1")
     assert not (tmp_path / "f.png").exists()
 
 

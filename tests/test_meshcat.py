@@ -457,7 +457,7 @@ def test_twin_run_with_a_bad_reward_map_ends_with_one_line(tmp_path, capsys):
     assert len(err.splitlines()) == 1 and "lacks x_range, y_range" in err
     (tmp_path / "junk.npz").write_text("not a map")
     assert main(["run", "--steps", "2", "--reward-map", str(tmp_path / "junk.npz")]) == 2
-    assert "cannot be read as an .npz" in capsys.readouterr().err
+    assert "is not a readable .npz file (File is not a zip file)" in capsys.readouterr().err
 
 
 @pytest.mark.timeout(60)

@@ -8,6 +8,7 @@ import pytest
 
 from cli.main import main
 from learning.errors import InvalidParameterError
+from learning.study.experiment import RESULTS_FORMAT
 from learning.study.pooling import load_sessions, paired_differences
 
 
@@ -22,7 +23,7 @@ def _session(method, seed, subject, U, iterations=3, goal=(0.0, 0.0), fell=False
 
 
 def _write(path, sessions):
-    path.write_text(json.dumps({"sessions": sessions}))
+    path.write_text(json.dumps({"format": RESULTS_FORMAT, "version": 1, "sessions": sessions}))
     return path
 
 
@@ -54,6 +55,10 @@ def test_compare_prints_the_table_and_the_same_run_twice_is_refused(two_runs, ca
     assert main(["compare", *map(str, two_runs)]) == 0
     assert "| walled | U | 20 | 21 | -1 ± 2.1 | 2/3 |" in capsys.readouterr().out
     assert main(["compare", str(two_runs[0]), str(two_runs[0])]) == 2
+    assert "s0.json is given twice; give each results.json once" in capsys.readouterr().err
+    copy = two_runs[0].with_name("copy.json")
+    copy.write_bytes(two_runs[0].read_bytes())
+    assert main(["compare", str(two_runs[0]), str(copy)]) == 2
     assert "pool runs of different seeds" in capsys.readouterr().err
 
 

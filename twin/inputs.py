@@ -77,6 +77,8 @@ def check_input_folder(
     kind, _ = path_kind(text)
     if kind == "missing":
         raise error(f"{what} {text!r} does not exist{tail}.")
+    if kind.startswith("unreadable: "):
+        raise error(f"{what} {text!r} cannot be read: {kind.removeprefix('unreadable: ')}{tail}.")
     if kind != "a folder":
         raise error(f"{what} {text!r} is {kind}, not a folder{tail}.")
     try:
@@ -167,7 +169,7 @@ def check_npz_members(
 ) -> dict[str, tuple[tuple[int, ...], np.dtype]]:
     """Checks an ``.npz`` archive member by member from the zip directory and each ``.npy``
     header, before any array is inflated: at most ``max_members`` members, each an array of
-    numbers (no pickled objects) of 1 or 2 dimensions, at most ``max_rows`` rows and
+    numbers (no pickled objects) of at most 2 dimensions, at most ``max_rows`` rows and
     ``max_columns`` columns, its declared size [bytes] (``ZipInfo.file_size``) that of its
     header's shape and dtype, and all of them at most ``max_inflated`` [bytes] together.
     ``text_members`` maps the names of 0-d text members (a JSON header) to their most bytes.
@@ -220,9 +222,9 @@ def check_npz_members(
                 elif dtype.kind not in "biuf":
                     # Object arrays would need pickle, which no reader of this project allows.
                     raise error(f"{where} has series that are not numbers: {name} ({dtype}); every series holds numbers{tail}.")
-                elif not 1 <= len(shape) <= 2:
-                    raise error(f"{member} has shape {shape}; a series has 1 or 2 dimensions (rows, columns){tail}.")
-                elif shape[0] > max_rows or (len(shape) == 2 and shape[1] > max_columns):
+                elif len(shape) > 2:
+                    raise error(f"{member} has shape {shape}; an array has at most 2 dimensions (rows, columns){tail}.")
+                elif shape and (shape[0] > max_rows or (len(shape) == 2 and shape[1] > max_columns)):
                     raise error(
                         f"{member} claims shape {shape}; at most {max_rows} rows and {max_columns} "
                         f"columns are read{tail}."

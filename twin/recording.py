@@ -35,7 +35,7 @@ import numpy as np
 
 from robots.mico.limits import JOINT_NAMES
 from twin.errors import OutputWriteError, RecordingError
-from twin.inputs import MiB, check_input_file, check_input_folder, check_npz_members
+from twin.inputs import MiB, check_input_file, check_input_folder, check_npz_members, path_kind
 from twin.outputs import check_writable_folder, write_failures
 
 if TYPE_CHECKING:
@@ -688,7 +688,7 @@ def one_run(episodes: Sequence[Episode], run: str | None = None) -> list[Episode
 def episode_paths(directory: str | os.PathLike[str]) -> list[Path]:
     """The episode files in a recording folder, in episode order."""
     directory = Path(directory)
-    if directory.is_file():
+    if path_kind(directory)[0] == "a regular file":
         raise RecordingError(f"Recording folder {str(directory)!r} is a file; give the folder of episode_*.npz files.")
     check_input_folder(directory, "Recording folder", "give the folder of episode_*.npz files", RecordingError)
     paths = sorted(

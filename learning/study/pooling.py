@@ -37,7 +37,7 @@ from learning.errors import InvalidParameterError
 from learning.study.experiment import BETTER, RESULTS_FORMAT, RESULTS_VERSION, goal_error, paired_outcome
 from learning.study.metrics import goal_jump
 from learning.study.session import SessionConfig
-from twin.inputs import MiB, read_input_file
+from twin.inputs import MiB, check_json_depth, read_input_file
 
 # Metrics compared (docs/experiment.md's endpoints): the final U of the last training
 # episode and of the validation, the validation's goal error, its Table II metrics, the
@@ -60,6 +60,10 @@ _VALIDATION_KEYS: tuple[str, ...] = (*BETTER, "mu_x", "mu_y")
 _DEFAULTS = {f.name: f.default for f in dataclasses.fields(SessionConfig) if f.name in LEARNER_OPTIONS}
 # A results.json is about 10 kB per session.
 MAX_RESULTS_BYTES = 256 * MiB
+# Nesting of [ and { in a results.json (it needs about 6); deeper is refused before parsing.
+MAX_RESULTS_DEPTH = 64
+# The keys every results.json has held, also those written before it named its format.
+_RESULTS_KEYS = ("config", "table", "sessions")
 _HINT = "give a results.json of `twin experiment`"
 
 
@@ -119,12 +123,17 @@ def load_sessions(paths: Sequence[str | os.PathLike[str]]) -> list[dict[str, Any
         raise InvalidParameterError("Give at least one results.json of `twin experiment`.")
     sessions: list[dict[str, Any]] = []
     seen: dict[tuple, str] = {}
+    given: list[str | os.PathLike[str]] = []
     for path in paths:
         if Path(path).is_dir():
             raise InvalidParameterError(f"{path} is a folder; give the results.json `twin experiment` wrote in it.")
-        if not Path(path).exists():
-            raise InvalidParameterError(f"{path} does not exist; {_HINT}.")
         text = read_input_file(path, "Results file", MAX_RESULTS_BYTES, _HINT, InvalidParameterError)
+        twice = next((other for other in given if os.path.samefile(other, path)), None)
+        if twice is not None:
+            same = "is given twice" if os.fspath(twice) == os.fspath(path) else f"is the same file as {twice}"
+            raise InvalidParameterError(f"{path} {same}; give each results.json once.")
+        given.append(path)
+        check_json_depth(text, f"Results file {str(path)!r}", MAX_RESULTS_DEPTH, InvalidParameterError)
         try:
             data = json.loads(text)
             # A session.json of `twin train` (on the twin or the arm) is one session.
@@ -302,6 +311,13 @@ def _check_format(path: str | os.PathLike[str], data: Any) -> None:
     """A results.json names :data:`RESULTS_FORMAT` and a version this reads (older ones name neither)."""
     if not isinstance(data, dict):
         raise InvalidParameterError(f"{path} holds a JSON {type(data).__name__}, not the object of a results.json; {_HINT}.")
+    if "format" not in data:
+        lacking = [key for key in _RESULTS_KEYS if key not in data]
+        if lacking:
+            raise InvalidParameterError(
+                f"{path} names no format and lacks {', '.join(lacking)}; a results.json names format "
+                f"{RESULTS_FORMAT!r} (or, written before it did, holds {', '.join(_RESULTS_KEYS)}); {_HINT}."
+            )
     found, version = data.get("format", RESULTS_FORMAT), data.get("version", 1)
     if found != RESULTS_FORMAT:
         raise InvalidParameterError(f"{path} has format {found!r}; expected {RESULTS_FORMAT!r}; {_HINT}.")
@@ -322,10 +338,12 @@ def _checked_key(path: str | os.PathLike[str], config: Any) -> tuple:
         f"{name} {config.get(name)!r}" for name, kind in kinds.items()
         if not isinstance(config.get(name), kind) or isinstance(config.get(name), bool)
     ] if isinstance(config, dict) else [f"config {config!r}"]
+    if not odd:
+        odd = [f"{name} {config[name]!r}" for name in ("seed", "subject") if config[name] < 0]
     if odd:
         raise InvalidParameterError(
             f"{path}: a session has {', '.join(odd)} in its config; board and method are names, "
-            "seed and subject integers."
+            "seed and subject integers >= 0."
         )
     return _key({"config": config})
 

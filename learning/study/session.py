@@ -86,10 +86,12 @@ def pretrained_policy_path(board: str, folder: str | os.PathLike[str] | None = N
             one that is not a stable-baselines3 save.
     """
     from assets import ASSETS_DIR
+    from twin.inputs import check_input_folder
 
     name = f"fixed_{check_board(board)}.zip"
     if folder is None:
         return ASSETS_DIR / "policies" / name
+    check_input_folder(folder, "Policies folder", "give the folder scripts/pretrain_fixed.py --out wrote", InvalidParameterError)
     path = Path(folder) / name
     if not path.is_file():
         found = sorted(f.name for f in Path(folder).glob("fixed_*.zip")) if Path(folder).is_dir() else []

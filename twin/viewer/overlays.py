@@ -167,10 +167,15 @@ def load_reward_map(path: str) -> tuple[np.ndarray, np.ndarray]:
     import zipfile
     import zlib
 
-    from twin.inputs import MiB, check_input_file
+    from twin.inputs import MiB, check_input_file, check_npz_members
 
     hint = "expected a session's reward_maps/map_NNNN.npz"
     check_input_file(path, "Reward map", 64 * MiB, hint, ViewerError)
+    # A map of --grid 512 and its features inflate to a few tens of MiB.
+    check_npz_members(
+        path, "Reward map", max_members=64, max_inflated=256 * MiB, max_rows=4096, max_columns=4096,
+        text_members={"method": 1024}, hint=hint, error=ViewerError,
+    )
     try:
         with np.load(path, allow_pickle=False) as data:
             missing = [k for k in ("values", "x_range", "y_range") if k not in data.files]
