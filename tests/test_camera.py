@@ -427,7 +427,7 @@ def test_a_video_file_of_rendered_frames_plays_back_and_tracks(scene, tmp_path, 
 
 
 def test_an_unopenable_source_gives_a_clear_error(tmp_path):
-    with pytest.raises(CameraError, match="Cannot open video file .*missing.avi.*no such file"):
+    with pytest.raises(CameraError, match="Video file .*missing.avi' does not exist"):
         VideoSource(tmp_path / "missing.avi")
     junk = tmp_path / "junk.avi"
     junk.write_text("not a video")

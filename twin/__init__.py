@@ -6,10 +6,11 @@ load the physics only when first used.
 """
 
 import importlib
-import os
 
-# Headless by default: dm_control picks its OpenGL backend at import time.
-os.environ.setdefault("MUJOCO_GL", "egl")
+# Before MuJoCo is imported: it and dm_control pick their OpenGL backend at import time.
+from twin.opengl import choose_backend
+
+choose_backend()
 
 from twin.registration import ENV_IDS, register  # noqa: E402
 

@@ -31,6 +31,11 @@ class InvalidActionError(TwinError, ValueError):
     """An action that is NaN, infinite, or of the wrong shape."""
 
 
+class RenderingError(TwinError):
+    """OpenGL rendering that the environment (``MUJOCO_GL``, ``PYOPENGL_PLATFORM``, a display)
+    does not allow; the message names the values that work."""
+
+
 class AssetError(TwinError):
     """An MJCF or other asset file that is missing or does not compile."""
 

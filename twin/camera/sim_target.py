@@ -13,6 +13,7 @@ import numpy as np
 
 from twin.camera.charuco import CharucoTarget
 from twin.camera.errors import CameraError
+from twin.opengl import rendering_failed, require_rendering
 
 TARGET_THICKNESS = 0.002  # [m]
 # Largest rendered frame side [px]: OpenGL's renderbuffers stop at a few thousand pixels
@@ -54,10 +55,14 @@ def render_target_views(
             f"A simulated frame of {width}x{height} px cannot be rendered; width and height "
             f"must be in 1..{MAX_FRAME_PX} px."
         )
+    require_rendering("Rendering the calibration target")
     try:
         return _render(_scene(fovy_deg, width, height, target), fovy_deg, width, height, n_views, seed)
-    except mujoco.FatalError as exc:
-        raise CameraError(f"Rendering a {width}x{height} px frame failed: {exc}") from exc
+    except Exception as exc:
+        # PyOpenGL raises its own kinds (NullFunctionError for osmesa without its library).
+        if isinstance(exc, (mujoco.FatalError, RuntimeError, ImportError)) or type(exc).__module__.startswith("OpenGL"):
+            raise rendering_failed(f"Rendering a {width}x{height} px frame", exc) from exc
+        raise
 
 
 def _render(model: mujoco.MjModel, fovy_deg: float, width: int, height: int, n_views: int, seed: int) -> list[np.ndarray]:

@@ -10,6 +10,7 @@ from __future__ import annotations
 import abc
 import contextlib
 import os
+import sys
 from pathlib import Path
 from typing import Iterator
 
@@ -20,6 +21,8 @@ from dm_control import mujoco as dm_mujoco
 from twin.camera.calibration import CameraCalibration
 from twin.camera.errors import CameraError
 from twin.errors import UnknownNameError
+from twin.inputs import check_input_file
+from twin.opengl import rendering_failed, require_rendering
 
 
 @contextlib.contextmanager
@@ -66,8 +69,9 @@ class VideoSource(FrameSource):
         else:
             path = Path(device_or_path)
             what = f"video file {str(path)!r}"
-            if not path.is_file():
-                raise CameraError(f"Cannot open {what}: no such file.")
+            # Named for what it is (a FIFO, a device, a loop) and never opened if not a file:
+            # OpenCV would block on a FIFO and read /dev/zero for ever.
+            check_input_file(path, "Video file", sys.maxsize, "give a video file, a camera index or sim", CameraError)
             self.capture = cv2.VideoCapture(str(path))
             hint = "is it a video OpenCV can decode?"
         if not self.capture.isOpened():
@@ -120,6 +124,7 @@ class SimCamera(FrameSource):
         height: int = 480,
         shadows: bool = False,
     ) -> None:
+        require_rendering("The simulated camera")
         model = physics.model.ptr
         names = [model.camera(i).name for i in range(model.ncam)]
         if camera not in names:
@@ -144,7 +149,10 @@ class SimCamera(FrameSource):
     def read(self) -> np.ndarray | None:
         if self._camera is None:
             return None
-        rgb = self._camera.render(render_flag_overrides=self._flags)
+        try:
+            rgb = self._camera.render(render_flag_overrides=self._flags)
+        except (RuntimeError, ImportError, AttributeError) as exc:  # dm_control's and PyOpenGL's
+            raise rendering_failed("The simulated camera", exc) from exc
         return np.ascontiguousarray(rgb[:, :, ::-1])
 
     def close(self) -> None:
