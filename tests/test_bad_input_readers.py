@@ -12,8 +12,10 @@ import io
 import json
 import os
 import resource
+import shutil
 import subprocess
 import sys
+import tempfile
 import zipfile
 from pathlib import Path
 
@@ -27,6 +29,7 @@ from twin.errors import RecordingError
 from twin.recording import MAX_INFLATED_BYTES, MAX_ROWS, read_episode
 
 REPO = Path(__file__).resolve().parents[1]
+
 
 
 @pytest.fixture(scope="module")
@@ -179,3 +182,284 @@ def test_the_readers_accept_the_recording_they_refuse_when_tampered(recording, t
     assert twin_cli(["replay", str(recording)], capsys)[0] == 0
     argv = ["evl-plot", str(tmp_path / "rec"), "--out", str(tmp_path / "f.png"), "--grid", "24"]
     assert twin_cli(argv, capsys)[0] == 0 and (tmp_path / "f.png").is_file()
+
+
+def test_a_reward_map_that_claims_a_huge_grid_is_refused_before_inflating(tmp_path, capsys):
+    path = tmp_path / "map.npz"
+    with zipfile.ZipFile(path, "w", zipfile.ZIP_DEFLATED) as archive:
+        header = io.BytesIO()
+        npy.write_array_header_1_0(header, {"descr": "<f8", "fortran_order": False, "shape": (10**6, 10**6)})
+        archive.writestr("values.npy", header.getvalue())
+        for name in ("x_range", "y_range"):
+            archive.writestr(f"{name}.npy", npy_bytes(np.array([-0.1, 0.1])))
+    code, _, err = twin_cli(["run", "--steps", "1", "--reward-map", str(path)], capsys)
+    assert_one_error_line(code, err, "run", "member 'values.npy' claims shape (1000000, 1000000)")
+
+
+# --- compare: results files bounded, checked and named -----------------------------------
+
+
+def results_with(path: Path, change) -> Path:
+    data = json.loads(RESULTS.read_text())
+    change(data)
+    path.write_text(json.dumps(data))
+    return path
+
+
+COMPARE_CASES = {
+    "100000 nested [": (
+        lambda tmp: (tmp / "deep.json", (tmp / "deep.json").write_text("[" * 100_000))[0],
+        "nests 100000 levels of [ and {; at most 64 are read",
+    ),
+    "no format and not an older results.json": (
+        lambda tmp: results_with(tmp / "r.json", lambda d: (d.pop("format", None), d.pop("table"))),
+        "names no format and lacks table; a results.json names format 'twin-experiment-results'",
+    ),
+    "a session of subject -5": (
+        lambda tmp: results_with(tmp / "r.json", lambda d: d["sessions"][0]["config"].update(subject=-5)),
+        "a session has subject -5 in its config; board and method are names, seed and subject integers >= 0",
+    ),
+    "a symlink loop": (
+        lambda tmp: ((tmp / "loop").symlink_to(tmp / "loop"), tmp / "loop")[1], "Results file '{path}' is a symlink loop",
+    ),
+    "/dev/zero": (lambda tmp: Path("/dev/zero"), "Results file '/dev/zero' is a character device"),
+}
+
+
+@pytest.mark.parametrize("case", COMPARE_CASES)
+@pytest.mark.timeout(60)
+def test_compare_refuses_a_results_file_in_one_line_naming_why(case, tmp_path, capsys):
+    make, phrase = COMPARE_CASES[case]
+    path = make(tmp_path)
+    code, out, err = twin_cli(["compare", str(path)], capsys)
+    assert_one_error_line(code, err, "compare", phrase.replace("{path}", str(path)))
+    assert out == ""
+
+
+def test_an_older_results_file_without_format_is_still_compared(tmp_path, capsys):
+    older = results_with(tmp_path / "older.json", lambda d: (d.pop("format", None), d.pop("version", None)))
+    code, out, _ = twin_cli(["compare", str(older)], capsys)
+    assert code == 0 and "| open | U |" in out
+
+
+def test_compare_given_one_file_twice_says_so_not_to_pool_seeds(tmp_path, capsys):
+    link = tmp_path / "same.json"
+    link.symlink_to(RESULTS)
+    code, _, err = twin_cli(["compare", str(RESULTS), str(RESULTS)], capsys)
+    assert_one_error_line(code, err, "compare", f"{RESULTS} is given twice; give each results.json once")
+    code, _, err = twin_cli(["compare", str(RESULTS), str(link)], capsys)
+    assert_one_error_line(code, err, "compare", f"{link} is the same file as {RESULTS}")
+    assert "pool runs" not in err
+
+
+# --- Paths that exist but are no file or folder to read ------------------------------------
+
+
+def special_path(kind: str, tmp_path: Path) -> Path:
+    """A path of ``kind``: a symlink loop, a FIFO, /dev/zero or a dangling symlink."""
+    if kind == "/dev/zero":
+        return Path("/dev/zero")
+    path = tmp_path / kind.replace(" ", "_")
+    if kind == "a FIFO":
+        os.mkfifo(path)
+    elif kind == "a symlink loop":
+        path.symlink_to(path)
+    else:
+        path.symlink_to(tmp_path / "nowhere")
+    return path
+
+
+KIND_PHRASES = {
+    "a symlink loop": "is a symlink loop",
+    "a FIFO": "is a named pipe (FIFO)",
+    "/dev/zero": "is a character device (as /dev/null or /dev/zero)",
+    "a dangling symlink": "is a symlink to a missing file",
+}
+
+
+@pytest.mark.parametrize("kind", KIND_PHRASES)
+@pytest.mark.timeout(60)
+def test_evl_plot_names_what_its_folder_is_instead_of_missing(kind, tmp_path, capsys):
+    path = special_path(kind, tmp_path)
+    code, _, err = twin_cli(["evl-plot", str(path), "--out", str(tmp_path / "f.png")], capsys)
+    assert_one_error_line(code, err, "evl-plot", f"Recording folder '{path}' {KIND_PHRASES[kind]}")
+    assert "does not exist" not in err
+
+
+@pytest.mark.parametrize("kind", ["a symlink loop", "a FIFO", "/dev/zero"])
+@pytest.mark.timeout(60)
+def test_calibrate_camera_names_what_its_source_is_and_never_opens_a_fifo(kind, tmp_path, capsys):
+    path = special_path(kind, tmp_path)
+    code, _, err = twin_cli(["calibrate-camera", "--source", str(path), "--out", str(tmp_path / "c.json")], capsys)
+    assert_one_error_line(code, err, "calibrate-camera", f"Video file '{path}' {KIND_PHRASES[kind]}")
+    assert "no such file" not in err
+
+
+@pytest.mark.timeout(60)
+def test_policies_naming_a_fifo_says_it_is_one_not_that_it_found_none(tmp_path, capsys):
+    path = special_path("a FIFO", tmp_path)
+    code, _, err = twin_cli(["train", "--policies", str(path), "--out", str(tmp_path / "s"), "--steps", "5"], capsys)
+    assert_one_error_line(code, err, "train", f"Policies folder '{path}' is a named pipe (FIFO), not a folder")
+    assert not (tmp_path / "s").exists()
+
+
+def test_an_unreadable_recording_folder_is_named_unreadable_not_empty(recording, request):
+    """Run as another user (root may read any folder): a forked child drops to ``nobody``."""
+    from twin.recording import episode_paths
+
+    # pytest's own folders are the owner's only: the child must reach the folder to be refused it.
+    folder = Path(tempfile.mkdtemp(prefix="locked-", dir="/tmp"))
+    request.addfinalizer(lambda: shutil.rmtree(folder, ignore_errors=True))
+    (folder / "episode_0000.npz").write_bytes(recording.read_bytes())
+    folder.chmod(0o000)
+    read, write = os.pipe()
+    pid = os.fork()
+    if pid == 0:  # the child: report the error and leave without running pytest's teardown
+        try:
+            os.setuid(65534) if os.getuid() == 0 else None
+            try:
+                episode_paths(folder)
+                message = "listed"
+            except Exception as exc:
+                message = f"{type(exc).__name__}: {exc}"
+            os.write(write, message.encode())
+        finally:
+            os._exit(0)
+    os.close(write)
+    os.waitpid(pid, 0)
+    with os.fdopen(read) as fh:
+        message = fh.read()
+    folder.chmod(0o755)
+    assert f"Recording folder '{folder}' cannot be listed: Permission denied" in message
+    assert "holds no episode" not in message
+
+
+# --- OpenGL: needed only by what renders ---------------------------------------------------
+
+
+def twin_subprocess(argv: list[str], tmp_path: Path, **environ: str) -> subprocess.CompletedProcess:
+    """``twin ARGV`` in a fresh process (MuJoCo reads the OpenGL variables once, at import)."""
+    env = {k: v for k, v in os.environ.items() if k not in ("MUJOCO_GL", "PYOPENGL_PLATFORM", "DISPLAY", "WAYLAND_DISPLAY")}
+    env.update(environ, PYTHONPATH=str(REPO))
+    return subprocess.run([sys.executable, "-m", "cli.main", *argv], cwd=tmp_path, env=env,
+                          capture_output=True, text=True, timeout=240)
+
+
+BAD_GL = {
+    "MUJOCO_GL=bogus": ({"MUJOCO_GL": "bogus"}, "MUJOCO_GL='bogus' is not a rendering backend"),
+    "MUJOCO_GL=glx": ({"MUJOCO_GL": "glx"}, "MUJOCO_GL='glx' is not a rendering backend"),
+    "glfw without a display": ({"MUJOCO_GL": "glfw"}, "MUJOCO_GL='glfw' needs a display and DISPLAY is not set"),
+    "PYOPENGL_PLATFORM=bogus": ({"PYOPENGL_PLATFORM": "bogus"}, "PYOPENGL_PLATFORM='bogus' does not go with MUJOCO_GL='egl'"),
+}
+WORKING_VALUES = "set MUJOCO_GL to egl (headless, the default), osmesa (software) or glfw (with a display)"
+
+
+@pytest.mark.parametrize("case", ["MUJOCO_GL=bogus", "PYOPENGL_PLATFORM=bogus"])
+def test_a_run_that_renders_nothing_runs_whatever_the_opengl_variables_say(case, tmp_path):
+    done = twin_subprocess(["run", "--steps", "5"], tmp_path, **BAD_GL[case][0])
+    assert done.returncode == 0, done.stderr
+    assert "episode 0: 5 steps" in done.stdout
+
+
+@pytest.mark.parametrize("case", BAD_GL)
+def test_calibrating_on_the_simulated_camera_says_which_opengl_values_work(case, tmp_path):
+    environ, phrase = BAD_GL[case]
+    done = twin_subprocess(["calibrate-camera", "--source", "sim", "--out", str(tmp_path / "c.json")], tmp_path, **environ)
+    assert_one_error_line(done.returncode, done.stderr, "calibrate-camera", phrase, WORKING_VALUES)
+    assert not (tmp_path / "c.json").exists()
+
+
+def test_the_can_run_with_the_simulated_camera_says_so_before_the_arm_is_enabled(tmp_path):
+    argv = ["run", "--backend", "can", "--can-interface", "virtual", "--can-channel", "h32-gl", "--emulate-arm",
+            "--camera", "sim", "--steps", "5"]
+    done = twin_subprocess(argv, tmp_path, MUJOCO_GL="bogus")
+    assert_one_error_line(done.returncode, done.stderr, "run", "MUJOCO_GL='bogus' is not a rendering backend",
+                          WORKING_VALUES, "the arm was not enabled")
+
+
+# --- A calibration that does not fit the camera --------------------------------------------
+
+
+def calibration_file(path: Path, width: int, height: int, **change) -> Path:
+    from twin.camera.calibration import CameraCalibration
+
+    data = CameraCalibration.from_fovy(45.0, width, height).to_json()
+    data.update(change)
+    path.write_text(json.dumps(data))
+    return path
+
+
+def emulated_can_run(channel: str, camera: str, calibration: Path, steps: int = 5) -> list[str]:
+    return ["run", "--backend", "can", "--can-interface", "virtual", "--can-channel", channel, "--emulate-arm",
+            "--camera", camera, "--calibration", str(calibration), "--steps", str(steps)]
+
+
+def test_a_calibration_of_another_resolution_is_refused_on_the_first_frame(tmp_path, capsys):
+    calibration = calibration_file(tmp_path / "cal.json", 1280, 960)
+    code, out, err = twin_cli(emulated_can_run("h32-cal-size", "sim", calibration), capsys)
+    assert_one_error_line(code, err, "run", "the calibration is for 1280x960 px frames but the camera 'sim' gives 640x480 px",
+                          "the arm was not enabled")
+    assert "episode 0" not in out
+
+
+def test_distortion_coefficients_no_lens_has_are_refused(tmp_path, capsys):
+    calibration = calibration_file(tmp_path / "cal.json", 640, 480, dist_coeffs=[1e300, 0.0, 0.0, 0.0, 0.0])
+    code, _, err = twin_cli(emulated_can_run("h32-cal-dist", "sim", calibration), capsys)
+    assert_one_error_line(code, err, "run", "dist_coeffs must each be at most 1000 in size")
+
+
+def test_a_run_whose_camera_never_sees_the_ball_warns_in_one_line(tmp_path, capsys):
+    import cv2
+
+    video = tmp_path / "black.avi"
+    writer = cv2.VideoWriter(str(video), cv2.VideoWriter_fourcc(*"MJPG"), 25, (640, 480))
+    for _ in range(30):
+        writer.write(np.zeros((480, 640, 3), np.uint8))
+    writer.release()
+    calibration = calibration_file(tmp_path / "cal.json", 640, 480)
+    code, out, err = twin_cli(emulated_can_run("h32-black", str(video), calibration, steps=10), capsys)
+    assert code == 0, err
+    assert "ball measured in 0 % of steps" in out
+    warnings = [line for line in err.splitlines() if "warning" in line]
+    assert warnings == [
+        "twin run: warning: episode 0: the ball was measured in 0 % of steps (under 50 %); are the board's "
+        "markers in the camera's view, lit, and is the calibration this camera's?"
+    ]
+
+
+# --- Messages that now say what is wrong ---------------------------------------------------
+
+
+def test_a_missing_can_interface_is_named_at_once_not_blamed_on_the_world_stream(tmp_path, capsys):
+    argv = ["run", "--backend", "can", "--can-interface", "socketcan", "--can-channel", "h32nosuch0",
+            "--camera", "sim", "--steps", "5"]
+    code, _, err = twin_cli(argv, capsys)
+    assert_one_error_line(code, err, "run", "cannot open the CAN bus", "interface='socketcan' channel='h32nosuch0'")
+    assert "world" not in err and "udp_multicast" not in err
+
+
+def test_an_unknown_can_interface_lists_python_cans_interfaces_not_wiring(capsys):
+    argv = ["run", "--backend", "can", "--can-interface", "nosuchiface", "--can-channel", "x", "--camera", "sim"]
+    code, _, err = twin_cli(argv, capsys)
+    assert_one_error_line(code, err, "run", "Unknown CAN interface 'nosuchiface'. Valid CAN interfaces:", "socketcan",
+                          "udp_multicast", "virtual")
+    assert "wiring" not in err
+
+
+def test_an_option_a_command_does_not_know_gets_that_commands_usage(capsys):
+    code, _, err = twin_cli(["emulate-arm", "--can-interface", "virtual", "--can-channel", "x", "--nosuch"], capsys)
+    assert code == 2 and err.startswith("usage: twin emulate-arm")
+    assert err.splitlines()[-1] == "twin emulate-arm: error: unrecognized arguments: --nosuch"
+
+
+def test_emulate_arm_takes_the_bitrate_as_run_spells_it(capsys):
+    code, _, err = twin_cli(["emulate-arm", "--can-interface", "virtual", "--can-channel", "x", "--can-bitrate", "5"], capsys)
+    assert_one_error_line(code, err, "emulate-arm", "argument --can-bitrate/--bitrate: expected an integer in")
+
+
+def test_participant_help_is_plain_text(capsys):
+    with pytest.raises(SystemExit):
+        main(["participant", "--help"])
+    description = capsys.readouterr().out.split("\n\n")[1]
+    assert description.startswith("One person of a study with people meets every method")
+    assert "``" not in description

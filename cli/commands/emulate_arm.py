@@ -44,7 +44,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         help="channel on that interface: udp_multicast GROUP[:PORT] (e.g. 239.74.163.2:43113), socketcan vcan0",
     )
     p.add_argument(
-        "--bitrate", type=int_in_range(MIN_BITRATE, MAX_BITRATE), default=MAX_BITRATE,
+        "--can-bitrate", "--bitrate", dest="bitrate", type=int_in_range(MIN_BITRATE, MAX_BITRATE), default=MAX_BITRATE,
         help=f"bus bitrate [bit/s], {MIN_BITRATE}..{MAX_BITRATE} (default: {MAX_BITRATE})",
     )
     p.add_argument(

@@ -30,10 +30,12 @@ pseudonym = checked("learning.study.participants:check_participant_id")
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
+    from cli.commands.common import description  # plain text: --help shows no RST markup
+
     p = subparsers.add_parser(
         "participant",
         help="run one person of a study with people (every method, balanced order)",
-        description=__doc__.splitlines()[0],
+        description=description(__doc__),
     )
     p.add_argument("--id", required=True, type=pseudonym, metavar="PSEUDONYM",
                    help="the participant's pseudonym: 1-4 letters then their number, e.g. P07 (no names)")

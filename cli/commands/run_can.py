@@ -150,6 +150,15 @@ def run_can(args: argparse.Namespace) -> int:
         with viewing(args, make_viewer(args, rig.mirror.env, pace=False)) as observers:
             run_episodes(
                 rig, config, policy, args.episodes, record_path=folder, meta=meta, observers=observers,
-                on_summary=lambda summary: print(summary.line(), flush=True),
+                on_summary=_print_summary,
             )
     return 0
+
+
+def _print_summary(summary) -> None:
+    """The episode's line, and a warning line when the camera rarely saw the ball."""
+    import sys
+
+    print(summary.line(), flush=True)
+    if (warning := summary.warning()) is not None:
+        print(f"twin run: warning: {warning}", file=sys.stderr, flush=True)

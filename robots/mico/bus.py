@@ -19,6 +19,7 @@ from typing import Any
 
 import can
 
+from robots.errors import UnknownNameError
 from robots.mico.errors import CanConnectionError, ConfigError
 
 UDP_MULTICAST = "udp_multicast"
@@ -73,6 +74,8 @@ def bus_config(interface: str, channel: str, bitrate: int = 1_000_000, **kwargs:
         bitrate: Bus bitrate [bit/s] (ignored by the virtual and UDP interfaces).
         **kwargs: Further ``can.Bus`` arguments; they win over the defaults here.
     """
+    if interface not in can.interfaces.VALID_INTERFACES:  # python-can's error would get wiring advice
+        raise UnknownNameError("CAN interface", interface, can.interfaces.VALID_INTERFACES)
     config: dict[str, Any] = {"interface": interface, "channel": channel, "bitrate": bitrate}
     if interface == UDP_MULTICAST:
         group, port = split_udp_channel(channel)

@@ -27,6 +27,9 @@ MAX_CALIBRATION_BYTES = MiB
 
 FORMAT = "twin-camera-calibration"
 VERSION = 1
+# OpenCV's distortion coefficients of real lenses are of order 1 (k1 about -0.3 for a
+# webcam, tens for a rational fisheye model); larger ones are a damaged file.
+MAX_DISTORTION = 1e3
 
 
 @dataclasses.dataclass(frozen=True, eq=False)  # arrays have no single truth value
@@ -56,12 +59,37 @@ class CameraCalibration:
             raise CalibrationError(
                 f"dist_coeffs must be 4, 5, 8, 12 or 14 finite numbers, got {dist.tolist()}."
             )
+        if np.any(np.abs(dist) > MAX_DISTORTION):
+            raise CalibrationError(
+                f"dist_coeffs must each be at most {MAX_DISTORTION:g} in size (a lens, even a fisheye, "
+                f"needs far less), got {dist.tolist()}; calibrate the camera again (twin calibrate-camera)."
+            )
         size = tuple(int(s) for s in self.image_size)
         if len(size) != 2 or min(size) <= 0:
             raise CalibrationError(f"image_size must be (width, height) > 0 [px], got {self.image_size!r}.")
+        if not (0 <= K[0, 2] <= size[0] and 0 <= K[1, 2] <= size[1]):
+            raise CalibrationError(
+                f"the principal point ({K[0, 2]:g}, {K[1, 2]:g}) px lies outside the {size[0]}x{size[1]} px "
+                "image; camera_matrix and image_size are of different cameras or resolutions."
+            )
         object.__setattr__(self, "camera_matrix", K)
         object.__setattr__(self, "dist_coeffs", dist)
         object.__setattr__(self, "image_size", size)
+
+    def check_frame(self, frame: np.ndarray, source: str) -> None:
+        """Refuses ``frame`` (height, width[, 3]) of another size than :attr:`image_size`:
+        the tracker would find the ball in none of them.
+
+        Raises:
+            CalibrationError: Naming both sizes.
+        """
+        height, width = np.shape(frame)[:2]
+        if (width, height) != self.image_size:
+            w, h = self.image_size
+            raise CalibrationError(
+                f"the calibration is for {w}x{h} px frames but {source} gives {width}x{height} px; "
+                f"calibrate this camera at {width}x{height} (twin calibrate-camera) or set it to {w}x{h}."
+            )
 
     @classmethod
     def from_fovy(cls, fovy_deg: float, width: int, height: int) -> CameraCalibration:

@@ -18,7 +18,7 @@ from typing import Callable, Iterator, Sequence
 
 import twin
 from robots.mico.arm import Arm
-from robots.mico.bus import channel_name, frames_heard
+from robots.mico.bus import channel_name, frames_heard, open_bus
 from robots.mico.can_arm import CanMico
 from robots.mico.config import CanArmConfig
 from robots.mico.kinova import KinovaArmConfig, KinovaMico
@@ -98,6 +98,8 @@ def _open_world(config: HardwareConfig, stack: contextlib.ExitStack) -> World | 
     bus = config.arm.bus
     if emulated is not None:
         _refuse_a_used_channel(bus)
+    else:  # a missing interface is named as one, not as a world that never came (15 s later)
+        open_bus(bus).shutdown()
     process = stack.enter_context(EmulatorProcess(emulated, bus)) if emulated is not None else None
     world = stack.enter_context(contextlib.closing(RemoteWorld(twin.load(config.board), world_address(bus), config.board)))
     try:
@@ -194,8 +196,11 @@ def hardware_rig(config: HardwareConfig, person_ready: Callable[[], None] = _per
         camera = stack.enter_context(LatestFrame(_camera_opener(config, world)))
         try:
             camera.wait_ready()
+            first = camera.take()  # one frame of the many before the first episode
+            if first is not None:
+                tracker.calibration.check_frame(first, f"the camera {config.camera!r}")
         except CameraError as exc:
-            raise HardwareError(f"{exc}; the arm was not enabled") from exc
+            raise HardwareError(f"{str(exc).rstrip('.')}; the arm was not enabled") from exc
         arm = open_arm(config.arm)
         stack.enter_context(_arm_stops_on_ctrl_c(arm))
         stack.enter_context(arm)

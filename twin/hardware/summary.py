@@ -11,6 +11,9 @@ import numpy as np
 from robots.mico.arm import LinkReport
 from twin.run import EpisodeSummary
 
+# Below this share of steps with the ball measured, a run warns: the twin ran blind.
+MIN_SEEN_FRACTION = 0.5
+
 
 @dataclasses.dataclass(frozen=True)
 class HardwareSummary:
@@ -26,6 +29,17 @@ class HardwareSummary:
     feedback_gap_p99_ms: float | None = None  # an arm behind a link: time between a joint's states, p99
     feedback_gap_max_ms: float | None = None
     saturated_readings: int | None = None  # an arm behind a link: state readings clamped to the wire
+
+    def warning(self) -> str | None:
+        """A warning when the camera measured the ball in under :data:`MIN_SEEN_FRACTION` of
+        the steps (the twin then ran on its own prediction); None otherwise."""
+        if self.ball_seen_fraction >= MIN_SEEN_FRACTION:
+            return None
+        return (
+            f"episode {self.episode.episode}: the ball was measured in {100 * self.ball_seen_fraction:.0f} % "
+            f"of steps (under {100 * MIN_SEEN_FRACTION:.0f} %); are the board's markers in the camera's "
+            "view, lit, and is the calibration this camera's?"
+        )
 
     def line(self) -> str:
         out = (
