@@ -321,7 +321,7 @@ EMULATOR_CASES = {
     "--duration nan": (["--duration", "nan"], "expected a finite number > 0, got nan"),
     "--fault-after nan": (["--fault-after", "nan"], "argument --fault-after: expected a finite number >= 0, got nan"),
     "--fault delay=inf": (["--fault", "delay=inf"], "delay must be a number in 0..60 [s], got inf"),
-    "--bitrate 0": (["--bitrate", "0"], "argument --bitrate: expected an integer in 5000..1000000, got 0"),
+    "--bitrate 0": (["--bitrate", "0"], "argument --can-bitrate/--bitrate: expected an integer in 5000..1000000, got 0"),
     "--fault bus-gone=maybe": (["--fault", "bus-gone=maybe"], "bus-gone takes no value or one of 1, true, yes, 0, false, no"),
     "--fault actuator=2:70000": (["--fault", "actuator=2:70000"], "fault_code must be a nonzero combination of the error bits"),
 }
