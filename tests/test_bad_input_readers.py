@@ -66,7 +66,7 @@ def with_member(recording: Path, out: Path, name: str, shape: tuple[int, ...], i
     header = io.BytesIO()
     npy.write_array_header_1_0(header, {"descr": "<f8", "fortran_order": False, "shape": shape})
     row = bytes(8 * int(np.prod(shape[1:], dtype=np.int64)))
-    with zipfile.ZipFile(out, "w", zipfile.ZIP_DEFLATED) as archive:
+    with zipfile.ZipFile(out, "w", zipfile.ZIP_DEFLATED, compresslevel=1) as archive:
         for key, value in contents(recording).items():
             if key != name:
                 archive.writestr(f"{key}.npy", npy_bytes(value))

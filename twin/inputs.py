@@ -150,14 +150,16 @@ def read_input_file(
 
 # A quoted JSON string, escapes included: its brackets are text, not nesting.
 _JSON_STRING = re.compile(rb'"(?:[^"\\]|\\.)*"')
+_NOT_BRACKETS = bytes(range(256)).translate(None, b"[]{}")
+_BRACKET_STEP = np.zeros(256, dtype=np.int8)
+_BRACKET_STEP[[ord("["), ord("{")]], _BRACKET_STEP[[ord("]"), ord("}")]] = 1, -1
 
 
 def check_json_depth(data: bytes, what: str, max_depth: int, error: type[Exception] = InputFileError) -> None:
     """Refuses JSON ``data`` whose arrays and objects nest deeper than ``max_depth``, before
     parsing: Python's parser recurses once per level and would fail with a RecursionError."""
-    brackets = np.frombuffer(_JSON_STRING.sub(b"", data), dtype=np.uint8)
-    steps = np.isin(brackets, (ord("["), ord("{"))).astype(np.int64) - np.isin(brackets, (ord("]"), ord("}")))
-    depth = int(np.cumsum(steps).max(initial=0))
+    brackets = _JSON_STRING.sub(b"", data).translate(None, _NOT_BRACKETS)
+    depth = int(np.cumsum(_BRACKET_STEP[np.frombuffer(brackets, dtype=np.uint8)], dtype=np.int64).max(initial=0))
     if depth > max_depth:
         raise error(f"{what} nests {depth} levels of [ and {{; at most {max_depth} are read.")
 

@@ -178,8 +178,6 @@ def show(episode, connection) -> None:
             f"Recording {str(episode.path)!r} holds mocap_pose of shape {np.shape(mocap)}; "
             f"expected ({len(qpos)}, {7 * model.nmocap})."
         )
-    if not (np.all(np.isfinite(qpos)) and (mocap is None or np.all(np.isfinite(mocap)))):
-        raise RecordingError(f"Recording {str(episode.path)!r} holds NaN or infinite poses.")
     dt = float(meta.get("control_timestep", 0.0))
     if not dt > 0:
         raise RecordingError(f"Recording {str(episode.path)!r} has no positive control_timestep in its header.")
