@@ -39,7 +39,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         description=description(__doc__),
     )
     p.add_argument("--boards", nargs="+", metavar="BOARD", help="boards (default: walled open)")
-    p.add_argument("--methods", nargs="+", metavar="METHOD", help="methods (default: evl bayes fixed)")
+    p.add_argument("--methods", nargs="+", metavar="METHOD", help="methods: evl bayes fixed oracle (default: evl bayes fixed)")
     p.add_argument("--subjects", type=int_in_range(1, 1000), help="subjects per board and method (default: 15)")
     p.add_argument("--iterations", type=int_in_range(1, 1000), help="most training episodes per session (default: 15)")
     seeds = p.add_mutually_exclusive_group()

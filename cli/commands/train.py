@@ -47,7 +47,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         description=description(__doc__),
     )
     p.add_argument("--board", default="open", help="walled or open (default: open)")
-    p.add_argument("--method", default="evl", help="evl, bayes or fixed (default: evl)")
+    p.add_argument("--method", default="evl", help="evl, bayes, fixed or oracle (a bound: held at the subject's intended goal) (default: evl)")
     p.add_argument("--subject", type=int_in_range(0, 10_000), default=0, help="subject index (default: 0)")
     p.add_argument("--seed", type=seed_int, default=0, help="random seed (default: 0)")
     p.add_argument("--out", required=True, metavar="DIR", help="session folder to write")

@@ -16,7 +16,7 @@ over to a goal found only a few episodes ago; the map's peak moves at once.
 
 from __future__ import annotations
 
-from typing import Sequence
+from typing import Callable, Sequence
 
 import gymnasium as gym
 import numpy as np
@@ -77,3 +77,42 @@ def _point(value: Sequence[float], name: str) -> np.ndarray:
     if point.shape != (2,) or not np.all(np.isfinite(point)):
         raise InvalidParameterError(message)
     return point
+
+
+class PartnerGoalFrame(GoalFrame):
+    """The ``oracle`` bound: the holder's goal is the partner's intended goal at each step.
+
+    A simulated subject can say where it means the ball to go (its ``intended_goal``, which
+    grows specific over the session); holding the ball there is what a learner of the goal
+    could at best reach, so its U is the ceiling a learner's share of the gap is read against.
+
+    Args:
+        env: As :class:`GoalFrame`'s.
+        start: As :class:`GoalFrame`'s.
+        intended_goal: The partner's intended goal now (x, y) [m], board frame.
+    """
+
+    def __init__(
+        self, env: gym.Env, start: Sequence[float], intended_goal: Callable[[], Sequence[float]]
+    ) -> None:
+        super().__init__(env, start)
+        self.intended_goal = intended_goal
+
+    def observation(self, observation: np.ndarray) -> np.ndarray:
+        self.set_goal(self.intended_goal())
+        return super().observation(observation)
+
+
+def partner_intended_goal(env: gym.Env) -> Callable[[], np.ndarray]:
+    """The intended goal of the partner on ``env``'s task, as :class:`PartnerGoalFrame` asks it.
+
+    Raises:
+        InvalidParameterError: The partner cannot tell its goal (a person, a scripted partner).
+    """
+    human = getattr(getattr(env.unwrapped, "task", None), "human", None)
+    if getattr(human, "intended_goal", None) is None:
+        raise InvalidParameterError(
+            f"The oracle holds the ball at the partner's intended goal, and the partner "
+            f"({type(human).__name__}) tells none; it needs a simulated subject (twin.humans.make_subject)."
+        )
+    return lambda: human.intended_goal

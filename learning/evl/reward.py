@@ -29,23 +29,27 @@ from learning.evl.features import FEATURE_NAMES
 from learning.evl.grid import StateGrid, as_states
 
 # The study's methods and whether each learns a reward: "evl" (Eq. 10), "bayes" (Eq. 10
-# without H1-H4, the SMBI-only baseline) and "fixed" (the pretrained policy, learning nothing).
-LEARNS_REWARD: dict[str, bool] = {"evl": True, "bayes": True, "fixed": False}
-METHODS: tuple[str, ...] = tuple(LEARNS_REWARD)
+# without H1-H4, the SMBI-only baseline), "fixed" (the pretrained policy, learning nothing)
+# and "oracle" (the pretrained policy held at the partner's intended goal, which only a
+# simulated subject can tell: the ceiling, as fixed is the floor).
+LEARNS_REWARD: dict[str, bool] = {"evl": True, "bayes": True, "fixed": False, "oracle": False}
+# What a study runs unless told: the paper's three (the oracle is a bound asked for by name).
+METHODS: tuple[str, ...] = ("evl", "bayes", "fixed")
+ALL_METHODS: tuple[str, ...] = tuple(LEARNS_REWARD)
 REWARD_METHODS: tuple[str, ...] = tuple(m for m, learns in LEARNS_REWARD.items() if learns)
 
 
 def check_method(method: str, *, learning: bool = False) -> str:
-    """Returns ``method`` if it is one of :data:`METHODS` (with ``learning``, of
+    """Returns ``method`` if it is one of :data:`ALL_METHODS` (with ``learning``, of
     :data:`REWARD_METHODS`, those that learn a reward), else raises UnknownNameError."""
-    valid = REWARD_METHODS if learning else METHODS
+    valid = REWARD_METHODS if learning else ALL_METHODS
     if method not in valid:
         raise UnknownNameError("reward method" if learning else "method", method, valid)
     return method
 
 
 def learns_reward(method: str) -> bool:
-    """Whether ``method`` (one of :data:`METHODS`) learns a reward."""
+    """Whether ``method`` (one of :data:`ALL_METHODS`) learns a reward."""
     return LEARNS_REWARD[check_method(method)]
 
 

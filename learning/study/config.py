@@ -47,7 +47,8 @@ class SessionConfig:
 
     Attributes:
         board: "walled" or "open".
-        method: "evl", "bayes" or "fixed".
+        method: "evl", "bayes", "fixed" or "oracle" (the bounds: fixed the floor, oracle,
+            held at a simulated subject's intended goal, the ceiling).
         subject: The subject's index in the population.
         seed: Seeds the population, PPO and the episodes.
         iterations: Most training episodes; the subject may stop earlier.

@@ -45,6 +45,7 @@ from tqdm import tqdm
 
 from learning.errors import InvalidParameterError, StudyEngineError
 from learning.evl.reward import METHODS
+from learning.study.metrics import gap_closed
 from learning.study.session import SessionConfig, StudySchedule
 from learning.study.folder import check_folder, claim_folder, finished_session, set_aside
 from twin.outputs import write_atomic, write_json_atomic
@@ -179,11 +180,20 @@ def summarize(sessions: Sequence[dict[str, Any]]) -> dict[str, Any]:
             cell["U_last"] = mean_std([r["iterations"][-1]["U"] for r in rows])
             cell["last_fell"] = sum(bool(r["iterations"][-1]["fell"]) for r in rows)
             cell["goal_error"] = mean_std([goal_error(r["validation"]) for r in rows])
+            cell["_u"] = [r["validation"]["U"] for r in rows]  # for the share of the gap
             cell["subjects"] = len(rows)
             cell["iterations"] = mean_std([len(r["iterations"]) for r in rows])
             cell["stopped"] = sum(bool(r["stopped"]) for r in rows)
             cell["fell"] = sum(sum(bool(i["fell"]) for i in r["iterations"]) for r in rows)
             cell["validation_fell"] = sum(bool(r["validation"]["fell"]) for r in rows)
+    for board, methods in table.items():
+        if {"fixed", "oracle"} <= set(methods):
+            for cell in methods.values():
+                cell["gap_closed"] = gap_closed(
+                    cell.pop("_u"), methods["fixed"]["U"][0], methods["oracle"]["U"][0]
+                )
+        for cell in methods.values():
+            cell.pop("_u", None)
     ordering = {}
     for board, methods in table.items():
         if {"evl", "bayes", "fixed"} <= set(methods):
@@ -271,6 +281,17 @@ def markdown_table(summary: dict[str, Any], paper: bool = True) -> str:
         "episode's U, L, delta, sigma, phi and goal error are failed (the fall rule, "
         "docs/experiment.md), counted in the fell columns.",
     ]
+    bounded = [(b, m, c["gap_closed"]) for b in table for m, c in table[b].items() if "gap_closed" in c]
+    if bounded:
+        lines += [
+            "",
+            "Share of the gap between the bounds closed in validation U, (U_fixed - U) / "
+            "(U_fixed - U_oracle), a fallen validation counted as Fixed's mean U:",
+            "",
+            "| Board | Method | share of the gap closed |",
+            "|---|---|---|",
+        ]
+        lines += [f"| {b} | {m} | {share:.2f} |" for b, m, share in bounded]
     wins = summary.get("paired_wins", {})
     if wins:
         lines += [

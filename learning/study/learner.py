@@ -23,7 +23,7 @@ import gymnasium as gym
 import numpy as np
 import torch
 
-from learning.agent.goal_frame import GoalFrame, map_peak
+from learning.agent.goal_frame import GoalFrame, PartnerGoalFrame, map_peak, partner_intended_goal
 from learning.agent.ppo import load_ppo
 from learning.agent.rehearsal import Rehearsal
 from learning.agent.reward_env import RewardMapEnv, StateReward, shape_reward, start_reward
@@ -45,7 +45,7 @@ class GridMap:
     Attributes:
         grid: The grid the values lie on.
         values: The reward per grid cell, of the grid's shape.
-        method: "evl", "bayes" or "fixed".
+        method: "evl", "bayes", "fixed" or "oracle".
         episodes: The episodes it was learned from.
         distributions: The distributions it was built from (prior, posterior, features).
     """
@@ -104,7 +104,7 @@ class Learner:
         self.evl: EvlModel | None = None
         self.reward_env = RewardMapEnv(board_env, self._start_reward(board_env))
         self.start_xy = info.p_board_ball_start[:2]
-        self.frame = GoalFrame(self.reward_env, self.start_xy)
+        self.frame = self._goal_frame(self.reward_env)
         self.env = record(self.frame)
         self.model = load_ppo(
             policy_path or pretrained_policy_path(config.board, config.policies), self.env, config.ppo
@@ -134,6 +134,13 @@ class Learner:
         values = reward(np.stack([xx, yy], axis=-1))
         self.start_map = GridMap(self.grid, values, "fixed", 0, {"prior": self.smbi.prior().distribution})
         return reward
+
+    def _goal_frame(self, env: gym.Env) -> GoalFrame:
+        """The frame the policy sees the ball in on ``env``: ``oracle`` at the partner's
+        intended goal (:class:`PartnerGoalFrame`), the others at the start until they learn."""
+        if self.config.method == "oracle":
+            return PartnerGoalFrame(env, self.start_xy, partner_intended_goal(env))
+        return GoalFrame(env, self.start_xy)
 
     @property
     def policy(self):
@@ -177,5 +184,8 @@ class Learner:
         return self.rehearsal(self.episodes, self.reward, self.goal, on_progress=on_progress)
 
     def validation_env(self, env: gym.Env) -> GoalFrame:
-        """``env`` as the frozen policy sees it in the validation: held at the latest goal."""
+        """``env`` as the frozen policy sees it in the validation: held at the latest goal
+        (``oracle``: at the partner's intended goal)."""
+        if self.config.method == "oracle":
+            return self._goal_frame(env)
         return GoalFrame(env, self.start_xy, self.frame.goal)

@@ -188,3 +188,15 @@ def goal_jump(iterations: Sequence[Mapping[str, Any]]) -> float:
     if len(mu) < 2:
         return float("nan")
     return float(np.linalg.norm(np.diff(mu, axis=0), axis=1).mean())
+
+
+def gap_closed(u: Sequence[float | None], u_fixed: float, u_oracle: float) -> float:
+    """A method's share of the gap between the bounds it closed in U (Eq. 12):
+    ``(U_fixed - U) / (U_fixed - U_oracle)`` with ``U`` the mean of ``u`` (its subjects'
+    validations), a failed one (None: the ball fell) counted as ``u_fixed``, Fixed's mean,
+    so a fall closes nothing. 1: as good as the oracle; 0: as Fixed; NaN without a gap."""
+    values = np.array([u_fixed if v is None else v for v in u], dtype=float)
+    gap = u_fixed - u_oracle
+    if values.size == 0 or not (np.isfinite(gap) and gap > 0):
+        return float("nan")
+    return float((u_fixed - values.mean()) / gap)
