@@ -87,7 +87,8 @@ def description(doc: str) -> str:
 
 def add_learner_arguments(parser: argparse.ArgumentParser) -> None:
     """Adds the learner's options of a session: ``--no-goal-frame``, ``--policies``,
-    ``--memory``, ``--posterior-memory``, ``--rehearsal-steps`` and ``--reward-shape``."""
+    ``--memory``, ``--posterior-memory``, ``--rehearsal-steps``, ``--reward-shape`` and
+    ``--arbitration``."""
     parser.add_argument(
         "--no-goal-frame", dest="goal_frame", action="store_false",
         help="show evl/bayes policies the plain observation, not the ball relative "
@@ -119,6 +120,11 @@ def add_learner_arguments(parser: argparse.ArgumentParser) -> None:
         help="how the learner sees each reward map: log (rescaled logarithmically) or eq10 "
         "(Eq. 10's shape, rescaled linearly) (default: log)",
     )
+    parser.add_argument(
+        "--arbitration", metavar="off|confidence",
+        help="off: the robot leads; confidence: evl/bayes blend their command with a follower "
+        "of the partner's push, leading as their goal posterior narrows (default: off)",
+    )
 
 
 def learner_options(args: argparse.Namespace) -> dict:
@@ -126,7 +132,7 @@ def learner_options(args: argparse.Namespace) -> dict:
     given = {
         "goal_frame": args.goal_frame, "policies": _given_policies(args.policies),
         "memory": args.memory, "rehearsal_steps": args.rehearsal_steps,
-        "reward_shape": args.reward_shape,
+        "reward_shape": args.reward_shape, "arbitration": args.arbitration,
     }
     options = {k: v for k, v in given.items() if v is not None}
     if args.posterior_memory is not _UNSET:

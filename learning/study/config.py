@@ -8,6 +8,7 @@ import os
 from pathlib import Path
 from typing import Any
 
+from learning.agent.authority import check_arbitration
 from learning.agent.ppo import PPOConfig, check_ppo_file
 from learning.agent.rehearsal import check_rehearsal_steps
 from learning.agent.reward_env import check_reward_shape
@@ -70,6 +71,10 @@ class SessionConfig:
         reward_shape: How the learner sees each reward map, one of
             :data:`learning.agent.reward_env.REWARD_SHAPES` ("log": :func:`unit_range`; "eq10":
             Eq. 10's own shape, :func:`learning.agent.reward_env.eq10_range`).
+        arbitration: ``off`` (the robot leads) or ``confidence``: ``evl`` and ``bayes`` blend
+            their command with a follower of the partner's push by an authority that rises
+            with the goal posterior's confidence (:mod:`learning.agent.arbitrated_env`);
+            the bounds (``fixed``, ``oracle``) always lead.
     """
 
     board: str
@@ -86,9 +91,11 @@ class SessionConfig:
     ppo: PPOConfig = PPOConfig()
     rehearsal_steps: int = 0
     reward_shape: str = "log"
+    arbitration: str = "off"
 
     def __post_init__(self) -> None:
         check_board(self.board)
+        check_arbitration(self.arbitration)
         check_method(self.method)
         check_rehearsal_steps(self.rehearsal_steps)
         check_reward_shape(self.reward_shape)
@@ -113,7 +120,7 @@ class StudySchedule:
 
     Attributes:
         iterations, steps, validation_steps, seed, goal_frame, policies, memory,
-        posterior_memory, rehearsal_steps, reward_shape: As in :class:`SessionConfig`.
+        posterior_memory, rehearsal_steps, reward_shape, arbitration: As in :class:`SessionConfig`.
     """
 
     iterations: int = _session_default("iterations")
@@ -126,6 +133,7 @@ class StudySchedule:
     posterior_memory: int | None = _session_default("posterior_memory")
     rehearsal_steps: int = _session_default("rehearsal_steps")
     reward_shape: str = _session_default("reward_shape")
+    arbitration: str = _session_default("arbitration")
 
     def template(self, board: str, method: str) -> SessionConfig:
         """The session of subject 0 with ``method`` on ``board``: every other is this one

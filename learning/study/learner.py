@@ -23,6 +23,8 @@ import gymnasium as gym
 import numpy as np
 import torch
 
+from learning.agent.arbitrated_env import ArbitratedEnv
+from learning.agent.authority import goal_confidence
 from learning.agent.goal_frame import GoalFrame, PartnerGoalFrame, map_peak, partner_intended_goal
 from learning.agent.ppo import load_ppo
 from learning.agent.rehearsal import Rehearsal
@@ -102,7 +104,10 @@ class Learner:
         # The goal prior of section IV-A: a 2-D Gaussian around the ball's start.
         self.smbi = Smbi(self.grid, prior_center=tuple(float(c) for c in info.p_board_ball_start[:2]))
         self.evl: EvlModel | None = None
-        self.reward_env = RewardMapEnv(board_env, self._start_reward(board_env))
+        start = self._start_reward(board_env)
+        # Arbitration (evl and bayes): the robot follows the partner's push while unsure.
+        self.arbiter = ArbitratedEnv(board_env) if self.evl is not None and config.arbitration != "off" else None
+        self.reward_env = RewardMapEnv(self.arbiter or board_env, start)
         self.start_xy = info.p_board_ball_start[:2]
         self.frame = self._goal_frame(self.reward_env)
         self.env = record(self.frame)
@@ -172,6 +177,8 @@ class Learner:
         self.reward_env.set_reward(shape_reward(new, self.config.reward_shape))
         if self.config.goal_frame:
             self.frame.set_goal(map_peak(new))
+        if self.arbiter is not None:
+            self.arbiter.set_confidence(goal_confidence(new))
         if self.rehearsal is not None:
             self.episodes.append(episode)
         return new
@@ -188,4 +195,6 @@ class Learner:
         (``oracle``: at the partner's intended goal)."""
         if self.config.method == "oracle":
             return self._goal_frame(env)
+        if self.arbiter is not None:  # with the authority the session ended with
+            env = ArbitratedEnv(env, self.arbiter.confidence, self.arbiter.parameters)
         return GoalFrame(env, self.start_xy, self.frame.goal)

@@ -54,6 +54,7 @@ _FELL_KEY = {"U_last": "last_fell", **{name: "fell" for name in (*BETTER, "goal_
 # The options of a session that change the learner (not who or where it cooperates).
 LEARNER_OPTIONS: tuple[str, ...] = (
     "goal_frame", "policies", "memory", "posterior_memory", "rehearsal_steps", "reward_shape",
+    "arbitration",
 )
 # What a session's validation must hold to be compared (the Table II metrics, U, the goal).
 _VALIDATION_KEYS: tuple[str, ...] = (*BETTER, "mu_x", "mu_y")

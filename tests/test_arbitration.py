@@ -1,0 +1,138 @@
+"""The robot yields while unsure: a compliant follower blended with the learned holder by
+an authority that rises with the learner's confidence and drops while the partner pushes."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import twin
+from control.arbitration import ArbitrationParameters, authority, blend, filtered_push, follower_command
+from control.errors import ParameterError
+from control.human import Human, LevelHuman
+from learning.agent.arbitrated_env import ArbitratedEnv
+from learning.agent.authority import distribution_spread, goal_confidence
+from learning.errors import InvalidParameterError, UnknownNameError
+from learning.evl.grid import StateGrid
+from learning.evl.reward import RewardMap
+from learning.study.config import SessionConfig
+from learning.study.learner import Learner
+from learning.study.session import EpisodeLog, play_episode
+
+PARAMETERS = ArbitrationParameters()
+
+
+class Pusher(Human):
+    """Turns its edge toward +roll and +pitch for ``steps`` control steps, then holds."""
+
+    def __init__(self, steps: int = 20) -> None:
+        self.steps, self.k = steps, 0
+
+    def reset(self, random) -> None:
+        self.k = 0
+
+    def act(self, observation) -> np.ndarray:
+        self.k += 1
+        return np.array([0.5, 0.3]) if self.k <= self.steps else np.zeros(2)
+
+
+def test_full_authority_is_the_leaders_command_and_none_the_followers():
+    leader, follower = np.array([0.4, -0.2]), np.array([-0.6, 0.1])
+    np.testing.assert_allclose(blend(1.0, leader, follower), leader)
+    np.testing.assert_allclose(blend(0.0, leader, follower), follower)
+    np.testing.assert_allclose(blend(0.25, leader, follower), 0.25 * leader + 0.75 * follower)
+
+
+def test_an_authority_outside_zero_to_one_is_refused_naming_the_range():
+    with pytest.raises(ParameterError, match=r"\[0, 1\]"):
+        blend(1.5, np.zeros(2), np.zeros(2))
+
+
+def test_the_follower_turns_the_way_the_partner_pushes_and_ignores_the_boards_weight():
+    # A partner turning toward +roll loads the robot's grip with -roll torque.
+    assert follower_command(np.array([-3.0, 0.0, 0.0]), PARAMETERS)[0] > 0
+    assert follower_command(np.array([0.0, 4.0, 0.0]), PARAMETERS)[1] < 0
+    np.testing.assert_array_equal(follower_command(np.array([0.8, -0.5, 2.0]), PARAMETERS), [0.0, 0.0])
+    np.testing.assert_array_equal(follower_command(np.array([-100.0, 100.0, 0.0]), PARAMETERS), [1.0, -1.0])
+
+
+def test_a_sustained_push_takes_the_robots_authority_and_a_bump_does_not():
+    push = 0.0
+    for _ in range(3):  # 0.15 s of a strong bump
+        push = filtered_push(push, np.array([20.0, 0.0, 0.0]), 0.05, PARAMETERS)
+    assert authority(1.0, push, PARAMETERS) > 0.8
+    for _ in range(100):  # 5 s of the same push
+        push = filtered_push(push, np.array([20.0, 0.0, 0.0]), 0.05, PARAMETERS)
+    assert authority(1.0, push, PARAMETERS) == 0.0
+    assert authority(0.6, 0.0, PARAMETERS) == pytest.approx(0.6)
+
+
+def test_parameters_out_of_range_are_refused_naming_the_parameter():
+    with pytest.raises(ParameterError, match="torque_full_rate"):
+        ArbitrationParameters(torque_full_rate=0.0)
+    with pytest.raises(ParameterError, match="push_onset must be below push_full"):
+        ArbitrationParameters(push_onset=9.0, push_full=8.0)
+
+
+def grip_force_p95(env) -> float:
+    env.reset(seed=0)
+    forces = []
+    for _ in range(60):
+        env.step(np.zeros(2))
+        forces.append(np.linalg.norm(env.unwrapped.physics.grip_force()))
+    return float(np.percentile(forces, 95))
+
+
+def test_a_partner_pushing_a_following_robot_turns_the_board_instead_of_squeezing_it():
+    stiff = grip_force_p95(twin.BoardEnv("open", human=Pusher(), steps=100))
+    following = ArbitratedEnv(twin.BoardEnv("open", human=Pusher(), steps=100), confidence=0.0)
+    assert grip_force_p95(following) < 30.0 < stiff
+    assert following.unwrapped.physics.board_angles()[0] > 0.1  # [rad] the push's roll went through
+
+
+def a_map(grid: StateGrid, posterior: np.ndarray) -> RewardMap:
+    uniform = np.full(grid.shape, 1.0 / grid.shape[0] / grid.shape[1])
+    return RewardMap(grid, np.log(posterior), "bayes", uniform, posterior / posterior.sum(), {}, 1)
+
+
+def test_the_confidence_is_none_on_the_prior_and_rises_as_the_posterior_narrows():
+    grid = StateGrid.from_extent([[-0.2, 0.2], [-0.2, 0.2]], (32, 32))
+    xx, yy = np.meshgrid(grid.x_centers, grid.y_centers, indexing="ij")
+    wide, narrow = (np.exp(-(xx**2 + yy**2) / (2 * s**2)) for s in (0.08, 0.02))
+    uniform = np.ones(grid.shape)
+    assert goal_confidence(a_map(grid, uniform)) == pytest.approx(0.0)
+    assert 0.0 < goal_confidence(a_map(grid, wide)) < goal_confidence(a_map(grid, narrow)) < 1.0
+    assert distribution_spread(grid, narrow) == pytest.approx(0.02 * np.sqrt(2), rel=0.05)
+
+
+def test_arbitration_is_off_unless_asked_and_only_the_learners_get_it():
+    env = twin.BoardEnv("open", human=LevelHuman(), steps=20)
+    assert Learner(SessionConfig("open", "evl", 0, steps=20), env).arbiter is None
+    fixed = SessionConfig("open", "fixed", 0, steps=20, arbitration="confidence")
+    assert Learner(fixed, twin.BoardEnv("open", human=LevelHuman(), steps=20)).arbiter is None
+    with pytest.raises(UnknownNameError, match="confidence, off"):
+        SessionConfig("open", "evl", 0, arbitration="always")
+
+
+def test_a_learners_authority_is_its_posteriors_confidence_after_an_episode(tmp_path):
+    env = twin.BoardEnv("open", human=Pusher(steps=10), steps=40)
+    learner = Learner(SessionConfig("open", "bayes", 0, steps=40, arbitration="confidence"), env)
+    assert learner.arbiter.confidence == 0.0
+    episode = _played(learner, tmp_path)
+    learner.learn_from(episode)
+    assert learner.arbiter.confidence == pytest.approx(goal_confidence(learner.evl.reward))
+    assert learner.arbiter.confidence > 0.0
+
+
+def _played(learner: Learner, folder: Path):
+    ended = []
+    play_episode(learner.policy, EpisodeLog(learner.frame, folder, {}, ended.append), deterministic=True, seed=0)
+    return ended[-1]
+
+
+def test_arbitration_refuses_an_environment_whose_grip_the_twin_does_not_measure():
+    with pytest.raises(InvalidParameterError, match="measures none"):
+        ArbitratedEnv(gym.make("CartPole-v1"))
