@@ -20,6 +20,7 @@ FIGURES: tuple[str, ...] = (
     "learning.bench:bench_rehearsal",
     "learning.bench:bench_live",
     "twin.bench.teleop:bench_teleop",
+    "learning.grip_bench:bench_grip",
     "twin.bench.camera:bench_tracker",
     "twin.bench.meshcat:bench_meshcat",
 )

@@ -103,3 +103,36 @@ def authority(confidence: float, push: float, parameters: ArbitrationParameters)
         raise ParameterError(f"The confidence must be in [0, 1]; got {confidence!r}.")
     taken = (push - parameters.push_onset) / (parameters.push_full - parameters.push_onset)
     return float(confidence * (1.0 - min(max(taken, 0.0), 1.0)))
+
+
+class Arbiter:
+    """One holder's arbitration over an episode: the push's filter between steps.
+
+    Args:
+        confidence: The leader's confidence in [0, 1] (0: the robot follows).
+        parameters: The follower's and the push's.
+    """
+
+    def __init__(self, confidence: float = 0.0, parameters: ArbitrationParameters = ArbitrationParameters()) -> None:
+        self.parameters = parameters
+        self.confidence = 0.0
+        self.set_confidence(confidence)
+        self.push = 0.0  # [Nm], the filtered grip torque
+        self.authority = authority(self.confidence, self.push, parameters)
+
+    def set_confidence(self, confidence: float) -> None:
+        """The leader's confidence in [0, 1] from the next step on."""
+        authority(confidence, 0.0, self.parameters)  # checks its range
+        self.confidence = float(confidence)
+
+    def reset(self) -> None:
+        """A new episode: no push yet."""
+        self.push = 0.0
+
+    def command(self, u_leader: np.ndarray, torque_board_grip: np.ndarray, dt: float) -> np.ndarray:
+        """The robot's rate command this step [-1, 1], from the leader's and the grip's
+        torque on the board [Nm] measured at the last step, ``dt`` [s] after it."""
+        self.push = filtered_push(self.push, torque_board_grip, dt, self.parameters)
+        self.authority = authority(self.confidence, self.push, self.parameters)
+        leader = np.clip(np.asarray(u_leader, dtype=float), -1.0, 1.0)
+        return blend(self.authority, leader, follower_command(torque_board_grip, self.parameters))

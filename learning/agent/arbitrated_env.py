@@ -12,7 +12,7 @@ from __future__ import annotations
 import gymnasium as gym
 import numpy as np
 
-from control.arbitration import ArbitrationParameters, authority, blend, filtered_push, follower_command
+from control.arbitration import Arbiter, ArbitrationParameters
 from learning.errors import InvalidParameterError
 from twin.gym_env import BoardEnv
 
@@ -38,25 +38,29 @@ class ArbitratedEnv(gym.ActionWrapper):
                 f"{type(env.unwrapped).__name__} measures none (on the arm use --arbitration off)."
             )
         super().__init__(env)
-        self.parameters = parameters
-        self.confidence = 0.0
-        self.set_confidence(confidence)
-        self.push = 0.0  # [Nm], the filtered grip torque
-        self.authority = authority(self.confidence, self.push, parameters)
+        self.arbiter = Arbiter(confidence, parameters)
+
+    @property
+    def confidence(self) -> float:
+        return self.arbiter.confidence
+
+    @property
+    def parameters(self) -> ArbitrationParameters:
+        return self.arbiter.parameters
+
+    @property
+    def authority(self) -> float:
+        """The robot's authority in [0, 1] at the last step."""
+        return self.arbiter.authority
 
     def set_confidence(self, confidence: float) -> None:
         """The learner's confidence in [0, 1] from the next step on."""
-        authority(confidence, 0.0, self.parameters)  # checks its range
-        self.confidence = float(confidence)
+        self.arbiter.set_confidence(confidence)
 
     def reset(self, **kwargs):
-        self.push = 0.0
+        self.arbiter.reset()
         return self.env.reset(**kwargs)
 
     def action(self, action: np.ndarray) -> np.ndarray:
         base = self.env.unwrapped
-        torque = base.physics.grip_torque()
-        self.push = filtered_push(self.push, torque, base.task.control_timestep, self.parameters)
-        self.authority = authority(self.confidence, self.push, self.parameters)
-        leader = np.clip(np.asarray(action, dtype=float), -1.0, 1.0)
-        return blend(self.authority, leader, follower_command(torque, self.parameters))
+        return self.arbiter.command(action, base.physics.grip_torque(), base.task.control_timestep)

@@ -15,6 +15,7 @@ import math
 import socket
 import threading
 import time
+from typing import Callable
 
 from control.teleop.protocol import encode_command
 from control.teleop.udp import UdpHuman
@@ -23,14 +24,23 @@ from twin.task import CONTROL_TIMESTEP
 from twin.teleop.realtime import episode_steps, run_teleop
 
 
-def send_commands(address: tuple[str, int], rate_hz: float, stop: threading.Event) -> int:
-    """Sends a slow sine of commands to ``address`` at ``rate_hz`` until ``stop``; returns the count."""
+def slow_sine(t: float) -> tuple[float, float]:
+    """The latency bench's commands (roll, pitch) [1] at ``t`` [s]: a slow sine."""
+    return 0.3 * math.sin(t), 0.3 * math.cos(t)
+
+
+def send_commands(
+    address: tuple[str, int], rate_hz: float, stop: threading.Event,
+    profile: Callable[[float], tuple[float, float]] = slow_sine,
+) -> int:
+    """Sends ``profile``'s commands (by the time [s] since the first) to ``address`` at
+    ``rate_hz`` until ``stop``; returns the count."""
     seq = 0
     start = time.monotonic()
     with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as sock:
         while not stop.is_set():
             t = time.monotonic() - start
-            sock.sendto(encode_command(seq, 0.3 * math.sin(t), 0.3 * math.cos(t)), address)
+            sock.sendto(encode_command(seq, *profile(t)), address)
             seq += 1
             stop.wait(max(0.0, start + seq / rate_hz - time.monotonic()))
     return seq
