@@ -8,6 +8,10 @@ LOCK := requirements.lock
 # tests/test_meshcat_browser.py opens the meshcat page in Debian's chromium, headless.
 CHROMIUM ?= chromium
 export MUJOCO_GL ?= egl
+# Test workers (pytest-xdist): auto is one per core. Tests that share a module's set-up or
+# hold real-time timing run on one worker each (tests/conftest.py).
+WORKERS ?= auto
+PYTEST_PARALLEL := -n $(WORKERS) --dist loadgroup
 
 .PHONY: run test test-fast bench install lock chromium clean
 
@@ -27,11 +31,11 @@ run: $(STAMP)
 
 # chromium first: a machine without it (and not root) stops here, before the install.
 test: chromium $(STAMP)
-	$(BIN)/python -m pytest -q
+	$(BIN)/python -m pytest -q $(PYTEST_PARALLEL)
 
 # Everything but the tests marked slow (the quick experiment, pip install, chromium).
 test-fast: $(STAMP)
-	$(BIN)/python -m pytest -q -m 'not slow'
+	$(BIN)/python -m pytest -q $(PYTEST_PARALLEL) -m 'not slow'
 
 # Installs Debian's chromium when missing, as root; otherwise names the command that does.
 chromium:

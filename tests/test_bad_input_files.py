@@ -20,7 +20,7 @@ import pytest
 
 from cli.main import main
 from tests.test_bad_input_cli import RESULTS, assert_one_error_line, leftovers, twin_cli
-from tests.test_hardware_run import free_udp_channel
+from tests.ports import free_udp_channel
 from twin.errors import FolderInUseError
 from twin.outputs import LOCK_NAME, lock_folder
 

@@ -2,11 +2,9 @@
 
 from __future__ import annotations
 
-import random
 import subprocess
 import sys
 import time
-import uuid
 
 import numpy as np
 import pytest
@@ -16,7 +14,10 @@ from robots.mico.can_arm import CanMico
 from robots.mico.config import CanArmConfig
 from robots.mico.errors import ConfigError, connection_hint
 
-pytestmark = pytest.mark.timeout(60)
+from tests.ports import free_udp_channel
+
+# Real-time CAN cycles: one such file at a time (tests/conftest.py).
+pytestmark = [pytest.mark.timeout(60), pytest.mark.xdist_group("realtime")]
 
 
 @pytest.mark.parametrize(
@@ -57,7 +58,7 @@ def test_only_real_buses_get_the_wiring_hint() -> None:
 
 
 def test_the_client_drives_an_emulator_in_another_process() -> None:
-    channel = f"239.74.163.2:{random.Random(uuid.uuid4().int).randrange(40001, 60000, 2)}"
+    channel = free_udp_channel()
     script = (
         "import sys\nfrom robots.mico.bus import bus_config\nfrom robots.mico.emulator import ArmEmulator\n"
         f"with ArmEmulator(bus_config('udp_multicast', {channel!r})) as e:\n"

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import random
 import signal
 import subprocess
 import sys
@@ -20,6 +19,11 @@ from twin.camera.calibration import CameraCalibration
 from twin.hardware.mirror import Mirror
 from twin.policies import level_command
 from twin.recording import read_episode
+
+from tests.ports import free_udp_channel
+
+# Real-time CAN cycles: one such file at a time (tests/conftest.py).
+pytestmark = pytest.mark.xdist_group("realtime")
 
 
 def test_the_mirror_predicts_an_identical_twin_to_within_millimetres():
@@ -101,11 +105,6 @@ def test_incomplete_hardware_arguments_end_with_one_clear_line(extra, message, c
     assert main(["run", "--backend", "can", *extra]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and message in err[0]
-
-
-def free_udp_channel() -> str:
-    """A udp_multicast channel of its own: the port keeps buses apart (helpers share the machine)."""
-    return f"239.74.163.2:{random.Random(uuid.uuid4().int).randrange(40000, 60000, 2)}"
 
 
 @pytest.mark.slow

@@ -21,10 +21,11 @@ from robots.mico.config import CanArmConfig, EmulatorConfig
 from robots.mico.emulator import ArmEmulator
 from robots.mico.errors import ArmStopped, IOProcessLost, MicoError
 from twin.hardware.world import RemoteWorld, world_address
-from tests.test_hardware_run import free_udp_channel
+from tests.ports import free_udp_channel
 from twin.recording import read_episode
 
-pytestmark = pytest.mark.timeout(60)
+# Real-time CAN cycles: one such file at a time (tests/conftest.py).
+pytestmark = [pytest.mark.timeout(60), pytest.mark.xdist_group("realtime")]
 
 DT = 0.01
 # The emulator's PC-heartbeat timeout in these tests [s]: long, so servos that go off were

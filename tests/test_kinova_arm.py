@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import ctypes
 import time
-from pathlib import Path
 
 import mujoco
 import numpy as np
@@ -34,13 +33,6 @@ from robots.mico.kinova.errors import (
 from test_mico_model import dh_forward_kinematics, rotation_angle
 
 pytestmark = pytest.mark.timeout(30)
-
-
-@pytest.fixture(scope="session")
-def stub_path(tmp_path_factory) -> Path:
-    if kinova_stub.compiler() is None:
-        pytest.skip("no C compiler (cc) on PATH to build the Kinova SDK stand-in tests/kinova_stub/kinovastub.c")
-    return kinova_stub.build(tmp_path_factory.mktemp("kinovastub"))
 
 
 @pytest.fixture

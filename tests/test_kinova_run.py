@@ -24,13 +24,6 @@ STEPS = 20
 
 
 @pytest.fixture(scope="module")
-def stub_path(tmp_path_factory) -> Path:
-    if kinova_stub.compiler() is None:
-        pytest.skip("no C compiler (cc) on PATH to build the Kinova SDK stand-in tests/kinova_stub/kinovastub.c")
-    return kinova_stub.build(tmp_path_factory.mktemp("kinovastub"))
-
-
-@pytest.fixture(scope="module")
 def board_video(tmp_path_factory) -> tuple[Path, Path, np.ndarray]:
     """(video, calibration, the twin's grip pose [rad]): the open board rendered from the
     overhead camera with the ball at its start, as a camera over the real board would see it."""
