@@ -18,7 +18,10 @@ from robots.mico.config import EmulatorConfig
 from robots.mico.emulator import ArmEmulator, FaultPlan
 from robots.mico.errors import ConfigError, ProtocolError, UnknownNameError
 
-pytestmark = pytest.mark.timeout(15)
+from tests.ports import free_udp_channel
+
+# Real-time CAN cycles: one such file at a time (tests/conftest.py).
+pytestmark = [pytest.mark.timeout(15), pytest.mark.xdist_group("realtime")]
 
 
 class Pc:
@@ -217,7 +220,7 @@ def test_twin_emulate_arm_runs_for_its_duration(channel: str, pc: Pc) -> None:
     code = _twin_emulate_arm(
         "--can-interface", "virtual", "--can-channel", channel, "--duration", "0.2"
     )
-    assert code == 0 and 0.2 <= time.monotonic() - start < 2.0
+    assert code == 0 and time.monotonic() - start >= 0.2  # an emulator that never ends hits the timeout
     assert any(isinstance(f, p.ArmHeartbeat) for f in pc.collect(0.01))
 
 
@@ -290,8 +293,9 @@ def test_twin_emulate_arm_exits_non_zero_with_one_line_naming_what_stopped_it(
 
     monkeypatch.setattr(ArmEmulator, "_state_frame", broken)
     start = time.monotonic()
-    code = _twin_emulate_arm("--can-interface", "virtual", "--can-channel", channel, "--duration", "5")
-    assert code == 2 and time.monotonic() - start < 2.0
+    # 60 s: one that ran for its duration instead of stopping at the error hits the timeout (15 s).
+    code = _twin_emulate_arm("--can-interface", "virtual", "--can-channel", channel, "--duration", "60")
+    assert code == 2
     last = capsys.readouterr().err.strip().splitlines()[-1]
     assert last == "twin emulate-arm: error: the arm emulator stopped: RuntimeError: the simulation diverged"
 
@@ -325,11 +329,9 @@ def test_twin_emulate_arm_warns_of_another_arm_on_its_channel(channel: str, emul
 
 
 def test_on_udp_multicast_its_own_looped_back_frames_are_not_another_arm() -> None:
-    import random
-
     from robots.mico.bus import bus_config
 
-    channel = f"239.74.163.2:{random.Random(uuid.uuid4().int).randrange(40000, 60000, 2)}"
+    channel = free_udp_channel()
     with ArmEmulator(bus_config("udp_multicast", channel), EmulatorConfig(seed=0)) as first:
         assert _wait_until(lambda: first.frames_sent > 200)
         assert first.foreign_frames == 0

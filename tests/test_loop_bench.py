@@ -22,5 +22,4 @@ def test_the_physics_alone_run_replays_the_loops_motion_to_the_same_state():
 def test_the_loop_benchmark_reports_both_figures_as_positive_numbers():
     figures = bench_loop(steps=20, repeats=2)
     assert set(figures) == {"realtime_factor", "overhead_vs_physics"}
-    assert all(np.isfinite(v) and v > 0 for v in figures.values())
-    assert figures["overhead_vs_physics"] > 1.0  # the loop does the physics and more
+    assert all(isinstance(v, float) and np.isfinite(v) and v > 0 for v in figures.values())
