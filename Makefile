@@ -8,10 +8,12 @@ LOCK := requirements.lock
 # tests/test_meshcat_browser.py opens the meshcat page in Debian's chromium, headless.
 CHROMIUM ?= chromium
 export MUJOCO_GL ?= egl
-# Test workers (pytest-xdist): auto is one per core. Tests that share a module's set-up or
-# hold real-time timing run on one worker each (tests/conftest.py).
+# Test workers (pytest-xdist): auto is one per core; each test file runs whole on one
+# worker, so its module-scoped set-up runs once. The tests marked realtime run after the
+# rest, one at a time, with no other test beside them (tests/conftest.py); both parts run
+# whatever the first gives, and either failing fails the target.
 WORKERS ?= auto
-PYTEST_PARALLEL := -n $(WORKERS) --dist loadgroup
+PYTEST_PARALLEL := -n $(WORKERS) --dist loadfile
 
 .PHONY: run test test-fast bench install lock chromium clean
 
@@ -31,11 +33,15 @@ run: $(STAMP)
 
 # chromium first: a machine without it (and not root) stops here, before the install.
 test: chromium $(STAMP)
-	$(BIN)/python -m pytest -q $(PYTEST_PARALLEL)
+	$(BIN)/python -m pytest -q $(PYTEST_PARALLEL) -m 'not realtime'; parallel=$$?; \
+	$(BIN)/python -m pytest -q -m realtime; realtime=$$?; \
+	exit $$(( parallel || realtime ))
 
 # Everything but the tests marked slow (the quick experiment, pip install, chromium).
 test-fast: $(STAMP)
-	$(BIN)/python -m pytest -q $(PYTEST_PARALLEL) -m 'not slow'
+	$(BIN)/python -m pytest -q $(PYTEST_PARALLEL) -m 'not slow and not realtime'; parallel=$$?; \
+	$(BIN)/python -m pytest -q -m 'realtime and not slow'; realtime=$$?; \
+	exit $$(( parallel || realtime ))
 
 # Installs Debian's chromium when missing, as root; otherwise names the command that does.
 chromium:

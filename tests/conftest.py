@@ -1,21 +1,27 @@
 """The suite's shared set-up, and how its tests run side by side.
 
-``make test`` runs the suite in pytest-xdist workers (``-n auto --dist loadgroup``), one per
-core, so a new test must hold beside tests it has never seen, in another process:
+``make test`` runs the suite in pytest-xdist workers (``-n auto --dist loadfile``), one per
+core: each test file runs whole on one worker, its tests one after another, while another
+worker runs another file. So a new test must hold beside files it has never seen, in
+another process:
 
 - **Ports and multicast groups**: never a fixed number. Take ``udp_channel`` (a free
   ``udp_multicast`` channel) or ``tcp_port`` (a free TCP port) below, or call
   :mod:`tests.ports` directly; a server that accepts port 0 is given 0.
-- **Set-up shared by several tests** (a study run once, a scene rendered once): a
-  module-scoped fixture. The tests that use one are kept on one worker (their module's
-  group, below), so the set-up runs once, not once per worker.
-- **Real-time timing** (a 10 ms CAN cycle against a 50 ms feedback timeout): mark the
-  module ``pytestmark = pytest.mark.xdist_group("realtime")``; its tests then run one after
-  another on one worker, never beside another such test.
-- **Repeated slow set-up across files**: a session-scoped fixture here (the Kinova SDK
-  stand-in is compiled once per worker).
-"""
+- **Set-up shared by several tests of a file** (a study run once, a scene rendered once): a
+  module-scoped fixture; it runs once, since the file stays on one worker.
+- **Set-up shared across files**: a session-scoped fixture here (the Kinova SDK stand-in
+  is compiled once per worker).
+- **Timing**: another file's tests (a PPO update, a study's two workers) share the cores,
+  so a test bounds no wall-clock figure. A file whose tests hold real-time deadlines (the
+  emulated arm's 10 ms CAN cycles against CanMico's 50 ms feedback timeout) is marked
+  ``pytestmark = pytest.mark.realtime``: ``make test`` runs those after the rest, in one
+  process, with no other test beside them.
 
+(``--dist loadgroup`` with ``xdist_group`` would do that inside one run, but pytest-xdist 3.8
+groups tests by renaming them through ``item._nodeid``, which pytest 9 no longer reads: with
+the locked versions its groups are ignored.)
+"""
 import os
 import signal
 import sys
@@ -34,22 +40,6 @@ if signal.getsignal(signal.SIGINT) is signal.SIG_IGN:
 sys.path.insert(0, str(Path(__file__).parent))
 import kinova_stub  # noqa: E402
 from ports import free_tcp_port, free_udp_channel  # noqa: E402
-
-# Fixture scopes whose value outlives one test: its tests share one worker.
-_SHARED_SCOPES = ("module", "package", "class")
-
-
-@pytest.hookimpl(tryfirst=True)  # before xdist reads the groups
-def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
-    """Groups each test that uses a module-scoped fixture with its module (xdist's
-    ``loadgroup``), unless it names a group of its own."""
-    for item in items:
-        if item.get_closest_marker("xdist_group") is not None:
-            continue
-        info = getattr(item, "_fixtureinfo", None)
-        definitions = info.name2fixturedefs.values() if info is not None else ()
-        if any(d[-1].scope in _SHARED_SCOPES for d in definitions if d):
-            item.add_marker(pytest.mark.xdist_group(item.nodeid.split("::")[0]))
 
 
 @pytest.fixture

@@ -16,8 +16,7 @@ from robots.mico.errors import ConfigError, connection_hint
 
 from tests.ports import free_udp_channel
 
-# Real-time CAN cycles: one such file at a time (tests/conftest.py).
-pytestmark = [pytest.mark.timeout(60), pytest.mark.xdist_group("realtime")]
+pytestmark = [pytest.mark.timeout(60), pytest.mark.realtime]
 
 
 @pytest.mark.parametrize(

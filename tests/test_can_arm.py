@@ -35,8 +35,7 @@ from robots.mico.errors import (
     ReadingSaturated,
 )
 
-# Real-time CAN cycles: one such file at a time (tests/conftest.py).
-pytestmark = [pytest.mark.timeout(15), pytest.mark.xdist_group("realtime")]
+pytestmark = [pytest.mark.timeout(15), pytest.mark.realtime]
 
 DT = 0.01
 

@@ -20,8 +20,7 @@ from robots.mico.errors import ConfigError, ProtocolError, UnknownNameError
 
 from tests.ports import free_udp_channel
 
-# Real-time CAN cycles: one such file at a time (tests/conftest.py).
-pytestmark = [pytest.mark.timeout(15), pytest.mark.xdist_group("realtime")]
+pytestmark = [pytest.mark.timeout(15), pytest.mark.realtime]
 
 
 class Pc:

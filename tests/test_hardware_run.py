@@ -22,8 +22,7 @@ from twin.recording import read_episode
 
 from tests.ports import free_udp_channel
 
-# Real-time CAN cycles: one such file at a time (tests/conftest.py).
-pytestmark = pytest.mark.xdist_group("realtime")
+pytestmark = pytest.mark.realtime
 
 
 def test_the_mirror_predicts_an_identical_twin_to_within_millimetres():

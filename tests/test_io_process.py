@@ -24,8 +24,7 @@ from twin.hardware.world import RemoteWorld, world_address
 from tests.ports import free_udp_channel
 from twin.recording import read_episode
 
-# Real-time CAN cycles: one such file at a time (tests/conftest.py).
-pytestmark = [pytest.mark.timeout(60), pytest.mark.xdist_group("realtime")]
+pytestmark = [pytest.mark.timeout(60), pytest.mark.realtime]
 
 DT = 0.01
 # The emulator's PC-heartbeat timeout in these tests [s]: long, so servos that go off were

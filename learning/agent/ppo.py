@@ -14,6 +14,7 @@ answer to a human's push it never saw in pretraining is not an extrapolation.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import json
 import os
 import zipfile
@@ -158,10 +159,32 @@ def make_ppo(env: gym.Env, config: PPOConfig = PPOConfig(), seed: int | None = N
 
 
 def _quiet(model: PPO) -> PPO:
-    """Gives ``model`` a logger with no output: SB3's default makes an empty folder in the
-    temporary directory at every ``learn`` call, thousands of them over a study."""
+    """Gives ``model`` a logger with no output (SB3's default makes an empty folder in the
+    temporary directory at every ``learn`` call, thousands of them over a study) and the
+    per-step shortcuts of :func:`_lean_policy`."""
     model.set_logger(Logger(folder=None, output_formats=[]))
+    _lean_policy(model.policy)
     return model
+
+
+def _lean_policy(policy: torch.nn.Module) -> None:
+    """Two costs of every action SB3 computes that do not change one number of it.
+
+    ``predict`` puts the policy in evaluation mode on every call (a walk over its 15
+    modules, about a fifth of a call); here that walk runs only when a module is in the
+    other mode. torch checks the arguments of the action's Normal distribution (finite
+    mean, positive spread, a sample in its support) on every step, about a tenth of the
+    forward pass; a policy that diverged to NaN is still stopped, by the task's check of
+    every action (twin.task.check_action). docs/speed.md has the profile.
+    """
+    torch.distributions.Distribution.set_default_validate_args(False)
+    if not isinstance(policy.set_training_mode, functools.partial):
+        policy.set_training_mode = functools.partial(_set_training_mode_if_changed, policy.set_training_mode, policy)
+
+
+def _set_training_mode_if_changed(set_training_mode, policy: torch.nn.Module, mode: bool) -> None:
+    if any(module.training != mode for module in policy.modules()):
+        set_training_mode(mode)
 
 
 def learning_kwargs(config: PPOConfig) -> dict[str, float | int]:
