@@ -290,7 +290,7 @@ def test_the_participant_s_page_shows_the_status_and_nothing_of_the_robot_s_rewa
         assert session.run().finished
         pages = factory.keywords["options"].zmq_url, factory.keywords["other_options"].zmq_url
         paths, experimenter = drawn(pages[0]), drawn(pages[1])
-    assert any(p.endswith("twin_status") for p in paths), "the session's status is on the page"
+    assert any(p.endswith("twin_page/status") for p in paths), "the session's status is on the page"
     assert any("learning" in t for t in page.texts)
     hidden = [p for p in paths if "reward_map" in p or "goal" in p or p.endswith("twin_hud")]
     assert not hidden, "the participant sees no reward map, no goal, no commands"

@@ -18,6 +18,7 @@ from PIL import Image
 import twin
 import twin.viewer.hud
 import twin.viewer.overlays
+import twin.viewer.painter
 import twin.viewer.streamer
 from cli.main import main
 from robots.pacing import FakeClock, Pacer
@@ -409,10 +410,10 @@ def test_a_second_scene_on_the_same_server_replaces_the_first_entirely():
 
 @pytest.mark.timeout(60)
 def test_the_heads_up_line_trail_and_grip_arrow_show_the_running_episode(monkeypatch):
-    monkeypatch.setattr(twin.viewer.streamer, "HUD_HZ", 1000.0)
+    monkeypatch.setattr(twin.viewer.painter, "HUD_HZ", 1000.0)
     texts = []
     hud_text = twin.viewer.hud.hud_text
-    monkeypatch.setattr(twin.viewer.streamer, "hud_text", lambda *a: texts.append(hud_text(*a)) or texts[-1])
+    monkeypatch.setattr(twin.viewer.painter, "hud_text", lambda *a: texts.append(hud_text(*a)) or texts[-1])
     env = twin.load("open", seed=0, steps=30)
     with MeshcatConnection() as server:
         viewer = twin.viewer.board_viewer(env, ViewerOptions(zmq_url=server.zmq_url, overlay_hz=1000.0))
@@ -468,8 +469,8 @@ def test_twin_run_puts_a_saved_reward_map_under_the_run(tmp_path, capsys, monkey
     grid = StateGrid.from_extent(twin.load("open").task.info.ball_extent.tolist(), (8, 4))
     path = save_reward_map(tmp_path / "map_0003.npz", grid, np.arange(32.0).reshape(8, 4), "evl", 3)
     drawn = []
-    real = twin.viewer.streamer.draw_reward_map
-    monkeypatch.setattr(twin.viewer.streamer, "draw_reward_map", lambda vis, v, e: (drawn.append(v), real(vis, v, e)))
+    real = twin.viewer.painter.draw_reward_map
+    monkeypatch.setattr(twin.viewer.painter, "draw_reward_map", lambda vis, v, e: (drawn.append(v), real(vis, v, e)))
     assert main(["run", "--steps", "5", "--meshcat", "--view-speed", "0", "--reward-map", str(path)]) == 0
     assert drawn and np.array_equal(drawn[-1], np.arange(32.0).reshape(8, 4))
 
@@ -494,7 +495,7 @@ def hud_texts(monkeypatch) -> list[str]:
     """Every heads-up line the viewers draw from now on, in order."""
     texts: list[str] = []
     hud_text = twin.viewer.hud.hud_text
-    monkeypatch.setattr(twin.viewer.streamer, "hud_text", lambda *a: texts.append(hud_text(*a)) or texts[-1])
+    monkeypatch.setattr(twin.viewer.painter, "hud_text", lambda *a: texts.append(hud_text(*a)) or texts[-1])
     return texts
 
 
@@ -608,8 +609,8 @@ def float32s(ext) -> np.ndarray:
 
 
 @pytest.mark.timeout(60)
-def test_contacts_show_the_ball_s_point_on_the_board_and_its_weight_as_a_force_line():
-    from twin.viewer.contacts import CONTACT_FORCE_SCALE
+def test_contacts_show_the_ball_s_point_on_the_board_and_its_weight_as_a_bar_sized_to_the_board():
+    from twin.viewer.contacts import CONTACT_WEIGHT_SHARE, ContactSizes
 
     env = twin.load("walled", seed=0, steps=20)
     with MeshcatConnection() as server:
@@ -621,18 +622,28 @@ def test_contacts_show_the_ball_s_point_on_the_board_and_its_weight_as_a_force_l
             viewer.close()
         commands = server.scene_commands()
     objects = {c["path"]: c["object"] for c in commands if c["type"] == "set_object"}
-    points = float32s(objects["/meshcat/twin/contacts/points"]["geometries"][0]["data"]["attributes"]["position"]["array"])
-    lines = float32s(objects["/meshcat/twin/contacts/forces"]["geometries"][0]["data"]["attributes"]["position"]["array"])
+    points = objects["/meshcat/twin/contacts/points"]
+    p_world_points = float32s(points["geometries"][0]["data"]["attributes"]["position"]["array"])
+    bars = float32s(objects["/meshcat/twin/contacts/forces"]["geometries"][0]["data"]["attributes"]["position"]["array"])
     ball = env.physics.named.data.xpos["ball"]
     radius = env.physics.named.model.geom_size["ball"][0]
-    under_ball = np.linalg.norm(points - (ball - [0, 0, radius]), axis=1)
+    under_ball = np.linalg.norm(p_world_points - (ball - [0, 0, radius]), axis=1)
     assert under_ball.min() < 0.01, "no contact point under the ball"  # read a step or two before the end
-    start, end = lines[0::2], lines[1::2]
+    # Each bar is 8 corners: a square at its start, one at its end.
+    corners = bars.reshape(-1, 8, 3)
+    start, end = corners[:, :4].mean(axis=1), corners[:, 4:].mean(axis=1)
     k = int(np.argmin(np.linalg.norm(start - (ball - [0, 0, radius]), axis=1)))
-    weight = env.physics.named.model.body_mass["ball"] * 9.81
     segment = end[k] - start[k]
-    assert np.linalg.norm(segment) == pytest.approx(CONTACT_FORCE_SCALE * weight, rel=0.1)
+    sizes = ContactSizes.of_board(env.physics.model.ptr)
+    assert 0.25 <= sizes.max_length <= 0.35  # the board's half-width: its plate and rim
+    # The ball's weight reads as a share of the board's half-width, whatever the ball weighs.
+    assert np.linalg.norm(segment) == pytest.approx(CONTACT_WEIGHT_SHARE * sizes.max_length, rel=0.1)
     assert segment[2] / np.linalg.norm(segment) > 0.95, "the board's push on the ball points up"
+    assert points["materials"][0]["size"] == pytest.approx(sizes.point_size)
+    assert sizes.point_size > 0.015  # a dot a twelfth of the half-width, not a speck
+    width = np.linalg.norm(corners[k, 0] - corners[k, 1])
+    assert width == pytest.approx(sizes.bar_width, rel=1e-3)
+    assert sizes.bar_width > 0.004  # a bar, not a 1 px line
 
 
 @pytest.mark.timeout(60)
@@ -681,6 +692,61 @@ def test_the_board_from_above_and_the_arm_from_the_side_are_views_the_page_can_s
     np.testing.assert_allclose(position[-1]["value"], views["top"])  # the start view asked for
 
 
+def test_the_participant_s_page_looks_from_the_person_s_edge_close_to_the_board():
+    from twin.viewer.scene import camera_frame
+
+    env = twin.load("walled", seed=0, steps=5)
+    info = env.task.info
+    with MeshcatConnection() as server:
+        viewer = twin.viewer.board_viewer(env, ViewerOptions.participant(zmq_url=server.zmq_url))
+        viewer.close()
+        commands = server.scene_commands()
+    offsets = viewer.scene.view_offsets()
+    person = offsets["person"]
+    # The person holds the board's +y edge (the robot the -y one); the board is level at rest.
+    assert info.p_board_human_grip[1] > 0 > info.p_board_robot_grip[1]
+    assert person[1] > 0 and abs(person[0]) < 0.1 * person[1], "not from the person's edge"
+    assert np.linalg.norm(person) < 0.8 < np.linalg.norm(offsets["perspective"]), "no nearer than the start view"
+    assert 0.0 < person[2] < np.linalg.norm(person[:2]) * 1.2, "from above the board, not from overhead"
+    position = [c for c in commands if c["type"] == "set_property" and c["property"] == "position"
+                and c["path"] == "/Cameras/default/rotated/<object>"]
+    np.testing.assert_allclose(position[-1]["value"], camera_frame(person))  # where the page starts
+    views = {c["path"] for c in commands if c["type"] == "set_transform" and "/views/" in c["path"]}
+    assert {f"/meshcat/twin/views/{v}" for v in ("perspective", "top", "side", "person")} <= views
+
+
+def test_the_ready_screen_shows_the_reset_scene_before_the_first_step():
+    env = twin.load("walled", seed=3, steps=5)
+    with MeshcatConnection() as server:
+        viewer = twin.viewer.board_viewer(env, ViewerOptions.participant(zmq_url=server.zmq_url))
+        try:
+            env.reset()
+            viewer.show_start(env.physics)
+            assert viewer.flush()
+            commands = server.scene_commands()
+            assert viewer.stats.sent == 1
+        finally:
+            viewer.close()
+    shift = np.eye(4)
+    shift[:3, 3] = -viewer.scene._view()[0]  # the scene's root puts the view's target at meshcat's origin
+    for body in ("ball", "board"):
+        T = last_transform(commands, f"/meshcat/twin/{body}")
+        np.testing.assert_allclose(T[:3, 3], env.physics.named.data.xpos[body], atol=1e-9)
+    assert viewer._episode == 0, "the ready screen starts no episode"
+
+
+def test_the_page_gives_the_countdown_the_prompt_and_a_note_lines_of_their_own():
+    from twin.teleop.episode_status import DONE_KEYS, KEEP_KEYS, READY_KEYS, EpisodeStatus
+    from twin.viewer.page_status import page_lines
+
+    assert page_lines(EpisodeStatus("episode", 2, 3, seconds_left=7.2).text()) == ["episode 2 of 3", "7 s left", DONE_KEYS]
+    assert page_lines(EpisodeStatus("ready", 1, 3).text()) == ["episode 1 of 3", READY_KEYS]
+    assert page_lines(EpisodeStatus("keep", 2, 3).text()) == ["the input was lost in episode 2 of 3", KEEP_KEYS]
+    assert page_lines(EpisodeStatus("validation", 0, 3, seconds_left=3, note="input lost: the hand holds").text()) == [
+        "validation episode", "3 s left", "input lost: the hand holds"]
+    assert page_lines("Episode 1 of 3\nThe robot is learning") == ["Episode 1 of 3", "The robot is learning"]
+
+
 @pytest.mark.timeout(60)
 def test_the_heads_up_line_ends_at_the_episode_s_last_time_before_the_viewer_closes(hud_texts):
     texts = hud_texts
@@ -723,8 +789,8 @@ def test_the_reward_map_is_opaque_viridis_from_its_minimum_to_its_maximum_with_a
     from twin.viewer.colorbar import COLORBAR_PATH, range_text
 
     bars = []
-    real = twin.viewer.streamer.draw_colorbar
-    monkeypatch.setattr(twin.viewer.streamer, "draw_colorbar", lambda vis, *a: (bars.append(a), real(vis, *a)))
+    real = twin.viewer.painter.draw_colorbar
+    monkeypatch.setattr(twin.viewer.painter, "draw_colorbar", lambda vis, *a: (bars.append(a), real(vis, *a)))
     env = twin.load("walled", seed=0, steps=5)
     values = np.linspace(-9.9, 902.0, 32).reshape(8, 4)
     with MeshcatConnection() as server:

@@ -407,3 +407,87 @@ def test_in_a_narrow_window_the_heads_up_line_and_the_colour_bar_are_whole(tmp_p
     assert text >= 150, "the line's text is missing"
     viridis_yellow = (top[..., 0] > 180) & (top[..., 1] > 180) & (top[..., 2] < 90)
     assert viridis_yellow.sum() >= 20, "the colour bar's top end is missing"
+
+
+STATUS_LINES = """(function () {
+  var out = [];
+  document.querySelectorAll('#twin-status .twin-line').forEach(function (line) {
+    var r = line.getBoundingClientRect();
+    out.push({text: line.innerText, size: parseFloat(getComputedStyle(line).fontSize),
+              left: r.left, right: r.right, top: r.top, bottom: r.bottom,
+              wide: line.scrollWidth <= line.clientWidth + 1});
+  });
+  return {lines: out, width: window.innerWidth, height: window.innerHeight,
+          shown: getComputedStyle(document.getElementById('twin-status')).display};
+})()"""
+
+
+def readable_lines(browser: HeadlessChromium) -> list[str]:
+    """The status's lines, each checked to be inside the viewport, whole and >= 20 px."""
+    page = browser.evaluate(STATUS_LINES)
+    assert page["shown"] == "block", "the status is hidden"
+    for line in page["lines"]:
+        assert line["size"] >= 20, f"{line['text']!r} is {line['size']} px"
+        assert 0 <= line["left"] and line["right"] <= page["width"], f"{line['text']!r} runs off the page sideways"
+        assert 0 <= line["top"] and line["bottom"] <= page["height"], f"{line['text']!r} runs off the page"
+        assert line["wide"], f"{line['text']!r} is clipped"
+    return [line["text"] for line in page["lines"]]
+
+
+@pytest.mark.timeout(240)
+def test_a_participant_reads_what_to_press_the_countdown_and_the_pause_in_large_type_inside_the_page(tmp_path):
+    from twin.teleop.episode_status import DONE_KEYS, READY_KEYS, EpisodeStatus
+    from twin.viewer import board_viewer
+    from twin.viewer.page_status import PAUSED_WORDS
+
+    need_chromium()
+    env = twin.load("walled", seed=0, steps=20)
+    viewer = board_viewer(env, ViewerOptions.participant())
+    browser = HeadlessChromium(viewer.web_url, window=(1280, 800))
+    try:
+        wait_until(lambda: (browser.evaluate("viewer.num_messages_received") or 0) > len(viewer.scene.shapes),
+                   60, "the page to receive the scene")
+        env.reset()
+        viewer.show_start(env.physics)  # the ready screen: the reset scene
+        viewer.show_status(EpisodeStatus("ready", 2, 3).text())
+        assert viewer.flush()
+        wait_until(lambda: "SPACE" in (browser.evaluate("document.getElementById('twin-status').innerText") or ""),
+                   20, "the ready prompt")
+        time.sleep(2.0)  # the page draws the textures it decoded
+        ready = readable_lines(browser)
+        ready_image = browser.screenshot()
+
+        lost = EpisodeStatus("episode", 2, 3, seconds_left=7.0, note="input lost: the hand holds")
+        viewer.show_status(lost.text())
+        assert viewer.flush()
+        wait_until(lambda: "7 s left" in (browser.evaluate("document.getElementById('twin-status').innerText") or ""),
+                   20, "the countdown")
+        running = readable_lines(browser)
+        running_image = browser.screenshot()
+        browser.call("Emulation.setDeviceMetricsOverride", browser._session, width=520, height=800,
+                     deviceScaleFactor=1, mobile=False)
+        time.sleep(0.5)
+        narrow = readable_lines(browser)  # a narrow window wraps the lines, never cuts them
+
+        viewer.show_end(finished=False)
+        assert viewer.flush()
+        wait_until(lambda: "paused" in (browser.evaluate("document.getElementById('twin-status').innerText") or ""),
+                   20, "the pause")
+        paused = readable_lines(browser)
+        viewer.close()  # its server ends with it
+        wait_until(lambda: browser.evaluate("window.twinRunEnded === true"), 20, "the page to notice the end")
+        notice = browser.evaluate("document.getElementById('twin-notice').innerText")
+        notice_size = float(browser.evaluate("parseFloat(getComputedStyle(document.getElementById('twin-notice')).fontSize)"))
+    finally:
+        browser.close()
+        viewer.close()
+    Image.fromarray(ready_image).save(tmp_path / "ready.png")
+    Image.fromarray(running_image).save(tmp_path / "running.png")
+
+    assert ready == ["episode 2 of 3", f"{READY_KEYS}, or {DONE_KEYS}"]
+    assert running == ["episode 2 of 3", "7 s left", DONE_KEYS, "input lost: the hand holds"]
+    assert narrow == running
+    assert paused == [PAUSED_WORDS]
+    assert notice.strip() == PAUSED_WORDS and "twin run" not in notice and notice_size >= 20
+    assert len(board_tan_pixels(ready_image)) >= 3000, "the board does not fill the participant's view"
+    assert len(red_ball_pixels(ready_image)) >= 100, "the ball is missing or tiny"

@@ -41,7 +41,7 @@ def test_the_participant_page_shows_board_ball_arm_hand_and_status_but_nothing_t
     assert {"/meshcat/twin/board/plate", "/meshcat/twin/ball/ball"} <= paths
     assert any(p.startswith("/meshcat/twin/human_hand/") for p in paths)
     assert any(p.startswith("/meshcat/twin/link_") or "mico" in p for p in paths), sorted(paths)[:20]
-    assert any("twin_status" in p for p in paths)
+    assert any("twin_page/status" in p for p in paths)
     hidden = ("reward_map", "goal", "twin_hud", "grip_force", "trail", "twin_colorbar", "contacts")
     assert not [p for p in paths if any(word in p for word in hidden)]
 
@@ -69,10 +69,10 @@ def test_a_status_can_be_hidden_again_and_a_bad_progress_is_refused():
         try:
             viewer.show_status("Press SPACE when ready")
             assert viewer.flush()
-            assert any("twin_status" in p for p in drawn_paths(server))
+            assert any("twin_page/status" in p for p in drawn_paths(server))
             viewer.show_status(None)
             assert viewer.flush()
-            assert not any("twin_status" in p for p in drawn_paths(server))
+            assert not any("twin_page/status" in p for p in drawn_paths(server))
             with pytest.raises(ViewerError, match=r"\[0, 1\]"):
                 viewer.show_status("x", progress=float("nan"))
         finally:
@@ -106,6 +106,38 @@ def test_the_page_is_on_127_0_0_1_unless_a_host_opens_it():
         assert opened.web_url == f"http://{outward}:{port}/static/"  # what a browser elsewhere opens
         assert reachable(outward, port)
         assert not reachable(outward, int(opened.zmq_url.rsplit(":", 1)[1]))  # commands: this machine only
+
+
+def test_with_the_participant_s_page_opened_to_the_network_the_experimenter_s_stays_on_127_0_0_1(capsys):
+    import argparse
+
+    from cli.commands.common import session_viewer
+
+    outward = public_address("0.0.0.0")
+    if outward.startswith("127.") or not outward[0].isdigit():
+        pytest.fail(f"this machine has no outward IPv4 address to check against (got {outward!r})")
+    args = argparse.Namespace(meshcat=True, meshcat_url=None, meshcat_host="0.0.0.0", keep_open=False,
+                              view=None, view_preset="experimenter", experimenter_page=True)
+    with session_viewer(args, participant=True):
+        lines = capsys.readouterr().out.splitlines()
+        participant = next(l for l in lines if l.startswith("meshcat: open ")).split()[2]
+        experimenter = next(l for l in lines if "experimenter's page" in l).split()[-1]
+        participant_port = int(participant.rsplit(":", 1)[1].split("/")[0])
+        experimenter_port = int(experimenter.rsplit(":", 1)[1].split("/")[0])
+        assert participant.startswith(f"http://{outward}:") and reachable(outward, participant_port)
+        assert experimenter.startswith("http://127.0.0.1:")
+        assert reachable("127.0.0.1", experimenter_port)
+        assert not reachable(outward, experimenter_port), "the map and goals are open to the network"
+
+
+def test_the_experimenter_s_page_opens_to_the_network_only_by_its_own_option():
+    from twin.viewer.options import experimenter_page
+
+    participant = ViewerOptions.participant(host="0.0.0.0")
+    assert experimenter_page(ViewerOptions(host="0.0.0.0")).host == "127.0.0.1"
+    opened = experimenter_page(ViewerOptions(), "0.0.0.0")
+    assert opened.host == "0.0.0.0" and opened.reward_map and opened.notice is None
+    assert participant.view == "person" and "paused" in participant.notice
 
 
 def test_help_says_where_the_page_is_served(capsys):

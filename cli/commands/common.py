@@ -227,9 +227,10 @@ def add_viewer_arguments(parser: argparse.ArgumentParser, *, live: bool = True, 
         "127.0.0.1, and the printed URL names the address a browser elsewhere would use",
     )
     group.add_argument(
-        "--view", choices=VIEWS, default="perspective",
-        help="the page's start view: perspective, top (the board from above) or side (the arm "
-        "from the side); the page's buttons switch between them (default: perspective)",
+        "--view", choices=VIEWS, default=None,
+        help="the page's start view: perspective, top (the board from above), side (the arm "
+        "from the side) or person (from the person's edge); the page's buttons switch between "
+        "them (default: perspective; a participant's page: person)",
     )
     if not live:
         return
@@ -253,7 +254,7 @@ def add_viewer_arguments(parser: argparse.ArgumentParser, *, live: bool = True, 
     )
     group.add_argument(
         "--contacts", action="store_true",
-        help="draw the contact points (red dots) and their contact forces (red lines, 5 cm per newton), as MuJoCo's viewer does",
+        help="draw the contact points (red dots) and their contact forces (red bars), sized to the board: the ball's weight is 0.4 of its half-width",
     )
     if not pace:
         return
@@ -273,7 +274,7 @@ def viewer_options(args: argparse.Namespace):
     switches that turn its parts off (or collisions and contacts on)."""
     from twin.viewer.options import preset
 
-    options = preset(getattr(args, "view_preset", "experimenter"), view=getattr(args, "view", "perspective"))
+    options = preset(getattr(args, "view_preset", "experimenter"), view=getattr(args, "view", None) or "perspective")
     off = {
         "reward_map": "no_reward_overlay", "goals": "no_goal_overlay", "hud": "no_hud",
         "trail": "no_trail", "grip_arrow": "no_force_arrow",
@@ -310,7 +311,8 @@ def session_viewer(args: argparse.Namespace, participant: bool = False) -> Itera
 
     options = viewer_options(args)
     if participant:  # the person's page: the participant preset, whatever the switches say
-        options = ViewerOptions.participant(**{f: getattr(options, f) for f in ("zmq_url", "host", "keep_open", "view")})
+        chosen = ("zmq_url", "host", "keep_open") + (("view",) if getattr(args, "view", None) else ())
+        options = ViewerOptions.participant(**{f: getattr(options, f) for f in chosen})
     connection = MeshcatConnection(options.zmq_url, host=options.host)
     experimenter = None
     try:
@@ -319,9 +321,13 @@ def session_viewer(args: argparse.Namespace, participant: bool = False) -> Itera
         if participant and getattr(args, "experimenter_page", False):
             from twin.viewer.board import paired_viewer
 
-            experimenter = MeshcatConnection(host=options.host)
+            from twin.viewer.options import experimenter_page
+
+            # Its own host, never the participant's: the map and goals would unblind.
+            everything = experimenter_page(viewer_options(args), getattr(args, "experimenter_host", "127.0.0.1"))
+            experimenter = MeshcatConnection(host=everything.host)
             print(f"meshcat: the experimenter's page (everything; not for the participant): {experimenter.web_url}", flush=True)
-            everything = viewer_options(args).replace(zmq_url=experimenter.zmq_url, keep_open=False)
+            everything = everything.replace(zmq_url=experimenter.zmq_url)
             yield functools.partial(paired_viewer, options=shown, other_options=everything)
         else:
             yield functools.partial(board_viewer, options=shown)

@@ -8,7 +8,7 @@ import sys
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Iterator
 
-from cli.commands.common import checked
+from cli.commands.common import checked, meshcat_host
 from control.teleop.inputs import INPUT_FORMS, InputSpec
 
 if TYPE_CHECKING:  # the hardware modules load only for a session on the arm
@@ -37,6 +37,11 @@ def add_live_arguments(parser: argparse.ArgumentParser, required: bool = False, 
         help="with --meshcat or --meshcat-url, a second local meshcat page for the experimenter with "
         "everything the participant's page leaves out (reward map, goals, heads-up line); "
         "never show it to the participant",
+    )
+    parser.add_argument(
+        "--experimenter-host", metavar="ADDR", type=meshcat_host, default="127.0.0.1",
+        help="serve the experimenter's page on ADDR (default: 127.0.0.1, this machine only, "
+        "whatever --meshcat-host opens the participant's page to)",
     )
 
 

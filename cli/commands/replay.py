@@ -122,88 +122,26 @@ def _session_report(path) -> dict:
     return report
 
 
-def draw_session_overlays(vis, scene, overlays: dict) -> None:
-    """Draws a session's reward map and goals (:func:`session_overlays`) on the scene's board."""
-    import mujoco
-
-    from twin.viewer import load_reward_map
-    from twin.viewer.colorbar import COLORBAR_PATH, draw_colorbar
-    from twin.viewer.overlays import (
-        GOAL_HEIGHT,
-        REWARD_COLORMAP,
-        value_range,
-        draw_goal_marker,
-        draw_policy_goal_marker,
-        draw_reward_map,
-        move_goal,
-    )
-
-    board = scene.body_path(mujoco.mj_name2id(scene.model, mujoco.mjtObj.mjOBJ_BODY, "board"))
-    if overlays.get("reward_map") is not None:
-        values, extent, label = learner_map(overlays["reward_map"], overlays.get("reward_shape"))
-        draw_reward_map(vis[f"{board}/reward_map"], values, extent)
-        draw_colorbar(vis[COLORBAR_PATH], *value_range(values), label, REWARD_COLORMAP)
-    for name, draw, lift in (("goal", draw_goal_marker, 0.0), ("policy_goal", draw_policy_goal_marker, GOAL_HEIGHT)):
-        if overlays.get(name) is not None:
-            draw(vis[f"{board}/{name}"])
-            move_goal(vis[f"{board}/{name}"], overlays[name], lift=lift)
-
-
 def show(episode, connection) -> None:
-    """Draws the recording's scene on ``connection`` and sends the episode as an animation.
+    """Draws the recording on ``connection`` over what its session folder knows of it
+    (:func:`twin.viewer.replay.show_episode`).
 
     Raises:
         RecordingError: If the recording does not fit its board's current scene.
     """
-    import meshcat
+    from twin.viewer.replay import SessionMarks, show_episode
 
-    from twin.errors import RecordingError
-    from twin.scene import load_model
-    from twin.viewer import Scene, board_view, episode_animation, episode_poses
-    from twin.viewer.animation import replay_overlays, set_animation
-
-    meta = episode.meta
-    if "board" not in meta:
-        raise RecordingError(f"Recording {str(episode.path)!r} names no board in its header.")
-    model, info = load_model(meta["board"])
-    qpos = np.asarray(episode["qpos"], dtype=float)
-    if qpos.ndim != 2 or qpos.shape[1] != model.nq or len(qpos) == 0:
-        raise RecordingError(
-            f"Recording {str(episode.path)!r} holds qpos of shape {qpos.shape}; the {meta['board']!r} "
-            f"scene needs (N >= 1, {model.nq}). It was recorded with another version of the scene."
-        )
-    mocap = episode.arrays.get("mocap_pose")
-    if mocap is not None and np.shape(mocap) != (len(qpos), 7 * model.nmocap):
-        raise RecordingError(
-            f"Recording {str(episode.path)!r} holds mocap_pose of shape {np.shape(mocap)}; "
-            f"expected ({len(qpos)}, {7 * model.nmocap})."
-        )
-    if not (np.all(np.isfinite(qpos)) and (mocap is None or np.all(np.isfinite(mocap)))):
-        raise RecordingError(f"Recording {str(episode.path)!r} holds NaN or infinite poses.")
-    dt = float(meta.get("control_timestep", 0.0))
-    if not dt > 0:
-        raise RecordingError(f"Recording {str(episode.path)!r} has no positive control_timestep in its header.")
-
-    scene = Scene(model, **board_view(model, info))
-    vis = meshcat.Visualizer(window=connection)
-    poses = episode_poses(scene, qpos, mocap)
     overlays = session_overlays(episode)
-    with connection.batch():
-        scene.draw(vis)
-        for path, T in zip(scene.body_paths, poses[0]):
-            vis[path].set_transform(T)
-        draw_session_overlays(vis, scene, overlays)
-    animation = episode_animation(vis, scene, poses, fps=1.0 / dt)
-    series = {k: np.asarray(episode[k]) for k in ("t", "ball_position", "grip_force", "human_action", "action")
-              if k in episode.arrays}
     reward = None
     if overlays.get("reward_map") is not None:
-        reward = learner_map(overlays["reward_map"], overlays.get("reward_shape"))[:2]
-    with connection.batch():
-        replay_overlays(vis, animation, scene, poses, series, info.p_board_robot_grip,
-                        episode=int(meta.get("episode", 0)), reward=reward)
-    set_animation(vis, animation, play=True, repetitions=1)
-    if overlays.get("reward_map") is not None:
+        reward = learner_map(overlays["reward_map"], overlays.get("reward_shape"))
+    goal, policy_goal = (overlays.get(k) for k in ("goal", "policy_goal"))
+    show_episode(episode, connection, SessionMarks(
+        reward,
+        None if goal is None else np.asarray(goal, dtype=float),
+        None if policy_goal is None else np.asarray(policy_goal, dtype=float),
+    ))
+    if reward is not None:
         print(f"reward map: {overlays['reward_map']}")
 
 

@@ -52,9 +52,9 @@ def bench_meshcat(board: str = "open", steps: int = 200, pairs: int = 9) -> dict
             for r in range(pairs):
                 plain = time_loop(env, random_policy(r), steps).seconds
                 sent = viewer.stats.sent
-                cpu0 = thread_cpu_seconds(viewer._thread.native_id)
+                cpu0 = thread_cpu_seconds(viewer.stream.thread_id)
                 streamed = time_loop(env, random_policy(r), steps, (viewer,)).seconds
-                cpu += thread_cpu_seconds(viewer._thread.native_id) - cpu0
+                cpu += thread_cpu_seconds(viewer.stream.thread_id) - cpu0
                 streamed_total += streamed
                 # Each pair runs back to back, so both halves see the same machine load.
                 ratios.append(streamed / plain)

@@ -83,9 +83,9 @@ def replay_overlays(
     episode: int = 0,
     reward: tuple[np.ndarray, np.ndarray] | None = None,
 ) -> None:
-    """The live view's overlays, as tracks of the replay's ``animation``: the ball's trail,
-    the grip arrow and the heads-up line (one image a :data:`REPLAY_HUD_PERIOD` and one for
-    the last step, each shown by a visibility track while it is the current one).
+    """The live view's overlays, as tracks of the replay's ``animation``: the ball's trail
+    (:func:`trail_tracks`), the grip arrow (:func:`grip_arrow_tracks`) and the heads-up
+    line (:func:`hud_tracks`).
 
     Args:
         vis: The visualizer the scene is drawn in; the overlays are drawn here too.
@@ -99,66 +99,96 @@ def replay_overlays(
         episode: The episode's number, for the heads-up line.
         reward: (values, extent) of the map the episode ran under, for the line's reward.
     """
-    from twin.viewer.hud import HUD_PATH, Status, draw_hud, hud_text
+    board = int(np.flatnonzero(scene.body_ids == scene.model.body("board").id)[0])
+    R_world_board = poses[:, board, :3, :3]
+    p_world_pivot = poses[:, board, :3, 3] + R_world_board @ np.asarray(p_board_pivot, dtype=float)
+    ball, force = series.get("ball_position"), series.get("grip_force")
+    f_world = None if force is None else np.einsum("nij,nj->ni", R_world_board, np.asarray(force, dtype=float))
+    if ball is not None:
+        trail_tracks(vis, animation, scene.body_paths[board], np.asarray(ball, dtype=float))
+    if f_world is not None:
+        grip_arrow_tracks(vis, animation, p_world_pivot, f_world)
+    if ball is not None and f_world is not None and "t" in series:
+        hud_tracks(vis, animation, series, p_world_pivot, f_world, episode, reward)
+
+
+def trail_tracks(vis: meshcat.Visualizer, animation: Animation, board_path: str, p_board_ball: np.ndarray) -> None:
+    """The ball's trail: :data:`REPLAY_TRAIL_DOTS` dots on the board, each
+    :data:`REPLAY_TRAIL_STRIDE` steps behind the last, moved by the animation.
+
+    Args:
+        board_path: The board body's meshcat path (the dots live in its frame).
+        p_board_ball: The ball (x, y) [m] in the board frame at each step, (N, 2).
+    """
+    import meshcat.geometry as g
+    import meshcat.transformations as tf
+
+    from twin.viewer.overlays import OVERLAY_HEIGHT, TRAIL_POINT_SIZE
+
+    for j in range(REPLAY_TRAIL_DOTS):
+        shade = 1.0 - j / REPLAY_TRAIL_DOTS  # the newest dot orange, older ones paler
+        color = (255 << 16) | (int(90 + 165 * (1 - shade)) << 8) | int(25 + 230 * (1 - shade))
+        vis[f"{board_path}/trail/dot_{j}"].set_object(g.Sphere(TRAIL_POINT_SIZE / 2), g.MeshBasicMaterial(color=color))
+    for k in range(len(p_board_ball)):
+        with animation.at_frame(vis, k) as frame:
+            for j in range(REPLAY_TRAIL_DOTS):
+                x, y = p_board_ball[max(k - j * REPLAY_TRAIL_STRIDE, 0)][:2]
+                frame[f"{board_path}/trail/dot_{j}"].set_transform(tf.translation_matrix([float(x), float(y), OVERLAY_HEIGHT]))
+
+
+def grip_arrow_tracks(vis: meshcat.Visualizer, animation: Animation, p_world_pivot: np.ndarray, f_world: np.ndarray) -> None:
+    """The grip force arrow at the pivot ``p_world_pivot`` (N, 3) [m], of ``f_world``
+    (N, 3) [N], both world frame: moved, turned and its shaft stretched by the animation."""
+    import meshcat.transformations as tf
+
     from twin.viewer.overlays import (
         FORCE_HEAD_LENGTH,
         FORCE_MAX_LENGTH,
         FORCE_SCALE,
-        OVERLAY_HEIGHT,
         R_Y_TO_Z,
-        TRAIL_POINT_SIZE,
         draw_force_arrow,
         force_arrow_transforms,
-        reward_at,
-        value_range,
     )
-    import meshcat.geometry as g
-    import meshcat.transformations as tf
 
-    n = len(poses)
-    board = int(np.flatnonzero(scene.body_ids == scene.model.body("board").id)[0])
-    board_path = scene.body_paths[board]
-    R_world_board = poses[:, board, :3, :3]
-    p_world_pivot = poses[:, board, :3, 3] + R_world_board @ np.asarray(p_board_pivot, dtype=float)
-    ball = series.get("ball_position")
-    force = series.get("grip_force")
-    f_world = None if force is None else np.einsum("nij,nj->ni", R_world_board, np.asarray(force, dtype=float))
-    if ball is not None:
-        for j in range(REPLAY_TRAIL_DOTS):
-            shade = 1.0 - j / REPLAY_TRAIL_DOTS  # the newest dot orange, older ones paler
-            color = (255 << 16) | (int(90 + 165 * (1 - shade)) << 8) | int(25 + 230 * (1 - shade))
-            vis[f"{board_path}/trail/dot_{j}"].set_object(
-                g.Sphere(TRAIL_POINT_SIZE / 2), g.MeshBasicMaterial(color=color)
-            )
-    if f_world is not None:
-        draw_force_arrow(vis[f"{ROOT}/grip_force"])
-    if ball is not None and f_world is not None and "t" in series:
-        hud_steps = _hud_steps(np.asarray(series["t"], dtype=float))
-        human = series.get("human_action", np.zeros((n, 2)))
-        robot = series.get("action", np.zeros((n, 2)))
-        bounds = None if reward is None else value_range(reward[0])
-        for k in hud_steps:
-            status = Status(float(series["t"][k]), np.asarray(ball[k]), np.asarray(human[k]), np.asarray(robot[k]),
-                            p_world_pivot[k], f_world[k])
-            value = None if reward is None else reward_at(*reward, status.p_board_ball)
-            draw_hud(vis[f"{HUD_PATH}/at_{k}"], hud_text(status, episode, value, bounds))
-    else:
-        hud_steps = []
-    for k in range(n):
+    draw_force_arrow(vis[f"{ROOT}/grip_force"])
+    for k in range(len(f_world)):
+        arrow = force_arrow_transforms(p_world_pivot[k], f_world[k])
+        shaft = max(min(FORCE_SCALE * float(np.linalg.norm(f_world[k])), FORCE_MAX_LENGTH) - FORCE_HEAD_LENGTH, 1e-4)
         with animation.at_frame(vis, k) as frame:
-            if ball is not None:
-                for j in range(REPLAY_TRAIL_DOTS):
-                    x, y = ball[max(k - j * REPLAY_TRAIL_STRIDE, 0)][:2]
-                    frame[f"{board_path}/trail/dot_{j}"].set_transform(
-                        tf.translation_matrix([float(x), float(y), OVERLAY_HEIGHT]))
-            if f_world is not None:
-                arrow = force_arrow_transforms(p_world_pivot[k], f_world[k])
-                shaft = max(min(FORCE_SCALE * float(np.linalg.norm(f_world[k])), FORCE_MAX_LENGTH) - FORCE_HEAD_LENGTH, 1e-4)
-                frame[f"{ROOT}/grip_force"].set_transform(arrow[""])
-                # An animation moves and turns a node; its length is the shaft's scale along y.
-                frame[f"{ROOT}/grip_force/shaft"].set_transform(tf.translation_matrix([0, 0, shaft / 2]) @ R_Y_TO_Z)
-                frame[f"{ROOT}/grip_force/shaft"].set_property("scale", "vector3", [1.0, shaft, 1.0])
-                frame[f"{ROOT}/grip_force/head"].set_transform(arrow["head"])
+            frame[f"{ROOT}/grip_force"].set_transform(arrow[""])
+            # An animation moves and turns a node; its length is the shaft's scale along y.
+            frame[f"{ROOT}/grip_force/shaft"].set_transform(tf.translation_matrix([0, 0, shaft / 2]) @ R_Y_TO_Z)
+            frame[f"{ROOT}/grip_force/shaft"].set_property("scale", "vector3", [1.0, shaft, 1.0])
+            frame[f"{ROOT}/grip_force/head"].set_transform(arrow["head"])
+
+
+def hud_tracks(
+    vis: meshcat.Visualizer,
+    animation: Animation,
+    series: dict[str, np.ndarray],
+    p_world_pivot: np.ndarray,
+    f_world: np.ndarray,
+    episode: int,
+    reward: tuple[np.ndarray, np.ndarray] | None,
+) -> None:
+    """The heads-up line: one image a :data:`REPLAY_HUD_PERIOD` and one for the last step,
+    each shown by a visibility track while it is the current one (arguments as
+    :func:`replay_overlays`'s; ``series`` holds ``t`` and ``ball_position``)."""
+    from twin.viewer.hud import HUD_PATH, Status, draw_hud, hud_text
+    from twin.viewer.overlays import reward_at, value_range
+
+    t = np.asarray(series["t"], dtype=float)
+    ball = series["ball_position"]
+    n = len(t)
+    human = series.get("human_action", np.zeros((n, 2)))
+    robot = series.get("action", np.zeros((n, 2)))
+    bounds = None if reward is None else value_range(reward[0])
+    hud_steps = _hud_steps(t)
+    for k in hud_steps:
+        status = Status(float(t[k]), np.asarray(ball[k]), np.asarray(human[k]), np.asarray(robot[k]),
+                        p_world_pivot[k], f_world[k])
+        value = None if reward is None else reward_at(*reward, status.p_board_ball)
+        draw_hud(vis[f"{HUD_PATH}/at_{k}"], hud_text(status, episode, value, bounds))
     # Each line is shown from its step to the next line's (a boolean track holds each key
     # until the next one).
     for i, k in enumerate(hud_steps):

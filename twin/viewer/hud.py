@@ -22,9 +22,9 @@ import meshcat.geometry as g
 import meshcat.transformations as tf
 import numpy as np
 
-from twin.viewer.scene import HUD_PATH, STATUS_PATH
+from twin.viewer.scene import HUD_PATH
 
-__all__ = ["HUD_PATH", "STATUS_PATH", "Status", "draw_hud", "draw_status", "hud_lines", "hud_png", "hud_text", "status_png"]
+__all__ = ["HUD_PATH", "Status", "draw_hud", "hud_lines", "hud_png", "hud_text"]
 HUD_DISTANCE = 0.5  # [m] in front of the camera
 # [m] at that distance: inside a 45 deg view down to an aspect of 0.65 (500 x 770 px, a
 # phone or a narrow window); one 0.5 m line was cut on windows under about 700 px wide.
@@ -132,48 +132,8 @@ def draw_hud(vis: meshcat.Visualizer, text: str, top: float = HUD_TOP) -> None:
     vis.set_transform(tf.translation_matrix([0.0, HUD_TOP, -HUD_DISTANCE]))
 
 
-STATUS_WIDTH = 0.2  # [m] at HUD_DISTANCE: inside the view of a window down to 1:2 (portrait)
-STATUS_PIXELS = (640, 160)  # (width, height) of the status image
-STATUS_BOTTOM = -0.12  # [m] below the view's centre at HUD_DISTANCE
-STATUS_FONT_SIZE = 40  # [px]
-
-
 @functools.lru_cache(maxsize=4)
 def _font_of(size: int):
     from PIL import ImageFont
 
     return ImageFont.load_default(size=size)
-
-
-def status_png(text: str, progress: float | None = None) -> bytes:
-    """``text`` (one or two lines) centred in large white type on a dark strip, with a
-    progress bar under it for ``progress`` in [0, 1]; a grayscale PNG of :data:`STATUS_PIXELS`."""
-    import io
-
-    from PIL import Image, ImageDraw
-
-    w, h = STATUS_PIXELS
-    image = Image.new("L", STATUS_PIXELS, 28)
-    draw = ImageDraw.Draw(image)
-    font = _font_of(STATUS_FONT_SIZE)
-    lines = text.splitlines()[:2] or [""]
-    while len(lines) == 1 and draw.textlength(lines[0], font=font) > w - 24 and font.size > 16:
-        font = _font_of(font.size - 4)  # a long line shrinks to fit rather than run off the strip
-    text_bottom = h - 44 if progress is not None else h - 12
-    draw.multiline_text((w // 2, text_bottom // 2 + 6), "\n".join(lines), fill=255, font=font, anchor="mm", align="center")
-    if progress is not None:
-        x0, x1, y0, y1 = 40, w - 40, h - 36, h - 16
-        draw.rectangle((x0, y0, x1, y1), outline=200, width=2)
-        draw.rectangle((x0 + 3, y0 + 3, x0 + 3 + (x1 - x0 - 6) * progress, y1 - 3), fill=230)
-    buffer = io.BytesIO()
-    image.save(buffer, format="PNG", compress_level=1)
-    return buffer.getvalue()
-
-
-def draw_status(vis: meshcat.Visualizer, text: str, progress: float | None = None) -> None:
-    """Shows the episode's status (``text``, optional ``progress`` bar) at the bottom of the view."""
-    width, height = STATUS_WIDTH, STATUS_WIDTH * STATUS_PIXELS[1] / STATUS_PIXELS[0]
-    texture = g.ImageTexture(g.PngImage(status_png(text, progress)))
-    material = g.MeshBasicMaterial(map=texture, transparent=True, opacity=0.9, depthTest=False, side=0)
-    vis.set_object(g.Box([width, height, 1e-5]), material)
-    vis.set_transform(tf.translation_matrix([0.0, STATUS_BOTTOM, -HUD_DISTANCE]))

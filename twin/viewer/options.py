@@ -7,8 +7,14 @@ viewers). Two presets name the two pages the twin shows:
 * ``experimenter`` (the default): everything, the reward map, both goals, the heads-up
   line with the commands, the ball's trail and the grip arrow;
 * ``participant``: what a person cooperating with the robot may see: the board, the ball,
-  the arm, their own hand and the episode's status line, and nothing of what the robot
-  learns or wants (no reward map, no goals, no commands, no heads-up line).
+  the arm, their own hand and the episode's status, from their own side of the board
+  (view ``person``), and nothing of what the robot learns or wants (no reward map, no
+  goals, no commands, no heads-up line); when its server ends the page says the session
+  is paused, in a participant's words.
+
+The experimenter's page of a live session (:func:`experimenter_page`) listens on
+127.0.0.1 whatever the participant's page does, unless its own host opens it: the map and
+the goals it shows would unblind a participant who reached it.
 """
 
 from __future__ import annotations
@@ -18,9 +24,10 @@ import ipaddress
 import math
 
 from twin.viewer.errors import ViewerError
+from twin.viewer.page_status import PARTICIPANT_NOTICE
 
 LOOPBACK = "127.0.0.1"
-VIEWS = ("perspective", "top", "side")  # start views (docs/viewer.md, "Camera")
+VIEWS = ("perspective", "top", "side", "person")  # start views (docs/viewer.md, "Camera")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -42,8 +49,11 @@ class ViewerOptions:
         status: Draw the episode-status line (:meth:`MeshcatViewer.show_status`).
         collision: Draw the collision geometry (translucent) over the visual meshes.
         contacts: Draw the contact points and their normal-force arrows.
-        view: The start view: ``perspective``, ``top`` (the board from above) or ``side``
-            (the arm from the side); the page's buttons switch between them.
+        view: The start view: ``perspective``, ``top`` (the board from above), ``side``
+            (the arm from the side) or ``person`` (from the person's edge, the board
+            filling the page); the page's buttons switch between them.
+        notice: What the page says once the run's server has ended; None: the
+            developer's notice (start the next run, the tab shows it).
         rate_hz: Most frames sent per second [Hz].
         overlay_hz: Most updates a second of the trail, the arrows and the contacts [Hz].
         timeout: Longest wait for the server's answer to one command [s].
@@ -63,6 +73,7 @@ class ViewerOptions:
     collision: bool = False
     contacts: bool = False
     view: str = "perspective"
+    notice: str | None = None
     rate_hz: float = 30.0
     overlay_hz: float = 5.0
     timeout: float = 1.0
@@ -86,14 +97,21 @@ class ViewerOptions:
 
     @classmethod
     def participant(cls, **changes) -> ViewerOptions:
-        """The board, ball, arm, the person's own hand and the episode status; nothing of
-        the robot's reward map, goals or commands."""
+        """The board, ball, arm, the person's own hand and the episode status, from the
+        person's side; nothing of the robot's reward map, goals or commands."""
         hidden = dict(reward_map=False, goals=False, hud=False, trail=False, grip_arrow=False, contacts=False)
-        return cls(**{**hidden, "status": True, **changes})
+        return cls(**{**hidden, "status": True, "view": "person", "notice": PARTICIPANT_NOTICE, **changes})
 
     def replace(self, **changes) -> ViewerOptions:
         """A copy with ``changes``."""
         return dataclasses.replace(self, **changes)
+
+
+def experimenter_page(options: ViewerOptions, host: str = LOOPBACK) -> ViewerOptions:
+    """The experimenter's page beside a participant's: everything ``options`` draw, on a
+    server of its own that listens on ``host`` (127.0.0.1 unless the experimenter's own
+    option opens it), never on the participant's page's host."""
+    return options.replace(zmq_url=None, host=check_host(host), web_port=None, keep_open=False, notice=None)
 
 
 PRESETS = {"experimenter": ViewerOptions.experimenter, "participant": ViewerOptions.participant}

@@ -28,21 +28,25 @@ import numpy as np
 
 from twin.errors import UnknownNameError
 from twin.viewer.contacts import collision_material, is_collision_geom
+from twin.viewer.page_status import PAGE_PATH
 
 log = logging.getLogger(__name__)
 
 ROOT = "twin"
 WORLD = "world"
 # Everything the twin draws, deleted before each new scene: the scene, its overlays and
-# a replay's animation under ROOT; the heads-up line under the camera (it turns with it).
+# a replay's animation under ROOT; the heads-up line under the camera (it turns with it);
+# the page's status and notice (HTML over the view, twin.viewer.page_status).
 HUD_PATH = "/Cameras/default/rotated/<object>/twin_hud"
-STATUS_PATH = "/Cameras/default/rotated/<object>/twin_status"
 COLORBAR_PATH = "/Cameras/default/rotated/<object>/twin_colorbar"
-OWNED_PATHS: tuple[str, ...] = (ROOT, HUD_PATH, STATUS_PATH, COLORBAR_PATH)
+OWNED_PATHS: tuple[str, ...] = (ROOT, HUD_PATH, COLORBAR_PATH, PAGE_PATH)
 MAX_GROUP = 2
 # The page's fixed views: the camera's offset from the target [m], world frame. "top" is a
 # little behind the vertical (straight down, the orbit controls lose their up direction).
-VIEW_OFFSETS = {"top": (0.0, -0.02, 1.1), "side": (1.3, -0.25, 0.15)}
+# "person": from behind the human's edge (+y, the scene's human_grip site), 0.74 m from the
+# board's centre 42 deg above it: the board and ball fill most of a 1280 x 800 page, its
+# near edge above the page's status.
+VIEW_OFFSETS = {"top": (0.0, -0.02, 1.1), "side": (1.3, -0.25, 0.15), "person": (0.0, 0.55, 0.5)}
 INFINITE_PLANE_HALF_SIZE = 5.0  # [m]
 PLANE_THICKNESS = 0.001  # [m]
 CAPSULE_SEGMENTS = 24  # around the axis
@@ -203,7 +207,8 @@ class Scene:
         target: World point [m] the view looks at and orbits about; by default the
             model's centre (for a named camera: the point of its view axis nearest it).
         view: The start view: ``perspective`` (the camera above), ``top`` (the target from
-            above) or ``side`` (from the side, +x); the page's buttons switch between them.
+            above), ``side`` (from the side, +x) or ``person`` (from the human's edge, +y);
+            the page's buttons switch between them.
         collision: Also draw every geom that takes part in contacts (any group) as a
             wireframe, ``twin/<body>/collision:<geom>`` (:mod:`twin.viewer.contacts`).
 

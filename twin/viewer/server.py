@@ -9,9 +9,10 @@ tornado only, not the twin). Three things differ from ``meshcat-server``:
   ended (SIGKILL included). ``prctl(PR_SET_PDEATHSIG)`` would fire when the *thread* that
   started the server ends, which need not be the end of the run; the parent's pid is the
   process itself, so the server polls ``getppid`` (every :data:`PARENT_POLL` seconds);
-* ``/static/`` is the twin's page: meshcat's viewer plus camera buttons and a notice when
-  the run's server goes away; the page then polls its address and reloads itself when the
-  next run's server answers there (docs/viewer.md, "When a run ends").
+* ``/static/`` is the twin's page: meshcat's viewer plus camera buttons, the episode's
+  status in large type over the view (:mod:`twin.viewer.page_status` sends it) and a
+  notice when the run's server goes away; the page then polls its address and reloads
+  itself when the next run's server answers there (docs/viewer.md, "When a run ends").
 """
 
 from __future__ import annotations
@@ -25,7 +26,10 @@ import sys
 
 PARENT_POLL = 0.2  # [s]
 READY_TIMEOUT = 20.0  # [s] for the server's first two lines
-VIEW_BUTTONS = (("perspective", "Start view"), ("top", "Board from above"), ("side", "Arm from the side"))
+VIEW_BUTTONS = (
+    ("perspective", "Start view"), ("top", "Board from above"), ("side", "Arm from the side"),
+    ("person", "The person's side"),
+)
 
 PAGE = """<!DOCTYPE html>
 <html>
@@ -39,10 +43,23 @@ PAGE = """<!DOCTYPE html>
   #twin-notice { position: absolute; left: 50%; top: 40%; transform: translate(-50%, -50%);
     max-width: min(90vw, 560px); padding: 16px 20px; background: #fff3c4; color: #222;
     border: 2px solid #c9a227; border-radius: 6px; font-size: 16px; line-height: 1.4; display: none; }
+  #twin-notice.twin-words { font-size: max(24px, min(3vw, 4.6vh)); max-width: min(90vw, 900px); }
+  /* Read from 2 m: 36 px at 1280 x 800, never under 24 px; it wraps inside the page and
+     scrolls rather than run off it. */
+  #twin-status { position: absolute; left: 50%; bottom: 48px; transform: translateX(-50%);
+    width: max-content; max-width: calc(100vw - 32px); max-height: calc(100vh - 96px); overflow-y: auto;
+    box-sizing: border-box; padding: 0.35em 0.8em; border-radius: 10px; background: rgba(18, 18, 18, 0.82);
+    color: #fff; text-align: center; font-size: max(24px, min(3vw, 4.6vh)); line-height: 1.25;
+    overflow-wrap: anywhere; display: none; }
+  #twin-status .twin-line + .twin-line { font-size: 0.85em; margin-top: 0.15em; }
+  #twin-status .twin-line:first-child { font-weight: bold; }
+  #twin-status .twin-bar { width: 70%; height: 0.45em; margin: 0.35em auto 0.15em; border: 2px solid #ccc; }
+  #twin-status .twin-bar div { height: 100%; background: #eee; }
 </style></head>
 <body>
 <div id="meshcat-pane"></div>
 <div id="twin-views">BUTTONS</div>
+<div id="twin-status" role="status" aria-live="polite"></div>
 <div id="twin-notice"><b>This run has ended</b>: its meshcat server closed, and what you see is
 its last frame.<br>Start the next run on this machine (e.g. <code>twin run --meshcat</code>):
 this tab shows it by itself, on this same address. Otherwise close the tab.</div>
@@ -56,8 +73,47 @@ this tab shows it by itself, on this same address. Otherwise close the tab.</div
     var p = viewer.scene_tree.find(["meshcat", "twin", "views", name]).object.position;
     if (p.lengthSq() > 0) { viewer.set_property(CAMERA, "position", [p.x, p.y, p.z]); viewer.set_dirty(); }
   }
+  // The twin's status and notice arrive as the userData of empty groups (set_object),
+  // read here as each command arrives (twin/viewer/page_status.py).
+  var TWIN_STATUS = "/meshcat/twin_page/status", TWIN_NOTICE = "/meshcat/twin_page/notice";
+  var twinNotice = null;
+  function twinStatus(data) {
+    var box = document.getElementById("twin-status");
+    box.textContent = "";
+    var lines = data ? data.lines : [];
+    lines.forEach(function (text) {
+      var line = document.createElement("div");
+      line.className = "twin-line";
+      line.textContent = text;
+      box.appendChild(line);
+    });
+    if (data && data.progress !== null && data.progress !== undefined) {
+      var bar = document.createElement("div"), fill = document.createElement("div");
+      bar.className = "twin-bar";
+      fill.style.width = (100 * data.progress) + "%";
+      bar.appendChild(fill);
+      box.appendChild(bar);
+    }
+    box.style.display = lines.length ? "block" : "none";
+  }
+  function twinCovers(deleted, path) { return (path + "/").indexOf(deleted + "/") === 0; }
+  var twinHandle = viewer.handle_command.bind(viewer);
+  viewer.handle_command = function (cmd) {
+    if (cmd.type == "set_object" && cmd.path == TWIN_STATUS) twinStatus(cmd.object.object.userData);
+    if (cmd.type == "set_object" && cmd.path == TWIN_NOTICE) twinNotice = cmd.object.object.userData.text;
+    if (cmd.type == "delete" && twinCovers(cmd.path, TWIN_STATUS)) twinStatus(null);
+    if (cmd.type == "delete" && twinCovers(cmd.path, TWIN_NOTICE)) twinNotice = null;
+    twinHandle(cmd);
+  };
   function twinEnded() {
-    document.getElementById("twin-notice").style.display = "block";
+    var notice = document.getElementById("twin-notice");
+    if (twinNotice !== null) {
+      // A participant's page: their words, not the developer's; the status goes with it.
+      notice.textContent = twinNotice;
+      notice.className = "twin-words";
+      twinStatus(null);
+    }
+    notice.style.display = "block";
     window.twinRunEnded = true;
     setTimeout(twinPoll, 1000);
   }

@@ -1,11 +1,13 @@
 """``MeshcatViewer``: streams a running episode to meshcat beside the control loop.
 
-The scene is drawn once; after that each control step only copies the bodies' poses
-into a one-frame slot (a few microseconds) that a daemon thread sends at up to
-``rate_hz``. A frame the thread has not taken yet is overwritten by the next one, so a
-slow server makes the stream drop frames, never the loop wait. A server that stops
-answering is logged once; the thread then retries every ``retry_interval`` and redraws
-the whole scene (overlays included) when the server answers again.
+The viewer is four parts, one concern each: the :class:`twin.viewer.scene.Scene` (drawn
+once, then moved by body poses alone), the :class:`twin.viewer.painter.OverlayPainter`
+(reward map, goals, trail, heads-up line, grip arrow, contacts), the
+:class:`twin.viewer.page_status.PageStatus` (the person's status, HTML in the page) and
+the :class:`twin.viewer.stream.FrameStream` (the connection: a one-frame slot a daemon
+thread sends at up to ``rate_hz``, reconnecting and redrawing after a server's absence).
+This class is the control loop's side: each step only copies the bodies' poses into the
+slot (a few microseconds).
 
 The heads-up line, the ball's trail and the grip force arrow change at most
 ``overlay_hz``: the thread asks for a :class:`twin.viewer.hud.Status` when one is due,
@@ -14,51 +16,29 @@ and the control loop's next step reads it from the watched environment (:meth:`w
 
 from __future__ import annotations
 
-import collections
-import dataclasses
-import logging
-import threading
-import time
 from typing import Callable
 
 import meshcat
 import mujoco
 import numpy as np
-import umsgpack
 from dm_control import mujoco as dm_mujoco
 
-from robots.pacing import Pacer
 from twin.errors import UnknownNameError
-from twin.viewer.colorbar import COLORBAR_PATH, draw_colorbar
 from twin.viewer.connection import MeshcatConnection
-from twin.viewer.contacts import CONTACTS_PATH, draw_contacts, read_contacts
+from twin.viewer.contacts import read_contacts
 from twin.viewer.errors import ViewerError
-from twin.viewer.hud import HUD_HZ, HUD_PATH, STATUS_PATH, Status, draw_hud, draw_status, hud_text
+from twin.viewer.hud import Status
 from twin.viewer.options import ViewerOptions
-from twin.viewer.overlays import (
-    GOAL_HEIGHT,
-    REWARD_COLORMAP,
-    REWARD_LABEL,
-    check_extent,
-    check_reward_values,
-    draw_force_arrow,
-    draw_goal_marker,
-    draw_policy_goal_marker,
-    draw_reward_map,
-    draw_trail,
-    force_arrow_transforms,
-    move_goal,
-    reward_at,
-    value_range,
-)
-from twin.viewer.scene import ROOT, Scene
+from twin.viewer.overlays import REWARD_LABEL, check_extent, check_reward_values
+from twin.viewer.page_status import FINISHED_WORDS, PAUSED_WORDS, PageStatus
+from twin.viewer.painter import GOALS, OVERLAYS, OverlayPainter, pose_message_prefix
+from twin.viewer.scene import Scene
+from twin.viewer.stream import FrameStream, StreamStats
 
-log = logging.getLogger(__name__)
+__all__ = ["MeshcatViewer", "StreamStats", "env_status"]
 
 GoalSource = Callable[[], "np.ndarray | None"]
 StatusSource = Callable[[], Status]
-TRAIL_POINTS = 60  # frames the ball's trail keeps (2 s at 30 Hz)
-GOALS = ("goal", "policy_goal")
 
 
 def env_status(env) -> StatusSource:
@@ -81,25 +61,6 @@ def env_status(env) -> StatusSource:
     return status
 
 
-@dataclasses.dataclass(frozen=True)
-class StreamStats:
-    """Counts of the stream so far.
-
-    Attributes:
-        published: Frames handed over by the control loop.
-        sent: Frames sent to the server.
-        dropped: Frames overwritten or discarded before they could be sent.
-        errors: Times the server stopped answering.
-        connected: Whether the last exchange with the server succeeded.
-    """
-
-    published: int
-    sent: int
-    dropped: int
-    errors: int
-    connected: bool
-
-
 class MeshcatViewer:
     """Shows the twin in meshcat, live; a :class:`twin.observers.StepObserver`.
 
@@ -108,7 +69,7 @@ class MeshcatViewer:
         options: What to show and where (:class:`twin.viewer.ViewerOptions`; its presets
             ``experimenter`` and ``participant``).
         goal_source: Returns the intended goal (x, y) [m] in the board frame, or None;
-            polled each step when ``options.goals``.
+            polled by the streaming thread, once a frame sent, when ``options.goals``.
         overlay_body: Body whose frame carries the overlays (its z = 0 plane is the top).
         ball_body: The body whose trail is drawn.
         camera: Name of a model camera to view from; None: MuJoCo's default free camera.
@@ -134,80 +95,28 @@ class MeshcatViewer:
             raise ViewerError(f"options must be a twin.viewer.ViewerOptions; got {type(options).__name__}.")
         self.options = options
         self.scene = Scene(model, camera=camera, target=target, collision=options.collision, view=options.view)
-        self.show_contacts = options.contacts
-        self.show_reward = options.reward_map
-        self.show_goal = options.goals
-        self.show_hud = options.hud
-        self.show_trail = options.trail
-        self.show_force = options.grip_arrow
         self.goal_source = goal_source
         self.status_source: StatusSource | None = None
         self._t_last: float | None = None  # [s] the last step's time (watch)
-        self.period = 1.0 / options.rate_hz
-        self.overlay_period = 1.0 / options.overlay_hz
-        self.retry_interval = float(options.retry_interval)
-        drawn = [model.body(b).name for b in self.scene.body_ids]
-        self._board = self._ball = -1
-        if self.show_reward or self.show_goal or self.show_trail:
-            self._board = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, overlay_body)
-            if self._board not in self.scene.body_ids:
-                raise UnknownNameError("overlay body", overlay_body, drawn)
-        if self.show_trail:
-            self._ball = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, ball_body)
-            if self._ball not in self.scene.body_ids:
-                raise UnknownNameError("ball body", ball_body, drawn)
-
         self.connection = MeshcatConnection(
             options.zmq_url, timeout=options.timeout, host=options.host, web_port=options.web_port
         )
         self.vis = meshcat.Visualizer(window=self.connection)
-        self._pose_messages = [_pose_message_prefix(self.vis[path].path.lower()) for path in self.scene.body_paths]
-        board = self.scene.body_path(self._board) if self._board >= 0 else None
-        self._reward_vis = self.vis[f"{board}/reward_map"] if board else None
-        self._goal_vis = {name: self.vis[f"{board}/{name}"] for name in GOALS} if board else {}
-        self._trail_vis = self.vis[f"{board}/trail"] if board and self.show_trail else None
-        self._hud_vis = self.vis[HUD_PATH] if self.show_hud else None
-        self._status_vis = self.vis[STATUS_PATH] if options.status else None
-        self._arrow_vis = self.vis[f"{ROOT}/grip_force"] if self.show_force else None
-        self._contacts_vis = self.vis[f"{ROOT}/{CONTACTS_PATH}"] if self.show_contacts else None
-        self._contacts: tuple[np.ndarray, np.ndarray] | None = None
-        self._contacts_wanted = False
-        self._arrow_shown = False
-        self._arrow_messages = {
-            child: _pose_message_prefix((self._arrow_vis[child] if child else self._arrow_vis).path.lower())
-            for child in ("", "shaft", "head")
-        } if self._arrow_vis is not None else {}
-
-        self._cond = threading.Condition()
-        self._frame: tuple[np.ndarray, np.ndarray] | None = None
-        self._reward: tuple[np.ndarray, np.ndarray] | None = None
-        self._reward_label = REWARD_LABEL
-        self._colorbar_vis = self.vis[COLORBAR_PATH] if self.show_reward else None
-        self._goals: dict[str, np.ndarray | None] = dict.fromkeys(GOALS)
-        self._goals_shown: dict[str, bool | None] = dict.fromkeys(GOALS)
-        self._status: Status | None = None
-        self._episode_status: tuple[str, float | None] | None = None
-        self._status_wanted = False
-        self._next_overlay = self._next_hud = 0.0
-        self._episode = 0
-        self._trail: collections.deque[np.ndarray] = collections.deque(maxlen=TRAIL_POINTS)  # the thread's
-        self._trail_episode = 0
-        self._dirty: set[str] = set()
-        self._closing = False
-        self._closed = threading.Event()
-        self._published = self._sent = self._dropped = self._errors = 0
-        self._stepped = False  # a step since the last reset
-        self._connected = True
-        self._warned = False
-        self._T_sent: np.ndarray | None = None
-        self._busy = False
         try:
-            self._draw_all()
-        except ViewerError:
+            self.overlays = OverlayPainter(self.vis, self.scene, options, overlay_body, ball_body)
+            self.page = PageStatus(self.connection, options.status, options.notice)
+            self._pose_messages = [pose_message_prefix(self.vis[path].path.lower()) for path in self.scene.body_paths]
+            self._T_sent: np.ndarray | None = None  # the thread's: the poses the server has
+            self._goal: np.ndarray | None = None  # the thread's: goal_source's last answer
+            self._episode = 0
+            self._stepped = False  # a step since the last reset
+            self._status_wanted = self._contacts_wanted = False
+            self.stream = FrameStream(self.connection, self._send_round, options.rate_hz, options.retry_interval)
+            self._draw_all({})
+        except (ViewerError, UnknownNameError):
             self.connection.close()
             raise
-        self._thread = threading.Thread(target=self._stream, name="meshcat-stream", daemon=True)
-        self._thread.start()
+        self.stream.start()
 
     @property
     def web_url(self) -> str:
@@ -216,8 +125,7 @@ class MeshcatViewer:
 
     @property
     def stats(self) -> StreamStats:
-        with self._cond:
-            return StreamStats(self._published, self._sent, self._dropped, self._errors, self._connected)
+        return self.stream.stats
 
     # -- the control loop's side: quick, never blocks on the server ---------------------
 
@@ -230,50 +138,42 @@ class MeshcatViewer:
         dt = float(env.control_timestep())
         self._t_last = (float(steps) - 0.5) * dt if steps is not None and np.isfinite(steps) else None
 
+    def show_start(self, physics: dm_mujoco.Physics) -> None:
+        """Shows ``physics`` as it stands without starting an episode. A live session calls
+        it after the episode's reset and before asking the person for ready, so the ready
+        screen shows the reset scene (the ball at its start), not the model before a reset."""
+        d = physics.data.ptr
+        self.stream.put((d.xpos.copy(), d.xmat.copy(), self._episode))
+
     def on_reset(self, physics: dm_mujoco.Physics) -> None:
-        with self._cond:
-            if self._stepped:
-                # Only a reset after steps starts a new episode: a learner's resets with no
-                # step between them numbered the line past the recordings on disk.
-                self._episode += 1  # the thread starts a new trail
-            self._status_wanted = True
-            self._contacts_wanted = self.show_contacts
+        if self._stepped:
+            # Only a reset after steps starts a new episode: a learner's resets with no
+            # step between them numbered the line past the recordings on disk.
+            self._episode += 1  # the thread starts a new trail
+        self._status_wanted = True
+        self._contacts_wanted = self.options.contacts
         self.on_step(physics)
-        with self._cond:
-            self._stepped = False  # the reset's own frame is no step
+        self._stepped = False  # the reset's own frame is no step
 
     def on_step(self, physics: dm_mujoco.Physics) -> None:
         d = physics.data.ptr
-        frame = (d.xpos.copy(), d.xmat.copy())
+        frame = (d.xpos.copy(), d.xmat.copy(), self._episode)
+        self._stepped = True
         # Read only when the thread asked for one (at most overlay_hz): a few microseconds.
         last = self._t_last is not None and physics.data.time >= self._t_last
-        wanted = self._status_wanted or last
-        status = self.status_source() if wanted and self.status_source is not None else None
+        values = {}
+        if (self._status_wanted or last) and self.status_source is not None:
+            self._status_wanted = False
+            values["status"] = (self.status_source(), self._episode, last)
         # Contacts too, only when asked for and due: with them off this costs one attribute read.
-        contacts = read_contacts(physics.model.ptr, d) if self._contacts_wanted else None
-        with self._cond:
-            if contacts is not None:
-                self._contacts, self._contacts_wanted = contacts, False
-                self._dirty.add("contacts")
-            if self._frame is not None:
-                self._dropped += 1
-            self._frame = frame
-            self._published += 1
-            self._stepped = True
-            if status is not None:
-                self._status, self._status_wanted = status, False
-                self._dirty.add("status")
-                if last:
-                    self._next_hud = 0.0  # the episode's last time, whatever the rate
-            self._cond.notify_all()
-        if self.show_goal and self.goal_source is not None:
-            goal = self.goal_source()
-            if not _same_goal(goal, self._goals["goal"]):
-                self.set_goal(goal)
+        if self._contacts_wanted:
+            self._contacts_wanted = False
+            values["contacts"] = read_contacts(physics.model.ptr, d)
+        self.stream.put(frame, **values)
 
     def set_reward_map(self, values: np.ndarray, extent: np.ndarray, label: str = REWARD_LABEL) -> None:
-        """Shows a reward map on the board (if ``show_reward``), coloured from its minimum
-        to its maximum, with a colour bar giving that range and ``label``.
+        """Shows a reward map on the board (if ``options.reward_map``), coloured from its
+        minimum to its maximum, with a colour bar giving that range and ``label``.
 
         Args:
             values: Reward at each cell centre, (nx, ny); cell [i, j] is the i-th along x.
@@ -282,14 +182,9 @@ class MeshcatViewer:
             extent: [[x_min, x_max], [y_min, y_max]] the cells cover [m], board frame.
             label: What the values are, under the colour bar.
         """
-        if not self.show_reward:
+        if not self.options.reward_map:
             return
-        reward = (check_reward_values(values), check_extent(extent))
-        with self._cond:
-            self._reward = reward
-            self._reward_label = str(label)
-            self._dirty.add("reward")
-            self._cond.notify_all()
+        self.stream.put(reward=(check_reward_values(values), check_extent(extent), str(label)))
 
     def set_goal(self, p_board_goal: np.ndarray | None, which: str = "goal") -> None:
         """Shows a goal marker at (x, y) [m] in the board frame, or hides it for None.
@@ -299,29 +194,27 @@ class MeshcatViewer:
         """
         if which not in GOALS:
             raise UnknownNameError("goal marker", which, GOALS)
-        if not self.show_goal:
+        if not self.options.goals:
             return
         goal = None if p_board_goal is None else np.array(p_board_goal, dtype=float)[:2]
-        with self._cond:
-            self._goals[which] = goal
-            self._dirty.add(which)
-            self._cond.notify_all()
+        self.stream.put(**{which: goal})
 
     def set_policy_goal(self, p_board_goal: np.ndarray | None) -> None:
         """Shows the policy's goal (x, y) [m] in the board frame (blue), or hides it for None."""
         self.set_goal(p_board_goal, "policy_goal")
 
     def show_status(self, text: str | None, progress: float | None = None) -> None:
-        """Shows the episode's status in large type at the bottom of the view, on every
-        preset that has ``options.status`` (the participant's page too); None hides it.
+        """Shows the episode's status in large type over the bottom of the page (HTML, not
+        in the 3-D scene: :mod:`twin.viewer.page_status`), on every preset that has
+        ``options.status`` (the participant's page too); None hides it.
 
-        For the person at the board: "Episode 2 of 10", a countdown ("starts in 3 s"),
-        "The robot is learning..." with ``progress``, "Press SPACE when ready", "Input
-        lost: check the gamepad". Call it from any thread; it costs the caller nothing
-        (the streaming thread draws it).
+        For the person at the board: "episode 2 of 10", a countdown ("7 s left"), "the
+        robot is learning" with ``progress``, what to press, "input lost". The parts of a
+        terminal line (``" | "`` between them) and its newlines are lines of their own.
+        Call it from any thread; it costs the caller nothing (the streaming thread sends it).
 
         Args:
-            text: One or two short lines (``\\n`` between them), or None to hide it.
+            text: The status, or None to hide it.
             progress: A share in [0, 1] drawn as a bar under the text; None: no bar.
 
         Raises:
@@ -329,193 +222,70 @@ class MeshcatViewer:
         """
         if progress is not None and not (np.isfinite(progress) and 0.0 <= progress <= 1.0):
             raise ViewerError(f"progress must be a share in [0, 1] or None; got {progress!r}.")
-        if self._status_vis is None:
+        if not self.options.status:
             return
-        shown = None if text is None else (str(text), None if progress is None else float(progress))
-        with self._cond:
-            self._episode_status = shown
-            self._dirty.add("episode_status")
-            self._cond.notify_all()
+        self.stream.put(page_status=None if text is None else (str(text), None if progress is None else float(progress)))
+
+    def show_end(self, finished: bool) -> None:
+        """Tells the person that the session is paused (the experimenter will continue it)
+        or finished, in a participant's words, as the status and as the page's notice once
+        its server ends; the terminal keeps the developer's words. Call it before :meth:`close`."""
+        words = FINISHED_WORDS if finished else PAUSED_WORDS
+        self.show_status(words)
+        if self.options.notice is not None:
+            self.stream.put(notice=words)
 
     def flush(self, timeout: float = 5.0) -> bool:
         """Waits until everything handed over so far was sent (or dropped); True if so."""
-        with self._cond:
-            return self._cond.wait_for(
-                lambda: self._frame is None and not self._dirty and not self._busy, timeout
-            )
+        return self.stream.flush(timeout)
 
     def close(self) -> None:
         """Sends the last frame and heads-up line (if the server answers), stops the thread
         and the server. Call it after the loop: it reads the watched environment once more."""
-        status = self.status_source() if self.status_source is not None and self._published else None
-        with self._cond:
-            if self._closing:
-                return
-            if status is not None:
-                self._status, self._next_hud = status, 0.0
-                self._dirty.add("status")
-            self._closing = True
-            self._cond.notify_all()
-        self._closed.set()
-        self._thread.join(timeout=2 * self.connection.timeout + self.period + 1.0)
+        if self.status_source is not None and self.stream.stats.published:
+            self.stream.put(status=(self.status_source(), self._episode, True))
+        self.stream.close()
         self.connection.close()
 
     # -- the streaming thread -----------------------------------------------------------
 
-    def _draw_all(self) -> None:
+    def _draw_all(self, values: dict) -> None:
         with self.connection.batch():
             self.scene.draw(self.vis)
-            self._goals_shown = dict.fromkeys(GOALS)
-            self._next_hud = 0.0
-            if self.show_goal and self._goal_vis:
-                draw_goal_marker(self._goal_vis["goal"])
-                draw_policy_goal_marker(self._goal_vis["policy_goal"])
-            if self._arrow_vis is not None:
-                draw_force_arrow(self._arrow_vis)
-                self._arrow_vis.set_property("visible", False)  # until the first status
-                self._arrow_shown = False
-            self._draw_overlays({"reward", *GOALS, "status", "episode_status", "contacts"})
+            self.overlays.draw_static()
+            self.overlays.draw(set(OVERLAYS), values)
+            self.page.draw({"page_status", "notice"}, values)
         self._T_sent = None
 
-    def _draw_overlays(self, names: set[str]) -> None:
-        with self._cond:
-            reward, goals, status, episode = self._reward, dict(self._goals), self._status, self._episode
-            episode_status, contacts, label = self._episode_status, self._contacts, self._reward_label
-        if "contacts" in names and contacts is not None and self._contacts_vis is not None:
-            draw_contacts(self._contacts_vis, *contacts)
-        if "episode_status" in names and self._status_vis is not None:
-            if episode_status is None:
-                self._status_vis.delete()
-            else:
-                draw_status(self._status_vis, *episode_status)
-        if "reward" in names and reward is not None and self._reward_vis is not None:
-            draw_reward_map(self._reward_vis, *reward)
-            if self._colorbar_vis is not None:
-                draw_colorbar(self._colorbar_vis, *value_range(reward[0]), label, REWARD_COLORMAP)
-        for which in GOALS:
-            if which in names and self.show_goal and self._goal_vis:
-                self._move_goal(which, goals[which])
-        if "status" in names and status is not None:
-            now = time.monotonic()
-            if self._hud_vis is not None and now >= self._next_hud:
-                self._next_hud = now + 1.0 / HUD_HZ
-                value = None if reward is None else reward_at(*reward, status.p_board_ball)
-                bounds = None if reward is None else value_range(reward[0])
-                draw_hud(self._hud_vis, hud_text(status, episode, value, bounds))
-            if self._arrow_vis is not None:
-                for child, T in force_arrow_transforms(status.p_world_pivot, status.f_world_grip).items():
-                    path, prefix = self._arrow_messages[child]
-                    self.connection.send_packed("set_transform", path, prefix + T.T.astype("<f8").tobytes())
-                if not self._arrow_shown:
-                    self._arrow_shown = True
-                    self._arrow_vis.set_property("visible", True)
+    def _send_round(self, frame, changed: set[str], values: dict, redraw: bool) -> None:
+        if self.options.goals and self.goal_source is not None:
+            # Polled here, not on the loop's thread: a goal a frame old is drawn the same.
+            goal = self.goal_source()
+            if not _same_goal(goal, self._goal):
+                self._goal = None if goal is None else np.array(goal, dtype=float)[:2]
+                changed = changed | {"goal"}
+            values["goal"] = self._goal  # the source's goal wins over a set_goal, as each step's did
+        if redraw:
+            self._draw_all(values)
+        with self.connection.batch():
+            if changed and not redraw:
+                self.overlays.draw(changed, values)
+                self.page.draw(changed, values)
+            if frame is not None:
+                self._send_frame(frame)
+            due = self.overlays.after_frame(frame)
+            if "status" in due and self.status_source is not None:
+                self._status_wanted = True
+            if "contacts" in due:
+                self._contacts_wanted = True
 
-    def _move_goal(self, which: str, goal: np.ndarray | None) -> None:
-        vis = self._goal_vis[which]
-        if goal is not None:
-            # The policy's disc sits on the intended goal's, so both show where they agree.
-            move_goal(vis, goal, lift=GOAL_HEIGHT if which == "policy_goal" else 0.0)
-        # The server keeps every property command it gets: send only the changes.
-        if self._goals_shown[which] is not (goal is not None):
-            self._goals_shown[which] = goal is not None
-            vis.set_property("visible", goal is not None)
-
-    def _send_frame(self, frame: tuple[np.ndarray, np.ndarray]) -> None:
-        T = self.scene.T_world_bodies(*frame)
+    def _send_frame(self, frame: tuple[np.ndarray, np.ndarray, int]) -> None:
+        T = self.scene.T_world_bodies(frame[0], frame[1])
         for i, (path, prefix) in enumerate(self._pose_messages):
             # Bodies that did not move (the arm's base, a resting board) cost nothing.
             if self._T_sent is None or not np.array_equal(T[i], self._T_sent[i]):
                 self.connection.send_packed("set_transform", path, prefix + T[i].T.astype("<f8").tobytes())
         self._T_sent = T  # if the answers do not arrive, the redraw that follows forgets it
-        if self._trail_vis is not None:
-            if self._trail_episode != self._episode:
-                self._trail_episode = self._episode
-                self._trail.clear()
-            xpos, xmat = frame
-            R_world_board = xmat[self._board].reshape(3, 3)
-            self._trail.append((R_world_board.T @ (xpos[self._ball] - xpos[self._board]))[:2])
-
-    def _stream(self) -> None:
-        # At most one frame per period, drift-free; a frame more than a period late (after
-        # an idle spell) restarts the schedule, so it is not followed by a burst.
-        pacer = Pacer(self.period)
-        while True:
-            frame, dirty, closing, connected = self._take()
-            pacer.tick()
-            if closing and not connected:
-                self._settle(False, frame, dirty)
-                return
-            try:
-                self._send(frame, dirty, connected)
-            except ViewerError as exc:
-                self._settle(False, frame, dirty, error=True)
-                if not self._warned:
-                    self._warned = True
-                    log.warning("meshcat: %s The run goes on; streaming retries every %g s.", exc, self.retry_interval)
-                if closing or self._closed.wait(self.retry_interval):
-                    return
-                continue
-            self._settle(True, frame, dirty)
-            if closing:
-                return
-            # Frames arriving meanwhile overwrite each other.
-            self._closed.wait(max(0.0, pacer.next_due - pacer.clock.now()))
-
-    def _take(self) -> tuple[tuple[np.ndarray, np.ndarray] | None, set[str], bool, bool]:
-        """Waits for work; returns (frame, changed overlays, closing, connected)."""
-        with self._cond:
-            self._cond.wait_for(lambda: self._frame is not None or self._dirty or self._closing)
-            frame, self._frame = self._frame, None
-            dirty, self._dirty = self._dirty, set()
-            self._busy = True
-            return frame, dirty, self._closing, self._connected
-
-    def _send(self, frame: tuple[np.ndarray, np.ndarray] | None, dirty: set[str], connected: bool) -> None:
-        if not connected:
-            self.connection.reconnect()
-            self._draw_all()
-            log.info("meshcat: the server at %s answers again; scene redrawn.", self.connection.zmq_url)
-        with self.connection.batch():
-            if connected and dirty:
-                self._draw_overlays(dirty)
-            if frame is not None:
-                self._send_frame(frame)
-            now = time.monotonic()
-            if now >= self._next_overlay:
-                self._next_overlay = now + self.overlay_period
-                if self._trail_vis is not None and len(self._trail) > 1:
-                    draw_trail(self._trail_vis, np.array(self._trail))
-                if self.status_source is not None and (self._hud_vis is not None or self._arrow_vis is not None):
-                    self._status_wanted = True
-                if self._contacts_vis is not None:
-                    self._contacts_wanted = True
-
-    def _settle(self, ok: bool, frame, dirty: set[str], error: bool = False) -> None:
-        """Books the outcome of one round; a failed round's overlays wait for the redraw."""
-        with self._cond:
-            self._connected = ok
-            if ok:
-                self._sent += frame is not None
-            else:
-                self._dropped += frame is not None
-                self._dirty |= dirty
-            self._errors += error
-            self._busy = False
-            self._cond.notify_all()
-
-
-def _pose_message_prefix(path: str) -> tuple[str, bytes]:
-    """(path, msgpack bytes of a set_transform command up to its matrix's 128 bytes).
-
-    The matrix goes as a msgpack extension 0x18, which meshcat's msgpack-lite decodes to
-    a Float64Array (its ``Matrix4.fromArray`` takes one): the 16 column-major float64s
-    are then one copy, not 16 packed floats. umsgpack puts an extension's data last, so
-    packing once with a placeholder gives everything in front of it.
-    """
-    placeholder = bytes(16 * 8)
-    packed = umsgpack.packb({"type": "set_transform", "path": path, "matrix": umsgpack.Ext(0x18, placeholder)})
-    assert packed.endswith(placeholder)
-    return path, packed[: -len(placeholder)]
 
 
 def _same_goal(a: np.ndarray | None, b: np.ndarray | None) -> bool:
