@@ -9,6 +9,7 @@ import signal
 import socket
 import time
 
+import meshcat
 import meshcat.geometry as g
 import mujoco
 import numpy as np
@@ -835,3 +836,28 @@ def test_resets_without_a_step_between_them_do_not_number_an_episode(hud_texts):
     finally:
         viewer.close()
     assert "episode 1" in texts[-1], texts[-1]
+
+
+def test_a_server_started_here_takes_a_frame_s_commands_as_one_request_and_keeps_each():
+    import meshcat.transformations as tf
+
+    from twin.viewer.server import BATCH, pack_batch, unpack_batch
+
+    frames = [[b"set_transform", b"/meshcat/a", b"x" * 7], [b"delete", b"/meshcat/b", b""]]
+    assert unpack_batch(pack_batch(frames)) == frames
+    with MeshcatConnection() as server:
+        vis = meshcat.Visualizer(window=server)
+        exchanges = []
+        real = server._exchange
+        server._exchange = lambda requests: exchanges.append(len(requests)) or real(requests)
+        with server.batch():
+            for k in range(12):
+                vis[f"twin/body_{k}"].set_transform(tf.translation_matrix([k, 0, 0]))
+        assert exchanges == [1], "one request for the batch"
+        held = {c["path"] for c in server.scene_commands() if c["type"] == "set_transform"}
+        assert {f"/meshcat/twin/body_{k}" for k in range(12)} <= held
+        with pytest.raises(ViewerError, match="refused a batch"):
+            with server.batch():
+                server.send_packed("url", "/meshcat/x", b"")  # no drawing command
+                server.send_packed("url", "/meshcat/y", b"")
+        assert BATCH not in {c["type"].encode() for c in server.scene_commands()}

@@ -27,7 +27,7 @@ import umsgpack
 import zmq
 from twin.viewer.errors import ViewerError
 from twin.viewer.options import LOOPBACK, check_host
-from twin.viewer.server import start_server
+from twin.viewer.server import BATCH, pack_batch, start_server
 
 ZMQ_URL_FORM = "tcp://HOST:PORT"
 _ZMQ_URL = re.compile(r"^tcp://(?P<host>[A-Za-z0-9.\-]+|\[[0-9A-Fa-f:.]+\]):(?P<port>\d{1,5})$")
@@ -163,6 +163,7 @@ class MeshcatConnection:
     @contextlib.contextmanager
     def batch(self) -> Iterator[None]:
         """Commands sent inside go out together at the end, and their answers are awaited.
+        A server started here takes them as one request (:data:`twin.viewer.server.BATCH`).
 
         Raises:
             ViewerError: As :meth:`request`, on leaving the block.
@@ -173,7 +174,13 @@ class MeshcatConnection:
             requests = self._batch
         finally:
             self._batch = None
-        self._exchange(requests)
+        if self.server is not None and len(requests) > 1:
+            # Each send and receive gives the GIL away and takes it back from the loop.
+            answer = self._exchange([[BATCH, b"", pack_batch(requests)]])[0]
+            if answer != b"ok":
+                raise ViewerError(f"The meshcat server at {self.zmq_url} refused a batch of commands: {answer!r}.")
+        else:
+            self._exchange(requests)
 
     def scene_html(self) -> str:
         """The server's scene as one self-contained HTML page (its ``get_scene``)."""

@@ -5,6 +5,10 @@ tornado only, not the twin). Three things differ from ``meshcat-server``:
 
 * the page (HTTP and its websocket) listens on ``--host`` (127.0.0.1 unless the user
   opened it); the command socket always listens on 127.0.0.1 only;
+* it takes a batch of commands in one request (:data:`BATCH`, :func:`pack_batch`:
+  meshcat's own ``[command, path, data]`` frames, each behind its three lengths) and
+  answers once; a stream sending a frame's dozen transforms then gives the control
+  loop's thread the GIL back twice a frame, not twice a transform;
 * the server watches its parent and exits as soon as the parent is gone, however it
   ended (SIGKILL included). ``prctl(PR_SET_PDEATHSIG)`` would fire when the *thread* that
   started the server ends, which need not be the end of the run; the parent's pid is the
@@ -21,10 +25,33 @@ import argparse
 import ipaddress
 import os
 import socket
+import struct
 import subprocess
 import sys
 
 PARENT_POLL = 0.2  # [s]
+BATCH = b"twin_batch"  # a request of many commands (twin.viewer.connection sends it to a server started here)
+_LENGTHS = struct.Struct("<III")
+
+
+def pack_batch(requests: list[list[bytes]]) -> bytes:
+    """Many commands' frames as one request's payload: each command's three frame lengths,
+    then its frames (a few microseconds a command, where msgpack took tens)."""
+    return b"".join(_LENGTHS.pack(*map(len, frames)) + b"".join(frames) for frames in requests)
+
+
+def unpack_batch(payload: bytes) -> list[list[bytes]]:
+    """The commands of :func:`pack_batch`'s payload."""
+    commands, at = [], 0
+    while at < len(payload):
+        lengths = _LENGTHS.unpack_from(payload, at)
+        at += _LENGTHS.size
+        frames = []
+        for n in lengths:
+            frames.append(payload[at : at + n])
+            at += n
+        commands.append(frames)
+    return commands
 READY_TIMEOUT = 20.0  # [s] for the server's first two lines
 VIEW_BUTTONS = (
     ("perspective", "Start view"), ("top", "Board from above"), ("side", "Arm from the side"),
@@ -212,7 +239,32 @@ def main(argv: list[str] | None = None) -> None:
         def listen(self, port: int, **kwargs):
             return super().listen(port, address=args.host, **kwargs)
 
+    class Replies:
+        """Stands in for the command socket while a batch's commands run: keeps their answers."""
+
+        def __init__(self) -> None:
+            self.sent: list[bytes] = []
+
+        def send(self, data: bytes) -> None:
+            self.sent.append(data)
+
     class Bridge(zmqserver.ZMQWebSocketBridge):
+        def handle_zmq(self, frames):
+            if frames[0] != BATCH:
+                return super().handle_zmq(frames)
+            socket, replies = self.zmq_socket, Replies()
+            self.zmq_socket = replies  # each command's "ok" is kept; the batch answers once
+            try:
+                for command in unpack_batch(frames[-1]):
+                    if command[0] not in (c.encode() for c in zmqserver.MESHCAT_COMMANDS):
+                        replies.send(b"error: a batch holds drawing commands only")
+                        continue
+                    super().handle_zmq(list(command))
+            finally:
+                self.zmq_socket = socket
+            errors = [r for r in replies.sent if r != b"ok"]
+            socket.send(errors[0] if errors else b"ok")
+
         def make_app(self):
             return App([
                 (r"/static/(?:index\.html)?", PageHandler),
