@@ -97,6 +97,12 @@ class HeadlessChromium:
         result = self.call("Runtime.evaluate", self._session, expression=expression, returnByValue=True)
         return result["result"].get("value")
 
+    def viewport(self, width: int, height: int) -> None:
+        """Makes the page's viewport exactly ``width`` x ``height`` [px] (the window's
+        size leaves a headless window's own bars out of it)."""
+        self.call("Emulation.setDeviceMetricsOverride", self._session, width=width, height=height,
+                  deviceScaleFactor=1, mobile=False)
+
     def screenshot(self) -> np.ndarray:
         data = self.call("Page.captureScreenshot", self._session, format="png")["data"]
         return np.asarray(Image.open(io.BytesIO(base64.b64decode(data))).convert("RGB"))
@@ -445,6 +451,7 @@ def test_a_participant_reads_what_to_press_the_countdown_and_the_pause_in_large_
     viewer = board_viewer(env, ViewerOptions.participant())
     browser = HeadlessChromium(viewer.web_url, window=(1280, 800))
     try:
+        browser.viewport(1280, 800)
         wait_until(lambda: (browser.evaluate("viewer.num_messages_received") or 0) > len(viewer.scene.shapes),
                    60, "the page to receive the scene")
         env.reset()
@@ -464,8 +471,7 @@ def test_a_participant_reads_what_to_press_the_countdown_and_the_pause_in_large_
                    20, "the countdown")
         running = readable_lines(browser)
         running_image = browser.screenshot()
-        browser.call("Emulation.setDeviceMetricsOverride", browser._session, width=520, height=800,
-                     deviceScaleFactor=1, mobile=False)
+        browser.viewport(520, 800)
         time.sleep(0.5)
         narrow = readable_lines(browser)  # a narrow window wraps the lines, never cuts them
 
@@ -484,6 +490,7 @@ def test_a_participant_reads_what_to_press_the_countdown_and_the_pause_in_large_
     Image.fromarray(ready_image).save(tmp_path / "ready.png")
     Image.fromarray(running_image).save(tmp_path / "running.png")
 
+    assert ready_image.shape[:2] == (800, 1280)
     assert ready == ["episode 2 of 3", f"{READY_KEYS}, or {DONE_KEYS}"]
     assert running == ["episode 2 of 3", "7 s left", DONE_KEYS, "input lost: the hand holds"]
     assert narrow == running

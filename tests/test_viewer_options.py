@@ -153,3 +153,27 @@ def test_a_bad_meshcat_host_is_one_line_and_exit_2(capsys):
     assert exit_info.value.code == 2
     err = capsys.readouterr().err.strip().splitlines()[-1]
     assert "twin run: error:" in err and "0.0.0.0" in err
+
+
+def test_a_paused_session_leaves_participant_words_on_the_participant_s_page_and_none_on_the_experimenter_s():
+    from twin.viewer.page_status import PAUSED_WORDS
+
+    env = twin.load("open", seed=0, steps=5)
+
+    def held(server: MeshcatConnection) -> dict:
+        objects = {c["path"]: c["object"] for c in server.scene_commands() if c["type"] == "set_object"}
+        return {p: o["object"]["userData"] for p, o in objects.items() if p.startswith("/meshcat/twin_page/")}
+
+    with MeshcatConnection() as server, MeshcatConnection() as other:
+        person = board_viewer(env, ViewerOptions.participant(zmq_url=server.zmq_url))
+        everything = board_viewer(env, ViewerOptions(zmq_url=other.zmq_url))
+        for viewer in (person, everything):
+            viewer.show_status("paused after episode 2 of 3; the session continues from its folder")
+            viewer.show_end(finished=False)
+            assert viewer.flush()
+            viewer.close()
+        pages = held(server), held(other)
+    assert pages[0]["/meshcat/twin_page/status"]["lines"] == [PAUSED_WORDS]
+    assert pages[0]["/meshcat/twin_page/notice"]["text"] == PAUSED_WORDS
+    assert "/meshcat/twin_page/notice" not in pages[1], "the experimenter's page keeps the developer's notice"
+    assert not any("folder" in line for page in pages for line in page["/meshcat/twin_page/status"]["lines"])

@@ -5,7 +5,11 @@ What a view shows and where is one :class:`ViewerOptions` (presets ``experimente
 :class:`twin.observers.StepObserver`: give it to the run loop and it draws the model once,
 then streams body poses beside the loop; :func:`board_viewer` makes one for a board
 environment. ``episode_animation`` turns a recording into a meshcat animation with a time
-slider. What is drawn where: docs/viewer.md.
+slider, and ``show_episode`` draws a recording with what its session knew
+(:mod:`twin.viewer.replay`). A viewer is four parts, one concern each: the scene
+(:mod:`twin.viewer.scene`), the overlays (:mod:`twin.viewer.painter`), the person's status
+in the page (:mod:`twin.viewer.page_status`) and the connection's stream
+(:mod:`twin.viewer.stream`). What is drawn where: docs/viewer.md.
 
 The names load their modules when first used, so that the CLI can read the options'
 choices without importing meshcat.
@@ -26,8 +30,10 @@ _LAZY = {
     "preset": "twin.viewer.options",
     "load_reward_map": "twin.viewer.overlays",
     "Scene": "twin.viewer.scene",
+    "SessionMarks": "twin.viewer.replay",
+    "show_episode": "twin.viewer.replay",
     "MeshcatViewer": "twin.viewer.streamer",
-    "StreamStats": "twin.viewer.streamer",
+    "StreamStats": "twin.viewer.stream",
 }
 
 
