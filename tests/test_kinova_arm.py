@@ -6,6 +6,7 @@ from __future__ import annotations
 import ctypes
 import ctypes.util
 import time
+from pathlib import Path
 
 import mujoco
 import numpy as np

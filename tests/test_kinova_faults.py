@@ -21,7 +21,7 @@ from robots.mico.kinova import KinovaArmConfig, KinovaMico, KinovaSdk
 from robots.mico.kinova.errors import KinovaCallHung, KinovaDeviceNotFound, KinovaSdkMissing
 from robots.mico.kinova.sdk import check_library
 from robots.mico.limits import ACCELERATION_LIMIT
-from test_kinova_arm import StubClock, raised, stub, stub_path, wait_for, wait_stopped  # noqa: F401 (fixtures)
+from test_kinova_arm import StubClock, raised, stub, wait_for, wait_stopped  # noqa: F401 (fixtures)
 from test_kinova_run import board_video  # noqa: F401 (a fixture: the board's video and calibration)
 
 pytestmark = pytest.mark.timeout(60)

@@ -140,7 +140,7 @@ def test_a_policies_folder_without_the_boards_policy_names_the_file_it_expected(
     (tmp_path / "fixed_open.zip").write_bytes(b"")
     with pytest.raises(LearningError, match=r"expected fixed_walled.zip.*found \['fixed_open.zip'\]"):
         SessionConfig("walled", "evl", 0, policies=str(tmp_path))
-    with pytest.raises(LearningError, match="found none"):
+    with pytest.raises(LearningError, match="missing' does not exist; give the folder scripts/pretrain_fixed.py"):
         SessionConfig("walled", "evl", 0, policies=str(tmp_path / "missing"))
 
 

@@ -27,7 +27,7 @@ from typing import Callable
 import numpy as np
 
 from twin.camera.calibration import CameraCalibration
-from twin.camera.errors import CameraError
+from twin.camera.errors import CalibrationError, CameraError
 from twin.camera.sources import FrameSource
 from twin.camera.tracker import TrackResult
 
@@ -45,9 +45,10 @@ def _results(path: str | Path) -> np.ndarray:
 
 def serve(
     opener: Callable[[], FrameSource], board: str, calibration: CameraCalibration, path: str,
-    report: Connection, parent: int,
+    report: Connection, parent: int, name: str = "the camera",
 ) -> None:
-    """The tracker's process: tracks the newest frame of the source until its run is gone."""
+    """The tracker's process: checks the source's first frame against ``calibration``, then
+    tracks the newest frame until its run is gone."""
     os.setsid()  # a session of its own: Linux's autogroup shares the cores by session
     try:
         import cv2
@@ -58,12 +59,16 @@ def serve(
         shared = _results(path)
         tracker = BallTracker.for_board(board, calibration)
         source = opener()
+        checked = False
         try:
             while os.getppid() == parent:
                 frame = source.read()
                 if frame is None:
                     time.sleep(POLL)
                     continue
+                if not checked:  # a calibration of another size would find the ball nowhere
+                    calibration.check_frame(frame, name)
+                    checked = True
                 result = tracker.track(frame)
                 shared[_COUNTER] += 1  # odd: being written
                 shared[_SEEN] = float(result.seen)
@@ -75,8 +80,10 @@ def serve(
             source.close()
     except KeyboardInterrupt:
         pass
+    except CalibrationError as exc:  # a refusal, said as it is
+        report.send((True, str(exc)))
     except BaseException as exc:  # any: its one line reaches the run
-        report.send(f"{type(exc).__name__}: {exc}")
+        report.send((False, f"{type(exc).__name__}: {exc}"))
     finally:
         report.close()
 
@@ -88,9 +95,13 @@ class TrackerProcess:
         opener: Opens the frame source (called in the tracker's process; picklable).
         board: The board's name (its markers, ball and plate).
         calibration: The camera's intrinsics at the frames' resolution.
+        source_name: How a refusal of the first frame names the source.
     """
 
-    def __init__(self, opener: Callable[[], FrameSource], board: str, calibration: CameraCalibration) -> None:
+    def __init__(
+        self, opener: Callable[[], FrameSource], board: str, calibration: CameraCalibration,
+        source_name: str = "the camera",
+    ) -> None:
         handle, name = tempfile.mkstemp(prefix="twin-tracker-", dir=_SHARED_DIR)
         os.ftruncate(handle, _FIELDS * 8)
         os.close(handle)
@@ -99,13 +110,14 @@ class TrackerProcess:
         context = multiprocessing.get_context("spawn")  # no copy of this process's threads
         self._report, child = context.Pipe(duplex=False)
         self._process = context.Process(
-            target=serve, args=(opener, board, calibration, name, child, os.getpid()),
+            target=serve, args=(opener, board, calibration, name, child, os.getpid(), source_name),
             name="twin-tracker", daemon=True,
         )
         self._process.start()
         child.close()
         self._taken = 0.0
         self._why: str | None = None
+        self._refused = False
 
     @property
     def frames(self) -> int:
@@ -115,7 +127,7 @@ class TrackerProcess:
     def _check(self) -> None:
         if self._why is None and self._report.poll():
             try:
-                self._why = self._report.recv()
+                self._refused, self._why = self._report.recv()
             except EOFError:
                 pass
         if self._why is None and not self._process.is_alive():
@@ -134,6 +146,8 @@ class TrackerProcess:
             try:
                 self._check()
             except CameraError as exc:
+                if self._refused:
+                    raise CalibrationError(self._why) from exc
                 raise CameraError(f"the camera did not open: {self._why}") from exc
             if time.monotonic() > end:
                 raise CameraError(f"the camera gave no frame within {timeout:g} s")

@@ -225,13 +225,11 @@ def hardware_rig(
         mirror = Mirror(twin.load(config.board, seed=config.seed, steps=config.steps,
                                   control_timestep=config.control_timestep))
         camera = stack.enter_context(
-            TrackerProcess(_camera_opener(config, world), config.board, _calibration(config, world))
+            TrackerProcess(_camera_opener(config, world), config.board, _calibration(config, world),
+                           f"the camera {config.camera!r}")
         )
         try:
-            camera.wait_ready()
-            first = camera.take()  # one frame of the many before the first episode
-            if first is not None:
-                tracker.calibration.check_frame(first, f"the camera {config.camera!r}")
+            camera.wait_ready()  # its first frame checked against the calibration
         except CameraError as exc:
             raise HardwareError(f"{str(exc).rstrip('.')}; the arm was not enabled") from exc
         arm = open_arm(config.arm)
