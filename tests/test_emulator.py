@@ -241,6 +241,7 @@ def test_a_stuck_reading_freezes_while_the_joint_moves(pc: Pc, emulator: ArmEmul
     pc.start_servo()
     emulator.inject(stuck_joint=1)
     _drive_joint_1(pc, emulator, 0.3)
+    pc.collect(0.05)  # the frames queued while driving, the first ones perhaps from before the fault
     frozen = {f.position_deg for f in _states_of(pc, 1, 0.05)}
     moved = np.rad2deg(emulator.arm.read_state().position[0])
     assert len(frozen) == 1 and abs(moved - frozen.pop()) > 1.0
