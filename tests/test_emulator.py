@@ -308,6 +308,25 @@ def test_twin_emulate_arm_runs_for_its_duration(channel: str, pc: Pc) -> None:
     assert any(isinstance(f, p.ArmHeartbeat) for f in pc.collect(0.01))
 
 
+def test_sigterm_ends_twin_emulate_arm_as_ctrl_c_does_with_its_counts_and_exit_code_0(channel: str) -> None:
+    import signal
+    import subprocess
+    import sys
+
+    emulator = subprocess.Popen(
+        [sys.executable, "-m", "cli.main", "emulate-arm", "--can-interface", "virtual", "--can-channel", channel,
+         "--no-realtime"],
+        stderr=subprocess.PIPE, text=True,
+    )
+    try:
+        assert emulator.stderr.readline().startswith(f"emulating the MICO on virtual:{channel} at 100 Hz")
+    finally:
+        emulator.send_signal(signal.SIGTERM)
+        err = emulator.communicate(timeout=10)[1]
+    assert emulator.returncode == 0, err
+    assert " cycles, 0 position commands, " in err.strip().splitlines()[-1]
+
+
 def test_twin_emulate_arm_rejects_an_unknown_fault(channel: str) -> None:
     argv = ("--can-interface", "virtual", "--can-channel", channel, "--fault", "melt=1")
     assert _twin_emulate_arm(*argv) == 2

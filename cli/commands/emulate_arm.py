@@ -3,23 +3,12 @@
 from __future__ import annotations
 
 import argparse
-import os
-import signal
-import sys
-import time
 
 from cli.commands.common import int_in_range, non_negative_float, positive_float, seed_int
 from robots.mico.bus import MAX_BITRATE, MIN_BITRATE
 from robots.mico.config import MAX_FAULT_DELAY
-from robots.mico.errors import EmulatorStopped
 from twin.humans import HUMANS
 from twin.scene import BOARDS
-
-# How often the command looks at the emulator and the clock [s].
-POLL = 0.01
-# Frames not its own an emulator hears before it warns: a tenth of a second of another
-# arm's state frames (7 a cycle at 100 Hz).
-FOREIGN_FRAMES = 70
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -84,78 +73,20 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.set_defaults(func=main)
 
 
-def _interrupt(signum: int, frame: object) -> None:
-    raise KeyboardInterrupt
-
-
 def main(args: argparse.Namespace) -> int:
-    from robots.mico.bus import bus_config, channel_name, favour_io_threads
+    from robots.mico.bus import bus_config
     from robots.mico.config import EmulatorConfig, FaultPlan
-    from robots.mico.emulator import ArmEmulator
+    from twin.hardware.emulator_supervisor import EmulatorRun, emulate
 
     faults = FaultPlan.parse(args.fault)
-    # Faults from the start are the emulator's from its first frame on (a delay included);
-    # injected after the loop started, the first cycle's frames would go out untouched.
-    from_start = args.fault_after == 0
-    emulation = EmulatorConfig(seed=args.seed, realtime=args.realtime, faults=faults if from_start else FaultPlan())
-    favour_io_threads()  # the CAN I/O thread gets the interpreter within 1 ms
-    config = bus_config(args.can_interface, args.can_channel, args.bitrate)
-    if args.world is not None:
-        import twin
-        from twin.hardware.world import WorldStandIn, WorldStream, world_address
-        from twin.humans import make_human
-
-        human = make_human(args.human, args.seed, args.world)
-        env = twin.load(args.world, seed=args.seed, human=human)
-        world = WorldStandIn(
-            env, config, args.world, emulation, stream=WorldStream(world_address(config), args.world)
-        )
-        emulator = world.emulator
-        what = f"the {args.world} world ({args.human} {args.seed}), its state on {world.stream.address[0]}:{world.stream.address[1]}"
-    else:
-        world = None
-        emulator = ArmEmulator(config, emulation)
-        what = "the arm alone"
-    start = time.monotonic()
-    parent = os.getppid()
-    injected, warned = from_start, False
-    running = world if world is not None else emulator
-    signal.signal(signal.SIGTERM, _interrupt)  # `kill` stops it as Ctrl-C does
-    try:
-        running.start()
-        print(
-            f"emulating the MICO on {args.can_interface}:{channel_name(config)} at "
-            f"{1 / emulator.period:.0f} Hz, {what}; Ctrl-C to stop",
-            file=sys.stderr,
-        )
-        while args.duration is None or time.monotonic() - start < args.duration:
-            if not injected and time.monotonic() - start >= args.fault_after:
-                emulator.inject(faults)
-                injected = True
-            if not running.is_running or (args.exit_with_parent and os.getppid() != parent):
-                break
-            if not warned and emulator.foreign_frames > FOREIGN_FRAMES:
-                warned = True
-                print(
-                    f"twin emulate-arm: warning: another arm answers on {args.can_interface}:"
-                    f"{channel_name(config)} ({emulator.foreign_frames} frames this emulator did not "
-                    "send); a run on it hears both. Give each emulator a channel of its own.",
-                    file=sys.stderr, flush=True,
-                )
-            time.sleep(POLL)
-    except KeyboardInterrupt:
-        pass
-    finally:
-        running.close()
-    print(
-        f"{emulator.cycles} cycles, {emulator.commands} position commands, "
-        f"{emulator.rejected_frames} rejected frames, {emulator.saturated_frames} saturated readings, "
-        f"longest gap between state cycles {emulator.longest_cycle_gap * 1e3:.1f} ms"
-        + (", real-time" if emulator.is_realtime else "")
-        + (f", {emulator.foreign_frames} frames of another arm" if emulator.foreign_frames else ""),
-        file=sys.stderr,
-    )
-    error = emulator.error or (world.error if world is not None else None)
-    if error is not None:
-        raise EmulatorStopped(f"the arm emulator stopped: {type(error).__name__}: {error}")
+    emulate(EmulatorRun(
+        bus=bus_config(args.can_interface, args.can_channel, args.bitrate),
+        emulation=EmulatorConfig(seed=args.seed, realtime=args.realtime),
+        faults=faults,
+        fault_after=args.fault_after,
+        board=args.world,
+        human=args.human,
+        duration=args.duration,
+        exit_with_parent=args.exit_with_parent,
+    ))
     return 0

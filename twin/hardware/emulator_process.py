@@ -24,12 +24,15 @@ import signal
 import sys
 import time
 from multiprocessing.connection import Connection
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from robots.mico.bus import UDP_MULTICAST
 from robots.mico.config import EmulatorConfig
 from twin.errors import Terminated, raise_terminated
 from twin.hardware.errors import HardwareError
+
+if TYPE_CHECKING:
+    from twin.hardware.world import WorldStandIn
 
 # How long the emulator's process has to end after SIGTERM before it is killed [s].
 STOP_WAIT = 10.0
@@ -72,6 +75,16 @@ class EmulatedWorld:
     seed: int
     emulation: EmulatorConfig = dataclasses.field(default_factory=EmulatorConfig)
 
+    def stand_in(self, can_bus: dict[str, Any]) -> "WorldStandIn":
+        """The world, not yet started, its arm answering on ``can_bus`` and its state
+        streamed beside it (:func:`~twin.hardware.world.world_address`)."""
+        import twin
+        from twin.hardware.world import WorldStandIn, WorldStream, world_address
+        from twin.humans import make_human
+
+        env = twin.load(self.board, seed=self.seed, human=make_human(self.human, self.seed, self.board))
+        return WorldStandIn(env, can_bus, self.board, self.emulation, stream=WorldStream(world_address(can_bus), self.board))
+
 
 def serve_world(world: EmulatedWorld, can_bus: dict[str, Any], report: Connection, parent: int) -> None:
     """The emulator's process: the world on ``can_bus`` until SIGTERM or until its run
@@ -80,16 +93,10 @@ def serve_world(world: EmulatedWorld, can_bus: dict[str, Any], report: Connectio
     signal.signal(signal.SIGTERM, raise_terminated)  # an interrupt, as Ctrl-C is
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # the run stops it, after stopping the arm
     try:
-        import twin
         from robots.mico.bus import favour_io_threads
-        from twin.hardware.world import WorldStandIn, WorldStream, world_address
-        from twin.humans import make_human
 
         favour_io_threads()
-        env = twin.load(world.board, seed=world.seed, human=make_human(world.human, world.seed, world.board))
-        stand_in = WorldStandIn(
-            env, can_bus, world.board, world.emulation, stream=WorldStream(world_address(can_bus), world.board)
-        )
+        stand_in = world.stand_in(can_bus)
         with contextlib.closing(stand_in.start()):
             while stand_in.is_running and os.getppid() == parent:
                 time.sleep(POLL)
