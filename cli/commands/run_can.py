@@ -6,6 +6,7 @@ from __future__ import annotations
 import argparse
 
 from cli.commands.common import finite_float, int_in_range, make_viewer, viewing
+from robots.mico.arm_configs import ARM_CONFIGS
 from robots.mico.bus import MAX_BITRATE, MIN_BITRATE
 from twin.errors import TwinError
 from twin.policies import make_policy
@@ -15,6 +16,8 @@ from twin.task import CONTROL_TIMESTEP
 
 # The start move's share of the joints' limits: more than none, at most all of them.
 approach_share = finite_float("a share in (0, 1]", lambda value: 0 < value <= 1)
+# The twin alone, or a registered real arm that the twin mirrors.
+BACKENDS = ("sim", *ARM_CONFIGS)
 
 
 def add_hardware_arguments(parser: argparse.ArgumentParser) -> None:
@@ -60,9 +63,6 @@ def add_hardware_arguments(parser: argparse.ArgumentParser) -> None:
         "--approach-speed", type=approach_share, default=DEFAULT_SPEED_FRACTION, metavar="FRACTION",
         help=f"share of the joints' speed and acceleration limits for that move, in (0, 1] (default: {DEFAULT_SPEED_FRACTION:g})",
     )
-
-
-BACKENDS = ("sim", "can", "kinova")
 
 
 class HardwareArgumentError(TwinError, ValueError):
@@ -118,8 +118,8 @@ def hardware_config(
         person: The emulated person's name and seed; default ``--human`` and ``--seed``.
         steps: Control steps per episode; default ``--steps``.
     """
-    from robots.mico.config import CanArmConfig, EmulatorConfig
-    from robots.mico.kinova import KinovaArmConfig
+    from robots.mico.arm_configs import arm_config
+    from robots.mico.config import EmulatorConfig
     from twin.hardware.emulator_process import STAND_IN_FEEDBACK_TIMEOUT, EmulatedWorld, emulated_bus
     from twin.camera.calibration import CameraCalibration
     from twin.hardware.approach import StartConfig
@@ -131,7 +131,7 @@ def hardware_config(
     # A bad calibration file ends the run here, before any bus, process or arm is opened.
     calibration = CameraCalibration.load(args.calibration) if args.calibration else None
     if args.backend == "kinova":
-        arm = KinovaArmConfig(args.kinova_lib, args.kinova_serial, control_dt=control_timestep)
+        arm = arm_config("kinova", library=args.kinova_lib, serial=args.kinova_serial, control_dt=control_timestep)
         return HardwareConfig(args.board, arm, args.camera, calibration, seed=args.seed, steps=steps, start=start)
     world = None
     interface, channel = args.can_interface, args.can_channel
@@ -142,8 +142,9 @@ def hardware_config(
         world = EmulatedWorld(args.board, human, seed, EmulatorConfig(seed=seed, realtime=args.realtime))
         interface, channel = emulated_bus(interface, channel)
     timeout = {"feedback_timeout": STAND_IN_FEEDBACK_TIMEOUT} if args.emulate_arm else {}
-    arm = CanArmConfig(
-        interface, channel, args.can_bitrate, control_dt=control_timestep, realtime=args.realtime, **timeout
+    arm = arm_config(
+        "can", interface=interface, channel=channel, bitrate=args.can_bitrate, control_dt=control_timestep,
+        realtime=args.realtime, **timeout,
     )
     return HardwareConfig(
         board=args.board, arm=arm, camera=args.camera,

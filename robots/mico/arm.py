@@ -9,7 +9,7 @@ from __future__ import annotations
 import abc
 import dataclasses
 from types import TracebackType
-from typing import ClassVar
+from typing import Any, ClassVar
 
 import numpy as np
 
@@ -48,15 +48,34 @@ class LinkReport:
     saturated_readings: int
 
 
+class ArmConfig:
+    """What every real arm's config says beside its own fields: each backend's config is a
+    frozen dataclass deriving from this one, registered by name in
+    :mod:`robots.mico.arm_configs`.
+
+    Attributes:
+        control_dt: Time between two ``send_targets`` calls [s]; the run's control period.
+        realtime: The arm's I/O asks for real-time priority (where allowed).
+        bus: ``can.Bus`` keyword arguments of the arm's CAN bus, or None for an arm not on
+            CAN: only there can the emulator (``twin emulate-arm``) stand in for it.
+    """
+
+    control_dt: float
+    realtime: bool = False
+    bus: dict[str, Any] | None = None
+
+
 class Arm(abc.ABC):
     """A MICO arm, simulated or real.
 
     Attributes:
         backend: How the arm is reached, as the CLI's ``--backend`` names it (``sim``,
             ``can``, ``kinova``); recordings carry it.
+        is_realtime: The arm's I/O got real-time priority (an arm with I/O of its own may).
     """
 
     backend: ClassVar[str]
+    is_realtime: bool = False
 
     def link_report(self) -> LinkReport | None:
         """What the link to the arm saw so far; None for an arm without one."""

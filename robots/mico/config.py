@@ -15,13 +15,14 @@ from typing import Any, Sequence
 import numpy as np
 
 from robots.mico import protocol as p
+from robots.mico.arm import ArmConfig
 from robots.mico.bus import bus_config
 from robots.mico.errors import ConfigError, UnknownNameError, check_positive
 
 
 @dataclasses.dataclass(frozen=True)
-class CanArmConfig:
-    """How :class:`~robots.mico.can_arm.CanMico` reaches the arm.
+class CanArmConfig(ArmConfig):
+    """How :class:`~robots.mico.can_arm.CanMico` reaches the arm (backend ``can``).
 
     Attributes:
         interface: python-can interface, e.g. ``"socketcan"``, ``"pcan"``, ``"virtual"``.

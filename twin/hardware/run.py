@@ -18,13 +18,10 @@ import sys
 from typing import Callable, Iterator, Sequence
 
 import twin
-from robots.mico.arm import Arm
+from robots.mico.arm import Arm, ArmConfig
+from robots.mico.arm_configs import open_arm
 from robots.mico.bus import channel_name, frames_heard, open_bus
-from robots.mico.can_arm import CanMico
-from robots.mico.config import CanArmConfig
 from robots.mico.errors import GatewayLost
-from robots.mico.kinova import KinovaArmConfig
-from robots.mico.kinova.process import KinovaProcess
 from twin.camera.calibration import CameraCalibration
 from twin.camera.errors import CameraError
 from twin.camera.sources import FrameSource, open_source, parse_source
@@ -56,8 +53,9 @@ class HardwareConfig:
 
     Attributes:
         board: The board's name.
-        arm: The arm: a MICO over CAN (:class:`CanArmConfig`) or over Kinova's USB command
-            layer (:class:`KinovaArmConfig`); its ``control_dt`` is the run's control period.
+        arm: The arm: the config of a backend of :data:`~robots.mico.arm_configs.ARM_CONFIGS`
+            (a MICO over CAN, or over Kinova's USB command layer); its ``control_dt`` is the
+            run's control period.
         camera: Ball camera: ``"sim"`` (renders the stand-in world), a device index, a video.
         calibration: The camera's calibration (loaded from its file by the caller, so that a
             bad file ends the run before anything opens); ``sim`` knows its own.
@@ -72,7 +70,7 @@ class HardwareConfig:
     """
 
     board: str
-    arm: CanArmConfig | KinovaArmConfig
+    arm: ArmConfig
     camera: str
     calibration: CameraCalibration | None = None
     world: EmulatedWorld | None = None
@@ -95,13 +93,13 @@ def _open_world(config: HardwareConfig, stack: contextlib.ExitStack) -> tuple[Wo
     emulated = config.world
     if emulated is None and config.camera != "sim":
         return None, None  # the real setup: the camera sees the real ball
-    if not isinstance(config.arm, CanArmConfig):
+    bus = config.arm.bus
+    if bus is None:
         raise HardwareError(
             "a stand-in world (--emulate-arm, --camera sim) is the CAN emulator's: it needs "
-            "--backend can; with --backend kinova give the real camera (a device index or a "
-            "video file) and its --calibration."
+            "an arm on a CAN bus (--backend can); with another backend give the real camera "
+            "(a device index or a video file) and its --calibration."
         )
-    bus = config.arm.bus
     if emulated is not None:
         _refuse_a_used_channel(bus)
     else:  # a missing interface is named as one, not as a world that never came (15 s later)
@@ -161,13 +159,6 @@ def _camera_opener(config: HardwareConfig, world: World | None) -> Callable[[], 
     if config.camera == "sim":
         return functools.partial(ProcessCamera, world.board, world.stream_address, *SIM_FRAME)
     return functools.partial(open_source, parse_source(config.camera))
-
-
-def open_arm(config: CanArmConfig | KinovaArmConfig) -> Arm:
-    """The arm of ``config``'s backend, not yet connected."""
-    if isinstance(config, KinovaArmConfig):
-        return KinovaProcess(config)  # the stream, its checks and its hold in a process of their own
-    return CanMico(config)
 
 
 @contextlib.contextmanager
@@ -235,8 +226,8 @@ def hardware_rig(
         arm = open_arm(config.arm)
         stack.enter_context(_arm_stops_on_ctrl_c(arm))
         stack.enter_context(arm)
-        if isinstance(arm, CanMico) and config.arm.realtime and not arm.is_realtime:
-            print("twin: note: the CAN I/O runs at normal priority (real-time needs root or "
+        if config.arm.realtime and not arm.is_realtime:
+            print("twin: note: the arm's I/O runs at normal priority (real-time needs root or "
                   "CAP_SYS_NICE)", file=sys.stderr)
         mirror.env.reset()  # the twin at its grip pose: where the first episode starts
         approach_grip_pose(arm, mirror.physics.joint_positions(), config.start, config.control_timestep, confirm)

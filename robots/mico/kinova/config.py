@@ -5,13 +5,15 @@ from __future__ import annotations
 import dataclasses
 import os
 
+from robots.mico.arm import ArmConfig
 from robots.mico.errors import check_positive
 from robots.mico.kinova.sdk import DEFAULT_LIBRARY
 
 
 @dataclasses.dataclass(frozen=True)
-class KinovaArmConfig:
-    """How :class:`~robots.mico.kinova.KinovaMico` reaches the arm.
+class KinovaArmConfig(ArmConfig):
+    """How :class:`~robots.mico.kinova.KinovaMico` reaches the arm (backend ``kinova``; not on
+    CAN, no real-time I/O of its own).
 
     Attributes:
         library: Path of Kinova's ``USBCommandLayerUbuntu.so``, or a name on the loader's path.
