@@ -122,7 +122,7 @@ def test_done_on_the_arm_ends_the_episode_and_training_and_its_recording_says_st
     import os
     import pty
 
-    from cli.commands.run_can import hardware_config
+    from cli.commands.run_arm import hardware_config
     from cli.main import build_parser
     from control.teleop.keyboard import KeyboardHuman
     from learning.study.arm_session import live_on_arm

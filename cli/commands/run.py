@@ -12,7 +12,7 @@ from cli.commands.common import (
     viewer_requested,
     viewing,
 )
-from cli.commands.run_can import add_hardware_arguments
+from cli.commands.run_arm import add_hardware_arguments
 from twin.humans import HUMANS, make_human
 from twin.policies import POLICIES, make_policy
 from twin.scene import BOARDS
@@ -57,9 +57,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 def main(args: argparse.Namespace) -> int:
     if args.backend != "sim":
-        from cli.commands.run_can import run_can
+        from cli.commands.run_arm import run_arm
 
-        return run_can(args)
+        return run_arm(args)
     import twin
     from twin.recording import open_recording_folder
     from twin.run import run

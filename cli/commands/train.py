@@ -36,7 +36,7 @@ from cli.commands.common import (
     session_viewer,
     viewer_requested,
 )
-from cli.commands.run_can import add_hardware_arguments
+from cli.commands.run_arm import add_hardware_arguments
 from twin.task import MAX_EPISODE_STEPS
 
 
@@ -87,7 +87,7 @@ def _hardware(args: argparse.Namespace, config):
     """With ``--backend can|kinova``: the hardware run's configuration, checked; else None."""
     if args.backend == "sim":
         return None
-    from cli.commands.run_can import HardwareArgumentError, hardware_config
+    from cli.commands.run_arm import HardwareArgumentError, hardware_config
 
     if viewer_requested(args):
         raise HardwareArgumentError(f"twin train --backend {args.backend} has no viewer yet; leave out --meshcat and --meshcat-url.")

@@ -152,7 +152,7 @@ def hardware_config(
     )
 
 
-def run_can(args: argparse.Namespace) -> int:
+def run_arm(args: argparse.Namespace) -> int:
     from robots.mico.bus import favour_io_threads
     from twin.hardware.run import hardware_rig, run_episodes
 
