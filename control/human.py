@@ -4,7 +4,9 @@ A human holds the board's human pivot. Each control step the run loop calls
 :meth:`Human.act` with the task's observation and gets the human's command: a
 (roll, pitch) rate in [-1, 1]^2, the same normalised form as the robot's action (the
 task maps both to the same documented tilt-rate limit). A human may end the cooperation
-by setting :attr:`Human.wants_to_stop`, which the run loop reads after each step.
+by setting :attr:`Human.wants_to_stop`, which the run loop reads after each step; a
+person in a live session may also end an episode without ending the cooperation
+(:attr:`Human.interruption`: a pause, a re-record), which its recording says.
 """
 
 from __future__ import annotations
@@ -18,6 +20,8 @@ from control.board import CONTROL_TIMESTEP
 from control.errors import ParameterError
 
 Observation = Mapping[str, np.ndarray]
+# How a person may end an episode short of the task's end without saying "done".
+INTERRUPTIONS: tuple[str, ...] = ("paused", "re-record")
 
 
 class Human(abc.ABC):
@@ -34,6 +38,13 @@ class Human(abc.ABC):
     def wants_to_stop(self) -> bool:
         """True once the human ends the cooperation (the paper's subjects could)."""
         return False
+
+    @property
+    def interruption(self) -> str | None:
+        """Why the human ends the episode without the task being done, or None: one of
+        :data:`INTERRUPTIONS` ("paused": the session pauses; "re-record": the episode is
+        played again). Its recording then has ``stopped`` false."""
+        return None
 
     @property
     def intended_goal(self) -> np.ndarray | None:

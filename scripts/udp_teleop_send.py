@@ -42,7 +42,7 @@ def gamepad_reader(device: str | None) -> Callable[[], tuple[float, float]]:
     if path is None:
         sys.exit("no gamepad found; name one with --device /dev/input/eventN")
     pad = evdev.InputDevice(path)
-    stick = StickMap(pad.absinfo(evdev.ecodes.ABS_X), pad.absinfo(evdev.ecodes.ABS_Y))
+    stick = StickMap(pad.absinfo(evdev.ecodes.ABS_Y), pad.absinfo(evdev.ecodes.ABS_X))  # roll's axis, pitch's
 
     def read() -> tuple[float, float]:
         while select.select([pad.fd], [], [], 0)[0]:

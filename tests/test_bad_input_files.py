@@ -253,7 +253,7 @@ def flipped(recording: Path, out: Path) -> Path:
 
 REPLAY_CASES = {
     "a flipped byte in a member": (flipped, "is not a readable .npz file"),
-    "meta version 99": (lambda r, o: rewritten(r, o, {"version": 99}), "has meta version 99 (written by a newer twin); this twin reads version 1..1"),
+    "meta version 99": (lambda r, o: rewritten(r, o, {"version": 99}), "has meta version 99 (written by a newer twin); this twin reads version 1..2"),
     "control_timestep abc": (lambda r, o: rewritten(r, o, {"control_timestep": "abc"}), "has control_timestep 'abc' in its meta; expected a number of seconds > 0"),
     "control_timestep null": (lambda r, o: rewritten(r, o, {"control_timestep": None}), "has control_timestep None"),
     "steps_run x": (lambda r, o: rewritten(r, o, {"steps_run": "x"}), "has steps_run 'x' in its meta; expected an integer in 0.."),

@@ -735,14 +735,14 @@ def test_the_ready_screen_shows_the_reset_scene_before_the_first_step():
 
 
 def test_the_page_gives_the_countdown_the_prompt_and_a_note_lines_of_their_own():
-    from twin.teleop.episode_status import DONE_KEYS, KEEP_KEYS, READY_KEYS, EpisodeStatus
+    from twin.teleop.episode_status import DONE_KEYS, KEEP_KEYS, READY_KEYS, RERECORD_KEYS, EpisodeStatus
     from twin.viewer.page_status import page_lines
 
-    assert page_lines(EpisodeStatus("episode", 2, 3, seconds_left=7.2).text()) == ["episode 2 of 3", "7 s left", DONE_KEYS]
+    assert page_lines(EpisodeStatus("episode", 2, 3, seconds_left=7.2).text()) == ["episode 2 of 3", "7 s left", DONE_KEYS, RERECORD_KEYS]
     assert page_lines(EpisodeStatus("ready", 1, 3).text()) == ["episode 1 of 3", READY_KEYS]
     assert page_lines(EpisodeStatus("keep", 2, 3).text()) == ["the input was lost in episode 2 of 3", KEEP_KEYS]
     assert page_lines(EpisodeStatus("validation", 0, 3, seconds_left=3, note="input lost: the hand holds").text()) == [
-        "validation episode", "3 s left", "input lost: the hand holds"]
+        "validation episode", "3 s left", RERECORD_KEYS, "input lost: the hand holds"]
     assert page_lines("Episode 1 of 3\nThe robot is learning") == ["Episode 1 of 3", "The robot is learning"]
 
 

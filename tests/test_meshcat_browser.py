@@ -442,7 +442,7 @@ def readable_lines(browser: HeadlessChromium) -> list[str]:
 
 @pytest.mark.timeout(240)
 def test_a_participant_reads_what_to_press_the_countdown_and_the_pause_in_large_type_inside_the_page(tmp_path):
-    from twin.teleop.episode_status import DONE_KEYS, READY_KEYS, EpisodeStatus
+    from twin.teleop.episode_status import DONE_KEYS, READY_KEYS, RERECORD_KEYS, EpisodeStatus
     from twin.viewer import board_viewer
     from twin.viewer.page_status import PAUSED_WORDS
 
@@ -492,7 +492,7 @@ def test_a_participant_reads_what_to_press_the_countdown_and_the_pause_in_large_
 
     assert ready_image.shape[:2] == (800, 1280)
     assert ready == ["episode 2 of 3", f"{READY_KEYS}, or {DONE_KEYS}"]
-    assert running == ["episode 2 of 3", "7 s left", DONE_KEYS, "input lost: the hand holds"]
+    assert running == ["episode 2 of 3", "7 s left", DONE_KEYS, RERECORD_KEYS, "input lost: the hand holds"]
     assert narrow == running
     assert paused == [PAUSED_WORDS]
     assert notice.strip() == PAUSED_WORDS and "twin run" not in notice and notice_size >= 20

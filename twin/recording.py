@@ -45,7 +45,9 @@ if TYPE_CHECKING:
 SeriesSpec = str | tuple[str, str, tuple[str, ...]]
 
 FORMAT = "mico-board-twin/episode"
-VERSION = 1
+# Goes up when an entry changes meaning, so an older reader refuses what it would misread;
+# 2: ``stopped`` is the person's "done" only, a pause or a re-record has its own flag.
+VERSION = 2
 TEMP_SUFFIX = ".npz.tmp"
 # Larger files are refused before reading: a 24 h teleop session is about 0.5 GiB.
 MAX_RECORDING_BYTES = 2048 * MiB
@@ -320,23 +322,34 @@ class RecordingFolder:
             _header(arrays, recorder.meta, recorder.fields), reserved,
         )
         try:
-            while True:
-                path = self.path / episode_filename(index)
-                try:
-                    os.link(tmp, path)  # fails if the name is taken: never replaces
-                    break
-                except FileExistsError:
-                    index += 1
-                except OSError:  # a file system without hard links
-                    if path.exists():
-                        index += 1
-                        continue
-                    with write_failures(path, "Recording"):
-                        os.replace(tmp, path)
-                    break
+            return self._link(tmp, index)
         finally:
             tmp.unlink(missing_ok=True)
+
+    def move_in(self, recording: str | os.PathLike[str]) -> Path:
+        """Moves the file ``recording`` (of another folder on the same file system) in as
+        the folder's next episode, never replacing one; returns its new path."""
+        recording = Path(recording)
+        path = self._link(recording, self.next_index())
+        recording.unlink(missing_ok=True)
         return path
+
+    def _link(self, source: Path, index: int) -> Path:
+        """Gives ``source`` the first free name ``episode_NNNN.npz`` from ``index`` on."""
+        while True:
+            path = self.path / episode_filename(index)
+            try:
+                os.link(source, path)  # fails if the name is taken: never replaces
+                return path
+            except FileExistsError:
+                index += 1
+            except OSError:  # a file system without hard links
+                if path.exists():
+                    index += 1
+                    continue
+                with write_failures(path, "Recording"):
+                    os.replace(source, path)
+                return path
 
 
 def open_recording_folder(directory: str | os.PathLike[str] | None) -> RecordingFolder | None:
@@ -477,15 +490,19 @@ class EpisodeRecording:
         record_row(self.recorder, self.env, self.env.task.latest_observation(self.env.physics), **measured)
 
     def end(self, episode: int, fell: bool | None = None) -> Path | None:
-        """Stamps the episode's end (fell, stopped, steps run, its index) into the meta and
-        saves it to :attr:`target`; returns the file's path (None without a target, or if
-        the episode was interrupted before it started). ``fell`` overrides the task's own
-        (the hardware run knows the fall from the world, not from its twin)."""
+        """Stamps the episode's end (fell; stopped, paused or re-record; steps run, its
+        index) into the meta and saves it to :attr:`target`; returns the file's path (None
+        without a target, or if the episode was interrupted before it started). ``fell``
+        overrides the task's own (the hardware run knows the fall from the world, not from
+        its twin)."""
         if self.recorder is None:
             return None
         task = self.env.task
+        interruption = task.human.interruption
         self.recorder.meta.update(
-            fell=bool(task.fell if fell is None else fell), stopped=bool(task.human.wants_to_stop),
+            fell=bool(task.fell if fell is None else fell),
+            stopped=bool(task.human.wants_to_stop) and interruption is None,
+            paused=interruption == "paused", re_record=interruption == "re-record",
             steps_run=self.steps_run, episode=episode,
         )
         return None if self.target is None else save_recording(self.recorder, self.target)

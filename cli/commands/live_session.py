@@ -16,6 +16,47 @@ if TYPE_CHECKING:  # the hardware modules load only for a session on the arm
     from twin.hardware.run import HardwareConfig
 
 input_spec = checked("control.teleop.inputs:parse_input")
+MAX_GAMEPAD_MAP_BYTES = 64 * 1024  # a map is a few hundred bytes
+GAMEPAD_MAP_HINT = "give a JSON gamepad map (docs/participants.md, The gamepad map)"
+
+
+def read_gamepad_map(path: str):
+    """The :class:`control.teleop.gamepad_map.GamepadMap` in the JSON file ``path``, checked.
+
+    Raises:
+        InputFileError, InputError: (one line) the file is not a readable JSON file, or
+            names an unknown entry, button, action or axis (the valid ones listed).
+    """
+    import json
+
+    from control.errors import InputError
+    from control.teleop.gamepad_map import parse_gamepad_map
+    from twin.inputs import read_input_file
+
+    data = read_input_file(path, "Gamepad map", MAX_GAMEPAD_MAP_BYTES, GAMEPAD_MAP_HINT)
+    try:
+        value = json.loads(data)
+    except ValueError as exc:
+        raise InputError(f"Gamepad map {path!r} is not JSON ({exc}); {GAMEPAD_MAP_HINT}.") from None
+    return parse_gamepad_map(value, f"Gamepad map {path!r}")
+
+
+def add_gamepad_map_argument(parser: argparse.ArgumentParser) -> None:
+    """Adds ``--gamepad-map FILE``."""
+    parser.add_argument(
+        "--gamepad-map", type=checked(f"{__name__}:read_gamepad_map"), metavar="FILE",
+        help="a JSON file of which gamepad buttons do what and which axes tilt the board "
+        "(docs/participants.md; default: Start ready, A done, Y keep, X re-record, Select pause, left stick)",
+    )
+
+
+def check_gamepad_map(args: argparse.Namespace, spec: InputSpec | None) -> None:
+    """Refuses ``--gamepad-map`` for an input that is not a gamepad (before anything is written)."""
+    if getattr(args, "gamepad_map", None) is not None and (spec is None or spec.kind != "gamepad"):
+        from control.errors import InputError
+
+        given = "no live input" if spec is None else f"input {spec.kind}"
+        raise InputError(f"--gamepad-map is for a gamepad's buttons and axes, given {given}; give the input as gamepad[:DEVICE] or leave --gamepad-map out.")
 
 
 def input_name(spec: InputSpec) -> str:
@@ -31,8 +72,10 @@ def add_live_arguments(parser: argparse.ArgumentParser, required: bool = False, 
         flag, dest="human", type=input_spec, required=required, metavar="|".join(INPUT_FORMS),
         help="a person holds the human's edge live: keyboard (this terminal), "
         "gamepad[:/dev/input/eventN] (evdev) or udp:[HOST:]PORT (udp:PORT listens on 127.0.0.1 "
-        "only); SPACE / Start: ready, G / A: the ball is where I want it, q / Ctrl-C: pause",
+        "only); SPACE / Start: ready, G / A: the ball is where I want it, R / X: discard the "
+        "episode in play and play it again, q / Ctrl-C: pause",
     )
+    add_gamepad_map_argument(parser)
     parser.add_argument(
         "--experimenter-page", action="store_true",
         help="with --meshcat or --meshcat-url, a second local meshcat page for the experimenter with "
@@ -47,8 +90,9 @@ def add_live_arguments(parser: argparse.ArgumentParser, required: bool = False, 
 
 
 @contextlib.contextmanager
-def opened_input(spec: InputSpec) -> Iterator[tuple[Any, Any]]:
-    """The person's input and where its buttons come from, closed at the end.
+def opened_input(spec: InputSpec, gamepad_map=None) -> Iterator[tuple[Any, Any]]:
+    """The person's input (a gamepad with ``gamepad_map``) and where its buttons come
+    from, closed at the end.
 
     A UDP sender has no buttons: the terminal's keyboard gives them if there is one
     (else a live sender counts as ready).
@@ -56,7 +100,7 @@ def opened_input(spec: InputSpec) -> Iterator[tuple[Any, Any]]:
     from control.teleop.inputs import open_input
     from control.teleop.keyboard import KeyboardHuman
 
-    human = open_input(spec)
+    human = open_input(spec, gamepad_map)
     keys = human
     try:
         if spec.kind == "udp":
@@ -105,7 +149,7 @@ def run_live(
     from twin.teleop.realtime import stop_on_signals
 
     # The input first: a port in use ends the run before the arm is enabled.
-    with opened_input(args.human) as (human, keys), live_place(args, config, hardware) as place:
+    with opened_input(args.human, args.gamepad_map) as (human, keys), live_place(args, config, hardware) as place:
         options = dataclasses.replace(place, keys=keys, screen=screen or StatusScreen(sys.stdout), extra=extra)
         session = LiveSession(config, out, human, options)
         where = "" if hardware is None else f" on the arm (--backend {args.backend})"
@@ -121,6 +165,20 @@ def run_live(
             return session.run()
 
 
+def datagrams_text(record: dict[str, Any]) -> str:
+    """``; 12 of 400 datagrams dropped (10 malformed or stale, 2 by the kernel)`` for a UDP
+    input that lost any; else empty."""
+    counts = record.get("datagrams") or {}
+    kernel = counts.get("kernel_dropped", 0)
+    refused = counts.get("received", 0) - counts.get("accepted", 0)
+    if not refused and not kernel:
+        return ""
+    return (
+        f"; {refused + kernel} of {counts.get('received', 0) + kernel} datagrams dropped "
+        f"({refused} malformed or stale, {kernel} by the kernel)"
+    )
+
+
 def live_summary(result) -> str:
     """One line: what the session did and where it is."""
     r = result.record
@@ -129,7 +187,7 @@ def live_summary(result) -> str:
             f"paused after {len(r['iterations'])} training episodes "
             f"({len(r['discarded'])} kept out of learning)"
             + (f": {result.reason}" if result.reason else "; run the same command to continue")
-            + f"; wrote {result.out_dir}"
+            + f"{datagrams_text(r)}; wrote {result.out_dir}"
         )
     from learning.study.metrics import episode_text
 
@@ -137,9 +195,9 @@ def live_summary(result) -> str:
     return (
         f"{len(r['iterations'])} training episodes"
         + (f" (stopped after episode {r['stopped_at']})" if r["stopped"] else "")
-        + f"; validation: {episode_text(r['validation'])}; "
-        + (f"wait between episodes at most {max(waits):.2f} s; " if waits else "")
-        + f"wrote {result.out_dir}"
+        + f"; validation: {episode_text(r['validation'])}"
+        + (f"; wait between episodes at most {max(waits):.2f} s" if waits else "")
+        + f"{datagrams_text(r)}; wrote {result.out_dir}"
     )
 
 

@@ -23,7 +23,7 @@ from cli.commands.common import (
     seed_int,
 )
 from twin.task import MAX_EPISODE_STEPS
-from cli.commands.live_session import add_live_arguments, exit_as_signalled, input_name, opened_input
+from cli.commands.live_session import add_live_arguments, check_gamepad_map, exit_as_signalled, input_name, opened_input
 
 
 pseudonym = checked("learning.study.participants:check_participant_id")
@@ -69,6 +69,7 @@ def main(args: argparse.Namespace) -> int:
     from twin.outputs import holding_folder
 
     name, number = args.id
+    check_gamepad_map(args, args.human)
     config = participant_config(args)
     out = Path(args.out)
     # The study is held by one participant's command at a time (its results.json is over
@@ -93,7 +94,7 @@ def _run_parts(args: argparse.Namespace, config, out: Path, name: str, number: i
 
     order = method_order(number, config.methods)
     screen = StatusScreen(sys.stdout)
-    with opened_input(args.human) as (human, keys), session_viewer(args, participant=True) as viewer_factory:
+    with opened_input(args.human, args.gamepad_map) as (human, keys), session_viewer(args, participant=True) as viewer_factory:
         open_study(out, config)
         register_participant(out, name, number, config.methods)
         print(f"participant {name}: {len(order)} parts on the {config.board} board, input: {human.source}", flush=True)

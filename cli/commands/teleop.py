@@ -6,7 +6,7 @@ import argparse
 import sys
 
 from cli.commands.common import add_viewer_arguments, finite_float, make_viewer, seed_int, viewing
-from cli.commands.live_session import input_name, input_spec
+from cli.commands.live_session import add_gamepad_map_argument, check_gamepad_map, input_name, input_spec
 from control.teleop.inputs import INPUT_FORMS, InputSpec
 from control.teleop.keyboard import HELP as KEYBOARD_HELP
 from twin.errors import Terminated
@@ -53,6 +53,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         help=f"length of the session [s], at most {MAX_SECONDS:g} (default: {EPISODE_STEPS * CONTROL_TIMESTEP:g}, the paper's episode)",
     )
     p.add_argument("--seed", type=seed_int, default=0, help="random seed (default: 0)")
+    add_gamepad_map_argument(p)
     add_viewer_arguments(p, pace=False)  # the teleop loop paces itself in real time
     p.set_defaults(func=main)
 
@@ -65,10 +66,11 @@ def main(args: argparse.Namespace) -> int:
     from twin.recording import open_recording_folder
     from twin.teleop.realtime import episode_steps, run_teleop
 
+    check_gamepad_map(args, args.input)
     policy = make_policy(args.robot, args.seed)
     steps = episode_steps(args.seconds, CONTROL_TIMESTEP)
     folder = open_recording_folder(args.record)  # a bad --record DIR stops here, before the session
-    human = open_input(args.input)
+    human = open_input(args.input, args.gamepad_map)
     try:
         env = twin.load(args.board, seed=args.seed, human=human, steps=steps)
         print(f"teleop on the {args.board} board, robot: {args.robot}, input: {human.source}", flush=True)

@@ -24,7 +24,7 @@ from __future__ import annotations
 
 import argparse
 
-from cli.commands.live_session import add_live_arguments, exit_as_signalled, input_name, live_summary, run_live
+from cli.commands.live_session import add_live_arguments, check_gamepad_map, exit_as_signalled, input_name, live_summary, run_live
 from cli.commands.common import (
     add_learner_arguments,
     add_viewer_arguments,
@@ -109,6 +109,7 @@ def _run(args: argparse.Namespace, config, hardware, on_episode):
 
 
 def main(args: argparse.Namespace) -> int:
+    check_gamepad_map(args, args.human)
     if args.human is not None:
         return live_main(args)
     from tqdm import tqdm

@@ -3,10 +3,13 @@
 The paper's subjects steered with a controller's analog input; here the left stick sets
 the rate: push it up and the ball rolls away from you toward the robot (roll +), push it
 left and the ball rolls to your left, +x (pitch +), as with the keyboard's arrows. The
-buttons (:data:`BUTTON_CODES`): Start says ready (the next episode may begin), South (A
-or cross) says the ball is where you want it, North (Y or triangle) keeps an episode
-whose input was lost, Select (Back) ends the session. A stick held still sends no events, so the input counts as
-live while the device is there; when it goes away (unplugged) the hand holds.
+buttons (:data:`control.teleop.gamepad_map.DEFAULT_MAP`): Start says ready (the next
+episode may begin), South (A or cross) says the ball is where you want it, North (Y or
+triangle) keeps an episode whose input was lost, West (X or square) discards the episode
+in play and plays it again, Select (Back) ends the session. ``--gamepad-map FILE``
+(:mod:`control.teleop.gamepad_map`) maps other buttons and axes. A stick held still sends
+no events, so the input counts as live while the device is there; when it goes away
+(unplugged) the hand holds.
 
 Needs the optional extra: ``pip install 'mico-board-twin[gamepad]'`` (evdev, Linux only).
 """
@@ -19,13 +22,9 @@ from typing import Any
 import numpy as np
 
 from control.errors import InputError
+from control.teleop.gamepad_map import DEADZONE, DEFAULT_MAP, Axis, GamepadMap
 from control.teleop.live import HOLD_AFTER, LiveHuman
 
-DEADZONE = 0.08  # fraction of the stick's half-range read as centred (stick drift)
-# evdev key names -> the button they press (control.teleop.live.BUTTONS), or "quit".
-BUTTON_CODES: dict[str, str] = {
-    "BTN_START": "ready", "BTN_SOUTH": "done", "BTN_NORTH": "keep", "BTN_SELECT": "quit",
-}
 
 
 def import_evdev() -> Any:
@@ -60,36 +59,41 @@ def normalise_axis(value: int, info: Any, deadzone: float = DEADZONE) -> float:
 
 
 class StickMap:
-    """Follows a stick's two axes through evdev events; gives the (roll, pitch) command.
+    """Follows the two axes of the rates through evdev events; gives the (roll, pitch) command.
 
     Args:
-        x_info: ``AbsInfo`` of the stick's horizontal axis (``ABS_X``), current value included.
-        y_info: ``AbsInfo`` of its vertical axis (``ABS_Y``; up is negative, as evdev reports).
+        roll_info: ``AbsInfo`` of the roll rate's axis (by default ``ABS_Y``, up negative
+            as evdev reports it), current value included.
+        pitch_info: ``AbsInfo`` of the pitch rate's axis (by default ``ABS_X``).
         deadzone: See :func:`normalise_axis`.
+        roll, pitch: Which axis sets each rate, and its sign (:mod:`control.teleop.gamepad_map`).
     """
 
-    def __init__(self, x_info: Any, y_info: Any, deadzone: float = DEADZONE) -> None:
+    def __init__(
+        self, roll_info: Any, pitch_info: Any, deadzone: float = DEADZONE,
+        roll: Axis = DEFAULT_MAP.roll, pitch: Axis = DEFAULT_MAP.pitch,
+    ) -> None:  # fmt: skip
         if not 0.0 <= deadzone < 1.0:
             raise InputError(f"Stick dead zone must lie in [0, 1), got {deadzone!r}.")
-        ecodes = import_evdev().ecodes
-        self._ev_abs = ecodes.EV_ABS
-        self._info = {ecodes.ABS_X: x_info, ecodes.ABS_Y: y_info}
-        self._value = {ecodes.ABS_X: x_info.value, ecodes.ABS_Y: y_info.value}
-        self._x, self._y = ecodes.ABS_X, ecodes.ABS_Y
+        self._ev_abs = import_evdev().ecodes.EV_ABS
+        self._axes = (roll, pitch)
+        self._info = {roll.code: roll_info, pitch.code: pitch_info}
+        self._value = {roll.code: roll_info.value, pitch.code: pitch_info.value}
         self.deadzone = deadzone
 
     def apply(self, event: Any) -> bool:
-        """Takes one ``evdev.InputEvent``; True if it moved one of the stick's axes."""
+        """Takes one ``evdev.InputEvent``; True if it moved one of the rates' axes."""
         if event.type != self._ev_abs or event.code not in self._value:
             return False
         self._value[event.code] = event.value
         return True
 
     def command(self) -> np.ndarray:
-        """(roll, pitch) rate in [-1, 1]: stick up rolls the ball away, stick left to +x."""
-        x = normalise_axis(self._value[self._x], self._info[self._x], self.deadzone)
-        y = normalise_axis(self._value[self._y], self._info[self._y], self.deadzone)
-        return np.array([-y, -x])
+        """(roll, pitch) rate in [-1, 1]: by default stick up rolls the ball away, stick left to +x."""
+        return np.array([
+            axis.sign * normalise_axis(self._value[axis.code], self._info[axis.code], self.deadzone)
+            for axis in self._axes
+        ])  # fmt: skip
 
 
 def find_gamepads() -> list[str]:
@@ -103,7 +107,8 @@ def find_gamepads() -> list[str]:
         except OSError:
             continue
         with device:
-            caps = device.capabilities()
+            # absinfo=False: the axes as codes (with it they are (code, AbsInfo) pairs).
+            caps = device.capabilities(absinfo=False)
         axes, keys = caps.get(e.EV_ABS, []), caps.get(e.EV_KEY, [])
         # Touchpads have X/Y axes too; joystick and gamepad buttons tell them apart.
         if e.ABS_X in axes and e.ABS_Y in axes and any(e.BTN_JOYSTICK <= k < e.BTN_DIGI for k in keys):
@@ -111,19 +116,23 @@ def find_gamepads() -> list[str]:
     return found
 
 
-def _open(evdev: Any, path: str, deadzone: float) -> tuple[Any, StickMap]:
-    """The evdev device at ``path`` and the map of its left stick."""
+def _open(evdev: Any, path: str, mapping: GamepadMap) -> tuple[Any, StickMap]:
+    """The evdev device at ``path`` and the map of the axes ``mapping`` names."""
     e = evdev.ecodes
     try:
         device = evdev.InputDevice(path)
     except OSError as exc:
         raise InputError(f"Cannot read the gamepad {path}: {exc}.") from exc
-    axes = device.capabilities().get(e.EV_ABS, [])
-    if e.ABS_X not in axes or e.ABS_Y not in axes:
+    axes = device.capabilities(absinfo=False).get(e.EV_ABS, [])
+    missing = [a.name for a in (mapping.roll, mapping.pitch) if a.code not in axes]
+    if missing:
         device.close()
-        raise InputError(f"The device {path} ({device.name}) has no analog stick (axes ABS_X, ABS_Y).")
+        raise InputError(f"The device {path} ({device.name}) has no axis {' or '.join(missing)}; give a --gamepad-map naming axes it has.")
     try:
-        return device, StickMap(device.absinfo(e.ABS_X), device.absinfo(e.ABS_Y), deadzone)
+        return device, StickMap(
+            device.absinfo(mapping.roll.code), device.absinfo(mapping.pitch.code), mapping.deadzone,
+            mapping.roll, mapping.pitch,
+        )  # fmt: skip
     except InputError:
         device.close()
         raise
@@ -135,15 +144,16 @@ class GamepadHuman(LiveHuman):
     Args:
         device: Path of the evdev device (``/dev/input/eventN``); the first gamepad found
             by default.
-        deadzone: See :func:`normalise_axis`.
+        gamepad_map: Its buttons and axes (:mod:`control.teleop.gamepad_map`).
         hold_after: Time [s] without a sign of the device after which the hand holds.
 
     Raises:
-        InputError: If evdev is missing, no gamepad is found, or the device cannot be read.
+        InputError: If evdev is missing, no gamepad is found, or the device cannot be read
+            or lacks the map's axes.
     """
 
     def __init__(
-        self, device: str | None = None, deadzone: float = DEADZONE, hold_after: float = HOLD_AFTER
+        self, device: str | None = None, gamepad_map: GamepadMap = DEFAULT_MAP, hold_after: float = HOLD_AFTER
     ) -> None:
         evdev = import_evdev()
         if device is None:
@@ -157,11 +167,11 @@ class GamepadHuman(LiveHuman):
             device = pads[0]
         super().__init__(hold_after)
         try:
-            self._device, self._map = _open(evdev, device, deadzone)
+            self._device, self._map = _open(evdev, device, gamepad_map)
         except InputError:
             super().close()
             raise
-        self._buttons = {getattr(evdev.ecodes, name): button for name, button in BUTTON_CODES.items()}
+        self._buttons = gamepad_map.button_codes()
         self._ev_key = evdev.ecodes.EV_KEY
         self.submit(self._map.command(), time.monotonic_ns())
         self.start_reader(self._device.fd, idle=True)

@@ -5,6 +5,7 @@ from __future__ import annotations
 import dataclasses
 
 from control.errors import InputError
+from control.teleop.gamepad_map import DEFAULT_MAP, GamepadMap
 from control.teleop.live import LiveHuman
 
 INPUT_FORMS: tuple[str, ...] = ("keyboard", "gamepad", "gamepad:DEVICE", "udp:PORT", "udp:HOST:PORT")
@@ -51,8 +52,10 @@ def parse_input(text: str) -> InputSpec:
     )
 
 
-def open_input(spec: InputSpec | str) -> LiveHuman:
-    """Opens the input; close it with :meth:`LiveHuman.close` (it may own the terminal)."""
+def open_input(spec: InputSpec | str, gamepad_map: GamepadMap | None = None) -> LiveHuman:
+    """Opens the input (a gamepad with ``gamepad_map``'s buttons and axes, default
+    :data:`control.teleop.gamepad_map.DEFAULT_MAP`); close it with :meth:`LiveHuman.close`
+    (it may own the terminal)."""
     spec = parse_input(spec) if isinstance(spec, str) else spec
     if spec.kind == "keyboard":
         from control.teleop.keyboard import KeyboardHuman
@@ -61,7 +64,7 @@ def open_input(spec: InputSpec | str) -> LiveHuman:
     if spec.kind == "gamepad":
         from control.teleop.gamepad import GamepadHuman
 
-        return GamepadHuman(spec.device)
+        return GamepadHuman(spec.device, gamepad_map or DEFAULT_MAP)
     from control.teleop.udp import UdpHuman
 
     return UdpHuman(spec.port, host=spec.host)

@@ -15,6 +15,7 @@ Keys, as seen by the person at the human's edge (+y) looking at the robot:
     space       hold: stop moving the hand now; between episodes: ready
     g / enter   the ball is where I want it (ends a live session's training)
     k           keep an episode whose input was lost, for learning
+    r           discard the episode in play and play it again (re-record)
     q           end the session
 
 The terminal is put in cbreak mode (no echo, no line buffering; Ctrl-C still raises
@@ -47,6 +48,7 @@ QUIT_KEYS = (b"q", b"Q")
 # Key -> button (control.teleop.live.BUTTONS); space both holds and says ready.
 BUTTON_KEYS: dict[bytes, str] = {
     b" ": "ready", b"g": "done", b"G": "done", b"\n": "done", b"\r": "done", b"k": "keep", b"K": "keep",
+    b"r": "rerecord", b"R": "rerecord",
 }
 HELP = "arrows/WASD tilt (up: ball toward the robot, left: ball to your left), space holds, q quits"
 

@@ -7,7 +7,8 @@ per step (:meth:`LiveHuman.act`). When the input has been silent for longer than
 
 Buttons: besides commands an input reports presses of the :data:`BUTTONS` (``ready``:
 start the next episode; ``done``: the ball is where the person wants it; ``keep``: learn
-from an episode whose input was lost). The input only counts them; a live session
+from an episode whose input was lost; ``rerecord``: discard the episode in play and play
+it again). The input only counts them; a live session
 (:mod:`learning.study.live`) gives them their meaning and takes each with :meth:`take_press`.
 
 Latency: for every command the loop applies, the time from its arrival to its first use
@@ -32,7 +33,7 @@ from control.human import Human, Observation
 
 HOLD_AFTER = 0.2  # [s] of silence after which the hand holds its pose.
 _POLL = 0.05  # [s] the reader's idle wake-up, for inputs that report liveness.
-BUTTONS: tuple[str, ...] = ("ready", "done", "keep")
+BUTTONS: tuple[str, ...] = ("ready", "done", "keep", "rerecord")
 
 
 class LiveHuman(Human):
@@ -84,6 +85,15 @@ class LiveHuman(Human):
     def details(self) -> str:
         """Extra status text (e.g. dropped packets); empty by default."""
         return ""
+
+    def counts(self) -> dict[str, int]:
+        """The input's running counts since it opened (a UDP input's datagrams by fate);
+        empty by default."""
+        return {}
+
+    def counts_since(self, before: dict[str, int]) -> dict[str, int]:
+        """:meth:`counts` now less ``before`` (an earlier :meth:`counts`), entry by entry."""
+        return {name: n - before.get(name, 0) for name, n in self.counts().items()}
 
     # -- the reader side -----------------------------------------------------------------
 

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import collections
 import socket
+import struct
+import sys
 import time
 
 import numpy as np
@@ -18,6 +20,11 @@ from control.teleop.protocol import (
 )
 
 _MAX_DATAGRAM = 65536  # larger than any UDP payload, so an oversized datagram is seen whole
+# Linux's SO_RXQ_OVFL (asm-generic/socket.h; Python's socket module does not name it): once
+# set, a datagram read after the kernel dropped some for a full receive buffer carries the
+# socket's running count of them in its ancillary data, a native uint32.
+SO_RXQ_OVFL = 40
+_DROP_COUNT = struct.Struct("=I")
 
 
 class UdpHuman(LiveHuman):
@@ -25,7 +32,8 @@ class UdpHuman(LiveHuman):
 
     A datagram that is malformed, out of range or older than the last one accepted
     (by its sequence number) is dropped and counted by reason (:attr:`dropped`), never
-    applied. After ``hold_after`` [s] without a valid datagram any sequence number is
+    applied. On Linux the datagrams the kernel dropped before they were read (the
+    socket's buffer full) are counted too (:attr:`kernel_dropped`; None elsewhere). After ``hold_after`` [s] without a valid datagram any sequence number is
     accepted again, so a sender that restarts from 0 takes over.
 
     Args:
@@ -58,6 +66,13 @@ class UdpHuman(LiveHuman):
                 "Choose another address or port (0: any free port)."
             ) from exc
         sock.setblocking(False)
+        self.kernel_dropped: int | None = None
+        if sys.platform.startswith("linux"):
+            try:
+                sock.setsockopt(socket.SOL_SOCKET, SO_RXQ_OVFL, 1)
+                self.kernel_dropped = 0
+            except OSError:
+                pass  # a kernel without it: its drops stay uncounted (None)
         self._sock = sock
         self.address: tuple[str, int] = sock.getsockname()[:2]
         self.received = 0
@@ -77,16 +92,26 @@ class UdpHuman(LiveHuman):
         return sum(self.dropped.values())
 
     def details(self) -> str:
-        return f"{self.dropped_total} dropped"
+        kernel = f", {self.kernel_dropped} dropped by the kernel" if self.kernel_dropped else ""
+        return f"{self.dropped_total} dropped{kernel}"
+
+    def counts(self) -> dict[str, int]:
+        """Datagrams received, accepted, dropped by each reason (:data:`DROP_REASONS`) and,
+        where the socket reports them, dropped by the kernel unread (``kernel_dropped``)."""
+        kernel = {} if self.kernel_dropped is None else {"kernel_dropped": self.kernel_dropped}
+        return {"received": self.received, "accepted": self.accepted, **self.dropped, **kernel}
 
     def on_readable(self) -> None:
         while True:  # drain: several datagrams may wait; each is judged on its own
             try:
-                data, sender = self._sock.recvfrom(_MAX_DATAGRAM)
+                data, ancillary, _, sender = self._sock.recvmsg(_MAX_DATAGRAM, socket.CMSG_SPACE(_DROP_COUNT.size))
             except BlockingIOError:
                 return
             now = time.monotonic_ns()
             self.received += 1
+            for level, kind, value in ancillary:
+                if level == socket.SOL_SOCKET and kind == SO_RXQ_OVFL and len(value) >= _DROP_COUNT.size:
+                    self.kernel_dropped = _DROP_COUNT.unpack_from(value)[0]
             try:
                 command = decode_command(data)
             except MalformedPacket as exc:

@@ -17,7 +17,10 @@ the policy frozen), episode by episode, with what a person needs:
   training; the validation follows, and ``stopped_at`` records the episode;
 * q, Ctrl-C or the gamepad's Select pause the session: everything finished is saved
   (``progress.json``, the policy after the latest update, every recording), and the same
-  command on the same folder continues it;
+  command on the same folder continues it; the episode in play is recorded ``paused``;
+* R or the gamepad's X (re-record) end the episode in play, discard it and play it again;
+* a UDP input's datagrams (received, accepted, dropped by reason, dropped by the kernel
+  unread) are counted per episode (``datagrams``) and over the session;
 * an episode in which the input was lost (UDP silent, gamepad unplugged: the hand holds)
   is marked ``input_lost`` and kept out of learning unless the person presses "keep".
 
@@ -25,8 +28,10 @@ A simulated subject runs the same path (no pacing, no prompts), so people and si
 subjects are compared under one learning schedule. The episodes run on the twin by default;
 ``make_env`` puts them elsewhere (the arm: :func:`learning.study.arm_session.live_on_arm`).
 The folder is a :mod:`learning.study.session_folder` (``session.json`` last,
-whole) plus ``progress.json``; episodes kept out of learning are listed under
-``discarded`` and their recordings stay.
+whole) plus ``progress.json``; ``session.json`` names every recording the session made:
+training episodes kept out of learning are listed under ``discarded`` (their recordings
+stay in ``recordings/``), validation episodes not counted (paused, re-recorded) under
+``validation_aside``, their recordings moved to ``validation/aside/``.
 """
 
 from __future__ import annotations
@@ -63,7 +68,7 @@ from robots.errors import ProjectError
 from robots.pacing import Clock, Pacer, WallClock
 from twin.gym_env import BoardEnv
 from twin.recording import Episode, read_episode
-from twin.teleop.episode_status import EpisodeStatus, StatusScreen
+from twin.teleop.episode_status import RERECORD_KEY, EpisodeStatus, StatusScreen
 
 # Episodes in a row kept out of learning for lost input before the session pauses: a
 # sender that keeps failing would otherwise pile up recordings and never reach the end.
@@ -83,22 +88,32 @@ def twin_envs(board: str) -> EnvFactory:
 
 class Partner(Human):
     """The person as the task sees them: "done" (or a simulated subject's own stop) ends
-    the episode; a quit request ends it too. ``allow_done`` False (the validation) runs
-    the episode to its end unless the person quits.
+    the episode; a quit request (a pause) and the re-record key end it too, as its
+    :attr:`interruption`. ``allow_done`` False (the validation) runs the episode to its
+    end unless the person quits or re-records.
     """
 
     def __init__(self, human: Human, keys: LiveHuman | None, allow_done: bool = True) -> None:
         self.human, self.keys, self.allow_done = human, keys, allow_done
-        self.done = False
+        self.done = self.rerecord = False
 
     def reset(self, random: np.random.Generator) -> None:
-        self.done = False
+        self.done = self.rerecord = False
+        if self.keys is not None:
+            self.keys.take_press("rerecord")  # pressed before the episode: no episode to discard
         self.human.reset(random)
 
     def act(self, observation) -> np.ndarray:
-        if self.allow_done and self.keys is not None and self.keys.take_press("done"):
-            self.done = True
+        if self.keys is not None:
+            self.done = self.done or (self.allow_done and self.keys.take_press("done"))
+            self.rerecord = self.rerecord or self.keys.take_press("rerecord")
         return self.human.act(observation)
+
+    @property
+    def interruption(self) -> str | None:
+        if self.quit:
+            return "paused"
+        return "re-record" if self.rerecord else None
 
     @property
     def quit(self) -> bool:
@@ -108,7 +123,7 @@ class Partner(Human):
     @property
     def wants_to_stop(self) -> bool:
         simulated_stop = self.allow_done and not isinstance(self.human, LiveHuman) and self.human.wants_to_stop
-        return self.done or self.quit or simulated_stop
+        return self.done or self.interruption is not None or simulated_stop
 
     @property
     def intended_goal(self) -> np.ndarray | None:
@@ -124,10 +139,12 @@ class EpisodeWatch:
         self.lost_steps = 0
         self.times: list[float] = []
         self._next = -math.inf
+        self._counts: dict[str, int] = {}
 
     def on_reset(self, physics) -> None:
         self.step = 0
         self.times = [self.session.clock.now()]
+        self._counts = input_counts(self.session.human)
 
     def on_step(self, physics) -> None:
         s = self.session
@@ -150,11 +167,20 @@ class EpisodeWatch:
     def close(self) -> None:
         pass
 
-    def figures(self) -> dict[str, float]:
-        """Loop period p50/p99 [ms] and the steps the input was lost."""
+    def figures(self) -> dict[str, Any]:
+        """Loop period p50/p99 [ms], the steps the input was lost and (a UDP input) the
+        episode's datagrams by fate."""
         periods = np.diff(self.times) * 1e3 if len(self.times) > 1 else np.array([math.nan])
         p50, p99 = np.percentile(periods, [50, 99])
-        return {"period_p50_ms": float(p50), "period_p99_ms": float(p99), "input_lost_steps": self.lost_steps}
+        figures: dict[str, Any] = {"period_p50_ms": float(p50), "period_p99_ms": float(p99), "input_lost_steps": self.lost_steps}
+        if self._counts:
+            figures["datagrams"] = self.session.human.counts_since(self._counts)
+        return figures
+
+
+def input_counts(human: Human) -> dict[str, int]:
+    """A live input's running counts (:meth:`LiveHuman.counts`); {} for a simulated subject."""
+    return human.counts() if isinstance(human, LiveHuman) else {}
 
 
 @dataclasses.dataclass
@@ -234,7 +260,8 @@ class LiveSession:
         self.reason = ""  # why the session paused itself, if it did
         self.progress: dict[str, Any] = {
             "config": as_json(config), **options.extra, "iterations": [], "discarded": [],
-            "stopped_at": None, "training_done": False, "wall_seconds": 0.0,
+            "validation_aside": [], "stopped_at": None, "training_done": False, "wall_seconds": 0.0,
+            **({"datagrams": {}} if input_counts(human) else {}),
         }
         if self.resuming:
             saved = self.folder.read_progress()
@@ -296,6 +323,23 @@ class LiveSession:
                 row = {"recording": name, "unreadable": str(exc)}
             why = "the session stopped before this episode's learning was saved (a write failed)"
             p["discarded"].append({**row, "discarded": "interrupted", "why": why})
+        # The session is not finished, so no validation recorded so far counts: each is set
+        # aside (a run stopped during it, or before session.json was written).
+        for path in sorted(self.folder.validation.glob("episode_*.npz")):
+            try:
+                row = episode_row(read_episode(path), self.partner)
+            except ProjectError as exc:
+                row = {"unreadable": str(exc)}
+            why = "the session stopped during this validation or before its session.json was written"
+            self._set_aside(path, row, "interrupted", why)
+
+    def _set_aside(self, path: Path, row: dict[str, Any], kind: str, why: str) -> None:
+        """Moves a validation recording not counted to ``validation/aside/`` and lists it
+        under ``validation_aside`` (``kind`` and the sentence ``why``)."""
+        moved = self.folder.set_validation_aside(path)
+        aside = {**row, "recording": self.folder.name(moved), "set_aside": kind, "why": why}
+        self.progress["validation_aside"].append(aside)
+        self.save_progress()
 
     # -- the person's side -------------------------------------------------------------
 
@@ -432,6 +476,9 @@ class LiveSession:
             if self.partner.quit:
                 self._discard(episode, live, "paused", "paused during the episode")
                 return False
+            if self.partner.rerecord:
+                self._discard(episode, live, "re-recorded", f"re-recorded: {RERECORD_KEY} pressed in it")
+                continue
             if live["input_lost"] and self.wait_ready("keep", number, ("keep", "ready")) != "keep":
                 self._discard(episode, live, "input lost", self._lost_why(live))
                 lost_in_a_row += 1
@@ -460,27 +507,37 @@ class LiveSession:
         """The session's validation episode (policy frozen, deterministic), paced for a
         person, who cannot end it with "done"; False if the person quit."""
         c = self.config
-        if self.wait_ready("ready", 0, ("ready",)) == "quit":
-            return False
-        self.partner = partner = Partner(self.human, self.keys, allow_done=False)
-        env = self.make_env(c.validation_steps, partner, True)
-        watch = EpisodeWatch(self, "validation", 0, c.validation_steps)
-        observers = (*self._viewers(), *self._observers(watch))
-        episode = validation_episode(self.learner, env, self.folder, self.meta, observers, self.viewer)
-        if partner.quit:
-            return False
-        self.progress["validation"] = {**episode_row(episode, partner, self.learner.goal), **self._figures(watch)}
-        return True
+        while True:  # again after each re-record
+            if self.wait_ready("ready", 0, ("ready",)) == "quit":
+                return False
+            self.partner = partner = Partner(self.human, self.keys, allow_done=False)
+            env = self.make_env(c.validation_steps, partner, True)
+            watch = EpisodeWatch(self, "validation", 0, c.validation_steps)
+            observers = (*self._viewers(), *self._observers(watch))
+            episode = validation_episode(self.learner, env, self.folder, self.meta, observers, self.viewer)
+            row = {**episode_row(episode, partner, self.learner.goal), **self._figures(watch)}
+            if partner.quit:
+                self._set_aside(episode.path, row, "paused", "paused during the validation")
+                return False
+            if not partner.rerecord:
+                self.progress["validation"] = row
+                return True
+            self._set_aside(episode.path, row, "re-recorded", f"re-recorded: {RERECORD_KEY} pressed in it")
 
     def run(self) -> LiveResult:
         """Plays the session (or what a paused one has left); writes ``session.json`` at the end."""
         start = time.perf_counter()
         claim_folder(self.out, PROGRESS_FILE, self.config)
+        counts = input_counts(self.human)
         self._start()
         try:
             finished = self._train() and self.validate()
         finally:
             self.progress["wall_seconds"] += time.perf_counter() - start
+            if counts:  # this run's datagrams onto those of the runs before it
+                total = self.progress["datagrams"]
+                for name, n in self.human.counts_since(counts).items():
+                    total[name] = total.get(name, 0) + n
             if self.viewer is not None:
                 if self.screen is not None:
                     self.screen.remove_page(self._page)

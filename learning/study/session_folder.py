@@ -5,6 +5,8 @@
     policy.zip                  the policy after the latest update (stable_baselines3.PPO.load)
     recordings/episode_NNNN.npz one recording per training episode (twin.recording)
     validation/episode_NNNN.npz the validation episode
+    validation/aside/episode_NNNN.npz  a live session's validation episodes not counted (paused,
+                                re-recorded), so a reader of validation/*.npz meets one
     reward_maps/map_NNNN.npz    the reward map after each episode, and map_0000 the first
     progress.json               a live session's progress (learning.study.live)
     session.json                configuration, per-episode metrics (Eq. 11-16), validation;
@@ -28,6 +30,7 @@ from learning.study.folder import PROGRESS_FILE
 from learning.study.learner import GridMap
 from learning.evl.grid import StateGrid
 from twin.outputs import check_writable_folder, write_atomic, write_json_atomic
+from twin.recording import open_recording_folder
 
 
 def save_reward_map(
@@ -59,6 +62,16 @@ class SessionFolder:
         self.out = check_writable_folder(out, "Session folder")
         self.recordings = self.out / "recordings"
         self.validation = self.out / "validation"
+        self.validation_aside = self.validation / "aside"
+
+    def name(self, path: Path) -> str:
+        """``path`` as ``session.json`` names it: relative to the folder (``validation/episode_0000.npz``)."""
+        return Path(path).relative_to(self.out).as_posix()
+
+    def set_validation_aside(self, path: Path) -> Path:
+        """Moves the validation recording ``path`` to ``validation/aside/`` (the next free
+        ``episode_NNNN.npz`` there, never replacing one); returns its new path."""
+        return open_recording_folder(self.validation_aside).move_in(path)
 
     def map_path(self, index: int) -> Path:
         return self.out / "reward_maps" / f"map_{index:04d}.npz"

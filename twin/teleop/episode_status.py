@@ -20,6 +20,8 @@ PHASES: tuple[str, ...] = ("ready", "episode", "learning", "validation", "keep",
 READY_KEYS = "press SPACE (or the gamepad's Start) when ready"
 DONE_KEYS = "G (or the gamepad's A) when the ball is where you want it"
 KEEP_KEYS = "press K (or the gamepad's Y) to keep it for learning, SPACE to go on without it"
+RERECORD_KEY = "R (or the gamepad's X)"
+RERECORD_KEYS = f"{RERECORD_KEY} to discard this episode and play it again"
 BAR_WIDTH = 20
 _CLEAR_LINE = "\r\x1b[2K"
 
@@ -59,7 +61,7 @@ class EpisodeStatus:
             line = f"{where}: {READY_KEYS}" + (f", or {DONE_KEYS}" if self.episode > 1 else "")
         elif self.phase in ("episode", "validation"):
             left = f"{self.seconds_left:4.0f} s left" if math.isfinite(self.seconds_left) else ""
-            line = f"{where} | {left}" + (f" | {DONE_KEYS}" if self.phase == "episode" else "")
+            line = f"{where} | {left}" + (f" | {DONE_KEYS}" if self.phase == "episode" else "") + f" | {RERECORD_KEYS}"
         elif self.phase == "learning":
             eta = f", about {self.estimate_s:.0f} s" if math.isfinite(self.estimate_s) else ""
             line = f"the robot is learning {progress_bar(self.progress)}{eta}"
