@@ -26,7 +26,6 @@ from control.teleop.gamepad_map import DEADZONE, DEFAULT_MAP, Axis, GamepadMap
 from control.teleop.live import HOLD_AFTER, LiveHuman
 
 
-
 def import_evdev() -> Any:
     """The evdev module, or an InputError saying how to install it."""
     try:
