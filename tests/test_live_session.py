@@ -208,6 +208,9 @@ def test_input_lost_then_a_pause_then_continuing_leave_a_consistent_folder(tmp_p
     assert len(set(names)) == 5 and all((tmp_path / n).is_file() for n in names)
     assert len(list((tmp_path / "reward_maps").glob("*.npz"))) == 4  # the start and one per learned episode
     assert not any(row["input_lost"] for row in record["iterations"])
+    # The datagrams over the session add up the three runs: at least every episode's.
+    rows = [*record["iterations"], *record["discarded"], record["validation"]]
+    assert record["datagrams"]["accepted"] >= sum(row["datagrams"]["accepted"] for row in rows) > 0
 
 
 def test_the_methods_order_is_a_balanced_latin_square_by_participant_number():

@@ -265,7 +265,9 @@ class LiveSession:
         }
         if self.resuming:
             saved = self.folder.read_progress()
-            self.progress.update({k: saved[k] for k in self.progress if k in saved and k != "config"})
+            # The datagrams so far too: an earlier run's input may have been another one.
+            kept = (*self.progress, "datagrams")
+            self.progress.update({k: saved[k] for k in kept if k in saved and k != "config"})
 
     # -- set-up ------------------------------------------------------------------------
 
@@ -535,7 +537,7 @@ class LiveSession:
         finally:
             self.progress["wall_seconds"] += time.perf_counter() - start
             if counts:  # this run's datagrams onto those of the runs before it
-                total = self.progress["datagrams"]
+                total = self.progress.setdefault("datagrams", {})
                 for name, n in self.human.counts_since(counts).items():
                     total[name] = total.get(name, 0) + n
             if self.viewer is not None:
