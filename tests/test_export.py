@@ -237,6 +237,21 @@ def test_a_study_folder_exports_every_session_below_it_but_those_set_aside(recor
     assert episodes["twin/reward"][2] == "reward map reward_maps/map_0000.npz at the ball"
 
 
+def test_a_sessions_discarded_episodes_are_left_out_unless_asked_for(recordings, tmp_path):
+    session = tmp_path / "session"
+    shutil.copytree(recordings / "session", session)
+    record = json.loads((session / "session.json").read_text())
+    kept, dropped = record["iterations"][:1], record["iterations"][1:]
+    record.update(iterations=kept, discarded=[{**row, "discarded": "re_record", "why": "the person pressed R"} for row in dropped])
+    (session / "session.json").write_text(json.dumps(record))
+    assert main(["export", str(session), "--format", "lerobot", "--out", str(tmp_path / "kept")]) == 0
+    assert main(["export", str(session), "--format", "lerobot", "--out", str(tmp_path / "all"), "--include-discarded"]) == 0
+    names = {out: [Path(p).relative_to(session).as_posix() for p in _episodes_table(tmp_path / out)["twin/recording"]]
+             for out in ("kept", "all")}
+    assert names["kept"] == ["recordings/episode_0000.npz", "validation/episode_0000.npz"]
+    assert names["all"] == ["recordings/episode_0000.npz", "recordings/episode_0001.npz", "validation/episode_0000.npz"]
+
+
 def test_a_teleop_session_is_a_dataset_of_its_own_with_its_input_series(recordings, tmp_path, capsys):
     out = tmp_path / "teleop"
     assert main(["export", str(recordings / "teleop"), "--format", "lerobot", "--out", str(out)]) == 0

@@ -28,12 +28,15 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--format", required=True, choices=FORMATS, dest="fmt",
                    help="lerobot: a LeRobot v3.0 dataset folder; mcap: a folder of episode_NNNN.mcap logs")
     p.add_argument("--out", required=True, metavar="PATH", help="the new folder to write (must not exist)")
+    p.add_argument("--include-discarded", action="store_true",
+                   help="keep a session's discarded training episodes (paused, re-recorded, input lost), "
+                        "left out by default: nothing learned from them")
     p.set_defaults(func=main)
 
 
 def main(args: argparse.Namespace) -> int:
     from twin.export import export
 
-    folder, episodes, frames = export(args.recordings, args.fmt, args.out)
+    folder, episodes, frames = export(args.recordings, args.fmt, args.out, args.include_discarded)
     print(f"exported {episodes} episodes, {frames} frames, as {args.fmt} to {folder}")
     return 0

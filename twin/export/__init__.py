@@ -20,10 +20,12 @@ FORMATS: tuple[str, ...] = ("lerobot", "mcap")
 
 
 def export(
-    recordings: Sequence[str | os.PathLike[str]], fmt: str, out: str | os.PathLike[str]
+    recordings: Sequence[str | os.PathLike[str]], fmt: str, out: str | os.PathLike[str],
+    include_discarded: bool = False,
 ) -> tuple[Path, int, int]:
     """Exports ``recordings`` as ``fmt`` (one of :data:`FORMATS`) into the new folder ``out``;
-    returns (the folder, episodes, frames).
+    returns (the folder, episodes, frames). A session's discarded episodes are left out of
+    its folder unless ``include_discarded`` (:mod:`twin.export.source`).
 
     Raises:
         UnknownNameError: If ``fmt`` is not one of :data:`FORMATS`.
@@ -36,7 +38,7 @@ def export(
     if fmt not in FORMATS:
         raise UnknownNameError("export format", fmt, FORMATS)
     check_new_output(out)
-    sources = collect_sources(recordings)
+    sources = collect_sources(recordings, include_discarded)
     frames = sum(len(s.episode["t"]) for s in sources)
     with new_output_folder(out) as folder:
         if fmt == "lerobot":

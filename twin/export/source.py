@@ -11,6 +11,9 @@ Every path on the command line is one of
 - a study folder (``twin experiment --out DIR``) or a part of it (``DIR/sessions/open``):
   every session below it, in path order, the set-aside ``subject_NN.unfinished-N`` left out.
 
+A session's discarded training episodes (a pause, a re-record, input lost: the ``discarded``
+rows of its ``session.json``, or of ``progress.json`` while it runs) are left out of a
+folder's recordings unless ``include_discarded``; the learner never learned from them.
 Each is read with :func:`twin.recording.read_episode`, so a recording of another version,
 a corrupt one or a ragged one is refused with its own line before anything is written.
 """
@@ -19,6 +22,7 @@ from __future__ import annotations
 
 import dataclasses
 import functools
+import json
 import os
 from pathlib import Path
 from typing import Any, Sequence
@@ -100,15 +104,42 @@ def _session_folders(folder: Path) -> list[Path]:
     )
 
 
-def _folder_sources(folder: Path) -> list[Source]:
+def discarded_recordings(session: Path) -> set[Path]:
+    """The recordings a session folder lists as discarded (resolved paths); none for a
+    folder without ``session.json`` or ``progress.json``.
+
+    Raises:
+        RecordingError: If that file is not a session's JSON.
+    """
+    for name in ("session.json", "progress.json"):
+        path = session / name
+        if path.is_file():
+            try:
+                rows = json.loads(path.read_text(encoding="utf-8")).get("discarded", [])
+                return {(session / row["recording"]).resolve() for row in rows}
+            except (ValueError, AttributeError, TypeError, KeyError) as exc:
+                raise RecordingError(
+                    f"Session file {str(path)!r} is not a session's JSON ({type(exc).__name__}: {exc}); "
+                    "give the session folder twin train --out wrote."
+                ) from exc
+    return set()
+
+
+def _folder_sources(folder: Path, include_discarded: bool) -> list[Source]:
     subs = [folder / sub for sub, _ in SESSION_SPLITS if (folder / sub).is_dir()]
     if not subs and not any(folder.glob("episode_*.npz")):
         subs = [s / sub for s in _session_folders(folder) for sub, _ in SESSION_SPLITS if (s / sub).is_dir()]
     subs = [sub for sub in subs if any(sub.glob("episode_*.npz"))] or subs or [folder]
-    return [_read(path) for sub in subs for path in episode_paths(sub)]
+    paths = [path for sub in subs for path in episode_paths(sub)]
+    if not include_discarded:
+        left_out: set[Path] = set()
+        for session in {sub.parent for sub in subs if _of_session(sub)[1] is not None}:
+            left_out |= discarded_recordings(session)
+        paths = [path for path in paths if path.resolve() not in left_out]
+    return [_read(path) for path in paths]
 
 
-def collect_sources(paths: Sequence[str | os.PathLike[str]]) -> list[Source]:
+def collect_sources(paths: Sequence[str | os.PathLike[str]], include_discarded: bool = False) -> list[Source]:
     """The recordings ``paths`` name, in the order given (see the module's docstring).
 
     Raises:
@@ -121,7 +152,7 @@ def collect_sources(paths: Sequence[str | os.PathLike[str]]) -> list[Source]:
     sources: list[Source] = []
     for path in map(Path, paths):
         if path.is_dir():
-            sources += _folder_sources(path)
+            sources += _folder_sources(path, include_discarded)
         elif path.exists():
             sources.append(_read(path))
         else:
