@@ -28,6 +28,7 @@ from stable_baselines3.common.logger import Logger
 from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
 
 from control.board import CONTROL_TIMESTEP
+from learning.agent.lean_forward import lean_forward
 from learning.errors import InvalidParameterError, UnknownNameError
 from twin.gym_env import OBS_KEYS
 from twin.inputs import check_input_file
@@ -175,11 +176,13 @@ def _lean_policy(policy: torch.nn.Module) -> None:
     other mode. torch checks the arguments of the action's Normal distribution (finite
     mean, positive spread, a sample in its support) on every step, about a tenth of the
     forward pass; a policy that diverged to NaN is still stopped, by the task's check of
-    every action (twin.task.check_action). docs/speed.md has the profile.
+    every action (twin.task.check_action). The forward passes themselves:
+    :func:`learning.agent.lean_forward.lean_forward`. docs/speed.md has the profiles.
     """
     torch.distributions.Distribution.set_default_validate_args(False)
     if not isinstance(policy.set_training_mode, functools.partial):
         policy.set_training_mode = functools.partial(_set_training_mode_if_changed, policy.set_training_mode, policy)
+    lean_forward(policy, BoardState)
 
 
 def _set_training_mode_if_changed(set_training_mode, policy: torch.nn.Module, mode: bool) -> None:
