@@ -28,7 +28,7 @@ from stable_baselines3.common.logger import Logger
 from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
 
 from control.board import CONTROL_TIMESTEP
-from learning.agent.lean_forward import lean_forward
+from learning.agent.lean_steps import lean_forward, lean_vec_env
 from learning.errors import InvalidParameterError, UnknownNameError
 from twin.gym_env import OBS_KEYS
 from twin.inputs import check_input_file
@@ -161,10 +161,12 @@ def make_ppo(env: gym.Env, config: PPOConfig = PPOConfig(), seed: int | None = N
 
 def _quiet(model: PPO) -> PPO:
     """Gives ``model`` a logger with no output (SB3's default makes an empty folder in the
-    temporary directory at every ``learn`` call, thousands of them over a study) and the
-    per-step shortcuts of :func:`_lean_policy`."""
+    temporary directory at every ``learn`` call, thousands of them over a study), the
+    per-step shortcuts of :func:`_lean_policy` and a lean vector environment
+    (:func:`learning.agent.lean_steps.lean_vec_env`)."""
     model.set_logger(Logger(folder=None, output_formats=[]))
     _lean_policy(model.policy)
+    lean_vec_env(model.env)
     return model
 
 
@@ -177,7 +179,7 @@ def _lean_policy(policy: torch.nn.Module) -> None:
     mean, positive spread, a sample in its support) on every step, about a tenth of the
     forward pass; a policy that diverged to NaN is still stopped, by the task's check of
     every action (twin.task.check_action). The forward passes themselves:
-    :func:`learning.agent.lean_forward.lean_forward`. docs/speed.md has the profiles.
+    :func:`learning.agent.lean_steps.lean_forward`. docs/speed.md has the profiles.
     """
     torch.distributions.Distribution.set_default_validate_args(False)
     if not isinstance(policy.set_training_mode, functools.partial):

@@ -1,4 +1,5 @@
-"""The lean policy passes give SB3's actions, values and log-probabilities to the bit."""
+"""The lean policy passes give SB3's actions, values and log-probabilities to the bit, and
+the lean vector environment SB3's observations."""
 
 from __future__ import annotations
 
@@ -9,8 +10,9 @@ import numpy as np
 import pytest
 import torch
 from stable_baselines3.common.policies import ActorCriticPolicy
+from stable_baselines3.common.vec_env import DummyVecEnv
 
-from learning.agent.lean_forward import LeanPolicy, lean_forward
+from learning.agent.lean_steps import LeanPolicy, LeanVecEnv, lean_forward
 from learning.agent.ppo import BoardState, load_ppo, make_ppo
 from learning.study.config import pretrained_policy_path
 from twin.gym_env import BoardEnv
@@ -91,3 +93,20 @@ def test_a_policy_of_another_shape_stays_sb3s(env):
     model = PPO("MlpPolicy", env, policy_kwargs={"net_arch": [8], "activation_fn": torch.nn.ReLU}, device="cpu")
     assert not lean_forward(model.policy, BoardState)
     assert type(model.policy) is ActorCriticPolicy
+
+
+def test_the_lean_vector_environment_steps_through_sb3s_observations_as_copies(env):
+    model = make_ppo(BoardEnv("walled", steps=30), seed=0)
+    lean = model.env
+    assert type(lean) is LeanVecEnv
+    plain = DummyVecEnv([lambda: BoardEnv("walled", steps=30)])
+    lean.seed(5), plain.seed(5)
+    a, b = lean.reset(), plain.reset()
+    for k in range(40):  # past an episode's end and its reset
+        action = np.array([[0.3 * np.sin(k), -0.2]], dtype=np.float32)
+        assert a.dtype == b.dtype and np.array_equal(a, b)
+        (a, ra, da, ia), (b, rb, db, ib) = lean.step(action), plain.step(action)
+        assert np.array_equal(ra, rb) and np.array_equal(da, db)
+    before = a.copy()
+    lean.step(np.zeros((1, 2), dtype=np.float32))
+    assert np.array_equal(a, before)  # a copy, not the buffer

@@ -1,4 +1,5 @@
-"""The policy's per-step forward passes with fewer layers, the same numbers.
+"""stable-baselines3's per-step work with fewer layers, the same numbers: the policy's
+forward passes and the vector environment's copy of each observation.
 
 PPO calls its policy once per control step: ``policy(obs)`` for each rollout step (the
 action, its value and log-probability) and ``policy._predict`` behind ``predict`` (the
@@ -11,9 +12,13 @@ same torch operations,
 in the same order, on the same tensors (``F.linear`` for ``nn.Linear``, ``torch.tanh``
 for ``nn.Tanh``, the Normal's sample and log-density as torch writes them, one draw of
 torch's generator per action as ``rsample`` makes it), so every action, value and
-log-probability is the same to the bit (``tests/test_lean_forward.py`` holds them to
+log-probability is the same to the bit (``tests/test_lean_steps.py`` holds them to
 SB3's with ``torch.equal``). A policy of another shape (another features extractor or
 activation, state-dependent noise, squashed actions) stays SB3's.
+
+:func:`lean_vec_env` makes PPO's one-environment ``DummyVecEnv`` a :class:`LeanVecEnv`,
+which hands out each step's observation as ``ndarray.copy`` of its buffer instead of
+``copy.deepcopy`` of the buffer's dict (the same array, without deepcopy's layers).
 """
 
 from __future__ import annotations
@@ -21,8 +26,10 @@ from __future__ import annotations
 import math
 
 import torch
+from gymnasium import spaces
 from stable_baselines3.common.distributions import DiagGaussianDistribution
 from stable_baselines3.common.policies import ActorCriticPolicy
+from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv
 from torch import nn
 from torch.nn import functional as F
 
@@ -110,3 +117,20 @@ def _run(net: nn.Sequential, x: torch.Tensor) -> torch.Tensor:
     for module in net:
         x = F.linear(x, module.weight, module.bias) if type(module) is nn.Linear else torch.tanh(x)
     return x
+
+
+def lean_vec_env(env: VecEnv | None) -> None:
+    """Makes ``env`` a :class:`LeanVecEnv` if it is SB3's ``DummyVecEnv`` over one Box
+    observation (idempotent; any other environment stays as it is)."""
+    if type(env) is DummyVecEnv and isinstance(env.observation_space, spaces.Box) and env.keys == [None]:
+        env.__class__ = LeanVecEnv
+
+
+class LeanVecEnv(DummyVecEnv):
+    """``DummyVecEnv`` whose observations are copies of its buffer made by ``ndarray.copy``
+    (made only by :func:`lean_vec_env`)."""
+
+    def _obs_from_buf(self):
+        # dict_to_obs of a Box space is the buffer's one array; deepcopy of a C-ordered
+        # array is this copy.
+        return self.buf_obs[None].copy()
