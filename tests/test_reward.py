@@ -76,6 +76,22 @@ def test_reward_lookup_is_exact_at_cell_centres_and_bilinear_between():
     np.testing.assert_allclose(reward(inner), expected, atol=1e-12)
 
 
+def test_a_single_states_reward_is_the_batch_lookups_to_the_bit():
+    rng = np.random.default_rng(4)
+    values = rng.random(WALLED.shape)
+    values[0, :] = -0.0  # signed zeros along an edge, as a rescaled map's minimum can be
+    edges = [WALLED.x_centers[0], WALLED.x_centers[-1], WALLED.x_range[0], WALLED.x_range[1]]
+    states = np.concatenate([
+        rng.uniform(-0.35, 0.35, (2000, 2)),  # inside, beyond the centres and off the grid
+        np.stack(np.meshgrid(edges, [WALLED.y_centers[0], WALLED.y_centers[-1], 0.0]), axis=-1).reshape(-1, 2),
+        np.stack([WALLED.x_centers[:5], WALLED.y_centers[:5]], axis=1),  # exact cell centres
+    ])
+    batch = WALLED.interpolate(values, states)
+    one = np.array([WALLED.interpolate(values, s[None])[0] for s in states])
+    assert one.dtype == batch.dtype and one.tobytes() == batch.tobytes()  # signs of zeros too
+    assert WALLED.interpolate(values, states[0]).shape == ()
+
+
 def test_reward_lookup_beyond_the_last_centre_continues_the_edge():
     x, _ = np.meshgrid(WALLED.x_centers, WALLED.y_centers, indexing="ij")
     reward = RewardMap(WALLED, x, "bayes", uniform(WALLED), uniform(WALLED))

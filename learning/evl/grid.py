@@ -257,6 +257,8 @@ class StateGrid:
         states = np.asarray(states, dtype=float)
         lead = states.shape[:-1]
         flat = states.reshape(-1, 2)
+        if len(flat) == 1:  # a step's reward: one state, on Python floats
+            return np.array([self._interpolate_one(values, *flat[0].tolist())]).reshape(lead)
         hx, hy = self.cell_size
         nx, ny = self.shape
         u = np.clip((flat[:, 0] - self.x_range[0]) / hx - 0.5, 0.0, nx - 1)
@@ -272,3 +274,28 @@ class StateGrid:
             + tu * ((1 - tv) * values[i1, j0] + tv * values[i1, j1])
         )
         return out.reshape(lead)
+
+    def _interpolate_one(self, values: np.ndarray, x: float, y: float) -> float:
+        """:meth:`interpolate` of one state, operation for operation on floats (the same
+        IEEE operations; ``_clip`` keeps ``np.clip``'s choice, signed zeros included),
+        without the twenty array calls that cost a step's reward on 1-element arrays."""
+        hx, hy = self.cell_size
+        nx, ny = self.shape
+        u = _clip((x - self.x_range[0]) / hx - 0.5, 0.0, float(nx - 1))
+        v = _clip((y - self.y_range[0]) / hy - 0.5, 0.0, float(ny - 1))
+        i0 = min(int(u), max(nx - 2, 0))  # u >= 0: int() truncates as astype(intp) does
+        j0 = min(int(v), max(ny - 2, 0))
+        i1 = min(i0 + 1, nx - 1)
+        j1 = min(j0 + 1, ny - 1)
+        tu = u - i0
+        tv = v - j0
+        return (1 - tu) * ((1 - tv) * values[i0, j0] + tv * values[i0, j1]) + tu * (
+            (1 - tv) * values[i1, j0] + tv * values[i1, j1]
+        )
+
+
+def _clip(a: float, lo: float, hi: float) -> float:
+    """``np.clip`` of one float, as NumPy decides it: ``lo`` where ``a`` is below it, then
+    ``hi`` where that is above it (so -0.0 stays -0.0 at a bound of 0.0); NaN stays NaN."""
+    a = lo if a < lo else a
+    return hi if a > hi else a
