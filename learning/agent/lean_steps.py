@@ -8,13 +8,12 @@ fifteen ``nn.Module`` calls, a :class:`torch.distributions.Normal` and SB3's dis
 object; on this 64 x 64 network most of such a call is those layers, not arithmetic.
 
 :func:`lean_forward` makes one policy a :class:`LeanPolicy`, whose two methods run the
-same torch operations,
-in the same order, on the same tensors (``F.linear`` for ``nn.Linear``, ``torch.tanh``
-for ``nn.Tanh``, the Normal's sample and log-density as torch writes them, one draw of
-torch's generator per action as ``rsample`` makes it), so every action, value and
-log-probability is the same to the bit (``tests/test_lean_steps.py`` holds them to
-SB3's with ``torch.equal``). A policy of another shape (another features extractor or
-activation, state-dependent noise, squashed actions) stays SB3's.
+same torch operations in the same order on the same tensors (``F.linear`` for
+``nn.Linear``, ``torch.tanh`` for ``nn.Tanh``, the Normal's sample and log-density as torch
+writes them, one draw of torch's generator per action as ``rsample`` makes it), so every
+action, value and log-probability is the same to the bit (``tests/test_lean_steps.py``
+holds them to SB3's with ``torch.equal``). A policy of another shape (another features
+extractor or activation, state-dependent noise, squashed actions) stays SB3's.
 
 :func:`lean_vec_env` makes PPO's one-environment ``DummyVecEnv`` a :class:`LeanVecEnv`,
 which hands out each step's observation as ``ndarray.copy`` of its buffer instead of
