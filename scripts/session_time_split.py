@@ -25,7 +25,6 @@ from stable_baselines3 import PPO
 from stable_baselines3.common import buffers, on_policy_algorithm, policies
 
 from control import ik, subject
-from learning.agent.lean_steps import LeanPolicy
 from learning.evl import model as evl_model
 from learning.study import learner, session, session_folder
 from learning.study.config import SessionConfig
@@ -37,7 +36,7 @@ PARTS = (
     (task.BoardPhysics, "step", "physics (mj_step)"), (subject.SimulatedHuman, "act", "the subject"),
     (ik.GripIK, "step", "mink IK"), (dm_control.Environment, "step", "the environment's step (all of the above)"),
     (recording.EpisodeRecording, "on_step", "recording a step"), (recording.EpisodeRecording, "end", "writing a recording"),
-    (policies.ActorCriticPolicy, "forward", "policy, rollout step"), (LeanPolicy, "forward", "policy, rollout step"),
+    (policies.ActorCriticPolicy, "forward", "policy, rollout step"),
     (policies.BasePolicy, "predict", "policy, predict"), (buffers.RolloutBuffer, "add", "rollout buffer"),
     (PPO, "train", "PPO updates"), (on_policy_algorithm.OnPolicyAlgorithm, "collect_rollouts", "PPO rollouts (all)"),
     (evl_model.EvlModel, "update", "SMBI/EVL update"),

@@ -28,7 +28,6 @@ from stable_baselines3.common.logger import Logger
 from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
 
 from control.board import CONTROL_TIMESTEP
-from learning.agent.lean_steps import lean_forward, lean_vec_env
 from learning.errors import InvalidParameterError, UnknownNameError
 from twin.gym_env import OBS_KEYS
 from twin.inputs import check_input_file
@@ -161,12 +160,10 @@ def make_ppo(env: gym.Env, config: PPOConfig = PPOConfig(), seed: int | None = N
 
 def _quiet(model: PPO) -> PPO:
     """Gives ``model`` a logger with no output (SB3's default makes an empty folder in the
-    temporary directory at every ``learn`` call, thousands of them over a study), the
-    per-step shortcuts of :func:`_lean_policy` and a lean vector environment
-    (:func:`learning.agent.lean_steps.lean_vec_env`)."""
+    temporary directory at every ``learn`` call, thousands of them over a study) and the
+    per-step shortcuts of :func:`_lean_policy`."""
     model.set_logger(Logger(folder=None, output_formats=[]))
     _lean_policy(model.policy)
-    lean_vec_env(model.env)
     return model
 
 
@@ -178,13 +175,11 @@ def _lean_policy(policy: torch.nn.Module) -> None:
     other mode. torch checks the arguments of the action's Normal distribution (finite
     mean, positive spread, a sample in its support) on every step, about a tenth of the
     forward pass; a policy that diverged to NaN is still stopped, by the task's check of
-    every action (twin.task.check_action). The forward passes themselves:
-    :func:`learning.agent.lean_steps.lean_forward`. docs/speed.md has the profiles.
+    every action (twin.task.check_action). docs/speed.md has the profile.
     """
     torch.distributions.Distribution.set_default_validate_args(False)
     if not isinstance(policy.set_training_mode, functools.partial):
         policy.set_training_mode = functools.partial(_set_training_mode_if_changed, policy.set_training_mode, policy)
-    lean_forward(policy, BoardState)
 
 
 def _set_training_mode_if_changed(set_training_mode, policy: torch.nn.Module, mode: bool) -> None:
