@@ -80,7 +80,7 @@ def pushing_person_p95(arbitration: bool, seconds: float = PUSH_RUN_SECONDS) -> 
     from control.board import CONTROL_TIMESTEP
     from control.teleop.udp import UdpHuman
     from twin.bench.teleop import send_commands
-    from twin.teleop.realtime import episode_steps, run_teleop
+    from twin.realtime.teleop import episode_steps, run_teleop
 
     human = UdpHuman(0, host="127.0.0.1")
     stop = threading.Event()

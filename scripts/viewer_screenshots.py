@@ -77,7 +77,7 @@ def shows(browser: tb.HeadlessChromium, words: str) -> None:
 def participant(out: pathlib.Path) -> None:
     """The participant's page: the ready screen (the reset scene, the prompt), then an
     episode running with its countdown and the note of a lost input."""
-    from twin.teleop.episode_status import EpisodeStatus
+    from twin.realtime.episode_status import EpisodeStatus
 
     human = tb.TiltingHuman()
     human.pitch_rate = 0.5

@@ -128,7 +128,7 @@ def test_done_on_the_arm_ends_the_episode_and_training_and_its_recording_says_st
     from learning.study.arm_session import live_on_arm
     from learning.study.live import LiveSession
     from learning.study.session import SessionConfig
-    from twin.teleop.episode_status import StatusScreen
+    from twin.realtime.episode_status import StatusScreen
 
     args = build_parser().parse_args(
         ["train", "--backend", "can", "--can-interface", "virtual", "--can-channel", "done", "--emulate-arm",

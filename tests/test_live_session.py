@@ -33,7 +33,7 @@ from test_bad_input_cli import assert_one_error_line, twin_cli
 from test_teleop import Sender
 from twin.humans import make_subject
 from twin.recording import read_episode
-from twin.teleop.episode_status import StatusScreen
+from twin.realtime.episode_status import StatusScreen
 
 ROOT = Path(__file__).resolve().parents[1]
 

@@ -21,7 +21,7 @@ from learning.study.session import SessionConfig
 from test_live_session import Page, keyboard_session
 from test_teleop import Sender, wait_until
 from twin.recording import read_episode
-from twin.teleop.episode_status import RERECORD_KEYS, StatusScreen
+from twin.realtime.episode_status import RERECORD_KEYS, StatusScreen
 
 VALIDATION_PROMPT = "validation episode: press SPACE"
 

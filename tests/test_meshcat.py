@@ -735,7 +735,7 @@ def test_the_ready_screen_shows_the_reset_scene_before_the_first_step():
 
 
 def test_the_page_gives_the_countdown_the_prompt_and_a_note_lines_of_their_own():
-    from twin.teleop.episode_status import DONE_KEYS, KEEP_KEYS, READY_KEYS, RERECORD_KEYS, EpisodeStatus
+    from twin.realtime.episode_status import DONE_KEYS, KEEP_KEYS, READY_KEYS, RERECORD_KEYS, EpisodeStatus
     from twin.viewer.page_status import page_lines
 
     assert page_lines(EpisodeStatus("episode", 2, 3, seconds_left=7.2).text()) == ["episode 2 of 3", "7 s left", DONE_KEYS, RERECORD_KEYS]

@@ -442,7 +442,7 @@ def readable_lines(browser: HeadlessChromium) -> list[str]:
 
 @pytest.mark.timeout(240)
 def test_a_participant_reads_what_to_press_the_countdown_and_the_pause_in_large_type_inside_the_page(tmp_path):
-    from twin.teleop.episode_status import DONE_KEYS, READY_KEYS, RERECORD_KEYS, EpisodeStatus
+    from twin.realtime.episode_status import DONE_KEYS, READY_KEYS, RERECORD_KEYS, EpisodeStatus
     from twin.viewer import board_viewer
     from twin.viewer.page_status import PAUSED_WORDS
 

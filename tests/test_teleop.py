@@ -31,7 +31,7 @@ from control.teleop.udp import UdpHuman
 from twin.errors import AssetError, UnknownNameError
 from twin.policies import level_command, make_policy
 from twin.recording import read_episode
-from twin.teleop.realtime import StatusLine, run_teleop
+from twin.realtime.teleop import StatusLine, run_teleop
 
 ROOT = Path(__file__).resolve().parents[1]
 

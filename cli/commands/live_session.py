@@ -145,8 +145,8 @@ def run_live(
     only, its commands are sent nowhere.
     """
     from learning.study.live import LiveSession
-    from twin.teleop.episode_status import StatusScreen
-    from twin.teleop.realtime import stop_on_signals
+    from twin.realtime.episode_status import StatusScreen
+    from twin.realtime.teleop import stop_on_signals
 
     # The input first: a port in use ends the run before the arm is enabled.
     with opened_input(args.human, args.gamepad_map) as (human, keys), live_place(args, config, hardware) as place:

@@ -89,8 +89,8 @@ def _run_parts(args: argparse.Namespace, config, out: Path, name: str, number: i
     from learning.study.folder import finished_session
     from learning.study.live import LiveOptions, LiveSession
     from learning.study.participants import method_order, open_study, register_participant, write_study_results
-    from twin.teleop.episode_status import StatusScreen
-    from twin.teleop.realtime import stop_on_signals
+    from twin.realtime.episode_status import StatusScreen
+    from twin.realtime.teleop import stop_on_signals
 
     order = method_order(number, config.methods)
     screen = StatusScreen(sys.stdout)

@@ -64,7 +64,7 @@ def main(args: argparse.Namespace) -> int:
     from control.teleop.keyboard import HELP
     from twin.policies import make_policy
     from twin.recording import open_recording_folder
-    from twin.teleop.realtime import episode_steps, run_teleop
+    from twin.realtime.teleop import episode_steps, run_teleop
 
     check_gamepad_map(args, args.input)
     policy = make_policy(args.robot, args.seed)

@@ -68,7 +68,7 @@ from robots.errors import ProjectError
 from robots.pacing import Clock, Pacer, WallClock
 from twin.gym_env import BoardEnv
 from twin.recording import Episode, read_episode
-from twin.teleop.episode_status import RERECORD_KEY, EpisodeStatus, StatusScreen
+from twin.realtime.episode_status import RERECORD_KEY, EpisodeStatus, StatusScreen
 
 # Episodes in a row kept out of learning for lost input before the session pauses: a
 # sender that keeps failing would otherwise pile up recordings and never reach the end.

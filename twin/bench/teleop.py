@@ -1,6 +1,6 @@
 """Speed figure of teleoperation: ``teleop_latency_p50_ms`` and ``teleop_latency_p99_ms``.
 
-The real loop (:func:`twin.teleop.realtime.run_teleop`, 20 Hz wall clock, level-holding robot)
+The real loop (:func:`twin.realtime.teleop.run_teleop`, 20 Hz wall clock, level-holding robot)
 runs for a few seconds with a UDP input on loopback, fed by a sender thread. The latency
 is from a datagram's arrival to its command's use in a control step (see
 :mod:`control.teleop.live`), so it includes the wait for the next tick. The sender runs
@@ -21,7 +21,7 @@ from control.teleop.protocol import encode_command
 from control.teleop.udp import UdpHuman
 from twin.policies import level_command
 from twin.task import CONTROL_TIMESTEP
-from twin.teleop.realtime import episode_steps, run_teleop
+from twin.realtime.teleop import episode_steps, run_teleop
 
 
 def slow_sine(t: float) -> tuple[float, float]:

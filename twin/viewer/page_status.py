@@ -4,7 +4,7 @@ A person at the board must read what to press and that their input was lost, fro
 Text drawn on a panel in the 3-D scene shrinks with the window and is cut off at its
 ends, so the status is a block of HTML over the canvas (twin/viewer/server.py draws it):
 large type that wraps inside the page, one line per part. The terminal's one line
-(:mod:`twin.teleop.episode_status`) becomes the page's lines here::
+(:mod:`twin.realtime.episode_status`) becomes the page's lines here::
 
     episode 2 of 3 |    7 s left | G (or the gamepad's A) when ...
     ->  episode 2 of 3 / 7 s left / G (or the gamepad's A) when ...
