@@ -3,6 +3,8 @@ an authority that rises with the learner's confidence and drops while the partne
 
 from __future__ import annotations
 
+import dataclasses
+import json
 from pathlib import Path
 
 import gymnasium as gym
@@ -136,3 +138,26 @@ def _played(learner: Learner, folder: Path):
 def test_arbitration_refuses_an_environment_whose_grip_the_twin_does_not_measure():
     with pytest.raises(InvalidParameterError, match="measures none"):
         ArbitratedEnv(gym.make("CartPole-v1"))
+
+
+def test_session_json_says_the_confidence_each_episode_was_played_with(tmp_path):
+    from learning.study.session import run_session
+
+    config = SessionConfig("open", "bayes", 0, iterations=2, steps=40, validation_steps=40, arbitration="confidence")
+    run_session(config, tmp_path / "on")
+    record = json.loads((tmp_path / "on" / "session.json").read_text())
+    confidences = [row["confidence"] for row in record["iterations"]]
+    assert confidences[0] == 0.0, "before any episode the robot follows"
+    assert all(0.0 <= c <= 1.0 for c in confidences)
+    assert record["validation"]["confidence"] == pytest.approx(goal_confidence_of(tmp_path / "on", len(confidences)))
+    run_session(dataclasses.replace(config, arbitration="off"), tmp_path / "off")
+    off = json.loads((tmp_path / "off" / "session.json").read_text())
+    assert all("confidence" not in row for row in (*off["iterations"], off["validation"]))
+
+
+def goal_confidence_of(session, episodes: int) -> float:
+    """The confidence of the session's last reward map, recomputed from its saved posterior."""
+    with np.load(session / "reward_maps" / f"map_{episodes:04d}.npz") as saved:
+        grid = StateGrid(tuple(map(float, saved["x_range"])), tuple(map(float, saved["y_range"])), tuple(map(int, saved["prior"].shape)))
+        prior = distribution_spread(grid, saved["prior"])
+        return max(0.0, 1.0 - distribution_spread(grid, saved["posterior"]) / prior)

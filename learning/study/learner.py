@@ -167,6 +167,12 @@ class Learner:
         """The latest map as saved: the EVL model's, or for ``fixed`` the start's."""
         return GridMap.of(self.evl.reward) if self.evl is not None else self.start_map
 
+    @property
+    def confidence(self) -> float | None:
+        """The confidence [0, 1] the robot's authority starts from (arbitration), or None
+        when the robot always leads."""
+        return None if self.arbiter is None else self.arbiter.confidence
+
     def learn_from(self, episode: Episode) -> RewardMap | None:
         """Lines 5-9 (``evl``, ``bayes``): the EVL model learns from the episode's ball
         trajectory; the reward and the policy's goal become the new map's. Returns the new

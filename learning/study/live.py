@@ -448,7 +448,7 @@ class LiveSession:
     def _discard(self, episode: Episode, live: dict[str, Any], kind: str, why: str) -> None:
         """Keeps an episode out of learning: its row under ``discarded`` (``kind`` and the
         sentence ``why``), its recording stays."""
-        self.progress["discarded"].append({**episode_row(episode, self.partner, self.learner.goal), **live, "discarded": kind, "why": why})
+        self.progress["discarded"].append({**episode_row(episode, self.partner, self.learner.goal, self.learner.confidence), **live, "discarded": kind, "why": why})
         self.save_progress()
 
     def _lost_why(self, live: dict[str, Any]) -> str:
@@ -517,7 +517,7 @@ class LiveSession:
             watch = EpisodeWatch(self, "validation", 0, c.validation_steps)
             observers = (*self._viewers(), *self._observers(watch))
             episode = validation_episode(self.learner, env, self.folder, self.meta, observers, self.viewer)
-            row = {**episode_row(episode, partner, self.learner.goal), **self._figures(watch)}
+            row = {**episode_row(episode, partner, self.learner.goal, self.learner.confidence), **self._figures(watch)}
             if partner.quit:
                 self._set_aside(episode.path, row, "paused", "paused during the validation")
                 return False

@@ -192,9 +192,13 @@ class SessionResult:
         }
 
 
-def episode_row(episode: Episode, human: Human, policy_goal: np.ndarray | None = None) -> dict[str, Any]:
+def episode_row(
+    episode: Episode, human: Human, policy_goal: np.ndarray | None = None, confidence: float | None = None
+) -> dict[str, Any]:
     """An episode's row of ``session.json``: its metrics (Eq. 11-16, the fall rule), its
-    end, the partner's intended goal and (given) where the policy held the ball in it."""
+    end, the partner's intended goal and (given) where the policy held the ball in it and
+    the learner's confidence [0, 1] it was played with (the robot's authority before a
+    push, with arbitration)."""
     goal = human.intended_goal
     unseen = ball_unseen(episode)
     row = {
@@ -210,6 +214,8 @@ def episode_row(episode: Episode, human: Human, policy_goal: np.ndarray | None =
     }
     if policy_goal is not None:
         row["policy_goal"] = np.asarray(policy_goal).tolist()
+    if confidence is not None:
+        row["confidence"] = float(confidence)
     return row
 
 
@@ -243,7 +249,7 @@ def learn_episode(
     Raises:
         BallUnseenError: The camera saw the ball in none of the last episodes.
     """
-    row = episode_row(episode, human, learner.goal)
+    row = episode_row(episode, human, learner.goal, learner.confidence)
     rows.append(row)
     check_ball_seen(rows)
     new = learner.learn_from(episode)
@@ -410,7 +416,7 @@ class Session:
             )
         observers = (self.viewer,) if self.viewer is not None else ()
         episode = validation_episode(self.learner, env, self.folder, self.meta, observers, self.viewer)
-        self.validation.update(episode_row(episode, self.human))
+        self.validation.update(episode_row(episode, self.human, confidence=self.learner.confidence))
         if self.on_episode is not None:
             self.on_episode(self.validation)
         return self.validation
