@@ -1,0 +1,94 @@
+"""The endpoints of the arbitration study's declaration (docs/experiment.md), per board and
+method, and the paired contrasts of its decision rules.
+
+    python scripts/arbitration_endpoints.py CONFIDENCE_SWEEP OFF_SWEEP 0 1 2 3 4 5
+
+CONFIDENCE_SWEEP/seed_S/results.json: evl and bayes with --arbitration confidence, fixed and
+oracle (a sweep still running: its finished session folders); OFF_SWEEP/seed_S/results.json:
+evl, bayes and fixed without arbitration. Goal errors in cm; a fallen episode has none.
+"""
+import json, sys, math
+import numpy as np
+from scipy.stats import binomtest
+
+conf_dir, off_dir, seeds = sys.argv[1], sys.argv[2], [int(s) for s in sys.argv[3:]]
+
+def sessions(path):
+    import glob, os
+    if os.path.exists(path):
+        rows = json.load(open(path))["sessions"]
+    else:
+        rows = [json.load(open(p)) for p in sorted(glob.glob(os.path.dirname(path) + "/sessions/*/*/subject_??/session.json"))]
+    out = {}
+    for s in rows:
+        c = s["config"]
+        out[(c["board"], c["method"], c["subject"])] = s
+    return out
+
+def err(ep):
+    if ep is None or ep.get("fell") or ep.get("mu_x") is None:
+        return None
+    return math.hypot(ep["mu_x"] - ep["intended_goal"][0], ep["mu_y"] - ep["intended_goal"][1])
+
+def last_training(s):
+    its = [i for i in s["iterations"]]
+    return its[-1] if its else None
+
+def summary(rows):
+    a = np.array([r for r in rows if r is not None], float)
+    return f"median {np.median(a)*100:.1f} cm, mean {a.mean()*100:.1f} cm (n={a.size}, fell {sum(r is None for r in rows)})" if a.size else "none"
+
+C, O = {}, {}
+for s in seeds:
+    C[s] = sessions(f"{conf_dir}/seed_{s}/results.json")
+    O[s] = sessions(f"{off_dir}/seed_{s}/results.json")
+
+for board in ("walled", "open"):
+    print(f"\n## {board} (seeds {seeds})")
+    u_fixed = [C[s][k]["validation"].get("U") for s in seeds for k in C[s] if k[0] == board and k[1] == "fixed"]
+    u_oracle = [C[s][k]["validation"].get("U") for s in seeds for k in C[s] if k[0] == board and k[1] == "oracle"]
+    uf = np.mean([u for u in u_fixed if u is not None]); uo = np.mean([u for u in u_oracle if u is not None])
+    print(f"U fixed mean {uf:.2f} (fell {sum(u is None for u in u_fixed)}), U oracle mean {uo:.2f} (fell {sum(u is None for u in u_oracle)})")
+    for label, R, methods in (("confidence", C, ("evl", "bayes", "fixed", "oracle")), ("off (2026-12-22)", O, ("evl", "bayes", "fixed"))):
+        for m in methods:
+            keys = [(s, k) for s in seeds for k in R[s] if k[0] == board and k[1] == m]
+            ve = [err(R[s][k]["validation"]) for s, k in keys]
+            lt = [last_training(R[s][k]) for s, k in keys]
+            le = [err(e) for e in lt]
+            within = sum(1 for e in le if e is not None and e <= 0.05)
+            u_last = [e.get("U") if e else None for e in lt]
+            uv = [R[s][k]["validation"].get("U") for s, k in keys]
+            gap = (uf - np.mean([uf if u is None else u for u in uv])) / (uf - uo) if uf > uo else float("nan")
+            lengths = [len(R[s][k]["iterations"]) for s, k in keys]
+            short = sum(1 for n in lengths if n <= 3)
+            fell = sum(bool(e.get("fell")) for s, k in keys for e in R[s][k]["iterations"]) + sum(bool(R[s][k]["validation"].get("fell")) for s, k in keys)
+            ul = np.array([u for u in u_last if u is not None], float)
+            print(f"- {label:17s} {m:6s}: validation goal error {summary(ve)}; last training within 5 cm {within}/{len(keys)}; "
+                  f"U_last mean {ul.mean() if ul.size else float('nan'):.2f}; gap closed {gap*100:.0f} %; falls {fell}; "
+                  f"episodes mean {np.mean(lengths):.1f}, sessions of <= 3 episodes {short}")
+    for m in ("evl", "bayes"):
+        d = []
+        for s in seeds:
+            for k in C[s]:
+                if k[0] == board and k[1] == m and k in O[s]:
+                    a, b = err(C[s][k]["validation"]), err(O[s][k]["validation"])
+                    if a is not None and b is not None:
+                        d.append(a - b)
+        d = np.array(d)
+        if d.size:
+            se = d.std(ddof=1) / math.sqrt(d.size)
+            neg = int((d < 0).sum()); nz = int((d != 0).sum())
+            p = binomtest(neg, nz).pvalue if nz else float("nan")
+            print(f"  paired (confidence - off) {m} validation goal error: mean {d.mean()*100:+.2f} cm, SE {se*100:.2f} cm, {neg}/{nz} lower, sign test p {p:.3g} (n={d.size})")
+    d = []
+    for s in seeds:
+        for k in C[s]:
+            if k[0] == board and k[1] == "evl":
+                kb = (board, "bayes", k[2])
+                a, b = err(C[s][k]["validation"]), err(C[s][kb]["validation"])
+                if a is not None and b is not None:
+                    d.append(a - b)
+    d = np.array(d)
+    if d.size > 1:
+        se = d.std(ddof=1) / math.sqrt(d.size); neg = int((d < 0).sum()); nz = int((d != 0).sum())
+        print(f"  paired (evl - bayes) with confidence, validation goal error: mean {d.mean()*100:+.2f} cm, SE {se*100:.2f}, {neg}/{nz} lower, p {binomtest(neg, nz).pvalue if nz else float('nan'):.3g}")
