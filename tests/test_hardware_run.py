@@ -107,12 +107,15 @@ def test_incomplete_hardware_arguments_end_with_one_clear_line(extra, message, c
 
 
 @pytest.mark.slow
-@pytest.mark.timeout(240)
-def test_twin_run_against_twin_emulate_arm_in_another_process_completes_an_episode(tmp_path):
+def _run_beside_emulate_arm(tmp_path: Path, *emulator_options: str) -> tuple[subprocess.CompletedProcess, bool, int, str]:
+    """``twin run --backend can`` of 60 steps against ``twin emulate-arm --world walled`` in
+    another process; returns the run, whether the emulator still ran when the run ended, and
+    the emulator's exit code and stderr after Ctrl-C."""
     channel = free_udp_channel()
     can = ["--can-interface", "udp_multicast", "--can-channel", channel]
     emulator = subprocess.Popen(
-        [sys.executable, "-m", "cli.main", "emulate-arm", *can, "--world", "walled", "--human", "sine", "--duration", "200"],
+        [sys.executable, "-m", "cli.main", "emulate-arm", *can, "--world", "walled", "--human", "sine",
+         "--duration", "200", *emulator_options],
         stderr=subprocess.PIPE, text=True,
     )
     try:
@@ -121,16 +124,28 @@ def test_twin_run_against_twin_emulate_arm_in_another_process_completes_an_episo
              "--board", "walled", "--steps", "60", "--record", str(tmp_path)],
             capture_output=True, text=True, timeout=200,
         )
-        assert emulator.poll() is None, "the emulator process ended early"
+        still_running = emulator.poll() is None
     finally:
         emulator.send_signal(signal.SIGINT)
         emulator_err = emulator.communicate(timeout=20)[1]
+    return run, still_running, emulator.returncode, emulator_err
+
+
+def _commands_taken(emulator_err: str) -> int:
+    """The position commands the emulator's summary line counts."""
+    return int(emulator_err.strip().splitlines()[-1].split(" cycles, ")[1].split()[0])
+
+
+@pytest.mark.timeout(240)
+def test_twin_run_against_twin_emulate_arm_in_another_process_completes_an_episode(tmp_path):
+    run, still_running, emulator_code, emulator_err = _run_beside_emulate_arm(tmp_path)
+    assert still_running, "the emulator process ended early"
     assert run.returncode == 0, run.stderr[-2000:]
     line = run.stdout.strip().splitlines()[-1]
     assert "60 steps" in line and "twin-vs-measured gap" in line and "CAN feedback gap p99" in line
     assert "tracking error median" in line, "the run knows the emulator's ball (ground truth)"
-    assert emulator.returncode == 0, emulator_err
-    commands = int(emulator_err.strip().splitlines()[-1].split(" cycles, ")[1].split()[0])
+    assert emulator_code == 0, emulator_err
+    commands = _commands_taken(emulator_err)
     assert commands >= 6 * 55, emulator_err  # every step's six position commands crossed over
     episode = read_episode(tmp_path / "episode_0000.npz")
     assert episode.meta["steps_run"] == 60 and (episode["ball_seen"] > 0).sum() >= 3
@@ -291,26 +306,11 @@ def test_emulate_arm_on_a_channel_where_another_arm_answers_is_refused_before_an
 @pytest.mark.slow
 @pytest.mark.timeout(240)
 def test_twin_run_against_twin_emulate_arm_with_every_frame_200_ms_late_stops_in_one_line(tmp_path):
-    channel = free_udp_channel()
-    can = ["--can-interface", "udp_multicast", "--can-channel", channel]
-    emulator = subprocess.Popen(
-        [sys.executable, "-m", "cli.main", "emulate-arm", *can, "--world", "walled", "--human", "sine",
-         "--duration", "200", "--fault", "delay=0.2"],
-        stderr=subprocess.PIPE, text=True,
-    )
-    try:
-        run = subprocess.run(
-            [sys.executable, "-m", "cli.main", "run", "--backend", "can", *can, "--camera", "sim",
-             "--board", "walled", "--steps", "60", "--record", str(tmp_path)],
-            capture_output=True, text=True, timeout=200,
-        )
-    finally:
-        emulator.send_signal(signal.SIGINT)
-        emulator_err = emulator.communicate(timeout=20)[1]
+    run, _, _, emulator_err = _run_beside_emulate_arm(tmp_path, "--fault", "delay=0.2")
     err = run.stderr.strip().splitlines()
     assert run.returncode == 2 and len(err) == 1, run.stderr[-2000:]
     assert err[0].startswith("twin run: error: ") and "ms late or later" in err[0], err[0]
-    commands = int(emulator_err.strip().splitlines()[-1].split(" cycles, ")[1].split()[0])
+    commands = _commands_taken(emulator_err)
     assert commands == 0, "no target reached the arm over a link 200 ms late"
 
 
