@@ -5,9 +5,13 @@ World Haptics 2009) with its authority ``a`` in [0, 1]. The leader is the learne
 the follower is an admittance to the board's internal torque, the torque of the robot's
 grip on the board that the physics (or a wrist sensor) measures: it turns the robot's
 edge the way the partner pushes it, so a push becomes the board's motion (and so the
-ball's, the learner's evidence) instead of squeeze. While the partner keeps pushing
-against the robot the authority drops (Li, Tee et al., T-RO 2015: sustained force, the
-robot yields), whatever the learner's confidence.
+ball's, the learner's evidence) instead of squeeze. While the partner pushes against the
+robot the authority drops (Li, Tee et al., T-RO 2015: the robot yields to the human's
+force), whatever the learner's confidence: at once when the push comes, because a rigid
+edge that holds for even a few control steps against a person turning the board builds a
+disagreement the rate-limited follower then needs a second to undo (hundreds of newtons of
+squeeze meanwhile), and back over a time constant once it ends, so the robot takes the
+lead again gently.
 
 All commands are (roll, pitch) rate commands in [-1, 1], as :class:`twin.task.BoardTask`
 takes them; torques are in the board frame [Nm], roll about its x axis, pitch about y.
@@ -32,8 +36,8 @@ class ArbitrationParameters:
             rate is 1 degree a control step, so 5 Nm keeps the loop's gain below 1 (stable).
         deadband: Grip torque [Nm] the follower ignores: the board's weight shared between
             the grips reads up to 0.8 Nm with both holders level.
-        push_time_constant: [s] of the low-pass filter over the torque's magnitude, so a
-            push must be sustained, not a bump of the ball, to take authority.
+        push_time_constant: [s] over which a push's hold on the authority fades once the
+            torque falls (the push itself takes hold at once).
         push_onset: Filtered torque [Nm] at which a push starts to take authority.
         push_full: Filtered torque [Nm] at which the robot has none left.
     """
@@ -85,15 +89,16 @@ def follower_command(torque_board_grip: np.ndarray, parameters: ArbitrationParam
 
 
 def filtered_push(previous: float, torque_board_grip: np.ndarray, dt: float, parameters: ArbitrationParameters) -> float:
-    """One step [s] of the first-order low-pass over the grip torque's magnitude [Nm]."""
+    """One step [s] of the push's filter over the grip torque's magnitude [Nm]: it rises at
+    once with the torque and falls by a first-order low-pass (``push_time_constant``)."""
     magnitude = float(np.linalg.norm(np.asarray(torque_board_grip, dtype=float)[:2]))
     keep = float(np.exp(-dt / parameters.push_time_constant))
-    return keep * previous + (1.0 - keep) * magnitude
+    return max(magnitude, keep * previous + (1.0 - keep) * magnitude)
 
 
 def authority(confidence: float, push: float, parameters: ArbitrationParameters) -> float:
     """The robot's authority in [0, 1]: its ``confidence`` in [0, 1] less the share a
-    sustained ``push`` (:func:`filtered_push`, [Nm]) takes, from none at ``push_onset``
+    ``push`` (:func:`filtered_push`, [Nm]) takes, from none at ``push_onset``
     to all at ``push_full``.
 
     Raises:

@@ -40,10 +40,10 @@ def session_goals(session: Session) -> np.ndarray:
 
 @pytest.mark.xfail(
     strict=True,
-    reason="measured no: with arbitration on the goal moved 2.55, 1.47, 1.47, 0.73, 0.73 cm in 5 "
-    "episodes of 20 s (open board, 1.4 cm a mean; arbitration off: 0.52, 1.64, 1.47, 0, 0); the map's "
-    "cells are 0.73 cm, so one cell's move a episode already fails, and with an unsure robot "
-    "following a partner who only follows nobody holds the ball",
+    reason="measured no: with arbitration on the goal moved 2.55, 0.73, 0.73, 0, 0 cm in 5 "
+    "episodes of 20 s (open board, 0.8 cm a mean; arbitration off: 0.52, 1.64, 1.47, 0, 0); the map's "
+    "cells are 0.73 cm, so one cell's move a episode already fails, and in the first episode the "
+    "robot follows a partner who only follows, so nobody holds the ball",
 )
 def test_with_a_passive_partner_the_learners_goal_drifts_less_than_half_a_centimetre_an_episode(tmp_path):
     config = SessionConfig("open", "evl", 0, iterations=5, steps=400, arbitration="confidence")

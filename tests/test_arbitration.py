@@ -12,14 +12,15 @@ import numpy as np
 import pytest
 
 import twin
+from control.board import CONTROL_TIMESTEP
 from control.arbitration import ArbitrationParameters, authority, blend, filtered_push, follower_command
 from control.errors import ParameterError
 from control.human import Human, LevelHuman
 from learning.agent.arbitrated_env import ArbitratedEnv
-from learning.agent.authority import distribution_spread, goal_confidence
+from learning.agent.authority import goal_confidence
 from learning.errors import InvalidParameterError, UnknownNameError
 from learning.evl.grid import StateGrid
-from learning.evl.reward import RewardMap
+from learning.evl.smbi import Smbi
 from learning.study.config import SessionConfig
 from learning.study.learner import Learner
 from learning.study.session import EpisodeLog, play_episode
@@ -61,15 +62,17 @@ def test_the_follower_turns_the_way_the_partner_pushes_and_ignores_the_boards_we
     np.testing.assert_array_equal(follower_command(np.array([-100.0, 100.0, 0.0]), PARAMETERS), [1.0, -1.0])
 
 
-def test_a_sustained_push_takes_the_robots_authority_and_a_bump_does_not():
-    push = 0.0
-    for _ in range(3):  # 0.15 s of a strong bump
-        push = filtered_push(push, np.array([20.0, 0.0, 0.0]), 0.05, PARAMETERS)
-    assert authority(1.0, push, PARAMETERS) > 0.8
-    for _ in range(100):  # 5 s of the same push
-        push = filtered_push(push, np.array([20.0, 0.0, 0.0]), 0.05, PARAMETERS)
-    assert authority(1.0, push, PARAMETERS) == 0.0
-    assert authority(0.6, 0.0, PARAMETERS) == pytest.approx(0.6)
+def test_a_push_takes_the_robots_authority_at_once_and_gives_it_back_over_the_release_time():
+    push = filtered_push(0.0, np.array([20.0, 0.0, 0.0]), 0.05, PARAMETERS)
+    assert authority(1.0, push, PARAMETERS) == 0.0, "the first step of a push"
+    for _ in range(10):  # 0.5 s after the push ended
+        push = filtered_push(push, np.zeros(3), 0.05, PARAMETERS)
+    assert 0.0 <= authority(1.0, push, PARAMETERS) < 0.5
+    for _ in range(90):  # 5 s after it
+        push = filtered_push(push, np.zeros(3), 0.05, PARAMETERS)
+    assert authority(1.0, push, PARAMETERS) == 1.0
+    weight = filtered_push(0.0, np.array([0.8, 0.5, 0.0]), 0.05, PARAMETERS)
+    assert authority(0.6, weight, PARAMETERS) == pytest.approx(0.6), "the board's weight is no push"
 
 
 def test_parameters_out_of_range_are_refused_naming_the_parameter():
@@ -95,19 +98,46 @@ def test_a_partner_pushing_a_following_robot_turns_the_board_instead_of_squeezin
     assert following.unwrapped.physics.board_angles()[0] > 0.1  # [rad] the push's roll went through
 
 
-def a_map(grid: StateGrid, posterior: np.ndarray) -> RewardMap:
-    uniform = np.full(grid.shape, 1.0 / grid.shape[0] / grid.shape[1])
-    return RewardMap(grid, np.log(posterior), "bayes", uniform, posterior / posterior.sum(), {}, 1)
+def test_a_sure_robot_yields_at_once_to_a_person_turning_the_board_against_it():
+    from learning.grip_bench import push_profile, robot_policy
+
+    class ProfilePusher(Human):
+        """The grip bench's documented push, one command a control step."""
+
+        def reset(self, random) -> None:
+            self.k = 0
+
+        def act(self, observation) -> np.ndarray:
+            self.k += 1
+            return np.array(push_profile((self.k - 1) * CONTROL_TIMESTEP))
+
+    env = twin.load("open", seed=0, human=ProfilePusher(), steps=160)
+    sure = robot_policy(env, arbitration=True)  # confidence 1
+    timestep, forces = env.reset(), []
+    while not timestep.last():
+        timestep = env.step(sure(timestep.observation))
+        forces.append(np.linalg.norm(env.physics.grip_force()))
+    assert np.percentile(forces, 95) < 30.0  # [N]; a stiff holder squeezes to some 300
 
 
-def test_the_confidence_is_none_on_the_prior_and_rises_as_the_posterior_narrows():
-    grid = StateGrid.from_extent([[-0.2, 0.2], [-0.2, 0.2]], (32, 32))
-    xx, yy = np.meshgrid(grid.x_centers, grid.y_centers, indexing="ij")
-    wide, narrow = (np.exp(-(xx**2 + yy**2) / (2 * s**2)) for s in (0.08, 0.02))
-    uniform = np.ones(grid.shape)
-    assert goal_confidence(a_map(grid, uniform)) == pytest.approx(0.0)
-    assert 0.0 < goal_confidence(a_map(grid, wide)) < goal_confidence(a_map(grid, narrow)) < 1.0
-    assert distribution_spread(grid, narrow) == pytest.approx(0.02 * np.sqrt(2), rel=0.05)
+def test_the_confidence_is_none_on_the_prior_and_rises_as_the_ball_dwells_where_the_posterior_peaks():
+    smbi = Smbi(StateGrid.from_extent([[-0.2, 0.2], [-0.2, 0.2]], (64, 64)))
+    rng = np.random.default_rng(0)
+
+    def after(seconds: float, spread: float) -> float:  # [s] of a ball about (5, -3) cm [m]
+        ball = rng.normal([0.05, -0.03], spread, size=(int(seconds / 0.05), 2))
+        return goal_confidence(smbi, smbi.posterior(ball, 0.05))
+
+    assert goal_confidence(smbi, smbi.prior()) == pytest.approx(0.0, abs=1e-9)
+    assert 0.0 < after(5.0, 0.01) < after(40.0, 0.01) < 1.0
+    assert after(40.0, 0.15) < after(40.0, 0.01), "a wandering ball says less than a still one"
+
+
+def test_the_posterior_variance_is_the_priors_before_any_event_and_a_cell_off_the_grid_is_refused():
+    smbi = Smbi(StateGrid.from_extent([[-0.2, 0.2], [-0.2, 0.2]], (16, 16)), variance=2.0)
+    assert smbi.variance(smbi.prior(), (3, 4)) == pytest.approx(2.0, rel=1e-6)
+    with pytest.raises(InvalidParameterError, match=r"\(16, 16\)"):
+        smbi.variance(smbi.prior(), (16, 0))
 
 
 def test_arbitration_is_off_unless_asked_and_only_the_learners_get_it():
@@ -125,7 +155,7 @@ def test_a_learners_authority_is_its_posteriors_confidence_after_an_episode(tmp_
     assert learner.arbiter.confidence == 0.0
     episode = _played(learner, tmp_path)
     learner.learn_from(episode)
-    assert learner.arbiter.confidence == pytest.approx(goal_confidence(learner.evl.reward))
+    assert learner.arbiter.confidence == pytest.approx(goal_confidence(learner.evl.smbi, learner.evl.posterior))
     assert learner.arbiter.confidence > 0.0
 
 
@@ -149,15 +179,19 @@ def test_session_json_says_the_confidence_each_episode_was_played_with(tmp_path)
     confidences = [row["confidence"] for row in record["iterations"]]
     assert confidences[0] == 0.0, "before any episode the robot follows"
     assert all(0.0 <= c <= 1.0 for c in confidences)
-    assert record["validation"]["confidence"] == pytest.approx(goal_confidence_of(tmp_path / "on", len(confidences)))
+    assert record["validation"]["confidence"] == pytest.approx(goal_confidence_of(config, tmp_path / "on"))
     run_session(dataclasses.replace(config, arbitration="off"), tmp_path / "off")
     off = json.loads((tmp_path / "off" / "session.json").read_text())
     assert all("confidence" not in row for row in (*off["iterations"], off["validation"]))
 
 
-def goal_confidence_of(session, episodes: int) -> float:
-    """The confidence of the session's last reward map, recomputed from its saved posterior."""
-    with np.load(session / "reward_maps" / f"map_{episodes:04d}.npz") as saved:
-        grid = StateGrid(tuple(map(float, saved["x_range"])), tuple(map(float, saved["y_range"])), tuple(map(int, saved["prior"].shape)))
-        prior = distribution_spread(grid, saved["prior"])
-        return max(0.0, 1.0 - distribution_spread(grid, saved["posterior"]) / prior)
+def goal_confidence_of(config: SessionConfig, session: Path) -> float:
+    """The confidence after the session's training episodes, recomputed by a new learner of
+    the same configuration from the saved recordings."""
+    from twin.recording import read_episode
+
+    learner = Learner(config, twin.BoardEnv(config.board, human=LevelHuman(), steps=config.steps))
+    for path in sorted((session / "recordings").glob("episode_*.npz")):
+        episode = read_episode(path)
+        learner.evl.update(episode["ball_position"], float(episode.meta["control_timestep"]))
+    return goal_confidence(learner.evl.smbi, learner.evl.posterior)

@@ -129,6 +129,18 @@ def conjugate_gradients(
     )
 
 
+def whitened_hessian(
+    kernel: KroneckerKernel, intensity: np.ndarray
+) -> tuple[Callable[[np.ndarray], np.ndarray], np.ndarray]:
+    """``x -> (I + L^T W L) x`` with ``W = diag(intensity)``, the negative Hessian of ``Psi`` in
+    the whitened coordinates, and the inverse of its diagonal (the CG preconditioner)."""
+
+    def apply(x: np.ndarray) -> np.ndarray:
+        return x + kernel.sqrt_rmatvec(intensity * kernel.sqrt_matvec(x))
+
+    return apply, 1.0 / (1.0 + kernel.sqrt_gram_diagonal(intensity))
+
+
 class Smbi:
     """The SMBI goal model on a grid: prior, event binning and Laplace posterior.
 
@@ -207,6 +219,28 @@ class Smbi:
         zeros = np.zeros(self.kernel.whitened_shape)
         return GoalPosterior(self.prior_mean, self.prior_mean, zeros, (0.0,), 0.0)
 
+    def variance(self, posterior: GoalPosterior, cell: tuple[int, int]) -> float:
+        """The Laplace posterior's variance of the goal function at ``cell`` (i, j) [-].
+
+        ``e^T L (I + L^T W L)^-1 L^T e`` with ``W`` the posterior-mode intensity: how much
+        uncertainty about ``g`` at that cell the events left; ``K_ii`` (the prior's) before
+        any event. Solved by conjugate gradients to a relative residual of 1e-8.
+        """
+        i, j = (int(c) for c in cell)
+        if not (0 <= i < self.grid.shape[0] and 0 <= j < self.grid.shape[1]):
+            raise InvalidParameterError(f"The cell must lie in the grid {self.grid.shape}; got {cell!r}.")
+        unit = np.zeros(self.grid.shape)
+        unit[i, j] = 1.0
+        row = self.kernel.sqrt_rmatvec(unit)
+        if posterior.events == 0:
+            return float(np.vdot(row, row))
+        m = posterior.prior_mean
+        log_normaliser = np.max(m) + np.log(np.sum(np.exp(m - np.max(m))))
+        w = np.exp(posterior.mode + np.log(posterior.events) - log_normaliser)
+        apply, inverse_diagonal = whitened_hessian(self.kernel, w)
+        solved = conjugate_gradients(apply, row, inverse_diagonal, 1e-8, self.cg_max_iter)
+        return float(np.vdot(row, solved))
+
     def events_per_state(self, dt: float) -> float:
         """How many Poisson events one recorded state counts as, for sample time ``dt`` [s]."""
         if not (np.isfinite(dt) and dt > 0):
@@ -269,13 +303,8 @@ class Smbi:
             # Truncated Newton: every CG iterate is an ascent direction of the quadratic
             # model, and the tolerance is relative to the gradient, so loose solves
             # still converge (linearly, at about cg_tol per step) at a fraction of the cost.
-            u_step = conjugate_gradients(
-                lambda x: x + kernel.sqrt_rmatvec(w * kernel.sqrt_matvec(x)),
-                grad,
-                1.0 / (1.0 + kernel.sqrt_gram_diagonal(w)),
-                self.cg_tol,
-                self.cg_max_iter,
-            )
+            apply, inverse_diagonal = whitened_hessian(kernel, w)
+            u_step = conjugate_gradients(apply, grad, inverse_diagonal, self.cg_tol, self.cg_max_iter)
             f_step = kernel.sqrt_matvec(u_step)
             step = 1.0
             # Halve the Newton step until Psi increases; Psi is concave, so a small

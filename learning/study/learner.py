@@ -184,7 +184,7 @@ class Learner:
         if self.config.goal_frame:
             self.frame.set_goal(map_peak(new))
         if self.arbiter is not None:
-            self.arbiter.set_confidence(goal_confidence(new))
+            self.arbiter.set_confidence(goal_confidence(self.evl.smbi, self.evl.posterior))
         if self.rehearsal is not None:
             self.episodes.append(episode)
         return new
