@@ -1,17 +1,25 @@
 """The endpoints of the arbitration study's declaration (docs/experiment.md), per board and
 method, and the paired contrasts of its decision rules.
 
-    python scripts/arbitration_endpoints.py CONFIDENCE_SWEEP OFF_SWEEP 0 1 2 3 4 5
+    python scripts/arbitration_endpoints.py CONFIDENCE_SWEEP OFF_SWEEP 0 1 2 3 4 5 [--off-label LABEL]
 
 CONFIDENCE_SWEEP/seed_S/results.json: evl and bayes with --arbitration confidence, fixed and
 oracle (a sweep still running: its finished session folders); OFF_SWEEP/seed_S/results.json:
-evl, bayes and fixed without arbitration. Goal errors in cm; a fallen episode has none.
+evl and bayes (and fixed, if run) without arbitration. Goal errors in cm; a fallen episode
+has none. The paired EVL-Bayes contrasts cover the declared endpoints 1 and 2 and the
+validation U; the confidence each episode was played with is summarised per episode.
 """
 import json, sys, math
 import numpy as np
 from scipy.stats import binomtest
 
-conf_dir, off_dir, seeds = sys.argv[1], sys.argv[2], [int(s) for s in sys.argv[3:]]
+args = sys.argv[1:]
+off_label = "off"
+if "--off-label" in args:
+    i = args.index("--off-label")
+    off_label = args[i + 1]
+    del args[i:i + 2]
+conf_dir, off_dir, seeds = args[0], args[1], [int(s) for s in args[2:]]
 
 def sessions(path):
     import glob, os
@@ -49,9 +57,11 @@ for board in ("walled", "open"):
     u_oracle = [C[s][k]["validation"].get("U") for s in seeds for k in C[s] if k[0] == board and k[1] == "oracle"]
     uf = np.mean([u for u in u_fixed if u is not None]); uo = np.mean([u for u in u_oracle if u is not None])
     print(f"U fixed mean {uf:.2f} (fell {sum(u is None for u in u_fixed)}), U oracle mean {uo:.2f} (fell {sum(u is None for u in u_oracle)})")
-    for label, R, methods in (("confidence", C, ("evl", "bayes", "fixed", "oracle")), ("off (2026-12-22)", O, ("evl", "bayes", "fixed"))):
+    for label, R, methods in (("confidence", C, ("evl", "bayes", "fixed", "oracle")), (off_label, O, ("evl", "bayes", "fixed"))):
         for m in methods:
             keys = [(s, k) for s in seeds for k in R[s] if k[0] == board and k[1] == m]
+            if not keys:
+                continue
             ve = [err(R[s][k]["validation"]) for s, k in keys]
             lt = [last_training(R[s][k]) for s, k in keys]
             le = [err(e) for e in lt]
@@ -80,15 +90,34 @@ for board in ("walled", "open"):
             neg = int((d < 0).sum()); nz = int((d != 0).sum())
             p = binomtest(neg, nz).pvalue if nz else float("nan")
             print(f"  paired (confidence - off) {m} validation goal error: mean {d.mean()*100:+.2f} cm, SE {se*100:.2f} cm, {neg}/{nz} lower, sign test p {p:.3g} (n={d.size})")
-    d = []
-    for s in seeds:
-        for k in C[s]:
-            if k[0] == board and k[1] == "evl":
+    endpoints = (
+        ("validation goal error [cm]", lambda r: err(r["validation"]), 100.0),
+        ("last-training U [m]", lambda r: (last_training(r) or {}).get("U"), 1.0),
+        ("validation U [m]", lambda r: r["validation"].get("U"), 1.0),
+    )
+    for name, value, scale in endpoints:
+        d = []
+        for s in seeds:
+            for k in C[s]:
                 kb = (board, "bayes", k[2])
-                a, b = err(C[s][k]["validation"]), err(C[s][kb]["validation"])
-                if a is not None and b is not None:
-                    d.append(a - b)
-    d = np.array(d)
-    if d.size > 1:
-        se = d.std(ddof=1) / math.sqrt(d.size); neg = int((d < 0).sum()); nz = int((d != 0).sum())
-        print(f"  paired (evl - bayes) with confidence, validation goal error: mean {d.mean()*100:+.2f} cm, SE {se*100:.2f}, {neg}/{nz} lower, p {binomtest(neg, nz).pvalue if nz else float('nan'):.3g}")
+                if k[0] == board and k[1] == "evl" and kb in C[s]:
+                    a, b = value(C[s][k]), value(C[s][kb])
+                    if a is not None and b is not None:
+                        d.append(a - b)
+        d = np.array(d)
+        if d.size > 1:
+            se = d.std(ddof=1) / math.sqrt(d.size); neg = int((d < 0).sum()); nz = int((d != 0).sum())
+            p = binomtest(neg, nz).pvalue if nz else float("nan")
+            print(f"  paired (evl - bayes) with confidence, {name}: mean {d.mean()*scale:+.2f}, SE {se*scale:.2f}, "
+                  f"evl lower {neg}/{nz} (equal {d.size - nz}), sign test p {p:.3g}")
+    for m in ("evl", "bayes"):
+        rows = [C[s][k] for s in seeds for k in C[s] if k[0] == board and k[1] == m]
+        longest = max((len(r["iterations"]) for r in rows), default=0)
+        medians = []
+        for i in range(longest):
+            c = [r["iterations"][i].get("confidence") for r in rows if len(r["iterations"]) > i]
+            c = [x for x in c if x is not None]
+            medians.append(f"{np.median(c):.2f}" if c else "-")
+        v = [r["validation"].get("confidence") for r in rows if r["validation"].get("confidence") is not None]
+        if v:
+            print(f"  {m} confidence played with, median by episode: {' '.join(medians)}; validation {np.median(v):.2f}")
