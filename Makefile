@@ -14,6 +14,9 @@ export MUJOCO_GL ?= egl
 # whatever the first gives, and either failing fails the target.
 WORKERS ?= auto
 PYTEST_PARALLEL := -n $(WORKERS) --dist loadfile
+# The realtime part collects only the files that use the mark: collecting the whole suite
+# imports every test module, seconds of work for tests it deselects.
+REALTIME_FILES := $(shell grep -l 'pytest.mark.realtime' tests/test_*.py)
 
 .PHONY: run test test-fast bench install lock chromium clean
 
@@ -34,13 +37,14 @@ run: $(STAMP)
 # chromium first: a machine without it (and not root) stops here, before the install.
 test: chromium $(STAMP)
 	$(BIN)/python -m pytest -q $(PYTEST_PARALLEL) -m 'not realtime'; parallel=$$?; \
-	$(BIN)/python -m pytest -q -m realtime; realtime=$$?; \
+	$(BIN)/python -m pytest -q -m realtime $(REALTIME_FILES); realtime=$$?; \
 	exit $$(( parallel || realtime ))
 
-# Everything but the tests marked slow (the quick experiment, pip install, chromium).
+# Everything but the tests marked slow (over 0.8 s, or an outside tool: pip install, chromium);
+# a quick test of each file that has one stays, so every part is still touched.
 test-fast: $(STAMP)
 	$(BIN)/python -m pytest -q $(PYTEST_PARALLEL) -m 'not slow and not realtime'; parallel=$$?; \
-	$(BIN)/python -m pytest -q -m 'realtime and not slow'; realtime=$$?; \
+	$(BIN)/python -m pytest -q -m 'realtime and not slow' $(REALTIME_FILES); realtime=$$?; \
 	exit $$(( parallel || realtime ))
 
 # Installs Debian's chromium when missing, as root; otherwise names the command that does.

@@ -91,6 +91,7 @@ def test_enter_confirms_and_the_end_of_input_refuses(grip_pose) -> None:
 
 
 @pytest.mark.timeout(60)
+@pytest.mark.slow
 def test_the_emulated_can_arm_goes_to_the_grip_pose_only_once_confirmed_and_slowly(grip_pose) -> None:
     channel = f"test-{uuid.uuid4()}"
     with ArmEmulator({"interface": "virtual", "channel": channel}, EmulatorConfig(seed=0)) as emulator:

@@ -140,6 +140,7 @@ def test_arbitration_refuses_an_environment_whose_grip_the_twin_does_not_measure
         ArbitratedEnv(gym.make("CartPole-v1"))
 
 
+@pytest.mark.slow
 def test_session_json_says_the_confidence_each_episode_was_played_with(tmp_path):
     from learning.study.session import run_session
 

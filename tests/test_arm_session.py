@@ -77,6 +77,7 @@ def test_train_on_the_arm_without_its_camera_is_one_clear_line(tmp_path, capsys)
 
 
 @pytest.mark.timeout(120)
+@pytest.mark.slow
 def test_the_learning_bench_takes_the_feedback_gaps_while_ppo_learns():
     from learning.bench import bench_can_learning
 

@@ -88,6 +88,7 @@ def test_the_human_interface_needs_act():
         Human()  # type: ignore[abstract]
 
 
+@pytest.mark.slow
 def test_an_unknown_robot_policy_names_the_valid_ones(capsys):
     assert main(["run", "--robot", "wizard", "--steps", "2"]) == 2
     err = capsys.readouterr().err

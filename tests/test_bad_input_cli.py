@@ -91,6 +91,7 @@ def test_a_second_teleop_session_into_a_used_folder_keeps_the_first(tmp_path, ca
     assert read_episode(tmp_path / "episode_0001.npz").meta["teleop"] is True
 
 
+@pytest.mark.slow
 def test_evl_plot_refuses_a_folder_of_two_runs_unless_told_which(tmp_path, capsys):
     for seed in ("0", "1"):
         assert twin_cli(["run", "--steps", "20", "--seed", seed, "--record", str(tmp_path / "rec")], capsys)[0] == 0
@@ -132,6 +133,7 @@ RECORDING_COMMANDS = {
 
 @pytest.mark.parametrize("folder", BAD_FOLDERS)
 @pytest.mark.parametrize("command", RECORDING_COMMANDS)
+@pytest.mark.slow
 def test_a_bad_record_folder_is_one_line_before_the_first_step(command, folder, tmp_path, capsys):
     (tmp_path / "file").write_text("not a folder")
     make, reason = BAD_FOLDERS[folder]
@@ -167,6 +169,7 @@ def test_recordings_are_created_with_the_umask(tmp_path, capsys):
     assert (tmp_path / "episode_0000.npz").stat().st_mode & 0o777 == 0o640
 
 
+@pytest.mark.slow
 def test_twin_run_after_ctrl_c_prints_the_finished_episodes_then_interrupted(tmp_path):
     argv = [sys.executable, "-m", "cli.main", "run", "--episodes", "1000", "--steps", "30", "--record", str(tmp_path)]
     env = {**os.environ, "PYTHONPATH": str(REPO)}
@@ -255,6 +258,7 @@ ONE_LINE_CASES = {
 
 
 @pytest.mark.parametrize("case", ONE_LINE_CASES)
+@pytest.mark.slow
 def test_what_was_a_traceback_is_one_line(case, tmp_path, capsys):
     argv, phrase = ONE_LINE_CASES[case]
     names = {
@@ -269,6 +273,7 @@ def test_what_was_a_traceback_is_one_line(case, tmp_path, capsys):
     assert leftovers(tmp_path) == []
 
 
+@pytest.mark.slow
 def test_the_hardware_run_without_its_camera_is_one_line_before_the_arm_is_enabled(tmp_path, capsys):
     from twin.camera.calibration import CameraCalibration
 

@@ -66,6 +66,7 @@ def held_folder(tmp_path):
     ],
     ids=["train", "experiment", "train-live", "participant"],
 )
+@pytest.mark.slow
 def test_a_second_writer_of_a_folder_is_refused_naming_the_owner(held_folder, argv, what, capsys):
     folder, pid = held_folder
     code, _, err = twin_cli([*argv, str(folder)], capsys)
@@ -85,6 +86,7 @@ def test_the_lock_of_a_dead_owner_is_taken_over_and_names_the_new_one(tmp_path):
         pass
 
 
+@pytest.mark.slow
 def test_an_experiment_that_cannot_start_leaves_no_folder_and_no_lock(tmp_path, capsys):
     out = tmp_path / "new"
     code, _, err = twin_cli(["experiment", "--quick", "--ray", "nowhere", "--out", str(out)], capsys)
@@ -108,12 +110,14 @@ def twin_with_file_limit(limit: int, argv: list[str]) -> subprocess.CompletedPro
     )
 
 
+@pytest.mark.slow
 def test_a_full_disk_ends_twin_run_before_the_episode_with_one_line(tmp_path):
     result = twin_with_file_limit(100_000, ["run", "--record", str(tmp_path)])
     assert_one_error_line(result.returncode, result.stderr, "run", f"Recording folder '{tmp_path}' has no room for the next episode", "File too large")
     assert list(tmp_path.iterdir()) == []  # no half file, no reservation left
 
 
+@pytest.mark.slow
 def test_a_full_disk_ends_twin_teleop_before_the_person_starts(tmp_path):
     result = twin_with_file_limit(20_000, ["teleop", "--input", "udp:127.0.0.1:0", "--record", str(tmp_path), "--seconds", "5"])
     assert_one_error_line(result.returncode, result.stderr, "teleop", "has no room for the next episode", "nothing was recorded")
@@ -121,6 +125,7 @@ def test_a_full_disk_ends_twin_teleop_before_the_person_starts(tmp_path):
 
 
 @pytest.mark.timeout(200)
+@pytest.mark.slow
 def test_a_full_disk_ends_the_hardware_run_before_its_episode_with_one_line(tmp_path):
     # Room for the camera's 0.9 MB frame file, not for an episode of 100 000 steps (48 MB).
     result = twin_with_file_limit(2_000_000, [
@@ -132,6 +137,7 @@ def test_a_full_disk_ends_the_hardware_run_before_its_episode_with_one_line(tmp_
 
 
 @pytest.mark.timeout(300)
+@pytest.mark.slow
 def test_a_full_disk_in_twin_train_leaves_every_file_whole_or_absent(tmp_path):
     # The first reward map (about 64 kB) fits, the second (about 82 kB) does not.
     result = twin_with_file_limit(72_000, ["train", "--iterations", "1", "--steps", "5", "--out", str(tmp_path)])
@@ -339,6 +345,7 @@ def test_an_all_nan_reward_map_is_refused(tmp_path, capsys):
     assert_one_error_line(code, err, "run", "holds no finite value (all NaN or infinite)")
 
 
+@pytest.mark.slow
 def test_a_policy_of_nan_weights_is_refused_naming_the_weights(tmp_path, capsys):
     import torch
     from stable_baselines3 import PPO
@@ -397,6 +404,7 @@ def test_a_command_help_is_plain_text(command, capsys):
 # --- evl-plot: the grid's real lower bound, the bad episode named ----------------------------
 
 
+@pytest.mark.slow
 def test_evl_plot_of_a_grid_too_coarse_for_the_board_gives_the_smallest_that_works(recording, tmp_path, capsys):
     (tmp_path / "rec").mkdir()
     (tmp_path / "rec" / "episode_0000.npz").write_bytes(recording.read_bytes())
@@ -406,6 +414,7 @@ def test_evl_plot_of_a_grid_too_coarse_for_the_board_gives_the_smallest_that_wor
     assert twin_cli([*argv[:-1], "16"], capsys)[0] == 0 and (tmp_path / "f.png").is_file()
 
 
+@pytest.mark.slow
 def test_evl_plot_names_the_one_bad_episode_of_a_folder(recording, tmp_path, capsys):
     (tmp_path / "rec").mkdir()
     (tmp_path / "rec" / "episode_0000.npz").write_bytes(recording.read_bytes())
@@ -430,6 +439,7 @@ def test_an_experiment_naming_the_default_policies_folder_resumes_a_run_made_wit
     assert_one_error_line(code, err, "experiment", "Cannot reach Ray at 'nowhere'")
 
 
+@pytest.mark.slow
 def test_a_bus_left_open_by_a_failed_command_warns_above_the_error_line():
     code = textwrap.dedent(
         """
@@ -523,6 +533,7 @@ def test_stopping_the_pool_after_an_interrupt_broke_its_pipe_still_ends_the_work
         type(pool).shutdown(pool, wait=False, cancel_futures=True)
 
 
+@pytest.mark.slow
 def test_a_full_disk_under_evl_plot_names_the_figure_and_leaves_no_file(recording, tmp_path):
     (tmp_path / "rec").mkdir()
     (tmp_path / "rec" / "episode_0000.npz").write_bytes(recording.read_bytes())
@@ -533,6 +544,7 @@ def test_a_full_disk_under_evl_plot_names_the_figure_and_leaves_no_file(recordin
 
 
 @pytest.mark.timeout(300)
+@pytest.mark.slow
 def test_a_full_disk_under_twin_experiment_is_one_line_and_the_same_command_with_room_finishes_it(tmp_path):
     out = tmp_path / "study"
     argv = ["experiment", "--quick", "--boards", "walled", "--methods", "evl", "--subjects", "1",

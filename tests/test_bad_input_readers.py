@@ -78,6 +78,7 @@ def with_member(recording: Path, out: Path, name: str, shape: tuple[int, ...], i
     return out
 
 
+@pytest.mark.slow
 def test_a_zip_bomb_recording_is_refused_from_its_directory_without_inflating(recording, tmp_path, capsys):
     rows = MAX_INFLATED_BYTES // 16 + 1_000_000  # just past the bound as (rows, 2) float64
     bomb = with_member(recording, tmp_path / "episode_0000.npz", "ball_position", (rows, 2), rows)
@@ -176,6 +177,7 @@ def test_evl_plot_refuses_the_same_tampered_recordings(case, recording, tmp_path
     assert not (tmp_path / "f.png").exists()
 
 
+@pytest.mark.slow
 def test_the_readers_accept_the_recording_they_refuse_when_tampered(recording, tmp_path, capsys):
     (tmp_path / "rec").mkdir()
     (tmp_path / "rec" / "episode_0000.npz").write_bytes(recording.read_bytes())
@@ -242,6 +244,7 @@ def test_an_older_results_file_without_format_is_still_compared(tmp_path, capsys
     assert code == 0 and "| open | U |" in out
 
 
+@pytest.mark.slow
 def test_compare_given_one_file_twice_says_so_not_to_pool_seeds(tmp_path, capsys):
     link = tmp_path / "same.json"
     link.symlink_to(RESULTS)
@@ -288,6 +291,7 @@ def test_evl_plot_names_what_its_folder_is_instead_of_missing(kind, tmp_path, ca
 
 @pytest.mark.parametrize("kind", ["a symlink loop", "a FIFO", "/dev/zero"])
 @pytest.mark.timeout(60)
+@pytest.mark.slow
 def test_calibrate_camera_names_what_its_source_is_and_never_opens_a_fifo(kind, tmp_path, capsys):
     path = special_path(kind, tmp_path)
     code, _, err = twin_cli(["calibrate-camera", "--source", str(path), "--out", str(tmp_path / "c.json")], capsys)
@@ -355,6 +359,7 @@ WORKING_VALUES = "set MUJOCO_GL to egl (headless, the default), osmesa (software
 
 
 @pytest.mark.parametrize("case", ["MUJOCO_GL=bogus", "PYOPENGL_PLATFORM=bogus"])
+@pytest.mark.slow
 def test_a_run_that_renders_nothing_runs_whatever_the_opengl_variables_say(case, tmp_path):
     done = twin_subprocess(["run", "--steps", "5"], tmp_path, **BAD_GL[case][0])
     assert done.returncode == 0, done.stderr
@@ -362,6 +367,7 @@ def test_a_run_that_renders_nothing_runs_whatever_the_opengl_variables_say(case,
 
 
 @pytest.mark.parametrize("case", BAD_GL)
+@pytest.mark.slow
 def test_calibrating_on_the_simulated_camera_says_which_opengl_values_work(case, tmp_path):
     environ, phrase = BAD_GL[case]
     done = twin_subprocess(["calibrate-camera", "--source", "sim", "--out", str(tmp_path / "c.json")], tmp_path, **environ)
@@ -369,6 +375,7 @@ def test_calibrating_on_the_simulated_camera_says_which_opengl_values_work(case,
     assert not (tmp_path / "c.json").exists()
 
 
+@pytest.mark.slow
 def test_the_can_run_with_the_simulated_camera_says_so_before_the_arm_is_enabled(tmp_path):
     argv = ["run", "--backend", "can", "--can-interface", "virtual", "--can-channel", "h32-gl", "--emulate-arm",
             "--camera", "sim", "--steps", "5"]
@@ -394,6 +401,7 @@ def emulated_can_run(channel: str, camera: str, calibration: Path, steps: int = 
             "--camera", camera, "--calibration", str(calibration), "--steps", str(steps)]
 
 
+@pytest.mark.slow
 def test_a_calibration_of_another_resolution_is_refused_on_the_first_frame(tmp_path, capsys):
     calibration = calibration_file(tmp_path / "cal.json", 1280, 960)
     code, out, err = twin_cli(emulated_can_run("h32-cal-size", "sim", calibration), capsys)
@@ -408,6 +416,7 @@ def test_distortion_coefficients_no_lens_has_are_refused(tmp_path, capsys):
     assert_one_error_line(code, err, "run", "dist_coeffs must each be at most 1000 in size")
 
 
+@pytest.mark.slow
 def test_a_run_whose_camera_never_sees_the_ball_warns_in_one_line(tmp_path, capsys):
     import cv2
 

@@ -38,6 +38,7 @@ def test_the_oracle_is_asked_for_by_name_and_a_study_runs_the_papers_three_unles
     assert METHODS == ("evl", "bayes", "fixed")
 
 
+@pytest.mark.slow
 def test_the_oracle_holds_the_ball_at_the_subjects_intended_goal_as_it_moves():
     subject = make_subject(0, "open", 0)
     env = twin.BoardEnv("open", human=subject, steps=20)

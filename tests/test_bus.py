@@ -56,6 +56,7 @@ def test_only_real_buses_get_the_wiring_hint() -> None:
         assert "wiring" not in connection_hint(interface, "x", 1_000_000)
 
 
+@pytest.mark.slow
 def test_the_client_drives_an_emulator_in_another_process() -> None:
     channel = free_udp_channel()
     script = (

@@ -116,6 +116,7 @@ def test_a_layout_needs_square_box_markers():
         layout_from_model(model)
 
 
+@pytest.mark.slow
 def test_the_marker_corners_of_the_layout_land_on_the_rendered_corners(scene):
     board, env, camera, tracker = scene
     stage(env, np.radians([9.0, -12.0]), env.task.info.p_board_ball_start[:2])
@@ -168,12 +169,14 @@ def tracking_errors_mm(board: str, n: int, seed: int, shadows: bool) -> list[flo
 
 @pytest.mark.timeout(120)
 @pytest.mark.parametrize("board", BOARDS)
+@pytest.mark.slow
 def test_the_tracker_is_within_3_mm_of_the_truth_at_random_tilts_and_places(board):
     errors = tracking_errors_mm(board, n=6, seed=11, shadows=False)
     assert np.median(errors) <= 3.0 and max(errors) <= 5.0, errors
 
 
 @pytest.mark.timeout(120)
+@pytest.mark.slow
 def test_shadows_do_not_disturb_the_tracker():
     errors = tracking_errors_mm("walled", n=3, seed=12, shadows=True)
     assert max(errors) <= 3.0, errors
@@ -308,6 +311,7 @@ def test_tracking_a_frame_again_gives_the_same_answer(scene):
 
 
 @pytest.mark.timeout(120)
+@pytest.mark.slow
 def test_the_bench_reports_tracker_time_and_error():
     figures = bench_tracker(frames_per_board=2, shadows=False, loaded_seconds=1.0)
     assert set(figures) == {"tracker_frame_ms", "tracker_error_mm", "tracker_hz_loaded"}
@@ -330,6 +334,7 @@ def _rendered_views(board: str, n: int) -> tuple[list[np.ndarray], list[np.ndarr
 
 
 @pytest.mark.timeout(120)
+@pytest.mark.slow
 def test_the_tracker_process_hands_the_newest_frames_ball_once():
     import functools
 
@@ -354,6 +359,7 @@ class _Broken:
 
 
 @pytest.mark.timeout(60)
+@pytest.mark.slow
 def test_a_tracker_process_whose_camera_does_not_open_says_why_in_one_line():
     from twin.camera.tracker_process import TrackerProcess
 
@@ -427,6 +433,7 @@ def test_the_ideal_intrinsics_follow_mujocos_fovy():
 
 
 @pytest.mark.timeout(120)
+@pytest.mark.slow
 def test_calibrate_camera_on_sim_writes_a_file_whose_focal_length_is_fovys(tmp_path, capsys):
     out = tmp_path / "camera.json"
     assert main(["calibrate-camera", "--source", "sim", "--out", str(out), "--views", "8"]) == 0
@@ -455,6 +462,7 @@ def test_calibrate_camera_rejects_a_camera_the_twin_does_not_have(tmp_path, caps
 
 
 @pytest.mark.timeout(120)
+@pytest.mark.slow
 def test_a_video_file_of_rendered_frames_plays_back_and_tracks(scene, tmp_path, capsys):
     board, env, camera, tracker = scene
     path = tmp_path / "board.avi"

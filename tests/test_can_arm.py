@@ -171,6 +171,7 @@ def test_connect_starts_the_servos_and_reads_the_first_state(
     assert time.monotonic() - state.timestamp < arm.feedback_timeout
 
 
+@pytest.mark.slow
 def test_the_arm_follows_the_targets_sent(arm: CanMico, emulator: ArmEmulator) -> None:
     start = arm.read_state().position
     goal = start + np.array([0.05, -0.05, 0.05, 0.1, -0.1, 0.1])
@@ -187,6 +188,7 @@ def test_what_send_targets_returns_is_what_went_on_the_wire(arm: CanMico, spy: S
     np.testing.assert_array_equal(sent, np.deg2rad([c.position_deg for c in commands]))
 
 
+@pytest.mark.slow
 def test_nothing_unsafe_is_ever_sent(arm: CanMico, spy: Spy) -> None:
     rng = np.random.default_rng(0)
     end = time.monotonic() + 0.6
@@ -494,6 +496,7 @@ def _drive_to_until_error(arm: CanMico, goal: np.ndarray, seconds: float = 3.0) 
     ],
     ids=["stuck", "jump", "jump-continuous", "nan"],
 )
+@pytest.mark.slow
 def test_a_reading_fault_in_motion_stops_the_arm_with_only_a_ramp_after_it(
     arm: CanMico, emulator: ArmEmulator, fault: dict, error: type[MicoError], message: str
 ) -> None:

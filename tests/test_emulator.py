@@ -309,6 +309,7 @@ def test_twin_emulate_arm_runs_for_its_duration(channel: str, pc: Pc) -> None:
     assert any(isinstance(f, p.ArmHeartbeat) for f in pc.collect(0.01))
 
 
+@pytest.mark.slow
 def test_sigterm_ends_twin_emulate_arm_as_ctrl_c_does_with_its_counts_and_exit_code_0(channel: str) -> None:
     import signal
     import subprocess

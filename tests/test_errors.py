@@ -41,6 +41,7 @@ def test_every_package_error_derives_from_the_one_project_root():
     assert [c.__qualname__ for c in errors if not issubclass(c, ProjectError)] == []
 
 
+@pytest.mark.slow
 def test_there_is_one_parameter_error_and_each_areas_own_kind_is_one():
     classes = _exception_classes()
     assert [c for c in classes if c.__name__ == "ParameterError"] == [ParameterError]
@@ -59,6 +60,7 @@ def test_there_is_one_parameter_error_and_each_areas_own_kind_is_one():
     (["evl-plot", "{tmp}", "--out", "{tmp}.png"], "does not exist"),  # twin's RecordingError
     (["train", "--steps", "5", "--posterior-memory", "99", "--out", "{tmp}"], "posterior_memory must be"),
 ])
+@pytest.mark.slow
 def test_a_project_error_ends_a_command_with_one_line_and_code_2(argv, error, tmp_path, capsys):
     code = main([a.replace("{tmp}", str(tmp_path / "nothing")) for a in argv])
     err = capsys.readouterr().err.strip().splitlines()

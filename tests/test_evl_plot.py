@@ -27,6 +27,7 @@ def record(folder: Path, episodes: int = 3, meta: dict | None = None) -> Path:
 
 
 @pytest.mark.parametrize("method", ["evl", "bayes"])
+@pytest.mark.slow
 def test_evl_plot_draws_a_non_trivial_png(tmp_path, capsys, method):
     folder = record(tmp_path / "recording")
     out = tmp_path / "fig5.png"
@@ -69,6 +70,7 @@ def test_evl_plot_centres_the_prior_on_the_recording_s_ball_start_as_a_session_d
     assert abs(reward.grid.x_centers[i] - 0.15) <= 0.01 and abs(reward.grid.y_centers[j] + 0.1) <= 0.01
 
 
+@pytest.mark.slow
 def test_evl_plot_s_reward_scale_fits_the_data_in_viridis_and_no_title_runs_into_a_colour_bar(tmp_path, monkeypatch):
     from matplotlib.figure import Figure
 

@@ -49,6 +49,7 @@ def test_the_quick_experiment_draws_the_papers_figures(quick, name):
     assert image[..., :3].std() > 0.01  # not a blank canvas
 
 
+@pytest.mark.slow
 def test_unknown_boards_and_methods_end_the_command_with_the_valid_names(tmp_path, capsys):
     assert main(["experiment", "--boards", "round", "--out", str(tmp_path)]) == 2
     assert "Valid boards: open, walled" in capsys.readouterr().err
@@ -59,6 +60,7 @@ def test_unknown_boards_and_methods_end_the_command_with_the_valid_names(tmp_pat
 
 
 @pytest.mark.parametrize("command", ["train", "experiment"])
+@pytest.mark.slow
 def test_a_policies_folder_without_the_policy_ends_the_command_with_what_it_expected(
     command, tmp_path, capsys
 ):

@@ -146,6 +146,7 @@ sys.exit("the session ran to its end")
 
 
 @pytest.mark.timeout(120)
+@pytest.mark.slow
 def test_a_worker_terminated_while_it_writes_exits_and_leaves_no_temporary_file(tmp_path):
     folder = tmp_path / "subject_00"
     run = subprocess.run(
@@ -158,6 +159,7 @@ def test_a_worker_terminated_while_it_writes_exits_and_leaves_no_temporary_file(
     assert not list(tmp_path.rglob("*.tmp")) and not list(tmp_path.rglob(".*.npz*"))
 
 
+@pytest.mark.slow
 def test_a_folder_of_another_configuration_is_refused_with_every_differing_field(tmp_path, capsys):
     claim_folder(tmp_path, "experiment.json", ExperimentConfig.quick())
     assert main(["experiment", "--quick", "--subjects", "3", "--seed", "4", "--out", str(tmp_path)]) == 2
@@ -167,6 +169,7 @@ def test_a_folder_of_another_configuration_is_refused_with_every_differing_field
     assert list(tmp_path.iterdir()) == [tmp_path / "experiment.json"]
 
 
+@pytest.mark.slow
 def test_a_folder_of_other_files_or_of_a_sweep_is_refused_and_left_alone(tmp_path, capsys):
     (tmp_path / "notes.txt").write_text("mine")
     assert main(["experiment", "--quick", "--out", str(tmp_path)]) == 2

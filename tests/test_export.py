@@ -98,6 +98,7 @@ def _frames(dataset: Path) -> dict[str, np.ndarray]:
     return out
 
 
+@pytest.mark.slow
 def test_a_dataset_lists_every_training_episode_then_the_validation_and_says_so_in_its_splits(recordings, dataset):
     episodes = _episodes_table(dataset)
     assert [Path(p) for p in episodes["twin/recording"]] == _expected_order(recordings)
@@ -106,6 +107,7 @@ def test_a_dataset_lists_every_training_episode_then_the_validation_and_says_so_
     assert episodes["twin/split"] == ["train"] * 4 + ["validation"]
 
 
+@pytest.mark.slow
 def test_a_dataset_read_back_with_pyarrow_equals_the_recordings(dataset):
     frames, episodes = _frames(dataset), _episodes_table(dataset)
     for k, recording in enumerate(episodes["twin/recording"]):
@@ -294,6 +296,7 @@ def test_an_mcap_log_has_schemas_on_its_topics_and_the_episodes_meta(recordings,
     assert summary.statistics.message_count == len(topics) * meta["steps"]
 
 
+@pytest.mark.slow
 def test_every_mcap_message_is_valid_under_its_channels_json_schema(logs):
     import jsonschema
 
@@ -336,6 +339,7 @@ def _refused(argv, capsys) -> str:
     return err[0]
 
 
+@pytest.mark.slow
 def test_an_existing_output_is_refused_in_one_line_and_left_as_it_was(recordings, tmp_path, capsys):
     (tmp_path / "taken").mkdir()
     (tmp_path / "taken" / "keep.txt").write_text("mine")
@@ -350,6 +354,7 @@ def test_an_existing_output_is_refused_in_one_line_and_left_as_it_was(recordings
     ("", "the path is empty"),
     ("notes.txt/ds", "is a file, not a folder"),
 ])
+@pytest.mark.slow
 def test_an_output_that_cannot_be_made_is_one_line_before_a_recording_is_read(tmp_path, capsys, monkeypatch, out, message):
     monkeypatch.chdir(tmp_path)
     (tmp_path / "notes.txt").write_text("x")
@@ -374,6 +379,7 @@ def test_a_recording_without_rows_is_refused_naming_it(recordings, tmp_path, cap
     assert "episode_0000.npz' has no rows" in line and not (tmp_path / "out").exists()
 
 
+@pytest.mark.slow
 def test_recordings_of_mixed_boards_are_refused_naming_both(recordings, tmp_path, capsys):
     assert main(["run", "--board", "open", "--steps", "5", "--record", str(tmp_path / "open")]) == 0
     capsys.readouterr()
@@ -387,6 +393,7 @@ def test_recordings_of_mixed_boards_are_refused_naming_both(recordings, tmp_path
     (OSError(28, "No space left on device"), 2, "nothing half written"),
     (KeyboardInterrupt(), 130, "twin export: interrupted"),
 ])
+@pytest.mark.slow
 def test_an_export_stopped_part_way_leaves_no_output_and_no_temporary_folder(
     recordings, tmp_path, capsys, monkeypatch, stop, code, last_line
 ):

@@ -50,6 +50,7 @@ def test_a_goal_shifts_the_ball_position_and_nothing_else():
 
 
 @pytest.mark.timeout(120)
+@pytest.mark.slow
 def test_the_pretrained_policy_in_a_goal_frame_brings_the_ball_to_the_goal():
     board = "walled"
     base = twin.BoardEnv(board, human=LevelHuman(), steps=600)

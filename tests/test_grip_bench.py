@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 from cli.bench import parts
 from learning.grip_bench import PUSH_COMMAND, pushing_person_p95, push_profile, subject_p95
@@ -18,11 +19,13 @@ def test_twin_bench_has_the_grip_part():
     assert "grip_bench" in parts()
 
 
+@pytest.mark.slow
 def test_a_sure_robot_that_arbitrates_squeezes_a_simulated_subject_less_than_one_that_only_leads():
     off, on = subject_p95(False, steps=200), subject_p95(True, steps=200)
     assert np.isfinite(off) and np.isfinite(on)
     assert on < off
 
 
+@pytest.mark.slow
 def test_a_person_pushing_over_udp_makes_a_grip_force_figure():
     assert pushing_person_p95(False, seconds=1.0) > 0.0

@@ -57,6 +57,7 @@ def test_the_mirror_predicts_an_identical_twin_to_within_millimetres():
 
 
 @pytest.mark.timeout(180)
+@pytest.mark.slow
 def test_twin_run_on_can_with_the_emulated_arm_and_the_rendered_camera_completes_an_episode(tmp_path):
     argv = [
         sys.executable, "-m", "cli.main", "run", "--backend", "can", "--can-interface", "udp_multicast",
@@ -81,6 +82,7 @@ def test_twin_run_on_can_with_the_emulated_arm_and_the_rendered_camera_completes
 
 
 @pytest.mark.timeout(120)
+@pytest.mark.slow
 def test_emulate_arm_on_the_virtual_bus_runs_its_world_in_a_process_of_its_own_on_a_private_bus():
     argv = [
         sys.executable, "-m", "cli.main", "run", "--backend", "can", "--can-interface", "virtual",
@@ -106,7 +108,6 @@ def test_incomplete_hardware_arguments_end_with_one_clear_line(extra, message, c
     assert len(err) == 1 and message in err[0]
 
 
-@pytest.mark.slow
 def _run_beside_emulate_arm(tmp_path: Path, *emulator_options: str) -> tuple[subprocess.CompletedProcess, bool, int, str]:
     """``twin run --backend can`` of 60 steps against ``twin emulate-arm --world walled`` in
     another process; returns the run, whether the emulator still ran when the run ended, and
@@ -137,6 +138,7 @@ def _commands_taken(emulator_err: str) -> int:
 
 
 @pytest.mark.timeout(240)
+@pytest.mark.slow
 def test_twin_run_against_twin_emulate_arm_in_another_process_completes_an_episode(tmp_path):
     run, still_running, emulator_code, emulator_err = _run_beside_emulate_arm(tmp_path)
     assert still_running, "the emulator process ended early"
@@ -164,6 +166,7 @@ def test_a_sim_camera_without_an_emulated_world_says_what_to_start():
 
 
 @pytest.mark.parametrize("camera", ["7", "broken.mp4"], ids=["no-device", "broken-video"])
+@pytest.mark.slow
 def test_a_camera_that_will_not_open_is_one_clear_line_before_the_arm_is_enabled(tmp_path, camera, capsys, monkeypatch):
     calibration = CameraCalibration.from_fovy(45.0, 640, 480).save(tmp_path / "calibration.json")
     (tmp_path / "broken.mp4").write_bytes(b"\x00not a video" * 100)
@@ -178,6 +181,7 @@ def test_a_camera_that_will_not_open_is_one_clear_line_before_the_arm_is_enabled
     assert connects == []
 
 
+@pytest.mark.slow
 def test_a_camera_process_that_stops_says_why(tmp_path):
     from twin.hardware.camera_process import ProcessCamera
     from twin.hardware.errors import HardwareError
@@ -413,6 +417,7 @@ class _ArmLostAt(__import__("gymnasium").Wrapper):
         return self.env.step(action)
 
 
+@pytest.mark.slow
 def test_a_session_episode_cut_off_by_the_arm_keeps_its_recording(tmp_path):
     from learning.study.session import EpisodeLog
     from robots.mico.errors import GatewayLost

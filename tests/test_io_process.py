@@ -59,6 +59,7 @@ def _drive(arm: CanMico, seconds: float) -> None:
         time.sleep(DT)
 
 
+@pytest.mark.slow
 def test_the_link_runs_in_a_process_of_its_own_and_drives_the_arm(channel: str, emulator: ArmEmulator) -> None:
     with CanMico(CanArmConfig("udp_multicast", channel, control_dt=DT)) as arm:
         assert arm.io_pid is not None and arm.io_pid != os.getpid()
@@ -108,6 +109,7 @@ time.sleep(60)
 """
 
 
+@pytest.mark.slow
 def test_an_io_process_whose_parent_dies_stops_the_arm_and_ends(channel: str, emulator: ArmEmulator) -> None:
     parent = subprocess.Popen([sys.executable, "-c", _PARENT, channel], stdout=subprocess.PIPE, text=True)
     try:
@@ -122,6 +124,7 @@ def test_an_io_process_whose_parent_dies_stops_the_arm_and_ends(channel: str, em
         parent.wait()
 
 
+@pytest.mark.slow
 def test_stop_from_a_signal_handler_stops_the_arm_at_once(channel: str, emulator: ArmEmulator) -> None:
     with CanMico(CanArmConfig("udp_multicast", channel, control_dt=DT)) as arm:
         _drive(arm, 0.1)
@@ -162,6 +165,7 @@ def _hold_the_gil(seconds: float) -> float:
         n = int(n * min(max(1.5, 1.2 * seconds / max(took, 1e-6)), 50))
 
 
+@pytest.mark.slow
 def test_a_main_thread_holding_the_gil_for_a_second_does_not_starve_the_feedback(channel: str) -> None:
     emulator = subprocess.Popen(
         [sys.executable, "-c", _EMULATOR, channel], stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True

@@ -104,6 +104,7 @@ def raised(arm: KinovaMico) -> MicoError:
 
 
 @pytest.mark.parametrize("name", sorted(t.SIZES))
+@pytest.mark.slow
 def test_each_structure_has_the_headers_size_in_python_and_in_the_c_stand_in(stub, name):
     assert ctypes.sizeof(t.STRUCTS[name]) == t.SIZES[name] == stub.sizeof(name)
 

@@ -117,6 +117,7 @@ def test_the_velocity_points_of_a_full_speed_move_never_step_beyond_the_accelera
     assert np.abs(points).max() == pytest.approx(48.0, abs=0.1)  # and the speed limit was reached
 
 
+@pytest.mark.slow
 def test_a_call_blocked_in_the_library_is_caught_while_it_is_still_inside_and_shutdown_waits_for_it(stub):
     """On the wall clock: the stand-in's blocked call really blocks 2 s."""
     stub.fault("block", JOINT_4, 20)
@@ -247,6 +248,7 @@ def started(tmp_path: Path, stub_path: Path, board_video, fault: str, *extra: st
      # within a second of the random policy's commands.
      ("frozen", "joint_4's reading is", 100)],
 )
+@pytest.mark.slow
 def test_a_run_whose_reading_goes_wrong_ends_in_one_line_and_exit_2(tmp_path, stub_path, board_video, kind, message, delay):
     process, files = started(tmp_path, stub_path, board_video, f"{kind}:3:60", "--episodes", "1", "--steps", "200",
                              "--robot", "random")
@@ -271,6 +273,7 @@ def test_a_run_whose_reading_goes_wrong_ends_in_one_line_and_exit_2(tmp_path, st
     ],
     ids=["wrong-serial", "no-device", "no-comm-layer"],
 )
+@pytest.mark.slow
 def test_a_run_that_cannot_reach_its_arm_ends_in_one_line_and_exit_2_having_sent_nothing(
     tmp_path, stub_path, board_video, monkeypatch, extra, env, message, calls
 ):
@@ -285,6 +288,7 @@ def test_a_run_that_cannot_reach_its_arm_ends_in_one_line_and_exit_2_having_sent
 
 
 @pytest.mark.timeout(180)
+@pytest.mark.slow
 def test_a_run_on_a_library_missing_a_function_ends_in_one_line_and_exit_2(tmp_path, board_video, tmp_path_factory):
     if kinova_stub.compiler() is None:
         pytest.skip("no C compiler (cc) on PATH")
@@ -299,6 +303,7 @@ def test_a_run_on_a_library_missing_a_function_ends_in_one_line_and_exit_2(tmp_p
 # KinovaProcess: the stream in a process of its own.
 
 
+@pytest.mark.slow
 def test_the_stream_process_answers_as_kinovamico_does_and_stop_is_a_signal(stub_path, tmp_path, monkeypatch):
     from robots.mico.errors import ArmStopped
     from robots.mico.kinova.process import KinovaProcess
@@ -322,6 +327,7 @@ def test_the_stream_process_answers_as_kinovamico_does_and_stop_is_a_signal(stub
     np.testing.assert_array_equal(values[-1], 0.0)
 
 
+@pytest.mark.slow
 def test_an_untrusted_reading_in_the_stream_process_is_raised_here_as_itself(stub_path, tmp_path, monkeypatch):
     from robots.mico.kinova.process import KinovaProcess
 
@@ -337,6 +343,7 @@ def test_an_untrusted_reading_in_the_stream_process_is_raised_here_as_itself(stu
         assert info.value.joint == "joint_4"
 
 
+@pytest.mark.slow
 def test_a_stream_process_that_dies_is_an_io_process_lost_naming_it(stub_path, tmp_path, monkeypatch):
     from robots.mico.errors import IOProcessLost
     from robots.mico.kinova.process import KinovaProcess
@@ -355,6 +362,7 @@ def test_a_stream_process_that_dies_is_an_io_process_lost_naming_it(stub_path, t
 
 
 @pytest.mark.timeout(180)
+@pytest.mark.slow
 def test_a_run_killed_with_sigkill_exits_137_and_its_stream_ramps_the_arm_to_rest(tmp_path, stub_path, board_video):
     process, files = started(tmp_path, stub_path, board_video, "", "--episodes", "1", "--steps", "2000")
     try:
@@ -371,6 +379,7 @@ def test_a_run_killed_with_sigkill_exits_137_and_its_stream_ramps_the_arm_to_res
     assert files.calls()[-2:] == ["StopControlAPI", "CloseAPI"]
 
 
+@pytest.mark.slow
 def test_a_library_that_never_returns_does_not_hang_the_shutdown_and_says_what_was_skipped(stub):
     """On the wall clock: every call of the stand-in now takes 8 s, longer than the shutdown
     waits for the library's mutex."""
@@ -388,6 +397,7 @@ def test_a_library_that_never_returns_does_not_hang_the_shutdown_and_says_what_w
 
 
 @pytest.mark.parametrize("case", ["fifo", "folder", "truncated", "empty", "loop", "notlib"])
+@pytest.mark.slow
 def test_twin_run_refuses_a_kinova_lib_that_is_not_a_library_in_one_line(tmp_path, stub_path, board_video, capsys, case):
     from cli.main import main
 

@@ -71,6 +71,7 @@ def on_kinova(command: str, stub_path: Path, board_video, *options: str) -> list
     ]
 
 
+@pytest.mark.slow
 def test_an_episode_on_kinovas_sdk_mirrors_the_arms_joints_and_hands_control_back(
     stub_path, board_video, arm_at_grip, tmp_path, capsys
 ):
@@ -108,6 +109,7 @@ def test_kinova_arguments_that_cannot_work_are_one_line(extra, message, capsys):
     assert message in err and "Traceback" not in err
 
 
+@pytest.mark.slow
 def test_a_missing_sdk_is_one_line_and_no_arm_is_driven(tmp_path, board_video, capsys):
     video, calibration, _ = board_video
     code = main([
@@ -120,6 +122,7 @@ def test_a_missing_sdk_is_one_line_and_no_arm_is_driven(tmp_path, board_video, c
 
 
 @pytest.mark.timeout(240)
+@pytest.mark.slow
 def test_a_session_on_kinovas_sdk_learns_between_its_episodes_and_hands_control_back(
     stub_path, board_video, arm_at_grip, tmp_path, capsys
 ):

@@ -99,6 +99,7 @@ def _cycles(graph: dict[str, set[str]]) -> list[list[str]]:
     return [c for m in sorted(graph) if (c := cycle_from(m))]
 
 
+@pytest.mark.slow
 def test_no_modules_import_each_other_in_a_circle():
     cycles = _cycles(_import_graph(_modules()))
     assert not cycles, "import circles (at load time or inside functions):\n" + "\n".join(" -> ".join(c) for c in cycles)

@@ -86,6 +86,7 @@ def driven_by_udp(argv: list[str], pattern: Path, timeout: float) -> tuple[int, 
 
 
 @pytest.mark.timeout(180)
+@pytest.mark.slow
 def test_a_udp_sender_at_20_hz_trains_the_robot_and_the_session_records_what_it_sent(tmp_path):
     pattern = np.column_stack([np.linspace(-0.9, 0.9, 97), 0.5 * np.sin(np.linspace(0, 6, 97))])
     np.save(tmp_path / "pattern.npy", pattern)
@@ -135,6 +136,7 @@ def keyboard_session(tmp_path: Path, keys: list[tuple[str, bytes]]):
 
 
 @pytest.mark.timeout(120)
+@pytest.mark.slow
 def test_space_says_ready_and_g_ends_training_through_a_pseudo_terminal(tmp_path):
     result, page = keyboard_session(tmp_path, [
         ("episode 1 of 3: press SPACE", b" "),
@@ -168,6 +170,7 @@ def udp_person(page: Page, starts_at: str):
 
 
 @pytest.mark.timeout(240)
+@pytest.mark.slow
 def test_input_lost_then_a_pause_then_continuing_leave_a_consistent_folder(tmp_path):
     config = SessionConfig("walled", "evl", 2, iterations=3, steps=24, validation_steps=24)
 
@@ -250,6 +253,7 @@ def test_bad_live_arguments_end_with_one_line_and_write_nothing(argv, phrases, t
     assert not out.exists()
 
 
+@pytest.mark.slow
 def test_a_busy_udp_port_ends_with_one_line_and_writes_nothing(tmp_path, capsys):
     with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as busy:
         busy.bind(("127.0.0.1", 0))
@@ -260,6 +264,7 @@ def test_a_busy_udp_port_ends_with_one_line_and_writes_nothing(tmp_path, capsys)
     assert not out.exists()
 
 
+@pytest.mark.slow
 def test_a_study_folder_of_another_board_is_refused_and_left_as_it_was(tmp_path, capsys):
     from learning.study.participants import ParticipantStudyConfig, open_study
 
@@ -273,6 +278,7 @@ def test_a_study_folder_of_another_board_is_refused_and_left_as_it_was(tmp_path,
 
 
 @pytest.mark.timeout(120)
+@pytest.mark.slow
 def test_the_bench_measures_the_wait_between_the_episodes_of_a_live_session():
     from learning.bench import bench_live
 
@@ -281,6 +287,7 @@ def test_the_bench_measures_the_wait_between_the_episodes_of_a_live_session():
 
 
 @pytest.mark.timeout(180)
+@pytest.mark.slow
 def test_the_participant_s_page_shows_the_status_and_nothing_of_the_robot_s_reward_the_experimenter_s_everything(tmp_path):
     import argparse
 
@@ -315,6 +322,7 @@ def test_the_participant_s_page_shows_the_status_and_nothing_of_the_robot_s_rewa
 
 
 @pytest.mark.timeout(240)
+@pytest.mark.slow
 def test_a_rehearsal_between_episodes_fills_the_progress_bar_and_the_next_wait_has_an_estimate(tmp_path):
     from learning.agent.ppo import PPOConfig
     from twin.humans import make_subject
@@ -333,6 +341,7 @@ def test_a_rehearsal_between_episodes_fills_the_progress_bar_and_the_next_wait_h
 
 
 @pytest.mark.timeout(240)
+@pytest.mark.slow
 def test_a_participant_meets_every_method_in_their_row_and_the_study_reads_as_an_experiment(tmp_path, capsys):
     np.save(tmp_path / "pattern.npy", np.column_stack([np.linspace(-0.5, 0.5, 40), np.zeros(40)]))
     out = tmp_path / "study"
@@ -378,6 +387,7 @@ class FlakySender(Sender):
 
 
 @pytest.mark.timeout(120)
+@pytest.mark.slow
 def test_a_flaky_sender_pauses_the_session_after_three_lost_episodes_in_a_row_saying_why(tmp_path):
     config = SessionConfig("walled", "evl", 2, iterations=5, steps=24, validation_steps=24)
     page = Page()
@@ -406,6 +416,7 @@ def test_pausing_in_the_first_training_episode_says_so_not_the_validation(tmp_pa
 
 @pytest.mark.timeout(120)
 @pytest.mark.parametrize("sig, code, last", [(signal.SIGINT, 130, "interrupted"), (signal.SIGTERM, 143, "terminated")])
+@pytest.mark.slow
 def test_a_signal_pausing_a_live_train_exits_as_twin_run_does_and_keeps_the_folder(sig, code, last, tmp_path):
     out = tmp_path / "session"
     proc = subprocess.Popen(
@@ -430,6 +441,7 @@ def test_a_signal_pausing_a_live_train_exits_as_twin_run_does_and_keeps_the_fold
     assert progress["iterations"] == [] and not progress["training_done"]
 
 
+@pytest.mark.slow
 def test_a_write_refused_after_an_episode_then_a_resume_lists_every_finished_episode(tmp_path, monkeypatch):
     import learning.study.session_folder as session_module
     from twin.errors import OutputWriteError

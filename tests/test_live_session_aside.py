@@ -40,6 +40,7 @@ def recorded_files(folder: Path) -> list[str]:
 
 
 @pytest.mark.timeout(240)
+@pytest.mark.slow
 def test_a_paused_validation_is_stored_with_its_own_flag_set_aside_and_counted_once_after_the_resume(tmp_path):
     result, page = keyboard_session(tmp_path, [
         ("episode 1 of 3: press SPACE", b" "),
@@ -71,6 +72,7 @@ def test_a_paused_validation_is_stored_with_its_own_flag_set_aside_and_counted_o
 
 
 @pytest.mark.timeout(240)
+@pytest.mark.slow
 def test_r_discards_the_episode_in_play_keeps_it_aside_and_plays_it_again(tmp_path):
     result, page = keyboard_session(tmp_path, [
         ("episode 1 of 3: press SPACE", b" "),
@@ -111,6 +113,7 @@ class JunkSender(Sender):
 
 
 @pytest.mark.timeout(120)
+@pytest.mark.slow
 def test_a_udp_session_keeps_the_datagrams_counts_per_episode_and_in_total(tmp_path):
     config = SessionConfig("walled", "evl", 0, iterations=1, steps=20, validation_steps=20)
     human = UdpHuman(0)

@@ -197,6 +197,7 @@ def reaches(url: str, host: str) -> bool:
 
 
 @pytest.mark.timeout(60)
+@pytest.mark.slow
 def test_a_local_server_s_page_listens_on_127_0_0_1_only_unless_told():
     # 127.0.0.2 is this machine too, but not the address 127.0.0.1: a page bound to
     # 127.0.0.1 refuses it, one on every interface accepts it.
@@ -246,6 +247,7 @@ def test_the_server_holds_the_scene_and_the_last_pose_of_each_body():
 
 
 @pytest.mark.timeout(60)
+@pytest.mark.slow
 def test_streaming_drops_frames_instead_of_blocking_when_the_server_freezes():
     env = twin.load("walled", seed=0, steps=400)
     viewer = MeshcatViewer(env.physics.model.ptr, ViewerOptions(timeout=0.5, retry_interval=0.2))
@@ -281,6 +283,7 @@ def test_streaming_drops_frames_instead_of_blocking_when_the_server_freezes():
 
 
 @pytest.mark.timeout(60)
+@pytest.mark.slow
 def test_a_server_that_goes_away_is_logged_once_and_the_run_goes_on(caplog):
     env = twin.load("walled", seed=0, steps=400)
     viewer = MeshcatViewer(env.physics.model.ptr, ViewerOptions(timeout=0.2, retry_interval=0.1))
@@ -365,6 +368,7 @@ def test_the_pacer_holds_the_run_to_the_chosen_speed():
 
 
 @pytest.mark.timeout(120)
+@pytest.mark.slow
 def test_the_bench_reports_the_overhead_and_the_stream_rate():
     from twin.bench.meshcat import bench_meshcat
 
@@ -384,6 +388,7 @@ def paths_of(commands: list[dict], kind: str) -> set[str]:
 
 
 @pytest.mark.timeout(90)
+@pytest.mark.slow
 def test_a_second_scene_on_the_same_server_replaces_the_first_entirely():
     with MeshcatConnection() as server:
         first_env = twin.load("open", seed=0, steps=5)
@@ -408,6 +413,7 @@ def test_a_second_scene_on_the_same_server_replaces_the_first_entirely():
 
 
 @pytest.mark.timeout(60)
+@pytest.mark.slow
 def test_the_heads_up_line_trail_and_grip_arrow_show_the_running_episode(monkeypatch):
     monkeypatch.setattr(twin.viewer.painter, "HUD_HZ", 1000.0)
     texts = []
@@ -449,6 +455,7 @@ def test_the_reward_at_the_ball_is_bilinear_between_cell_centres():
     assert reward_at(values, extent, np.array([5.0, 5.0])) == pytest.approx(3.0)  # clamped
 
 
+@pytest.mark.slow
 def test_twin_run_with_a_bad_reward_map_ends_with_one_line(tmp_path, capsys):
     bad = tmp_path / "map.npz"
     np.savez(bad, values=np.ones((4, 4)))
@@ -506,6 +513,7 @@ def listening(port: int) -> bool:
 
 @pytest.mark.timeout(120)
 @pytest.mark.parametrize("signum", [signal.SIGTERM, signal.SIGINT])
+@pytest.mark.slow
 def test_a_kept_open_page_closes_its_server_on_sigterm_and_sigint(signum):
     import subprocess
     import sys
@@ -555,6 +563,7 @@ def server_pids_of(pid: int) -> list[int]:
 
 @pytest.mark.timeout(120)
 @pytest.mark.parametrize("keep_open", [False, True], ids=["while-running", "kept-open"])
+@pytest.mark.slow
 def test_sigkill_of_the_run_takes_its_meshcat_server_and_both_ports_with_it(keep_open):
     import subprocess
     import sys
@@ -646,6 +655,7 @@ def test_contacts_show_the_ball_s_point_on_the_board_and_its_weight_as_a_bar_siz
 
 
 @pytest.mark.timeout(60)
+@pytest.mark.slow
 def test_contacts_are_never_read_with_contacts_off(monkeypatch):
     reads = []
     real = twin.viewer.streamer.read_contacts
@@ -747,6 +757,7 @@ def test_the_page_gives_the_countdown_the_prompt_and_a_note_lines_of_their_own()
 
 
 @pytest.mark.timeout(60)
+@pytest.mark.slow
 def test_the_heads_up_line_ends_at_the_episode_s_last_time_before_the_viewer_closes(hud_texts):
     texts = hud_texts
     env = twin.load("open", seed=0, steps=30)
@@ -779,6 +790,7 @@ def test_the_heads_up_line_fits_a_narrow_window_in_three_lines_none_cut():
 
 
 @pytest.mark.timeout(60)
+@pytest.mark.slow
 def test_the_reward_map_is_opaque_viridis_from_its_minimum_to_its_maximum_with_a_colour_bar_of_that_range(monkeypatch):
     import base64
     import re
@@ -821,6 +833,7 @@ def test_the_heads_up_line_gives_the_reward_with_the_map_s_range():
 
 
 @pytest.mark.timeout(60)
+@pytest.mark.slow
 def test_resets_without_a_step_between_them_do_not_number_an_episode(hud_texts):
     texts = hud_texts
     env = twin.load("open", seed=0, steps=5)
@@ -836,6 +849,7 @@ def test_resets_without_a_step_between_them_do_not_number_an_episode(hud_texts):
     assert "episode 1" in texts[-1], texts[-1]
 
 
+@pytest.mark.slow
 def test_a_server_started_here_takes_a_frame_s_commands_as_one_request_and_keeps_each():
     import meshcat.transformations as tf
 

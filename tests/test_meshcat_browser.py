@@ -276,6 +276,7 @@ class MeshcatServer:
 
 
 @pytest.mark.timeout(240)
+@pytest.mark.slow
 def test_a_second_run_on_one_meshcat_server_shows_its_meshed_arm_board_ball_map_and_line_alone(tmp_path):
     from twin.viewer import MeshcatConnection, board_viewer
 
@@ -331,6 +332,7 @@ def page_has(browser: HeadlessChromium, path: str) -> bool:
 
 
 @pytest.mark.timeout(240)
+@pytest.mark.slow
 def test_a_tab_left_open_says_the_run_ended_then_shows_the_next_run_on_the_same_address(tmp_path):
     from twin.viewer import board_viewer
 
@@ -381,6 +383,7 @@ def test_a_tab_left_open_says_the_run_ended_then_shows_the_next_run_on_the_same_
 
 
 @pytest.mark.timeout(180)
+@pytest.mark.slow
 def test_in_a_narrow_window_the_heads_up_line_and_the_colour_bar_are_whole(tmp_path):
     from twin.viewer import board_viewer
 
@@ -441,6 +444,7 @@ def readable_lines(browser: HeadlessChromium) -> list[str]:
 
 
 @pytest.mark.timeout(240)
+@pytest.mark.slow
 def test_a_participant_reads_what_to_press_the_countdown_and_the_pause_in_large_type_inside_the_page(tmp_path):
     from twin.realtime.episode_status import DONE_KEYS, READY_KEYS, RERECORD_KEYS, EpisodeStatus
     from twin.viewer import board_viewer

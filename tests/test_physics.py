@@ -64,6 +64,7 @@ def test_the_robot_grip_carries_part_of_the_board_weight_when_both_hold_it_level
     assert 0.1 * board_weight < fz < 0.9 * board_weight
 
 
+@pytest.mark.slow
 def test_ten_simulated_minutes_of_level_holding_neither_drift_nor_explode():
     env = twin.load("walled", seed=0, steps=12000)
     ts = env.reset()
@@ -80,6 +81,7 @@ def test_ten_simulated_minutes_of_level_holding_neither_drift_nor_explode():
     assert np.all(np.isfinite(env.physics.data.ptr.qpos))
 
 
+@pytest.mark.slow
 def test_a_rocking_human_and_a_random_robot_keep_the_state_bounded_for_two_minutes():
     human = ScriptedHuman(lambda t: np.array([np.sin(1.5 * t), np.cos(0.7 * t)]))
     env = twin.load("walled", seed=0, human=human, steps=2400)

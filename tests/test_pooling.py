@@ -51,6 +51,7 @@ def test_runs_of_different_seeds_pool_into_more_subjects_with_paired_differences
     assert rows["delta"].a_better == 0  # a tie is no win
 
 
+@pytest.mark.slow
 def test_compare_prints_the_table_and_the_same_run_twice_is_refused(two_runs, capsys):
     assert main(["compare", *map(str, two_runs)]) == 0
     assert "| walled | U | 20 | 21 | -1 ± 2.1 | 2/3 |" in capsys.readouterr().out

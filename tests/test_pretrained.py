@@ -17,6 +17,7 @@ from twin.run import run_episode
 
 @pytest.mark.timeout(120)
 @pytest.mark.parametrize("board", twin.BOARDS)
+@pytest.mark.slow
 def test_the_fixed_policy_keeps_the_ball_within_a_few_cm_of_its_start(board):
     path = pretrained_policy_path(board)
     env = twin.load(board, seed=7, human=LevelHuman(), steps=800)

@@ -40,6 +40,7 @@ def _vector(policy) -> torch.Tensor:
 
 
 @pytest.mark.timeout(120)
+@pytest.mark.slow
 def test_the_partner_model_predicts_held_out_commands_better_than_zero_or_the_mean(recorded):
     x_train, y_train, x_test, y_test = held_out_split(recorded)
     model = fit_series(x_train, y_train)
@@ -50,6 +51,7 @@ def test_the_partner_model_predicts_held_out_commands_better_than_zero_or_the_me
 
 
 @pytest.mark.timeout(120)
+@pytest.mark.slow
 def test_the_partner_model_is_a_human_that_drives_the_twin_deterministically(recorded):
     partner = fit_partner(recorded)
     runs = []
@@ -91,6 +93,7 @@ def _rehearsal(recorded, seed: int) -> tuple[torch.Tensor, torch.Tensor, dict]:
 
 
 @pytest.mark.timeout(120)
+@pytest.mark.slow
 def test_a_rehearsal_of_k_steps_changes_the_policy_and_repeats_for_a_seed(recorded):
     before, after, row = _rehearsal(recorded, seed=0)
     _, again, _ = _rehearsal(recorded, seed=0)
@@ -133,6 +136,7 @@ def _reference_config(name: str) -> SessionConfig:
 
 @pytest.mark.timeout(240)
 @pytest.mark.parametrize("name", REFERENCE_CASES)
+@pytest.mark.slow
 def test_no_rehearsal_reproduces_the_sessions_of_the_base_commit_within_the_kernels_spread(name, tmp_path):
     reference = json.loads(REFERENCE.read_text())["sessions"][name]
     config = _reference_config(name)
@@ -142,6 +146,7 @@ def test_no_rehearsal_reproduces_the_sessions_of_the_base_commit_within_the_kern
 
 
 @pytest.mark.timeout(240)
+@pytest.mark.slow
 def test_a_rehearsing_session_records_its_rehearsals_and_the_partner_fit(tmp_path):
     config = SessionConfig(
         "walled", "evl", 1, iterations=2, steps=200, validation_steps=50, ppo=TINY,

@@ -39,6 +39,7 @@ def test_a_corrupt_recording_is_one_clear_error(tmp_path, capsys):
 
 
 @pytest.mark.timeout(60)
+@pytest.mark.slow
 def test_a_recording_of_another_scene_version_is_refused(recording, tmp_path, capsys):
     episode = read_episode(recording)
     arrays = dict(episode.arrays, qpos=episode["qpos"][:, :-1])
@@ -49,6 +50,7 @@ def test_a_recording_of_another_scene_version_is_refused(recording, tmp_path, ca
 
 
 @pytest.mark.timeout(60)
+@pytest.mark.slow
 def test_replay_sends_the_episode_as_an_animation_with_one_keyframe_per_step(recording, capsys):
     episode = read_episode(recording)
     assert np.ptp(episode["qpos"], axis=0).max() > 0.01, (

@@ -52,6 +52,7 @@ def sessions(start_policy, tmp_path_factory):
 
 @pytest.mark.timeout(240)
 @pytest.mark.parametrize("method", ["evl", "bayes"])
+@pytest.mark.slow
 def test_learning_methods_change_the_policy_and_the_reward_map(sessions, start_policy, method):
     result, folder = sessions[method]
     assert not torch.equal(_parameters(start_policy), _parameters(folder / "policy.zip"))
@@ -64,6 +65,7 @@ def test_learning_methods_change_the_policy_and_the_reward_map(sessions, start_p
 
 @pytest.mark.timeout(240)
 @pytest.mark.parametrize("method", ["evl", "bayes"])
+@pytest.mark.slow
 def test_learning_methods_hold_the_ball_toward_the_peak_of_the_last_map(sessions, method):
     result, folder = sessions[method]
     start = result.iterations[0]["policy_goal"]  # the first episode holds the start
@@ -145,6 +147,7 @@ def test_a_policies_folder_without_the_boards_policy_names_the_file_it_expected(
 
 
 @pytest.mark.timeout(240)
+@pytest.mark.slow
 def test_a_posterior_memory_of_zero_learns_the_posterior_from_the_latest_episode_only(
     start_policy, tmp_path
 ):

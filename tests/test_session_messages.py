@@ -53,6 +53,7 @@ def test_the_experiment_table_says_fell_where_every_subject_s_episode_fell():
 
 
 @pytest.mark.timeout(120)
+@pytest.mark.slow
 def test_the_default_train_survives_a_fallen_episode_and_says_fell(tmp_path, capsys):
     # Subject 2 lets the ball fall off the open board within 300 steps under the pretrained policy.
     out = tmp_path / "s"
@@ -85,6 +86,7 @@ def test_train_refuses_a_folder_in_an_experiment_and_leaves_it_as_it_was(where, 
     assert {p: p.read_bytes() for p in study.rglob("*") if p.is_file()} == before
 
 
+@pytest.mark.slow
 def test_train_refuses_another_configuration_s_session_and_a_live_one(tmp_path, capsys):
     other = tmp_path / "other"
     other.mkdir()
@@ -114,6 +116,7 @@ def test_rehearsal_steps_out_of_range_states_one_bound(steps, tmp_path, capsys):
     assert not (tmp_path / "s").exists()
 
 
+@pytest.mark.slow
 def test_train_s_keyboard_input_without_a_terminal_names_no_other_command_s_flag(tmp_path):
     run = subprocess.run(
         [sys.executable, "-m", "cli.main", "train", "--human", "keyboard", "--out", str(tmp_path / "s")],

@@ -20,6 +20,7 @@ TINY = PPOConfig(n_steps=64, batch_size=32)
 
 
 @pytest.mark.timeout(240)
+@pytest.mark.slow
 def test_a_fixed_session_stepped_episode_by_episode_writes_what_run_session_writes(tmp_path):
     config = SessionConfig("open", "fixed", subject=2, seed=3, iterations=2, steps=60, validation_steps=40)
     reference = run_session(config, tmp_path / "whole")
@@ -43,6 +44,7 @@ def test_a_fixed_session_stepped_episode_by_episode_writes_what_run_session_writ
 
 
 @pytest.mark.timeout(240)
+@pytest.mark.slow
 def test_a_session_plays_with_the_partner_and_env_it_is_given(tmp_path):
     partner = LevelHuman()
     rows = []

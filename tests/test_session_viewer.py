@@ -78,6 +78,7 @@ def watched_session(tmp_path_factory):
 
 
 @pytest.mark.timeout(240)
+@pytest.mark.slow
 def test_a_watched_session_shows_what_the_learner_sees_after_every_episode_and_the_policy_s_goal(watched_session):
     result, out, seen, _ = watched_session
     saved = sorted((out / "reward_maps").glob("map_*.npz"))
@@ -128,6 +129,7 @@ def test_a_replay_has_the_live_view_s_trail_grip_arrow_and_heads_up_line_ending_
     assert ".visible" in tracked[f"{HUD_PATH}/at_{huds[-1]}"]
 
 
+@pytest.mark.slow
 def test_an_experiment_view_of_a_session_it_does_not_run_names_the_ones_it_does(tmp_path, capsys):
     out = tmp_path / "experiment"
     argv = ["experiment", "--boards", "open", "--methods", "evl", "--subjects", "2", "--out", str(out),

@@ -172,6 +172,7 @@ def test_the_subject_feels_its_hand_exactly_where_the_task_has_put_it():
     assert np.abs(subject.hand).max() > np.deg2rad(0.5)
 
 
+@pytest.mark.slow
 def test_commands_saturate_at_the_subjects_effort_limit_except_in_a_fast_correction():
     subject, logs = session("walled", "mirror", index=0)
     log = logs[0]
@@ -180,6 +181,7 @@ def test_commands_saturate_at_the_subjects_effort_limit_except_in_a_fast_correct
     assert np.all(np.abs(log.action) <= 1.0)
 
 
+@pytest.mark.slow
 def test_a_partner_who_holds_the_ball_at_the_start_makes_subjects_yield_and_a_helpful_one_does_not():
     # The paper's fixed partner keeps the ball at its start, outside every subject's region.
     start = tuple(load_model("open")[1].p_board_ball_start[:2])
@@ -193,6 +195,7 @@ def test_a_partner_who_holds_the_ball_at_the_start_makes_subjects_yield_and_a_he
 
 
 @pytest.mark.parametrize("board", ["walled", "open"])
+@pytest.mark.slow
 def test_against_a_level_holding_partner_the_subject_still_brings_the_ball_into_its_region(board):
     subject, (log,) = session(board, "level", index=0)
     assert not log.fell
@@ -217,6 +220,7 @@ def test_with_a_helpful_partner_every_subject_reaches_its_region_within_5_s_and_
 
 
 @pytest.mark.parametrize("board", [pytest.param("walled", marks=OVERSHOOT), pytest.param("open", marks=OVERSHOOT)])
+@pytest.mark.slow
 def test_with_a_level_holding_partner_the_goal_specificity_u_shrinks_over_a_session(board):
     _, logs = session(board, "level", index=0, episodes=8)
     u = [goal_specificity(log.ball) for log in logs]
@@ -226,6 +230,7 @@ def test_with_a_level_holding_partner_the_goal_specificity_u_shrinks_over_a_sess
     assert all(later <= earlier + 1e-9 for earlier, later in zip(spread, spread[1:])), spread
 
 
+@pytest.mark.slow
 def test_with_a_helpful_partner_on_the_walled_board_subjects_specify_their_goal_and_stop():
     ratios = []
     for index in range(3):
@@ -243,6 +248,7 @@ def test_with_a_helpful_partner_on_the_walled_board_subjects_specify_their_goal_
     assert np.median(ratios) < 0.6, ratios
 
 
+@pytest.mark.slow
 def test_the_memory_lasts_across_the_episodes_of_a_session_and_a_new_subject_starts_general():
     subject, logs = session("open", "level", index=0, episodes=8)
     assert subject.belief.total_experience == pytest.approx(DT * sum(len(log.ball) for log in logs))
@@ -251,6 +257,7 @@ def test_the_memory_lasts_across_the_episodes_of_a_session_and_a_new_subject_sta
     np.testing.assert_allclose(fresh.intended_goal, fresh.region.centre, atol=0.005)
 
 
+@pytest.mark.slow
 def test_two_partners_who_hold_the_ball_at_different_acceptable_places_leave_different_goals():
     subject = make_subject(0, "open")
     cells = subject.belief.cells[subject.comfort(subject.belief.cells) >= ACCEPT_COMFORT]

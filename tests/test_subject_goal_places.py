@@ -65,6 +65,7 @@ def test_the_favourite_place_appeals_most_and_a_rival_by_its_appeal():
     assert preference(rival) == pytest.approx(expected, abs=0.02)
 
 
+@pytest.mark.slow
 def test_a_subject_that_tries_a_place_spends_the_trial_there_and_one_that_never_tries_does_not():
     trying = with_traits(make_subject(1, "walled"), trial_share=1.0, trial_time=30.0)
     env = twin.load("walled", seed=0, human=trying, steps=800)
@@ -80,6 +81,7 @@ def test_a_subject_that_tries_a_place_spends_the_trial_there_and_one_that_never_
     assert never.detours == []
 
 
+@pytest.mark.slow
 def test_a_scare_at_a_wall_sends_the_subject_to_its_safest_unaimed_place_for_its_retreat_time():
     subject = with_traits(make_subject(2, "walled"), trial_share=0.0, retreat_share=1.0, retreat_time=20.0)
     env = twin.load("walled", seed=0, human=subject, steps=300)
@@ -112,6 +114,7 @@ def test_recall_is_a_place_then_another_then_the_first_again():
     assert dwell_place(np.array([0.0, 0.0]), np.array([[0.1, 0.0]])) is None
 
 
+@pytest.mark.slow
 def test_a_place_left_for_a_trial_is_chosen_again_after_it():
     subject = with_traits(make_subject(1, "walled"), trial_share=0.0, retreat_share=0.0)
     env = twin.load("walled", seed=0, human=subject, steps=800)
@@ -124,6 +127,7 @@ def test_a_place_left_for_a_trial_is_chosen_again_after_it():
     assert recalls(places)
 
 
+@pytest.mark.slow
 def test_a_subject_held_where_it_does_not_want_the_ball_pushes_again_after_yielding_and_pays_in_effort():
     subject = make_subject(0, "open")
     start = subject.info.p_board_ball_start[:2]

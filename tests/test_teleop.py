@@ -83,6 +83,7 @@ def hold_still(observation):
 
 
 @pytest.mark.timeout(20)
+@pytest.mark.slow
 def test_udp_datagrams_on_loopback_steer_the_board(tmp_path):
     human = UdpHuman(0)
     try:
@@ -106,6 +107,7 @@ def test_udp_datagrams_on_loopback_steer_the_board(tmp_path):
 
 
 @pytest.mark.timeout(20)
+@pytest.mark.slow
 def test_a_silent_sender_makes_the_hand_hold_and_the_screen_say_so(tmp_path):
     human = UdpHuman(0)
     screen = Terminal()
@@ -202,6 +204,7 @@ def test_a_port_in_use_is_named():
 
 
 @pytest.mark.timeout(20)
+@pytest.mark.slow
 def test_arrow_keys_through_a_pseudo_terminal_move_the_board_and_q_ends_the_session(tmp_path):
     master, slave = pty.openpty()
     saved = termios.tcgetattr(slave)
@@ -269,6 +272,7 @@ def test_keyboard_input_refuses_a_file_that_is_not_a_terminal():
     [(signal.SIGINT, 130, "interrupted", "Ctrl-C"), (signal.SIGTERM, 143, "terminated", "SIGTERM")],
     ids=["ctrl-c", "sigterm"],
 )
+@pytest.mark.slow
 def test_ctrl_c_or_sigterm_ends_the_session_with_a_complete_recording_and_its_exit_code(
     tmp_path, signum, code, last_line, reason
 ):
@@ -400,6 +404,7 @@ def test_gamepad_input_with_no_gamepad_says_where_it_looked(monkeypatch):
 
 
 @pytest.mark.timeout(60)
+@pytest.mark.slow
 def test_a_saved_ppo_zip_is_a_robot_policy(tmp_path):
     from stable_baselines3 import PPO
 
@@ -430,6 +435,7 @@ def test_an_unknown_robot_policy_lists_the_names_and_the_path_form():
 
 
 @pytest.mark.timeout(20)
+@pytest.mark.slow
 def test_the_teleop_bench_measures_latency_on_loopback():
     from twin.bench.teleop import bench_teleop
 

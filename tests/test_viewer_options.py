@@ -90,6 +90,7 @@ def test_an_unknown_preset_names_the_presets():
         preset("audience")
 
 
+@pytest.mark.slow
 def test_the_page_is_on_127_0_0_1_unless_a_host_opens_it():
     outward = public_address("0.0.0.0")
     if outward.startswith("127.") or not outward[0].isdigit():
@@ -108,6 +109,7 @@ def test_the_page_is_on_127_0_0_1_unless_a_host_opens_it():
         assert not reachable(outward, int(opened.zmq_url.rsplit(":", 1)[1]))  # commands: this machine only
 
 
+@pytest.mark.slow
 def test_with_the_participant_s_page_opened_to_the_network_the_experimenter_s_stays_on_127_0_0_1(capsys):
     import argparse
 
@@ -155,6 +157,7 @@ def test_a_bad_meshcat_host_is_one_line_and_exit_2(capsys):
     assert "twin run: error:" in err and "0.0.0.0" in err
 
 
+@pytest.mark.slow
 def test_a_paused_session_leaves_participant_words_on_the_participant_s_page_and_none_on_the_experimenter_s():
     from twin.viewer.page_status import PAUSED_WORDS
 
