@@ -94,20 +94,23 @@ def test_enter_confirms_and_the_end_of_input_refuses(grip_pose) -> None:
 @pytest.mark.slow
 def test_the_emulated_can_arm_goes_to_the_grip_pose_only_once_confirmed_and_slowly(grip_pose) -> None:
     channel = f"test-{uuid.uuid4()}"
+    # Half the limits, not the default fifth: the same move in 9.5 s of real time, not 24 s
+    # (the default's own plan is checked above, without the arm).
+    start = StartConfig(speed_fraction=0.5)
     with ArmEmulator({"interface": "virtual", "channel": channel}, EmulatorConfig(seed=0)) as emulator:
         with CanMico(CanArmConfig("virtual", channel, control_dt=DT)) as arm:
             refuse = lambda plan, config: confirm_approach(plan, config, io.StringIO(""), io.StringIO())  # noqa: E731
             with pytest.raises(ApproachRefused, match="not a confirmation"):
-                approach_grip_pose(arm, grip_pose, StartConfig(), DT, refuse)
+                approach_grip_pose(arm, grip_pose, start, DT, refuse)
             assert emulator.commands == 0, "nothing moved before the confirmation"
             enter = lambda plan, config: confirm_approach(plan, config, io.StringIO("\n"), io.StringIO())  # noqa: E731
-            plan = approach_grip_pose(arm, grip_pose, StartConfig(), DT, enter)
+            plan = approach_grip_pose(arm, grip_pose, start, DT, enter)
             assert plan.is_needed and plan.duration > 5.0
             np.testing.assert_allclose(arm.read_state().position, grip_pose, atol=np.deg2rad(1.0))
     targets = np.deg2rad([t for _, _, t in emulator.received]).reshape(-1, 6)
-    # Over every 20 commands the targets went no farther than a fifth of the speed limit
-    # allows, plus one full step: the link holds a target one speed step from the reading
+    # Over every 20 commands the targets went no farther than the start's share of the speed
+    # limit allows, plus one full step: the link holds a target one speed step from the reading
     # when the emulator falls behind on a busy machine, and lets it catch up after.
     window = 20
     travel = np.abs(targets[window:] - targets[:-window])
-    assert np.all(travel <= 0.2 * VELOCITY_LIMIT * window * DT + VELOCITY_LIMIT * DT + 2e-5)
+    assert np.all(travel <= start.speed_fraction * VELOCITY_LIMIT * window * DT + VELOCITY_LIMIT * DT + 2e-5)

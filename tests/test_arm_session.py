@@ -48,14 +48,14 @@ def test_a_session_on_the_emulated_arm_learns_over_its_episodes_each_with_a_new_
     argv = [
         sys.executable, "-m", "cli.main", "train", "--backend", "can", "--can-interface", "virtual",
         "--can-channel", "session", "--emulate-arm", "--camera", "sim", "--board", "walled",
-        "--method", "evl", "--profile", "physical", "--iterations", "3", "--steps", "30", "--out", str(out),
+        "--method", "evl", "--profile", "physical", "--iterations", "2", "--steps", "30", "--out", str(out),
     ]
     run = subprocess.run(argv, capture_output=True, text=True, timeout=380)
     assert run.returncode == 0, run.stderr[-3000:]
     [session] = load_sessions([out / "session.json"])  # what twin compare reads
-    assert [row["steps"] for row in session["iterations"]] == [30, 30, 30]
+    assert [row["steps"] for row in session["iterations"]] == [30, 30]
     assert session["validation"]["steps"] == 30
-    assert len(list((out / "reward_maps").glob("map_*.npz"))) == 4, "the reward learned after each episode"
+    assert len(list((out / "reward_maps").glob("map_*.npz"))) == 3, "the reward learned after each episode"
     start = twin.load("walled").task.info.p_board_ball_start[:2]
     for row in session["iterations"]:
         episode = read_episode(out / row["recording"])

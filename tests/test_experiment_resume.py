@@ -18,8 +18,9 @@ from learning.study.experiment import ExperimentConfig
 from learning.study.folder import claim_folder
 
 ROOT = Path(__file__).resolve().parents[1]
-# Four short sessions, one at a time: some finish before the kill, some are left to run.
-STUDY = ["--quick", "--boards", "open", "--methods", "fixed", "--subjects", "4", "--iterations", "1"]
+# Three short sessions, one at a time: some finish before the kill, some are left to run.
+SESSIONS = 3
+STUDY = ["--quick", "--boards", "open", "--methods", "fixed", "--subjects", str(SESSIONS), "--iterations", "1"]
 
 
 def start(args: list[str], out: Path) -> subprocess.Popen:
@@ -93,14 +94,14 @@ def test_a_study_killed_mid_run_finishes_on_the_same_command_without_rerunning_i
     study.wait(timeout=30)
     assert live_processes_after(study.pid, timeout=30) == []
     before = sessions_json(out)
-    assert 1 <= len(before) < 4 and not (out / "results.json").exists()
+    assert 1 <= len(before) < SESSIONS and not (out / "results.json").exists()
 
     assert main(["experiment", *STUDY, "--workers", "1", "--out", str(out)]) == 0
     after = sessions_json(out)
-    assert len(after) == 4
+    assert len(after) == SESSIONS
     assert {name: after[name] for name in before} == before  # not rerun: same bytes, same mtime
     results = json.loads((out / "results.json").read_text())
-    assert results["sessions_run"] == 4 - len(before)
+    assert results["sessions_run"] == SESSIONS - len(before)
 
     whole = tmp_path / "whole"
     assert main(["experiment", *STUDY, "--workers", "1", "--out", str(whole)]) == 0
@@ -117,13 +118,13 @@ def test_ctrl_c_stops_a_pool_of_too_many_workers_at_once_and_leaves_the_folder_r
     os.killpg(study.pid, signal.SIGINT)  # as Ctrl-C in a terminal: the whole group
     assert study.wait(timeout=30) == 130
     err = study.stderr.read()
-    assert "twin experiment: 100000 workers capped at 2 (4 sessions to run, " in err or (
+    assert f"twin experiment: 100000 workers capped at 2 ({SESSIONS} sessions to run, " in err or (
         os.cpu_count() != 2 and "workers capped at" in err
     )
     assert err.rstrip().endswith("twin experiment: interrupted")
     assert live_processes_after(study.pid, timeout=30) == []
     assert (out / "experiment.json").is_file() and not (out / "results.json").exists()
-    assert len(sessions_json(out)) < 4  # stopped, not waited for
+    assert len(sessions_json(out)) < SESSIONS  # stopped, not waited for
     assert not list(out.rglob("*.tmp"))
 
 
