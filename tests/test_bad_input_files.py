@@ -179,6 +179,7 @@ COMPARE_CASES = {
 
 
 @pytest.mark.parametrize("case", COMPARE_CASES)
+@pytest.mark.slow
 def test_compare_refuses_a_results_file_of_the_wrong_shape_naming_the_value(case, tmp_path, capsys):
     change, phrase = COMPARE_CASES[case]
     code, _, err = twin_cli(["compare", str(results_file(tmp_path, change))], capsys)
@@ -427,6 +428,7 @@ def test_evl_plot_names_the_one_bad_episode_of_a_folder(recording, tmp_path, cap
     assert not (tmp_path / "f.png").exists()
 
 
+@pytest.mark.slow
 def test_an_experiment_naming_the_default_policies_folder_resumes_a_run_made_without_it(tmp_path, capsys):
     from assets import ASSETS_DIR
     from learning.study.experiment import ExperimentConfig

@@ -144,6 +144,7 @@ class BlindCameraEnv(BoardEnv):
 
 @pytest.mark.timeout(120)
 @pytest.mark.parametrize("method", ["fixed", "evl"])
+@pytest.mark.slow
 def test_a_session_whose_camera_never_sees_the_ball_has_no_u_and_stops_with_one_line(method, tmp_path):
     config = SessionConfig("walled", method, 1, iterations=10, steps=20, validation_steps=20)
     session = Session(config, tmp_path, env=BlindCameraEnv("walled", steps=20))
