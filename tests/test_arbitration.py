@@ -98,6 +98,7 @@ def test_a_partner_pushing_a_following_robot_turns_the_board_instead_of_squeezin
     assert following.unwrapped.physics.board_angles()[0] > 0.1  # [rad] the push's roll went through
 
 
+@pytest.mark.slow
 def test_a_sure_robot_yields_at_once_to_a_person_turning_the_board_against_it():
     from learning.grip_bench import push_profile, robot_policy
 
