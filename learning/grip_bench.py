@@ -14,7 +14,7 @@ holder leading:
 
 Each with ``_arbitration`` appended: the same with the robot's command blended with the
 follower (:class:`control.arbitration.Arbiter`) at confidence 1, the robot fully sure of
-its goal, so only the partner's sustained push takes its authority: the case that decides
+its goal, so only the partner's push takes its authority: the case that decides
 whether a sure robot still fights a person.
 """
 

@@ -4,7 +4,7 @@
 command, and the task receives :func:`control.arbitration.blend` of it with the follower's
 admittance to the grip torque the physics measured at the last step. The authority is the
 learner's confidence (:mod:`learning.agent.authority`, set after each update) less what the
-partner's sustained push takes. The recordings hold the blended command (what the robot did).
+partner's push takes. The recordings hold the blended command (what the robot did).
 """
 
 from __future__ import annotations
