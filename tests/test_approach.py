@@ -92,6 +92,7 @@ def test_enter_confirms_and_the_end_of_input_refuses(grip_pose) -> None:
 
 @pytest.mark.timeout(60)
 @pytest.mark.slow
+@pytest.mark.realtime  # the CAN link's 50 ms reply deadline: beside other tests it stops with LinkTooSlow
 def test_the_emulated_can_arm_goes_to_the_grip_pose_only_once_confirmed_and_slowly(grip_pose) -> None:
     channel = f"test-{uuid.uuid4()}"
     # Half the limits, not the default fifth: the same move in 9.5 s of real time, not 24 s
