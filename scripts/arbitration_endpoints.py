@@ -39,8 +39,7 @@ def err(ep):
     return math.hypot(ep["mu_x"] - ep["intended_goal"][0], ep["mu_y"] - ep["intended_goal"][1])
 
 def last_training(s):
-    its = [i for i in s["iterations"]]
-    return its[-1] if its else None
+    return s["iterations"][-1] if s["iterations"] else None
 
 def summary(rows):
     a = np.array([r for r in rows if r is not None], float)

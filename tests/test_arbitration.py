@@ -12,10 +12,9 @@ import numpy as np
 import pytest
 
 import twin
-from control.board import CONTROL_TIMESTEP
 from control.arbitration import ArbitrationParameters, authority, blend, filtered_push, follower_command
 from control.errors import ParameterError
-from control.human import Human, LevelHuman
+from control.human import Human, LevelHuman, ScriptedHuman
 from learning.agent.arbitrated_env import ArbitratedEnv
 from learning.agent.authority import goal_confidence
 from learning.errors import InvalidParameterError, UnknownNameError
@@ -102,17 +101,7 @@ def test_a_partner_pushing_a_following_robot_turns_the_board_instead_of_squeezin
 def test_a_sure_robot_yields_at_once_to_a_person_turning_the_board_against_it():
     from learning.grip_bench import push_profile, robot_policy
 
-    class ProfilePusher(Human):
-        """The grip bench's documented push, one command a control step."""
-
-        def reset(self, random) -> None:
-            self.k = 0
-
-        def act(self, observation) -> np.ndarray:
-            self.k += 1
-            return np.array(push_profile((self.k - 1) * CONTROL_TIMESTEP))
-
-    env = twin.load("open", seed=0, human=ProfilePusher(), steps=160)
+    env = twin.load("open", seed=0, human=ScriptedHuman(lambda t: np.array(push_profile(t))), steps=160)
     sure = robot_policy(env, arbitration=True)  # confidence 1
     timestep, forces = env.reset(), []
     while not timestep.last():

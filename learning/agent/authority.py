@@ -32,5 +32,5 @@ def check_arbitration(mode: str) -> str:
 def goal_confidence(smbi: Smbi, posterior: GoalPosterior) -> float:
     """The learner's confidence in [0, 1]: ``1 - var(g | s) / var(g)`` at the posterior's peak."""
     peak = np.unravel_index(int(np.argmax(posterior.mode)), posterior.mode.shape)
-    prior = smbi.variance(smbi.prior(), peak)
-    return float(np.clip(1.0 - smbi.variance(posterior, peak) / prior, 0.0, 1.0)) if prior > 0 else 0.0
+    ratio = smbi.variance(posterior, peak) / smbi.variance(smbi.prior(), peak)  # the kernel's variance is > 0
+    return float(np.clip(1.0 - ratio, 0.0, 1.0))

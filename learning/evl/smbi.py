@@ -129,6 +129,12 @@ def conjugate_gradients(
     )
 
 
+def intensity_offset(prior_mean: np.ndarray, events: float) -> float:
+    """``log E - log sum_k exp(m_k)``: the Poisson intensity is ``exp(g + offset)`` (Eq. 4),
+    so that ``g = m`` predicts all ``E`` events."""
+    return float(np.log(events) - (np.max(prior_mean) + np.log(np.sum(np.exp(prior_mean - np.max(prior_mean))))))
+
+
 def whitened_hessian(
     kernel: KroneckerKernel, intensity: np.ndarray
 ) -> tuple[Callable[[np.ndarray], np.ndarray], np.ndarray]:
@@ -234,9 +240,7 @@ class Smbi:
         row = self.kernel.sqrt_rmatvec(unit)
         if posterior.events == 0:
             return float(np.vdot(row, row))
-        m = posterior.prior_mean
-        log_normaliser = np.max(m) + np.log(np.sum(np.exp(m - np.max(m))))
-        w = np.exp(posterior.mode + np.log(posterior.events) - log_normaliser)
+        w = np.exp(posterior.mode + intensity_offset(posterior.prior_mean, posterior.events))
         apply, inverse_diagonal = whitened_hessian(self.kernel, w)
         solved = conjugate_gradients(apply, row, inverse_diagonal, 1e-8, self.cg_max_iter)
         return float(np.vdot(row, solved))
@@ -281,7 +285,7 @@ class Smbi:
         if total == 0:
             return self.prior()
         m = self.prior_mean
-        offset = np.log(total) - (np.max(m) + np.log(np.sum(np.exp(m - np.max(m)))))
+        offset = intensity_offset(m, total)
         kernel = self.kernel
 
         def log_posterior(u: np.ndarray, f: np.ndarray) -> float:
