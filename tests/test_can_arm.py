@@ -52,19 +52,26 @@ class Spy:
 
     def __init__(self, channel: str) -> None:
         self.bus = can.Bus(interface="virtual", channel=channel)
-        self.messages: list[can.Message] = []
+        self.decoded: list[p.Frame | None] = []  # each message's frame, decoded once
         self.heard_at: list[float] = []  # monotonic time each message was heard [s]
         self.notifier = can.Notifier(self.bus, [self._hear], timeout=0.01)
 
     def _hear(self, message: can.Message) -> None:
+        # Decoded here, once: decoding the whole record on every poll held the GIL long
+        # enough to starve the in-process emulator's feedback thread past the link's timeout.
+        self.decoded.append(_decode_or_none(message))
         self.heard_at.append(time.monotonic())
-        self.messages.append(message)
+
+    def heard(self, until: float | None = None, after: float | None = None) -> list[p.Frame | None]:
+        """The frames heard (None for a corrupted one), optionally only those heard after
+        ``after`` or up to ``until`` [s] (monotonic)."""
+        count = min(len(self.heard_at), len(self.decoded))
+        pairs = zip(self.heard_at[:count], self.decoded[:count])
+        return [f for t, f in pairs if (until is None or t <= until) and (after is None or t > after)]
 
     def commands_after(self, t: float) -> list[p.PositionCommand]:
         """The position commands heard after ``t`` [s] (monotonic)."""
-        pairs = list(zip(list(self.heard_at), list(self.messages)))
-        frames = [_decode_or_none(m) for heard, m in pairs if heard > t]
-        return [f for f in frames if isinstance(f, p.PositionCommand)]
+        return [f for f in self.heard(after=t) if isinstance(f, p.PositionCommand)]
 
     def wait_for_stop(self, seconds: float = 0.6) -> bool:
         """Whether StopServo is heard within ``seconds`` (the end of a stop's ramp)."""
@@ -74,8 +81,7 @@ class Spy:
         return bool(self.frames(p.StopServo))
 
     def frames(self, frame_type: type[p.Frame]) -> list[p.Frame]:
-        frames = [_decode_or_none(m) for m in list(self.messages)]
-        return [f for f in frames if isinstance(f, frame_type)]
+        return [f for f in self.heard() if isinstance(f, frame_type)]
 
     def close(self) -> None:
         self.notifier.stop()
@@ -141,9 +147,7 @@ def _assert_safe(spy: Spy, until: float | None = None) -> int:
     step from a position the arm reported just before it. Returns how many were checked."""
     recent = [collections.deque(maxlen=10) for _ in range(6)]
     checked = 0
-    pairs = list(zip(list(spy.heard_at), list(spy.messages)))
-    for message in [m for heard, m in pairs if until is None or heard <= until]:
-        frame = _decode_or_none(message)
+    for frame in spy.heard(until=until):
         if isinstance(frame, p.JointStateReply):
             recent[frame.joint - 1].append(np.deg2rad(frame.position_deg))
         elif isinstance(frame, p.PositionCommand):
@@ -401,6 +405,52 @@ def test_stop_from_a_signal_handler_ends_a_send_loop(
     time.sleep(0.03)
     assert len(spy.frames(p.PositionCommand)) == sent
     assert arm.read_state().position.shape == (6,)  # feedback still flows
+
+
+class StopAfterJoint3:
+    """The link's bus, recording what each thread sends; right after joint 3's position
+    command of the ``cycle``-th cycle leaves, the sending thread calls ``arm.stop()``."""
+
+    def __init__(self, bus: can.BusABC, arm: CanMico, cycle: int) -> None:
+        self.bus, self.arm, self.cycle = bus, arm, cycle
+        self.sent: list[tuple[p.Frame, bool]] = []  # (frame, sent by the main thread)
+
+    def send(self, message: can.Message, timeout: float | None = None) -> None:
+        self.bus.send(message, timeout)
+        frame = p.decode(message)
+        by_main = threading.current_thread() is threading.main_thread()
+        self.sent.append((frame, by_main))
+        if by_main and isinstance(frame, p.PositionCommand) and frame.joint == 3:
+            self.cycle -= 1
+            if self.cycle == 0:
+                self.arm.stop()
+
+    def commands(self, joint: int, by_main: bool) -> list[float]:
+        """Joint ``joint``'s position commands [rad] sent by the main thread or the other."""
+        return [
+            np.deg2rad(f.position_deg) for f, main in self.sent
+            if main == by_main and isinstance(f, p.PositionCommand) and f.joint == joint
+        ]
+
+    def __getattr__(self, name: str):
+        return getattr(self.bus, name)
+
+
+def test_a_stop_between_two_joints_frames_ramps_each_joint_from_its_last_target_on_the_bus(
+    arm: CanMico, emulator: ArmEmulator, spy: Spy
+) -> None:
+    link = arm._link
+    bus = link._bus = StopAfterJoint3(link._bus, arm, cycle=30)
+    goal = arm.read_state().position + np.array([0.6, -0.3, 0.3, 0.4, -0.4, 0.4])
+    with pytest.raises(ArmStopped):
+        _drive(arm, goal, 2.0)
+    assert spy.wait_for_stop()
+    motion = [bus.commands(joint, by_main=True) for joint in range(1, 7)]
+    assert [len(m) for m in motion] == [30, 30, 30, 29, 29, 29], "the cycle was cut after joint 3"
+    ramp = [bus.commands(joint, by_main=False) for joint in range(1, 7)]
+    # Each joint's last two targets before the stop, then its ramp: slowing from the speed
+    # the arm was sent, within the acceleration limit, with no step back to an older target.
+    assert_only_a_ramp(np.array([m[-2:] + r for m, r in zip(motion, ramp)]).T, DT)
 
 
 def test_stop_works_in_any_state(channel: str, emulator: ArmEmulator) -> None:

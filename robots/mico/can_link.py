@@ -143,6 +143,9 @@ class CanLink(Arm):
         self._reader: threading.Thread | None = None
         self._running = False
         self._lock = threading.Lock()  # guards the joint state; never taken by stop()
+        # Held while a cycle's frames leave; the reader thread takes it to begin a stop's ramp,
+        # so the ramp starts after the frames on the bus and from them. Never taken by stop().
+        self._send_lock = threading.Lock()
         self._reset()
 
     def _reset(self) -> None:
@@ -172,14 +175,15 @@ class CanLink(Arm):
         self._tracking = TrackingMonitor()
         self._limiter = AccelerationLimiter()
         self._latency = LatencyWatch(self.feedback_timeout)
-        self._last_sent: np.ndarray | None = None  # the last targets sent [rad]
+        # Per joint, its last target on the bus [rad] and the motion it asked for [rad/s],
+        # written as each frame leaves: a stop may cut a cycle after some joints' frames.
+        self._sent_motion: list[tuple[float, float]] | None = None
         self._last_limited = np.zeros(6)  # the last point of the commanded path [rad]
         self._travel_origin = np.zeros(6)  # where the arm was at the hold [rad]
         self._tracked_target = np.zeros(6)  # the last target sent, or that position [rad]
         self._frozen = FrozenReadingWatch()
         self._changed_at = np.full(6, -np.inf)  # when each joint's reading last changed [s]
-        self._last_velocity = np.zeros(6)  # the motion they asked for [rad/s]
-        self._last_send = -np.inf  # when they left [s]
+        self._last_send = -np.inf  # when the last targets began to leave [s]
         self._ramp: list[np.ndarray] = []  # a stop's targets still to send [rad]
         self._next_ramp = -np.inf  # when the next of them is due [s]
 
@@ -371,14 +375,17 @@ class CanLink(Arm):
         self._tracked_target = q_sent
         seq = self._next_seq()
         self._latency.sent(seq, now)
-        for i, count in enumerate(counts):
-            if self._stop_requests:  # an error of the reader, or stop() from a signal handler
-                raise self._error or ArmStopped("CanMico was stopped while sending targets.")
-            frame = p.PositionCommand(i + 1, count / p.POSITION_PER_DEG, seq)
-            self._send(frame, "sending a position command")
-        held = self._last_sent is None or now - self._last_send > ARM_WATCHDOG
-        self._last_velocity = np.zeros(6) if held else (q_sent - self._last_sent) / self.control_dt
-        self._last_sent, self._last_send = q_sent, now
+        with self._send_lock:
+            held = self._sent_motion is None or now - self._last_send > ARM_WATCHDOG
+            motion = [(float(q), 0.0) for q in q_sent] if held else list(self._sent_motion)
+            self._sent_motion, self._last_send = motion, now
+            for i, count in enumerate(counts):
+                if self._stop_requests:  # an error of the reader, or stop() from a signal handler
+                    raise self._error or ArmStopped("CanMico was stopped while sending targets.")
+                frame = p.PositionCommand(i + 1, count / p.POSITION_PER_DEG, seq)
+                self._send(frame, "sending a position command")
+                if not held:
+                    motion[i] = (float(q_sent[i]), float(q_sent[i] - motion[i][0]) / self.control_dt)
         return q_sent
 
     def _track(self, q_measured: np.ndarray, now: float) -> None:
@@ -447,9 +454,12 @@ class CanLink(Arm):
         if self._ramp:  # a stop under way goes on
             self._stops_sent = requests
             return
-        moving = self._last_sent is not None and time.monotonic() - self._last_send <= ARM_WATCHDOG
-        if moving and np.any(self._last_velocity):
-            self._ramp = list(ramp_targets(self._last_sent, self._last_velocity, self.control_dt))
+        with self._send_lock:
+            motion = None if self._sent_motion is None else list(self._sent_motion)
+            moving = motion is not None and time.monotonic() - self._last_send <= ARM_WATCHDOG
+        q_last, v_last = np.array(motion).T if moving else (None, np.zeros(6))
+        if np.any(v_last):
+            self._ramp = list(ramp_targets(q_last, v_last, self.control_dt))
             self._next_ramp = -np.inf
             self._stops_sent = requests
             self._send_ramp_point(time.monotonic())
