@@ -2,24 +2,36 @@
 method, and the paired contrasts of its decision rules.
 
     python scripts/arbitration_endpoints.py CONFIDENCE_SWEEP OFF_SWEEP 0 1 2 3 4 5 [--off-label LABEL]
+        [--label LABEL] [--bounds SWEEP]
 
 CONFIDENCE_SWEEP/seed_S/results.json: evl and bayes with --arbitration confidence, fixed and
 oracle (a sweep still running: its finished session folders); OFF_SWEEP/seed_S/results.json:
 evl and bayes (and fixed, if run) without arbitration. Goal errors in cm; a fallen episode
 has none. The paired EVL-Bayes contrasts cover the declared endpoints 1 and 2 and the
 validation U; the confidence each episode was played with is summarised per episode.
+An ablation with arbitration on is read as the first sweep against the study as the second
+(``--label`` and ``--off-label`` name them), with ``--bounds`` the study's sweep, whose fixed
+and oracle give the gap.
 """
 import json, sys, math
 import numpy as np
 from scipy.stats import binomtest
 
 args = sys.argv[1:]
-off_label = "off"
-if "--off-label" in args:
-    i = args.index("--off-label")
-    off_label = args[i + 1]
+
+def option(name, default):
+    if name not in args:
+        return default
+    i = args.index(name)
+    value = args[i + 1]
     del args[i:i + 2]
+    return value
+
+off_label = option("--off-label", "off")
+conf_label = option("--label", "confidence")
+bounds_dir = option("--bounds", None)
 conf_dir, off_dir, seeds = args[0], args[1], [int(s) for s in args[2:]]
+bounds_dir = bounds_dir or conf_dir
 
 def sessions(path):
     import glob, os
@@ -45,18 +57,19 @@ def summary(rows):
     a = np.array([r for r in rows if r is not None], float)
     return f"median {np.median(a)*100:.1f} cm, mean {a.mean()*100:.1f} cm (n={a.size}, fell {sum(r is None for r in rows)})" if a.size else "none"
 
-C, O = {}, {}
+C, O, B = {}, {}, {}
 for s in seeds:
     C[s] = sessions(f"{conf_dir}/seed_{s}/results.json")
     O[s] = sessions(f"{off_dir}/seed_{s}/results.json")
+    B[s] = sessions(f"{bounds_dir}/seed_{s}/results.json")
 
 for board in ("walled", "open"):
     print(f"\n## {board} (seeds {seeds})")
-    u_fixed = [C[s][k]["validation"].get("U") for s in seeds for k in C[s] if k[0] == board and k[1] == "fixed"]
-    u_oracle = [C[s][k]["validation"].get("U") for s in seeds for k in C[s] if k[0] == board and k[1] == "oracle"]
+    u_fixed = [B[s][k]["validation"].get("U") for s in seeds for k in B[s] if k[0] == board and k[1] == "fixed"]
+    u_oracle = [B[s][k]["validation"].get("U") for s in seeds for k in B[s] if k[0] == board and k[1] == "oracle"]
     uf = np.mean([u for u in u_fixed if u is not None]); uo = np.mean([u for u in u_oracle if u is not None])
     print(f"U fixed mean {uf:.2f} (fell {sum(u is None for u in u_fixed)}), U oracle mean {uo:.2f} (fell {sum(u is None for u in u_oracle)})")
-    for label, R, methods in (("confidence", C, ("evl", "bayes", "fixed", "oracle")), (off_label, O, ("evl", "bayes", "fixed"))):
+    for label, R, methods in ((conf_label, C, ("evl", "bayes", "fixed", "oracle")), (off_label, O, ("evl", "bayes", "fixed"))):
         for m in methods:
             keys = [(s, k) for s in seeds for k in R[s] if k[0] == board and k[1] == m]
             if not keys:
@@ -88,7 +101,15 @@ for board in ("walled", "open"):
             se = d.std(ddof=1) / math.sqrt(d.size)
             neg = int((d < 0).sum()); nz = int((d != 0).sum())
             p = binomtest(neg, nz).pvalue if nz else float("nan")
-            print(f"  paired (confidence - off) {m} validation goal error: mean {d.mean()*100:+.2f} cm, SE {se*100:.2f} cm, {neg}/{nz} lower, sign test p {p:.3g} (n={d.size})")
+            print(f"  paired ({conf_label} - {off_label}) {m} validation goal error: mean {d.mean()*100:+.2f} cm, SE {se*100:.2f} cm, {neg}/{nz} lower, sign test p {p:.3g} (n={d.size})")
+        # Validation U, a fallen validation counted as Fixed's mean U (as the gap counts it).
+        u = lambda r: uf if r["validation"].get("U") is None else r["validation"]["U"]
+        d = np.array([u(C[s][k]) - u(O[s][k]) for s in seeds for k in C[s] if k[0] == board and k[1] == m and k in O[s]])
+        if d.size > 1:
+            se = d.std(ddof=1) / math.sqrt(d.size)
+            neg = int((d < 0).sum()); nz = int((d != 0).sum())
+            p = binomtest(neg, nz).pvalue if nz else float("nan")
+            print(f"  paired ({conf_label} - {off_label}) {m} validation U: mean {d.mean():+.2f} m, SE {se:.2f} m, {neg}/{nz} lower, sign test p {p:.3g} (n={d.size})")
     endpoints = (
         ("validation goal error [cm]", lambda r: err(r["validation"]), 100.0),
         ("last-training U [m]", lambda r: (last_training(r) or {}).get("U"), 1.0),
@@ -107,7 +128,7 @@ for board in ("walled", "open"):
         if d.size > 1:
             se = d.std(ddof=1) / math.sqrt(d.size); neg = int((d < 0).sum()); nz = int((d != 0).sum())
             p = binomtest(neg, nz).pvalue if nz else float("nan")
-            print(f"  paired (evl - bayes) with confidence, {name}: mean {d.mean()*scale:+.2f}, SE {se*scale:.2f}, "
+            print(f"  paired (evl - bayes) with {conf_label}, {name}: mean {d.mean()*scale:+.2f}, SE {se*scale:.2f}, "
                   f"evl lower {neg}/{nz} (equal {d.size - nz}), sign test p {p:.3g}")
     for m in ("evl", "bayes"):
         rows = [C[s][k] for s in seeds for k in C[s] if k[0] == board and k[1] == m]
