@@ -15,6 +15,7 @@ import mujoco
 import numpy as np
 import pytest
 from PIL import Image
+from ports import free_tcp_port
 
 import twin
 import twin.viewer.hud
@@ -75,12 +76,6 @@ def last_transform(commands: list[dict], path: str) -> np.ndarray:
     found = [c for c in commands if c["type"] == "set_transform" and c["path"] == path]
     assert found, f"no set_transform for {path}"
     return matrix(found[-1])
-
-
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 # -- the scene ------------------------------------------------------------------------
@@ -174,7 +169,7 @@ def test_a_bad_meshcat_url_is_an_argparse_error(capsys):
 def test_a_remote_server_s_page_is_given_under_the_host_it_was_reached_at():
     from meshcat.servers.zmqserver import start_zmq_server_as_subprocess
 
-    port = free_port()
+    port = free_tcp_port()
     server, _, _ = start_zmq_server_as_subprocess(zmq_url=f"tcp://0.0.0.0:{port}")
     try:
         host = socket.gethostname()
@@ -220,7 +215,7 @@ def test_a_meshcat_host_that_is_not_an_address_here_is_an_argparse_error(addr, p
 def test_a_server_that_does_not_answer_fails_at_start_with_a_clear_error():
     model, _ = load_model("walled")
     with pytest.raises(ViewerError, match="did not answer within 0.3 s"):
-        MeshcatViewer(model, ViewerOptions(zmq_url=f"tcp://127.0.0.1:{free_port()}", timeout=0.3))
+        MeshcatViewer(model, ViewerOptions(zmq_url=f"tcp://127.0.0.1:{free_tcp_port()}", timeout=0.3))
 
 
 # -- streaming ------------------------------------------------------------------------

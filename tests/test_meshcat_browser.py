@@ -20,6 +20,7 @@ import time
 import numpy as np
 import pytest
 from PIL import Image
+from ports import free_tcp_port
 
 import twin
 from control.human import Human
@@ -338,7 +339,9 @@ def test_a_tab_left_open_says_the_run_ended_then_shows_the_next_run_on_the_same_
 
     need_chromium()
     first_env = twin.load("open", seed=0, steps=20)
-    first = board_viewer(first_env, ViewerOptions())
+    # A port of the OS's choosing, not the default search from 7000: a test on the other
+    # worker could take 7000 between this run's end and the next run's start.
+    first = board_viewer(first_env, ViewerOptions(web_port=free_tcp_port()))
     address = first.web_url
     port = int(address.rsplit(":", 1)[1].split("/")[0])
     browser = HeadlessChromium(address)
