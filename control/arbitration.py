@@ -45,8 +45,11 @@ class ArbitrationParameters:
     torque_full_rate: float = 5.0
     deadband: float = 1.0
     push_time_constant: float = 1.0
-    push_onset: float = 2.0
-    push_full: float = 8.0
+    # Chosen on non-learning partners only (docs/experiment.md, the third declaration): of
+    # the pushes whose grip force stayed <= 30 N in every bench run, the one that costs the
+    # oracle least U; a push full at 8 Nm let a person's squeeze build past 70 N once.
+    push_onset: float = 4.0
+    push_full: float = 12.0
 
     def __post_init__(self) -> None:
         positive = ("torque_full_rate", "push_time_constant", "push_full")

@@ -169,3 +169,27 @@ def test_the_posterior_memory_of_the_command_line_reaches_the_experiment_and_the
     )
     assert experiment.posterior_memory == participant.posterior_memory == posterior_memory
     assert experiment.sessions()[0].posterior_memory == posterior_memory
+
+
+@pytest.mark.parametrize("command", ["train", "experiment"])
+def test_goal_step_takes_a_length_and_refuses_nan_zero_and_words(command, capsys):
+    from cli.main import build_parser
+
+    parser = build_parser()
+    assert parser.parse_args([command, "--out", "x"]).goal_step is None
+    assert parser.parse_args([command, "--out", "x", "--goal-step", "0.05"]).goal_step == 0.05
+    for bad in ("nan", "0", "-0.1", "far"):
+        with pytest.raises(SystemExit):
+            parser.parse_args([command, "--out", "x", "--goal-step", bad])
+        assert "expected a finite number > 0" in capsys.readouterr().err
+
+
+def test_a_goal_step_without_the_goal_frame_is_refused_with_what_to_drop():
+    from learning.errors import InvalidParameterError
+    from learning.study.config import SessionConfig
+
+    assert SessionConfig("open", "evl", 0, goal_step=0.05).goal_step == 0.05
+    with pytest.raises(InvalidParameterError, match="drop --no-goal-frame"):
+        SessionConfig("open", "evl", 0, goal_step=0.05, goal_frame=False)
+    with pytest.raises(InvalidParameterError, match="a length > 0"):
+        SessionConfig("open", "evl", 0, goal_step=float("inf"))

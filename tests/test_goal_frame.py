@@ -9,7 +9,7 @@ from stable_baselines3 import PPO
 import twin
 from control.human import LevelHuman
 from learning.errors import InvalidParameterError
-from learning.agent.goal_frame import GoalFrame, map_peak
+from learning.agent.goal_frame import GoalFrame, climbed_peak, map_peak
 from learning.evl.grid import StateGrid
 from learning.evl.reward import RewardMap
 from learning.study.session import pretrained_policy_path
@@ -29,6 +29,44 @@ def test_the_map_peak_is_the_centre_of_the_highest_cell():
     grid = StateGrid.from_extent([[-0.2, 0.2], [-0.1, 0.1]], (16, 8))
     peak = map_peak(a_map_peaked_at(grid, 3, 6))
     np.testing.assert_allclose(peak, [grid.x_centers[3], grid.y_centers[6]])
+
+
+def two_hills(grid: StateGrid) -> np.ndarray:
+    """A low hill at x = -0.1 m and the map's peak at x = +0.1 m, both at y = 0 [m]."""
+    xx, yy = np.meshgrid(grid.x_centers, grid.y_centers, indexing="ij")
+    return np.exp(-((xx + 0.1) ** 2 + yy**2) / 0.03**2) + 2 * np.exp(-((xx - 0.1) ** 2 + yy**2) / 0.03**2)
+
+
+def test_a_climbing_goal_moves_at_most_its_step_and_reaches_the_peak_uphill():
+    grid = StateGrid.from_extent([[-0.2, 0.2], [-0.2, 0.2]], (64, 64))
+    values, goal, path = two_hills(grid), np.array([0.0, 0.0]), []
+    for _ in range(6):
+        after = climbed_peak(grid, values, goal, 0.03)
+        path.append(float(np.hypot(*(after - goal))))
+        goal = after
+    assert max(path) <= 0.03
+    np.testing.assert_allclose(goal, map_peak_of(grid, values))
+
+
+def test_a_climbing_goal_stays_on_the_hill_it_stands_on_where_the_argmax_would_jump():
+    grid = StateGrid.from_extent([[-0.2, 0.2], [-0.2, 0.2]], (64, 64))
+    goal = np.array([-0.1, 0.0])
+    for _ in range(10):
+        goal = climbed_peak(grid, two_hills(grid), goal, 0.03)
+    assert abs(goal[0] + 0.1) < 0.01 and abs(map_peak_of(grid, two_hills(grid))[0] - 0.1) < 0.01
+
+
+def test_a_goal_with_no_cell_within_its_step_stays_and_a_nan_goal_is_refused():
+    grid = StateGrid.from_extent([[-0.2, 0.2], [-0.2, 0.2]], (4, 4))
+    np.testing.assert_array_equal(climbed_peak(grid, two_hills(grid), [0.0, 0.0], 0.01), [0.0, 0.0])
+    with pytest.raises(InvalidParameterError, match="finite ball position"):
+        climbed_peak(grid, two_hills(grid), [np.nan, 0.0], 0.05)
+
+
+def map_peak_of(grid: StateGrid, values: np.ndarray) -> np.ndarray:
+    n = grid.shape[0] * grid.shape[1]
+    uniform = np.full(grid.shape, 1.0 / n)
+    return map_peak(RewardMap(grid, values, "evl", uniform, uniform, {}, 1))
 
 
 def test_with_the_goal_at_the_start_the_policy_sees_the_twins_own_observation():

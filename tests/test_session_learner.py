@@ -8,6 +8,7 @@ import dataclasses
 import numpy as np
 import pytest
 
+from learning.agent.goal_frame import climbed_peak, map_peak
 from learning.agent.ppo import PPOConfig
 from learning.study.config import SessionConfig, StudySchedule
 from learning.study.experiment import ExperimentConfig
@@ -44,6 +45,25 @@ def test_a_learner_learns_from_an_episode_in_memory_and_writes_nothing(tmp_path,
     assert new is not None and new.episodes == 1
     assert learner.reward is not reward and not np.array_equal(learner.goal, goal)
     assert files_under(tmp_path) == written, "the learner wrote nothing"
+
+
+@pytest.mark.timeout(120)
+def test_a_learner_with_a_goal_step_climbs_the_new_map_by_that_step_where_the_default_jumps_to_its_peak(tmp_path):
+    episodes = []
+
+    def learner(**options) -> Learner:
+        config = SessionConfig("open", "bayes", 0, steps=60, ppo=TINY, **options)
+        env = BoardEnv("open", human=make_subject(0, "open", 0), steps=60)
+        return Learner(config, env, record=lambda env: EpisodeLog(env, tmp_path / "log", {}, episodes.append))
+
+    jumping, climbing = learner(), learner(goal_step=0.01)
+    play_episode(jumping.policy, jumping.env, deterministic=False, seed=0)
+    start = climbing.goal.copy()
+    new = jumping.learn_from(episodes[0])
+    climbing.learn_from(episodes[0])
+    np.testing.assert_array_equal(jumping.goal, map_peak(new))
+    np.testing.assert_array_equal(climbing.goal, climbed_peak(new.grid, new.values, start, 0.01))
+    assert np.hypot(*(climbing.goal - start)) <= 0.01 < np.hypot(*(jumping.goal - start))
 
 
 @pytest.mark.timeout(120)

@@ -86,13 +86,18 @@ def description(doc: str) -> str:
 
 
 def add_learner_arguments(parser: argparse.ArgumentParser) -> None:
-    """Adds the learner's options of a session: ``--no-goal-frame``, ``--policies``,
+    """Adds the learner's options of a session: ``--no-goal-frame``, ``--goal-step``, ``--policies``,
     ``--memory``, ``--posterior-memory``, ``--rehearsal-steps``, ``--reward-shape`` and
     ``--arbitration``."""
     parser.add_argument(
         "--no-goal-frame", dest="goal_frame", action="store_false",
         help="show evl/bayes policies the plain observation, not the ball relative "
         "to the reward map's peak (the ablation)",
+    )
+    parser.add_argument(
+        "--goal-step", type=positive_float, metavar="M",
+        help="after each map the evl/bayes goal climbs to the map's highest cell within M "
+        "metres of where it is (default: it jumps to the map's peak)",
     )
     parser.add_argument(
         "--policies", metavar="DIR",
@@ -130,7 +135,7 @@ def add_learner_arguments(parser: argparse.ArgumentParser) -> None:
 def learner_options(args: argparse.Namespace) -> dict:
     """The learner's options given on the command line, by their config field names."""
     given = {
-        "goal_frame": args.goal_frame, "policies": _given_policies(args.policies),
+        "goal_frame": args.goal_frame, "goal_step": args.goal_step, "policies": _given_policies(args.policies),
         "memory": args.memory, "rehearsal_steps": args.rehearsal_steps,
         "reward_shape": args.reward_shape, "arbitration": args.arbitration,
     }

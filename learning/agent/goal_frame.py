@@ -40,6 +40,22 @@ def grid_peak(grid: StateGrid, values: np.ndarray) -> np.ndarray:
     return np.array([grid.x_centers[i], grid.y_centers[j]])
 
 
+def climbed_peak(grid: StateGrid, values: np.ndarray, goal: Sequence[float], step: float) -> np.ndarray:
+    """The ball position (x, y) [m] of the highest of ``values`` within ``step`` [m] of ``goal``.
+
+    Repeated after each map, the held point climbs the map by at most ``step``: up a smooth
+    value gradient to the peak, or to the top of the hill it stands on, so the map's shape,
+    not only its argmax, decides where the robot holds the ball. Where no cell's centre lies
+    within ``step`` the point stays at ``goal``.
+    """
+    goal = _point(goal, "goal")
+    xx, yy = np.meshgrid(grid.x_centers, grid.y_centers, indexing="ij")
+    near = np.hypot(xx - goal[0], yy - goal[1]) <= step
+    if not near.any():
+        return goal
+    return grid_peak(grid, np.where(near, values, -np.inf))
+
+
 class GoalFrame(gym.ObservationWrapper):
     """Shifts the ball position the policy sees so that ``goal`` looks like ``start``.
 

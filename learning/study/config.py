@@ -4,6 +4,7 @@ and the pretrained policy every method starts from."""
 from __future__ import annotations
 
 import dataclasses
+import math
 import os
 from pathlib import Path
 from typing import Any
@@ -65,6 +66,9 @@ class SessionConfig:
         goal_frame: ``evl`` and ``bayes`` show the policy the ball relative to the peak of
             the latest reward map (:mod:`learning.agent.goal_frame`); False shows it the twin's
             observation as is, so only PPO's updates can move the goal.
+        goal_step: None: after each map the frame's goal jumps to the map's peak; a
+            length [m]: it climbs to the map's highest cell within that distance of where
+            it is (:func:`learning.agent.goal_frame.climbed_peak`), so the map's shape acts.
         policies: Folder of the pretrained policy every method starts from
             (``fixed_{board}.zip``); None: the committed ones in ``assets/policies``.
         ppo: PPO hyperparameters (Table I).
@@ -89,6 +93,7 @@ class SessionConfig:
     memory: int = 50
     posterior_memory: int | None = 0
     goal_frame: bool = True
+    goal_step: float | None = None
     policies: str | None = None
     ppo: PPOConfig = PPOConfig()
     rehearsal_steps: int = 0
@@ -107,6 +112,20 @@ class SessionConfig:
             if int(getattr(self, name)) < 1:
                 raise InvalidParameterError(f"{name} must be >= 1; got {getattr(self, name)!r}.")
         check_posterior_memory(self.posterior_memory, self.memory)
+        check_goal_step(self.goal_step, self.goal_frame)
+
+
+def check_goal_step(goal_step: float | None, goal_frame: bool) -> None:
+    """Raises InvalidParameterError unless ``goal_step`` is None or a finite length > 0 [m]
+    of a session with the goal frame (the step moves the frame's goal)."""
+    if goal_step is None:
+        return
+    if isinstance(goal_step, bool) or not isinstance(goal_step, (int, float)) or not 0 < goal_step < math.inf:
+        raise InvalidParameterError(
+            f"goal_step must be None (the goal jumps to the map's peak) or a length > 0 [m]; got {goal_step!r}."
+        )
+    if not goal_frame:
+        raise InvalidParameterError("goal_step moves the goal frame's goal; it needs goal_frame True (drop --no-goal-frame).")
 
 
 def _session_default(name: str) -> Any:
@@ -121,7 +140,7 @@ class StudySchedule:
     with :class:`SessionConfig`'s defaults.
 
     Attributes:
-        iterations, steps, validation_steps, seed, goal_frame, policies, memory,
+        iterations, steps, validation_steps, seed, goal_frame, goal_step, policies, memory,
         posterior_memory, rehearsal_steps, reward_shape, arbitration: As in :class:`SessionConfig`.
     """
 
@@ -130,6 +149,7 @@ class StudySchedule:
     validation_steps: int = _session_default("validation_steps")
     seed: int = _session_default("seed")
     goal_frame: bool = _session_default("goal_frame")
+    goal_step: float | None = _session_default("goal_step")
     policies: str | None = _session_default("policies")
     memory: int = _session_default("memory")
     posterior_memory: int | None = _session_default("posterior_memory")

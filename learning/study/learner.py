@@ -25,7 +25,7 @@ import torch
 
 from learning.agent.arbitrated_env import ArbitratedEnv
 from learning.agent.authority import goal_confidence
-from learning.agent.goal_frame import GoalFrame, PartnerGoalFrame, map_peak, partner_intended_goal
+from learning.agent.goal_frame import GoalFrame, PartnerGoalFrame, climbed_peak, map_peak, partner_intended_goal
 from learning.agent.ppo import load_ppo
 from learning.agent.rehearsal import Rehearsal
 from learning.agent.reward_env import RewardMapEnv, StateReward, shape_reward, start_reward
@@ -181,8 +181,10 @@ class Learner:
             return None
         new = self.evl.update(episode["ball_position"], float(episode.meta["control_timestep"]))
         self.reward_env.set_reward(shape_reward(new, self.config.reward_shape))
-        if self.config.goal_frame:
+        if self.config.goal_frame and self.config.goal_step is None:
             self.frame.set_goal(map_peak(new))
+        elif self.config.goal_frame:
+            self.frame.set_goal(climbed_peak(new.grid, new.values, self.frame.goal, self.config.goal_step))
         if self.arbiter is not None:
             self.arbiter.set_confidence(goal_confidence(self.evl.smbi, self.evl.posterior))
         if self.rehearsal is not None:
