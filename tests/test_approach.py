@@ -93,11 +93,15 @@ def test_enter_confirms_and_the_end_of_input_refuses(grip_pose) -> None:
 @pytest.mark.timeout(60)
 @pytest.mark.slow
 @pytest.mark.realtime  # the CAN link's 50 ms reply deadline: beside other tests it stops with LinkTooSlow
-def test_the_emulated_can_arm_goes_to_the_grip_pose_only_once_confirmed_and_slowly(grip_pose) -> None:
+def test_the_emulated_can_arm_goes_to_its_goal_only_once_confirmed_and_slowly() -> None:
     channel = f"test-{uuid.uuid4()}"
-    # Half the limits, not the default fifth: the same move in 9.5 s of real time, not 24 s
-    # (the default's own plan is checked above, without the arm).
-    start = StartConfig(speed_fraction=0.5)
+    # A goal 40 deg from home at the default fifth of the limits: 5.8 s of real time, where
+    # the twin's grip pose (169 deg away) takes 24 s (its plan is checked above, without the
+    # arm). Not a faster fraction: the link holds each target within one speed step of a
+    # reading a frame old, so the emulated arm moves at about a third of its limits, and a
+    # plan at half of them ended 39 deg behind and ran out of settle time on a busy machine.
+    grip_pose = HOME + np.deg2rad([40.0, 10.0, -10.0, 20.0, 10.0, 10.0])
+    start = StartConfig()
     with ArmEmulator({"interface": "virtual", "channel": channel}, EmulatorConfig(seed=0)) as emulator:
         with CanMico(CanArmConfig("virtual", channel, control_dt=DT)) as arm:
             refuse = lambda plan, config: confirm_approach(plan, config, io.StringIO(""), io.StringIO())  # noqa: E731
