@@ -193,3 +193,18 @@ def test_a_goal_step_without_the_goal_frame_is_refused_with_what_to_drop():
         SessionConfig("open", "evl", 0, goal_step=0.05, goal_frame=False)
     with pytest.raises(InvalidParameterError, match="a length > 0"):
         SessionConfig("open", "evl", 0, goal_step=float("inf"))
+
+
+def test_a_climb_from_the_ball_needs_a_goal_step_and_an_unknown_origin_lists_the_valid_ones(tmp_path, capsys):
+    from learning.errors import InvalidParameterError, UnknownNameError
+    from learning.study.config import SessionConfig
+
+    assert SessionConfig("open", "evl", 0, goal_step=0.05, climb_from="ball").climb_from == "ball"
+    with pytest.raises(InvalidParameterError, match=r"needs goal_step \(--goal-step M\)"):
+        SessionConfig("open", "evl", 0, climb_from="ball")
+    with pytest.raises(UnknownNameError, match="Valid climb origins: ball, goal"):
+        SessionConfig("open", "evl", 0, goal_step=0.05, climb_from="peak")
+    from cli.main import main
+
+    assert main(["train", "--out", str(tmp_path / "x"), "--goal-step", "0.05", "--climb-from", "peak"]) == 2
+    assert "Valid climb origins: ball, goal" in capsys.readouterr().err

@@ -67,6 +67,19 @@ def test_a_learner_with_a_goal_step_climbs_the_new_map_by_that_step_where_the_de
 
 
 @pytest.mark.timeout(120)
+def test_a_learner_climbing_from_the_ball_starts_where_the_partner_left_it(tmp_path):
+    episodes = []
+    config = SessionConfig("open", "bayes", 0, steps=60, ppo=TINY, goal_step=0.01, climb_from="ball")
+    env = BoardEnv("open", human=make_subject(0, "open", 0), steps=60)
+    learner = Learner(config, env, record=lambda env: EpisodeLog(env, tmp_path / "log", {}, episodes.append))
+    play_episode(learner.policy, learner.env, deterministic=False, seed=0)
+    new = learner.learn_from(episodes[0])
+    left = episodes[0]["ball_position"][:, :2].mean(axis=0)
+    np.testing.assert_array_equal(learner.goal, climbed_peak(new.grid, new.values, left, 0.01))
+    assert np.hypot(*(learner.goal - left)) <= 0.01
+
+
+@pytest.mark.timeout(120)
 def test_the_episode_handed_over_is_the_recording_as_read_back(tmp_path):
     env = BoardEnv("walled", human=make_subject(1, "walled", 0), steps=40)
     handed = []

@@ -86,7 +86,7 @@ def description(doc: str) -> str:
 
 
 def add_learner_arguments(parser: argparse.ArgumentParser) -> None:
-    """Adds the learner's options of a session: ``--no-goal-frame``, ``--goal-step``, ``--policies``,
+    """Adds the learner's options of a session: ``--no-goal-frame``, ``--goal-step``, ``--climb-from``, ``--policies``,
     ``--memory``, ``--posterior-memory``, ``--rehearsal-steps``, ``--reward-shape`` and
     ``--arbitration``."""
     parser.add_argument(
@@ -98,6 +98,11 @@ def add_learner_arguments(parser: argparse.ArgumentParser) -> None:
         "--goal-step", type=positive_float, metavar="M",
         help="after each map the evl/bayes goal climbs to the map's highest cell within M "
         "metres of where it is (default: it jumps to the map's peak)",
+    )
+    parser.add_argument(
+        "--climb-from", metavar="goal|ball",
+        help="where that climb starts after each map: goal (where the goal was) or ball (where "
+        "the partner left the ball, the episode's mean position) (default: goal)",
     )
     parser.add_argument(
         "--policies", metavar="DIR",
@@ -135,7 +140,7 @@ def add_learner_arguments(parser: argparse.ArgumentParser) -> None:
 def learner_options(args: argparse.Namespace) -> dict:
     """The learner's options given on the command line, by their config field names."""
     given = {
-        "goal_frame": args.goal_frame, "goal_step": args.goal_step, "policies": _given_policies(args.policies),
+        "goal_frame": args.goal_frame, "goal_step": args.goal_step, "climb_from": args.climb_from, "policies": _given_policies(args.policies),
         "memory": args.memory, "rehearsal_steps": args.rehearsal_steps,
         "reward_shape": args.reward_shape, "arbitration": args.arbitration,
     }

@@ -21,7 +21,7 @@ from typing import Callable, Sequence
 import gymnasium as gym
 import numpy as np
 
-from learning.errors import InvalidParameterError
+from learning.errors import InvalidParameterError, UnknownNameError
 from learning.evl.grid import StateGrid
 from learning.evl.reward import RewardMap
 
@@ -54,6 +54,23 @@ def climbed_peak(grid: StateGrid, values: np.ndarray, goal: Sequence[float], ste
     if not near.any():
         return goal
     return grid_peak(grid, np.where(near, values, -np.inf))
+
+
+# Where a climbing goal starts from after each map: where the frame's goal was, or where the
+# partner left the ball (the latest episode's mean position, Eq. 11).
+CLIMB_ORIGINS: tuple[str, ...] = ("goal", "ball")
+
+
+def check_climb_from(origin: str, goal_step: float | None) -> str:
+    """Returns ``origin`` if it is one of :data:`CLIMB_ORIGINS` and, unless ``"goal"``, the
+    goal climbs (``goal_step`` given); else raises."""
+    if origin not in CLIMB_ORIGINS:
+        raise UnknownNameError("climb origin", origin, CLIMB_ORIGINS)
+    if origin != "goal" and goal_step is None:
+        raise InvalidParameterError(
+            f"climb_from {origin!r} says where a climbing goal starts; it needs goal_step (--goal-step M)."
+        )
+    return origin
 
 
 class GoalFrame(gym.ObservationWrapper):

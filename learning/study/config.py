@@ -10,6 +10,7 @@ from pathlib import Path
 from typing import Any
 
 from learning.agent.authority import check_arbitration
+from learning.agent.goal_frame import check_climb_from
 from learning.agent.ppo import PPOConfig, check_ppo_file
 from learning.agent.rehearsal import check_rehearsal_steps
 from learning.agent.reward_env import check_reward_shape
@@ -69,6 +70,9 @@ class SessionConfig:
         goal_step: None: after each map the frame's goal jumps to the map's peak; a
             length [m]: it climbs to the map's highest cell within that distance of where
             it is (:func:`learning.agent.goal_frame.climbed_peak`), so the map's shape acts.
+        climb_from: Where that climb starts after each map: ``goal`` (where the frame's
+            goal was) or ``ball`` (the latest episode's mean ball position, where the
+            partner left it); only with ``goal_step``.
         policies: Folder of the pretrained policy every method starts from
             (``fixed_{board}.zip``); None: the committed ones in ``assets/policies``.
         ppo: PPO hyperparameters (Table I).
@@ -94,6 +98,7 @@ class SessionConfig:
     posterior_memory: int | None = 0
     goal_frame: bool = True
     goal_step: float | None = None
+    climb_from: str = "goal"
     policies: str | None = None
     ppo: PPOConfig = PPOConfig()
     rehearsal_steps: int = 0
@@ -113,6 +118,7 @@ class SessionConfig:
                 raise InvalidParameterError(f"{name} must be >= 1; got {getattr(self, name)!r}.")
         check_posterior_memory(self.posterior_memory, self.memory)
         check_goal_step(self.goal_step, self.goal_frame)
+        check_climb_from(self.climb_from, self.goal_step)
 
 
 def check_goal_step(goal_step: float | None, goal_frame: bool) -> None:
@@ -140,7 +146,7 @@ class StudySchedule:
     with :class:`SessionConfig`'s defaults.
 
     Attributes:
-        iterations, steps, validation_steps, seed, goal_frame, goal_step, policies, memory,
+        iterations, steps, validation_steps, seed, goal_frame, goal_step, climb_from, policies, memory,
         posterior_memory, rehearsal_steps, reward_shape, arbitration: As in :class:`SessionConfig`.
     """
 
@@ -150,6 +156,7 @@ class StudySchedule:
     seed: int = _session_default("seed")
     goal_frame: bool = _session_default("goal_frame")
     goal_step: float | None = _session_default("goal_step")
+    climb_from: str = _session_default("climb_from")
     policies: str | None = _session_default("policies")
     memory: int = _session_default("memory")
     posterior_memory: int | None = _session_default("posterior_memory")

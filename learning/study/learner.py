@@ -75,6 +75,14 @@ def ball_unseen(episode: Episode) -> bool:
     return seen is not None and not np.any(np.asarray(seen) > 0)
 
 
+def left_ball(episode: Episode, otherwise: np.ndarray) -> np.ndarray:
+    """Where the partner left the ball: the episode's mean ball position (Eq. 11) [m], or
+    ``otherwise`` where the camera's gaps leave it undefined."""
+    xy = np.asarray(episode["ball_position"], dtype=float)[:, :2]
+    seen = np.all(np.isfinite(xy), axis=1)
+    return xy[seen].mean(axis=0) if seen.any() else otherwise
+
+
 class Learner:
     """Algorithm 1's learning for one session: line 1's reward, lines 5-9 after each
     episode, line 10's policy.
@@ -184,7 +192,8 @@ class Learner:
         if self.config.goal_frame and self.config.goal_step is None:
             self.frame.set_goal(map_peak(new))
         elif self.config.goal_frame:
-            self.frame.set_goal(climbed_peak(new.grid, new.values, self.frame.goal, self.config.goal_step))
+            origin = self.frame.goal if self.config.climb_from == "goal" else left_ball(episode, self.frame.goal)
+            self.frame.set_goal(climbed_peak(new.grid, new.values, origin, self.config.goal_step))
         if self.arbiter is not None:
             self.arbiter.set_confidence(goal_confidence(self.evl.smbi, self.evl.posterior))
         if self.rehearsal is not None:

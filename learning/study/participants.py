@@ -85,7 +85,7 @@ class ParticipantStudyConfig(StudySchedule):
     Attributes:
         board: The board.
         methods: The methods each participant meets, each of :data:`METHODS`.
-        iterations, steps, validation_steps, seed, goal_frame, goal_step, policies,
+        iterations, steps, validation_steps, seed, goal_frame, goal_step, climb_from, policies,
         posterior_memory, rehearsal_steps, reward_shape: The schedule of every session
             (:class:`learning.study.session.StudySchedule`).
     """
