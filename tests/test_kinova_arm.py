@@ -262,10 +262,13 @@ def test_a_far_target_is_clipped_to_one_speed_step_and_the_stream_to_the_speed_l
 
 
 def test_the_velocity_reading_is_doubled_into_the_joints_speed(stub, clock):
-    # Targets half a second apart: the stream runs joint 1 at its speed limit for most of it.
+    # Targets half a second apart: the stream runs joint 1 at its speed limit from 0.18 s
+    # (the acceleration limit) to about 0.42 s. Read mid-way, at 0.3 s: the reading
+    # can be a few stream points old when its thread runs late, and at 0.2 s that was
+    # still the ramp up (0.593 rad/s, 0.17 s into it).
     with KinovaMico(KinovaArmConfig(stub.path, control_dt=0.5), clock=clock) as arm:
         arm.send_targets(arm.read_state().position + np.r_[1.0, np.zeros(5)])
-        run_for(stub, 0.2)
+        run_for(stub, 0.3)
         velocity = arm.read_state().velocity
     assert velocity[0] == pytest.approx(VELOCITY_LIMIT[0], rel=1e-3)  # the stub reports half
     np.testing.assert_allclose(velocity[1:], 0.0, atol=1e-6)
