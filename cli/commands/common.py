@@ -86,9 +86,9 @@ def description(doc: str) -> str:
 
 
 def add_learner_arguments(parser: argparse.ArgumentParser) -> None:
-    """Adds the learner's options of a session: ``--no-goal-frame``, ``--goal-step``, ``--climb-from``, ``--policies``,
-    ``--memory``, ``--posterior-memory``, ``--rehearsal-steps``, ``--reward-shape`` and
-    ``--arbitration``."""
+    """Adds the learner's options of a session: ``--no-goal-frame``, ``--goal-step``,
+    ``--climb-from``, ``--policies``, ``--memory``, ``--posterior-memory``,
+    ``--rehearsal-steps``, ``--reward-shape`` and ``--arbitration``."""
     parser.add_argument(
         "--no-goal-frame", dest="goal_frame", action="store_false",
         help="show evl/bayes policies the plain observation, not the ball relative "
@@ -140,7 +140,8 @@ def add_learner_arguments(parser: argparse.ArgumentParser) -> None:
 def learner_options(args: argparse.Namespace) -> dict:
     """The learner's options given on the command line, by their config field names."""
     given = {
-        "goal_frame": args.goal_frame, "goal_step": args.goal_step, "climb_from": args.climb_from, "policies": _given_policies(args.policies),
+        "goal_frame": args.goal_frame, "goal_step": args.goal_step, "climb_from": args.climb_from,
+        "policies": _given_policies(args.policies),
         "memory": args.memory, "rehearsal_steps": args.rehearsal_steps,
         "reward_shape": args.reward_shape, "arbitration": args.arbitration,
     }

@@ -2,7 +2,8 @@
 
     twin experiment --boards walled open --methods evl bayes fixed --subjects 15 --out DIR
         [--workers W] [--ray ADDRESS] [--quick] [--iterations K] [--seed S | --seeds S ...]
-        [--no-goal-frame] [--goal-step M [--climb-from goal|ball]] [--policies DIR] [--memory K] [--posterior-memory K|all]
+        [--no-goal-frame] [--goal-step M [--climb-from goal|ball]] [--policies DIR] [--memory K]
+        [--posterior-memory K|all]
         [--rehearsal-steps N]
         [--reward-shape log|eq10] [--meshcat [--view-session BOARD/METHOD/SUBJECT]]
 

@@ -131,7 +131,9 @@ def check_goal_step(goal_step: float | None, goal_frame: bool) -> None:
             f"goal_step must be None (the goal jumps to the map's peak) or a length > 0 [m]; got {goal_step!r}."
         )
     if not goal_frame:
-        raise InvalidParameterError("goal_step moves the goal frame's goal; it needs goal_frame True (drop --no-goal-frame).")
+        raise InvalidParameterError(
+            "goal_step moves the goal frame's goal; it needs goal_frame True (drop --no-goal-frame)."
+        )
 
 
 def _session_default(name: str) -> Any:
@@ -146,8 +148,9 @@ class StudySchedule:
     with :class:`SessionConfig`'s defaults.
 
     Attributes:
-        iterations, steps, validation_steps, seed, goal_frame, goal_step, climb_from, policies, memory,
-        posterior_memory, rehearsal_steps, reward_shape, arbitration: As in :class:`SessionConfig`.
+        iterations, steps, validation_steps, seed, goal_frame, goal_step, climb_from, policies,
+        memory, posterior_memory, rehearsal_steps, reward_shape, arbitration: As in
+        :class:`SessionConfig`.
     """
 
     iterations: int = _session_default("iterations")

@@ -84,7 +84,8 @@ class ExperimentConfig(StudySchedule):
         steps: Control steps per training episode.
         validation_steps: Control steps of each validation episode.
         seed: Seeds the population and the sessions.
-        goal_frame, goal_step, climb_from, policies, memory, posterior_memory, rehearsal_steps, reward_shape: As in
+        goal_frame, goal_step, climb_from, policies, memory, posterior_memory, rehearsal_steps,
+        reward_shape: As in
             :class:`learning.study.session.SessionConfig` (the schedule,
             :class:`learning.study.session.StudySchedule`).
     """

@@ -53,8 +53,8 @@ _LOWER_IS_BETTER = {name for name, sign in BETTER.items() if sign < 0} | {
 _FELL_KEY = {"U_last": "last_fell", **{name: "fell" for name in (*BETTER, "goal_error")}}
 # The options of a session that change the learner (not who or where it cooperates).
 LEARNER_OPTIONS: tuple[str, ...] = (
-    "goal_frame", "goal_step", "climb_from", "policies", "memory", "posterior_memory", "rehearsal_steps", "reward_shape",
-    "arbitration",
+    "goal_frame", "goal_step", "climb_from", "policies", "memory", "posterior_memory",
+    "rehearsal_steps", "reward_shape", "arbitration",
 )
 # What a session's validation must hold to be compared (the Table II metrics, U, the goal).
 _VALIDATION_KEYS: tuple[str, ...] = (*BETTER, "mu_x", "mu_y")
