@@ -122,6 +122,17 @@ def arm(channel: str, emulator: ArmEmulator, spy: Spy) -> Iterator[CanMico]:
     arm.disconnect()
 
 
+@pytest.fixture
+def patient_arm(channel: str, emulator: ArmEmulator, spy: Spy) -> Iterator[CanMico]:
+    """The arm with a 0.5 s feedback deadline, for the checks of what a reading says: with
+    the 50 ms default a stall of this process (the emulator's thread in it too) on a busy
+    machine stops the arm as GatewayLost before the reading under test is heard."""
+    arm = CanMico(CanArmConfig("virtual", channel, control_dt=DT, feedback_timeout=0.5))
+    arm.connect()
+    yield arm
+    arm.disconnect()
+
+
 def _drive(arm: CanMico, q_goal: np.ndarray, seconds: float) -> list[np.ndarray]:
     """Sends ``q_goal`` every control step for ``seconds``; returns what was sent."""
     sent, end = [], time.monotonic() + seconds
@@ -267,8 +278,9 @@ def _reading(field: str, joint: int, value: float):
     ids=["velocity", "velocity-inf", "torque", "position", "position-inf", "position-out-of-range"],
 )
 def test_readings_beyond_every_range_are_counted_or_stop_the_arm_and_nothing_unsafe_is_sent(
-    arm: CanMico, emulator: ArmEmulator, spy: Spy, change, error: type[MicoError] | None
+    patient_arm: CanMico, emulator: ArmEmulator, spy: Spy, change, error: type[MicoError] | None
 ) -> None:
+    arm = patient_arm
     _drive(arm, arm.read_state().position, 0.05)
     read = emulator.arm.read_state
     emulator.arm.read_state = lambda: change(read())  # type: ignore[method-assign]
