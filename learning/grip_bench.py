@@ -25,7 +25,7 @@ from typing import Mapping
 
 import numpy as np
 
-from control.arbitration import Arbiter
+from control.arbitration import Arbiter, ArbitrationParameters
 from twin.policies import Policy
 
 PUSH_COMMAND = (0.6, -0.6)  # [1] of the full rate, (roll, pitch)
@@ -57,16 +57,18 @@ class GripForces:
         return float(np.percentile(self.forces, 95))
 
 
-def robot_policy(env, arbitration: bool) -> Policy:
+def robot_policy(
+    env, arbitration: bool, parameters: ArbitrationParameters = ArbitrationParameters()
+) -> Policy:
     """The pretrained ``fixed`` holder of ``env``'s board, blended with the follower at
-    confidence 1 if ``arbitration``."""
+    confidence 1 (with ``parameters``) if ``arbitration``."""
     from learning.study.config import pretrained_policy_path
     from twin.policies import load_sb3_policy
 
     leader = load_sb3_policy(pretrained_policy_path("open"))
     if not arbitration:
         return leader
-    arbiter, dt = Arbiter(confidence=1.0), env.control_timestep()
+    arbiter, dt = Arbiter(1.0, parameters), env.control_timestep()
 
     def act(observation: Mapping[str, np.ndarray]) -> np.ndarray:
         return arbiter.command(leader(observation), env.physics.grip_torque(), dt)
@@ -98,7 +100,9 @@ def pushing_person_p95(arbitration: bool, seconds: float = PUSH_RUN_SECONDS) -> 
     return forces.p95()
 
 
-def subject_p95(arbitration: bool, steps: int = 800) -> float:
+def subject_p95(
+    arbitration: bool, steps: int = 800, parameters: ArbitrationParameters = ArbitrationParameters()
+) -> float:
     """``grip_force_p95_n_subject`` [N] (``arbitration``: its ``_arbitration`` twin)."""
     import twin
     from twin.humans import make_subject
@@ -106,7 +110,7 @@ def subject_p95(arbitration: bool, steps: int = 800) -> float:
 
     env = twin.load("open", seed=0, human=make_subject(0, "open", 0), steps=steps)
     forces = GripForces()
-    run_episode(env, robot_policy(env, arbitration), observers=[forces])
+    run_episode(env, robot_policy(env, arbitration, parameters), observers=[forces])
     return forces.p95()
 
 

@@ -66,27 +66,16 @@ def unpaced_grip(parameters: ArbitrationParameters) -> dict[str, float]:
     """The grip force's p95 [N] of a scripted pusher (8 s) and of subject 0 (800 steps), on
     the open board against the pretrained holder at confidence 1 with ``parameters``."""
     import twin
-    from control.arbitration import Arbiter
     from control.board import CONTROL_TIMESTEP
     from control.human import ScriptedHuman
-    from learning.grip_bench import PUSH_RUN_SECONDS, GripForces, push_profile
-    from learning.study.config import pretrained_policy_path
-    from twin.policies import load_sb3_policy
+    from learning.grip_bench import PUSH_RUN_SECONDS, GripForces, push_profile, robot_policy, subject_p95
     from twin.run import run_episode
 
-    figures = {}
-    partners = {
-        "pusher": (ScriptedHuman(lambda t: np.array(push_profile(t))), round(PUSH_RUN_SECONDS / CONTROL_TIMESTEP)),
-        "subject": (make_subject(0, "open", 0), 800),
-    }
-    for name, (human, steps) in partners.items():
-        env = twin.load("open", seed=0, human=human, steps=steps)
-        leader = load_sb3_policy(pretrained_policy_path("open"))
-        arbiter, dt = Arbiter(1.0, parameters), env.control_timestep()
-        forces = GripForces()
-        run_episode(env, lambda o: arbiter.command(leader(o), env.physics.grip_torque(), dt), observers=[forces])
-        figures[name] = forces.p95()
-    return figures
+    pusher = ScriptedHuman(lambda t: np.array(push_profile(t)))
+    env = twin.load("open", seed=0, human=pusher, steps=round(PUSH_RUN_SECONDS / CONTROL_TIMESTEP))
+    forces = GripForces()
+    run_episode(env, robot_policy(env, True, parameters), observers=[forces])
+    return {"pusher": forces.p95(), "subject": subject_p95(True, parameters=parameters)}
 
 
 def main() -> None:

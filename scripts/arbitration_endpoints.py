@@ -53,6 +53,13 @@ def err(ep):
 def last_training(s):
     return s["iterations"][-1] if s["iterations"] else None
 
+def sign_test(d):
+    """The standard error of the mean of ``d``, how many are below zero, how many differ from
+    zero, and the two-sided sign test's p over those."""
+    se = d.std(ddof=1) / math.sqrt(d.size)
+    neg = int((d < 0).sum()); nz = int((d != 0).sum())
+    return se, neg, nz, binomtest(neg, nz).pvalue if nz else float("nan")
+
 def summary(rows):
     a = np.array([r for r in rows if r is not None], float)
     return f"median {np.median(a)*100:.1f} cm, mean {a.mean()*100:.1f} cm (n={a.size}, fell {sum(r is None for r in rows)})" if a.size else "none"
@@ -98,17 +105,13 @@ for board in ("walled", "open"):
                         d.append(a - b)
         d = np.array(d)
         if d.size:
-            se = d.std(ddof=1) / math.sqrt(d.size)
-            neg = int((d < 0).sum()); nz = int((d != 0).sum())
-            p = binomtest(neg, nz).pvalue if nz else float("nan")
+            se, neg, nz, p = sign_test(d)
             print(f"  paired ({conf_label} - {off_label}) {m} validation goal error: mean {d.mean()*100:+.2f} cm, SE {se*100:.2f} cm, {neg}/{nz} lower, sign test p {p:.3g} (n={d.size})")
         # Validation U, a fallen validation counted as Fixed's mean U (as the gap counts it).
         u = lambda r: uf if r["validation"].get("U") is None else r["validation"]["U"]
         d = np.array([u(C[s][k]) - u(O[s][k]) for s in seeds for k in C[s] if k[0] == board and k[1] == m and k in O[s]])
         if d.size > 1:
-            se = d.std(ddof=1) / math.sqrt(d.size)
-            neg = int((d < 0).sum()); nz = int((d != 0).sum())
-            p = binomtest(neg, nz).pvalue if nz else float("nan")
+            se, neg, nz, p = sign_test(d)
             print(f"  paired ({conf_label} - {off_label}) {m} validation U: mean {d.mean():+.2f} m, SE {se:.2f} m, {neg}/{nz} lower, sign test p {p:.3g} (n={d.size})")
     endpoints = (
         ("validation goal error [cm]", lambda r: err(r["validation"]), 100.0),
@@ -126,8 +129,7 @@ for board in ("walled", "open"):
                         d.append(a - b)
         d = np.array(d)
         if d.size > 1:
-            se = d.std(ddof=1) / math.sqrt(d.size); neg = int((d < 0).sum()); nz = int((d != 0).sum())
-            p = binomtest(neg, nz).pvalue if nz else float("nan")
+            se, neg, nz, p = sign_test(d)
             print(f"  paired (evl - bayes) with {conf_label}, {name}: mean {d.mean()*scale:+.2f}, SE {se*scale:.2f}, "
                   f"evl lower {neg}/{nz} (equal {d.size - nz}), sign test p {p:.3g}")
     for m in ("evl", "bayes"):

@@ -114,12 +114,16 @@ def spy(channel: str, emulator: ArmEmulator) -> Iterator[Spy]:
     spy.close()
 
 
-@pytest.fixture
-def arm(channel: str, emulator: ArmEmulator, spy: Spy) -> Iterator[CanMico]:
-    arm = CanMico(CanArmConfig("virtual", channel, control_dt=DT))
+def _connected(config: CanArmConfig) -> Iterator[CanMico]:
+    arm = CanMico(config)
     arm.connect()
     yield arm
     arm.disconnect()
+
+
+@pytest.fixture
+def arm(channel: str, emulator: ArmEmulator, spy: Spy) -> Iterator[CanMico]:
+    yield from _connected(CanArmConfig("virtual", channel, control_dt=DT))
 
 
 @pytest.fixture
@@ -127,10 +131,7 @@ def patient_arm(channel: str, emulator: ArmEmulator, spy: Spy) -> Iterator[CanMi
     """The arm with a 0.5 s feedback deadline, for the checks of what a reading says: with
     the 50 ms default a stall of this process (the emulator's thread in it too) on a busy
     machine stops the arm as GatewayLost before the reading under test is heard."""
-    arm = CanMico(CanArmConfig("virtual", channel, control_dt=DT, feedback_timeout=0.5))
-    arm.connect()
-    yield arm
-    arm.disconnect()
+    yield from _connected(CanArmConfig("virtual", channel, control_dt=DT, feedback_timeout=0.5))
 
 
 def _drive(arm: CanMico, q_goal: np.ndarray, seconds: float) -> list[np.ndarray]:

@@ -9,7 +9,7 @@ from stable_baselines3 import PPO
 import twin
 from control.human import LevelHuman
 from learning.errors import InvalidParameterError
-from learning.agent.goal_frame import GoalFrame, climbed_peak, map_peak
+from learning.agent.goal_frame import GoalFrame, climbed_peak, grid_peak, map_peak
 from learning.evl.grid import StateGrid
 from learning.evl.reward import RewardMap
 from learning.study.session import pretrained_policy_path
@@ -45,7 +45,7 @@ def test_a_climbing_goal_moves_at_most_its_step_and_reaches_the_peak_uphill():
         path.append(float(np.hypot(*(after - goal))))
         goal = after
     assert max(path) <= 0.03
-    np.testing.assert_allclose(goal, map_peak_of(grid, values))
+    np.testing.assert_allclose(goal, grid_peak(grid, values))
 
 
 def test_a_climbing_goal_stays_on_the_hill_it_stands_on_where_the_argmax_would_jump():
@@ -53,7 +53,7 @@ def test_a_climbing_goal_stays_on_the_hill_it_stands_on_where_the_argmax_would_j
     goal = np.array([-0.1, 0.0])
     for _ in range(10):
         goal = climbed_peak(grid, two_hills(grid), goal, 0.03)
-    assert abs(goal[0] + 0.1) < 0.01 and abs(map_peak_of(grid, two_hills(grid))[0] - 0.1) < 0.01
+    assert abs(goal[0] + 0.1) < 0.01 and abs(grid_peak(grid, two_hills(grid))[0] - 0.1) < 0.01
 
 
 def test_a_goal_with_no_cell_within_its_step_stays_and_a_nan_goal_is_refused():
@@ -61,12 +61,6 @@ def test_a_goal_with_no_cell_within_its_step_stays_and_a_nan_goal_is_refused():
     np.testing.assert_array_equal(climbed_peak(grid, two_hills(grid), [0.0, 0.0], 0.01), [0.0, 0.0])
     with pytest.raises(InvalidParameterError, match="finite ball position"):
         climbed_peak(grid, two_hills(grid), [np.nan, 0.0], 0.05)
-
-
-def map_peak_of(grid: StateGrid, values: np.ndarray) -> np.ndarray:
-    n = grid.shape[0] * grid.shape[1]
-    uniform = np.full(grid.shape, 1.0 / n)
-    return map_peak(RewardMap(grid, values, "evl", uniform, uniform, {}, 1))
 
 
 def test_with_the_goal_at_the_start_the_policy_sees_the_twins_own_observation():

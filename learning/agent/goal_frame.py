@@ -16,6 +16,7 @@ over to a goal found only a few episodes ago; the map's peak moves at once.
 
 from __future__ import annotations
 
+import math
 from typing import Callable, Sequence
 
 import gymnasium as gym
@@ -54,6 +55,21 @@ def climbed_peak(grid: StateGrid, values: np.ndarray, goal: Sequence[float], ste
     if not near.any():
         return goal
     return grid_peak(grid, np.where(near, values, -np.inf))
+
+
+def check_goal_step(goal_step: float | None, goal_frame: bool) -> None:
+    """Raises InvalidParameterError unless ``goal_step`` is None or a finite length > 0 [m]
+    of a session with the goal frame (the step moves the frame's goal)."""
+    if goal_step is None:
+        return
+    if isinstance(goal_step, bool) or not isinstance(goal_step, (int, float)) or not 0 < goal_step < math.inf:
+        raise InvalidParameterError(
+            f"goal_step must be None (the goal jumps to the map's peak) or a length > 0 [m]; got {goal_step!r}."
+        )
+    if not goal_frame:
+        raise InvalidParameterError(
+            "goal_step moves the goal frame's goal; it needs goal_frame True (drop --no-goal-frame)."
+        )
 
 
 # Where a climbing goal starts from after each map: where the frame's goal was, or where the

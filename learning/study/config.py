@@ -4,13 +4,12 @@ and the pretrained policy every method starts from."""
 from __future__ import annotations
 
 import dataclasses
-import math
 import os
 from pathlib import Path
 from typing import Any
 
 from learning.agent.authority import check_arbitration
-from learning.agent.goal_frame import check_climb_from
+from learning.agent.goal_frame import check_climb_from, check_goal_step
 from learning.agent.ppo import PPOConfig, check_ppo_file
 from learning.agent.rehearsal import check_rehearsal_steps
 from learning.agent.reward_env import check_reward_shape
@@ -119,21 +118,6 @@ class SessionConfig:
         check_posterior_memory(self.posterior_memory, self.memory)
         check_goal_step(self.goal_step, self.goal_frame)
         check_climb_from(self.climb_from, self.goal_step)
-
-
-def check_goal_step(goal_step: float | None, goal_frame: bool) -> None:
-    """Raises InvalidParameterError unless ``goal_step`` is None or a finite length > 0 [m]
-    of a session with the goal frame (the step moves the frame's goal)."""
-    if goal_step is None:
-        return
-    if isinstance(goal_step, bool) or not isinstance(goal_step, (int, float)) or not 0 < goal_step < math.inf:
-        raise InvalidParameterError(
-            f"goal_step must be None (the goal jumps to the map's peak) or a length > 0 [m]; got {goal_step!r}."
-        )
-    if not goal_frame:
-        raise InvalidParameterError(
-            "goal_step moves the goal frame's goal; it needs goal_frame True (drop --no-goal-frame)."
-        )
 
 
 def _session_default(name: str) -> Any:

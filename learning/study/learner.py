@@ -189,16 +189,21 @@ class Learner:
             return None
         new = self.evl.update(episode["ball_position"], float(episode.meta["control_timestep"]))
         self.reward_env.set_reward(shape_reward(new, self.config.reward_shape))
-        if self.config.goal_frame and self.config.goal_step is None:
-            self.frame.set_goal(map_peak(new))
-        elif self.config.goal_frame:
-            origin = self.frame.goal if self.config.climb_from == "goal" else left_ball(episode, self.frame.goal)
-            self.frame.set_goal(climbed_peak(new.grid, new.values, origin, self.config.goal_step))
+        if self.config.goal_frame:
+            self.frame.set_goal(self._next_goal(new, episode))
         if self.arbiter is not None:
             self.arbiter.set_confidence(goal_confidence(self.evl.smbi, self.evl.posterior))
         if self.rehearsal is not None:
             self.episodes.append(episode)
         return new
+
+    def _next_goal(self, new: RewardMap, episode: Episode) -> np.ndarray:
+        """Where the frame holds the ball after ``new``: its peak, or (``goal_step``) the
+        highest cell within the step of the last goal or of where the partner left the ball."""
+        if self.config.goal_step is None:
+            return map_peak(new)
+        origin = self.frame.goal if self.config.climb_from == "goal" else left_ball(episode, self.frame.goal)
+        return climbed_peak(new.grid, new.values, origin, self.config.goal_step)
 
     def rehearse(self, on_progress: Callable[[int], None] | None = None) -> dict[str, Any]:
         """Line 10's extra PPO steps on the twin with a partner model fitted on the
